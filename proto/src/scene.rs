@@ -1,0 +1,588 @@
+//! Owned, serde-friendly twins of the wire types: [`Scene`] for files and
+//! in-process callers, [`Plan`] for answers. Conversions to the wire type
+//! validate and never panic.
+
+use crate::validate::{field, reason, validate, Rejection};
+use crate::wire::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One observed pose; `t` is seconds relative to the snapshot stamp (≤ 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Seconds relative to the stamp (the current pose has t = 0).
+    #[serde(default)]
+    pub t: f64,
+    /// x, m.
+    pub x: f32,
+    /// y, m.
+    pub y: f32,
+    /// Heading, rad.
+    pub heading: f32,
+    /// Speed, m/s.
+    pub speed: f32,
+}
+
+/// Agent class, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AgentClass {
+    /// Car, van, truck.
+    #[default]
+    Vehicle,
+    /// Cyclist.
+    Cyclist,
+    /// Pedestrian.
+    Pedestrian,
+}
+
+impl AgentClass {
+    /// Wire code.
+    pub fn code(self) -> u8 {
+        match self {
+            AgentClass::Vehicle => class::VEHICLE,
+            AgentClass::Cyclist => class::CYCLIST,
+            AgentClass::Pedestrian => class::PEDESTRIAN,
+        }
+    }
+
+    /// From a wire code (unknown codes are vehicles; validation rejects them
+    /// before this is reached).
+    pub fn from_code(c: u8) -> Self {
+        match c {
+            class::CYCLIST => AgentClass::Cyclist,
+            class::PEDESTRIAN => AgentClass::Pedestrian,
+            _ => AgentClass::Vehicle,
+        }
+    }
+}
+
+/// The ego or an actor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Agent {
+    /// Track id.
+    #[serde(default)]
+    pub id: u32,
+    /// Class.
+    #[serde(default)]
+    pub class: AgentClass,
+    /// Box length, m.
+    pub length: f32,
+    /// Box width, m.
+    pub width: f32,
+    /// Poses oldest → newest; the last is the current pose.
+    pub history: Vec<PoseSpec>,
+}
+
+impl Agent {
+    /// The current (last) pose, if any.
+    pub fn current(&self) -> Option<&PoseSpec> {
+        self.history.last()
+    }
+}
+
+/// The ego's goal.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum GoalSpec {
+    /// No goal.
+    #[default]
+    None,
+    /// Reach this point (distance of the final waypoint).
+    Point {
+        /// x, m.
+        x: f32,
+        /// y, m.
+        y: f32,
+    },
+    /// Drive along this lane (mean waypoint distance to the polyline).
+    Lane {
+        /// Centreline points.
+        points: Vec<[f32; 2]>,
+    },
+}
+
+/// A lane centreline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaneSpec {
+    /// Speed limit, m/s.
+    pub speed_limit: f32,
+    /// Centreline points in driving order.
+    pub points: Vec<[f32; 2]>,
+}
+
+/// A static obstacle box.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Centre x, m.
+    pub x: f32,
+    /// Centre y, m.
+    pub y: f32,
+    /// Heading, rad.
+    #[serde(default)]
+    pub heading: f32,
+    /// Length, m.
+    pub length: f32,
+    /// Width, m.
+    pub width: f32,
+}
+
+/// Per-request parameter overrides; `None` means daemon default.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamOverrides {
+    /// `reactive`, `nonreactive` or `interpolated`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<String>,
+    /// Conditioning-set size k (interpolated mode).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k: Option<u16>,
+    /// λ_b.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_b: Option<f32>,
+    /// λ_c.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_c: Option<f32>,
+    /// λ_d.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_d: Option<f32>,
+    /// Goal weight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub w_goal: Option<f32>,
+    /// Samples per agent K.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples: Option<u16>,
+    /// Horizon T, steps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon: Option<u16>,
+    /// Sampler seed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+}
+
+impl ParamOverrides {
+    /// Wire form: each `Some` sets its field and override bit.
+    pub fn to_wire(&self) -> PlanParams {
+        let mut p = PlanParams::default();
+        if let Some(m) = &self.mode {
+            p.mode = mode::from_name(m).unwrap_or(u8::MAX);
+            p.override_mask |= overrides::MODE;
+        }
+        macro_rules! set {
+            ($opt:expr, $field:ident, $bit:expr) => {
+                if let Some(v) = $opt {
+                    p.$field = v;
+                    p.override_mask |= $bit;
+                }
+            };
+        }
+        set!(self.k, k_cond, overrides::K_COND);
+        set!(self.lambda_b, lambda_b, overrides::LAMBDA_B);
+        set!(self.lambda_c, lambda_c, overrides::LAMBDA_C);
+        set!(self.lambda_d, lambda_d, overrides::LAMBDA_D);
+        set!(self.w_goal, w_goal, overrides::W_GOAL);
+        set!(self.samples, num_samples, overrides::NUM_SAMPLES);
+        set!(self.horizon, horizon, overrides::HORIZON);
+        set!(self.seed, seed, overrides::SEED);
+        p
+    }
+
+    /// From the wire form: a field is `Some` if its bit is set or it is non-zero.
+    pub fn from_wire(p: &PlanParams) -> Self {
+        let m = p.override_mask;
+        let has = |bit: u32, nonzero: bool| m & bit != 0 || nonzero;
+        ParamOverrides {
+            mode: has(overrides::MODE, p.mode != 0)
+                .then(|| mode::name(p.mode).unwrap_or("unknown").to_string()),
+            k: has(overrides::K_COND, p.k_cond != 0).then_some(p.k_cond),
+            lambda_b: has(overrides::LAMBDA_B, p.lambda_b != 0.0).then_some(p.lambda_b),
+            lambda_c: has(overrides::LAMBDA_C, p.lambda_c != 0.0).then_some(p.lambda_c),
+            lambda_d: has(overrides::LAMBDA_D, p.lambda_d != 0.0).then_some(p.lambda_d),
+            w_goal: has(overrides::W_GOAL, p.w_goal != 0.0).then_some(p.w_goal),
+            samples: has(overrides::NUM_SAMPLES, p.num_samples != 0).then_some(p.num_samples),
+            horizon: has(overrides::HORIZON, p.horizon != 0).then_some(p.horizon),
+            seed: has(overrides::SEED, p.seed != 0).then_some(p.seed),
+        }
+    }
+}
+
+/// A whole planning problem, owned. Times are relative to the stamp, so
+/// the same file can be sent at any time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Caller's sequence number.
+    #[serde(default)]
+    pub seq: u64,
+    /// Caller's id.
+    #[serde(default)]
+    pub client_id: u64,
+    /// Request flags ([`flags`]).
+    #[serde(default)]
+    pub flags: u32,
+    /// The ego.
+    pub ego: Agent,
+    /// Other agents.
+    #[serde(default)]
+    pub actors: Vec<Agent>,
+    /// Goal.
+    #[serde(default)]
+    pub goal: GoalSpec,
+    /// Lanes.
+    #[serde(default)]
+    pub lanes: Vec<LaneSpec>,
+    /// Static obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// Parameter overrides.
+    #[serde(default)]
+    pub params: ParamOverrides,
+    /// Previous plan (optional).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prev_plan: Vec<Waypoint>,
+}
+
+/// Stamp used for scenes planned from files: far enough from 0 that any
+/// history (≤ 1000 s back) has a representable monotonic time.
+pub const FILE_STAMP_NS: u64 = 1_000_000_000_000;
+
+fn over(field: u16, n: usize, detail: &'static str) -> Rejection {
+    Rejection::new(reason::OVER_CAPACITY, field, n, detail)
+}
+
+fn agent_to_wire(a: &Agent, stamp_ns: u64, out: &mut AgentState, hist_field: u16, index: usize) -> Result<(), Rejection> {
+    if a.history.len() > MAX_HISTORY {
+        return Err(over(hist_field, index, "history holds at most 10 poses"));
+    }
+    out.id = a.id;
+    out.class = a.class.code();
+    out.history_len = a.history.len() as u8;
+    out._pad = [0; 2];
+    out.length = a.length;
+    out.width = a.width;
+    for (dst, p) in out.history.iter_mut().zip(&a.history) {
+        let rel = (p.t * 1e9).round();
+        let stamp = if rel.is_finite() {
+            (stamp_ns as i128 + rel as i128).clamp(0, u64::MAX as i128) as u64
+        } else {
+            u64::MAX
+        };
+        *dst = Pose {
+            stamp_ns: stamp,
+            x: p.x,
+            y: p.y,
+            heading: p.heading,
+            speed: p.speed,
+        };
+    }
+    for dst in out.history[a.history.len()..].iter_mut() {
+        *dst = Pose::default();
+    }
+    Ok(())
+}
+
+fn agent_from_wire(a: &AgentState, stamp_ns: u64) -> Agent {
+    let n = (a.history_len as usize).min(MAX_HISTORY);
+    Agent {
+        id: a.id,
+        class: AgentClass::from_code(a.class),
+        length: a.length,
+        width: a.width,
+        history: a.history[..n]
+            .iter()
+            .map(|p| PoseSpec {
+                t: (p.stamp_ns as i128 - stamp_ns as i128) as f64 * 1e-9,
+                x: p.x,
+                y: p.y,
+                heading: p.heading,
+                speed: p.speed,
+            })
+            .collect(),
+    }
+}
+
+impl Scene {
+    /// Parses a scene from JSON text.
+    pub fn from_json(text: &str) -> Result<Scene, serde_json::Error> {
+        serde_json::from_str(text)
+    }
+
+    /// Writes this scene into `out` stamped at `stamp_ns` with an absolute
+    /// `deadline_ns`, then validates the result.
+    pub fn write_snapshot(&self, stamp_ns: u64, deadline_ns: u64, out: &mut SceneSnapshot) -> Result<(), Rejection> {
+        if self.actors.len() > MAX_ACTORS {
+            return Err(over(field::HEADER_NUM_ACTORS, self.actors.len(), "at most 64 actors"));
+        }
+        if self.lanes.len() > MAX_LANES {
+            return Err(over(field::HEADER_NUM_LANES, self.lanes.len(), "at most 8 lanes"));
+        }
+        if self.obstacles.len() > MAX_OBSTACLES {
+            return Err(over(field::HEADER_NUM_OBSTACLES, self.obstacles.len(), "at most 16 obstacles"));
+        }
+        if self.prev_plan.len() > MAX_WAYPOINTS {
+            return Err(over(field::PREV_PLAN_NUM_WAYPOINTS, self.prev_plan.len(), "at most 50 waypoints"));
+        }
+        out.header = SceneHeader {
+            magic: SCENE_MAGIC,
+            version: WIRE_VERSION,
+            seq: self.seq,
+            client_id: self.client_id,
+            stamp_ns,
+            deadline_ns,
+            flags: self.flags,
+            num_actors: self.actors.len() as u16,
+            num_lanes: self.lanes.len() as u8,
+            num_obstacles: self.obstacles.len() as u8,
+        };
+        out.params = self.params.to_wire();
+        agent_to_wire(&self.ego, stamp_ns, &mut out.ego, field::EGO_HISTORY_LEN, 0)?;
+        for (i, a) in self.actors.iter().enumerate() {
+            agent_to_wire(a, stamp_ns, &mut out.actors[i], field::ACTOR_HISTORY_LEN, i)?;
+        }
+        let g = &mut out.goal;
+        *g = Goal::zeroed();
+        match &self.goal {
+            GoalSpec::None => {}
+            GoalSpec::Point { x, y } => {
+                g.kind = goal_kind::POINT;
+                g.num_points = 1;
+                g.points[0] = Point2 { x: *x, y: *y };
+            }
+            GoalSpec::Lane { points } => {
+                if points.len() > MAX_GOAL_POINTS {
+                    return Err(over(field::GOAL_NUM_POINTS, points.len(), "a goal lane holds at most 32 points"));
+                }
+                g.kind = goal_kind::LANE;
+                g.num_points = points.len() as u16;
+                for (d, p) in g.points.iter_mut().zip(points) {
+                    *d = Point2 { x: p[0], y: p[1] };
+                }
+            }
+        }
+        for (i, l) in self.lanes.iter().enumerate() {
+            if l.points.len() > MAX_LANE_POINTS {
+                return Err(over(field::LANE_NUM_POINTS, i, "a lane holds at most 32 points"));
+            }
+            let d = &mut out.lanes[i];
+            *d = Lane::zeroed();
+            d.num_points = l.points.len() as u16;
+            d.speed_limit = l.speed_limit;
+            for (q, p) in d.points.iter_mut().zip(&l.points) {
+                *q = Point2 { x: p[0], y: p[1] };
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            out.obstacles[i] = Obstacle {
+                x: o.x,
+                y: o.y,
+                heading: o.heading,
+                length: o.length,
+                width: o.width,
+            };
+        }
+        out.prev_plan.num_waypoints = self.prev_plan.len() as u16;
+        out.prev_plan._pad = [0; 2];
+        out.prev_plan.waypoints[..self.prev_plan.len()].copy_from_slice(&self.prev_plan);
+        validate(out)
+    }
+
+    /// A validated boxed snapshot of this scene.
+    pub fn to_snapshot(&self, stamp_ns: u64, deadline_ns: u64) -> Result<Box<SceneSnapshot>, Rejection> {
+        let mut s = SceneSnapshot::new_boxed();
+        self.write_snapshot(stamp_ns, deadline_ns, &mut s)?;
+        Ok(s)
+    }
+
+    /// The owned twin of a snapshot; validates it first.
+    pub fn from_snapshot(s: &SceneSnapshot) -> Result<Scene, Rejection> {
+        validate(s)?;
+        let h = &s.header;
+        let goal = match s.goal.kind {
+            goal_kind::POINT => GoalSpec::Point {
+                x: s.goal.points[0].x,
+                y: s.goal.points[0].y,
+            },
+            goal_kind::LANE => GoalSpec::Lane {
+                points: s.goal.points[..s.goal.num_points as usize].iter().map(|p| [p.x, p.y]).collect(),
+            },
+            _ => GoalSpec::None,
+        };
+        Ok(Scene {
+            seq: h.seq,
+            client_id: h.client_id,
+            flags: h.flags,
+            ego: agent_from_wire(&s.ego, h.stamp_ns),
+            actors: s.actors().iter().map(|a| agent_from_wire(a, h.stamp_ns)).collect(),
+            goal,
+            lanes: s.lanes[..h.num_lanes as usize]
+                .iter()
+                .map(|l| LaneSpec {
+                    speed_limit: l.speed_limit,
+                    points: l.points[..l.num_points as usize].iter().map(|p| [p.x, p.y]).collect(),
+                })
+                .collect(),
+            obstacles: s.obstacles[..h.num_obstacles as usize]
+                .iter()
+                .map(|o| ObstacleSpec {
+                    x: o.x,
+                    y: o.y,
+                    heading: o.heading,
+                    length: o.length,
+                    width: o.width,
+                })
+                .collect(),
+            params: ParamOverrides::from_wire(&s.params),
+            prev_plan: s.prev_plan.waypoints[..s.prev_plan.num_waypoints as usize].to_vec(),
+        })
+    }
+}
+
+/// Why a request was rejected, in words and codes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RejectInfo {
+    /// Reason name.
+    pub reason: String,
+    /// Reason code.
+    pub reason_code: u16,
+    /// Field path.
+    pub field: String,
+    /// Field code.
+    pub field_code: u16,
+    /// Element index.
+    pub index: u16,
+}
+
+/// One predicted trajectory of an actor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PredictedTrajectory {
+    /// Probability under the chosen plan.
+    pub probability: f32,
+    /// Sample index.
+    pub sample: u16,
+    /// Positions at `k·dt`, k = 1..=T.
+    pub points: Vec<[f32; 2]>,
+}
+
+/// One actor's predicted reaction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Prediction {
+    /// Track id.
+    pub id: u32,
+    /// Most likely trajectories, best first.
+    pub trajectories: Vec<PredictedTrajectory>,
+}
+
+/// LBP summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LbpSummary {
+    /// Iterations run.
+    pub iterations: u32,
+    /// Last residual.
+    pub residual: f32,
+    /// Stop reason name.
+    pub stop_reason: String,
+}
+
+/// The owned twin of a [`PlanResponse`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Echoed seq.
+    pub seq: u64,
+    /// Echoed client id.
+    pub client_id: u64,
+    /// Status name (`ok`, `rejected`, `expired`, `echo`, ...).
+    pub status: String,
+    /// Rejection details when rejected.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rejection: Option<RejectInfo>,
+    /// Stage reached.
+    pub stage: u8,
+    /// Effective mode name.
+    pub mode: String,
+    /// Chosen ego sample.
+    pub chosen_index: u16,
+    /// Effective K.
+    pub num_samples: u16,
+    /// Effective k.
+    pub k_cond: u16,
+    /// Plan waypoints.
+    pub waypoints: Vec<Waypoint>,
+    /// Cost terms.
+    pub cost: CostBreakdown,
+    /// LBP summary.
+    pub lbp: LbpSummary,
+    /// Kept / total / ego edges.
+    pub edges: [u32; 3],
+    /// Time per stage, ns, by slot name.
+    pub timings_ns: BTreeMap<String, u64>,
+    /// Daemon receive / dequeue / send stamps, ns.
+    pub daemon_ns: [u64; 3],
+    /// Predicted reactions, per actor.
+    pub predictions: Vec<Prediction>,
+}
+
+impl Plan {
+    /// The owned twin of a response (counts clamped to capacity).
+    pub fn from_response(r: &PlanResponse) -> Plan {
+        let rejection = (r.status == status::REJECTED).then(|| RejectInfo {
+            reason: reason::name(r.reject_reason).to_string(),
+            reason_code: r.reject_reason,
+            field: field::name(r.reject_field).to_string(),
+            field_code: r.reject_field,
+            index: r.reject_index,
+        });
+        Plan {
+            seq: r.seq,
+            client_id: r.client_id,
+            status: status::name(r.status).to_string(),
+            rejection,
+            stage: r.stage,
+            mode: mode::name(r.mode).unwrap_or("unknown").to_string(),
+            chosen_index: r.chosen_index,
+            num_samples: r.num_samples,
+            k_cond: r.k_cond,
+            waypoints: r.waypoints().to_vec(),
+            cost: r.cost,
+            lbp: LbpSummary {
+                iterations: r.lbp_iterations,
+                residual: r.lbp_residual,
+                stop_reason: stop_reason::name(r.stop_reason).to_string(),
+            },
+            edges: [r.edges_kept, r.edges_total, r.ego_edges],
+            timings_ns: timing::NAMES
+                .iter()
+                .zip(r.stage_ns.iter())
+                .map(|(n, v)| (n.to_string(), *v))
+                .collect(),
+            daemon_ns: [r.recv_ns, r.dequeue_ns, r.send_ns],
+            predictions: r
+                .predictions()
+                .iter()
+                .map(|p| {
+                    let steps = (p.num_steps as usize).min(MAX_WAYPOINTS);
+                    let n = (p.num_trajectories as usize).min(TOP_PREDICTIONS);
+                    Prediction {
+                        id: p.id,
+                        trajectories: (0..n)
+                            .map(|k| PredictedTrajectory {
+                                probability: p.probability[k],
+                                sample: p.sample_index[k],
+                                points: p.trajectories[k][..steps].iter().map(|q| [q.x, q.y]).collect(),
+                            })
+                            .collect(),
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// True when the plan came from a degraded stage (< 2) or LBP was cut
+    /// by the deadline.
+    pub fn degraded(&self) -> bool {
+        self.status == "ok" && (self.stage < 2 || self.lbp.stop_reason == "deadline")
+    }
+}

@@ -1,0 +1,647 @@
+//! The shared-memory wire types: `#[repr(C)]`, fixed capacity, no pointers.
+//!
+//! The layout is a public contract (pinned by `tests/layout.rs` and mirrored
+//! by the Python package). Changing any field bumps [`WIRE_VERSION`] and the
+//! `type_name`s.
+
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Magic word of a [`SceneSnapshot`] ("RPSS" little endian).
+pub const SCENE_MAGIC: u32 = u32::from_le_bytes(*b"RPSS");
+/// Magic word of a [`PlanResponse`] ("RPPL" little endian).
+pub const PLAN_MAGIC: u32 = u32::from_le_bytes(*b"RPPL");
+/// Version of the wire layout; both sides must agree.
+pub const WIRE_VERSION: u32 = 1;
+
+/// iceoryx2 type name of [`SceneSnapshot`] (carries the version).
+pub const SCENE_TYPE_NAME: &str = "rp::SceneSnapshot::v1";
+/// iceoryx2 type name of [`PlanResponse`] (carries the version).
+pub const PLAN_TYPE_NAME: &str = "rp::PlanResponse::v1";
+
+/// Most actors (besides the ego) in one snapshot.
+pub const MAX_ACTORS: usize = 64;
+/// Most history poses per agent (oldest first, last = current pose).
+pub const MAX_HISTORY: usize = 10;
+/// Most future steps of a plan or prediction (horizon T cap).
+pub const MAX_WAYPOINTS: usize = 50;
+/// Most lanes per snapshot.
+pub const MAX_LANES: usize = 8;
+/// Most points per lane centreline polyline.
+pub const MAX_LANE_POINTS: usize = 32;
+/// Most points of a goal lane polyline.
+pub const MAX_GOAL_POINTS: usize = 32;
+/// Most static obstacles (boxes) per snapshot.
+pub const MAX_OBSTACLES: usize = 16;
+/// Most candidate trajectories per agent (K cap).
+pub const MAX_SAMPLES: usize = 128;
+/// Predicted trajectories reported per actor.
+pub const TOP_PREDICTIONS: usize = 3;
+/// Slots of [`PlanResponse::stage_ns`].
+pub const NUM_TIMING_SLOTS: usize = 12;
+
+/// Request flag bits ([`SceneHeader::flags`]).
+pub mod flags {
+    /// Answer immediately without planning (measures the pure IPC round trip).
+    pub const ECHO: u32 = 1 << 0;
+    /// Every defined flag bit; others are rejected.
+    pub const ALL: u32 = ECHO;
+}
+
+/// Override-mask bits ([`PlanParams::override_mask`]): with a bit set the
+/// field is used even when it is 0; with it clear a 0 field means "daemon
+/// default" and a non-zero field is still used.
+pub mod overrides {
+    /// [`super::PlanParams::mode`].
+    pub const MODE: u32 = 1 << 0;
+    /// [`super::PlanParams::k_cond`].
+    pub const K_COND: u32 = 1 << 1;
+    /// [`super::PlanParams::lambda_b`].
+    pub const LAMBDA_B: u32 = 1 << 2;
+    /// [`super::PlanParams::lambda_c`].
+    pub const LAMBDA_C: u32 = 1 << 3;
+    /// [`super::PlanParams::num_samples`].
+    pub const NUM_SAMPLES: u32 = 1 << 4;
+    /// [`super::PlanParams::horizon`].
+    pub const HORIZON: u32 = 1 << 5;
+    /// [`super::PlanParams::seed`].
+    pub const SEED: u32 = 1 << 6;
+    /// [`super::PlanParams::lambda_d`].
+    pub const LAMBDA_D: u32 = 1 << 7;
+    /// [`super::PlanParams::w_goal`].
+    pub const W_GOAL: u32 = 1 << 8;
+    /// Every defined bit; others are rejected.
+    pub const ALL: u32 = (1 << 9) - 1;
+}
+
+/// Objective mode codes ([`PlanParams::mode`]).
+pub mod mode {
+    /// The paper's reactive objective (conditional predictions).
+    pub const REACTIVE: u8 = 0;
+    /// Baseline: predictions from the marginals, independent of the plan.
+    pub const NONREACTIVE: u8 = 1;
+    /// Conditioning on the k nearest ego samples.
+    pub const INTERPOLATED: u8 = 2;
+    /// Reserved: exact-conditional refinement (stage 3).
+    pub const EXACT: u8 = 3;
+
+    /// Text name of a mode code, `None` for unknown codes.
+    pub fn name(code: u8) -> Option<&'static str> {
+        match code {
+            REACTIVE => Some("reactive"),
+            NONREACTIVE => Some("nonreactive"),
+            INTERPOLATED => Some("interpolated"),
+            EXACT => Some("exact"),
+            _ => None,
+        }
+    }
+
+    /// Mode code of a text name.
+    pub fn from_name(name: &str) -> Option<u8> {
+        match name {
+            "reactive" => Some(REACTIVE),
+            "nonreactive" => Some(NONREACTIVE),
+            "interpolated" => Some(INTERPOLATED),
+            "exact" => Some(EXACT),
+            _ => None,
+        }
+    }
+}
+
+/// Agent class codes ([`AgentState::class`]).
+pub mod class {
+    /// A car, van or truck.
+    pub const VEHICLE: u8 = 0;
+    /// A cyclist.
+    pub const CYCLIST: u8 = 1;
+    /// A pedestrian.
+    pub const PEDESTRIAN: u8 = 2;
+    /// Number of classes.
+    pub const COUNT: usize = 3;
+
+    /// Text name of a class code.
+    pub fn name(code: u8) -> Option<&'static str> {
+        match code {
+            VEHICLE => Some("vehicle"),
+            CYCLIST => Some("cyclist"),
+            PEDESTRIAN => Some("pedestrian"),
+            _ => None,
+        }
+    }
+}
+
+/// Goal kind codes ([`Goal::kind`]).
+pub mod goal_kind {
+    /// No goal: the goal energy is 0.
+    pub const NONE: u8 = 0;
+    /// `points[0]` is a target position (distance of the final waypoint).
+    pub const POINT: u8 = 1;
+    /// `points[..num_points]` is a lane centreline (mean waypoint distance).
+    pub const LANE: u8 = 2;
+}
+
+/// Response status codes ([`PlanResponse::status`]).
+pub mod status {
+    /// A plan is in the response.
+    pub const OK: u8 = 0;
+    /// The request was invalid; see `reject_reason` / `reject_field`.
+    pub const REJECTED: u8 = 1;
+    /// The deadline had passed before planning could start.
+    pub const EXPIRED: u8 = 2;
+    /// Echo request answered without planning.
+    pub const ECHO: u8 = 3;
+    /// The daemon could not plan (overload, shutdown); nothing was computed.
+    pub const UNAVAILABLE: u8 = 4;
+
+    /// Text name of a status code.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            OK => "ok",
+            REJECTED => "rejected",
+            EXPIRED => "expired",
+            ECHO => "echo",
+            UNAVAILABLE => "unavailable",
+            _ => "unknown",
+        }
+    }
+}
+
+/// LBP stop reasons ([`PlanResponse::stop_reason`]).
+pub mod stop_reason {
+    /// LBP did not run (stage < 2, or no edges to pass messages on).
+    pub const NOT_RUN: u8 = 0;
+    /// Residual fell below the tolerance.
+    pub const CONVERGED: u8 = 1;
+    /// The iteration cap was reached.
+    pub const CAP: u8 = 2;
+    /// The next iteration would have passed the deadline.
+    pub const DEADLINE: u8 = 3;
+    /// Tree-structured graph solved exactly by a two-pass schedule.
+    pub const EXACT_TREE: u8 = 4;
+
+    /// Text name of a stop reason.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            NOT_RUN => "not_run",
+            CONVERGED => "converged",
+            CAP => "cap",
+            DEADLINE => "deadline",
+            EXACT_TREE => "exact_tree",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Slot indices of [`PlanResponse::stage_ns`] (nanoseconds spent).
+pub mod timing {
+    /// Copy out of shared memory and validation (filled by the daemon).
+    pub const VALIDATE: usize = 0;
+    /// Stage 0: fallback candidates against extrapolations.
+    pub const STAGE0: usize = 1;
+    /// Trajectory sampling of every agent.
+    pub const SAMPLE: usize = 2;
+    /// Actor-specific (unary) energies.
+    pub const UNARY: usize = 3;
+    /// Ego–actor interaction energies.
+    pub const EGO_EDGES: usize = 4;
+    /// Actor–actor interaction energies.
+    pub const ACTOR_EDGES: usize = 5;
+    /// Loopy belief propagation.
+    pub const LBP: usize = 6;
+    /// Conditional marginals and objective evaluation.
+    pub const OBJECTIVE: usize = 7;
+    /// Writing plan and predictions into the response.
+    pub const OUTPUT: usize = 8;
+    /// Whole engine call.
+    pub const TOTAL: usize = 9;
+    /// Time the request waited in the daemon queue.
+    pub const QUEUE: usize = 10;
+    /// Slot names, index = slot.
+    pub const NAMES: [&str; super::NUM_TIMING_SLOTS] = [
+        "validate",
+        "stage0",
+        "sample",
+        "unary",
+        "ego_edges",
+        "actor_edges",
+        "lbp",
+        "objective",
+        "output",
+        "total",
+        "queue",
+        "reserved",
+    ];
+}
+
+/// One observed pose of an agent (box centre).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rp::Pose::v1")]
+pub struct Pose {
+    /// CLOCK_MONOTONIC time of the observation, ns.
+    pub stamp_ns: u64,
+    /// Position x, m.
+    pub x: f32,
+    /// Position y, m.
+    pub y: f32,
+    /// Heading, rad CCW from +x.
+    pub heading: f32,
+    /// Speed along the heading, m/s (≥ 0).
+    pub speed: f32,
+}
+
+/// The ego or another agent: box and recent history.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::AgentState::v1")]
+pub struct AgentState {
+    /// Caller's track id (echoed in predictions).
+    pub id: u32,
+    /// Agent class code ([`class`]).
+    pub class: u8,
+    /// Valid entries of `history` (1..=MAX_HISTORY).
+    pub history_len: u8,
+    /// Explicit padding (write 0).
+    pub _pad: [u8; 2],
+    /// Box length (along heading), m.
+    pub length: f32,
+    /// Box width, m.
+    pub width: f32,
+    /// Poses oldest → newest; the last is the current pose at the stamp.
+    pub history: [Pose; MAX_HISTORY],
+}
+
+/// A 2-D point, m.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rp::Point2::v1")]
+pub struct Point2 {
+    /// x, m.
+    pub x: f32,
+    /// y, m.
+    pub y: f32,
+}
+
+/// A lane centreline with its speed limit.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::Lane::v1")]
+pub struct Lane {
+    /// Valid entries of `points` (2..=MAX_LANE_POINTS).
+    pub num_points: u16,
+    /// Explicit padding.
+    pub _pad: [u8; 2],
+    /// Speed limit, m/s (> 0).
+    pub speed_limit: f32,
+    /// Centreline points in driving order.
+    pub points: [Point2; MAX_LANE_POINTS],
+}
+
+/// A static obstacle box.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rp::Obstacle::v1")]
+pub struct Obstacle {
+    /// Centre x, m.
+    pub x: f32,
+    /// Centre y, m.
+    pub y: f32,
+    /// Heading of the length axis, rad.
+    pub heading: f32,
+    /// Length, m.
+    pub length: f32,
+    /// Width, m.
+    pub width: f32,
+}
+
+/// The ego's goal: none, a point, or a lane polyline.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::Goal::v1")]
+pub struct Goal {
+    /// Kind code ([`goal_kind`]).
+    pub kind: u8,
+    /// Explicit padding.
+    pub _pad: u8,
+    /// Valid entries of `points` (1 for a point, 2.. for a lane).
+    pub num_points: u16,
+    /// The point (index 0) or the polyline.
+    pub points: [Point2; MAX_GOAL_POINTS],
+}
+
+/// Per-request model parameters; 0 (with its override bit clear) means the
+/// daemon default.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rp::PlanParams::v1")]
+pub struct PlanParams {
+    /// Bits of [`overrides`] forcing a field to be used even when 0.
+    pub override_mask: u32,
+    /// Objective mode code ([`mode`]).
+    pub mode: u8,
+    /// Explicit padding.
+    pub _pad: u8,
+    /// Conditioning-set size k of the interpolated objective (1..=K).
+    pub k_cond: u16,
+    /// Samples per agent K (1..=MAX_SAMPLES; ≥ 3).
+    pub num_samples: u16,
+    /// Horizon T in steps (1..=MAX_WAYPOINTS).
+    pub horizon: u16,
+    /// Weight λ_b of the ego–actor interaction term.
+    pub lambda_b: f32,
+    /// Weight λ_c of the actors' own energies.
+    pub lambda_c: f32,
+    /// Weight λ_d of the actor–actor term (exact mode only).
+    pub lambda_d: f32,
+    /// Weight of the goal energy.
+    pub w_goal: f32,
+    /// Explicit padding.
+    pub _pad2: u32,
+    /// Sampler seed.
+    pub seed: u64,
+}
+
+/// One waypoint of a plan (also used for the optional previous plan).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[type_name("rp::Waypoint::v1")]
+pub struct Waypoint {
+    /// Seconds since the snapshot stamp.
+    pub t: f32,
+    /// x, m.
+    pub x: f32,
+    /// y, m.
+    pub y: f32,
+    /// Heading, rad.
+    pub heading: f32,
+    /// Speed, m/s.
+    pub speed: f32,
+    /// Longitudinal acceleration, m/s².
+    pub accel: f32,
+    /// Curvature, 1/m.
+    pub curvature: f32,
+}
+
+/// The previous plan the stack is following (optional, informative).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::PreviousPlan::v1")]
+pub struct PreviousPlan {
+    /// Valid entries of `waypoints` (0 = none).
+    pub num_waypoints: u16,
+    /// Explicit padding.
+    pub _pad: [u8; 2],
+    /// Waypoints; `t` relative to the plan's own stamp.
+    pub waypoints: [Waypoint; MAX_WAYPOINTS],
+}
+
+/// Header of a request.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rp::SceneHeader::v1")]
+pub struct SceneHeader {
+    /// Must be [`SCENE_MAGIC`].
+    pub magic: u32,
+    /// Must be [`WIRE_VERSION`].
+    pub version: u32,
+    /// Caller's sequence number, echoed.
+    pub seq: u64,
+    /// Caller's id, echoed.
+    pub client_id: u64,
+    /// CLOCK_MONOTONIC time the snapshot describes, ns.
+    pub stamp_ns: u64,
+    /// Absolute CLOCK_MONOTONIC deadline for the answer, ns (> stamp).
+    pub deadline_ns: u64,
+    /// Bits of [`flags`].
+    pub flags: u32,
+    /// Valid entries of [`SceneSnapshot::actors`].
+    pub num_actors: u16,
+    /// Valid entries of [`SceneSnapshot::lanes`].
+    pub num_lanes: u8,
+    /// Valid entries of [`SceneSnapshot::obstacles`].
+    pub num_obstacles: u8,
+}
+
+/// A request: everything the planner needs for one cycle.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::SceneSnapshot::v1")]
+pub struct SceneSnapshot {
+    /// Header.
+    pub header: SceneHeader,
+    /// Parameter overrides.
+    pub params: PlanParams,
+    /// The ego vehicle.
+    pub ego: AgentState,
+    /// Other agents; `header.num_actors` valid.
+    pub actors: [AgentState; MAX_ACTORS],
+    /// The ego's goal.
+    pub goal: Goal,
+    /// Lanes; `header.num_lanes` valid.
+    pub lanes: [Lane; MAX_LANES],
+    /// Static obstacles; `header.num_obstacles` valid.
+    pub obstacles: [Obstacle; MAX_OBSTACLES],
+    /// Optional previous plan.
+    pub prev_plan: PreviousPlan,
+}
+
+/// The chosen plan's cost terms.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[type_name("rp::CostBreakdown::v1")]
+pub struct CostBreakdown {
+    /// U_0: the ego's own energy.
+    pub unary: f32,
+    /// w_goal · G.
+    pub goal: f32,
+    /// λ_b term (expected ego–actor interaction).
+    pub interaction: f32,
+    /// λ_c term (expected actor energies).
+    pub actor: f32,
+    /// λ_d term (actor–actor, exact mode only).
+    pub actor_actor: f32,
+    /// Sum of the above.
+    pub total: f32,
+}
+
+/// One actor's most likely trajectories under the chosen plan.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::ActorPrediction::v1")]
+pub struct ActorPrediction {
+    /// Track id of the actor.
+    pub id: u32,
+    /// Valid trajectories (≤ TOP_PREDICTIONS).
+    pub num_trajectories: u8,
+    /// Explicit padding.
+    pub _pad: u8,
+    /// Valid steps per trajectory (= plan waypoints).
+    pub num_steps: u16,
+    /// Sample index of each trajectory.
+    pub sample_index: [u16; TOP_PREDICTIONS],
+    /// Explicit padding.
+    pub _pad2: u16,
+    /// Probability of each trajectory.
+    pub probability: [f32; TOP_PREDICTIONS],
+    /// Box-centre positions at `stamp + k·dt`, k = 1..=num_steps.
+    pub trajectories: [[Point2; MAX_WAYPOINTS]; TOP_PREDICTIONS],
+}
+
+/// A response: the plan, how it was obtained, and predictions.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::PlanResponse::v1")]
+pub struct PlanResponse {
+    /// [`PLAN_MAGIC`].
+    pub magic: u32,
+    /// [`WIRE_VERSION`].
+    pub version: u32,
+    /// Echo of the request's seq.
+    pub seq: u64,
+    /// Echo of the request's client id.
+    pub client_id: u64,
+    /// Status code ([`status`]).
+    pub status: u8,
+    /// Highest stage that completed (0, 1, 2).
+    pub stage: u8,
+    /// LBP stop reason ([`stop_reason`]).
+    pub stop_reason: u8,
+    /// Effective objective mode code.
+    pub mode: u8,
+    /// Reject reason code (`crate::reason`), 0 if not rejected.
+    pub reject_reason: u16,
+    /// Field code of the offending field (`crate::field`).
+    pub reject_field: u16,
+    /// Element index of the offending field (actor, pose, point...).
+    pub reject_index: u16,
+    /// Chosen ego sample index.
+    pub chosen_index: u16,
+    /// Valid entries of `waypoints`.
+    pub num_waypoints: u16,
+    /// Valid entries of `predictions`.
+    pub num_predictions: u16,
+    /// LBP iterations run.
+    pub lbp_iterations: u32,
+    /// Last LBP residual (max change of a normalised message).
+    pub lbp_residual: f32,
+    /// Interaction edges kept after culling.
+    pub edges_kept: u32,
+    /// Interaction edges considered (all pairs).
+    pub edges_total: u32,
+    /// Kept edges touching the ego.
+    pub ego_edges: u32,
+    /// Effective K.
+    pub num_samples: u16,
+    /// Effective k of the interpolated objective.
+    pub k_cond: u16,
+    /// Echo of the request's stamp, ns.
+    pub stamp_ns: u64,
+    /// When the daemon received the request, ns (monotonic).
+    pub recv_ns: u64,
+    /// When the request left the queue, ns.
+    pub dequeue_ns: u64,
+    /// When the response was sent, ns.
+    pub send_ns: u64,
+    /// Time per stage, ns; slots in [`timing`].
+    pub stage_ns: [u64; NUM_TIMING_SLOTS],
+    /// Cost terms of the chosen plan.
+    pub cost: CostBreakdown,
+    /// The plan at `stamp + k·dt`, k = 1..=num_waypoints.
+    pub waypoints: [Waypoint; MAX_WAYPOINTS],
+    /// Per actor (in request order), its predicted reaction.
+    pub predictions: [ActorPrediction; MAX_ACTORS],
+}
+
+macro_rules! zeroed_impl {
+    ($($t:ty),*) => {$(
+        impl $t {
+            /// All-zero value (every field is plain data, so this is valid).
+            pub fn zeroed() -> Self {
+                // SAFETY: the type is repr(C) made only of integers, floats and
+                // arrays of them; the all-zero bit pattern is a valid value.
+                unsafe { core::mem::zeroed() }
+            }
+        }
+    )*};
+}
+zeroed_impl!(AgentState, Lane, Goal, PreviousPlan, SceneSnapshot, ActorPrediction, PlanResponse);
+
+impl SceneSnapshot {
+    /// A zeroed snapshot with magic and version set, allocated on the heap
+    /// (it is too large to move around on small stacks carelessly).
+    pub fn new_boxed() -> Box<Self> {
+        let mut b = boxed_zeroed::<Self>();
+        b.header.magic = SCENE_MAGIC;
+        b.header.version = WIRE_VERSION;
+        b
+    }
+
+    /// Actors in use (count clamped to capacity).
+    pub fn actors(&self) -> &[AgentState] {
+        &self.actors[..(self.header.num_actors as usize).min(MAX_ACTORS)]
+    }
+}
+
+impl PlanResponse {
+    /// A zeroed response on the heap.
+    pub fn new_boxed() -> Box<Self> {
+        boxed_zeroed::<Self>()
+    }
+
+    /// Resets the response to an empty answer to `req`: header echoed,
+    /// everything else zero. Touches only the header part, so it is cheap.
+    pub fn reset_for(&mut self, header: &SceneHeader) {
+        self.magic = PLAN_MAGIC;
+        self.version = WIRE_VERSION;
+        self.seq = header.seq;
+        self.client_id = header.client_id;
+        self.stamp_ns = header.stamp_ns;
+        self.status = status::OK;
+        self.stage = 0;
+        self.stop_reason = stop_reason::NOT_RUN;
+        self.mode = 0;
+        self.reject_reason = 0;
+        self.reject_field = 0;
+        self.reject_index = 0;
+        self.chosen_index = 0;
+        self.num_waypoints = 0;
+        self.num_predictions = 0;
+        self.lbp_iterations = 0;
+        self.lbp_residual = 0.0;
+        self.edges_kept = 0;
+        self.edges_total = 0;
+        self.ego_edges = 0;
+        self.num_samples = 0;
+        self.k_cond = 0;
+        self.recv_ns = 0;
+        self.dequeue_ns = 0;
+        self.send_ns = 0;
+        self.stage_ns = [0; NUM_TIMING_SLOTS];
+        self.cost = CostBreakdown::default();
+    }
+
+    /// Waypoints in use.
+    pub fn waypoints(&self) -> &[Waypoint] {
+        &self.waypoints[..(self.num_waypoints as usize).min(MAX_WAYPOINTS)]
+    }
+
+    /// Predictions in use.
+    pub fn predictions(&self) -> &[ActorPrediction] {
+        &self.predictions[..(self.num_predictions as usize).min(MAX_ACTORS)]
+    }
+}
+
+/// Allocates a zeroed `T` directly on the heap (no large stack temporary).
+pub fn boxed_zeroed<T: ZeroCopySend>() -> Box<T> {
+    let layout = std::alloc::Layout::new::<T>();
+    // SAFETY: T is a non-zero-sized plain-data wire type (ZeroCopySend, repr(C)
+    // of numbers), so all-zero memory is a valid T; the pointer comes from the
+    // global allocator with T's layout, as Box::from_raw requires.
+    unsafe {
+        let p = std::alloc::alloc_zeroed(layout) as *mut T;
+        if p.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        Box::from_raw(p)
+    }
+}
