@@ -1,1 +1,24 @@
-//! placeholder
+//! The joint structured reactive planning engine ("Deep Structured Reactive
+//! Planning", Liu et al.), pure computation with no IPC.
+//!
+//! One [`Engine`] owns a preallocated workspace and plans one snapshot at a
+//! time: sample K trajectories per agent ([`sampler`]), score them with
+//! actor-specific and interaction energies ([`energy`], [`geometry`]), run
+//! loopy belief propagation for marginals and ego-conditioned marginals
+//! ([`lbp`]), evaluate the reactive / non-reactive / interpolated objective
+//! ([`objective`]) and answer with the argmin, predictions and timings,
+//! honouring the request deadline with anytime stages ([`engine`]).
+
+pub mod energy;
+pub mod engine;
+pub mod explain;
+pub mod geometry;
+pub mod lbp;
+pub mod math;
+pub mod objective;
+pub mod params;
+pub mod sampler;
+
+pub use engine::Engine;
+pub use explain::Explanation;
+pub use params::{EngineConfig, ModelParams, ParamsError, UnaryWeights, Weights};

@@ -254,7 +254,13 @@ fn over(field: u16, n: usize, detail: &'static str) -> Rejection {
     Rejection::new(reason::OVER_CAPACITY, field, n, detail)
 }
 
-fn agent_to_wire(a: &Agent, stamp_ns: u64, out: &mut AgentState, hist_field: u16, index: usize) -> Result<(), Rejection> {
+fn agent_to_wire(
+    a: &Agent,
+    stamp_ns: u64,
+    out: &mut AgentState,
+    hist_field: u16,
+    index: usize,
+) -> Result<(), Rejection> {
     if a.history.len() > MAX_HISTORY {
         return Err(over(hist_field, index, "history holds at most 10 poses"));
     }
@@ -313,18 +319,39 @@ impl Scene {
 
     /// Writes this scene into `out` stamped at `stamp_ns` with an absolute
     /// `deadline_ns`, then validates the result.
-    pub fn write_snapshot(&self, stamp_ns: u64, deadline_ns: u64, out: &mut SceneSnapshot) -> Result<(), Rejection> {
+    pub fn write_snapshot(
+        &self,
+        stamp_ns: u64,
+        deadline_ns: u64,
+        out: &mut SceneSnapshot,
+    ) -> Result<(), Rejection> {
         if self.actors.len() > MAX_ACTORS {
-            return Err(over(field::HEADER_NUM_ACTORS, self.actors.len(), "at most 64 actors"));
+            return Err(over(
+                field::HEADER_NUM_ACTORS,
+                self.actors.len(),
+                "at most 64 actors",
+            ));
         }
         if self.lanes.len() > MAX_LANES {
-            return Err(over(field::HEADER_NUM_LANES, self.lanes.len(), "at most 8 lanes"));
+            return Err(over(
+                field::HEADER_NUM_LANES,
+                self.lanes.len(),
+                "at most 8 lanes",
+            ));
         }
         if self.obstacles.len() > MAX_OBSTACLES {
-            return Err(over(field::HEADER_NUM_OBSTACLES, self.obstacles.len(), "at most 16 obstacles"));
+            return Err(over(
+                field::HEADER_NUM_OBSTACLES,
+                self.obstacles.len(),
+                "at most 16 obstacles",
+            ));
         }
         if self.prev_plan.len() > MAX_WAYPOINTS {
-            return Err(over(field::PREV_PLAN_NUM_WAYPOINTS, self.prev_plan.len(), "at most 50 waypoints"));
+            return Err(over(
+                field::PREV_PLAN_NUM_WAYPOINTS,
+                self.prev_plan.len(),
+                "at most 50 waypoints",
+            ));
         }
         out.header = SceneHeader {
             magic: SCENE_MAGIC,
@@ -354,7 +381,11 @@ impl Scene {
             }
             GoalSpec::Lane { points } => {
                 if points.len() > MAX_GOAL_POINTS {
-                    return Err(over(field::GOAL_NUM_POINTS, points.len(), "a goal lane holds at most 32 points"));
+                    return Err(over(
+                        field::GOAL_NUM_POINTS,
+                        points.len(),
+                        "a goal lane holds at most 32 points",
+                    ));
                 }
                 g.kind = goal_kind::LANE;
                 g.num_points = points.len() as u16;
@@ -365,7 +396,11 @@ impl Scene {
         }
         for (i, l) in self.lanes.iter().enumerate() {
             if l.points.len() > MAX_LANE_POINTS {
-                return Err(over(field::LANE_NUM_POINTS, i, "a lane holds at most 32 points"));
+                return Err(over(
+                    field::LANE_NUM_POINTS,
+                    i,
+                    "a lane holds at most 32 points",
+                ));
             }
             let d = &mut out.lanes[i];
             *d = Lane::zeroed();
@@ -391,7 +426,11 @@ impl Scene {
     }
 
     /// A validated boxed snapshot of this scene.
-    pub fn to_snapshot(&self, stamp_ns: u64, deadline_ns: u64) -> Result<Box<SceneSnapshot>, Rejection> {
+    pub fn to_snapshot(
+        &self,
+        stamp_ns: u64,
+        deadline_ns: u64,
+    ) -> Result<Box<SceneSnapshot>, Rejection> {
         let mut s = SceneSnapshot::new_boxed();
         self.write_snapshot(stamp_ns, deadline_ns, &mut s)?;
         Ok(s)
@@ -407,7 +446,10 @@ impl Scene {
                 y: s.goal.points[0].y,
             },
             goal_kind::LANE => GoalSpec::Lane {
-                points: s.goal.points[..s.goal.num_points as usize].iter().map(|p| [p.x, p.y]).collect(),
+                points: s.goal.points[..s.goal.num_points as usize]
+                    .iter()
+                    .map(|p| [p.x, p.y])
+                    .collect(),
             },
             _ => GoalSpec::None,
         };
@@ -416,13 +458,20 @@ impl Scene {
             client_id: h.client_id,
             flags: h.flags,
             ego: agent_from_wire(&s.ego, h.stamp_ns),
-            actors: s.actors().iter().map(|a| agent_from_wire(a, h.stamp_ns)).collect(),
+            actors: s
+                .actors()
+                .iter()
+                .map(|a| agent_from_wire(a, h.stamp_ns))
+                .collect(),
             goal,
             lanes: s.lanes[..h.num_lanes as usize]
                 .iter()
                 .map(|l| LaneSpec {
                     speed_limit: l.speed_limit,
-                    points: l.points[..l.num_points as usize].iter().map(|p| [p.x, p.y]).collect(),
+                    points: l.points[..l.num_points as usize]
+                        .iter()
+                        .map(|p| [p.x, p.y])
+                        .collect(),
                 })
                 .collect(),
             obstacles: s.obstacles[..h.num_obstacles as usize]
@@ -571,7 +620,10 @@ impl Plan {
                             .map(|k| PredictedTrajectory {
                                 probability: p.probability[k],
                                 sample: p.sample_index[k],
-                                points: p.trajectories[k][..steps].iter().map(|q| [q.x, q.y]).collect(),
+                                points: p.trajectories[k][..steps]
+                                    .iter()
+                                    .map(|q| [q.x, q.y])
+                                    .collect(),
                             })
                             .collect(),
                     }

@@ -635,11 +635,7 @@ pub fn validate(s: &SceneSnapshot) -> Check {
         }
     }
     for (i, o) in s.obstacles[..h.num_obstacles as usize].iter().enumerate() {
-        point_ok(
-            &Point2 { x: o.x, y: o.y },
-            field::OBSTACLE_POSE,
-            i,
-        )?;
+        point_ok(&Point2 { x: o.x, y: o.y }, field::OBSTACLE_POSE, i)?;
         finite_in(
             o.heading,
             -MAX_ABS_HEADING,

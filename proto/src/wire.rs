@@ -363,7 +363,9 @@ pub struct PlanParams {
 
 /// One waypoint of a plan (also used for the optional previous plan).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("rp::Waypoint::v1")]
 pub struct Waypoint {
     /// Seconds since the snapshot stamp.
@@ -447,7 +449,9 @@ pub struct SceneSnapshot {
 
 /// The chosen plan's cost terms.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize, serde::Deserialize,
+)]
 #[type_name("rp::CostBreakdown::v1")]
 pub struct CostBreakdown {
     /// U_0: the ego's own energy.
@@ -564,7 +568,15 @@ macro_rules! zeroed_impl {
         }
     )*};
 }
-zeroed_impl!(AgentState, Lane, Goal, PreviousPlan, SceneSnapshot, ActorPrediction, PlanResponse);
+zeroed_impl!(
+    AgentState,
+    Lane,
+    Goal,
+    PreviousPlan,
+    SceneSnapshot,
+    ActorPrediction,
+    PlanResponse
+);
 
 impl SceneSnapshot {
     /// A zeroed snapshot with magic and version set, allocated on the heap

@@ -1,0 +1,1 @@
+//! objective (in progress)

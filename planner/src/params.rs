@@ -1,0 +1,351 @@
+//! Model parameters (with defaults), unary weights (versioned file) and the
+//! engine configuration.
+
+use rp_proto::{mode, overrides, PlanParams, MAX_SAMPLES, MAX_WAYPOINTS};
+use serde::{Deserialize, Serialize};
+
+/// Every parameter of the model and of inference. Units in field docs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelParams {
+    /// Objective mode code ([`rp_proto::mode`]); default reactive.
+    pub mode: u8,
+    /// Conditioning-set size k of the interpolated objective; default 20.
+    pub k_cond: u16,
+    /// Weight λ_b of the expected ego–actor interaction; default 1.
+    pub lambda_b: f32,
+    /// Weight λ_c of the expected actor energies; default 1.
+    pub lambda_c: f32,
+    /// Weight λ_d of the actor–actor term (exact mode, later); default 0.
+    pub lambda_d: f32,
+    /// Weight of the goal energy, 1/m; default 1.
+    pub w_goal: f32,
+    /// Collision energy γ, nats; default 10.
+    pub gamma: f32,
+    /// Safety-distance weight w_s, nats/(m²·m); default 0.1.
+    pub w_s: f32,
+    /// Safety distance d_safe, m; default 4 (paper).
+    pub d_safe: f32,
+    /// Samples per agent K; default 100.
+    pub num_samples: u16,
+    /// Horizon T, steps; default 30.
+    pub horizon: u16,
+    /// Step dt, s; default 0.1.
+    pub dt: f32,
+    /// LBP damping in the log domain (0 = none, <1); default 0.5.
+    pub damping: f32,
+    /// LBP tolerance on the residual; default 1e-4.
+    pub tolerance: f32,
+    /// LBP iteration cap; default 50.
+    pub max_iters: u32,
+    /// Sampler seed used when the request leaves it unset; default 0x5EED.
+    pub seed: u64,
+    /// Curvature cap κ_max, 1/m; default 0.2.
+    pub kappa_max: f32,
+    /// Lateral acceleration cap of samples, m/s²; default 4.
+    pub a_lat_max: f32,
+    /// Ego acceleration limits [min, max], m/s²; default [-6, 3].
+    pub ego_accel: [f32; 2],
+}
+
+impl Default for ModelParams {
+    fn default() -> Self {
+        ModelParams {
+            mode: mode::REACTIVE,
+            k_cond: 20,
+            lambda_b: 1.0,
+            lambda_c: 1.0,
+            lambda_d: 0.0,
+            w_goal: 1.0,
+            gamma: 10.0,
+            w_s: 0.1,
+            d_safe: 4.0,
+            num_samples: 100,
+            horizon: 30,
+            dt: 0.1,
+            damping: 0.5,
+            tolerance: 1e-4,
+            max_iters: 50,
+            seed: 0x5EED,
+            kappa_max: 0.2,
+            a_lat_max: 4.0,
+            ego_accel: [-6.0, 3.0],
+        }
+    }
+}
+
+/// A configuration that cannot be used, with the offending field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamsError {
+    /// Field name.
+    pub field: &'static str,
+    /// What is wrong.
+    pub problem: String,
+}
+
+impl std::fmt::Display for ParamsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.problem)
+    }
+}
+
+impl std::error::Error for ParamsError {}
+
+impl ModelParams {
+    /// Checks ranges; a configuration error names the field.
+    pub fn check(&self) -> Result<(), ParamsError> {
+        let err = |field, problem: &str| {
+            Err(ParamsError {
+                field,
+                problem: problem.to_string(),
+            })
+        };
+        if !matches!(
+            self.mode,
+            mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED
+        ) {
+            return err("mode", "must be reactive, nonreactive or interpolated");
+        }
+        if !(3..=MAX_SAMPLES).contains(&(self.num_samples as usize)) {
+            return err("num_samples", "must be in [3, 128]");
+        }
+        if !(1..=MAX_WAYPOINTS).contains(&(self.horizon as usize)) {
+            return err("horizon", "must be in [1, 50]");
+        }
+        if self.k_cond == 0 || self.k_cond > self.num_samples {
+            return err("k_cond", "must be in [1, num_samples]");
+        }
+        let finite_nonneg = [
+            ("lambda_b", self.lambda_b),
+            ("lambda_c", self.lambda_c),
+            ("lambda_d", self.lambda_d),
+            ("w_goal", self.w_goal),
+            ("gamma", self.gamma),
+            ("w_s", self.w_s),
+            ("d_safe", self.d_safe),
+            ("tolerance", self.tolerance),
+            ("kappa_max", self.kappa_max),
+            ("a_lat_max", self.a_lat_max),
+        ];
+        for (name, v) in finite_nonneg {
+            if !v.is_finite() || v < 0.0 {
+                return err(name, "must be finite and >= 0");
+            }
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
+            return err("dt", "must be in (0, 1] s");
+        }
+        if !(0.0..1.0).contains(&self.damping) {
+            return err("damping", "must be in [0, 1)");
+        }
+        if self.max_iters == 0 {
+            return err("max_iters", "must be >= 1");
+        }
+        if !(self.ego_accel[0] < 0.0 && self.ego_accel[1] > 0.0) {
+            return err("ego_accel", "must be [negative, positive] m/s²");
+        }
+        Ok(())
+    }
+
+    /// These parameters with a request's overrides applied: a field whose
+    /// override bit is set, or that is non-zero, replaces the default.
+    /// Assumes the overrides passed validation.
+    pub fn with_overrides(&self, p: &PlanParams) -> ModelParams {
+        let m = p.override_mask;
+        let mut out = *self;
+        if m & overrides::MODE != 0 || p.mode != 0 {
+            out.mode = p.mode;
+        }
+        if m & overrides::NUM_SAMPLES != 0 || p.num_samples != 0 {
+            out.num_samples = p.num_samples;
+        }
+        if m & overrides::HORIZON != 0 || p.horizon != 0 {
+            out.horizon = p.horizon;
+        }
+        if m & overrides::K_COND != 0 || p.k_cond != 0 {
+            out.k_cond = p.k_cond;
+        }
+        out.k_cond = out.k_cond.clamp(1, out.num_samples.max(1));
+        if m & overrides::LAMBDA_B != 0 || p.lambda_b != 0.0 {
+            out.lambda_b = p.lambda_b;
+        }
+        if m & overrides::LAMBDA_C != 0 || p.lambda_c != 0.0 {
+            out.lambda_c = p.lambda_c;
+        }
+        if m & overrides::LAMBDA_D != 0 || p.lambda_d != 0.0 {
+            out.lambda_d = p.lambda_d;
+        }
+        if m & overrides::W_GOAL != 0 || p.w_goal != 0.0 {
+            out.w_goal = p.w_goal;
+        }
+        if m & overrides::SEED != 0 || p.seed != 0 {
+            out.seed = p.seed;
+        }
+        out
+    }
+}
+
+/// Weights of one class's actor-specific energy (each multiplies a feature
+/// averaged over the horizon).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnaryWeights {
+    /// Squared deviation from the history's CV/CTRV continuation, 1/m².
+    pub deviation: f32,
+    /// Squared longitudinal acceleration, s⁴/m².
+    pub accel: f32,
+    /// Squared jerk, s⁶/m².
+    pub jerk: f32,
+    /// Squared lateral acceleration, s⁴/m².
+    pub lat_accel: f32,
+    /// Squared speed above the nearest lane's limit, s²/m².
+    pub overspeed: f32,
+    /// Squared speed below the nearest lane's limit (progress), s²/m².
+    pub underspeed: f32,
+    /// Squared distance to the nearest lane centreline, 1/m².
+    pub lane_offset: f32,
+    /// Squared violation of `obstacle_clearance` to static obstacles, 1/m².
+    pub obstacle: f32,
+    /// Clearance wanted from static obstacles, m.
+    pub obstacle_clearance: f32,
+}
+
+/// Versioned file of unary weights: the ego and one set per agent class.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    /// File format version (1).
+    pub version: u32,
+    /// The ego's weights.
+    pub ego: UnaryWeights,
+    /// Vehicles.
+    pub vehicle: UnaryWeights,
+    /// Cyclists.
+    pub cyclist: UnaryWeights,
+    /// Pedestrians.
+    pub pedestrian: UnaryWeights,
+}
+
+/// Current weights-file version.
+pub const WEIGHTS_VERSION: u32 = 1;
+
+impl Default for Weights {
+    fn default() -> Self {
+        let vehicle = UnaryWeights {
+            deviation: 0.08,
+            accel: 0.12,
+            jerk: 0.01,
+            lat_accel: 0.3,
+            overspeed: 0.2,
+            underspeed: 0.0,
+            lane_offset: 0.3,
+            obstacle: 5.0,
+            obstacle_clearance: 1.0,
+        };
+        Weights {
+            version: WEIGHTS_VERSION,
+            ego: UnaryWeights {
+                deviation: 0.0,
+                accel: 0.05,
+                jerk: 0.01,
+                lat_accel: 0.2,
+                overspeed: 0.5,
+                underspeed: 0.02,
+                lane_offset: 0.1,
+                obstacle: 10.0,
+                obstacle_clearance: 1.0,
+            },
+            vehicle,
+            cyclist: UnaryWeights {
+                lat_accel: 0.2,
+                ..vehicle
+            },
+            pedestrian: UnaryWeights {
+                deviation: 0.2,
+                accel: 0.3,
+                lat_accel: 0.05,
+                lane_offset: 0.0,
+                overspeed: 0.0,
+                ..vehicle
+            },
+        }
+    }
+}
+
+impl Weights {
+    /// Loads and checks a weights file (JSON).
+    pub fn from_json(text: &str) -> Result<Weights, ParamsError> {
+        let w: Weights = serde_json::from_str(text).map_err(|e| ParamsError {
+            field: "weights",
+            problem: e.to_string(),
+        })?;
+        if w.version != WEIGHTS_VERSION {
+            return Err(ParamsError {
+                field: "version",
+                problem: format!(
+                    "weights file version {} is not {}",
+                    w.version, WEIGHTS_VERSION
+                ),
+            });
+        }
+        for (name, u) in [
+            ("ego", w.ego),
+            ("vehicle", w.vehicle),
+            ("cyclist", w.cyclist),
+            ("pedestrian", w.pedestrian),
+        ] {
+            let vals = [
+                u.deviation,
+                u.accel,
+                u.jerk,
+                u.lat_accel,
+                u.overspeed,
+                u.underspeed,
+                u.lane_offset,
+                u.obstacle,
+                u.obstacle_clearance,
+            ];
+            if vals.iter().any(|v| !v.is_finite() || *v < 0.0) {
+                return Err(ParamsError {
+                    field: name,
+                    problem: "every weight must be finite and >= 0".into(),
+                });
+            }
+        }
+        Ok(w)
+    }
+
+    /// The weights of an agent class (`None` = the ego).
+    pub fn for_class(&self, class: Option<u8>) -> &UnaryWeights {
+        match class {
+            None => &self.ego,
+            Some(rp_proto::class::CYCLIST) => &self.cyclist,
+            Some(rp_proto::class::PEDESTRIAN) => &self.pedestrian,
+            Some(_) => &self.vehicle,
+        }
+    }
+}
+
+/// Everything an [`crate::Engine`] is built from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EngineConfig {
+    /// Default model parameters (requests may override some).
+    pub params: ModelParams,
+    /// Unary weights.
+    pub weights: Weights,
+    /// Worker threads for one plan (1 = run on the caller's thread).
+    pub threads: usize,
+    /// Safety margin subtracted from every deadline, ns.
+    pub margin_ns: u64,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            params: ModelParams::default(),
+            weights: Weights::default(),
+            threads: 1,
+            margin_ns: 200_000,
+        }
+    }
+}
