@@ -1,1 +1,644 @@
-//! energy (in progress)
+//! Energies of the joint model: actor-specific (unary) features and
+//! weights, the ego's goal energy, and the pairwise interaction energy
+//! (collision γ plus speed-weighted safety-distance violation) with exact
+//! culling, so the cost follows the number of near (a, b, t) triples.
+
+use crate::geometry::{
+    obb_overlap, point_box_distance, point_polyline_distance, point_segment_distance, Obb,
+};
+use crate::params::{ModelParams, UnaryWeights};
+use crate::sampler::{AgentInit, NodeSamples};
+use glam::Vec2;
+
+/// Steps per chunk of the coarse-to-fine interaction test.
+pub const CHUNK: usize = 5;
+
+/// Lanes, obstacles and goal in the planning frame, with preallocated storage.
+#[derive(Debug, Default, Clone)]
+pub struct MapContext {
+    /// Every lane's points, concatenated.
+    pub lane_points: Vec<Vec2>,
+    /// Per lane: (start, end) into `lane_points` and speed limit.
+    pub lanes: Vec<(usize, usize, f32)>,
+    /// Static obstacle boxes.
+    pub obstacles: Vec<Obb>,
+    /// Goal kind code (`rp_proto::goal_kind`).
+    pub goal_kind: u8,
+    /// Goal point(s).
+    pub goal_points: Vec<Vec2>,
+}
+
+impl MapContext {
+    /// Storage for the wire capacities.
+    pub fn with_capacity() -> MapContext {
+        use rp_proto::*;
+        MapContext {
+            lane_points: Vec::with_capacity(MAX_LANES * MAX_LANE_POINTS),
+            lanes: Vec::with_capacity(MAX_LANES),
+            obstacles: Vec::with_capacity(MAX_OBSTACLES),
+            goal_kind: 0,
+            goal_points: Vec::with_capacity(MAX_GOAL_POINTS),
+        }
+    }
+
+    /// Empties it, keeping capacity.
+    pub fn clear(&mut self) {
+        self.lane_points.clear();
+        self.lanes.clear();
+        self.obstacles.clear();
+        self.goal_kind = 0;
+        self.goal_points.clear();
+    }
+
+    /// Points of lane `i`.
+    pub fn lane(&self, i: usize) -> &[Vec2] {
+        let (a, b, _) = self.lanes[i];
+        &self.lane_points[a..b]
+    }
+
+    /// Speed limit of the lane nearest to `p` (None without lanes).
+    pub fn speed_limit_near(&self, p: Vec2) -> Option<f32> {
+        let mut best = (f32::INFINITY, None);
+        for (i, &(_, _, lim)) in self.lanes.iter().enumerate() {
+            let d = point_polyline_distance(p, self.lane(i));
+            if d < best.0 {
+                best = (d, Some(lim));
+            }
+        }
+        best.1
+    }
+}
+
+/// Feature vector of one sample (each a horizon average).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UnaryFeatures {
+    /// Mean squared deviation from sample 0 (the CV/CTRV continuation), m².
+    pub deviation: f32,
+    /// Mean squared acceleration.
+    pub accel: f32,
+    /// Mean squared jerk.
+    pub jerk: f32,
+    /// Mean squared lateral acceleration.
+    pub lat_accel: f32,
+    /// Mean squared speed above the limit.
+    pub overspeed: f32,
+    /// Mean squared speed below the limit.
+    pub underspeed: f32,
+    /// Mean squared distance to the nearest lane centreline (3 probe steps).
+    pub lane_offset: f32,
+    /// Mean squared obstacle-clearance violation.
+    pub obstacle: f32,
+    /// 1 if the box hits a static obstacle at some step.
+    pub obstacle_hit: f32,
+}
+
+impl UnaryFeatures {
+    /// The weighted energy (obstacle hits cost `gamma`).
+    pub fn energy(&self, w: &UnaryWeights, gamma: f32) -> f32 {
+        w.deviation * self.deviation
+            + w.accel * self.accel
+            + w.jerk * self.jerk
+            + w.lat_accel * self.lat_accel
+            + w.overspeed * self.overspeed
+            + w.underspeed * self.underspeed
+            + w.lane_offset * self.lane_offset
+            + w.obstacle * self.obstacle
+            + gamma * self.obstacle_hit
+    }
+}
+
+/// Features of sample `a` of a node.
+pub fn unary_features(
+    ns: &NodeSamples<'_>,
+    a: usize,
+    init: &AgentInit,
+    map: &MapContext,
+    speed_limit: Option<f32>,
+    lane_segments: &[(Vec2, Vec2)],
+    obstacles: &[Obb],
+    clearance: f32,
+    dt: f32,
+) -> UnaryFeatures {
+    let (k, t) = (ns.k, ns.t);
+    let inv_t = 1.0 / t as f32;
+    let mut f = UnaryFeatures::default();
+    let mut prev_a = init.accel;
+    let hw = 0.5 * init.width;
+    for step in 0..t {
+        let i = step * k + a;
+        let r = step * k;
+        let dx = ns.x[i] - ns.x[r];
+        let dy = ns.y[i] - ns.y[r];
+        f.deviation += dx * dx + dy * dy;
+        let acc = ns.accel[i];
+        f.accel += acc * acc;
+        let j = (acc - prev_a) / dt;
+        f.jerk += j * j;
+        prev_a = acc;
+        let v = ns.v[i];
+        let lat = v * v * ns.curv[i];
+        f.lat_accel += lat * lat;
+        if let Some(lim) = speed_limit {
+            let o = (v - lim).max(0.0);
+            let u = (lim - v).max(0.0);
+            f.overspeed += o * o;
+            f.underspeed += u * u;
+        }
+        if !obstacles.is_empty() {
+            let me = Obb {
+                centre: Vec2::new(ns.x[i], ns.y[i]),
+                c: ns.c[i],
+                s: ns.s[i],
+                hl: 0.5 * init.length,
+                hw,
+            };
+            for o in obstacles {
+                let d = (crate::geometry::point_obb_distance(me.centre, o) - hw).max(0.0);
+                let viol = (clearance - d).max(0.0);
+                f.obstacle += viol * viol;
+                if f.obstacle_hit == 0.0 && obb_overlap(&me, o) {
+                    f.obstacle_hit = 1.0;
+                }
+            }
+        }
+    }
+    if !lane_segments.is_empty() {
+        let probes = [t / 3, (2 * t) / 3, t - 1];
+        for &step in &probes {
+            let i = step * k + a;
+            let p = Vec2::new(ns.x[i], ns.y[i]);
+            let d = lane_segments
+                .iter()
+                .map(|&(s0, s1)| point_segment_distance(p, s0, s1))
+                .fold(f32::INFINITY, f32::min);
+            f.lane_offset += d * d;
+        }
+        f.lane_offset /= probes.len() as f32;
+    }
+    let _ = map;
+    f.deviation *= inv_t;
+    f.accel *= inv_t;
+    f.jerk *= inv_t;
+    f.lat_accel *= inv_t;
+    f.overspeed *= inv_t;
+    f.underspeed *= inv_t;
+    f.obstacle *= inv_t;
+    f
+}
+
+/// Lane segments and obstacles within reach of an agent (so the unary pass
+/// does not scan the whole map per sample).
+pub fn nearby_map(
+    init: &AgentInit,
+    map: &MapContext,
+    horizon_s: f32,
+    segs: &mut Vec<(Vec2, Vec2)>,
+    obs: &mut Vec<Obb>,
+) {
+    segs.clear();
+    obs.clear();
+    let p = Vec2::new(init.x, init.y);
+    let reach = (init.speed + 3.0 * horizon_s) * horizon_s + init.radius() + 10.0;
+    for i in 0..map.lanes.len() {
+        for w in map.lane(i).windows(2) {
+            if point_segment_distance(p, w[0], w[1]) <= reach {
+                segs.push((w[0], w[1]));
+            }
+        }
+    }
+    for o in &map.obstacles {
+        if (o.centre - p).length() <= reach + o.radius() {
+            obs.push(*o);
+        }
+    }
+}
+
+/// Writes the unary energy of every sample of a node into `out` (len K);
+/// also returns per-sample features into `feats` when given.
+#[allow(clippy::too_many_arguments)]
+pub fn unary_node(
+    ns: &NodeSamples<'_>,
+    init: &AgentInit,
+    w: &UnaryWeights,
+    map: &MapContext,
+    p: &ModelParams,
+    segs: &mut Vec<(Vec2, Vec2)>,
+    obs: &mut Vec<Obb>,
+    out: &mut [f32],
+) {
+    let horizon_s = p.dt * ns.t as f32;
+    nearby_map(init, map, horizon_s, segs, obs);
+    let limit = map.speed_limit_near(Vec2::new(init.x, init.y));
+    for (a, o) in out.iter_mut().enumerate().take(ns.k) {
+        let f = unary_features(
+            ns,
+            a,
+            init,
+            map,
+            limit,
+            segs,
+            obs,
+            w.obstacle_clearance,
+            p.dt,
+        );
+        *o = f.energy(w, p.gamma);
+    }
+}
+
+/// Goal energy G of every ego sample (not weighted): distance of the final
+/// waypoint to a point goal, or mean waypoint distance to a goal lane.
+pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, out: &mut [f32]) {
+    let (k, t) = (ns.k, ns.t);
+    for (a, o) in out.iter_mut().enumerate().take(k) {
+        *o = match map.goal_kind {
+            rp_proto::goal_kind::POINT => {
+                let i = (t - 1) * k + a;
+                (Vec2::new(ns.x[i], ns.y[i]) - map.goal_points[0]).length()
+            }
+            rp_proto::goal_kind::LANE => {
+                let mut s = 0.0;
+                for step in 0..t {
+                    let i = step * k + a;
+                    s += point_polyline_distance(Vec2::new(ns.x[i], ns.y[i]), &map.goal_points);
+                }
+                s / t as f32
+            }
+            _ => 0.0,
+        };
+    }
+}
+
+/// Per-node culling data: per-step AABB of all sample centres and, per
+/// chunk of [`CHUNK`] steps, an enclosing circle per sample.
+#[derive(Debug, Default, Clone)]
+pub struct NodeBounds {
+    /// Per step: [min x, max x, min y, max y].
+    pub step_aabb: Vec<[f32; 4]>,
+    /// Per chunk: AABB over the chunk's steps.
+    pub chunk_aabb: Vec<[f32; 4]>,
+    /// Per chunk, per sample: circle centre x.
+    pub cx: Vec<f32>,
+    /// Circle centre y.
+    pub cy: Vec<f32>,
+    /// Circle radius.
+    pub cr: Vec<f32>,
+}
+
+/// Number of chunks for T steps.
+pub fn num_chunks(t: usize) -> usize {
+    t.div_ceil(CHUNK)
+}
+
+impl NodeBounds {
+    /// Storage for K samples and T steps.
+    pub fn with_capacity(k: usize, t: usize) -> NodeBounds {
+        let c = num_chunks(t);
+        NodeBounds {
+            step_aabb: Vec::with_capacity(t),
+            chunk_aabb: Vec::with_capacity(c),
+            cx: Vec::with_capacity(c * k),
+            cy: Vec::with_capacity(c * k),
+            cr: Vec::with_capacity(c * k),
+        }
+    }
+
+    /// Recomputes the bounds of a node's samples.
+    pub fn compute(&mut self, ns: &NodeSamples<'_>) {
+        let (k, t) = (ns.k, ns.t);
+        let nc = num_chunks(t);
+        self.step_aabb.clear();
+        for step in 0..t {
+            let xs = &ns.x[step * k..(step + 1) * k];
+            let ys = &ns.y[step * k..(step + 1) * k];
+            let mut bb = [
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+            ];
+            for (&x, &y) in xs.iter().zip(ys) {
+                bb[0] = bb[0].min(x);
+                bb[1] = bb[1].max(x);
+                bb[2] = bb[2].min(y);
+                bb[3] = bb[3].max(y);
+            }
+            self.step_aabb.push(bb);
+        }
+        self.chunk_aabb.clear();
+        self.cx.clear();
+        self.cy.clear();
+        self.cr.clear();
+        for c in 0..nc {
+            let (t0, t1) = (c * CHUNK, ((c + 1) * CHUNK).min(t));
+            let mut bb = [
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+            ];
+            for s in &self.step_aabb[t0..t1] {
+                bb[0] = bb[0].min(s[0]);
+                bb[1] = bb[1].max(s[1]);
+                bb[2] = bb[2].min(s[2]);
+                bb[3] = bb[3].max(s[3]);
+            }
+            self.chunk_aabb.push(bb);
+            for a in 0..k {
+                let (ia, ib) = (t0 * k + a, (t1 - 1) * k + a);
+                let mx = 0.5 * (ns.x[ia] + ns.x[ib]);
+                let my = 0.5 * (ns.y[ia] + ns.y[ib]);
+                let mut r2: f32 = 0.0;
+                for s in t0..t1 {
+                    let i = s * k + a;
+                    let dx = ns.x[i] - mx;
+                    let dy = ns.y[i] - my;
+                    r2 = r2.max(dx * dx + dy * dy);
+                }
+                self.cx.push(mx);
+                self.cy.push(my);
+                // Inflate a hair so rounding cannot cull a touching pair.
+                self.cr.push(r2.sqrt() * 1.0001 + 1e-4);
+            }
+        }
+    }
+}
+
+/// Box sizes of a pair and the reach beyond which nothing interacts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairGeom {
+    /// Half length / half width of i.
+    pub hl_i: f32,
+    /// Half width of i.
+    pub hw_i: f32,
+    /// Half length of j.
+    pub hl_j: f32,
+    /// Half width of j.
+    pub hw_j: f32,
+    /// Centre distance below which boxes may touch: r_i + r_j.
+    pub touch: f32,
+    /// Centre distance at or beyond which the energy is exactly 0:
+    /// max(d_safe + max(r_i, r_j), r_i + r_j).
+    pub reach: f32,
+}
+
+impl PairGeom {
+    /// Geometry of agents i and j.
+    pub fn new(i: &AgentInit, j: &AgentInit, d_safe: f32) -> PairGeom {
+        let (ri, rj) = (i.radius(), j.radius());
+        PairGeom {
+            hl_i: 0.5 * i.length,
+            hw_i: 0.5 * i.width,
+            hl_j: 0.5 * j.length,
+            hw_j: 0.5 * j.width,
+            touch: ri + rj,
+            reach: (d_safe + ri.max(rj)).max(ri + rj) * 1.0001 + 1e-3,
+        }
+    }
+}
+
+fn aabb_gap(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+    let gx = (b[0] - a[1]).max(a[0] - b[1]).max(0.0);
+    let gy = (b[2] - a[3]).max(a[2] - b[3]).max(0.0);
+    (gx * gx + gy * gy).sqrt()
+}
+
+/// True when the per-step sample AABBs of two nodes come within `reach` at
+/// some step (otherwise the edge is exactly zero and dropped).
+pub fn may_interact(bi: &NodeBounds, bj: &NodeBounds, reach: f32) -> bool {
+    bi.step_aabb
+        .iter()
+        .zip(&bj.step_aabb)
+        .any(|(a, b)| aabb_gap(a, b) < reach)
+}
+
+/// Scratch for one interaction matrix computation.
+#[derive(Debug, Default, Clone)]
+pub struct PairScratch {
+    near: Vec<u16>,
+    d2: Vec<f32>,
+    hit: Vec<u8>,
+}
+
+impl PairScratch {
+    /// Storage for K samples.
+    pub fn with_capacity(k: usize) -> PairScratch {
+        PairScratch {
+            near: Vec::with_capacity(k),
+            d2: vec![0.0; k],
+            hit: vec![0; k],
+        }
+    }
+}
+
+/// Energy of one (a, b, t) triple without the collision term: speed-weighted
+/// squared safety-distance violation of both centres against the other box.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn safety_term(
+    xa: f32,
+    ya: f32,
+    ca: f32,
+    sa: f32,
+    va: f32,
+    xb: f32,
+    yb: f32,
+    cb: f32,
+    sb: f32,
+    vb: f32,
+    g: &PairGeom,
+    d_safe: f32,
+) -> f32 {
+    let dab = point_box_distance(xa, ya, xb, yb, cb, sb, g.hl_j, g.hw_j);
+    let dba = point_box_distance(xb, yb, xa, ya, ca, sa, g.hl_i, g.hw_i);
+    let ha = (d_safe - dab).max(0.0);
+    let hb = (d_safe - dba).max(0.0);
+    va * ha * ha + vb * hb * hb
+}
+
+/// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
+/// entry is non-zero (a zero edge is dropped). Exact: only (a, b, chunk) triples whose enclosing
+/// circles come within `reach` are evaluated; the rest are provably 0.
+#[allow(clippy::too_many_arguments)]
+pub fn interaction_matrix(
+    ni: &NodeSamples<'_>,
+    nj: &NodeSamples<'_>,
+    bi: &NodeBounds,
+    bj: &NodeBounds,
+    g: &PairGeom,
+    p: &ModelParams,
+    scratch: &mut PairScratch,
+    out: &mut [f32],
+) -> bool {
+    let (k, t) = (ni.k, ni.t);
+    out[..k * k].fill(0.0);
+    let ws_dt = p.w_s * p.dt;
+    let (gamma, d_safe) = (p.gamma, p.d_safe);
+    let touch2 = g.touch * g.touch;
+    let mut any = false;
+    let dense_threshold = k / 4;
+    let nc = num_chunks(t);
+    let mut active = [false; rp_proto::MAX_WAYPOINTS.div_ceil(CHUNK)];
+    let mut any_active = false;
+    for (c, act) in active.iter_mut().enumerate().take(nc) {
+        *act = aabb_gap(&bi.chunk_aabb[c], &bj.chunk_aabb[c]) < g.reach;
+        any_active |= *act;
+    }
+    if !any_active {
+        return false;
+    }
+    for a in 0..k {
+        // Collision is an indicator over time: count it once per (a, b).
+        scratch.hit[..k].fill(0);
+        let row = &mut out[a * k..(a + 1) * k];
+        for c in (0..nc).filter(|&c| active[c]) {
+            let (t0, t1) = (c * CHUNK, ((c + 1) * CHUNK).min(t));
+            let cxj = &bj.cx[c * k..(c + 1) * k];
+            let cyj = &bj.cy[c * k..(c + 1) * k];
+            let crj = &bj.cr[c * k..(c + 1) * k];
+            let jb = &bj.chunk_aabb[c];
+            let (cxa, cya, cra) = (bi.cx[c * k + a], bi.cy[c * k + a], bi.cr[c * k + a]);
+            // Circle of a against j's chunk AABB.
+            let gx = (jb[0] - cxa).max(cxa - jb[1]).max(0.0);
+            let gy = (jb[2] - cya).max(cya - jb[3]).max(0.0);
+            if gx * gx + gy * gy >= (g.reach + cra) * (g.reach + cra) {
+                continue;
+            }
+            scratch.near.clear();
+            for b in 0..k {
+                let dx = cxj[b] - cxa;
+                let dy = cyj[b] - cya;
+                let lim = g.reach + cra + crj[b];
+                if dx * dx + dy * dy < lim * lim {
+                    scratch.near.push(b as u16);
+                }
+            }
+            if scratch.near.is_empty() {
+                continue;
+            }
+            any = true;
+            if scratch.near.len() > dense_threshold {
+                for step in t0..t1 {
+                    let ia = step * k + a;
+                    let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
+                    let o = step * k;
+                    let (xs, ys, cs, ss, vs) = (
+                        &nj.x[o..o + k],
+                        &nj.y[o..o + k],
+                        &nj.c[o..o + k],
+                        &nj.s[o..o + k],
+                        &nj.v[o..o + k],
+                    );
+                    let d2 = &mut scratch.d2[..k];
+                    for b in 0..k {
+                        let pen = safety_term(
+                            xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
+                        );
+                        row[b] += ws_dt * pen;
+                        let dx = xs[b] - xa;
+                        let dy = ys[b] - ya;
+                        d2[b] = dx * dx + dy * dy;
+                    }
+                    let me = Obb {
+                        centre: Vec2::new(xa, ya),
+                        c: ca,
+                        s: sa,
+                        hl: g.hl_i,
+                        hw: g.hw_i,
+                    };
+                    for b in 0..k {
+                        if d2[b] < touch2 && scratch.hit[b] == 0 {
+                            let other = Obb {
+                                centre: Vec2::new(xs[b], ys[b]),
+                                c: cs[b],
+                                s: ss[b],
+                                hl: g.hl_j,
+                                hw: g.hw_j,
+                            };
+                            if obb_overlap(&me, &other) {
+                                scratch.hit[b] = 1;
+                                row[b] += gamma;
+                            }
+                        }
+                    }
+                }
+            } else {
+                for step in t0..t1 {
+                    let ia = step * k + a;
+                    let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
+                    let me = Obb {
+                        centre: Vec2::new(xa, ya),
+                        c: ca,
+                        s: sa,
+                        hl: g.hl_i,
+                        hw: g.hw_i,
+                    };
+                    for &b in &scratch.near {
+                        let b = b as usize;
+                        let ib = step * k + b;
+                        let (xb, yb, cb, sb, vb) =
+                            (nj.x[ib], nj.y[ib], nj.c[ib], nj.s[ib], nj.v[ib]);
+                        row[b] +=
+                            ws_dt * safety_term(xa, ya, ca, sa, va, xb, yb, cb, sb, vb, g, d_safe);
+                        let dx = xb - xa;
+                        let dy = yb - ya;
+                        if dx * dx + dy * dy < touch2 && scratch.hit[b] == 0 {
+                            let other = Obb {
+                                centre: Vec2::new(xb, yb),
+                                c: cb,
+                                s: sb,
+                                hl: g.hl_j,
+                                hw: g.hw_j,
+                            };
+                            if obb_overlap(&me, &other) {
+                                scratch.hit[b] = 1;
+                                row[b] += gamma;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    any && out[..k * k].iter().any(|&e| e > 0.0)
+}
+
+/// Reference implementation of E_ij(a, b) straight from the definition
+/// (every step, no culling); used by tests and the stage-0 scorer.
+pub fn pair_energy(
+    ni: &NodeSamples<'_>,
+    a: usize,
+    nj: &NodeSamples<'_>,
+    b: usize,
+    g: &PairGeom,
+    p: &ModelParams,
+) -> f32 {
+    let (ki, kj, t) = (ni.k, nj.k, ni.t.min(nj.t));
+    let mut collide = false;
+    let mut pen = 0.0;
+    for step in 0..t {
+        let ia = step * ki + a;
+        let ib = step * kj + b;
+        pen += safety_term(
+            ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia], nj.x[ib], nj.y[ib], nj.c[ib],
+            nj.s[ib], nj.v[ib], g, p.d_safe,
+        );
+        if !collide {
+            let oa = Obb {
+                centre: Vec2::new(ni.x[ia], ni.y[ia]),
+                c: ni.c[ia],
+                s: ni.s[ia],
+                hl: g.hl_i,
+                hw: g.hw_i,
+            };
+            let ob = Obb {
+                centre: Vec2::new(nj.x[ib], nj.y[ib]),
+                c: nj.c[ib],
+                s: nj.s[ib],
+                hl: g.hl_j,
+                hw: g.hw_j,
+            };
+            collide = obb_overlap(&oa, &ob);
+        }
+    }
+    p.gamma * collide as u8 as f32 + p.w_s * p.dt * pen
+}

@@ -1,20 +1,184 @@
 //! The engine: anytime stages against a deadline over a preallocated
-//! workspace.
+//! workspace (DESIGN §5).
+//!
+//! * Stage 0 (always): keep-speed / comfortable stop / hard stop scored
+//!   against each actor's CV/CTRV extrapolation.
+//! * Stage 1: samples, unaries, ego–actor energies, non-reactive objective
+//!   with marginals `softmax(−U_i)`; started only if its estimate fits.
+//! * Stage 2: actor–actor energies, LBP (deadline checked before every
+//!   iteration), the requested objective.
+//!
+//! Everything is computed in the ego frame (ego at the origin heading +x),
+//! so the plan is invariant to moving the whole scene; outputs are mapped
+//! back to the world frame.
 
-use crate::explain::Explanation;
-use crate::params::{EngineConfig, ParamsError};
+use crate::energy::{self, MapContext, NodeBounds, PairGeom, PairScratch};
+use crate::explain::{self, Explanation};
+use crate::geometry::{Frame, Obb};
+use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
+use crate::objective::{self, ObjectiveTerms};
+use crate::params::{EngineConfig, ModelParams, ParamsError};
+use crate::sampler::{self, AgentInit, Samples};
+use glam::Vec2;
+use rayon::prelude::*;
 use rp_proto::*;
+use std::cell::RefCell;
+
+/// Largest number of nodes (ego + actors).
+pub const MAX_NODES: usize = MAX_ACTORS + 1;
+
+thread_local! {
+    static PAIR_SCRATCH: RefCell<PairScratch> = RefCell::new(PairScratch::with_capacity(MAX_SAMPLES));
+    static MAP_SCRATCH: RefCell<(Vec<(Vec2, Vec2)>, Vec<Obb>)> =
+        RefCell::new((Vec::with_capacity(MAX_LANES * MAX_LANE_POINTS), Vec::with_capacity(MAX_OBSTACLES)));
+}
+
+/// Running estimates of stage costs, used to decide what fits the deadline.
+#[derive(Debug, Clone, Copy)]
+struct CostModel {
+    /// Stage 1 ns per (node · K · T).
+    stage1_per_unit: f64,
+    /// Actor–actor energies ns per candidate pair per K².
+    pair_per_unit: f64,
+    /// Objective + output, ns.
+    finish_ns: f64,
+}
+
+impl Default for CostModel {
+    fn default() -> Self {
+        CostModel {
+            stage1_per_unit: 8.0,
+            pair_per_unit: 1.0,
+            finish_ns: 300_000.0,
+        }
+    }
+}
+
+fn ema(old: &mut f64, new: f64) {
+    if new.is_finite() && new > 0.0 {
+        *old = 0.7 * *old + 0.3 * new;
+    }
+}
+
+/// What the chosen answer is made of (written to the response once).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Answer {
+    stage: u8,
+    chosen: usize,
+    cost: CostBreakdown,
+    lbp: LbpResult,
+}
+
+/// The preallocated per-engine workspace (reused for every request).
+struct Workspace {
+    frame: Frame,
+    params: ModelParams,
+    nodes: usize,
+    inits: Vec<AgentInit>,
+    map: MapContext,
+    samples: Samples,
+    stage0: Samples,
+    bounds: Vec<NodeBounds>,
+    unary: Vec<f32>,
+    unary0: Vec<f32>,
+    goal: Vec<f32>,
+    /// Candidate pairs (i, j) and whether their energy is non-zero.
+    cands: Vec<(usize, usize, bool)>,
+    energy: Vec<f32>,
+    psi: Vec<f32>,
+    graph: Graph,
+    n_ego_edges: usize,
+    logm: Vec<f32>,
+    logm_next: Vec<f32>,
+    beliefs: Vec<f32>,
+    log_b0: Vec<f32>,
+    cond: Vec<f32>,
+    sets: Vec<u16>,
+    set_w: Vec<f32>,
+    set_scratch: Vec<(f32, u16)>,
+    terms: ObjectiveTerms,
+    msg_scratch: Vec<MsgScratch>,
+    tmp: Vec<f32>,
+    /// Per actor node: prediction distribution under the chosen plan.
+    pred: Vec<f32>,
+}
+
+impl Workspace {
+    fn new(threads: usize) -> Workspace {
+        let k = MAX_SAMPLES;
+        let t = MAX_WAYPOINTS;
+        Workspace {
+            frame: Frame::new(Vec2::ZERO, 0.0),
+            params: ModelParams::default(),
+            nodes: 0,
+            inits: Vec::with_capacity(MAX_NODES),
+            map: MapContext::with_capacity(),
+            samples: Samples::with_capacity(MAX_NODES, 100, 30),
+            stage0: Samples::with_capacity(MAX_NODES, 3, t),
+            bounds: (0..MAX_NODES)
+                .map(|_| NodeBounds::with_capacity(k, t))
+                .collect(),
+            unary: Vec::with_capacity(MAX_NODES * k),
+            unary0: Vec::with_capacity(3),
+            goal: Vec::with_capacity(k),
+            cands: Vec::with_capacity(MAX_NODES * MAX_ACTORS / 2),
+            energy: Vec::new(),
+            psi: Vec::new(),
+            graph: Graph::with_capacity(MAX_NODES, MAX_NODES * MAX_ACTORS / 2),
+            n_ego_edges: 0,
+            logm: Vec::new(),
+            logm_next: Vec::new(),
+            beliefs: Vec::with_capacity(MAX_NODES * k),
+            log_b0: Vec::with_capacity(k),
+            cond: Vec::new(),
+            sets: Vec::with_capacity(k * k),
+            set_w: Vec::with_capacity(k * k),
+            set_scratch: Vec::with_capacity(k),
+            terms: ObjectiveTerms::with_capacity(k),
+            msg_scratch: (0..threads.max(1)).map(|_| MsgScratch::new(k)).collect(),
+            tmp: vec![0.0; k],
+            pred: Vec::with_capacity(MAX_NODES * k),
+        }
+    }
+}
 
 /// A planner with its own preallocated workspace; reuse it for every request.
 pub struct Engine {
     config: EngineConfig,
+    pool: Option<rayon::ThreadPool>,
+    ws: Workspace,
+    costs: CostModel,
+}
+
+fn now_ns() -> u64 {
+    monotonic_ns()
 }
 
 impl Engine {
     /// Builds an engine (and its worker pool) from a configuration.
     pub fn new(config: EngineConfig) -> Result<Engine, ParamsError> {
         config.params.check()?;
-        Ok(Engine { config })
+        let threads = config.threads.max(1);
+        let pool = if threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("rp-engine-{i}"))
+                    .build()
+                    .map_err(|e| ParamsError {
+                        field: "threads",
+                        problem: e.to_string(),
+                    })?,
+            )
+        } else {
+            None
+        };
+        Ok(Engine {
+            config,
+            pool,
+            ws: Workspace::new(threads),
+            costs: CostModel::default(),
+        })
     }
 
     /// The configuration this engine was built with.
@@ -27,10 +191,7 @@ impl Engine {
     pub fn plan(&mut self, snap: &SceneSnapshot, out: &mut PlanResponse) {
         out.reset_for(&snap.header);
         if let Err(r) = validate(snap) {
-            out.status = status::REJECTED;
-            out.reject_reason = r.reason;
-            out.reject_field = r.field;
-            out.reject_index = r.index;
+            write_rejection(out, &r);
             return;
         }
         self.plan_validated(snap, out);
@@ -39,39 +200,745 @@ impl Engine {
     /// Plans a snapshot that already passed [`validate`] (the daemon
     /// validates its one copy before queueing it).
     pub fn plan_validated(&mut self, snap: &SceneSnapshot, out: &mut PlanResponse) {
-        out.reset_for(&snap.header);
-        let ego = &snap.ego.history[snap.ego.history_len as usize - 1];
-        let t_steps = self.config.params.horizon as usize;
-        let dt = self.config.params.dt;
-        for k in 0..t_steps {
-            let t = (k + 1) as f32 * dt;
-            out.waypoints[k] = Waypoint {
-                t,
-                x: ego.x + ego.speed * t * ego.heading.cos(),
-                y: ego.y + ego.speed * t * ego.heading.sin(),
-                heading: ego.heading,
-                speed: ego.speed,
-                accel: 0.0,
-                curvature: 0.0,
-            };
-        }
-        out.num_waypoints = t_steps as u16;
+        let deadline = snap
+            .header
+            .deadline_ns
+            .saturating_sub(self.config.margin_ns);
+        self.run(snap, deadline, out);
     }
 
     /// Convenience for in-process callers: plans an owned scene stamped now
     /// with `budget_ns` (None = no deadline) and returns the owned plan.
     pub fn plan_scene(&mut self, scene: &Scene, budget_ns: Option<u64>) -> Result<Plan, Rejection> {
-        let now = monotonic_ns().max(FILE_STAMP_NS);
-        let deadline = now.saturating_add(budget_ns.unwrap_or(u64::MAX / 4));
-        let snap = scene.to_snapshot(now, deadline)?;
         let mut out = PlanResponse::new_boxed();
-        self.plan_validated(&snap, &mut out);
+        self.plan_scene_into(scene, budget_ns, &mut out)?;
         Ok(Plan::from_response(&out))
     }
 
-    /// Plans `scene` with no deadline and returns every term of the problem.
+    /// Like [`Engine::plan_scene`] but into a caller-owned response.
+    pub fn plan_scene_into(
+        &mut self,
+        scene: &Scene,
+        budget_ns: Option<u64>,
+        out: &mut PlanResponse,
+    ) -> Result<(), Rejection> {
+        let now = now_ns().max(FILE_STAMP_NS);
+        let deadline = match budget_ns {
+            Some(b) => now.saturating_add(b),
+            None => u64::MAX / 2,
+        };
+        let snap = scene.to_snapshot(now, deadline)?;
+        out.reset_for(&snap.header);
+        let eff = if budget_ns.is_some() {
+            deadline.saturating_sub(self.config.margin_ns)
+        } else {
+            u64::MAX
+        };
+        self.run(&snap, eff, out);
+        Ok(())
+    }
+
+    /// Plans `scene` with no deadline and returns the plan and every term of
+    /// the problem (DESIGN §4, `plannerd explain`).
     pub fn explain(&mut self, scene: &Scene) -> Result<(Plan, Explanation), Rejection> {
         let plan = self.plan_scene(scene, None)?;
-        Ok((plan, Explanation::default()))
+        let ex = explain::build(self, &plan);
+        Ok((plan, ex))
     }
+
+    // ---- internals used by `explain` ----
+
+    pub(crate) fn ws_view(&self) -> explain::View<'_> {
+        let ws = &self.ws;
+        explain::View {
+            params: &ws.params,
+            frame: &ws.frame,
+            inits: &ws.inits,
+            samples: &ws.samples,
+            unary: &ws.unary,
+            goal: &ws.goal,
+            graph: &ws.graph,
+            energy: &ws.energy,
+            beliefs: &ws.beliefs,
+            cond: &ws.cond,
+            n_ego_edges: ws.n_ego_edges,
+            terms: &ws.terms,
+        }
+    }
+
+    fn run(&mut self, snap: &SceneSnapshot, deadline: u64, out: &mut PlanResponse) {
+        let t_start = now_ns();
+        out.reset_for(&snap.header);
+        if snap.header.flags & flags::ECHO != 0 {
+            out.status = status::ECHO;
+            return;
+        }
+        if t_start >= deadline {
+            out.status = status::EXPIRED;
+            return;
+        }
+        let params = self.config.params.with_overrides(&snap.params);
+        let k = params.num_samples as usize;
+        let t = params.horizon as usize;
+        self.ws.params = params;
+        setup_scene(&mut self.ws, snap, &self.config);
+        out.mode = params.mode;
+        out.num_samples = k as u16;
+        out.k_cond = params.k_cond;
+        out.edges_total = (self.ws.nodes * (self.ws.nodes - 1) / 2) as u32;
+
+        // Stage 0.
+        let mut ans = stage0(&mut self.ws, &self.config);
+        let t0_end = now_ns();
+        out.stage_ns[timing::STAGE0] = t0_end - t_start;
+
+        // Stage 1, if its estimate fits.
+        let units1 = (self.ws.nodes * k * t) as f64;
+        let est1 = self.costs.stage1_per_unit * units1 + self.costs.finish_ns;
+        if (t0_end as f64 + est1) < deadline as f64 {
+            let s1 = now_ns();
+            self.stage1(out);
+            let s1_end = now_ns();
+            ema(
+                &mut self.costs.stage1_per_unit,
+                (s1_end - s1) as f64 / units1,
+            );
+            ans = self.objective_stage1();
+            ans.stage = 1;
+            // Stage 2.
+            let n_actor_pairs =
+                self.ws.nodes.saturating_sub(1) * self.ws.nodes.saturating_sub(2) / 2;
+            let pair_units = (n_actor_pairs * k * k) as f64;
+            let est_pairs = self.costs.pair_per_unit * pair_units;
+            if (now_ns() as f64 + est_pairs + self.costs.finish_ns) < deadline as f64 {
+                let p0 = now_ns();
+                self.actor_edges();
+                let p1 = now_ns();
+                out.stage_ns[timing::ACTOR_EDGES] = p1 - p0;
+                if pair_units > 0.0 {
+                    ema(&mut self.costs.pair_per_unit, (p1 - p0) as f64 / pair_units);
+                }
+                let res = self.run_lbp(deadline);
+                let p2 = now_ns();
+                out.stage_ns[timing::LBP] = p2 - p1;
+                if res.iterations > 0 {
+                    let mut a2 = self.objective_stage2();
+                    a2.lbp = res;
+                    a2.stage = 2;
+                    ans = a2;
+                    let p3 = now_ns();
+                    out.stage_ns[timing::OBJECTIVE] = p3 - p2;
+                }
+            }
+            out.edges_kept = self.ws.graph.edges.len() as u32;
+            out.ego_edges = self.ws.n_ego_edges as u32;
+        }
+        let o0 = now_ns();
+        write_answer(&self.ws, &ans, out);
+        let end = now_ns();
+        out.stage_ns[timing::OUTPUT] = end - o0;
+        out.stage_ns[timing::TOTAL] = end - t_start;
+        if ans.stage >= 1 {
+            ema(
+                &mut self.costs.finish_ns,
+                (out.stage_ns[timing::OBJECTIVE] + out.stage_ns[timing::OUTPUT]) as f64 * 1.5,
+            );
+        }
+    }
+
+    /// Sampling, unaries, goal and ego–actor energies.
+    fn stage1(&mut self, out: &mut PlanResponse) {
+        let ws = &mut self.ws;
+        let p = ws.params;
+        let (k, t, nodes) = (p.num_samples as usize, p.horizon as usize, ws.nodes);
+        let weights = &self.config.weights;
+        let a0 = now_ns();
+        ws.samples.reshape(nodes, k, t);
+        {
+            let inits = &ws.inits;
+            let bounds = &mut ws.bounds[..nodes];
+            let fill = |(n, (block, b)): (usize, (&mut [f32], &mut NodeBounds))| {
+                sampler::sample_node(&inits[n], &p, k, t, sampler::node_seed(p.seed, n), block);
+                let view = sampler::Samples::view_of(block, k, t);
+                b.compute(&view);
+            };
+            let bl = ws.samples.block_len();
+            let data = ws.samples.data_mut();
+            match &self.pool {
+                Some(pool) => pool.install(|| {
+                    data.par_chunks_mut(bl)
+                        .zip(bounds.par_iter_mut())
+                        .enumerate()
+                        .for_each(fill)
+                }),
+                None => data
+                    .chunks_mut(bl)
+                    .zip(bounds.iter_mut())
+                    .enumerate()
+                    .for_each(fill),
+            }
+        }
+        let a1 = now_ns();
+        out.stage_ns[timing::SAMPLE] = a1 - a0;
+        ws.unary.clear();
+        ws.unary.resize(nodes * k, 0.0);
+        {
+            let samples = &ws.samples;
+            let inits = &ws.inits;
+            let map = &ws.map;
+            let fill = |(n, u): (usize, &mut [f32])| {
+                let w = weights.for_class(if n == 0 { None } else { Some(inits[n].class) });
+                MAP_SCRATCH.with(|s| {
+                    let (segs, obs) = &mut *s.borrow_mut();
+                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, segs, obs, u);
+                });
+            };
+            match &self.pool {
+                Some(pool) => {
+                    pool.install(|| ws.unary.par_chunks_mut(k).enumerate().for_each(fill))
+                }
+                None => ws.unary.chunks_mut(k).enumerate().for_each(fill),
+            }
+        }
+        ws.goal.clear();
+        ws.goal.resize(k, 0.0);
+        energy::goal_energy(&ws.samples.node(0), &ws.map, &mut ws.goal);
+        let a2 = now_ns();
+        out.stage_ns[timing::UNARY] = a2 - a1;
+        // Ego–actor candidate pairs.
+        ws.cands.clear();
+        for j in 1..nodes {
+            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+            if energy::may_interact(&ws.bounds[0], &ws.bounds[j], g.reach) {
+                ws.cands.push((0, j, false));
+            }
+        }
+        let n_ego = ws.cands.len();
+        compute_pairs(ws, self.pool.as_ref(), 0, n_ego);
+        out.stage_ns[timing::EGO_EDGES] = now_ns() - a2;
+    }
+
+    /// Actor–actor candidate pairs and energies; builds the kept graph.
+    fn actor_edges(&mut self) {
+        let ws = &mut self.ws;
+        let p = ws.params;
+        let nodes = ws.nodes;
+        let start = ws.cands.len();
+        for i in 1..nodes {
+            for j in i + 1..nodes {
+                let g = PairGeom::new(&ws.inits[i], &ws.inits[j], p.d_safe);
+                if energy::may_interact(&ws.bounds[i], &ws.bounds[j], g.reach) {
+                    ws.cands.push((i, j, false));
+                }
+            }
+        }
+        let end = ws.cands.len();
+        compute_pairs(ws, self.pool.as_ref(), start, end);
+        build_graph(ws, true);
+    }
+
+    /// Stage-1 answer: non-reactive with marginals softmax(−U_i).
+    fn objective_stage1(&mut self) -> Answer {
+        let ws = &mut self.ws;
+        build_graph(ws, false);
+        let p = ws.params;
+        let k = p.num_samples as usize;
+        ws.beliefs.clear();
+        ws.beliefs.resize(ws.nodes * k, 0.0);
+        for n in 0..ws.nodes {
+            let (u, b) = (
+                &ws.unary[n * k..(n + 1) * k],
+                &mut ws.beliefs[n * k..(n + 1) * k],
+            );
+            let neg: &mut [f32] = &mut ws.tmp[..k];
+            for (x, &v) in neg.iter_mut().zip(u) {
+                *x = -v;
+            }
+            crate::math::softmax_into(neg, b);
+        }
+        ws.terms.reset(&ws.unary[..k], &ws.goal, p.w_goal);
+        for e in 0..ws.n_ego_edges {
+            let j = ws.graph.edges[e].j;
+            ws.terms.add_nonreactive(
+                &ws.beliefs[j * k..(j + 1) * k],
+                &ws.energy[e * k * k..(e + 1) * k * k],
+                p.lambda_b,
+            );
+        }
+        let chosen = ws.terms.finish();
+        // Predictions: own-energy marginals.
+        ws.pred.clear();
+        ws.pred.extend_from_slice(&ws.beliefs);
+        Answer {
+            stage: 1,
+            chosen,
+            cost: cost_of(&ws.terms, chosen),
+            lbp: LbpResult::default(),
+        }
+    }
+
+    fn run_lbp(&mut self, deadline: u64) -> LbpResult {
+        let ws = &mut self.ws;
+        let p = ws.params;
+        let k = p.num_samples as usize;
+        let n_edges = ws.graph.edges.len();
+        let n_msgs = 2 * n_edges;
+        // ψ = exp(−(E − min E)) per edge.
+        ws.psi.clear();
+        ws.psi.resize(n_edges * k * k, 0.0);
+        {
+            let energy = &ws.energy;
+            let f = |(e, psi): (usize, &mut [f32])| {
+                let en = &energy[e * k * k..(e + 1) * k * k];
+                let mn = en.iter().fold(f32::INFINITY, |m, &x| m.min(x));
+                for (q, &x) in psi.iter_mut().zip(en) {
+                    *q = crate::math::fast_exp(-(x - mn));
+                }
+            };
+            match &self.pool {
+                Some(pool) if n_edges > 4 => {
+                    pool.install(|| ws.psi.par_chunks_mut(k * k).enumerate().for_each(f))
+                }
+                _ => ws.psi.chunks_mut(k * k).enumerate().for_each(f),
+            }
+        }
+        ws.logm.clear();
+        ws.logm.resize(n_msgs * k, 0.0);
+        ws.logm_next.clear();
+        ws.logm_next.resize(n_msgs * k, 0.0);
+        lbp::init_messages(k, n_msgs, &mut ws.logm);
+        let pb = LbpProblem {
+            k,
+            graph: &ws.graph,
+            unary: &ws.unary,
+            psi: &ws.psi,
+        };
+        let res = if ws.graph.is_forest {
+            lbp::run_forest(&pb, &mut ws.logm, &mut ws.msg_scratch[0], &mut ws.tmp)
+        } else {
+            let mut res = LbpResult {
+                iterations: 0,
+                residual: f32::INFINITY,
+                stop_reason: rp_proto::stop_reason::CAP,
+            };
+            let est_iter = (n_msgs * k * k) as f64 * 0.5;
+            let mut last_iter = est_iter;
+            for _ in 0..p.max_iters {
+                let now = now_ns() as f64;
+                if now + last_iter + self.costs.finish_ns > deadline as f64 {
+                    res.stop_reason = rp_proto::stop_reason::DEADLINE;
+                    break;
+                }
+                let r = lbp::flood_iteration(
+                    &pb,
+                    &ws.logm,
+                    &mut ws.logm_next,
+                    p.damping,
+                    self.pool.as_ref(),
+                    &mut ws.msg_scratch,
+                );
+                std::mem::swap(&mut ws.logm, &mut ws.logm_next);
+                last_iter = now_ns() as f64 - now;
+                res.iterations += 1;
+                res.residual = r;
+                if r < p.tolerance {
+                    res.stop_reason = rp_proto::stop_reason::CONVERGED;
+                    break;
+                }
+            }
+            res
+        };
+        ws.beliefs.clear();
+        ws.beliefs.resize(ws.nodes * k, 0.0);
+        lbp::beliefs(&pb, &ws.logm, &mut ws.tmp, &mut ws.beliefs);
+        // Ego-conditioned marginals for every ego edge.
+        ws.cond.clear();
+        ws.cond.resize(ws.n_ego_edges * k * k, 0.0);
+        for e in 0..ws.n_ego_edges {
+            lbp::conditional(
+                &pb,
+                &ws.logm,
+                e,
+                &ws.energy[e * k * k..(e + 1) * k * k],
+                &mut ws.tmp,
+                &mut ws.cond[e * k * k..(e + 1) * k * k],
+            );
+        }
+        res
+    }
+
+    fn objective_stage2(&mut self) -> Answer {
+        let ws = &mut self.ws;
+        let p = ws.params;
+        let k = p.num_samples as usize;
+        let t = p.horizon as usize;
+        ws.terms.reset(&ws.unary[..k], &ws.goal, p.w_goal);
+        let kc = (p.k_cond as usize).clamp(1, k);
+        if p.mode == mode::INTERPOLATED {
+            ws.sets.clear();
+            ws.sets.resize(k * kc, 0);
+            ws.set_w.clear();
+            ws.set_w.resize(k * kc, 0.0);
+            let ego = ws.samples.node(0);
+            objective::conditioning_sets(ego.x, ego.y, k, t, kc, &mut ws.set_scratch, &mut ws.sets);
+            ws.log_b0.clear();
+            ws.log_b0.extend(
+                ws.beliefs[..k]
+                    .iter()
+                    .map(|&b| crate::math::fast_ln(b.max(1e-37))),
+            );
+            objective::set_weights(&ws.log_b0, &ws.sets, k, kc, &mut ws.set_w);
+        }
+        for e in 0..ws.n_ego_edges {
+            let j = ws.graph.edges[e].j;
+            let en = &ws.energy[e * k * k..(e + 1) * k * k];
+            let cond = &ws.cond[e * k * k..(e + 1) * k * k];
+            let uj = &ws.unary[j * k..(j + 1) * k];
+            match p.mode {
+                mode::NONREACTIVE => {
+                    ws.terms
+                        .add_nonreactive(&ws.beliefs[j * k..(j + 1) * k], en, p.lambda_b)
+                }
+                mode::INTERPOLATED => ws.terms.add_interpolated(
+                    cond, en, uj, &ws.sets, &ws.set_w, kc, p.lambda_b, p.lambda_c,
+                ),
+                _ => ws.terms.add_reactive(cond, en, uj, p.lambda_b, p.lambda_c),
+            }
+        }
+        let chosen = ws.terms.finish();
+        // Predictions under the chosen plan.
+        ws.pred.clear();
+        ws.pred.extend_from_slice(&ws.beliefs);
+        if p.mode != mode::NONREACTIVE {
+            for e in 0..ws.n_ego_edges {
+                let j = ws.graph.edges[e].j;
+                let dst = &mut ws.pred[j * k..(j + 1) * k];
+                let cond = &ws.cond[e * k * k..(e + 1) * k * k];
+                if p.mode == mode::INTERPOLATED {
+                    dst.fill(0.0);
+                    for s in 0..kc {
+                        let ap = ws.sets[chosen * kc + s] as usize;
+                        let w = ws.set_w[chosen * kc + s];
+                        for (d, &c) in dst.iter_mut().zip(&cond[ap * k..(ap + 1) * k]) {
+                            *d += w * c;
+                        }
+                    }
+                } else {
+                    dst.copy_from_slice(&cond[chosen * k..(chosen + 1) * k]);
+                }
+            }
+        }
+        Answer {
+            stage: 2,
+            chosen,
+            cost: cost_of(&ws.terms, chosen),
+            lbp: LbpResult::default(),
+        }
+    }
+}
+
+fn cost_of(terms: &ObjectiveTerms, a: usize) -> CostBreakdown {
+    CostBreakdown {
+        unary: terms.unary[a],
+        goal: terms.goal[a],
+        interaction: terms.interaction[a],
+        actor: terms.actor[a],
+        actor_actor: 0.0,
+        total: terms.total[a],
+    }
+}
+
+/// Writes a rejection into a response.
+pub fn write_rejection(out: &mut PlanResponse, r: &Rejection) {
+    out.status = status::REJECTED;
+    out.reject_reason = r.reason;
+    out.reject_field = r.field;
+    out.reject_index = r.index;
+}
+
+/// Converts the validated snapshot into the planning frame.
+fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot, _cfg: &EngineConfig) {
+    let stamp = snap.header.stamp_ns;
+    let ego_now = &snap.ego.history[(snap.ego.history_len as usize).clamp(1, MAX_HISTORY) - 1];
+    let frame = Frame::new(Vec2::new(ego_now.x, ego_now.y), ego_now.heading);
+    ws.frame = frame;
+    ws.inits.clear();
+    let to_init = |a: &AgentState| {
+        let n = (a.history_len as usize).clamp(1, MAX_HISTORY);
+        let mut hist = [(0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32); MAX_HISTORY];
+        for (h, p) in hist.iter_mut().zip(&a.history[..n]) {
+            let q = frame.to_local(Vec2::new(p.x, p.y));
+            let t = (p.stamp_ns as i128 - stamp as i128) as f64 * 1e-9;
+            *h = (t as f32, q.x, q.y, p.heading - frame.heading, p.speed);
+        }
+        sampler::estimate_state(&hist[..n], a.length, a.width, a.class, a.id)
+    };
+    ws.inits.push(to_init(&snap.ego));
+    for a in snap.actors() {
+        ws.inits.push(to_init(a));
+    }
+    ws.nodes = ws.inits.len();
+    let map = &mut ws.map;
+    map.clear();
+    for l in &snap.lanes[..(snap.header.num_lanes as usize).min(MAX_LANES)] {
+        let s = map.lane_points.len();
+        for p in &l.points[..(l.num_points as usize).min(MAX_LANE_POINTS)] {
+            map.lane_points.push(frame.to_local(Vec2::new(p.x, p.y)));
+        }
+        map.lanes.push((s, map.lane_points.len(), l.speed_limit));
+    }
+    for o in &snap.obstacles[..(snap.header.num_obstacles as usize).min(MAX_OBSTACLES)] {
+        let c = frame.to_local(Vec2::new(o.x, o.y));
+        map.obstacles.push(Obb::new(
+            c.x,
+            c.y,
+            o.heading - frame.heading,
+            o.length,
+            o.width,
+        ));
+    }
+    map.goal_kind = snap.goal.kind;
+    for p in &snap.goal.points[..(snap.goal.num_points as usize).min(MAX_GOAL_POINTS)] {
+        map.goal_points.push(frame.to_local(Vec2::new(p.x, p.y)));
+    }
+    if map.goal_points.is_empty() {
+        map.goal_kind = goal_kind::NONE;
+    }
+}
+
+/// Stage 0: the three fixed ego samples against each actor's extrapolation.
+fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
+    let p = ws.params;
+    let t = p.horizon as usize;
+    let nodes = ws.nodes;
+    ws.stage0.reshape(nodes, 3, t);
+    for n in 0..nodes {
+        sampler::sample_node(&ws.inits[n], &p, 3, t, 0, ws.stage0.block_mut(n));
+    }
+    let ego = ws.stage0.node(0);
+    ws.unary0.clear();
+    ws.unary0.resize(3, 0.0);
+    MAP_SCRATCH.with(|s| {
+        let (segs, obs) = &mut *s.borrow_mut();
+        energy::unary_node(
+            &ego,
+            &ws.inits[0],
+            &cfg.weights.ego,
+            &ws.map,
+            &p,
+            segs,
+            obs,
+            &mut ws.unary0,
+        );
+    });
+    let mut goal = [0.0f32; 3];
+    energy::goal_energy(&ego, &ws.map, &mut goal);
+    let mut best = (f32::INFINITY, 0usize, CostBreakdown::default());
+    for a in 0..3 {
+        let mut inter = 0.0;
+        for j in 1..nodes {
+            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+            inter += energy::pair_energy(&ego, a, &ws.stage0.node(j), 0, &g, &p);
+        }
+        let c = CostBreakdown {
+            unary: ws.unary0[a],
+            goal: p.w_goal * goal[a],
+            interaction: p.lambda_b * inter,
+            actor: 0.0,
+            actor_actor: 0.0,
+            total: ws.unary0[a] + p.w_goal * goal[a] + p.lambda_b * inter,
+        };
+        if c.total < best.0 {
+            best = (c.total, a, c);
+        }
+    }
+    Answer {
+        stage: 0,
+        chosen: best.1,
+        cost: best.2,
+        lbp: LbpResult::default(),
+    }
+}
+
+/// Computes the energies of candidates `start..end` into their arena slots.
+fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: usize, end: usize) {
+    let p = ws.params;
+    let k = p.num_samples as usize;
+    let kk = k * k;
+    if ws.energy.len() < end * kk {
+        ws.energy.resize(end * kk, 0.0);
+    }
+    let samples = &ws.samples;
+    let bounds = &ws.bounds;
+    let inits = &ws.inits;
+    let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
+        let (i, j, _) = *c;
+        let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+        PAIR_SCRATCH.with(|s| {
+            let s = &mut *s.borrow_mut();
+            c.2 = energy::interaction_matrix(
+                &samples.node(i),
+                &samples.node(j),
+                &bounds[i],
+                &bounds[j],
+                &g,
+                &p,
+                s,
+                out,
+            );
+        });
+    };
+    let cands = &mut ws.cands[start..end];
+    let arena = &mut ws.energy[start * kk..end * kk];
+    match pool {
+        Some(pool) if end - start > 1 => {
+            pool.install(|| {
+                cands
+                    .par_iter_mut()
+                    .zip(arena.par_chunks_mut(kk))
+                    .for_each(f)
+            });
+        }
+        _ => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
+    }
+}
+
+/// Compacts kept candidates (non-zero energy) into edges; ego edges first.
+/// With `with_actors` false only ego candidates are considered (stage 1).
+fn build_graph(ws: &mut Workspace, with_actors: bool) {
+    let k = ws.params.num_samples as usize;
+    let kk = k * k;
+    ws.graph.edges.clear();
+    let mut n_ego = 0;
+    for ci in 0..ws.cands.len() {
+        let (i, j, keep) = ws.cands[ci];
+        if !keep || (!with_actors && i != 0) {
+            continue;
+        }
+        let e = ws.graph.edges.len();
+        if e != ci {
+            ws.energy.copy_within(ci * kk..(ci + 1) * kk, e * kk);
+            ws.cands[e] = ws.cands[ci];
+        }
+        ws.graph.edges.push(Edge { i, j });
+        if i == 0 {
+            n_ego += 1;
+        }
+    }
+    // Compaction moved candidates: the list now matches the arena (in
+    // stage 1 no actor candidates exist yet, so nothing is lost).
+    ws.cands.truncate(ws.graph.edges.len());
+    ws.n_ego_edges = n_ego;
+    ws.graph.finish(ws.nodes);
+}
+
+/// Writes the chosen answer (plan waypoints in the world frame, checks,
+/// predictions) into the response.
+fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
+    let p = &ws.params;
+    let t = p.horizon as usize;
+    let (ego, k) = if ans.stage == 0 {
+        (ws.stage0.node(0), 3)
+    } else {
+        (ws.samples.node(0), p.num_samples as usize)
+    };
+    let mut chosen = ans.chosen.min(k - 1);
+    if !plan_ok(&ego, chosen, p) {
+        chosen = 2.min(k - 1);
+    }
+    out.status = status::OK;
+    out.stage = ans.stage;
+    out.chosen_index = chosen as u16;
+    out.cost = ans.cost;
+    out.lbp_iterations = ans.lbp.iterations;
+    out.lbp_residual = ans.lbp.residual;
+    out.stop_reason = ans.lbp.stop_reason;
+    out.num_waypoints = t as u16;
+    let f = &ws.frame;
+    for step in 0..t {
+        let i = step * k + chosen;
+        let q = f.to_world(Vec2::new(ego.x[i], ego.y[i]));
+        out.waypoints[step] = Waypoint {
+            t: (step + 1) as f32 * p.dt,
+            x: q.x,
+            y: q.y,
+            heading: ego.heading[i] + f.heading,
+            speed: ego.v[i],
+            accel: ego.accel[i],
+            curvature: ego.curv[i],
+        };
+    }
+    // Predictions.
+    let n_act = ws.nodes - 1;
+    out.num_predictions = n_act as u16;
+    for a in 0..n_act {
+        let node = a + 1;
+        let pr = &mut out.predictions[a];
+        pr.id = ws.inits[node].id;
+        pr.num_steps = t as u16;
+        pr._pad = 0;
+        pr._pad2 = 0;
+        let (ns, top): (_, [(usize, f32); TOP_PREDICTIONS]) = if ans.stage == 0 {
+            (
+                ws.stage0.node(node),
+                [(0, 1.0), (usize::MAX, 0.0), (usize::MAX, 0.0)],
+            )
+        } else {
+            (
+                ws.samples.node(node),
+                top3(&ws.pred[node * k..(node + 1) * k]),
+            )
+        };
+        let mut n = 0;
+        for (slot, &(idx, prob)) in top.iter().enumerate() {
+            if idx == usize::MAX {
+                continue;
+            }
+            n = slot + 1;
+            pr.sample_index[slot] = idx as u16;
+            pr.probability[slot] = prob;
+            for step in 0..t {
+                let i = step * ns.k + idx;
+                let q = f.to_world(Vec2::new(ns.x[i], ns.y[i]));
+                pr.trajectories[slot][step] = Point2 { x: q.x, y: q.y };
+            }
+        }
+        pr.num_trajectories = n as u8;
+    }
+}
+
+/// The three most likely indices (ties to the lower index).
+fn top3(p: &[f32]) -> [(usize, f32); TOP_PREDICTIONS] {
+    let mut best = [(usize::MAX, f32::NEG_INFINITY); TOP_PREDICTIONS];
+    for (i, &v) in p.iter().enumerate() {
+        for s in 0..TOP_PREDICTIONS {
+            if v > best[s].1 {
+                best.copy_within(s..TOP_PREDICTIONS - 1, s + 1);
+                best[s] = (i, v);
+                break;
+            }
+        }
+    }
+    best
+}
+
+/// Plan check before sending: finite, speed ≥ 0, within the ego's
+/// acceleration and curvature limits.
+fn plan_ok(ego: &sampler::NodeSamples<'_>, a: usize, p: &ModelParams) -> bool {
+    (0..ego.t).all(|step| {
+        let i = step * ego.k + a;
+        let vals = [
+            ego.x[i],
+            ego.y[i],
+            ego.heading[i],
+            ego.v[i],
+            ego.accel[i],
+            ego.curv[i],
+        ];
+        vals.iter().all(|v| v.is_finite())
+            && ego.v[i] >= 0.0
+            && ego.accel[i] >= p.ego_accel[0].min(sampler::HARD_DECEL) - 1e-3
+            && ego.accel[i] <= p.ego_accel[1].max(sampler::MAX_SAMPLE_ACCEL) + 1e-3
+            && ego.curv[i].abs() <= p.kappa_max + 1e-5
+    })
 }

@@ -1,13 +1,275 @@
 //! The full problem and solution of one plan, for checking the maths
-//! outside the program (`plannerd explain`).
+//! outside the program (`plannerd explain --dump`). Coordinates are in the
+//! world frame; energies and probabilities exactly as the engine used them.
 
-use serde::Serialize;
+use crate::engine::Engine;
+use crate::geometry::Frame;
+use crate::lbp::Graph;
+use crate::objective::ObjectiveTerms;
+use crate::params::ModelParams;
+use crate::sampler::{AgentInit, Samples};
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
 
-/// Everything `plannerd explain --dump` writes (see DESIGN §4 for keys).
-#[derive(Debug, Clone, Default, Serialize)]
+/// Effective parameters of the run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainParams {
+    /// Mode name.
+    pub mode: String,
+    /// Conditioning-set size k.
+    pub k: u16,
+    /// λ_b.
+    pub lambda_b: f32,
+    /// λ_c.
+    pub lambda_c: f32,
+    /// λ_d.
+    pub lambda_d: f32,
+    /// γ.
+    pub gamma: f32,
+    /// w_s.
+    pub w_s: f32,
+    /// d_safe, m.
+    pub d_safe: f32,
+    /// w_goal.
+    pub w_goal: f32,
+    /// Samples per node K.
+    #[serde(rename = "K")]
+    pub num_samples: u16,
+    /// Horizon T.
+    #[serde(rename = "T")]
+    pub horizon: u16,
+    /// Step, s.
+    pub dt: f32,
+    /// LBP damping.
+    pub damping: f32,
+    /// LBP tolerance.
+    pub tolerance: f32,
+    /// LBP iteration cap.
+    pub cap: u32,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// One node (0 = ego).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainNode {
+    /// Track id.
+    pub id: u32,
+    /// Box length, m.
+    pub length: f32,
+    /// Box width, m.
+    pub width: f32,
+    /// [K][T][x, y, heading, speed] over the future steps.
+    pub samples: Vec<Vec<[f32; 4]>>,
+    /// U_i per sample.
+    pub unary: Vec<f32>,
+    /// Node 0 only: unweighted goal energy G per sample.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal: Option<Vec<f32>>,
+}
+
+/// One kept edge.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainEdge {
+    /// Lower node.
+    pub i: usize,
+    /// Higher node.
+    pub j: usize,
+    /// E_ij as K×K, row = sample of i.
+    pub energy: Vec<Vec<f32>>,
+}
+
+/// p(y_i | y_0 = a) of one ego edge.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainConditional {
+    /// Actor node.
+    pub i: usize,
+    /// K×K, row = ego sample a, each row summing to 1.
+    pub p: Vec<Vec<f32>>,
+}
+
+/// Objective terms of one ego candidate.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainCandidate {
+    /// U_0.
+    pub unary: f32,
+    /// w_goal · G.
+    pub goal: f32,
+    /// λ_b term.
+    pub interaction: f32,
+    /// λ_c term.
+    pub actor: f32,
+    /// Sum.
+    pub total: f32,
+}
+
+/// LBP summary.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainLbp {
+    /// Iterations.
+    pub iterations: u32,
+    /// Residual.
+    pub residual: f32,
+    /// Stopped at the tolerance (or solved exactly on a forest).
+    pub converged: bool,
+    /// Stop reason name.
+    pub stop_reason: String,
+}
+
+/// Everything `plannerd explain --dump` writes.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Explanation {
-    /// Effective parameters.
-    pub params: serde_json::Value,
     /// Stage reached.
     pub stage: u8,
+    /// Effective parameters.
+    pub params: ExplainParams,
+    /// Nodes, 0 = ego.
+    pub nodes: Vec<ExplainNode>,
+    /// Kept edges.
+    pub edges: Vec<ExplainEdge>,
+    /// Node beliefs [N+1][K].
+    pub beliefs: Vec<Vec<f32>>,
+    /// Ego-conditioned marginals per ego edge.
+    pub conditional: Vec<ExplainConditional>,
+    /// Objective terms per ego sample.
+    pub candidates: Vec<ExplainCandidate>,
+    /// Chosen ego sample.
+    pub chosen: usize,
+    /// LBP summary.
+    pub lbp: ExplainLbp,
+}
+
+/// Borrowed engine state after a run.
+pub(crate) struct View<'a> {
+    pub params: &'a ModelParams,
+    pub frame: &'a Frame,
+    pub inits: &'a [AgentInit],
+    pub samples: &'a Samples,
+    pub unary: &'a [f32],
+    pub goal: &'a [f32],
+    pub graph: &'a Graph,
+    pub energy: &'a [f32],
+    pub beliefs: &'a [f32],
+    pub cond: &'a [f32],
+    pub n_ego_edges: usize,
+    pub terms: &'a ObjectiveTerms,
+}
+
+fn rows(v: &[f32], k: usize) -> Vec<Vec<f32>> {
+    v.chunks(k).map(|r| r.to_vec()).collect()
+}
+
+/// Builds the explanation from the engine's last (undeadlined) run.
+pub(crate) fn build_from(
+    v: View<'_>,
+    stage: u8,
+    chosen: usize,
+    lbp: (u32, f32, u8),
+) -> Explanation {
+    let p = v.params;
+    let (k, t) = (p.num_samples as usize, p.horizon as usize);
+    let nodes = (0..v.inits.len())
+        .map(|n| {
+            let ns = v.samples.node(n);
+            let samples = (0..k)
+                .map(|a| {
+                    (0..t)
+                        .map(|s| {
+                            let i = s * k + a;
+                            let q = v.frame.to_world(Vec2::new(ns.x[i], ns.y[i]));
+                            [q.x, q.y, ns.heading[i] + v.frame.heading, ns.v[i]]
+                        })
+                        .collect()
+                })
+                .collect();
+            ExplainNode {
+                id: v.inits[n].id,
+                length: v.inits[n].length,
+                width: v.inits[n].width,
+                samples,
+                unary: v.unary[n * k..(n + 1) * k].to_vec(),
+                goal: (n == 0).then(|| v.goal.to_vec()),
+            }
+        })
+        .collect();
+    let edges = v
+        .graph
+        .edges
+        .iter()
+        .enumerate()
+        .map(|(e, ed)| ExplainEdge {
+            i: ed.i,
+            j: ed.j,
+            energy: rows(&v.energy[e * k * k..(e + 1) * k * k], k),
+        })
+        .collect();
+    let conditional = (0..v.n_ego_edges)
+        .map(|e| ExplainConditional {
+            i: v.graph.edges[e].j,
+            p: rows(&v.cond[e * k * k..(e + 1) * k * k], k),
+        })
+        .collect();
+    let tr = v.terms;
+    let candidates = (0..k)
+        .map(|a| ExplainCandidate {
+            unary: tr.unary[a],
+            goal: tr.goal[a],
+            interaction: tr.interaction[a],
+            actor: tr.actor[a],
+            total: tr.total[a],
+        })
+        .collect();
+    use rp_proto::stop_reason as sr;
+    Explanation {
+        stage,
+        params: ExplainParams {
+            mode: rp_proto::mode::name(p.mode)
+                .unwrap_or("unknown")
+                .to_string(),
+            k: p.k_cond,
+            lambda_b: p.lambda_b,
+            lambda_c: p.lambda_c,
+            lambda_d: p.lambda_d,
+            gamma: p.gamma,
+            w_s: p.w_s,
+            d_safe: p.d_safe,
+            w_goal: p.w_goal,
+            num_samples: p.num_samples,
+            horizon: p.horizon,
+            dt: p.dt,
+            damping: p.damping,
+            tolerance: p.tolerance,
+            cap: p.max_iters,
+            seed: p.seed,
+        },
+        nodes,
+        edges,
+        beliefs: rows(&v.beliefs[..v.inits.len() * k], k),
+        conditional,
+        candidates,
+        chosen,
+        lbp: ExplainLbp {
+            iterations: lbp.0,
+            residual: lbp.1,
+            converged: lbp.2 == sr::CONVERGED || lbp.2 == sr::EXACT_TREE,
+            stop_reason: sr::name(lbp.2).to_string(),
+        },
+    }
+}
+
+/// Builds the explanation of the engine's last run.
+pub(crate) fn build(engine: &Engine, plan: &rp_proto::Plan) -> Explanation {
+    let code = match plan.lbp.stop_reason.as_str() {
+        "converged" => rp_proto::stop_reason::CONVERGED,
+        "cap" => rp_proto::stop_reason::CAP,
+        "deadline" => rp_proto::stop_reason::DEADLINE,
+        "exact_tree" => rp_proto::stop_reason::EXACT_TREE,
+        _ => rp_proto::stop_reason::NOT_RUN,
+    };
+    build_from(
+        engine.ws_view(),
+        plan.stage,
+        plan.chosen_index as usize,
+        (plan.lbp.iterations, plan.lbp.residual, code),
+    )
 }

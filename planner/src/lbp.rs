@@ -1,1 +1,447 @@
-//! lbp (in progress)
+//! Sum-product loopy belief propagation over the kept interaction edges,
+//! in the log domain, and the ego-conditioned marginals.
+//!
+//! Messages are stored as normalised log-probabilities (log Σ exp = 0).
+//! Factors are `ψ = exp(−(E − min E))` per edge (exact: the shift cancels
+//! in normalisation). Damping is applied to log-messages (geometric mixing),
+//! which stays stable when energies span hundreds of nats. Forests are
+//! solved exactly with an undamped two-pass schedule; loopy graphs use
+//! flooding until the residual (max change of a normalised message, before
+//! damping) falls below the tolerance, the iteration cap, or the deadline.
+
+use crate::math::{fast_exp, fast_ln, max_of};
+use rayon::prelude::*;
+
+/// Smallest probability kept in a message (its log is finite).
+pub const MSG_FLOOR: f32 = 1e-30;
+
+/// An edge of the interaction graph (i < j), with where its matrices live.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Edge {
+    /// Lower node index.
+    pub i: usize,
+    /// Higher node index.
+    pub j: usize,
+}
+
+/// The kept-edge graph with per-node incoming-message lists.
+#[derive(Debug, Default, Clone)]
+pub struct Graph {
+    /// Nodes in the model (ego = 0).
+    pub nodes: usize,
+    /// Kept edges.
+    pub edges: Vec<Edge>,
+    /// CSR offsets into `incoming` per node (len nodes + 1).
+    pub in_start: Vec<usize>,
+    /// Directed message ids flowing into each node.
+    pub incoming: Vec<usize>,
+    /// Forest test result.
+    pub is_forest: bool,
+    /// Two-pass schedule (directed message ids) when the graph is a forest.
+    pub schedule: Vec<usize>,
+    // Scratch for building.
+    parent: Vec<usize>,
+    order: Vec<usize>,
+    stack: Vec<usize>,
+}
+
+/// Source node of directed message `d` (2e: i→j, 2e+1: j→i).
+#[inline]
+pub fn msg_from(edges: &[Edge], d: usize) -> usize {
+    let e = edges[d / 2];
+    if d % 2 == 0 {
+        e.i
+    } else {
+        e.j
+    }
+}
+
+/// Target node of directed message `d`.
+#[inline]
+pub fn msg_to(edges: &[Edge], d: usize) -> usize {
+    let e = edges[d / 2];
+    if d % 2 == 0 {
+        e.j
+    } else {
+        e.i
+    }
+}
+
+impl Graph {
+    /// Storage for up to `nodes` nodes and `edges` edges.
+    pub fn with_capacity(nodes: usize, edges: usize) -> Graph {
+        Graph {
+            nodes: 0,
+            edges: Vec::with_capacity(edges),
+            in_start: Vec::with_capacity(nodes + 1),
+            incoming: Vec::with_capacity(2 * edges),
+            is_forest: false,
+            schedule: Vec::with_capacity(2 * edges),
+            parent: Vec::with_capacity(nodes),
+            order: Vec::with_capacity(nodes),
+            stack: Vec::with_capacity(nodes),
+        }
+    }
+
+    /// Builds adjacency and the forest schedule for the current `edges`.
+    pub fn finish(&mut self, nodes: usize) {
+        self.nodes = nodes;
+        self.in_start.clear();
+        self.in_start.resize(nodes + 1, 0);
+        for e in &self.edges {
+            self.in_start[e.i + 1] += 1;
+            self.in_start[e.j + 1] += 1;
+        }
+        for n in 0..nodes {
+            self.in_start[n + 1] += self.in_start[n];
+        }
+        self.incoming.clear();
+        self.incoming.resize(2 * self.edges.len(), 0);
+        // Fill in edge order (deterministic); use `parent` as a cursor.
+        self.parent.clear();
+        self.parent.extend_from_slice(&self.in_start[..nodes]);
+        for (ei, e) in self.edges.iter().enumerate() {
+            self.incoming[self.parent[e.j]] = 2 * ei; // i → j
+            self.parent[e.j] += 1;
+            self.incoming[self.parent[e.i]] = 2 * ei + 1; // j → i
+            self.parent[e.i] += 1;
+        }
+        self.build_forest_schedule();
+    }
+
+    /// Directed messages into node `n`.
+    pub fn incoming(&self, n: usize) -> &[usize] {
+        &self.incoming[self.in_start[n]..self.in_start[n + 1]]
+    }
+
+    fn build_forest_schedule(&mut self) {
+        let n = self.nodes;
+        self.schedule.clear();
+        self.parent.clear();
+        self.parent.resize(n, usize::MAX);
+        self.order.clear();
+        // DFS from each unvisited node; a non-tree edge makes it loopy.
+        // `parent[v]` holds the directed message id from the parent into v
+        // (usize::MAX - 1 marks a root), usize::MAX unvisited.
+        const ROOT: usize = usize::MAX - 1;
+        let mut forest = true;
+        for root in 0..n {
+            if self.parent[root] != usize::MAX {
+                continue;
+            }
+            self.parent[root] = ROOT;
+            self.stack.clear();
+            self.stack.push(root);
+            while let Some(u) = self.stack.pop() {
+                self.order.push(u);
+                for &d in &self.incoming[self.in_start[u]..self.in_start[u + 1]] {
+                    let v = msg_from(&self.edges, d);
+                    let out = d ^ 1; // u → v
+                    if self.parent[u] == d {
+                        continue; // the edge to our parent
+                    }
+                    if self.parent[v] != usize::MAX {
+                        forest = false;
+                        continue;
+                    }
+                    self.parent[v] = out;
+                    self.stack.push(v);
+                }
+            }
+        }
+        self.is_forest = forest;
+        if !forest {
+            return;
+        }
+        // Upward: children before parents (reverse DFS order), child → parent.
+        for idx in (0..self.order.len()).rev() {
+            let v = self.order[idx];
+            let pd = self.parent[v];
+            if pd < ROOT {
+                self.schedule.push(pd ^ 1);
+            }
+        }
+        // Downward: parents before children, parent → child.
+        for idx in 0..self.order.len() {
+            let v = self.order[idx];
+            let pd = self.parent[v];
+            if pd < ROOT {
+                self.schedule.push(pd);
+            }
+        }
+    }
+}
+
+/// Outcome of one LBP run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LbpResult {
+    /// Iterations (sweeps) completed.
+    pub iterations: u32,
+    /// Residual of the last iteration.
+    pub residual: f32,
+    /// Stop reason code (`rp_proto::stop_reason`).
+    pub stop_reason: u8,
+}
+
+/// Inputs and storage of LBP: unaries, factors, messages.
+pub struct LbpProblem<'a> {
+    /// Samples per node.
+    pub k: usize,
+    /// The graph.
+    pub graph: &'a Graph,
+    /// Unary energies, node-major (len nodes·K).
+    pub unary: &'a [f32],
+    /// Factor matrices ψ per edge (K×K each, row = sample of `edge.i`).
+    pub psi: &'a [f32],
+}
+
+/// Scratch of one message computation (len K each).
+#[derive(Debug, Clone, Default)]
+pub struct MsgScratch {
+    lw: Vec<f32>,
+    w: Vec<f32>,
+    m: Vec<f32>,
+}
+
+impl MsgScratch {
+    /// Storage for K samples.
+    pub fn new(k: usize) -> MsgScratch {
+        MsgScratch {
+            lw: vec![0.0; k],
+            w: vec![0.0; k],
+            m: vec![0.0; k],
+        }
+    }
+}
+
+/// Computes directed message `d` from the current messages `logm` into
+/// `out` (normalised log domain) with log-damping `alpha` toward `old`;
+/// returns the residual max |m_new − m_old| of the normalised message.
+fn compute_message(
+    pb: &LbpProblem<'_>,
+    logm: &[f32],
+    d: usize,
+    alpha: f32,
+    sc: &mut MsgScratch,
+    out: &mut [f32],
+) -> f32 {
+    let k = pb.k;
+    let edges = &pb.graph.edges;
+    let u = msg_from(edges, d);
+    let rev = d ^ 1;
+    let lw = &mut sc.lw[..k];
+    for (l, &un) in lw.iter_mut().zip(&pb.unary[u * k..(u + 1) * k]) {
+        *l = -un;
+    }
+    for &din in pb.graph.incoming(u) {
+        if din == rev {
+            continue;
+        }
+        for (l, &m) in lw.iter_mut().zip(&logm[din * k..(din + 1) * k]) {
+            *l += m;
+        }
+    }
+    let mx = max_of(lw);
+    let w = &mut sc.w[..k];
+    for (wv, &l) in w.iter_mut().zip(lw.iter()) {
+        *wv = fast_exp(l - mx);
+    }
+    let e = d / 2;
+    let psi = &pb.psi[e * k * k..(e + 1) * k * k];
+    let m = &mut sc.m[..k];
+    if d % 2 == 0 {
+        // i → j: m(b) = Σ_a w(a) ψ(a, b).
+        m.fill(0.0);
+        for (a, &wa) in w.iter().enumerate() {
+            if wa == 0.0 {
+                continue;
+            }
+            let row = &psi[a * k..(a + 1) * k];
+            for (mb, &p) in m.iter_mut().zip(row) {
+                *mb += wa * p;
+            }
+        }
+    } else {
+        // j → i: m(a) = Σ_b ψ(a, b) w(b).
+        for (a, ma) in m.iter_mut().enumerate() {
+            *ma = dot(&psi[a * k..(a + 1) * k], w);
+        }
+    }
+    let s: f32 = m.iter().sum();
+    let inv = if s > 0.0 && s.is_finite() {
+        1.0 / s
+    } else {
+        0.0
+    };
+    let old = &logm[d * k..(d + 1) * k];
+    let mut residual: f32 = 0.0;
+    for ((o, mv), &ol) in out.iter_mut().zip(m.iter()).zip(old) {
+        let p = if inv > 0.0 { *mv * inv } else { 1.0 / k as f32 };
+        residual = residual.max((p - fast_exp(ol)).abs());
+        let nl = fast_ln(p.max(MSG_FLOOR));
+        *o = (1.0 - alpha) * nl + alpha * ol;
+    }
+    if alpha > 0.0 {
+        // Renormalise the geometric mixture.
+        let lse = crate::math::log_sum_exp(out);
+        for o in out.iter_mut() {
+            *o -= lse;
+        }
+    }
+    residual
+}
+
+/// Dot product with eight independent accumulators (vectorises; the
+/// summation order is fixed, so results do not depend on threads).
+#[inline]
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f32; 8];
+    let chunks = n / 8;
+    for c in 0..chunks {
+        for l in 0..8 {
+            acc[l] += a[c * 8 + l] * b[c * 8 + l];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for i in chunks * 8..n {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+/// Sets every message to uniform.
+pub fn init_messages(k: usize, n_msgs: usize, logm: &mut [f32]) {
+    let u = -(k as f32).ln();
+    logm[..n_msgs * k].fill(u);
+}
+
+/// Solves a forest exactly: one upward and one downward pass, undamped.
+pub fn run_forest(
+    pb: &LbpProblem<'_>,
+    logm: &mut [f32],
+    sc: &mut MsgScratch,
+    tmp: &mut [f32],
+) -> LbpResult {
+    let k = pb.k;
+    for &d in &pb.graph.schedule {
+        compute_message(pb, logm, d, 0.0, sc, &mut tmp[..k]);
+        logm[d * k..(d + 1) * k].copy_from_slice(&tmp[..k]);
+    }
+    LbpResult {
+        iterations: 1,
+        residual: 0.0,
+        stop_reason: rp_proto::stop_reason::EXACT_TREE,
+    }
+}
+
+/// One flooding iteration: every message from the previous ones, written
+/// into `next`; returns the max residual. Parallel over messages when a
+/// pool is given (results are identical either way).
+pub fn flood_iteration(
+    pb: &LbpProblem<'_>,
+    logm: &[f32],
+    next: &mut [f32],
+    alpha: f32,
+    pool: Option<&rayon::ThreadPool>,
+    scratch: &mut [MsgScratch],
+) -> f32 {
+    let k = pb.k;
+    let n_msgs = 2 * pb.graph.edges.len();
+    let next = &mut next[..n_msgs * k];
+    match pool {
+        Some(pool) if n_msgs >= 8 => {
+            let threads = scratch.len().max(1);
+            let per = n_msgs.div_ceil(threads);
+            pool.install(|| {
+                next.par_chunks_mut(per * k)
+                    .zip(scratch.par_iter_mut())
+                    .enumerate()
+                    .map(|(ci, (chunk, sc))| {
+                        let mut r: f32 = 0.0;
+                        for (off, out) in chunk.chunks_mut(k).enumerate() {
+                            let d = ci * per + off;
+                            r = r.max(compute_message(pb, logm, d, alpha, sc, out));
+                        }
+                        r
+                    })
+                    .reduce(|| 0.0f32, f32::max)
+            })
+        }
+        _ => {
+            let sc = &mut scratch[0];
+            let mut r: f32 = 0.0;
+            for (d, out) in next.chunks_mut(k).enumerate() {
+                r = r.max(compute_message(pb, logm, d, alpha, sc, out));
+            }
+            r
+        }
+    }
+}
+
+/// Node beliefs `b_n ∝ exp(−U_n) Π_in m` into `out` (node-major, len nodes·K).
+pub fn beliefs(pb: &LbpProblem<'_>, logm: &[f32], lw: &mut [f32], out: &mut [f32]) {
+    let k = pb.k;
+    for n in 0..pb.graph.nodes {
+        let l = &mut lw[..k];
+        for (x, &u) in l.iter_mut().zip(&pb.unary[n * k..(n + 1) * k]) {
+            *x = -u;
+        }
+        for &d in pb.graph.incoming(n) {
+            for (x, &m) in l.iter_mut().zip(&logm[d * k..(d + 1) * k]) {
+                *x += m;
+            }
+        }
+        crate::math::softmax_into(l, &mut out[n * k..(n + 1) * k]);
+    }
+}
+
+/// Ego-conditioned marginal of the actor on ego edge `e` (edge.i = 0):
+/// `p(b | a) ∝ φ_i(b) ψ_0i(a, b) Π_{k∈N(i)\0} m_{k→i}(b)`, as the product of
+/// incoming messages (not a belief divided by a message). Writes K×K rows
+/// (row = ego sample a, each summing to 1) into `out`; `energy` is E_0i.
+pub fn conditional(
+    pb: &LbpProblem<'_>,
+    logm: &[f32],
+    e: usize,
+    energy: &[f32],
+    lq: &mut [f32],
+    out: &mut [f32],
+) {
+    let k = pb.k;
+    let edge = pb.graph.edges[e];
+    debug_assert_eq!(edge.i, 0);
+    let i = edge.j;
+    let from_ego = 2 * e; // 0 → i
+    let lq = &mut lq[..k];
+    for (x, &u) in lq.iter_mut().zip(&pb.unary[i * k..(i + 1) * k]) {
+        *x = -u;
+    }
+    for &d in pb.graph.incoming(i) {
+        if d == from_ego {
+            continue;
+        }
+        for (x, &m) in lq.iter_mut().zip(&logm[d * k..(d + 1) * k]) {
+            *x += m;
+        }
+    }
+    for a in 0..k {
+        let row = &mut out[a * k..(a + 1) * k];
+        let er = &energy[a * k..(a + 1) * k];
+        let mut mx = f32::NEG_INFINITY;
+        for ((r, &q), &ev) in row.iter_mut().zip(lq.iter()).zip(er) {
+            *r = q - ev;
+            mx = mx.max(*r);
+        }
+        let mut s = 0.0;
+        for r in row.iter_mut() {
+            *r = fast_exp(*r - mx);
+            s += *r;
+        }
+        let inv = 1.0 / s;
+        for r in row.iter_mut() {
+            *r *= inv;
+        }
+    }
+}

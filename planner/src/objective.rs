@@ -1,1 +1,193 @@
-//! objective (in progress)
+//! Planning objectives over the ego candidates: reactive (the paper's),
+//! non-reactive and interpolated (conditioning on the k nearest ego
+//! samples). Sums run over the actors with a kept ego edge.
+
+/// Per ego candidate: the terms of the objective (each len K).
+#[derive(Debug, Default, Clone)]
+pub struct ObjectiveTerms {
+    /// U_0(a).
+    pub unary: Vec<f32>,
+    /// w_goal · G(a).
+    pub goal: Vec<f32>,
+    /// λ_b term.
+    pub interaction: Vec<f32>,
+    /// λ_c term.
+    pub actor: Vec<f32>,
+    /// Sum.
+    pub total: Vec<f32>,
+}
+
+impl ObjectiveTerms {
+    /// Storage for K candidates.
+    pub fn with_capacity(k: usize) -> ObjectiveTerms {
+        ObjectiveTerms {
+            unary: Vec::with_capacity(k),
+            goal: Vec::with_capacity(k),
+            interaction: Vec::with_capacity(k),
+            actor: Vec::with_capacity(k),
+            total: Vec::with_capacity(k),
+        }
+    }
+
+    /// Starts a new evaluation with the ego's own terms.
+    pub fn reset(&mut self, unary: &[f32], goal: &[f32], w_goal: f32) {
+        self.unary.clear();
+        self.unary.extend_from_slice(unary);
+        self.goal.clear();
+        self.goal.extend(goal.iter().map(|g| w_goal * g));
+        let k = unary.len();
+        self.interaction.clear();
+        self.interaction.resize(k, 0.0);
+        self.actor.clear();
+        self.actor.resize(k, 0.0);
+        self.total.clear();
+        self.total.resize(k, 0.0);
+    }
+
+    /// Adds the reactive terms of one ego edge: `cond` is p(b|a) (K×K,
+    /// row a), `energy` is E_0i (row a), `unary_i` is U_i.
+    pub fn add_reactive(
+        &mut self,
+        cond: &[f32],
+        energy: &[f32],
+        unary_i: &[f32],
+        lambda_b: f32,
+        lambda_c: f32,
+    ) {
+        let k = self.unary.len();
+        for a in 0..k {
+            let p = &cond[a * k..(a + 1) * k];
+            let e = &energy[a * k..(a + 1) * k];
+            let mut ie = 0.0;
+            let mut iu = 0.0;
+            for b in 0..k {
+                ie += p[b] * e[b];
+                iu += p[b] * unary_i[b];
+            }
+            self.interaction[a] += lambda_b * ie;
+            self.actor[a] += lambda_c * iu;
+        }
+    }
+
+    /// Adds the non-reactive term of one ego edge: `belief` is b_i.
+    pub fn add_nonreactive(&mut self, belief: &[f32], energy: &[f32], lambda_b: f32) {
+        let k = self.unary.len();
+        for a in 0..k {
+            let e = &energy[a * k..(a + 1) * k];
+            let ie: f32 = belief.iter().zip(e).map(|(p, x)| p * x).sum();
+            self.interaction[a] += lambda_b * ie;
+        }
+    }
+
+    /// Adds the interpolated terms of one ego edge: for candidate a,
+    /// p(b | S_a) = Σ_{a'∈S_a} w_a(a') p(b|a'), with `sets` (K×k indices)
+    /// and `weights` (K×k, each row summing to 1).
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_interpolated(
+        &mut self,
+        cond: &[f32],
+        energy: &[f32],
+        unary_i: &[f32],
+        sets: &[u16],
+        weights: &[f32],
+        kc: usize,
+        lambda_b: f32,
+        lambda_c: f32,
+    ) {
+        let k = self.unary.len();
+        for a in 0..k {
+            let e = &energy[a * k..(a + 1) * k];
+            let mut ie = 0.0;
+            let mut iu = 0.0;
+            for s in 0..kc {
+                let ap = sets[a * kc + s] as usize;
+                let w = weights[a * kc + s];
+                if w == 0.0 {
+                    continue;
+                }
+                let p = &cond[ap * k..(ap + 1) * k];
+                let mut pe = 0.0;
+                let mut pu = 0.0;
+                for b in 0..k {
+                    pe += p[b] * e[b];
+                    pu += p[b] * unary_i[b];
+                }
+                ie += w * pe;
+                iu += w * pu;
+            }
+            self.interaction[a] += lambda_b * ie;
+            self.actor[a] += lambda_c * iu;
+        }
+    }
+
+    /// Sums the terms and returns the argmin (ties to the lower index).
+    pub fn finish(&mut self) -> usize {
+        let mut best = 0;
+        for a in 0..self.unary.len() {
+            self.total[a] = self.unary[a] + self.goal[a] + self.interaction[a] + self.actor[a];
+            if self.total[a] < self.total[best] {
+                best = a;
+            }
+        }
+        best
+    }
+}
+
+/// Conditioning sets of the interpolated objective: for each ego sample a,
+/// {a} plus the k − 1 other samples with the smallest (D, index), where D
+/// is the L2 distance over the T future positions. Writes K×k indices.
+pub fn conditioning_sets(
+    xs: &[f32],
+    ys: &[f32],
+    k: usize,
+    t: usize,
+    kc: usize,
+    scratch: &mut Vec<(f32, u16)>,
+    out: &mut [u16],
+) {
+    for a in 0..k {
+        scratch.clear();
+        for b in 0..k {
+            if b == a {
+                continue;
+            }
+            let mut d2 = 0.0;
+            for step in 0..t {
+                let dx = xs[step * k + a] - xs[step * k + b];
+                let dy = ys[step * k + a] - ys[step * k + b];
+                d2 += dx * dx + dy * dy;
+            }
+            scratch.push((d2.sqrt(), b as u16));
+        }
+        let take = kc.saturating_sub(1).min(scratch.len());
+        if take > 0 && take < scratch.len() {
+            scratch
+                .select_nth_unstable_by(take - 1, |p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+        }
+        scratch[..take].sort_unstable_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+        out[a * kc] = a as u16;
+        for s in 0..take {
+            out[a * kc + 1 + s] = scratch[s].1;
+        }
+    }
+}
+
+/// Weights w_a(a') ∝ b_0(a') over each conditioning set, computed from
+/// log-beliefs minus their max over the set.
+pub fn set_weights(log_b0: &[f32], sets: &[u16], k: usize, kc: usize, out: &mut [f32]) {
+    for a in 0..k {
+        let idx = &sets[a * kc..(a + 1) * kc];
+        let mx = idx
+            .iter()
+            .map(|&i| log_b0[i as usize])
+            .fold(f32::NEG_INFINITY, f32::max);
+        let mut s = 0.0;
+        for (o, &i) in out[a * kc..(a + 1) * kc].iter_mut().zip(idx) {
+            *o = crate::math::fast_exp(log_b0[i as usize] - mx);
+            s += *o;
+        }
+        for o in out[a * kc..(a + 1) * kc].iter_mut() {
+            *o /= s;
+        }
+    }
+}

@@ -34,7 +34,7 @@ pub struct ModelParams {
     pub dt: f32,
     /// LBP damping in the log domain (0 = none, <1); default 0.5.
     pub damping: f32,
-    /// LBP tolerance on the residual; default 1e-4.
+    /// LBP tolerance on the residual (probability units); default 1e-3.
     pub tolerance: f32,
     /// LBP iteration cap; default 50.
     pub max_iters: u32,
@@ -64,7 +64,7 @@ impl Default for ModelParams {
             horizon: 30,
             dt: 0.1,
             damping: 0.5,
-            tolerance: 1e-4,
+            tolerance: 1e-3,
             max_iters: 50,
             seed: 0x5EED,
             kappa_max: 0.2,

@@ -1,1 +1,411 @@
-//! sampler (in progress)
+//! Trajectory sampler (after NMP / DSDNet): straight lines, circular arcs
+//! and Euler spirals with bounded curvature, drawn from a low-discrepancy
+//! sequence keyed by the request seed.
+//!
+//! Every agent's samples 0, 1, 2 are keep-speed (constant turn rate),
+//! comfortable stop (−3 m/s²) and hard stop (−6 m/s²), so "it yields" and
+//! the stage-0 fallbacks are always representable.
+
+use crate::math::{splitmix64, unit_from, wrap_angle};
+use crate::params::ModelParams;
+
+/// Number of per-step channels stored for every sample.
+pub const CHANNELS: usize = 8;
+
+/// Comfortable-stop deceleration of sample 1, m/s².
+pub const COMFORT_DECEL: f32 = -3.0;
+/// Hard-stop deceleration of sample 2, m/s².
+pub const HARD_DECEL: f32 = -6.0;
+/// Highest sampled acceleration, m/s².
+pub const MAX_SAMPLE_ACCEL: f32 = 3.0;
+/// Below this speed (m/s) an agent counts as standing: draws accelerate only.
+pub const STANDING_SPEED: f32 = 0.5;
+
+/// The state the sampler starts from, in the planning frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AgentInit {
+    /// Position x, m.
+    pub x: f32,
+    /// Position y, m.
+    pub y: f32,
+    /// Heading, rad.
+    pub heading: f32,
+    /// Speed, m/s.
+    pub speed: f32,
+    /// Estimated longitudinal acceleration, m/s².
+    pub accel: f32,
+    /// Estimated yaw rate, rad/s.
+    pub yaw_rate: f32,
+    /// Box length, m.
+    pub length: f32,
+    /// Box width, m.
+    pub width: f32,
+    /// Agent class code (ego: vehicle).
+    pub class: u8,
+    /// Track id.
+    pub id: u32,
+}
+
+impl AgentInit {
+    /// Half diagonal of the box.
+    pub fn radius(&self) -> f32 {
+        0.5 * (self.length * self.length + self.width * self.width).sqrt()
+    }
+}
+
+/// Estimates speed, heading, yaw rate and acceleration from a history
+/// (oldest first) of `(t_s, x, y, heading, speed)`, extrapolating the last
+/// pose to t = 0 at constant velocity when it is older.
+pub fn estimate_state(
+    history: &[(f32, f32, f32, f32, f32)],
+    length: f32,
+    width: f32,
+    class: u8,
+    id: u32,
+) -> AgentInit {
+    let Some(&(t1, x1, y1, h1, v1)) = history.last() else {
+        return AgentInit {
+            length,
+            width,
+            class,
+            id,
+            ..Default::default()
+        };
+    };
+    let (mut accel, mut yaw_rate) = (0.0, 0.0);
+    if history.len() >= 2 {
+        let (t0, _, _, h0, v0) = history[history.len() - 2];
+        let dt = t1 - t0;
+        if dt > 1e-3 {
+            accel = ((v1 - v0) / dt).clamp(HARD_DECEL, MAX_SAMPLE_ACCEL);
+            yaw_rate = (wrap_angle(h1 - h0) / dt).clamp(-1.5, 1.5);
+        }
+    }
+    let gap = (-t1).clamp(0.0, 5.0);
+    let (s, c) = h1.sin_cos();
+    AgentInit {
+        x: x1 + c * v1 * gap,
+        y: y1 + s * v1 * gap,
+        heading: h1,
+        speed: v1,
+        accel,
+        yaw_rate,
+        length,
+        width,
+        class,
+        id,
+    }
+}
+
+/// Read-only view of one node's samples; index with `t * k + sample`.
+#[derive(Clone, Copy)]
+pub struct NodeSamples<'a> {
+    /// Samples K.
+    pub k: usize,
+    /// Steps T.
+    pub t: usize,
+    /// x, m.
+    pub x: &'a [f32],
+    /// y, m.
+    pub y: &'a [f32],
+    /// cos(heading).
+    pub c: &'a [f32],
+    /// sin(heading).
+    pub s: &'a [f32],
+    /// Speed, m/s.
+    pub v: &'a [f32],
+    /// Heading, rad (unwrapped).
+    pub heading: &'a [f32],
+    /// Acceleration over the step, m/s².
+    pub accel: &'a [f32],
+    /// Curvature, 1/m.
+    pub curv: &'a [f32],
+}
+
+/// Every node's K samples over T steps, one contiguous block per node.
+#[derive(Debug, Default)]
+pub struct Samples {
+    /// Nodes in use (ego + actors).
+    pub nodes: usize,
+    /// Samples per node in use.
+    pub k: usize,
+    /// Steps in use.
+    pub t: usize,
+    data: Vec<f32>,
+}
+
+impl Samples {
+    /// Storage for up to `nodes × k × t` (allocated once).
+    pub fn with_capacity(nodes: usize, k: usize, t: usize) -> Samples {
+        Samples {
+            nodes: 0,
+            k: 0,
+            t: 0,
+            data: Vec::with_capacity(nodes * k * t * CHANNELS),
+        }
+    }
+
+    /// Sets the shape in use; grows storage only past the capacity.
+    pub fn reshape(&mut self, nodes: usize, k: usize, t: usize) {
+        self.nodes = nodes;
+        self.k = k;
+        self.t = t;
+        self.data.resize(nodes * k * t * CHANNELS, 0.0);
+    }
+
+    /// Floats per node block.
+    pub fn block_len(&self) -> usize {
+        self.k * self.t * CHANNELS
+    }
+
+    /// All node blocks in use, for filling in parallel (chunk by `block_len`).
+    pub fn data_mut(&mut self) -> &mut [f32] {
+        &mut self.data
+    }
+
+    /// View of a node block filled by [`sample_node`].
+    pub fn view_of(block: &[f32], k: usize, t: usize) -> NodeSamples<'_> {
+        view(block, k, t)
+    }
+
+    /// Mutable block of one node.
+    pub fn block_mut(&mut self, n: usize) -> &mut [f32] {
+        let b = self.block_len();
+        &mut self.data[n * b..(n + 1) * b]
+    }
+
+    /// View of node `n`.
+    pub fn node(&self, n: usize) -> NodeSamples<'_> {
+        let b = self.block_len();
+        view(&self.data[n * b..(n + 1) * b], self.k, self.t)
+    }
+}
+
+fn view(block: &[f32], k: usize, t: usize) -> NodeSamples<'_> {
+    let m = k * t;
+    NodeSamples {
+        k,
+        t,
+        x: &block[0..m],
+        y: &block[m..2 * m],
+        c: &block[2 * m..3 * m],
+        s: &block[3 * m..4 * m],
+        v: &block[4 * m..5 * m],
+        heading: &block[5 * m..6 * m],
+        accel: &block[6 * m..7 * m],
+        curv: &block[7 * m..8 * m],
+    }
+}
+
+/// Control profile of one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Profile {
+    accel: f32,
+    kappa0: f32,
+    kappa_rate: f32,
+}
+
+/// Curvature bound at speed `v`: `min(κ_max, a_lat / v²)`.
+#[inline]
+pub fn kappa_bound(p: &ModelParams, v: f32) -> f32 {
+    p.kappa_max.min(p.a_lat_max / (v * v).max(1e-6))
+}
+
+fn profile(init: &AgentInit, p: &ModelParams, k: usize, kk: usize, seed: u64) -> Profile {
+    let v = init.speed;
+    let kr = kappa_bound(p, v.max(2.0));
+    let kappa_now = (init.yaw_rate / v.max(1.0)).clamp(-kr, kr);
+    let keep = Profile {
+        accel: 0.0,
+        kappa0: kappa_now,
+        kappa_rate: 0.0,
+    };
+    match k {
+        0 => return keep,
+        1 => {
+            return Profile {
+                accel: COMFORT_DECEL,
+                ..keep
+            }
+        }
+        2 => {
+            return Profile {
+                accel: HARD_DECEL,
+                ..keep
+            }
+        }
+        _ => {}
+    }
+    let j = (k - 3) as u64;
+    let m = (kk - 3).max(1) as f32;
+    // R3 low-discrepancy sequence with seeded offsets.
+    let o1 = unit_from(splitmix64(seed));
+    let o2 = unit_from(splitmix64(seed ^ 0xa5a5));
+    let o3 = unit_from(splitmix64(seed ^ 0x5a5a_5a5a));
+    let frac = |o: f32, a: f64| ((o as f64 + j as f64 * a).fract()) as f32;
+    let u1 = frac(o1, 0.819_172_513_396_164_4);
+    let u2 = frac(o2, 0.671_043_606_703_789_2);
+    let u3 = frac(o3, 0.549_700_477_901_970_4);
+    let lo = if v < STANDING_SPEED { 0.0 } else { HARD_DECEL };
+    let accel = lo + u1 * (MAX_SAMPLE_ACCEL - lo);
+    // Stratified mode: straight 30 %, arc 20 %, Euler spiral 50 %.
+    let u0 = (j as f32 + 0.5) / m;
+    let reach = (v.max(2.0) * p.dt * p.horizon as f32).max(5.0);
+    if u0 < 0.3 {
+        Profile {
+            accel,
+            kappa0: 0.0,
+            kappa_rate: 0.0,
+        }
+    } else if u0 < 0.5 {
+        Profile {
+            accel,
+            kappa0: kappa_now + (2.0 * u2 - 1.0) * kr,
+            kappa_rate: 0.0,
+        }
+    } else {
+        Profile {
+            accel,
+            kappa0: kappa_now + (2.0 * u2 - 1.0) * kr,
+            kappa_rate: (2.0 * u3 - 1.0) * 2.0 * kr / reach,
+        }
+    }
+}
+
+/// Rotates (c, s) by a small angle `a` (|a| ≲ 0.3) with a 5th-order series.
+#[inline(always)]
+fn rotate_small(c: f32, s: f32, a: f32) -> (f32, f32) {
+    let a2 = a * a;
+    let ca = 1.0 - a2 * (0.5 - a2 * (1.0 / 24.0));
+    let sa = a * (1.0 - a2 * (1.0 / 6.0 - a2 * (1.0 / 120.0)));
+    (c * ca - s * sa, s * ca + c * sa)
+}
+
+/// Fills one node's block with its K samples over T steps. `seed` should
+/// already be mixed with the node index.
+pub fn sample_node(
+    init: &AgentInit,
+    p: &ModelParams,
+    k: usize,
+    t: usize,
+    seed: u64,
+    block: &mut [f32],
+) {
+    let m = k * t;
+    let (x, rest) = block.split_at_mut(m);
+    let (y, rest) = rest.split_at_mut(m);
+    let (cc, rest) = rest.split_at_mut(m);
+    let (ss, rest) = rest.split_at_mut(m);
+    let (vv, rest) = rest.split_at_mut(m);
+    let (hh, rest) = rest.split_at_mut(m);
+    let (aa, kap) = rest.split_at_mut(m);
+    let dt = p.dt;
+    let (s0, c0) = init.heading.sin_cos();
+    for n in 0..k {
+        let pr = profile(init, p, n, k, seed);
+        let (mut px, mut py, mut c, mut s) = (init.x, init.y, c0, s0);
+        let (mut v, mut h, mut arc) = (init.speed.max(0.0), init.heading, 0.0f32);
+        for step in 0..t {
+            let v1 = (v + pr.accel * dt).max(0.0);
+            let a_eff = (v1 - v) / dt;
+            let vm = 0.5 * (v + v1);
+            let ds = vm * dt;
+            let bound = kappa_bound(p, vm);
+            let kappa = (pr.kappa0 + pr.kappa_rate * (arc + 0.5 * ds)).clamp(-bound, bound);
+            let dth = kappa * ds;
+            let (cm, sm) = rotate_small(c, s, 0.5 * dth);
+            px += ds * cm;
+            py += ds * sm;
+            (c, s) = rotate_small(cm, sm, 0.5 * dth);
+            h += dth;
+            arc += ds;
+            v = v1;
+            let i = step * k + n;
+            x[i] = px;
+            y[i] = py;
+            cc[i] = c;
+            ss[i] = s;
+            vv[i] = v;
+            hh[i] = h;
+            aa[i] = a_eff;
+            kap[i] = kappa;
+        }
+    }
+}
+
+/// Seed of node `n`'s stream.
+pub fn node_seed(seed: u64, n: usize) -> u64 {
+    splitmix64(seed ^ splitmix64(n as u64 + 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(init: AgentInit, k: usize) -> (Samples, ModelParams) {
+        let p = ModelParams::default();
+        let t = p.horizon as usize;
+        let mut s = Samples::with_capacity(1, k, t);
+        s.reshape(1, k, t);
+        sample_node(&init, &p, k, t, node_seed(1, 0), s.block_mut(0));
+        (s, p)
+    }
+
+    #[test]
+    fn fixed_samples_and_bounds() {
+        let init = AgentInit {
+            speed: 20.0,
+            length: 4.5,
+            width: 2.0,
+            ..Default::default()
+        };
+        let (s, p) = run(init, 100);
+        let n = s.node(0);
+        let last = (n.t - 1) * n.k;
+        // Keep speed: 20 m/s for 3 s along +x.
+        assert!((n.x[last] - 60.0).abs() < 1e-3 && n.y[last].abs() < 1e-4);
+        assert!((n.v[last] - 20.0).abs() < 1e-5);
+        // Comfortable stop reaches 20 - 9 = 11 m/s; hard stop 20 - 18 = 2 m/s.
+        assert!((n.v[last + 1] - 11.0).abs() < 1e-4);
+        assert!((n.v[last + 2] - 2.0).abs() < 1e-4);
+        for i in 0..n.k * n.t {
+            assert!(n.v[i] >= 0.0);
+            let vm = n.v[i];
+            assert!(n.curv[i].abs() <= kappa_bound(&p, vm * 0.5).max(kappa_bound(&p, vm)) + 1e-6);
+            assert!(((n.c[i] * n.c[i] + n.s[i] * n.s[i]) - 1.0).abs() < 1e-4);
+        }
+        // Lateral spread is bounded by a_lat: |y| ≤ 0.5·4·3² = 18 m.
+        let max_y = (0..n.k).map(|j| n.y[last + j].abs()).fold(0.0, f32::max);
+        assert!(max_y < 18.5, "{max_y}");
+        assert!(max_y > 1.0, "samples should spread sideways: {max_y}");
+    }
+
+    #[test]
+    fn standing_agent_draws_accelerations() {
+        let init = AgentInit {
+            speed: 0.0,
+            length: 4.5,
+            width: 2.0,
+            ..Default::default()
+        };
+        let (s, _) = run(init, 50);
+        let n = s.node(0);
+        let last = (n.t - 1) * n.k;
+        let moving = (3..n.k).filter(|&j| n.v[last + j] > 0.5).count();
+        assert!(moving >= 40, "{moving}");
+    }
+
+    #[test]
+    fn same_seed_same_samples() {
+        let init = AgentInit {
+            speed: 12.0,
+            yaw_rate: 0.1,
+            length: 4.5,
+            width: 2.0,
+            ..Default::default()
+        };
+        let (a, _) = run(init, 60);
+        let (b, _) = run(init, 60);
+        assert_eq!(a.node(0).x, b.node(0).x);
+    }
+}

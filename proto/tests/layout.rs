@@ -1,0 +1,72 @@
+//! Pins the wire layout: sizes, alignments and field offsets are a public
+//! contract (the Python mirror and C users depend on them).
+
+use rp_proto::*;
+use std::mem::{align_of, offset_of, size_of};
+
+#[test]
+fn sizes_and_alignments() {
+    assert_eq!((size_of::<Pose>(), align_of::<Pose>()), (24, 8));
+    assert_eq!(
+        (size_of::<AgentState>(), align_of::<AgentState>()),
+        (256, 8)
+    );
+    assert_eq!((size_of::<Point2>(), align_of::<Point2>()), (8, 4));
+    assert_eq!(size_of::<Lane>(), 264);
+    assert_eq!(size_of::<Obstacle>(), 20);
+    assert_eq!(size_of::<Goal>(), 260);
+    assert_eq!((size_of::<PlanParams>(), align_of::<PlanParams>()), (40, 8));
+    assert_eq!(size_of::<Waypoint>(), 28);
+    assert_eq!(size_of::<PreviousPlan>(), 1404);
+    assert_eq!(size_of::<SceneHeader>(), 48);
+    assert_eq!(
+        (size_of::<SceneSnapshot>(), align_of::<SceneSnapshot>()),
+        (20824, 8)
+    );
+    assert_eq!(size_of::<CostBreakdown>(), 24);
+    assert_eq!(size_of::<ActorPrediction>(), 1228);
+    assert_eq!(
+        (size_of::<PlanResponse>(), align_of::<PlanResponse>()),
+        (80208, 8)
+    );
+}
+
+#[test]
+fn field_offsets() {
+    assert_eq!(offset_of!(AgentState, history_len), 5);
+    assert_eq!(offset_of!(AgentState, length), 8);
+    assert_eq!(offset_of!(AgentState, history), 16);
+    assert_eq!(offset_of!(PlanParams, k_cond), 6);
+    assert_eq!(offset_of!(PlanParams, lambda_b), 12);
+    assert_eq!(offset_of!(PlanParams, seed), 32);
+    assert_eq!(offset_of!(SceneHeader, deadline_ns), 32);
+    assert_eq!(offset_of!(SceneHeader, flags), 40);
+    assert_eq!(offset_of!(SceneHeader, num_actors), 44);
+    assert_eq!(offset_of!(SceneSnapshot, params), 48);
+    assert_eq!(offset_of!(SceneSnapshot, ego), 88);
+    assert_eq!(offset_of!(SceneSnapshot, actors), 344);
+    assert_eq!(offset_of!(SceneSnapshot, goal), 16728);
+    assert_eq!(offset_of!(SceneSnapshot, lanes), 16988);
+    assert_eq!(offset_of!(SceneSnapshot, obstacles), 19100);
+    assert_eq!(offset_of!(SceneSnapshot, prev_plan), 19420);
+    assert_eq!(offset_of!(PlanResponse, status), 24);
+    assert_eq!(offset_of!(PlanResponse, reject_reason), 28);
+    assert_eq!(offset_of!(PlanResponse, lbp_iterations), 40);
+    assert_eq!(offset_of!(PlanResponse, stamp_ns), 64);
+    assert_eq!(offset_of!(PlanResponse, stage_ns), 96);
+    assert_eq!(offset_of!(PlanResponse, cost), 192);
+    assert_eq!(offset_of!(PlanResponse, waypoints), 216);
+    assert_eq!(offset_of!(PlanResponse, predictions), 1616);
+    assert_eq!(offset_of!(ActorPrediction, probability), 16);
+    assert_eq!(offset_of!(ActorPrediction, trajectories), 28);
+}
+
+#[test]
+fn type_names_carry_the_version() {
+    use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+    // SAFETY: type_name only returns the static name set by the derive.
+    let (s, p) = unsafe { (SceneSnapshot::type_name(), PlanResponse::type_name()) };
+    assert_eq!(s, SCENE_TYPE_NAME);
+    assert_eq!(p, PLAN_TYPE_NAME);
+    assert!(s.ends_with(&format!("v{WIRE_VERSION}")));
+}

@@ -1,0 +1,240 @@
+//! Hostile and degenerate inputs get typed rejections naming the field;
+//! random bytes never panic the validator.
+
+use proptest::prelude::*;
+use rp_proto::*;
+
+const STAMP: u64 = 5_000_000_000;
+
+fn pose(t: f64, x: f32, y: f32, v: f32) -> PoseSpec {
+    PoseSpec {
+        t,
+        x,
+        y,
+        heading: 0.0,
+        speed: v,
+    }
+}
+
+fn agent(id: u32, x: f32, y: f32, v: f32) -> Agent {
+    Agent {
+        id,
+        class: AgentClass::Vehicle,
+        length: 4.5,
+        width: 2.0,
+        history: vec![
+            pose(-0.2, x - 0.2 * v, y, v),
+            pose(-0.1, x - 0.1 * v, y, v),
+            pose(0.0, x, y, v),
+        ],
+    }
+}
+
+fn scene() -> Scene {
+    Scene {
+        seq: 1,
+        client_id: 2,
+        flags: 0,
+        ego: agent(0, 0.0, 0.0, 10.0),
+        actors: vec![agent(1, 20.0, 3.5, 10.0), agent(2, -15.0, 3.5, 12.0)],
+        goal: GoalSpec::Lane {
+            points: vec![[-50.0, 3.5], [200.0, 3.5]],
+        },
+        lanes: vec![LaneSpec {
+            speed_limit: 14.0,
+            points: vec![[-100.0, 0.0], [200.0, 0.0]],
+        }],
+        obstacles: vec![],
+        params: ParamOverrides::default(),
+        prev_plan: vec![],
+    }
+}
+
+fn snap_of(s: &Scene) -> Box<SceneSnapshot> {
+    let mut out = SceneSnapshot::new_boxed();
+    s.write_snapshot(STAMP, STAMP + 50_000_000, &mut out)
+        .expect("valid scene");
+    out
+}
+
+fn reject(s: &SceneSnapshot) -> Rejection {
+    validate(s).expect_err("must be rejected")
+}
+
+#[test]
+fn valid_scene_passes_and_round_trips() {
+    let s = scene();
+    let snap = snap_of(&s);
+    validate(&snap).unwrap();
+    let back = Scene::from_snapshot(&snap).unwrap();
+    assert_eq!(back.actors.len(), 2);
+    assert_eq!(back.ego.history.len(), 3);
+    assert!((back.ego.history[0].t + 0.2).abs() < 1e-9);
+    assert_eq!(back.goal, s.goal);
+    let again = snap_of(&back);
+    assert_eq!(*again, *snap);
+}
+
+#[test]
+fn json_scene_loads() {
+    let text = serde_json::to_string(&scene()).unwrap();
+    assert_eq!(Scene::from_json(&text).unwrap(), scene());
+    assert!(Scene::from_json("{\"ego\": 3}").is_err());
+}
+
+#[test]
+fn nan_and_inf_are_rejected_with_the_field() {
+    let mut snap = snap_of(&scene());
+    snap.actors[1].history[2].x = f32::NAN;
+    let r = reject(&snap);
+    assert_eq!(
+        (r.reason, r.field, r.index as usize),
+        (reason::NON_FINITE, field::ACTOR_POSE_X, MAX_HISTORY + 2)
+    );
+    let mut snap = snap_of(&scene());
+    snap.ego.history[0].speed = f32::INFINITY;
+    let r = reject(&snap);
+    assert_eq!(
+        (r.reason, r.field, r.index),
+        (reason::NON_FINITE, field::EGO_POSE_SPEED, 0)
+    );
+    let mut snap = snap_of(&scene());
+    snap.params.lambda_b = f32::NAN;
+    assert_eq!(reject(&snap).field, field::PARAMS_LAMBDA_B);
+    assert!(reject(&snap).to_string().contains("params.lambda_b"));
+}
+
+#[test]
+fn counts_over_capacity_are_rejected() {
+    let mut s = scene();
+    s.actors = (0..65)
+        .map(|i| agent(i, 10.0 * i as f32, 7.0, 5.0))
+        .collect();
+    let mut out = SceneSnapshot::new_boxed();
+    let r = s.write_snapshot(STAMP, STAMP + 1, &mut out).unwrap_err();
+    assert_eq!(
+        (r.reason, r.field),
+        (reason::OVER_CAPACITY, field::HEADER_NUM_ACTORS)
+    );
+    let mut snap = snap_of(&scene());
+    snap.header.num_actors = 65;
+    assert_eq!(reject(&snap).reason, reason::OVER_CAPACITY);
+    let mut snap = snap_of(&scene());
+    snap.actors[0].history_len = 11;
+    let r = reject(&snap);
+    assert_eq!(
+        (r.reason, r.field, r.index),
+        (reason::OVER_CAPACITY, field::ACTOR_HISTORY_LEN, 0)
+    );
+    let mut snap = snap_of(&scene());
+    snap.lanes[0].num_points = 40;
+    assert_eq!(reject(&snap).field, field::LANE_NUM_POINTS);
+    let mut snap = snap_of(&scene());
+    snap.actors[1].history_len = 0;
+    assert_eq!(reject(&snap).reason, reason::TOO_FEW);
+}
+
+#[test]
+fn bad_sizes_speeds_and_coordinates_are_rejected() {
+    for (len, wid, f) in [
+        (0.0, 2.0, field::ACTOR_LENGTH),
+        (-1.0, 2.0, field::ACTOR_LENGTH),
+        (4.0, 0.0, field::ACTOR_WIDTH),
+        (31.0, 2.0, field::ACTOR_LENGTH),
+    ] {
+        let mut snap = snap_of(&scene());
+        snap.actors[0].length = len;
+        snap.actors[0].width = wid;
+        let r = reject(&snap);
+        assert_eq!(
+            (r.reason, r.field),
+            (reason::OUT_OF_RANGE, f),
+            "{len} {wid}"
+        );
+    }
+    let mut snap = snap_of(&scene());
+    snap.actors[1].history[2].speed = 100.5;
+    assert_eq!(
+        (reject(&snap).reason, reject(&snap).field),
+        (reason::OUT_OF_RANGE, field::ACTOR_POSE_SPEED)
+    );
+    let mut snap = snap_of(&scene());
+    snap.actors[1].history[2].speed = -0.1;
+    assert_eq!(reject(&snap).field, field::ACTOR_POSE_SPEED);
+    let mut snap = snap_of(&scene());
+    snap.ego.history[2].y = 10_000.5;
+    assert_eq!(
+        (reject(&snap).reason, reject(&snap).field),
+        (reason::OUT_OF_RANGE, field::EGO_POSE_Y)
+    );
+}
+
+#[test]
+fn stamps_deadline_codes_magic_version() {
+    let mut snap = snap_of(&scene());
+    snap.actors[0].history[1].stamp_ns = snap.actors[0].history[0].stamp_ns;
+    assert_eq!(reject(&snap).reason, reason::NON_MONOTONIC);
+    let mut snap = snap_of(&scene());
+    snap.header.deadline_ns = snap.header.stamp_ns - 1;
+    assert_eq!(
+        (reject(&snap).reason, reject(&snap).field),
+        (reason::DEADLINE_BEFORE_STAMP, field::HEADER_DEADLINE)
+    );
+    let mut snap = snap_of(&scene());
+    snap.params.mode = 9;
+    assert_eq!(
+        (reject(&snap).reason, reject(&snap).field),
+        (reason::UNKNOWN_CODE, field::PARAMS_MODE)
+    );
+    let mut snap = snap_of(&scene());
+    snap.header.magic = 0xdead_beef;
+    assert_eq!(reject(&snap).reason, reason::BAD_MAGIC);
+    let mut snap = snap_of(&scene());
+    snap.header.version = 2;
+    assert_eq!(reject(&snap).reason, reason::BAD_VERSION);
+    let mut snap = snap_of(&scene());
+    snap.actors[1].class = 7;
+    assert_eq!(reject(&snap).field, field::ACTOR_CLASS);
+    let mut snap = snap_of(&scene());
+    snap.header.flags = 0x80;
+    assert_eq!(reject(&snap).field, field::HEADER_FLAGS);
+    let mut s = scene();
+    s.params.mode = Some("fastest".into());
+    let mut out = SceneSnapshot::new_boxed();
+    assert_eq!(
+        s.write_snapshot(STAMP, STAMP + 1, &mut out)
+            .unwrap_err()
+            .field,
+        field::PARAMS_MODE
+    );
+}
+
+#[test]
+fn overrides_keep_explicit_zero() {
+    let mut s = scene();
+    s.params.lambda_b = Some(0.0);
+    s.params.seed = Some(0);
+    let snap = snap_of(&s);
+    assert_ne!(snap.params.override_mask & overrides::LAMBDA_B, 0);
+    assert_ne!(snap.params.override_mask & overrides::SEED, 0);
+    let back = Scene::from_snapshot(&snap).unwrap();
+    assert_eq!(back.params.lambda_b, Some(0.0));
+    assert_eq!(back.params.lambda_c, None);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512), offsets in proptest::collection::vec(0usize..20824, 0..512)) {
+        let mut snap = snap_of(&scene());
+        // SAFETY: SceneSnapshot is plain data; any byte pattern is a valid value.
+        let raw = unsafe { std::slice::from_raw_parts_mut((&mut *snap as *mut SceneSnapshot).cast::<u8>(), std::mem::size_of::<SceneSnapshot>()) };
+        for (b, o) in bytes.iter().zip(&offsets) {
+            raw[*o] = *b;
+        }
+        let _ = validate(&snap);
+        if validate(&snap).is_ok() {
+            prop_assert!(Scene::from_snapshot(&snap).is_ok());
+        }
+    }
+}
