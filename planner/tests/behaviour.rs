@@ -1,0 +1,212 @@
+//! Whole-engine behaviour: invariance to moving the scene, bit-identical
+//! replay, degenerate scenes, hostile snapshots, and the paper's merge.
+
+mod common;
+use common::*;
+use proptest::prelude::*;
+use rp_planner::{Engine, EngineConfig};
+use rp_proto::*;
+
+fn engine(threads: usize) -> Engine {
+    Engine::new(EngineConfig { threads, ..Default::default() }).unwrap()
+}
+
+fn close(a: f32, b: f32, tol: f32) -> bool {
+    (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+}
+
+#[test]
+fn moving_the_whole_scene_changes_nothing() {
+    let mut e = engine(1);
+    for name in ["lane_merge.json", "unprotected_left.json"] {
+        let s = example(name);
+        let base = e.plan_scene(&s, None).unwrap();
+        for (th, dx, dy) in [(0.0, 500.0, -300.0), (1.3, -40.0, 75.0), (-2.7, 2000.0, 1500.0)] {
+            let moved = e.plan_scene(&transform(&s, th, dx, dy), None).unwrap();
+            assert_eq!(moved.chosen_index, base.chosen_index, "{name} {th}");
+            let (c0, c1) = (base.cost, moved.cost);
+            for (a, b) in [(c0.unary, c1.unary), (c0.goal, c1.goal), (c0.interaction, c1.interaction), (c0.actor, c1.actor), (c0.total, c1.total)] {
+                assert!(close(a, b, 2e-3), "{name}: {a} vs {b}");
+            }
+            // The plan moves with the scene.
+            let w0 = base.waypoints.last().unwrap();
+            let w1 = moved.waypoints.last().unwrap();
+            let (sn, cs) = th.sin_cos();
+            assert!((cs * w0.x - sn * w0.y + dx - w1.x).abs() < 0.05);
+            assert!((sn * w0.x + cs * w0.y + dy - w1.y).abs() < 0.05);
+        }
+    }
+}
+
+#[test]
+fn same_snapshot_and_seed_give_bit_identical_plans() {
+    let s = example("lane_merge.json");
+    let snap = s.to_snapshot(FILE_STAMP_NS, u64::MAX / 2).unwrap();
+    let mut outs = Vec::new();
+    for threads in [1, 2, 1] {
+        let mut e = engine(threads);
+        let mut out = PlanResponse::new_boxed();
+        e.plan(&snap, &mut out);
+        outs.push(out);
+    }
+    for o in &outs[1..] {
+        assert_eq!(o.chosen_index, outs[0].chosen_index);
+        assert_eq!(o.waypoints(), outs[0].waypoints());
+        assert_eq!(o.cost, outs[0].cost);
+        assert_eq!(o.lbp_residual.to_bits(), outs[0].lbp_residual.to_bits());
+        assert_eq!(o.predictions(), outs[0].predictions());
+    }
+    // A different seed gives different samples.
+    let mut s2 = s.clone();
+    s2.params.seed = Some(12345);
+    let mut e = engine(1);
+    let a = e.plan_scene(&s, None).unwrap();
+    let b = e.plan_scene(&s2, None).unwrap();
+    assert_ne!(a.cost, b.cost);
+}
+
+fn assert_plans(p: &Plan) {
+    assert_eq!(p.status, "ok");
+    assert_eq!(p.stage, 2);
+    assert_eq!(p.waypoints.len(), 30);
+    for w in &p.waypoints {
+        assert!(w.x.is_finite() && w.y.is_finite() && w.speed >= 0.0 && w.heading.is_finite());
+    }
+}
+
+#[test]
+fn degenerate_scenes_plan_normally() {
+    let mut e = engine(1);
+    let empty = e.plan_scene(&example("empty_road.json"), None).unwrap();
+    assert_plans(&empty);
+    assert_eq!(empty.edges, [0, 0, 0]);
+    assert!(empty.predictions.is_empty());
+    let deg = e.plan_scene(&example("degenerate.json"), None).unwrap();
+    assert_plans(&deg);
+    assert_eq!(deg.predictions.len(), 1);
+    // Goal behind a moving ego: it still plans (and slows rather than
+    // driving on at full speed).
+    let mut behind = scene(agent(0, 0.0, 0.0, 0.0, 10.0), vec![]);
+    behind.goal = GoalSpec::Point { x: -30.0, y: 0.0 };
+    let p = e.plan_scene(&behind, None).unwrap();
+    assert_plans(&p);
+    assert!(p.waypoints.last().unwrap().speed < 10.0);
+    // An actor with only its current pose.
+    let mut one = agent(5, 20.0, 0.0, std::f32::consts::PI, 8.0);
+    one.history.drain(..2);
+    let p = e.plan_scene(&scene(agent(0, 0.0, 0.0, 0.0, 0.0), vec![one]), None).unwrap();
+    assert_plans(&p);
+}
+
+fn rejected(snap: &SceneSnapshot) -> (u16, u16) {
+    let mut e = engine(1);
+    let mut out = PlanResponse::new_boxed();
+    e.plan(snap, &mut out);
+    assert_eq!(out.status, status::REJECTED);
+    assert_eq!(out.num_waypoints, 0);
+    (out.reject_reason, out.reject_field)
+}
+
+#[test]
+fn hostile_snapshots_are_rejected() {
+    let good = example("lane_merge.json").to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1_000_000_000).unwrap();
+    let mut s = good.clone();
+    s.actors[2].history[1].y = f32::NAN;
+    assert_eq!(rejected(&s), (reason::NON_FINITE, field::ACTOR_POSE_Y));
+    let mut s = good.clone();
+    s.ego.length = f32::INFINITY;
+    assert_eq!(rejected(&s), (reason::NON_FINITE, field::EGO_LENGTH));
+    let mut s = good.clone();
+    s.header.num_actors = 65;
+    assert_eq!(rejected(&s), (reason::OVER_CAPACITY, field::HEADER_NUM_ACTORS));
+    let mut s = good.clone();
+    s.actors[0].width = 0.0;
+    assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_WIDTH));
+    let mut s = good.clone();
+    s.actors[0].length = -4.0;
+    assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_LENGTH));
+    let mut s = good.clone();
+    s.actors[1].history[4].speed = 120.0;
+    assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_POSE_SPEED));
+    let mut s = good.clone();
+    s.actors[1].history[4].x = 12_000.0;
+    assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_POSE_X));
+    let mut s = good.clone();
+    s.header.deadline_ns = s.header.stamp_ns - 5;
+    assert_eq!(rejected(&s), (reason::DEADLINE_BEFORE_STAMP, field::HEADER_DEADLINE));
+}
+
+#[test]
+fn expired_and_echo() {
+    let mut e = engine(1);
+    let mut out = PlanResponse::new_boxed();
+    // Stamped long ago: its deadline has passed.
+    let snap = example("lane_merge.json").to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1000).unwrap();
+    e.plan(&snap, &mut out);
+    assert_eq!(out.status, status::EXPIRED);
+    let mut s = example("lane_merge.json");
+    s.flags = flags::ECHO;
+    s.seq = 77;
+    let snap = s.to_snapshot(FILE_STAMP_NS, u64::MAX / 2).unwrap();
+    e.plan(&snap, &mut out);
+    assert_eq!((out.status, out.seq), (status::ECHO, 77));
+}
+
+#[test]
+fn short_budget_degrades_to_a_lower_stage() {
+    let mut e = engine(1);
+    let s = example("highway_cruise_32.json");
+    // Warm the cost model, then give far less than a full plan needs.
+    let full = e.plan_scene(&s, None).unwrap();
+    assert_eq!(full.stage, 2);
+    let mut out = PlanResponse::new_boxed();
+    e.plan_scene_into(&s, Some(1_000_000), &mut out).unwrap();
+    assert_eq!(out.status, status::OK);
+    assert!(out.stage < 2 || out.stop_reason == stop_reason::DEADLINE, "stage {}", out.stage);
+    assert_eq!(out.num_waypoints, 30);
+}
+
+#[test]
+fn reactive_merges_where_nonreactive_waits() {
+    let mut e = engine(1);
+    let s = example("lane_merge.json");
+    let mut r = s.clone();
+    r.params.mode = Some("reactive".into());
+    let mut n = s.clone();
+    n.params.mode = Some("nonreactive".into());
+    let pr = e.plan_scene(&r, None).unwrap();
+    let pn = e.plan_scene(&n, None).unwrap();
+    let yr = pr.waypoints.last().unwrap().y;
+    let yn = pn.waypoints.last().unwrap().y;
+    assert!(yr > 2.5, "reactive should end in the target lane (y = 3.5): {yr}");
+    assert!(yn < 1.5, "non-reactive should stay out of the target lane: {yn}");
+    // The neighbour is predicted to yield under the reactive plan.
+    let neighbour = &pr.predictions[0];
+    assert_eq!(neighbour.id, 1);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    #[test]
+    fn random_snapshots_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..64), offsets in proptest::collection::vec(0usize..20824, 0..64), seed in any::<u64>()) {
+        let s = example("unprotected_left.json");
+        let mut snap = s.to_snapshot(FILE_STAMP_NS, u64::MAX / 2).unwrap();
+        snap.params.seed = seed;
+        snap.params.num_samples = 12;
+        // SAFETY: SceneSnapshot is plain data; any byte pattern is a valid value.
+        let raw = unsafe { std::slice::from_raw_parts_mut((&mut *snap as *mut SceneSnapshot).cast::<u8>(), std::mem::size_of::<SceneSnapshot>()) };
+        for (b, o) in bytes.iter().zip(&offsets) {
+            raw[*o] = *b;
+        }
+        let mut e = engine(1);
+        let mut out = PlanResponse::new_boxed();
+        e.plan(&snap, &mut out);
+        let ok = validate(&snap).is_ok();
+        prop_assert_eq!(out.status == status::REJECTED, !ok);
+        if out.status == status::OK {
+            for w in out.waypoints() {
+                prop_assert!(w.x.is_finite() && w.y.is_finite() && w.speed >= 0.0);
+            }
+        }
+    }
+}

@@ -1,0 +1,238 @@
+//! The engine's inference against brute-force enumeration on scenes small
+//! enough to enumerate (≤ 4 nodes, K ≤ 8), and its objectives recomputed
+//! from the dumped terms.
+
+mod common;
+use common::*;
+use rp_planner::{Engine, EngineConfig, Explanation};
+use rp_proto::*;
+
+/// Exact marginals and ego-conditionals from the dumped unaries and edge
+/// energies, by enumerating every joint assignment.
+fn brute_force(ex: &Explanation) -> (Vec<Vec<f64>>, Vec<Vec<Vec<f64>>>) {
+    let n = ex.nodes.len();
+    let k = ex.params.num_samples as usize;
+    let total = k.pow(n as u32);
+    let mut energies = Vec::with_capacity(total);
+    let mut assign = vec![0usize; n];
+    for idx in 0..total {
+        let mut r = idx;
+        for a in assign.iter_mut() {
+            *a = r % k;
+            r /= k;
+        }
+        let mut e: f64 = (0..n).map(|i| ex.nodes[i].unary[assign[i]] as f64).sum();
+        for ed in &ex.edges {
+            e += ed.energy[assign[ed.i]][assign[ed.j]] as f64;
+        }
+        energies.push(e);
+    }
+    let mn = energies.iter().cloned().fold(f64::INFINITY, f64::min);
+    let mut marg = vec![vec![0.0; k]; n];
+    let mut pair0 = vec![vec![vec![0.0; k]; k]; n]; // [i][a][b] = p(y0=a, yi=b)
+    let mut z = 0.0;
+    for (idx, e) in energies.iter().enumerate() {
+        let w = (-(e - mn)).exp();
+        z += w;
+        let mut r = idx;
+        for a in assign.iter_mut() {
+            *a = r % k;
+            r /= k;
+        }
+        for i in 0..n {
+            marg[i][assign[i]] += w;
+            pair0[i][assign[0]][assign[i]] += w;
+        }
+    }
+    for m in marg.iter_mut() {
+        for v in m.iter_mut() {
+            *v /= z;
+        }
+    }
+    let cond = pair0
+        .iter()
+        .map(|rows| {
+            rows.iter()
+                .map(|row| {
+                    let s: f64 = row.iter().sum();
+                    row.iter().map(|v| v / s).collect()
+                })
+                .collect()
+        })
+        .collect();
+    (marg, cond)
+}
+
+fn explain(s: &Scene) -> (Plan, Explanation) {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    e.explain(s).unwrap()
+}
+
+fn small(mut s: Scene, k: u16) -> Scene {
+    s.params.samples = Some(k);
+    s
+}
+
+/// Ego driving ahead; three actors each near the ego's samples but moving
+/// apart from one another: the interaction graph is a star.
+fn star_scene() -> Scene {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    scene(
+        agent(0, 0.0, 0.0, 0.0, 8.0),
+        vec![agent(1, 14.0, 7.0, FRAC_PI_2, 3.0), agent(2, 14.0, -7.0, -FRAC_PI_2, 3.0), agent(3, -8.0, 0.0, PI, 2.0)],
+    )
+}
+
+/// Ego and two actors in the next lane close to each other: a triangle.
+fn loopy_scene() -> Scene {
+    scene(agent(0, 0.0, 0.0, 0.0, 8.0), vec![agent(1, 9.0, 3.5, 0.0, 6.0), agent(2, -7.0, 3.5, 0.0, 9.0)])
+}
+
+fn max_diff(a: &[f32], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn tree_marginals_and_conditionals_are_exact() {
+    let (plan, ex) = explain(&small(star_scene(), 7));
+    assert_eq!(plan.stage, 2);
+    assert!(ex.edges.len() >= 2, "need a real star: {:?}", ex.edges.iter().map(|e| (e.i, e.j)).collect::<Vec<_>>());
+    assert!(ex.edges.iter().all(|e| e.i == 0), "star around the ego expected");
+    assert_eq!(ex.lbp.stop_reason, "exact_tree");
+    let (marg, cond) = brute_force(&ex);
+    for i in 0..ex.nodes.len() {
+        let d = max_diff(&ex.beliefs[i], &marg[i]);
+        assert!(d < 1e-4, "node {i} marginal off by {d}");
+    }
+    for c in &ex.conditional {
+        for (a, row) in c.p.iter().enumerate() {
+            let s: f32 = row.iter().sum();
+            assert!((s - 1.0).abs() < 1e-5);
+            let d = max_diff(row, &cond[c.i][a]);
+            assert!(d < 1e-4, "p(y_{} | y_0 = {a}) off by {d}", c.i);
+        }
+    }
+}
+
+/// Loopy graphs: LBP is approximate. We state the tolerance: marginals and
+/// conditionals within 0.1 (max abs), checked on a triangle.
+#[test]
+fn loopy_marginals_are_close() {
+    let (_, ex) = explain(&small(loopy_scene(), 6));
+    let pairs: Vec<_> = ex.edges.iter().map(|e| (e.i, e.j)).collect();
+    assert_eq!(pairs, vec![(0, 1), (0, 2), (1, 2)], "triangle expected");
+    assert_ne!(ex.lbp.stop_reason, "exact_tree");
+    assert!(ex.lbp.converged, "{:?}", ex.lbp);
+    let (marg, cond) = brute_force(&ex);
+    for i in 0..ex.nodes.len() {
+        let d = max_diff(&ex.beliefs[i], &marg[i]);
+        assert!(d < 0.1, "node {i} marginal off by {d}");
+    }
+    for c in &ex.conditional {
+        for (a, row) in c.p.iter().enumerate() {
+            let d = max_diff(row, &cond[c.i][a]);
+            assert!(d < 0.1, "p(y_{} | y_0 = {a}) off by {d}", c.i);
+        }
+    }
+}
+
+/// Recomputes every candidate's reactive cost from the dump.
+fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
+    let k = ex.params.num_samples as usize;
+    let p = &ex.params;
+    (0..k)
+        .map(|a| {
+            let mut f = ex.nodes[0].unary[a] as f64 + p.w_goal as f64 * ex.nodes[0].goal.as_ref().unwrap()[a] as f64;
+            for c in &ex.conditional {
+                let e = ex.edges.iter().find(|e| e.i == 0 && e.j == c.i).unwrap();
+                for b in 0..k {
+                    let pb = c.p[a][b] as f64;
+                    f += p.lambda_b as f64 * pb * e.energy[a][b] as f64;
+                    f += p.lambda_c as f64 * pb * ex.nodes[c.i].unary[b] as f64;
+                }
+            }
+            f
+        })
+        .collect()
+}
+
+#[test]
+fn reactive_cost_recomputed_from_dump() {
+    for s in [example("lane_merge.json"), small(star_scene(), 8), loopy_scene()] {
+        let (plan, ex) = explain(&s);
+        assert_eq!(ex.params.mode, "reactive");
+        let f = reactive_from_dump(&ex);
+        for (a, c) in ex.candidates.iter().enumerate() {
+            assert!((f[a] - c.total as f64).abs() < 1e-3 * (1.0 + f[a].abs()), "candidate {a}: {} vs {}", f[a], c.total);
+        }
+        let best = (0..f.len()).min_by(|&x, &y| f[x].total_cmp(&f[y])).unwrap();
+        assert!(f[ex.chosen] - f[best] < 1e-3 * (1.0 + f[best].abs()));
+        assert_eq!(plan.chosen_index as usize, ex.chosen);
+        assert!((plan.cost.total - ex.candidates[ex.chosen].total).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn interpolated_limits() {
+    for base in [example("lane_merge.json"), small(star_scene(), 10)] {
+        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let k = e.config().params.num_samples.min(base.params.samples.unwrap_or(u16::MAX));
+        let with = |mode: &str, kc: Option<u16>| {
+            let mut s = base.clone();
+            s.params.mode = Some(mode.into());
+            s.params.k = kc;
+            s
+        };
+        let reactive = e.plan_scene(&with("reactive", None), None).unwrap();
+        let interp1 = e.plan_scene(&with("interpolated", Some(1)), None).unwrap();
+        assert_eq!(interp1.chosen_index, reactive.chosen_index);
+        assert!((interp1.cost.total - reactive.cost.total).abs() < 1e-4 * (1.0 + reactive.cost.total.abs()));
+        let nonreactive = e.plan_scene(&with("nonreactive", None), None).unwrap();
+        let interp_k = e.plan_scene(&with("interpolated", Some(k)), None).unwrap();
+        assert!(matches!(nonreactive.lbp.stop_reason.as_str(), "converged" | "exact_tree"));
+        assert_eq!(interp_k.chosen_index, nonreactive.chosen_index);
+        assert!((interp_k.cost.interaction - nonreactive.cost.interaction).abs() < 2e-2 * (1.0 + nonreactive.cost.interaction.abs()));
+    }
+}
+
+#[test]
+fn interaction_matrix_matches_definition() {
+    use rp_planner::energy::{interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch};
+    use rp_planner::sampler::{node_seed, sample_node, AgentInit, Samples};
+    let p = rp_planner::ModelParams::default();
+    let (k, t) = (40usize, p.horizon as usize);
+    let inits = [
+        AgentInit { speed: 10.0, length: 4.5, width: 2.0, ..Default::default() },
+        AgentInit { x: 12.0, y: 3.5, speed: 8.0, length: 5.0, width: 2.2, ..Default::default() },
+        AgentInit { x: 30.0, y: -2.0, heading: 2.5, speed: 6.0, yaw_rate: 0.2, length: 4.0, width: 1.8, ..Default::default() },
+        AgentInit { x: -150.0, y: 40.0, speed: 5.0, length: 4.0, width: 1.8, ..Default::default() },
+    ];
+    let mut s = Samples::with_capacity(4, k, t);
+    s.reshape(4, k, t);
+    let mut bounds: Vec<NodeBounds> = (0..4).map(|_| NodeBounds::with_capacity(k, t)).collect();
+    for n in 0..4 {
+        sample_node(&inits[n], &p, k, t, node_seed(3, n), s.block_mut(n));
+        bounds[n].compute(&s.node(n));
+    }
+    let mut scratch = PairScratch::with_capacity(k);
+    let mut out = vec![0.0; k * k];
+    let mut nonzero_pairs = 0;
+    for i in 0..4 {
+        for j in i + 1..4 {
+            let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+            let any = interaction_matrix(&s.node(i), &s.node(j), &bounds[i], &bounds[j], &g, &p, &mut scratch, &mut out);
+            let mut ref_any = false;
+            for a in 0..k {
+                for b in 0..k {
+                    let want = pair_energy(&s.node(i), a, &s.node(j), b, &g, &p);
+                    ref_any |= want > 0.0;
+                    let got = out[a * k + b];
+                    assert!((got - want).abs() <= 1e-4 * (1.0 + want.abs()), "({i},{j}) a={a} b={b}: {got} vs {want}");
+                }
+            }
+            assert_eq!(any, ref_any);
+            nonzero_pairs += any as usize;
+        }
+    }
+    assert!(nonzero_pairs >= 2 && nonzero_pairs < 6, "{nonzero_pairs}");
+}
