@@ -38,4 +38,8 @@ fn main() {
     }
     let plan = engine.plan_scene(&scene, None).expect("plan");
     println!("{}", serde_json::to_string(&plan.timings_ns).unwrap());
+    if let Ok(dump) = std::env::var("DUMP") {
+        let (_, ex) = engine.explain(&scene).expect("explain");
+        std::fs::write(dump, serde_json::to_string(&ex).unwrap()).unwrap();
+    }
 }

@@ -182,10 +182,10 @@ mod tests {
             let ca = Cuboid::new(Vector::new(a.hl, a.hw));
             let cb = Cuboid::new(Vector::new(b.hl, b.hw));
             let want =
-                query::intersection_test(&parry_pose(&a), &ca, &parry_pose(&b), &cb).unwrap();
+                query::intersection_test(&parry_pose(&a), &ca, &parry_pose(&b), &cb).unwrap().intersecting;
             let got = obb_overlap(&a, &b);
             // Ignore near-touching cases where float rounding decides.
-            let dist = query::distance(&parry_pose(&a), &ca, &parry_pose(&b), &cb).unwrap();
+            let dist = query::distance(&parry_pose(&a), &ca, &parry_pose(&b), &cb).unwrap().distance;
             if dist > 1e-3 || want && dist == 0.0 {
                 assert_eq!(got, want, "{a:?} {b:?} dist={dist}");
             }
@@ -224,10 +224,12 @@ mod tests {
         assert!(obb_overlap(&a, &Obb::new(3.9, 0.0, 0.0, 4.0, 2.0)));
         assert!(!obb_overlap(&a, &Obb::new(4.1, 0.0, 0.0, 4.0, 2.0)));
         // Rotated 45°: corner reach is sqrt(2)·1 = 1.414 beyond its centre.
-        let r = Obb::new(3.3, 0.0, std::f32::consts::FRAC_PI_4, 2.0, 2.0);
+        let r = Obb::new(3.5, 0.0, std::f32::consts::FRAC_PI_4, 2.0, 2.0);
         assert!(!obb_overlap(&a, &r));
-        let r = Obb::new(3.3, 0.0, 0.0, 2.0, 2.0);
+        let r = Obb::new(3.3, 0.0, std::f32::consts::FRAC_PI_4, 2.0, 2.0);
         assert!(obb_overlap(&a, &r));
+        assert!(obb_overlap(&a, &Obb::new(2.9, 0.0, 0.0, 2.0, 2.0)));
+        assert!(!obb_overlap(&a, &Obb::new(3.1, 0.0, 0.0, 2.0, 2.0)));
     }
 
     #[test]

@@ -18,7 +18,7 @@ pub struct ModelParams {
     pub lambda_c: f32,
     /// Weight λ_d of the actor–actor term (exact mode, later); default 0.
     pub lambda_d: f32,
-    /// Weight of the goal energy, 1/m; default 1.
+    /// Weight of the goal energy, nats/m; default 3.
     pub w_goal: f32,
     /// Collision energy γ, nats; default 10.
     pub gamma: f32,
@@ -56,7 +56,7 @@ impl Default for ModelParams {
             lambda_b: 1.0,
             lambda_c: 1.0,
             lambda_d: 0.0,
-            w_goal: 1.0,
+            w_goal: 3.0,
             gamma: 10.0,
             w_s: 0.1,
             d_safe: 4.0,
