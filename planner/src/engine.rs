@@ -27,9 +27,12 @@ use std::cell::RefCell;
 /// Largest number of nodes (ego + actors).
 pub const MAX_NODES: usize = MAX_ACTORS + 1;
 
+/// Per-thread scratch of the unary pass: nearby lane segments and obstacles.
+type MapScratch = (Vec<(Vec2, Vec2)>, Vec<Obb>);
+
 thread_local! {
     static PAIR_SCRATCH: RefCell<PairScratch> = RefCell::new(PairScratch::with_capacity(MAX_SAMPLES));
-    static MAP_SCRATCH: RefCell<(Vec<(Vec2, Vec2)>, Vec<Obb>)> =
+    static MAP_SCRATCH: RefCell<MapScratch> =
         RefCell::new((Vec::with_capacity(MAX_LANES * MAX_LANE_POINTS), Vec::with_capacity(MAX_OBSTACLES)));
 }
 

@@ -181,11 +181,14 @@ mod tests {
             let b = random_box(&mut st);
             let ca = Cuboid::new(Vector::new(a.hl, a.hw));
             let cb = Cuboid::new(Vector::new(b.hl, b.hw));
-            let want =
-                query::intersection_test(&parry_pose(&a), &ca, &parry_pose(&b), &cb).unwrap().intersecting;
+            let want = query::intersection_test(&parry_pose(&a), &ca, &parry_pose(&b), &cb)
+                .unwrap()
+                .intersecting;
             let got = obb_overlap(&a, &b);
             // Ignore near-touching cases where float rounding decides.
-            let dist = query::distance(&parry_pose(&a), &ca, &parry_pose(&b), &cb).unwrap().distance;
+            let dist = query::distance(&parry_pose(&a), &ca, &parry_pose(&b), &cb)
+                .unwrap()
+                .distance;
             if dist > 1e-3 || want && dist == 0.0 {
                 assert_eq!(got, want, "{a:?} {b:?} dist={dist}");
             }

@@ -49,7 +49,7 @@ pub struct Graph {
 #[inline]
 pub fn msg_from(edges: &[Edge], d: usize) -> usize {
     let e = edges[d / 2];
-    if d % 2 == 0 {
+    if d & 1 == 0 {
         e.i
     } else {
         e.j
@@ -60,7 +60,7 @@ pub fn msg_from(edges: &[Edge], d: usize) -> usize {
 #[inline]
 pub fn msg_to(edges: &[Edge], d: usize) -> usize {
     let e = edges[d / 2];
-    if d % 2 == 0 {
+    if d & 1 == 0 {
         e.j
     } else {
         e.i
@@ -249,7 +249,7 @@ fn compute_message(
     let e = d / 2;
     let psi = &pb.psi[e * k * k..(e + 1) * k * k];
     let m = &mut sc.m[..k];
-    if d % 2 == 0 {
+    if d & 1 == 0 {
         // i → j: m(b) = Σ_a w(a) ψ(a, b).
         m.fill(0.0);
         for (a, &wa) in w.iter().enumerate() {

@@ -9,6 +9,10 @@
 //! ([`objective`]) and answer with the argmin, predictions and timings,
 //! honouring the request deadline with anytime stages ([`engine`]).
 
+// Numeric kernels take many scalar arguments on purpose (no struct packing
+// in the inner loops) and index several parallel arrays with one counter.
+#![allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+
 pub mod energy;
 pub mod engine;
 pub mod explain;

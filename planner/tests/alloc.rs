@@ -31,13 +31,19 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn no_allocation_per_request_after_warm_up() {
-    let path = format!("{}/../examples/scenes/lane_merge.json", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/../examples/scenes/lane_merge.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
     let scene = Scene::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
-    let snap = scene.to_snapshot(monotonic_ns(), monotonic_ns() + 10_000_000_000).unwrap();
+    let snap = scene
+        .to_snapshot(monotonic_ns(), monotonic_ns() + 10_000_000_000)
+        .unwrap();
     let other = {
         let mut s = scene.clone();
         s.params.mode = Some("interpolated".into());
-        s.to_snapshot(monotonic_ns(), monotonic_ns() + 10_000_000_000).unwrap()
+        s.to_snapshot(monotonic_ns(), monotonic_ns() + 10_000_000_000)
+            .unwrap()
     };
     let mut out = PlanResponse::new_boxed();
     let mut e = Engine::new(EngineConfig::default()).unwrap();
@@ -51,5 +57,9 @@ fn no_allocation_per_request_after_warm_up() {
     }
     let after = ALLOCS.load(Ordering::Relaxed);
     assert_eq!(out.stage, 2);
-    assert_eq!(after - before, 0, "allocations on the request path after warm-up");
+    assert_eq!(
+        after - before,
+        0,
+        "allocations on the request path after warm-up"
+    );
 }

@@ -8,7 +8,11 @@ use rp_planner::{Engine, EngineConfig};
 use rp_proto::*;
 
 fn engine(threads: usize) -> Engine {
-    Engine::new(EngineConfig { threads, ..Default::default() }).unwrap()
+    Engine::new(EngineConfig {
+        threads,
+        ..Default::default()
+    })
+    .unwrap()
 }
 
 fn close(a: f32, b: f32, tol: f32) -> bool {
@@ -21,11 +25,21 @@ fn moving_the_whole_scene_changes_nothing() {
     for name in ["lane_merge.json", "unprotected_left.json"] {
         let s = example(name);
         let base = e.plan_scene(&s, None).unwrap();
-        for (th, dx, dy) in [(0.0, 500.0, -300.0), (1.3, -40.0, 75.0), (-2.7, 2000.0, 1500.0)] {
+        for (th, dx, dy) in [
+            (0.0, 500.0, -300.0),
+            (1.3, -40.0, 75.0),
+            (-2.7, 2000.0, 1500.0),
+        ] {
             let moved = e.plan_scene(&transform(&s, th, dx, dy), None).unwrap();
             assert_eq!(moved.chosen_index, base.chosen_index, "{name} {th}");
             let (c0, c1) = (base.cost, moved.cost);
-            for (a, b) in [(c0.unary, c1.unary), (c0.goal, c1.goal), (c0.interaction, c1.interaction), (c0.actor, c1.actor), (c0.total, c1.total)] {
+            for (a, b) in [
+                (c0.unary, c1.unary),
+                (c0.goal, c1.goal),
+                (c0.interaction, c1.interaction),
+                (c0.actor, c1.actor),
+                (c0.total, c1.total),
+            ] {
                 assert!(close(a, b, 2e-3), "{name}: {a} vs {b}");
             }
             // The plan moves with the scene.
@@ -94,7 +108,9 @@ fn degenerate_scenes_plan_normally() {
     // An actor with only its current pose.
     let mut one = agent(5, 20.0, 0.0, std::f32::consts::PI, 8.0);
     one.history.drain(..2);
-    let p = e.plan_scene(&scene(agent(0, 0.0, 0.0, 0.0, 0.0), vec![one]), None).unwrap();
+    let p = e
+        .plan_scene(&scene(agent(0, 0.0, 0.0, 0.0, 0.0), vec![one]), None)
+        .unwrap();
     assert_plans(&p);
 }
 
@@ -109,7 +125,9 @@ fn rejected(snap: &SceneSnapshot) -> (u16, u16) {
 
 #[test]
 fn hostile_snapshots_are_rejected() {
-    let good = example("lane_merge.json").to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1_000_000_000).unwrap();
+    let good = example("lane_merge.json")
+        .to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1_000_000_000)
+        .unwrap();
     let mut s = good.clone();
     s.actors[2].history[1].y = f32::NAN;
     assert_eq!(rejected(&s), (reason::NON_FINITE, field::ACTOR_POSE_Y));
@@ -118,7 +136,10 @@ fn hostile_snapshots_are_rejected() {
     assert_eq!(rejected(&s), (reason::NON_FINITE, field::EGO_LENGTH));
     let mut s = good.clone();
     s.header.num_actors = 65;
-    assert_eq!(rejected(&s), (reason::OVER_CAPACITY, field::HEADER_NUM_ACTORS));
+    assert_eq!(
+        rejected(&s),
+        (reason::OVER_CAPACITY, field::HEADER_NUM_ACTORS)
+    );
     let mut s = good.clone();
     s.actors[0].width = 0.0;
     assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_WIDTH));
@@ -127,13 +148,19 @@ fn hostile_snapshots_are_rejected() {
     assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_LENGTH));
     let mut s = good.clone();
     s.actors[1].history[4].speed = 120.0;
-    assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_POSE_SPEED));
+    assert_eq!(
+        rejected(&s),
+        (reason::OUT_OF_RANGE, field::ACTOR_POSE_SPEED)
+    );
     let mut s = good.clone();
     s.actors[1].history[4].x = 12_000.0;
     assert_eq!(rejected(&s), (reason::OUT_OF_RANGE, field::ACTOR_POSE_X));
     let mut s = good.clone();
     s.header.deadline_ns = s.header.stamp_ns - 5;
-    assert_eq!(rejected(&s), (reason::DEADLINE_BEFORE_STAMP, field::HEADER_DEADLINE));
+    assert_eq!(
+        rejected(&s),
+        (reason::DEADLINE_BEFORE_STAMP, field::HEADER_DEADLINE)
+    );
 }
 
 #[test]
@@ -141,7 +168,9 @@ fn expired_and_echo() {
     let mut e = engine(1);
     let mut out = PlanResponse::new_boxed();
     // Stamped long ago: its deadline has passed.
-    let snap = example("lane_merge.json").to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1000).unwrap();
+    let snap = example("lane_merge.json")
+        .to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1000)
+        .unwrap();
     e.plan(&snap, &mut out);
     assert_eq!(out.status, status::EXPIRED);
     let mut s = example("lane_merge.json");
@@ -162,7 +191,11 @@ fn short_budget_degrades_to_a_lower_stage() {
     let mut out = PlanResponse::new_boxed();
     e.plan_scene_into(&s, Some(1_000_000), &mut out).unwrap();
     assert_eq!(out.status, status::OK);
-    assert!(out.stage < 2 || out.stop_reason == stop_reason::DEADLINE, "stage {}", out.stage);
+    assert!(
+        out.stage < 2 || out.stop_reason == stop_reason::DEADLINE,
+        "stage {}",
+        out.stage
+    );
     assert_eq!(out.num_waypoints, 30);
 }
 
@@ -178,8 +211,14 @@ fn reactive_merges_where_nonreactive_waits() {
     let pn = e.plan_scene(&n, None).unwrap();
     let yr = pr.waypoints.last().unwrap().y;
     let yn = pn.waypoints.last().unwrap().y;
-    assert!(yr > 2.5, "reactive should end in the target lane (y = 3.5): {yr}");
-    assert!(yn < 1.5, "non-reactive should stay out of the target lane: {yn}");
+    assert!(
+        yr > 2.5,
+        "reactive should end in the target lane (y = 3.5): {yr}"
+    );
+    assert!(
+        yn < 1.5,
+        "non-reactive should stay out of the target lane: {yn}"
+    );
     // The neighbour is predicted to yield under the reactive plan.
     let neighbour = &pr.predictions[0];
     assert_eq!(neighbour.id, 1);

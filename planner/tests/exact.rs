@@ -79,25 +79,42 @@ fn star_scene() -> Scene {
     use std::f32::consts::{FRAC_PI_2, PI};
     scene(
         agent(0, 0.0, 0.0, 0.0, 8.0),
-        vec![agent(1, 14.0, 7.0, FRAC_PI_2, 3.0), agent(2, 14.0, -7.0, -FRAC_PI_2, 3.0), agent(3, -8.0, 0.0, PI, 2.0)],
+        vec![
+            agent(1, 14.0, 7.0, FRAC_PI_2, 3.0),
+            agent(2, 14.0, -7.0, -FRAC_PI_2, 3.0),
+            agent(3, -8.0, 0.0, PI, 2.0),
+        ],
     )
 }
 
 /// Ego and two actors in the next lane close to each other: a triangle.
 fn loopy_scene() -> Scene {
-    scene(agent(0, 0.0, 0.0, 0.0, 8.0), vec![agent(1, 9.0, 3.5, 0.0, 6.0), agent(2, -7.0, 3.5, 0.0, 9.0)])
+    scene(
+        agent(0, 0.0, 0.0, 0.0, 8.0),
+        vec![agent(1, 9.0, 3.5, 0.0, 6.0), agent(2, -7.0, 3.5, 0.0, 9.0)],
+    )
 }
 
 fn max_diff(a: &[f32], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x as f64 - y).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
 fn tree_marginals_and_conditionals_are_exact() {
     let (plan, ex) = explain(&small(star_scene(), 7));
     assert_eq!(plan.stage, 2);
-    assert!(ex.edges.len() >= 2, "need a real star: {:?}", ex.edges.iter().map(|e| (e.i, e.j)).collect::<Vec<_>>());
-    assert!(ex.edges.iter().all(|e| e.i == 0), "star around the ego expected");
+    assert!(
+        ex.edges.len() >= 2,
+        "need a real star: {:?}",
+        ex.edges.iter().map(|e| (e.i, e.j)).collect::<Vec<_>>()
+    );
+    assert!(
+        ex.edges.iter().all(|e| e.i == 0),
+        "star around the ego expected"
+    );
     assert_eq!(ex.lbp.stop_reason, "exact_tree");
     let (marg, cond) = brute_force(&ex);
     for i in 0..ex.nodes.len() {
@@ -142,7 +159,8 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
     let p = &ex.params;
     (0..k)
         .map(|a| {
-            let mut f = ex.nodes[0].unary[a] as f64 + p.w_goal as f64 * ex.nodes[0].goal.as_ref().unwrap()[a] as f64;
+            let mut f = ex.nodes[0].unary[a] as f64
+                + p.w_goal as f64 * ex.nodes[0].goal.as_ref().unwrap()[a] as f64;
             for c in &ex.conditional {
                 let e = ex.edges.iter().find(|e| e.i == 0 && e.j == c.i).unwrap();
                 for b in 0..k {
@@ -158,12 +176,21 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
 
 #[test]
 fn reactive_cost_recomputed_from_dump() {
-    for s in [example("lane_merge.json"), small(star_scene(), 8), loopy_scene()] {
+    for s in [
+        example("lane_merge.json"),
+        small(star_scene(), 8),
+        loopy_scene(),
+    ] {
         let (plan, ex) = explain(&s);
         assert_eq!(ex.params.mode, "reactive");
         let f = reactive_from_dump(&ex);
         for (a, c) in ex.candidates.iter().enumerate() {
-            assert!((f[a] - c.total as f64).abs() < 1e-3 * (1.0 + f[a].abs()), "candidate {a}: {} vs {}", f[a], c.total);
+            assert!(
+                (f[a] - c.total as f64).abs() < 1e-3 * (1.0 + f[a].abs()),
+                "candidate {a}: {} vs {}",
+                f[a],
+                c.total
+            );
         }
         let best = (0..f.len()).min_by(|&x, &y| f[x].total_cmp(&f[y])).unwrap();
         assert!(f[ex.chosen] - f[best] < 1e-3 * (1.0 + f[best].abs()));
@@ -176,7 +203,11 @@ fn reactive_cost_recomputed_from_dump() {
 fn interpolated_limits() {
     for base in [example("lane_merge.json"), small(star_scene(), 10)] {
         let mut e = Engine::new(EngineConfig::default()).unwrap();
-        let k = e.config().params.num_samples.min(base.params.samples.unwrap_or(u16::MAX));
+        let k = e
+            .config()
+            .params
+            .num_samples
+            .min(base.params.samples.unwrap_or(u16::MAX));
         let with = |mode: &str, kc: Option<u16>| {
             let mut s = base.clone();
             s.params.mode = Some(mode.into());
@@ -186,12 +217,21 @@ fn interpolated_limits() {
         let reactive = e.plan_scene(&with("reactive", None), None).unwrap();
         let interp1 = e.plan_scene(&with("interpolated", Some(1)), None).unwrap();
         assert_eq!(interp1.chosen_index, reactive.chosen_index);
-        assert!((interp1.cost.total - reactive.cost.total).abs() < 1e-4 * (1.0 + reactive.cost.total.abs()));
+        assert!(
+            (interp1.cost.total - reactive.cost.total).abs()
+                < 1e-4 * (1.0 + reactive.cost.total.abs())
+        );
         let nonreactive = e.plan_scene(&with("nonreactive", None), None).unwrap();
         let interp_k = e.plan_scene(&with("interpolated", Some(k)), None).unwrap();
-        assert!(matches!(nonreactive.lbp.stop_reason.as_str(), "converged" | "exact_tree"));
+        assert!(matches!(
+            nonreactive.lbp.stop_reason.as_str(),
+            "converged" | "exact_tree"
+        ));
         assert_eq!(interp_k.chosen_index, nonreactive.chosen_index);
-        assert!((interp_k.cost.interaction - nonreactive.cost.interaction).abs() < 2e-2 * (1.0 + nonreactive.cost.interaction.abs()));
+        assert!(
+            (interp_k.cost.interaction - nonreactive.cost.interaction).abs()
+                < 2e-2 * (1.0 + nonreactive.cost.interaction.abs())
+        );
     }
 }
 
@@ -202,10 +242,38 @@ fn interaction_matrix_matches_definition() {
     let p = rp_planner::ModelParams::default();
     let (k, t) = (40usize, p.horizon as usize);
     let inits = [
-        AgentInit { speed: 10.0, length: 4.5, width: 2.0, ..Default::default() },
-        AgentInit { x: 12.0, y: 3.5, speed: 8.0, length: 5.0, width: 2.2, ..Default::default() },
-        AgentInit { x: 30.0, y: -2.0, heading: 2.5, speed: 6.0, yaw_rate: 0.2, length: 4.0, width: 1.8, ..Default::default() },
-        AgentInit { x: -150.0, y: 40.0, speed: 5.0, length: 4.0, width: 1.8, ..Default::default() },
+        AgentInit {
+            speed: 10.0,
+            length: 4.5,
+            width: 2.0,
+            ..Default::default()
+        },
+        AgentInit {
+            x: 12.0,
+            y: 3.5,
+            speed: 8.0,
+            length: 5.0,
+            width: 2.2,
+            ..Default::default()
+        },
+        AgentInit {
+            x: 30.0,
+            y: -2.0,
+            heading: 2.5,
+            speed: 6.0,
+            yaw_rate: 0.2,
+            length: 4.0,
+            width: 1.8,
+            ..Default::default()
+        },
+        AgentInit {
+            x: -150.0,
+            y: 40.0,
+            speed: 5.0,
+            length: 4.0,
+            width: 1.8,
+            ..Default::default()
+        },
     ];
     let mut s = Samples::with_capacity(4, k, t);
     s.reshape(4, k, t);
@@ -220,14 +288,26 @@ fn interaction_matrix_matches_definition() {
     for i in 0..4 {
         for j in i + 1..4 {
             let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
-            let any = interaction_matrix(&s.node(i), &s.node(j), &bounds[i], &bounds[j], &g, &p, &mut scratch, &mut out);
+            let any = interaction_matrix(
+                &s.node(i),
+                &s.node(j),
+                &bounds[i],
+                &bounds[j],
+                &g,
+                &p,
+                &mut scratch,
+                &mut out,
+            );
             let mut ref_any = false;
             for a in 0..k {
                 for b in 0..k {
                     let want = pair_energy(&s.node(i), a, &s.node(j), b, &g, &p);
                     ref_any |= want > 0.0;
                     let got = out[a * k + b];
-                    assert!((got - want).abs() <= 1e-4 * (1.0 + want.abs()), "({i},{j}) a={a} b={b}: {got} vs {want}");
+                    assert!(
+                        (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                        "({i},{j}) a={a} b={b}: {got} vs {want}"
+                    );
                 }
             }
             assert_eq!(any, ref_any);

@@ -1,1 +1,3 @@
+//! plannerd (the daemon lands with the server issue).
+
 fn main() {}
