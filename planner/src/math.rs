@@ -121,7 +121,7 @@ mod tests {
             assert!(((a - b) / b).abs() < 5e-7, "x={x} {a} {b}");
             x += 0.0137;
         }
-        assert_eq!(fast_exp(-1000.0) < 1e-37, true);
+        assert!(fast_exp(-1000.0) < 1e-37);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The engine's inference against brute-force enumeration on scenes small
 //! enough to enumerate (≤ 4 nodes, K ≤ 8), and its objectives recomputed
 //! from the dumped terms.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::*;
@@ -314,5 +315,5 @@ fn interaction_matrix_matches_definition() {
             nonzero_pairs += any as usize;
         }
     }
-    assert!(nonzero_pairs >= 2 && nonzero_pairs < 6, "{nonzero_pairs}");
+    assert!((2..6).contains(&nonzero_pairs), "{nonzero_pairs}");
 }
