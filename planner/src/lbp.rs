@@ -12,6 +12,10 @@
 use crate::math::{fast_exp, fast_ln, max_of};
 use rayon::prelude::*;
 
+/// Relative weight below which a sample is skipped in a message product
+/// (e^-23: its contribution is below f32 resolution of the sum).
+pub const W_SKIP: f32 = 1e-10;
+
 /// Smallest probability kept in a message (its log is finite).
 pub const MSG_FLOOR: f32 = 1e-30;
 
@@ -201,6 +205,7 @@ pub struct MsgScratch {
     lw: Vec<f32>,
     w: Vec<f32>,
     m: Vec<f32>,
+    live: Vec<u16>,
 }
 
 impl MsgScratch {
@@ -210,6 +215,7 @@ impl MsgScratch {
             lw: vec![0.0; k],
             w: vec![0.0; k],
             m: vec![0.0; k],
+            live: Vec::with_capacity(k),
         }
     }
 }
@@ -249,22 +255,35 @@ fn compute_message(
     let e = d / 2;
     let psi = &pb.psi[e * k * k..(e + 1) * k * k];
     let m = &mut sc.m[..k];
+    // Weights below W_SKIP (relative to the largest, which is 1) change the
+    // message by less than K·W_SKIP relative: skip them.
+    sc.live.clear();
+    for (i, &wv) in w.iter().enumerate() {
+        if wv > W_SKIP {
+            sc.live.push(i as u16);
+        }
+    }
     if d & 1 == 0 {
         // i → j: m(b) = Σ_a w(a) ψ(a, b).
         m.fill(0.0);
-        for (a, &wa) in w.iter().enumerate() {
-            if wa == 0.0 {
-                continue;
-            }
+        for &a in &sc.live {
+            let a = a as usize;
+            let wa = w[a];
             let row = &psi[a * k..(a + 1) * k];
             for (mb, &p) in m.iter_mut().zip(row) {
                 *mb += wa * p;
             }
         }
-    } else {
-        // j → i: m(a) = Σ_b ψ(a, b) w(b).
+    } else if sc.live.len() * 2 > k {
+        // j → i: m(a) = Σ_b ψ(a, b) w(b), dense.
         for (a, ma) in m.iter_mut().enumerate() {
             *ma = dot(&psi[a * k..(a + 1) * k], w);
+        }
+    } else {
+        // j → i over the few live b only.
+        for (a, ma) in m.iter_mut().enumerate() {
+            let row = &psi[a * k..(a + 1) * k];
+            *ma = sc.live.iter().map(|&b| row[b as usize] * w[b as usize]).sum();
         }
     }
     let s: f32 = m.iter().sum();
