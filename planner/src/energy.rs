@@ -376,6 +376,8 @@ pub struct PairGeom {
     pub hw_j: f32,
     /// Centre distance below which boxes may touch: r_i + r_j.
     pub touch: f32,
+    /// Half diagonal of j (inflated a hair against rounding).
+    pub r_j: f32,
     /// Centre distance at or beyond which the energy is exactly 0:
     /// max(d_safe + max(r_i, r_j), r_i + r_j).
     pub reach: f32,
@@ -391,6 +393,7 @@ impl PairGeom {
             hl_j: 0.5 * j.length,
             hw_j: 0.5 * j.width,
             touch: ri + rj,
+            r_j: rj * 1.0001 + 1e-4,
             reach: (d_safe + ri.max(rj)).max(ri + rj) * 1.0001 + 1e-3,
         }
     }
@@ -414,7 +417,7 @@ pub fn may_interact(bi: &NodeBounds, bj: &NodeBounds, reach: f32) -> bool {
 /// Scratch for one interaction matrix computation.
 #[derive(Debug, Default, Clone)]
 pub struct PairScratch {
-    near: Vec<u16>,
+    near_buf: Vec<u16>,
     d2: Vec<f32>,
     hit: Vec<u8>,
 }
@@ -423,7 +426,7 @@ impl PairScratch {
     /// Storage for K samples.
     pub fn with_capacity(k: usize) -> PairScratch {
         PairScratch {
-            near: Vec::with_capacity(k),
+            near_buf: vec![0; k.max(1) + 1],
             d2: vec![0.0; k],
             hit: vec![0; k],
         }
@@ -455,9 +458,56 @@ fn safety_term(
     va * ha * ha + vb * hb * hb
 }
 
+/// Adds `ws_dt ×` the safety term of sample state `a` (x, y, cos, sin, v)
+/// against every b of one step (SoA slices) to `row`. Written so that it
+/// vectorises (no gathers, no branches, locals only).
+#[inline(never)]
+fn dense_safety_row(
+    a: [f32; 5],
+    bs: [&[f32]; 5],
+    g: &PairGeom,
+    d_safe: f32,
+    ws_dt: f32,
+    row: &mut [f32],
+) {
+    let [xa, ya, ca, sa, va] = a;
+    let (hl_i, hw_i, hl_j, hw_j) = (g.hl_i, g.hw_i, g.hl_j, g.hw_j);
+    let n = row.len();
+    let (xs, ys, cs, ss, vs) = (
+        &bs[0][..n],
+        &bs[1][..n],
+        &bs[2][..n],
+        &bs[3][..n],
+        &bs[4][..n],
+    );
+    for b in 0..n {
+        let dx = xs[b] - xa;
+        let dy = ys[b] - ya;
+        // a's centre in b's frame.
+        let lx = (dx * cs[b] + dy * ss[b]).abs() - hl_j;
+        let ly = (-dx * ss[b] + dy * cs[b]).abs() - hw_j;
+        let ox = if lx > 0.0 { lx } else { 0.0 };
+        let oy = if ly > 0.0 { ly } else { 0.0 };
+        let dab = (ox * ox + oy * oy).sqrt();
+        // b's centre in a's frame.
+        let mx = (dx * ca + dy * sa).abs() - hl_i;
+        let my = (-dx * sa + dy * ca).abs() - hw_i;
+        let px = if mx > 0.0 { mx } else { 0.0 };
+        let py = if my > 0.0 { my } else { 0.0 };
+        let dba = (px * px + py * py).sqrt();
+        let ha = d_safe - dab;
+        let hb = d_safe - dba;
+        let ha = if ha > 0.0 { ha } else { 0.0 };
+        let hb = if hb > 0.0 { hb } else { 0.0 };
+        row[b] += ws_dt * (va * ha * ha + vs[b] * hb * hb);
+    }
+}
+
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
-/// entry is non-zero (a zero edge is dropped). Exact: only (a, b, chunk) triples whose enclosing
-/// circles come within `reach` are evaluated; the rest are provably 0.
+/// entry is non-zero (a zero edge is dropped). Exact: a chunk of steps is
+/// skipped when a's enclosing circle cannot reach j's samples, a step when
+/// a's centre is beyond `reach` of j's step AABB, and within a step only
+/// the b's closer than `reach` are evaluated; the rest are provably 0.
 #[allow(clippy::too_many_arguments)]
 pub fn interaction_matrix(
     ni: &NodeSamples<'_>,
@@ -486,113 +536,104 @@ pub fn interaction_matrix(
     if !any_active {
         return false;
     }
+    let reach2 = g.reach * g.reach;
     for a in 0..k {
         // Collision is an indicator over time: count it once per (a, b).
         scratch.hit[..k].fill(0);
         let row = &mut out[a * k..(a + 1) * k];
         for c in (0..nc).filter(|&c| active[c]) {
             let (t0, t1) = (c * CHUNK, ((c + 1) * CHUNK).min(t));
-            let cxj = &bj.cx[c * k..(c + 1) * k];
-            let cyj = &bj.cy[c * k..(c + 1) * k];
-            let crj = &bj.cr[c * k..(c + 1) * k];
             let jb = &bj.chunk_aabb[c];
             let (cxa, cya, cra) = (bi.cx[c * k + a], bi.cy[c * k + a], bi.cr[c * k + a]);
-            // Circle of a against j's chunk AABB.
+            // Circle of a over the chunk against j's chunk AABB.
             let gx = (jb[0] - cxa).max(cxa - jb[1]).max(0.0);
             let gy = (jb[2] - cya).max(cya - jb[3]).max(0.0);
             if gx * gx + gy * gy >= (g.reach + cra) * (g.reach + cra) {
                 continue;
             }
-            scratch.near.clear();
-            for b in 0..k {
-                let dx = cxj[b] - cxa;
-                let dy = cyj[b] - cya;
-                let lim = g.reach + cra + crj[b];
-                if dx * dx + dy * dy < lim * lim {
-                    scratch.near.push(b as u16);
+            for step in t0..t1 {
+                let ia = step * k + a;
+                let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
+                // Point a against j's AABB at this step.
+                let sb = &bj.step_aabb[step];
+                let gx = (sb[0] - xa).max(xa - sb[1]).max(0.0);
+                let gy = (sb[2] - ya).max(ya - sb[3]).max(0.0);
+                if gx * gx + gy * gy >= reach2 {
+                    continue;
                 }
-            }
-            if scratch.near.is_empty() {
-                continue;
-            }
-            any = true;
-            if scratch.near.len() > dense_threshold {
-                for step in t0..t1 {
-                    let ia = step * k + a;
-                    let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
-                    let o = step * k;
-                    let (xs, ys, cs, ss, vs) = (
-                        &nj.x[o..o + k],
-                        &nj.y[o..o + k],
-                        &nj.c[o..o + k],
-                        &nj.s[o..o + k],
-                        &nj.v[o..o + k],
+                let o = step * k;
+                let (xs, ys, cs, ss, vs) = (
+                    &nj.x[o..o + k],
+                    &nj.y[o..o + k],
+                    &nj.c[o..o + k],
+                    &nj.s[o..o + k],
+                    &nj.v[o..o + k],
+                );
+                // Exact per-step broad phase: centre distances (vectorised),
+                // then the near b's only.
+                let d2 = &mut scratch.d2[..k];
+                for b in 0..k {
+                    let dx = xs[b] - xa;
+                    let dy = ys[b] - ya;
+                    d2[b] = dx * dx + dy * dy;
+                }
+                // Branch-free compaction of the near indices.
+                let near = &mut scratch.near_buf;
+                let mut n_near = 0usize;
+                for (b, &d) in d2.iter().enumerate() {
+                    near[n_near] = b as u16;
+                    n_near += (d < reach2) as usize;
+                }
+                if n_near == 0 {
+                    continue;
+                }
+                let near = &near[..n_near];
+                any = true;
+                if n_near > dense_threshold {
+                    dense_safety_row(
+                        [xa, ya, ca, sa, va],
+                        [xs, ys, cs, ss, vs],
+                        g,
+                        d_safe,
+                        ws_dt,
+                        row,
                     );
-                    let d2 = &mut scratch.d2[..k];
-                    for b in 0..k {
-                        let pen = safety_term(
-                            xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
-                        );
-                        row[b] += ws_dt * pen;
-                        let dx = xs[b] - xa;
-                        let dy = ys[b] - ya;
-                        d2[b] = dx * dx + dy * dy;
-                    }
-                    let me = Obb {
-                        centre: Vec2::new(xa, ya),
-                        c: ca,
-                        s: sa,
-                        hl: g.hl_i,
-                        hw: g.hw_i,
-                    };
-                    for b in 0..k {
-                        if d2[b] < touch2 && scratch.hit[b] == 0 {
-                            let other = Obb {
-                                centre: Vec2::new(xs[b], ys[b]),
-                                c: cs[b],
-                                s: ss[b],
-                                hl: g.hl_j,
-                                hw: g.hw_j,
-                            };
-                            if obb_overlap(&me, &other) {
-                                scratch.hit[b] = 1;
-                                row[b] += gamma;
-                            }
-                        }
+                } else {
+                    for &b in near {
+                        let b = b as usize;
+                        row[b] += ws_dt
+                            * safety_term(
+                                xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
+                            );
                     }
                 }
-            } else {
-                for step in t0..t1 {
-                    let ia = step * k + a;
-                    let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
-                    let me = Obb {
-                        centre: Vec2::new(xa, ya),
-                        c: ca,
-                        s: sa,
-                        hl: g.hl_i,
-                        hw: g.hw_i,
-                    };
-                    for &b in &scratch.near {
-                        let b = b as usize;
-                        let ib = step * k + b;
-                        let (xb, yb, cb, sb, vb) =
-                            (nj.x[ib], nj.y[ib], nj.c[ib], nj.s[ib], nj.v[ib]);
-                        row[b] +=
-                            ws_dt * safety_term(xa, ya, ca, sa, va, xb, yb, cb, sb, vb, g, d_safe);
-                        let dx = xb - xa;
-                        let dy = yb - ya;
-                        if dx * dx + dy * dy < touch2 && scratch.hit[b] == 0 {
-                            let other = Obb {
-                                centre: Vec2::new(xb, yb),
-                                c: cb,
-                                s: sb,
-                                hl: g.hl_j,
-                                hw: g.hw_j,
-                            };
-                            if obb_overlap(&me, &other) {
-                                scratch.hit[b] = 1;
-                                row[b] += gamma;
-                            }
+                let me = Obb {
+                    centre: Vec2::new(xa, ya),
+                    c: ca,
+                    s: sa,
+                    hl: g.hl_i,
+                    hw: g.hw_i,
+                };
+                // Boxes can only touch if b's enclosing circle reaches a's
+                // box (cheap test in a's frame before the exact SAT).
+                let (ex, ey) = (g.hl_i + g.r_j, g.hw_i + g.r_j);
+                for &b in near {
+                    let b = b as usize;
+                    let dx = xs[b] - xa;
+                    let dy = ys[b] - ya;
+                    let lx = (dx * ca + dy * sa).abs();
+                    let ly = (-dx * sa + dy * ca).abs();
+                    if d2[b] < touch2 && lx <= ex && ly <= ey && scratch.hit[b] == 0 {
+                        let other = Obb {
+                            centre: Vec2::new(xs[b], ys[b]),
+                            c: cs[b],
+                            s: ss[b],
+                            hl: g.hl_j,
+                            hw: g.hw_j,
+                        };
+                        if obb_overlap(&me, &other) {
+                            scratch.hit[b] = 1;
+                            row[b] += gamma;
                         }
                     }
                 }

@@ -89,6 +89,7 @@ struct Workspace {
     cands: Vec<(usize, usize, bool)>,
     energy: Vec<f32>,
     psi: Vec<f32>,
+    factors: lbp::SparseFactors,
     graph: Graph,
     n_ego_edges: usize,
     logm: Vec<f32>,
@@ -127,6 +128,7 @@ impl Workspace {
             cands: Vec::with_capacity(MAX_NODES * MAX_ACTORS / 2),
             energy: Vec::new(),
             psi: Vec::new(),
+            factors: lbp::SparseFactors::default(),
             graph: Graph::with_capacity(MAX_NODES, MAX_NODES * MAX_ACTORS / 2),
             n_ego_edges: 0,
             logm: Vec::new(),
@@ -486,25 +488,11 @@ impl Engine {
         let k = p.num_samples as usize;
         let n_edges = ws.graph.edges.len();
         let n_msgs = 2 * n_edges;
-        // ψ = exp(−(E − min E)) per edge.
+        // Factors: sparse ψ − 1 where exact and worthwhile, else dense
+        // ψ = exp(−(E − min E)).
         ws.psi.clear();
         ws.psi.resize(n_edges * k * k, 0.0);
-        {
-            let energy = &ws.energy;
-            let f = |(e, psi): (usize, &mut [f32])| {
-                let en = &energy[e * k * k..(e + 1) * k * k];
-                let mn = en.iter().fold(f32::INFINITY, |m, &x| m.min(x));
-                for (q, &x) in psi.iter_mut().zip(en) {
-                    *q = crate::math::fast_exp(-(x - mn));
-                }
-            };
-            match &self.pool {
-                Some(pool) if n_edges > 4 => {
-                    pool.install(|| ws.psi.par_chunks_mut(k * k).enumerate().for_each(f))
-                }
-                _ => ws.psi.chunks_mut(k * k).enumerate().for_each(f),
-            }
-        }
+        ws.factors.build(&ws.energy, n_edges, k, &mut ws.psi);
         ws.logm.clear();
         ws.logm.resize(n_msgs * k, 0.0);
         ws.logm_next.clear();
@@ -515,6 +503,10 @@ impl Engine {
             graph: &ws.graph,
             unary: &ws.unary,
             psi: &ws.psi,
+            sparse: &ws.factors.index,
+            sp_rowptr: &ws.factors.rowptr,
+            sp_col: &ws.factors.col,
+            sp_val: &ws.factors.val,
         };
         let res = if ws.graph.is_forest {
             lbp::run_forest(&pb, &mut ws.logm, &mut ws.msg_scratch[0], &mut ws.tmp)

@@ -195,8 +195,72 @@ pub struct LbpProblem<'a> {
     pub graph: &'a Graph,
     /// Unary energies, node-major (len nodes·K).
     pub unary: &'a [f32],
-    /// Factor matrices ψ per edge (K×K each, row = sample of `edge.i`).
+    /// Factor matrices ψ per edge (K×K each, row = sample of `edge.i`);
+    /// only read for edges stored densely.
     pub psi: &'a [f32],
+    /// Sparse factors: per edge, where its `ψ − 1` rows live (None = dense).
+    pub sparse: &'a [Option<usize>],
+    /// CSR row offsets (K + 1 per sparse edge, starting at the `usize`
+    /// in `sparse`).
+    pub sp_rowptr: &'a [u32],
+    /// CSR column (sample of `edge.j`) of each non-zero of `ψ − 1`.
+    pub sp_col: &'a [u16],
+    /// CSR value `ψ − 1 = e^{−E} − 1` of each non-zero.
+    pub sp_val: &'a [f32],
+}
+
+/// Storage of the sparse factors of an LBP problem.
+#[derive(Debug, Default, Clone)]
+pub struct SparseFactors {
+    /// Per edge: offset of its K + 1 row pointers in `rowptr`, if sparse.
+    pub index: Vec<Option<usize>>,
+    /// Row pointers.
+    pub rowptr: Vec<u32>,
+    /// Columns.
+    pub col: Vec<u16>,
+    /// Values `ψ − 1`.
+    pub val: Vec<f32>,
+}
+
+impl SparseFactors {
+    /// Builds the factors of every edge from its energies: an edge whose
+    /// minimum energy is 0 (so ψ = e^{−E} exactly) and whose non-zero
+    /// entries are at most a third is stored as CSR of `ψ − 1`; the others
+    /// get a dense ψ = e^{−(E − min E)} in `psi` (slot e).
+    pub fn build(&mut self, energy: &[f32], n_edges: usize, k: usize, psi: &mut [f32]) {
+        self.index.clear();
+        self.rowptr.clear();
+        self.col.clear();
+        self.val.clear();
+        let kk = k * k;
+        for e in 0..n_edges {
+            let en = &energy[e * kk..(e + 1) * kk];
+            let mut mn = f32::INFINITY;
+            let mut nnz = 0usize;
+            for &x in en {
+                mn = mn.min(x);
+                nnz += (x > 0.0) as usize;
+            }
+            if mn == 0.0 && nnz * 3 <= kk {
+                self.index.push(Some(self.rowptr.len()));
+                for a in 0..k {
+                    self.rowptr.push(self.col.len() as u32);
+                    for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
+                        if x > 0.0 {
+                            self.col.push(b as u16);
+                            self.val.push(fast_exp(-x) - 1.0);
+                        }
+                    }
+                }
+                self.rowptr.push(self.col.len() as u32);
+            } else {
+                self.index.push(None);
+                for (q, &x) in psi[e * kk..(e + 1) * kk].iter_mut().zip(en) {
+                    *q = fast_exp(-(x - mn));
+                }
+            }
+        }
+    }
 }
 
 /// Scratch of one message computation (len K each).
@@ -253,17 +317,45 @@ fn compute_message(
         *wv = fast_exp(l - mx);
     }
     let e = d / 2;
-    let psi = &pb.psi[e * k * k..(e + 1) * k * k];
     let m = &mut sc.m[..k];
     // Weights below W_SKIP (relative to the largest, which is 1) change the
     // message by less than K·W_SKIP relative: skip them.
     sc.live.clear();
+    let mut w_sum = 0.0;
     for (i, &wv) in w.iter().enumerate() {
         if wv > W_SKIP {
             sc.live.push(i as u16);
+            w_sum += wv;
         }
     }
-    if d & 1 == 0 {
+    if let Some(base) = pb.sparse[e] {
+        // ψ = 1 + (ψ − 1) with ψ − 1 sparse: m = Σw + sparse product.
+        let rp = &pb.sp_rowptr[base..base + k + 1];
+        m.fill(w_sum);
+        if d & 1 == 0 {
+            for &a in &sc.live {
+                let a = a as usize;
+                let wa = w[a];
+                let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
+                for (&b, &v) in pb.sp_col[s0..s1].iter().zip(&pb.sp_val[s0..s1]) {
+                    m[b as usize] += wa * v;
+                }
+            }
+        } else {
+            for (a, ma) in m.iter_mut().enumerate() {
+                let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
+                let mut acc = 0.0;
+                for (&b, &v) in pb.sp_col[s0..s1].iter().zip(&pb.sp_val[s0..s1]) {
+                    acc += v * w[b as usize];
+                }
+                *ma += acc;
+            }
+        }
+        for v in m.iter_mut() {
+            *v = v.max(0.0);
+        }
+    } else if d & 1 == 0 {
+        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // i → j: m(b) = Σ_a w(a) ψ(a, b).
         m.fill(0.0);
         for &a in &sc.live {
@@ -275,15 +367,21 @@ fn compute_message(
             }
         }
     } else if sc.live.len() * 2 > k {
+        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // j → i: m(a) = Σ_b ψ(a, b) w(b), dense.
         for (a, ma) in m.iter_mut().enumerate() {
             *ma = dot(&psi[a * k..(a + 1) * k], w);
         }
     } else {
+        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // j → i over the few live b only.
         for (a, ma) in m.iter_mut().enumerate() {
             let row = &psi[a * k..(a + 1) * k];
-            *ma = sc.live.iter().map(|&b| row[b as usize] * w[b as usize]).sum();
+            *ma = sc
+                .live
+                .iter()
+                .map(|&b| row[b as usize] * w[b as usize])
+                .sum();
         }
     }
     let s: f32 = m.iter().sum();

@@ -17,7 +17,11 @@ pub fn fast_exp(x: f32) -> f32 {
     p = p * r + 1.666_666_5e-1;
     p = p * r + 0.5;
     let e = p * r * r + r + 1.0;
-    let bits = ((n as i32 + 127) as u32) << 23;
+    // 2^n by building the exponent bits; |n| ≤ 127 so adding 1.5·2²³ puts n
+    // in the low mantissa bits (no saturating float→int cast, so the loop
+    // vectorises).
+    let ni = (n + 12_582_912.0).to_bits().wrapping_sub(0x4B40_0000);
+    let bits = ni.wrapping_add(127) << 23;
     e * f32::from_bits(bits)
 }
 
