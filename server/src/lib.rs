@@ -1,0 +1,18 @@
+//! `plannerd`, the reactive planner daemon, as a library; `main.rs` is the
+//! thin command line over it.
+//!
+//! * [`config`]: TOML configuration and defaults (units in the docs).
+//! * [`queue`]: the earliest-deadline-first queue over preallocated slots.
+//! * [`service`]: the daemon itself ([`Daemon`]) on iceoryx2.
+//! * [`status`]: the status topic ([`DaemonStatus`]) and its reader.
+//! * [`demo`]: `plannerd demo`, daemon and real client in one process.
+
+pub mod config;
+pub mod demo;
+pub mod queue;
+pub mod service;
+pub mod status;
+
+pub use config::ServerConfig;
+pub use service::{Daemon, ServeError, StopHandle};
+pub use status::DaemonStatus;

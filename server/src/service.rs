@@ -1,0 +1,612 @@
+//! The daemon: iceoryx2 ports on one IPC thread, an EDF queue of validated
+//! snapshot copies, and the engine (which owns its worker pool).
+//!
+//! Request path (no allocation in our code after warm-up, no serialisation,
+//! one copy of the snapshot):
+//!
+//! 1. the WaitSet wakes on the request event (or `--spin` polls);
+//! 2. every received request is copied once out of shared memory into a
+//!    preallocated queue slot and validated there; invalid → `rejected`,
+//!    echo → `echo`, past its deadline → `expired`, queue full →
+//!    `unavailable`, all answered at once; the rest is queued by deadline;
+//! 3. the earliest deadline is planned straight into a response loaned in
+//!    shared memory, sent, and the client's listener is notified;
+//! 4. back to 2 before sleeping, so arrivals during a plan join the queue.
+
+use crate::config::ServerConfig;
+use crate::queue::EdfQueue;
+use crate::status::{DaemonStatus, Stats};
+use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::identifiers::UniqueClientId;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
+use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::signal::SignalHandler;
+use rp_client::names;
+use rp_planner::Engine;
+use rp_proto::{
+    flags, monotonic_ns, status, stop_reason, timing, validate, PlanResponse, SceneHeader,
+    SceneSnapshot,
+};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+use tracing::{debug, info, warn};
+
+type ActiveReq = ActiveRequest<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
+type RrServer = Server<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
+
+/// Why the daemon could not start or had to stop.
+#[derive(Debug)]
+pub struct ServeError(pub String);
+
+impl std::fmt::Display for ServeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ServeError {}
+
+fn err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServeError + '_ {
+    move |e| ServeError(format!("{what}: {e:?}"))
+}
+
+fn sname(s: &str) -> Result<ServiceName, ServeError> {
+    ServiceName::new(s).map_err(|e| ServeError(format!("invalid service name {s:?}: {e:?}")))
+}
+
+/// Lets another thread stop a running daemon (used by `plannerd demo`).
+#[derive(Clone)]
+pub struct StopHandle {
+    flag: Arc<AtomicBool>,
+    service: String,
+}
+
+impl StopHandle {
+    /// Asks the daemon to shut down as on SIGTERM and wakes it.
+    pub fn stop(&self) {
+        self.flag.store(true, Ordering::SeqCst);
+        if let Ok(node) = NodeBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+        {
+            if let Ok(name) = ServiceName::new(&names::request_event(&self.service)) {
+                if let Ok(ev) = node.service_builder(&name).event().open() {
+                    if let Ok(n) = ev.notifier_builder().create() {
+                        let _ = n.notify();
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Per-client response notifiers, opened on a client's first response.
+struct ClientNotifiers {
+    service: String,
+    cap: usize,
+    map: HashMap<u128, Option<(event::PortFactory<ipc::Service>, Notifier<ipc::Service>)>>,
+}
+
+impl ClientNotifiers {
+    fn notify(&mut self, node: &Node<ipc::Service>, origin: UniqueClientId) {
+        let key = origin.value();
+        if !self.map.contains_key(&key) {
+            if self.map.len() >= self.cap {
+                // Entries of clients that left are only found by notifying;
+                // rebuilding lazily keeps the map bounded.
+                self.map.clear();
+            }
+            let opened = ServiceName::new(&names::client_event(&self.service, key))
+                .ok()
+                .and_then(|n| node.service_builder(&n).event().open().ok())
+                .and_then(|ev| ev.notifier_builder().create().ok().map(|n| (ev, n)));
+            self.map.insert(key, opened);
+        }
+        if let Some(Some((_, n))) = self.map.get(&key) {
+            match n.notify() {
+                Ok(0) | Err(_) => {
+                    self.map.remove(&key);
+                }
+                Ok(_) => {}
+            }
+        }
+    }
+}
+
+/// The running daemon.
+pub struct Daemon {
+    cfg: ServerConfig,
+    engine: Engine,
+    queue: EdfQueue<ActiveReq>,
+    stats: Stats,
+    notifiers: ClientNotifiers,
+    // Ports before their services, services before the node.
+    status_pub: Publisher<ipc::Service, DaemonStatus, ()>,
+    server: RrServer,
+    listener: Option<Listener<ipc::Service>>,
+    _status_svc: publish_subscribe::PortFactory<ipc::Service, DaemonStatus, ()>,
+    _req_event: event::PortFactory<ipc::Service>,
+    _rr: request_response::PortFactory<ipc::Service, SceneSnapshot, (), PlanResponse, ()>,
+    node: Node<ipc::Service>,
+    stop: Arc<AtomicBool>,
+    shutdown: bool,
+    budget_ns: u64,
+}
+
+/// What to answer without planning.
+#[derive(Clone, Copy)]
+enum Quick {
+    Rejected(rp_proto::Rejection),
+    Expired,
+    Echo,
+    Unavailable,
+}
+
+impl Daemon {
+    /// Cleans up resources of dead nodes, creates (or reopens) the services
+    /// and ports, and builds the engine.
+    pub fn new(cfg: ServerConfig) -> Result<Daemon, ServeError> {
+        cfg.check().map_err(|e| ServeError(e.to_string()))?;
+        let engine_cfg = cfg.engine_config().map_err(|e| ServeError(e.to_string()))?;
+        let engine = Engine::new(engine_cfg).map_err(err("engine"))?;
+        // Register iceoryx2's SIGINT/SIGTERM handler before anything can block.
+        let _ = SignalHandler::termination_requested();
+
+        let node = NodeBuilder::new()
+            .name(&"plannerd".try_into().map_err(err("node name"))?)
+            .create::<ipc::Service>()
+            .map_err(err("iceoryx2 node"))?;
+        let cleaned = node.try_cleanup_dead_nodes();
+        if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
+            info!(
+                cleaned = cleaned.cleanups,
+                failed = cleaned.failed_cleanups,
+                "removed stale iceoryx2 resources of dead nodes"
+            );
+        }
+
+        let clients = cfg.max_clients;
+        let nodes = clients + 4;
+        let rr = node
+            .service_builder(&sname(&names::request_response(&cfg.service))?)
+            .request_response::<SceneSnapshot, PlanResponse>()
+            .max_servers(1)
+            .max_clients(clients)
+            .max_nodes(nodes)
+            .max_active_requests_per_client(cfg.max_requests_per_client)
+            .max_response_buffer_size(1)
+            .max_borrowed_responses_per_pending_response(1)
+            .open_or_create()
+            .map_err(err("request-response service"))?;
+        let server = rr.server_builder().create().map_err(|e| {
+            ServeError(format!(
+                "cannot create the server port ({e:?}); is another plannerd serving {:?}?",
+                cfg.service
+            ))
+        })?;
+        let req_event = node
+            .service_builder(&sname(&names::request_event(&cfg.service))?)
+            .event()
+            .max_notifiers(clients + 4)
+            .max_listeners(2)
+            .max_nodes(nodes)
+            .open_or_create()
+            .map_err(err("request event service"))?;
+        let listener = req_event
+            .listener_builder()
+            .create()
+            .map_err(err("request listener"))?;
+        let status_svc = node
+            .service_builder(&sname(&names::status(&cfg.service))?)
+            .publish_subscribe::<DaemonStatus>()
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .max_publishers(1)
+            .max_subscribers(8)
+            .open_or_create()
+            .map_err(err("status service"))?;
+        let status_pub = status_svc
+            .publisher_builder()
+            .create()
+            .map_err(err("status publisher"))?;
+        let queue_depth = cfg.queue_depth;
+        if queue_depth < clients * cfg.max_requests_per_client {
+            debug!(
+                queue_depth,
+                admitted = clients * cfg.max_requests_per_client,
+                "queue smaller than the requests clients may have in flight; overflow answers unavailable"
+            );
+        }
+        Ok(Daemon {
+            budget_ns: cfg.budget_ns(),
+            engine,
+            queue: EdfQueue::new(queue_depth),
+            stats: Stats::new(cfg.spin, cfg.echo),
+            notifiers: ClientNotifiers {
+                service: cfg.service.clone(),
+                cap: clients * 2,
+                map: HashMap::with_capacity(clients * 2 + 1),
+            },
+            status_pub,
+            server,
+            listener: Some(listener),
+            _status_svc: status_svc,
+            _req_event: req_event,
+            _rr: rr,
+            node,
+            stop: Arc::new(AtomicBool::new(false)),
+            shutdown: false,
+            cfg,
+        })
+    }
+
+    /// A handle to stop the daemon from another thread.
+    pub fn stop_handle(&self) -> StopHandle {
+        StopHandle {
+            flag: self.stop.clone(),
+            service: self.cfg.service.clone(),
+        }
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &ServerConfig {
+        &self.cfg
+    }
+
+    fn check_stop(&mut self) {
+        if !self.shutdown
+            && (self.stop.load(Ordering::Relaxed) || SignalHandler::termination_requested())
+        {
+            self.shutdown = true;
+        }
+    }
+
+    /// Serves until SIGINT/SIGTERM (or [`StopHandle::stop`]), then answers
+    /// what is in flight and returns.
+    pub fn run(&mut self) -> Result<(), ServeError> {
+        let period = Duration::from_millis(self.cfg.status_period_ms);
+        let waitset = WaitSetBuilder::new()
+            .create::<ipc::Service>()
+            .map_err(err("waitset"))?;
+        let listener = self
+            .listener
+            .take()
+            .ok_or_else(|| ServeError("daemon already ran".into()))?;
+        let guard = waitset
+            .attach_notification(&listener)
+            .map_err(err("waitset attach"))?;
+        info!(
+            service = %self.cfg.service,
+            spin = self.cfg.spin,
+            echo = self.cfg.echo,
+            threads = self.cfg.threads,
+            queue_depth = self.cfg.queue_depth,
+            "plannerd serving"
+        );
+        let period_ns = period.as_nanos() as u64;
+        let summary_ns = self.cfg.summary_secs * 1_000_000_000;
+        let mut next_status = monotonic_ns();
+        let mut next_summary = monotonic_ns() + summary_ns;
+        let mut spins: u32 = 0;
+        loop {
+            self.intake();
+            if let Some(i) = self.queue.pop() {
+                self.answer_queued(i, u64::MAX);
+                self.check_stop();
+                if !self.shutdown {
+                    continue;
+                }
+            }
+            let now = monotonic_ns();
+            if now >= next_status {
+                self.publish_status();
+                next_status = now + period_ns;
+            }
+            if summary_ns > 0 && now >= next_summary {
+                self.log_summary();
+                // Dead clients leave ports and event services behind.
+                self.node.try_cleanup_dead_nodes();
+                next_summary = now + summary_ns;
+            }
+            self.check_stop();
+            if self.shutdown {
+                break;
+            }
+            if self.cfg.spin {
+                spins = spins.wrapping_add(1);
+                std::hint::spin_loop();
+                continue;
+            }
+            let timeout = Duration::from_nanos(next_status.saturating_sub(now).max(1));
+            match waitset.wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                timeout,
+            ) {
+                Ok(WaitSetRunResult::TerminationRequest) | Ok(WaitSetRunResult::Interrupt) => {
+                    self.shutdown = true;
+                }
+                Ok(_) => {}
+                Err(e) => warn!(error = ?e, "waitset wait failed"),
+            }
+            // Reset the notification counter; the requests themselves are
+            // drained by `intake`.
+            let _ = listener.try_wait(|_| {});
+        }
+        let _ = spins;
+        drop(guard);
+        drop(listener);
+        self.drain_for_shutdown();
+        Ok(())
+    }
+
+    /// On shutdown: answer everything queued or still arriving, planning
+    /// with deadlines clamped to now + grace; then publish a final status.
+    fn drain_for_shutdown(&mut self) {
+        self.stats.status.shutting_down = 1;
+        let grace_end = monotonic_ns() + self.cfg.shutdown_grace_ms * 1_000_000;
+        info!(
+            queued = self.queue.len(),
+            "shutting down: answering in-flight requests"
+        );
+        loop {
+            self.intake();
+            match self.queue.pop() {
+                Some(i) if monotonic_ns() < grace_end => self.answer_queued(i, grace_end),
+                Some(i) => {
+                    let active = self.queue.slot_mut(i).handle.take();
+                    let header = self.queue.slot(i).snap.header;
+                    if let Some(a) = active {
+                        self.quick(&a, &header, self.queue.slot(i).recv_ns, Quick::Unavailable);
+                    }
+                    self.queue.release(i);
+                }
+                None => break,
+            }
+        }
+        self.publish_status();
+        self.log_summary();
+    }
+
+    /// Receives everything available: copy once, validate, answer or queue.
+    fn intake(&mut self) {
+        loop {
+            let active = match self.server.receive() {
+                Ok(Some(a)) => a,
+                Ok(None) => return,
+                Err(e) => {
+                    warn!(error = ?e, "receive failed");
+                    return;
+                }
+            };
+            let recv_ns = monotonic_ns();
+            self.stats.status.received += 1;
+            let Some(i) = self.queue.reserve() else {
+                // Queue full: echo the header only (copied, never re-read).
+                let header: SceneHeader = active.payload().header;
+                self.quick(&active, &header, recv_ns, Quick::Unavailable);
+                continue;
+            };
+            let slot = self.queue.slot_mut(i);
+            // SAFETY: source is the request payload in shared memory (a whole
+            // SceneSnapshot of plain numbers), destination our own boxed
+            // slot; they cannot overlap. This is the one copy of the request;
+            // everything after works on it, never on shared memory.
+            unsafe {
+                std::ptr::copy_nonoverlapping(
+                    active.payload() as *const SceneSnapshot,
+                    &mut *slot.snap as *mut SceneSnapshot,
+                    1,
+                );
+            }
+            let verdict = validate(&slot.snap);
+            let validated_ns = monotonic_ns();
+            slot.recv_ns = recv_ns;
+            slot.validated_ns = validated_ns;
+            let header = slot.snap.header;
+            let quick = match verdict {
+                Err(r) => Some(Quick::Rejected(r)),
+                Ok(()) if self.cfg.echo || header.flags & flags::ECHO != 0 => Some(Quick::Echo),
+                Ok(()) if header.deadline_ns <= validated_ns => Some(Quick::Expired),
+                Ok(()) => None,
+            };
+            match quick {
+                Some(q) => {
+                    self.quick(&active, &header, recv_ns, q);
+                    self.queue.release(i);
+                }
+                None => {
+                    let slot = self.queue.slot_mut(i);
+                    let cap = recv_ns.saturating_add(self.budget_ns);
+                    slot.deadline_ns = header.deadline_ns.min(cap);
+                    slot.snap.header.deadline_ns = slot.deadline_ns;
+                    slot.handle = Some(active);
+                    self.queue.push(i);
+                }
+            }
+        }
+    }
+
+    /// Answers without planning.
+    fn quick(&mut self, active: &ActiveReq, header: &SceneHeader, recv_ns: u64, q: Quick) {
+        let st = &mut self.stats.status;
+        match q {
+            Quick::Rejected(_) => st.rejected += 1,
+            Quick::Expired => st.expired += 1,
+            Quick::Echo => st.echoed += 1,
+            Quick::Unavailable => st.unavailable += 1,
+        }
+        let now = monotonic_ns();
+        let sent = self.respond(active, |out| {
+            out.reset_for(header);
+            out.recv_ns = recv_ns;
+            out.dequeue_ns = now;
+            out.stage_ns[timing::VALIDATE] = now.saturating_sub(recv_ns);
+            match q {
+                Quick::Rejected(r) => {
+                    out.status = status::REJECTED;
+                    out.reject_reason = r.reason;
+                    out.reject_field = r.field;
+                    out.reject_index = r.index;
+                }
+                Quick::Expired => out.status = status::EXPIRED,
+                Quick::Echo => out.status = status::ECHO,
+                Quick::Unavailable => out.status = status::UNAVAILABLE,
+            }
+        });
+        if let Some(send_ns) = sent {
+            self.stats.record_latency(send_ns.saturating_sub(recv_ns));
+        }
+        if let Quick::Rejected(r) = q {
+            debug!(seq = header.seq, client_id = header.client_id, reason = rp_proto::reason::name(r.reason),
+                field = rp_proto::field::name(r.field), index = r.index, "rejected");
+        } else {
+            debug!(seq = header.seq, client_id = header.client_id,
+                status = status::name(match q { Quick::Expired => status::EXPIRED, Quick::Echo => status::ECHO, _ => status::UNAVAILABLE }),
+                "answered without planning");
+        }
+    }
+
+    /// Plans queued slot `i` (deadline clamped to `clamp_ns`) and answers.
+    fn answer_queued(&mut self, i: usize, clamp_ns: u64) {
+        let Some(active) = self.queue.slot_mut(i).handle.take() else {
+            self.queue.release(i);
+            return;
+        };
+        let dequeue_ns = monotonic_ns();
+        let (header, recv_ns) = {
+            let s = self.queue.slot(i);
+            (s.snap.header, s.recv_ns)
+        };
+        if !active.is_connected() {
+            self.stats.status.dropped += 1;
+            debug!(seq = header.seq, "client gone before planning; dropped");
+            self.queue.release(i);
+            return;
+        }
+        if header.deadline_ns <= dequeue_ns {
+            self.quick(&active, &header, recv_ns, Quick::Expired);
+            self.queue.release(i);
+            return;
+        }
+        if clamp_ns < header.deadline_ns {
+            self.queue.slot_mut(i).snap.header.deadline_ns = clamp_ns;
+        }
+        let slot = self.queue.slot(i);
+        let engine = &mut self.engine;
+        let validated_ns = slot.validated_ns;
+        let mut result = (status::OK, 0u8, stop_reason::NOT_RUN);
+        let sent = respond_with(&self.node, &mut self.notifiers, &active, |out| {
+            engine.plan_validated(&slot.snap, out);
+            out.recv_ns = recv_ns;
+            out.dequeue_ns = dequeue_ns;
+            out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);
+            out.stage_ns[timing::QUEUE] = dequeue_ns.saturating_sub(validated_ns);
+            result = (out.status, out.stage, out.stop_reason);
+        });
+        self.queue.release(i);
+        let st = &mut self.stats.status;
+        match result.0 {
+            status::OK => {
+                st.served += 1;
+                if result.1 < 2 || result.2 == stop_reason::DEADLINE {
+                    st.degraded += 1;
+                }
+            }
+            status::REJECTED => st.rejected += 1,
+            status::EXPIRED => st.expired += 1,
+            _ => st.unavailable += 1,
+        }
+        match sent {
+            Some(send_ns) => {
+                self.stats.record_latency(send_ns.saturating_sub(recv_ns));
+                debug!(
+                    seq = header.seq,
+                    client_id = header.client_id,
+                    status = status::name(result.0),
+                    stage = result.1,
+                    stop = stop_reason::name(result.2),
+                    latency_us = send_ns.saturating_sub(recv_ns) / 1000,
+                    queue_us = dequeue_ns.saturating_sub(validated_ns) / 1000,
+                    "planned"
+                );
+            }
+            None => self.stats.status.send_failures += 1,
+        }
+    }
+
+    fn respond(&mut self, active: &ActiveReq, fill: impl FnOnce(&mut PlanResponse)) -> Option<u64> {
+        let r = respond_with(&self.node, &mut self.notifiers, active, fill);
+        if r.is_none() {
+            self.stats.status.send_failures += 1;
+        }
+        r
+    }
+
+    fn publish_status(&mut self) {
+        let s = self
+            .stats
+            .close_window(self.queue.len(), self.queue.peak());
+        if let Err(e) = self.status_pub.send_copy(s) {
+            debug!(error = ?e, "status publish failed");
+        }
+    }
+
+    fn log_summary(&self) {
+        let s = &self.stats.status;
+        info!(
+            received = s.received,
+            served = s.served,
+            echoed = s.echoed,
+            rejected = s.rejected,
+            expired = s.expired,
+            unavailable = s.unavailable,
+            degraded = s.degraded,
+            dropped = s.dropped,
+            p50_us = s.p50_ns / 1000,
+            p99_us = s.p99_ns / 1000,
+            "summary"
+        );
+    }
+}
+
+/// Loans a response for `active`, lets `fill` write it in place, stamps
+/// `send_ns`, sends it and notifies the client's listener. Returns the send
+/// time, or `None` when loaning or sending failed (client gone).
+fn respond_with(
+    node: &Node<ipc::Service>,
+    notifiers: &mut ClientNotifiers,
+    active: &ActiveReq,
+    fill: impl FnOnce(&mut PlanResponse),
+) -> Option<u64> {
+    let mut uninit = match active.loan_uninit() {
+        Ok(u) => u,
+        Err(e) => {
+            debug!(error = ?e, "response loan failed");
+            return None;
+        }
+    };
+    // SAFETY: the chunk is shared memory mapped by iceoryx2: zero-filled by
+    // the kernel when created and afterwards only written as whole
+    // PlanResponses, so every byte is initialised; PlanResponse is plain
+    // numbers, valid for any bit pattern. `fill` writes the header and every
+    // counted entry.
+    let out = unsafe { uninit.payload_mut().assume_init_mut() };
+    fill(out);
+    let send_ns = monotonic_ns();
+    out.send_ns = send_ns;
+    // SAFETY: as above, the payload is initialised.
+    let resp = unsafe { uninit.assume_init() };
+    if let Err(e) = resp.send() {
+        debug!(error = ?e, "response send failed");
+        return None;
+    }
+    notifiers.notify(node, active.origin());
+    Some(send_ns)
+}
