@@ -277,19 +277,44 @@ impl PlannerClient {
         Ok(reply.to_plan())
     }
 
-    /// Sends an echo request (answered without planning; measures the pure
-    /// IPC round trip) and waits for it.
+    /// Sends an echo request (a minimal valid snapshot with `flags::ECHO`;
+    /// the daemon copies and validates it, then answers without planning)
+    /// and waits for it. Measures the pure IPC round trip.
     pub fn echo(&self, timeout: Duration) -> Result<Reply<'_>, PlanError> {
         let mut loan = self.loan()?;
         let now = monotonic_ns();
-        let snap: &mut SceneSnapshot = &mut loan;
-        snap.header.magic = rp_proto::SCENE_MAGIC;
-        snap.header.version = rp_proto::WIRE_VERSION;
-        snap.header.stamp_ns = now;
-        snap.header.deadline_ns = now.saturating_add(timeout.as_nanos() as u64);
-        snap.header.flags = rp_proto::flags::ECHO;
+        write_minimal(&mut loan, now, now.saturating_add(timeout.as_nanos() as u64));
+        loan.header.flags = rp_proto::flags::ECHO;
         loan.send()?.wait(timeout)
     }
+}
+
+/// Writes the smallest valid snapshot (an ego standing at the origin, no
+/// actors) into `s` without allocating.
+pub fn write_minimal(s: &mut SceneSnapshot, stamp_ns: u64, deadline_ns: u64) {
+    s.header = rp_proto::SceneHeader {
+        magic: rp_proto::SCENE_MAGIC,
+        version: rp_proto::WIRE_VERSION,
+        stamp_ns,
+        deadline_ns,
+        ..Default::default()
+    };
+    s.params = rp_proto::PlanParams::default();
+    s.ego.id = 0;
+    s.ego.class = rp_proto::class::VEHICLE;
+    s.ego.history_len = 1;
+    s.ego._pad = [0; 2];
+    s.ego.length = 4.5;
+    s.ego.width = 2.0;
+    s.ego.history[0] = rp_proto::Pose {
+        stamp_ns,
+        ..Default::default()
+    };
+    s.goal.kind = rp_proto::goal_kind::NONE;
+    s.goal._pad = 0;
+    s.goal.num_points = 0;
+    s.prev_plan.num_waypoints = 0;
+    s.prev_plan._pad = [0; 2];
 }
 
 /// A request loaned in shared memory; dereferences to the snapshot.
@@ -480,5 +505,31 @@ impl Reply<'_> {
     /// Round trip as seen by the daemon: receive → send, ns.
     pub fn daemon_ns(&self) -> u64 {
         self.send_ns.saturating_sub(self.recv_ns)
+    }
+}
+
+impl std::fmt::Debug for Reply<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Reply")
+            .field("seq", &self.seq)
+            .field("status", &status::name(self.status))
+            .field("stage", &self.stage)
+            .field("num_waypoints", &self.num_waypoints)
+            .finish_non_exhaustive()
+    }
+}
+
+impl std::fmt::Debug for Loan<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Loan").finish_non_exhaustive()
+    }
+}
+
+impl std::fmt::Debug for PendingPlan<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PendingPlan")
+            .field("seq", &self.seq)
+            .field("deadline_ns", &self.deadline_ns)
+            .finish_non_exhaustive()
     }
 }

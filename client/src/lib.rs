@@ -36,7 +36,7 @@ mod client;
 mod error;
 pub mod names;
 
-pub use client::{ClientOptions, Loan, PendingPlan, PlannerClient, Reply};
+pub use client::{write_minimal, ClientOptions, Loan, PendingPlan, PlannerClient, Reply};
 pub use error::{ConnectError, PlanError};
 pub use rp_proto::{Plan, PlanResponse, Scene, SceneSnapshot};
 

@@ -1,0 +1,81 @@
+//! The wire layout as JSON (names, sizes, alignments, field offsets and
+//! sizes, constants) for the Python mirror check.
+
+use rp_proto::*;
+use serde_json::{json, Value};
+use std::mem::{align_of, offset_of, size_of};
+
+fn field_size<T, F>(_: fn(&T) -> &F) -> usize {
+    size_of::<F>()
+}
+
+macro_rules! layout {
+    ($t:ident { $($f:ident),* $(,)? }) => {
+        json!({
+            "name": stringify!($t),
+            "size": size_of::<$t>(),
+            "align": align_of::<$t>(),
+            "fields": [ $( {
+                "name": stringify!($f),
+                "offset": offset_of!($t, $f),
+                "size": field_size(|s: &$t| &s.$f),
+            } ),* ],
+        })
+    };
+}
+
+/// Every wire struct and constant the Python mirror must match.
+pub fn layout() -> Value {
+    json!({
+        "structs": [
+            layout!(Pose { stamp_ns, x, y, heading, speed }),
+            layout!(AgentState { id, class, history_len, _pad, length, width, history }),
+            layout!(Point2 { x, y }),
+            layout!(Lane { num_points, _pad, speed_limit, points }),
+            layout!(Obstacle { x, y, heading, length, width }),
+            layout!(Goal { kind, _pad, num_points, points }),
+            layout!(PlanParams { override_mask, mode, _pad, k_cond, num_samples, horizon,
+                lambda_b, lambda_c, lambda_d, w_goal, _pad2, seed }),
+            layout!(Waypoint { t, x, y, heading, speed, accel, curvature }),
+            layout!(PreviousPlan { num_waypoints, _pad, waypoints }),
+            layout!(SceneHeader { magic, version, seq, client_id, stamp_ns, deadline_ns, flags,
+                num_actors, num_lanes, num_obstacles }),
+            layout!(SceneSnapshot { header, params, ego, actors, goal, lanes, obstacles, prev_plan }),
+            layout!(CostBreakdown { unary, goal, interaction, actor, actor_actor, total }),
+            layout!(ActorPrediction { id, num_trajectories, _pad, num_steps, sample_index, _pad2,
+                probability, trajectories }),
+            layout!(PlanResponse { magic, version, seq, client_id, status, stage, stop_reason, mode,
+                reject_reason, reject_field, reject_index, chosen_index, num_waypoints,
+                num_predictions, lbp_iterations, lbp_residual, edges_kept, edges_total, ego_edges,
+                num_samples, k_cond, stamp_ns, recv_ns, dequeue_ns, send_ns, stage_ns, cost,
+                waypoints, predictions }),
+        ],
+        "constants": {
+            "SCENE_MAGIC": SCENE_MAGIC,
+            "PLAN_MAGIC": PLAN_MAGIC,
+            "WIRE_VERSION": WIRE_VERSION,
+            "SCENE_TYPE_NAME": SCENE_TYPE_NAME,
+            "PLAN_TYPE_NAME": PLAN_TYPE_NAME,
+            "MAX_ACTORS": MAX_ACTORS,
+            "MAX_HISTORY": MAX_HISTORY,
+            "MAX_WAYPOINTS": MAX_WAYPOINTS,
+            "MAX_LANES": MAX_LANES,
+            "MAX_LANE_POINTS": MAX_LANE_POINTS,
+            "MAX_GOAL_POINTS": MAX_GOAL_POINTS,
+            "MAX_OBSTACLES": MAX_OBSTACLES,
+            "TOP_PREDICTIONS": TOP_PREDICTIONS,
+            "NUM_TIMING_SLOTS": NUM_TIMING_SLOTS,
+            "FLAG_ECHO": flags::ECHO,
+            "STATUS_OK": status::OK,
+            "STATUS_REJECTED": status::REJECTED,
+            "STATUS_EXPIRED": status::EXPIRED,
+            "STATUS_ECHO": status::ECHO,
+            "STATUS_UNAVAILABLE": status::UNAVAILABLE,
+        },
+    })
+}
+
+/// [`layout`] as pretty JSON text.
+pub fn layout_json() -> String {
+    serde_json::to_string_pretty(&layout()).expect("json")
+}

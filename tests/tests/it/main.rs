@@ -1,0 +1,9 @@
+//! Integration tests: each starts the real `plannerd` on its own service.
+
+mod common;
+mod deadline;
+mod hostile;
+mod lifecycle;
+mod parallel;
+mod python;
+mod roundtrip;
