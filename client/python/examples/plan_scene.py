@@ -1,0 +1,46 @@
+"""Plan a scene file through a running plannerd and print the plan.
+
+    plannerd serve &                      # or: plannerd serve --service NAME
+    PYTHONPATH=client/python python client/python/examples/plan_scene.py \
+        --scene examples/scenes/lane_merge.json [--service rp/plan] [--budget-ms 50]
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+import reactive_planner as rp  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--service", default=rp.names.DEFAULT_SERVICE)
+    ap.add_argument("--scene", required=True)
+    ap.add_argument("--budget-ms", type=float, default=50.0)
+    args = ap.parse_args()
+    rp.init_logging()
+    with open(args.scene) as f:
+        scene = json.load(f)
+    try:
+        client = rp.PlannerClient(args.service)
+    except rp.DaemonAbsent:
+        sys.exit(f"no plannerd serves {args.service!r}; start `plannerd serve --service {args.service}`")
+    t0 = time.perf_counter()
+    plan = client.plan(scene, args.budget_ms / 1e3)
+    dt = time.perf_counter() - t0
+    print(f"status {plan['status']}  stage {plan['stage']}  mode {plan['mode']}  "
+          f"stop {plan['stop_reason']}  round trip {dt * 1e6:.0f} us")
+    for w in plan["waypoints"][4::5]:
+        print(f"  t={w['t']:.1f}s  x={w['x']:.2f}  y={w['y']:.2f}  v={w['speed']:.2f}")
+    for p in plan["predictions"]:
+        if p["trajectories"]:
+            t = p["trajectories"][0]
+            print(f"  actor {p['id']}: p={t['probability']:.2f} ends at {t['points'][-1]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+"""Python client of ``plannerd``, the reactive planner daemon.
+
+Talks to the daemon over iceoryx2 shared memory with ctypes mirrors of the
+wire types::
+
+    from reactive_planner import PlannerClient
+    client = PlannerClient("rp/plan")
+    plan = client.plan(scene_dict, budget=0.05)
+
+Zero copy: ``loan = client.loan()``; fill ``loan.snapshot`` (or use
+``write_snapshot``); ``reply = loan.send().wait(timeout)``;
+``reply.response`` is the PlanResponse in shared memory.
+"""
+
+from . import names, wire
+from .client import (
+    Busy,
+    ConnectError,
+    DaemonAbsent,
+    DaemonGone,
+    Expired,
+    Loan,
+    PendingPlan,
+    PlanError,
+    PlannerClient,
+    Rejected,
+    Reply,
+    Timeout,
+    Unavailable,
+    monotonic_ns,
+)
+from .scene import SceneError, write_snapshot
+from .wire import PlanResponse, SceneSnapshot
+
+__all__ = [
+    "Busy", "ConnectError", "DaemonAbsent", "DaemonGone", "Expired", "Loan", "PendingPlan",
+    "PlanError", "PlannerClient", "Rejected", "Reply", "Timeout", "Unavailable", "monotonic_ns",
+    "SceneError", "write_snapshot", "PlanResponse", "SceneSnapshot", "names", "wire",
+]
+
+
+def init_logging() -> None:
+    """Sets the iceoryx2 log level from ``IOX2_LOG_LEVEL``, else Error."""
+    import iceoryx2 as iox2
+
+    iox2.set_log_level_from_env_or(iox2.LogLevel.Error)

@@ -1,0 +1,300 @@
+"""The Python planner client (same operations as ``rp_client``)."""
+
+import ctypes
+import time
+
+import iceoryx2 as iox2
+
+from . import names, wire
+from .scene import write_snapshot
+
+
+class ConnectError(Exception):
+    """Connecting to the daemon failed."""
+
+
+class PlanError(Exception):
+    """A plan request failed."""
+
+
+class DaemonAbsent(ConnectError, PlanError):
+    """No daemon serves the service (not started, stopped, or cleaned up)."""
+
+
+class DaemonGone(PlanError):
+    """The daemon died while the request was in flight."""
+
+
+class Timeout(PlanError):
+    """No response within the timeout."""
+
+
+class Rejected(PlanError):
+    """The daemon rejected the request; codes as in ``rp_proto``."""
+
+    def __init__(self, reason: int, field: int, index: int):
+        super().__init__(f"rejected: reason {reason}, field {field}, index {index}")
+        self.reason, self.field, self.index = reason, field, index
+
+
+class Expired(PlanError):
+    """The deadline passed before planning could start."""
+
+
+class Unavailable(PlanError):
+    """The daemon could not plan (queue full, shutting down)."""
+
+
+class Busy(PlanError):
+    """Too many requests of this client in flight."""
+
+
+def monotonic_ns() -> int:
+    """CLOCK_MONOTONIC in ns (the daemon's time base)."""
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+
+
+class Reply:
+    """A response in shared memory; ``response`` is the ctypes view."""
+
+    def __init__(self, resp):
+        self._resp = resp
+        self.response: wire.PlanResponse = resp.payload().contents
+
+    def raw_bytes(self) -> bytes:
+        """The whole response as bytes (a copy)."""
+        return ctypes.string_at(ctypes.addressof(self.response), ctypes.sizeof(self.response))
+
+    def to_dict(self) -> dict:
+        """An owned summary: status, stage, waypoints, predictions (a copy)."""
+        r = self.response
+        wps = [
+            {f: getattr(w, f) for f in ("t", "x", "y", "heading", "speed", "accel", "curvature")}
+            for w in r.waypoints[: min(r.num_waypoints, wire.MAX_WAYPOINTS)]
+        ]
+        preds = []
+        for p in r.predictions[: min(r.num_predictions, wire.MAX_ACTORS)]:
+            n, steps = min(p.num_trajectories, wire.TOP_PREDICTIONS), min(p.num_steps, wire.MAX_WAYPOINTS)
+            preds.append(
+                {
+                    "id": p.id,
+                    "trajectories": [
+                        {
+                            "probability": p.probability[k],
+                            "sample": p.sample_index[k],
+                            "points": [[q.x, q.y] for q in p.trajectories[k][:steps]],
+                        }
+                        for k in range(n)
+                    ],
+                }
+            )
+        return {
+            "seq": r.seq,
+            "client_id": r.client_id,
+            "status": wire.STATUS_NAMES.get(r.status, "unknown"),
+            "stage": r.stage,
+            "mode": wire.MODE_NAMES.get(r.mode, "unknown"),
+            "stop_reason": wire.STOP_REASON_NAMES.get(r.stop_reason, "unknown"),
+            "chosen_index": r.chosen_index,
+            "waypoints": wps,
+            "predictions": preds,
+            "daemon_ns": [r.recv_ns, r.dequeue_ns, r.send_ns],
+        }
+
+    def release(self) -> None:
+        """Returns the response memory to the daemon now."""
+        self._resp.delete()
+
+
+class Loan:
+    """A request loaned in shared memory; fill ``snapshot`` then ``send()``."""
+
+    def __init__(self, client: "PlannerClient", req):
+        self._client = client
+        self._req = req
+        self.snapshot: wire.SceneSnapshot = req.payload().contents
+
+    def send(self) -> "PendingPlan":
+        """Stamps seq and client_id, sends, notifies the daemon."""
+        return self._client._send(self)
+
+
+class PendingPlan:
+    """A request in flight."""
+
+    def __init__(self, client, pending, seq, client_id):
+        self._client, self._pending = client, pending
+        self.seq, self.client_id = seq, client_id
+
+    def wait_raw(self, timeout: float) -> Reply:
+        """Waits up to ``timeout`` seconds for the response, any status."""
+        return self._client._wait(self, timeout)
+
+    def wait(self, timeout: float) -> Reply:
+        """Waits; status ok/echo returns, others raise a typed PlanError."""
+        reply = self.wait_raw(timeout)
+        r = reply.response
+        if r.status in (wire.STATUS_OK, wire.STATUS_ECHO):
+            return reply
+        if r.status == wire.STATUS_REJECTED:
+            raise Rejected(r.reject_reason, r.reject_field, r.reject_index)
+        if r.status == wire.STATUS_EXPIRED:
+            raise Expired("expired")
+        raise Unavailable("unavailable")
+
+
+class PlannerClient:
+    """A connection to ``plannerd`` (one per thread)."""
+
+    def __init__(self, service: str = names.DEFAULT_SERVICE, spin: bool = False,
+                 liveness_interval: float = 0.05, client_id=None):
+        self.service = service
+        self.spin = spin
+        self.liveness_interval = liveness_interval
+        self._client_id_opt = client_id
+        self._node = (
+            iox2.NodeBuilder.new()
+            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+            .create(iox2.ServiceType.Ipc)
+        )
+        self._seq = 0
+        self._conn = None
+        self._connect()
+
+    def _connect(self) -> None:
+        node = self._node
+        try:
+            rr = (
+                node.service_builder(iox2.ServiceName.new(names.request_response(self.service)))
+                .request_response(wire.SceneSnapshot, wire.PlanResponse)
+                .open()
+            )
+        except iox2.RequestResponseOpenError as e:
+            if "DoesNotExist" in repr(e) or "DoesNotExist" in str(e):
+                raise DaemonAbsent(self.service) from e
+            raise ConnectError(f"{self.service}: {e}") from e
+        if rr.dynamic_config.number_of_servers == 0:
+            raise DaemonAbsent(self.service)
+        req_event = (
+            node.service_builder(iox2.ServiceName.new(names.request_event(self.service)))
+            .event()
+            .open_or_create()
+        )
+        notifier = req_event.notifier_builder().create()
+        client = rr.client_builder().create()
+        port_id = client.id.value
+        own_event = (
+            node.service_builder(iox2.ServiceName.new(names.client_event(self.service, port_id)))
+            .event()
+            .create()
+        )
+        listener = own_event.listener_builder().create()
+        cid = self._client_id_opt if self._client_id_opt is not None else port_id & (2**64 - 1)
+        self._conn = {
+            "rr": rr,
+            "client": client,
+            "notifier": notifier,
+            "listener": listener,
+            "req_event": req_event,
+            "own_event": own_event,
+            "client_id": cid,
+        }
+
+    def _ensure(self) -> dict:
+        if self._conn is None:
+            self._node.try_cleanup_dead_nodes()
+            try:
+                self._connect()
+            except ConnectError as e:
+                raise DaemonAbsent(str(e)) from e
+        if self._conn["rr"].dynamic_config.number_of_servers == 0:
+            self._conn = None
+            raise DaemonAbsent(self.service)
+        return self._conn
+
+    def loan(self) -> Loan:
+        """Loans a request in shared memory."""
+        c = self._ensure()
+        try:
+            return Loan(self, c["client"].loan_uninit())
+        except iox2.LoanError as e:
+            raise Busy(str(e)) from e
+
+    def _send(self, loan: Loan) -> PendingPlan:
+        c = self._conn
+        if c is None:
+            raise DaemonAbsent(self.service)
+        self._seq += 1
+        loan.snapshot.header.seq = self._seq
+        loan.snapshot.header.client_id = c["client_id"]
+        try:
+            pending = loan._req.assume_init().send()
+        except iox2.RequestSendError as e:
+            if "ExceedsMaxActiveRequests" in str(e) or "ExceedsMaxActiveRequests" in repr(e):
+                raise Busy(str(e)) from e
+            self._conn = None
+            raise PlanError(str(e)) from e
+        if pending.number_of_server_connections == 0:
+            self._conn = None
+            raise DaemonAbsent(self.service)
+        c["notifier"].notify()
+        return PendingPlan(self, pending, self._seq, c["client_id"])
+
+    def _daemon_alive(self) -> bool:
+        c = self._conn
+        if c is None:
+            return False
+        # Removes resources of dead nodes; a killed daemon's server port goes with them.
+        c["rr"].try_cleanup_dead_nodes()
+        return c["rr"].dynamic_config.number_of_servers > 0
+
+    def _wait(self, p: PendingPlan, timeout: float) -> Reply:
+        end = time.monotonic() + timeout
+        next_check = time.monotonic() + self.liveness_interval
+        while True:
+            resp = p._pending.receive()
+            if resp is not None:
+                r = resp.payload().contents
+                if r.seq == p.seq and r.client_id == p.client_id:
+                    return Reply(resp)
+                resp.delete()
+                continue
+            now = time.monotonic()
+            if now >= next_check or now >= end:
+                if not p._pending.is_connected or not self._daemon_alive():
+                    self._conn = None
+                    raise DaemonGone(self.service)
+                next_check = now + self.liveness_interval
+                if now >= end:
+                    raise Timeout(f"no response within {timeout} s")
+            if self.spin:
+                continue
+            c = self._conn
+            wait_s = max(min(end, next_check) - now, 1e-6)
+            if c is None:
+                time.sleep(min(wait_s, 0.001))
+            else:
+                c["listener"].timed_wait(iox2.Duration.from_secs_f64(wait_s))
+
+    def plan(self, scene: dict, budget: float) -> dict:
+        """Plans a scene dict stamped now with ``budget`` seconds; returns
+        :meth:`Reply.to_dict`. Waits at most ``budget + 1`` s."""
+        loan = self.loan()
+        now = monotonic_ns()
+        write_snapshot(scene, now, now + int(budget * 1e9), loan.snapshot)
+        reply = loan.send().wait(budget + 1.0)
+        try:
+            return reply.to_dict()
+        finally:
+            reply.release()
+
+    def echo(self, timeout: float = 1.0) -> Reply:
+        """Round trip without planning (minimal valid snapshot, ECHO flag)."""
+        loan = self.loan()
+        now = monotonic_ns()
+        write_snapshot(
+            {"ego": {"length": 4.5, "width": 2.0,
+                     "history": [{"t": 0, "x": 0, "y": 0, "heading": 0, "speed": 0}]},
+             "flags": wire.FLAG_ECHO},
+            now, now + int(timeout * 1e9), loan.snapshot)
+        return loan.send().wait(timeout)

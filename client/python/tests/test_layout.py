@@ -1,0 +1,63 @@
+"""Checks the ctypes mirrors against the layout JSON written by the Rust
+test ``python_mirror_matches_the_rust_layout`` (``rp_tests::layout``).
+
+Run: ``python tests/test_layout.py LAYOUT.json`` (or pytest with
+``RP_LAYOUT_JSON`` set)."""
+
+import ctypes
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from reactive_planner import wire  # noqa: E402
+
+
+def check(layout: dict) -> list:
+    problems = []
+    for s in layout["structs"]:
+        cls = wire.STRUCTS.get(s["name"])
+        if cls is None:
+            problems.append(f"{s['name']}: no ctypes mirror")
+            continue
+        if ctypes.sizeof(cls) != s["size"]:
+            problems.append(f"{s['name']}: size {ctypes.sizeof(cls)} != {s['size']}")
+        if ctypes.alignment(cls) != s["align"]:
+            problems.append(f"{s['name']}: align {ctypes.alignment(cls)} != {s['align']}")
+        py_fields = [f[0] for f in cls._fields_]
+        rust_fields = [wire.RENAMED_FIELDS.get((s["name"], f["name"]), f["name"]) for f in s["fields"]]
+        if py_fields != rust_fields:
+            problems.append(f"{s['name']}: fields {py_fields} != {rust_fields}")
+            continue
+        for f, pyname in zip(s["fields"], rust_fields):
+            d = getattr(cls, pyname)
+            if d.offset != f["offset"] or d.size != f["size"]:
+                problems.append(
+                    f"{s['name']}.{f['name']}: offset/size {d.offset}/{d.size} != {f['offset']}/{f['size']}"
+                )
+    for name, value in layout["constants"].items():
+        mine = getattr(wire, name, None)
+        if mine != value:
+            problems.append(f"constant {name}: {mine!r} != {value!r}")
+    if wire.SceneSnapshot.type_name() != layout["constants"]["SCENE_TYPE_NAME"]:
+        problems.append("SceneSnapshot.type_name")
+    if wire.PlanResponse.type_name() != layout["constants"]["PLAN_TYPE_NAME"]:
+        problems.append("PlanResponse.type_name")
+    return problems
+
+
+def test_layout():
+    path = os.environ["RP_LAYOUT_JSON"]
+    with open(path) as f:
+        assert check(json.load(f)) == []
+
+
+if __name__ == "__main__":
+    with open(sys.argv[1]) as f:
+        problems = check(json.load(f))
+    for p in problems:
+        print("MISMATCH", p)
+    if problems:
+        sys.exit(1)
+    print(f"layout ok ({len(wire.STRUCTS)} structs)")
