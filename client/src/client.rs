@@ -283,7 +283,11 @@ impl PlannerClient {
     pub fn echo(&self, timeout: Duration) -> Result<Reply<'_>, PlanError> {
         let mut loan = self.loan()?;
         let now = monotonic_ns();
-        write_minimal(&mut loan, now, now.saturating_add(timeout.as_nanos() as u64));
+        write_minimal(
+            &mut loan,
+            now,
+            now.saturating_add(timeout.as_nanos() as u64),
+        );
         loan.header.flags = rp_proto::flags::ECHO;
         loan.send()?.wait(timeout)
     }

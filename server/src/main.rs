@@ -13,7 +13,11 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "plannerd", version, about = "Reactive motion-planning daemon over iceoryx2")]
+#[command(
+    name = "plannerd",
+    version,
+    about = "Reactive motion-planning daemon over iceoryx2"
+)]
 struct Cli {
     /// Log filter (tracing env-filter syntax); overrides RUST_LOG.
     #[arg(long, global = true)]
@@ -157,7 +161,10 @@ fn serve(args: &ServeArgs) -> Result<(), Failure> {
 fn status_cmd(service: &str, json: bool, timeout_ms: u64) -> Result<(), Failure> {
     match status::read_status(service, Duration::from_millis(timeout_ms)) {
         Ok(s) if json => {
-            println!("{}", serde_json::to_string_pretty(&s).map_err(|e| runtime(e.into()))?);
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&s).map_err(|e| runtime(e.into()))?
+            );
             Ok(())
         }
         Ok(s) => {
@@ -201,7 +208,10 @@ fn plan(scene: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
     let p = engine
         .plan_scene(&s, None)
         .map_err(|e| usage(anyhow::anyhow!("scene rejected: {e}")))?;
-    println!("{}", serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?
+    );
     Ok(())
 }
 
@@ -214,7 +224,10 @@ fn explain(scene: &PathBuf, dump: &PathBuf, args: &ServeArgs) -> Result<(), Fail
     std::fs::write(dump, text)
         .with_context(|| dump.display().to_string())
         .map_err(runtime)?;
-    println!("{}", serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?
+    );
     Ok(())
 }
 
@@ -271,11 +284,20 @@ mod tests {
     #[test]
     fn flags_override_the_file() {
         let cli = Cli::try_parse_from([
-            "plannerd", "serve", "--service", "a/b", "--queue-depth", "7", "--spin",
+            "plannerd",
+            "serve",
+            "--service",
+            "a/b",
+            "--queue-depth",
+            "7",
+            "--spin",
         ])
         .unwrap();
         let Cmd::Serve(a) = cli.cmd else { panic!() };
         let c = a.config().unwrap();
-        assert_eq!((c.service.as_str(), c.queue_depth, c.spin), ("a/b", 7, true));
+        assert_eq!(
+            (c.service.as_str(), c.queue_depth, c.spin),
+            ("a/b", 7, true)
+        );
     }
 }

@@ -4,7 +4,8 @@
 //! Request path (no allocation in our code after warm-up, no serialisation,
 //! one copy of the snapshot):
 //!
-//! 1. the WaitSet wakes on the request event (or `--spin` polls);
+//! 1. the daemon sleeps on the request event's listener until a client
+//!    notifies (or `--spin` polls);
 //! 2. every received request is copied once out of shared memory into a
 //!    preallocated queue slot and validated there; invalid → `rejected`,
 //!    echo → `echo`, past its deadline → `expired`, queue full →
@@ -19,12 +20,12 @@ use crate::status::{DaemonStatus, Stats};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::identifiers::UniqueClientId;
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
-use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::signal::SignalHandler;
 use rp_client::names;
 use rp_planner::Engine;
@@ -87,11 +88,14 @@ impl StopHandle {
     }
 }
 
+/// A client's response event service and our notifier on it.
+type ClientEvent = (event::PortFactory<ipc::Service>, Notifier<ipc::Service>);
+
 /// Per-client response notifiers, opened on a client's first response.
 struct ClientNotifiers {
     service: String,
     cap: usize,
-    map: HashMap<u128, Option<(event::PortFactory<ipc::Service>, Notifier<ipc::Service>)>>,
+    map: HashMap<u128, Option<ClientEvent>>,
 }
 
 impl ClientNotifiers {
@@ -272,16 +276,10 @@ impl Daemon {
     /// what is in flight and returns.
     pub fn run(&mut self) -> Result<(), ServeError> {
         let period = Duration::from_millis(self.cfg.status_period_ms);
-        let waitset = WaitSetBuilder::new()
-            .create::<ipc::Service>()
-            .map_err(err("waitset"))?;
         let listener = self
             .listener
             .take()
             .ok_or_else(|| ServeError("daemon already ran".into()))?;
-        let guard = waitset
-            .attach_notification(&listener)
-            .map_err(err("waitset attach"))?;
         info!(
             service = %self.cfg.service,
             spin = self.cfg.spin,
@@ -294,7 +292,6 @@ impl Daemon {
         let summary_ns = self.cfg.summary_secs * 1_000_000_000;
         let mut next_status = monotonic_ns();
         let mut next_summary = monotonic_ns() + summary_ns;
-        let mut spins: u32 = 0;
         loop {
             self.intake();
             if let Some(i) = self.queue.pop() {
@@ -320,27 +317,22 @@ impl Daemon {
                 break;
             }
             if self.cfg.spin {
-                spins = spins.wrapping_add(1);
                 std::hint::spin_loop();
                 continue;
             }
             let timeout = Duration::from_nanos(next_status.saturating_sub(now).max(1));
-            match waitset.wait_and_process_once_with_timeout(
-                |_| CallbackProgression::Continue,
-                timeout,
-            ) {
-                Ok(WaitSetRunResult::TerminationRequest) | Ok(WaitSetRunResult::Interrupt) => {
-                    self.shutdown = true;
+            // Sleep on the request event. The notifications only wake us: the
+            // requests themselves are drained by `intake`. (A WaitSet would
+            // do the same over epoll but allocates a Vec per wake-up in
+            // iceoryx2 0.10; with one event to wait on the listener suffices.)
+            // SIGINT/SIGTERM interrupt the wait; `check_stop` sees them.
+            if let Err(e) = listener.timed_wait(|_| {}, timeout) {
+                if e != ListenerWaitError::InterruptSignal {
+                    warn!(error = ?e, "listener wait failed");
+                    std::thread::sleep(Duration::from_millis(1));
                 }
-                Ok(_) => {}
-                Err(e) => warn!(error = ?e, "waitset wait failed"),
             }
-            // Reset the notification counter; the requests themselves are
-            // drained by `intake`.
-            let _ = listener.try_wait(|_| {});
         }
-        let _ = spins;
-        drop(guard);
         drop(listener);
         self.drain_for_shutdown();
         Ok(())
@@ -464,12 +456,25 @@ impl Daemon {
             self.stats.record_latency(send_ns.saturating_sub(recv_ns));
         }
         if let Quick::Rejected(r) = q {
-            debug!(seq = header.seq, client_id = header.client_id, reason = rp_proto::reason::name(r.reason),
-                field = rp_proto::field::name(r.field), index = r.index, "rejected");
+            debug!(
+                seq = header.seq,
+                client_id = header.client_id,
+                reason = rp_proto::reason::name(r.reason),
+                field = rp_proto::field::name(r.field),
+                index = r.index,
+                "rejected"
+            );
         } else {
-            debug!(seq = header.seq, client_id = header.client_id,
-                status = status::name(match q { Quick::Expired => status::EXPIRED, Quick::Echo => status::ECHO, _ => status::UNAVAILABLE }),
-                "answered without planning");
+            debug!(
+                seq = header.seq,
+                client_id = header.client_id,
+                status = status::name(match q {
+                    Quick::Expired => status::EXPIRED,
+                    Quick::Echo => status::ECHO,
+                    _ => status::UNAVAILABLE,
+                }),
+                "answered without planning"
+            );
         }
     }
 
@@ -550,9 +555,7 @@ impl Daemon {
     }
 
     fn publish_status(&mut self) {
-        let s = self
-            .stats
-            .close_window(self.queue.len(), self.queue.peak());
+        let s = self.stats.close_window(self.queue.len(), self.queue.peak());
         if let Err(e) = self.status_pub.send_copy(s) {
             debug!(error = ?e, "status publish failed");
         }

@@ -23,7 +23,13 @@ fn help_lists_every_subcommand() {
 #[test]
 fn bad_config_is_a_usage_error() {
     let out = plannerd()
-        .args(["serve", "--queue-depth", "0", "--service", "rp-cli-test/bad"])
+        .args([
+            "serve",
+            "--queue-depth",
+            "0",
+            "--service",
+            "rp-cli-test/bad",
+        ])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
@@ -32,8 +38,15 @@ fn bad_config_is_a_usage_error() {
 #[test]
 fn plan_prints_json_of_the_plan() {
     let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/src/demo_scene.json");
-    let out = plannerd().args(["plan", "--scene", scene]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = plannerd()
+        .args(["plan", "--scene", scene])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["status"], "ok");
     assert!(!v["waypoints"].as_array().unwrap().is_empty());
@@ -42,7 +55,13 @@ fn plan_prints_json_of_the_plan() {
 #[test]
 fn status_without_daemon_exits_3() {
     let out = plannerd()
-        .args(["status", "--service", "rp-cli-test/nobody-here", "--timeout-ms", "10"])
+        .args([
+            "status",
+            "--service",
+            "rp-cli-test/nobody-here",
+            "--timeout-ms",
+            "10",
+        ])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(3));
@@ -51,7 +70,11 @@ fn status_without_daemon_exits_3() {
 #[test]
 fn demo_plans_the_merge_scene() {
     let out = plannerd().arg("demo").output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("status: ok"), "{text}");
     assert!(text.contains("stage:"), "{text}");

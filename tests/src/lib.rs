@@ -68,8 +68,9 @@ pub fn unique_service(test: &str) -> String {
 
 /// The merge scene fixture.
 pub fn merge_scene() -> Scene {
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/merge.json"))
-        .expect("fixture");
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/merge.json"))
+            .expect("fixture");
     Scene::from_json(&text).expect("fixture parses")
 }
 
@@ -131,8 +132,14 @@ impl DaemonProc {
             .arg("--service")
             .arg(&self.service)
             .args(&self.args)
-            .env("RUST_LOG", std::env::var("RP_TEST_LOG").unwrap_or("warn".into()))
-            .env("IOX2_LOG_LEVEL", std::env::var("IOX2_LOG_LEVEL").unwrap_or("Error".into()))
+            .env(
+                "RUST_LOG",
+                std::env::var("RP_TEST_LOG").unwrap_or("warn".into()),
+            )
+            .env(
+                "IOX2_LOG_LEVEL",
+                std::env::var("IOX2_LOG_LEVEL").unwrap_or("Error".into()),
+            )
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(log)
@@ -148,10 +155,18 @@ impl DaemonProc {
             if PlannerClient::connect(&self.service).is_ok() {
                 return;
             }
-            if let Some(st) = self.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            if let Some(st) = self
+                .child
+                .as_mut()
+                .and_then(|c| c.try_wait().ok().flatten())
+            {
                 panic!("plannerd exited early ({st}); log:\n{}", self.log_text());
             }
-            assert!(start.elapsed() < WATCHDOG, "plannerd never came up; log:\n{}", self.log_text());
+            assert!(
+                start.elapsed() < WATCHDOG,
+                "plannerd never came up; log:\n{}",
+                self.log_text()
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     }
@@ -242,7 +257,9 @@ pub fn python() -> Option<PathBuf> {
     if ok {
         return Some(py);
     }
-    let required = std::env::var("RP_REQUIRE_PYTHON").map(|v| v == "1").unwrap_or(false);
+    let required = std::env::var("RP_REQUIRE_PYTHON")
+        .map(|v| v == "1")
+        .unwrap_or(false);
     assert!(
         !required,
         "RP_REQUIRE_PYTHON=1 but {} cannot import iceoryx2 (pip install iceoryx2==0.10.0)",

@@ -26,7 +26,9 @@ fn main() {
                 Err(e) => panic!("loan: {e}"),
             };
             let now = monotonic_ns();
-            scene.write_snapshot(now, now + 10_000_000_000, &mut loan).unwrap();
+            scene
+                .write_snapshot(now, now + 10_000_000_000, &mut loan)
+                .unwrap();
             match loan.send() {
                 Ok(p) => pendings.push(p),
                 Err(PlanError::Busy) => break,

@@ -18,7 +18,10 @@ pub fn assert_same_plan(daemon: &PlanResponse, local: &PlanResponse) {
     assert_eq!(daemon.mode, local.mode, "mode");
     assert_eq!(daemon.stop_reason, local.stop_reason, "stop reason");
     assert_eq!(daemon.chosen_index, local.chosen_index, "chosen index");
-    assert_eq!(daemon.lbp_iterations, local.lbp_iterations, "lbp iterations");
+    assert_eq!(
+        daemon.lbp_iterations, local.lbp_iterations,
+        "lbp iterations"
+    );
     assert_eq!(daemon.cost, local.cost, "cost");
     assert_eq!(daemon.waypoints(), local.waypoints(), "waypoints");
     assert_eq!(daemon.predictions(), local.predictions(), "predictions");

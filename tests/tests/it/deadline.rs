@@ -18,7 +18,11 @@ fn short_budget_comes_back_before_the_deadline_degraded() {
         let now = monotonic_ns();
         let deadline = now + budget_us * 1000;
         scene.write_snapshot(now, deadline, &mut loan).unwrap();
-        let r = loan.send().unwrap().wait_raw(Duration::from_secs(30)).unwrap();
+        let r = loan
+            .send()
+            .unwrap()
+            .wait_raw(Duration::from_secs(30))
+            .unwrap();
         if r.status == status::EXPIRED {
             // The daemon could not even start before the deadline (a loaded
             // machine); that is the contract too, but then try once more.
@@ -59,9 +63,15 @@ fn past_deadline_is_expired_without_planning() {
     merge_scene()
         .write_snapshot(now - 20_000_000, now - 10_000_000, &mut loan)
         .unwrap();
-    let r = loan.send().unwrap().wait_raw(Duration::from_secs(10)).unwrap();
+    let r = loan
+        .send()
+        .unwrap()
+        .wait_raw(Duration::from_secs(10))
+        .unwrap();
     assert_eq!(r.status, status::EXPIRED);
     assert_eq!(r.num_waypoints, 0);
     // And the daemon still plans what is on time.
-    client.plan(&merge_scene(), Duration::from_secs(10)).unwrap();
+    client
+        .plan(&merge_scene(), Duration::from_secs(10))
+        .unwrap();
 }

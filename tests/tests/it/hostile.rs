@@ -7,7 +7,13 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-fn send_raw(client: &PlannerClient, edit: impl FnOnce(&mut SceneSnapshot)) -> Result<(), PlanError> {
+/// One corruption of an otherwise valid snapshot.
+type Edit = Box<dyn FnOnce(&mut SceneSnapshot)>;
+
+fn send_raw(
+    client: &PlannerClient,
+    edit: impl FnOnce(&mut SceneSnapshot),
+) -> Result<(), PlanError> {
     let mut loan = client.loan()?;
     let now = monotonic_ns();
     merge_scene()
@@ -23,14 +29,42 @@ fn invalid_requests_are_rejected_and_the_daemon_keeps_serving() {
     let d = DaemonProc::start(&unique_service("hostile"), &[]);
     let evil = PlannerClient::connect(&d.service).unwrap();
     let good = PlannerClient::connect(&d.service).unwrap();
-    let cases: Vec<(&str, Box<dyn FnOnce(&mut SceneSnapshot)>, u16)> = vec![
-        ("nan", Box::new(|s| s.ego.history[0].x = f32::NAN), reason::NON_FINITE),
-        ("inf speed", Box::new(|s| s.actors[0].history[0].speed = f32::INFINITY), reason::NON_FINITE),
-        ("actors", Box::new(|s| s.header.num_actors = MAX_ACTORS as u16 + 1), reason::OVER_CAPACITY),
-        ("history", Box::new(|s| s.ego.history_len = 200), reason::OVER_CAPACITY),
-        ("magic", Box::new(|s| s.header.magic = 0xdead_beef), reason::BAD_MAGIC),
-        ("version", Box::new(|s| s.header.version = 99), reason::BAD_VERSION),
-        ("flags", Box::new(|s| s.header.flags = 0x8000_0000), reason::UNKNOWN_CODE),
+    let cases: Vec<(&str, Edit, u16)> = vec![
+        (
+            "nan",
+            Box::new(|s| s.ego.history[0].x = f32::NAN),
+            reason::NON_FINITE,
+        ),
+        (
+            "inf speed",
+            Box::new(|s| s.actors[0].history[0].speed = f32::INFINITY),
+            reason::NON_FINITE,
+        ),
+        (
+            "actors",
+            Box::new(|s| s.header.num_actors = MAX_ACTORS as u16 + 1),
+            reason::OVER_CAPACITY,
+        ),
+        (
+            "history",
+            Box::new(|s| s.ego.history_len = 200),
+            reason::OVER_CAPACITY,
+        ),
+        (
+            "magic",
+            Box::new(|s| s.header.magic = 0xdead_beef),
+            reason::BAD_MAGIC,
+        ),
+        (
+            "version",
+            Box::new(|s| s.header.version = 99),
+            reason::BAD_VERSION,
+        ),
+        (
+            "flags",
+            Box::new(|s| s.header.flags = 0x8000_0000),
+            reason::UNKNOWN_CODE,
+        ),
     ];
     for (what, edit, want) in cases {
         match send_raw(&evil, edit) {
@@ -44,7 +78,9 @@ fn invalid_requests_are_rejected_and_the_daemon_keeps_serving() {
     }
     // The field is reported too.
     match send_raw(&evil, |s| s.ego.history[0].x = f32::NAN) {
-        Err(PlanError::Rejected { field: f, index, .. }) => {
+        Err(PlanError::Rejected {
+            field: f, index, ..
+        }) => {
             assert_eq!(f, field::EGO_POSE_X);
             assert_eq!(index, 0);
         }
@@ -68,7 +104,10 @@ fn invalid_requests_are_rejected_and_the_daemon_keeps_serving() {
                 *b = x as u8;
             }
         });
-        assert!(matches!(r, Err(PlanError::Rejected { .. })), "garbage {k}: {r:?}");
+        assert!(
+            matches!(r, Err(PlanError::Rejected { .. })),
+            "garbage {k}: {r:?}"
+        );
     }
     good.plan(&merge_scene(), Duration::from_secs(10)).unwrap();
 }

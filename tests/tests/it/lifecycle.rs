@@ -10,7 +10,9 @@ fn sigkilled_daemon_is_detected_and_clients_reconnect_after_restart() {
     init();
     let mut d = DaemonProc::start(&unique_service("restart"), &[]);
     let client = PlannerClient::connect(&d.service).unwrap();
-    client.plan(&merge_scene(), Duration::from_secs(10)).unwrap();
+    client
+        .plan(&merge_scene(), Duration::from_secs(10))
+        .unwrap();
     d.kill9();
     // In-flight or new: an error, within the request's timeout.
     let e = client
@@ -21,8 +23,16 @@ fn sigkilled_daemon_is_detected_and_clients_reconnect_after_restart() {
         "got {e:?}"
     );
     // Still an error while the daemon is down (no hang).
-    let e = client.plan(&merge_scene(), Duration::from_millis(200)).unwrap_err();
-    assert!(matches!(e, PlanError::DaemonGone | PlanError::DaemonAbsent | PlanError::Timeout), "{e:?}");
+    let e = client
+        .plan(&merge_scene(), Duration::from_millis(200))
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PlanError::DaemonGone | PlanError::DaemonAbsent | PlanError::Timeout
+        ),
+        "{e:?}"
+    );
     d.restart();
     // The same client object plans again once it has reconnected.
     let plan = eventually("plan after restart", || {
@@ -84,6 +94,11 @@ fn sigterm_answers_in_flight_requests_and_exits_zero() {
     let st = d.wait_exit();
     assert_eq!(st.code(), Some(0), "log:\n{}", d.log_text());
     // After a clean exit nothing serves the name any more.
-    let e = clients[0].plan(&scene, Duration::from_millis(100)).unwrap_err();
-    assert!(matches!(e, PlanError::DaemonAbsent | PlanError::DaemonGone), "{e:?}");
+    let e = clients[0]
+        .plan(&scene, Duration::from_millis(100))
+        .unwrap_err();
+    assert!(
+        matches!(e, PlanError::DaemonAbsent | PlanError::DaemonGone),
+        "{e:?}"
+    );
 }

@@ -65,8 +65,14 @@ fn python_plan_equals_in_process_engine() {
     );
     let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
     assert_eq!(v["status"], "ok");
-    let snap = from_bytes(&hex_decode(v["request_hex"].as_str().unwrap()), SceneSnapshot::new_boxed());
-    let resp = from_bytes(&hex_decode(v["response_hex"].as_str().unwrap()), PlanResponse::new_boxed());
+    let snap = from_bytes(
+        &hex_decode(v["request_hex"].as_str().unwrap()),
+        SceneSnapshot::new_boxed(),
+    );
+    let resp = from_bytes(
+        &hex_decode(v["response_hex"].as_str().unwrap()),
+        PlanResponse::new_boxed(),
+    );
     assert_eq!(resp.seq, snap.header.seq);
     let local = in_process(&snap);
     assert_same_plan(&resp, &local);
@@ -84,6 +90,10 @@ fn python_plan_equals_in_process_engine() {
     assert_eq!(mine.goal, snap.goal);
     assert_eq!(mine.params, snap.params);
     // Errors are typed in Python as well (rejected, expired, absent).
-    let out = run_py(&py, "tests/errors.py", &["--service", &d.service, "--scene", scene.to_str().unwrap()]);
+    let out = run_py(
+        &py,
+        "tests/errors.py",
+        &["--service", &d.service, "--scene", scene.to_str().unwrap()],
+    );
     assert!(out.contains("errors ok"), "{out}");
 }

@@ -85,13 +85,12 @@ fn connect_without_daemon_is_daemon_absent() {
 #[test]
 fn status_subcommand_reports_counters() {
     init();
-    let d = DaemonProc::start(
-        &unique_service("status"),
-        &["--status-period-ms", "20"],
-    );
+    let d = DaemonProc::start(&unique_service("status"), &["--status-period-ms", "20"]);
     let client = PlannerClient::connect(&d.service).unwrap();
     for _ in 0..3 {
-        client.plan(&merge_scene(), Duration::from_secs(10)).unwrap();
+        client
+            .plan(&merge_scene(), Duration::from_secs(10))
+            .unwrap();
     }
     client.echo(Duration::from_secs(10)).unwrap();
     let v = eventually("status shows the requests", || {

@@ -1,0 +1,116 @@
+//! The request path allocates nothing in our code after warm-up.
+//!
+//! The daemon runs on a thread of this test process under a counting global
+//! allocator that only counts on that thread while armed. iceoryx2 0.10
+//! itself allocates in `Server::receive` (the shared loan counter `Arc` of
+//! every `ActiveRequest`, measured 2 per request, traced to
+//! `port/server.rs:648`); the bound is exactly that, so any allocation the
+//! daemon or the engine adds on the request path makes this fail. (This is
+//! also why the daemon sleeps on the listener rather than a WaitSet: in 0.10
+//! the WaitSet allocates a Vec of triggered fds on every wake-up.)
+
+use rp_client::PlannerClient;
+use rp_proto::{monotonic_ns, Scene};
+use rp_server::{Daemon, ServerConfig};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+struct Counting;
+
+static ARMED: AtomicBool = AtomicBool::new(false);
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
+}
+
+fn note() {
+    if ARMED.load(Ordering::Relaxed) && COUNT_HERE.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        note();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        note();
+        // SAFETY: same contract as the caller's.
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations iceoryx2 0.10 makes per request in `Server::receive`.
+const ICEORYX2_ALLOCS_PER_REQUEST: f64 = 2.0;
+
+fn per_request(spin: bool, echo: bool) -> f64 {
+    iceoryx2_log_quiet();
+    let cfg = ServerConfig {
+        service: format!("rp-alloc-test/{}/{spin}-{echo}", std::process::id()),
+        spin,
+        echo,
+        summary_secs: 0,
+        status_period_ms: 60_000,
+        ..Default::default()
+    };
+    let service = cfg.service.clone();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let t = std::thread::spawn(move || {
+        let mut d = Daemon::new(cfg).unwrap();
+        tx.send(d.stop_handle()).unwrap();
+        COUNT_HERE.with(|c| c.set(true));
+        d.run().unwrap();
+    });
+    let stop = rx.recv().unwrap();
+    let scene = Scene::from_json(include_str!("../src/demo_scene.json")).unwrap();
+    let client = PlannerClient::connect(&service).unwrap();
+    let run = |n: usize| {
+        for _ in 0..n {
+            let mut loan = client.loan().unwrap();
+            let now = monotonic_ns();
+            scene
+                .write_snapshot(now, now + 10_000_000_000, &mut loan)
+                .unwrap();
+            let r = loan.send().unwrap().wait(Duration::from_secs(10)).unwrap();
+            assert!(r.num_waypoints > 0 || echo);
+        }
+    };
+    run(50);
+    ALLOCS.store(0, Ordering::SeqCst);
+    ARMED.store(true, Ordering::SeqCst);
+    let n = 200;
+    run(n);
+    ARMED.store(false, Ordering::SeqCst);
+    let per = ALLOCS.load(Ordering::SeqCst) as f64 / n as f64;
+    stop.stop();
+    t.join().unwrap();
+    eprintln!("spin={spin} echo={echo}: {per:.2} allocations per request on the daemon thread");
+    per
+}
+
+fn iceoryx2_log_quiet() {
+    rp_client::init_iceoryx2_logging();
+}
+
+#[test]
+fn hot_path_allocations_stay_within_iceoryx2s_own() {
+    for (spin, echo) in [(false, true), (false, false), (true, false)] {
+        let per = per_request(spin, echo);
+        assert!(
+            per <= ICEORYX2_ALLOCS_PER_REQUEST,
+            "spin={spin} echo={echo}: {per} allocations per request"
+        );
+    }
+}
