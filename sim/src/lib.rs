@@ -1,1 +1,24 @@
-//! placeholder
+//! Closed-loop test bed for the reactive planner ("Deep Structured Reactive
+//! Planning", Table I and the supplement's interpolation table).
+//!
+//! * [`scenario`]: templates and concrete scenarios as TOML data, the
+//!   twelve built-in templates and the `val` / `test` split by seed.
+//! * [`world`]: lanes, boxes, IDM actors with hazard detection, 10 Hz step.
+//! * [`ego`]: plan tracking (perfect or kinematic bicycle) and the
+//!   rule-based baseline ego (IDM + gap acceptance).
+//! * [`backend`]: where plans come from ([`backend::PlannerBackend`]: in
+//!   process or over IPC).
+//! * [`episode`]: one closed-loop run and its metrics.
+//! * [`eval`]: many episodes on both cores, tables, CSV and JSON.
+//! * [`render`]: SVG strips and sweep plots.
+
+pub mod backend;
+pub mod ego;
+pub mod episode;
+pub mod eval;
+pub mod geom;
+pub mod progress;
+pub mod render;
+pub mod rng;
+pub mod scenario;
+pub mod world;

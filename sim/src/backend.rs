@@ -1,0 +1,51 @@
+//! Where plans come from: the engine in process, or `plannerd` over IPC.
+//! Every model parameter the simulator varies travels in `Scene.params`,
+//! so both backends see the same problem.
+
+use rp_planner::{Engine, EngineConfig, Weights};
+use rp_proto::{Plan, Scene};
+
+/// A source of plans for owned scenes.
+pub trait PlannerBackend {
+    /// Plans one scene; an `Err` is a transport or rejection failure (the
+    /// ego then brakes for that step).
+    fn plan(&mut self, scene: &Scene) -> Result<Plan, String>;
+}
+
+/// The engine in this process, one per worker thread, `threads: 1`, no
+/// deadline (plans are then bit-identical run to run).
+pub struct InProcess {
+    engine: Engine,
+}
+
+impl InProcess {
+    /// An engine with default parameters and the given unary weights.
+    pub fn new(weights: Weights) -> Result<InProcess, String> {
+        let config = EngineConfig {
+            weights,
+            threads: 1,
+            ..EngineConfig::default()
+        };
+        Ok(InProcess {
+            engine: Engine::new(config).map_err(|e| e.to_string())?,
+        })
+    }
+}
+
+impl PlannerBackend for InProcess {
+    fn plan(&mut self, scene: &Scene) -> Result<Plan, String> {
+        self.engine
+            .plan_scene(scene, None)
+            .map_err(|r| format!("rejected: {r:?}"))
+    }
+}
+
+/// A backend that answers with a fixed function of the scene (tests,
+/// scripted egos).
+pub struct Scripted<F: FnMut(&Scene) -> Plan>(pub F);
+
+impl<F: FnMut(&Scene) -> Plan> PlannerBackend for Scripted<F> {
+    fn plan(&mut self, scene: &Scene) -> Result<Plan, String> {
+        Ok((self.0)(scene))
+    }
+}

@@ -1,0 +1,418 @@
+//! Plane geometry in f64: vectors, oriented boxes with an exact
+//! separating-axis overlap test, and arc-length-parametrised polylines.
+
+use std::f64::consts::PI;
+
+/// A point or vector in the world frame, m.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct V2 {
+    /// x, m.
+    pub x: f64,
+    /// y, m.
+    pub y: f64,
+}
+
+impl V2 {
+    /// A vector from its components.
+    pub const fn new(x: f64, y: f64) -> V2 {
+        V2 { x, y }
+    }
+    /// Unit vector at `heading` (rad, counter-clockwise from +x).
+    pub fn from_heading(heading: f64) -> V2 {
+        V2::new(heading.cos(), heading.sin())
+    }
+    /// Dot product.
+    pub fn dot(self, o: V2) -> f64 {
+        self.x * o.x + self.y * o.y
+    }
+    /// z-component of the cross product (positive if `o` is to the left).
+    pub fn cross(self, o: V2) -> f64 {
+        self.x * o.y - self.y * o.x
+    }
+    /// Euclidean length.
+    pub fn norm(self) -> f64 {
+        self.x.hypot(self.y)
+    }
+    /// Direction angle, rad.
+    pub fn angle(self) -> f64 {
+        self.y.atan2(self.x)
+    }
+    /// Left-hand perpendicular.
+    pub fn perp(self) -> V2 {
+        V2::new(-self.y, self.x)
+    }
+    /// Scaled copy.
+    pub fn scale(self, k: f64) -> V2 {
+        V2::new(self.x * k, self.y * k)
+    }
+}
+
+impl std::ops::Add for V2 {
+    type Output = V2;
+    fn add(self, o: V2) -> V2 {
+        V2::new(self.x + o.x, self.y + o.y)
+    }
+}
+
+impl std::ops::Sub for V2 {
+    type Output = V2;
+    fn sub(self, o: V2) -> V2 {
+        V2::new(self.x - o.x, self.y - o.y)
+    }
+}
+
+/// Wraps an angle into (-π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let mut a = a % (2.0 * PI);
+    if a > PI {
+        a -= 2.0 * PI;
+    } else if a <= -PI {
+        a += 2.0 * PI;
+    }
+    a
+}
+
+/// An oriented rectangle: centre, heading of the length axis, full extents.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obb {
+    /// Centre, m.
+    pub center: V2,
+    /// Heading of the length axis, rad.
+    pub heading: f64,
+    /// Full length, m.
+    pub length: f64,
+    /// Full width, m.
+    pub width: f64,
+}
+
+impl Obb {
+    /// A box from its centre pose and full extents.
+    pub fn new(x: f64, y: f64, heading: f64, length: f64, width: f64) -> Obb {
+        Obb {
+            center: V2::new(x, y),
+            heading,
+            length,
+            width,
+        }
+    }
+
+    /// Unit vectors along the length and width axes.
+    pub fn axes(&self) -> (V2, V2) {
+        let u = V2::from_heading(self.heading);
+        (u, u.perp())
+    }
+
+    /// The four corners, counter-clockwise from front-left.
+    pub fn corners(&self) -> [V2; 4] {
+        let (u, v) = self.axes();
+        let (a, b) = (u.scale(self.length / 2.0), v.scale(self.width / 2.0));
+        let c = self.center;
+        [c + a + b, c - a + b, c - a - b, c + a - b]
+    }
+
+    /// Corners, edge midpoints and centre: the points used to decide whether
+    /// a box reaches into a lane corridor.
+    pub fn probe_points(&self) -> [V2; 9] {
+        let k = self.corners();
+        let mid = |i: usize, j: usize| (k[i] + k[j]).scale(0.5);
+        [
+            k[0],
+            k[1],
+            k[2],
+            k[3],
+            mid(0, 1),
+            mid(1, 2),
+            mid(2, 3),
+            mid(3, 0),
+            self.center,
+        ]
+    }
+
+    /// Half-extent of this box projected on unit axis `n`.
+    fn radius_on(&self, n: V2) -> f64 {
+        let (u, v) = self.axes();
+        self.length / 2.0 * u.dot(n).abs() + self.width / 2.0 * v.dot(n).abs()
+    }
+
+    /// True when the closed rectangles share at least one point
+    /// (separating-axis theorem over the four edge normals; touching counts).
+    pub fn intersects(&self, other: &Obb) -> bool {
+        let d = other.center - self.center;
+        let (u1, v1) = self.axes();
+        let (u2, v2) = other.axes();
+        [u1, v1, u2, v2]
+            .iter()
+            .all(|&n| d.dot(n).abs() <= self.radius_on(n) + other.radius_on(n))
+    }
+}
+
+/// A polyline parametrised by arc length, with smooth headings (vertex
+/// tangents interpolated along each segment).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polyline {
+    pts: Vec<V2>,
+    cum: Vec<f64>,
+    tangents: Vec<f64>,
+}
+
+/// The result of projecting a point onto a polyline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    /// Arc length of the closest point, m.
+    pub s: f64,
+    /// Signed lateral offset (left of the driving direction positive), m.
+    pub d: f64,
+}
+
+impl Polyline {
+    /// Builds a polyline; consecutive duplicate points are dropped. Returns
+    /// `None` with fewer than two distinct points or a non-finite point.
+    pub fn new(points: &[V2]) -> Option<Polyline> {
+        let mut pts: Vec<V2> = Vec::with_capacity(points.len());
+        for &p in points {
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return None;
+            }
+            if pts.last().is_none_or(|q| (p - *q).norm() > 1e-6) {
+                pts.push(p);
+            }
+        }
+        if pts.len() < 2 {
+            return None;
+        }
+        let mut cum = Vec::with_capacity(pts.len());
+        cum.push(0.0);
+        for w in pts.windows(2) {
+            let l = (w[1] - w[0]).norm();
+            cum.push(cum.last().copied().unwrap_or(0.0) + l);
+        }
+        let n = pts.len();
+        let seg = |i: usize| (pts[i + 1] - pts[i]).angle();
+        let tangents = (0..n)
+            .map(|i| {
+                if i == 0 {
+                    seg(0)
+                } else if i == n - 1 {
+                    seg(n - 2)
+                } else {
+                    let (a, b) = (seg(i - 1), seg(i));
+                    wrap_angle(a + wrap_angle(b - a) / 2.0)
+                }
+            })
+            .collect();
+        Some(Polyline { pts, cum, tangents })
+    }
+
+    /// The same path resampled at spacing at most `step` m (original
+    /// vertices are kept).
+    pub fn resampled(&self, step: f64) -> Polyline {
+        let mut out = Vec::new();
+        for w in self.pts.windows(2) {
+            let l = (w[1] - w[0]).norm();
+            let n = ((l / step).ceil() as usize).clamp(1, 10_000);
+            for k in 0..n {
+                let t = k as f64 / n as f64;
+                out.push(w[0] + (w[1] - w[0]).scale(t));
+            }
+        }
+        out.push(*self.pts.last().unwrap_or(&V2::default()));
+        Polyline::new(&out).unwrap_or_else(|| self.clone())
+    }
+
+    /// Vertices.
+    pub fn points(&self) -> &[V2] {
+        &self.pts
+    }
+
+    /// Arc length of every vertex, m.
+    pub fn arc_lengths(&self) -> &[f64] {
+        &self.cum
+    }
+
+    /// Total arc length, m.
+    pub fn length(&self) -> f64 {
+        *self.cum.last().unwrap_or(&0.0)
+    }
+
+    fn segment_at(&self, s: f64) -> usize {
+        let i = self.cum.partition_point(|&c| c <= s);
+        i.saturating_sub(1).min(self.pts.len() - 2)
+    }
+
+    /// The point at arc length `s` (extrapolated linearly beyond the ends).
+    pub fn point_at(&self, s: f64) -> V2 {
+        let i = self.segment_at(s);
+        let (a, b) = (self.pts[i], self.pts[i + 1]);
+        let l = self.cum[i + 1] - self.cum[i];
+        let t = (s - self.cum[i]) / l;
+        a + (b - a).scale(t)
+    }
+
+    /// Heading at arc length `s`, rad: the segment's direction, blended
+    /// towards the vertex tangent within 1 m of each vertex so that
+    /// headings along a resampled curve change smoothly.
+    pub fn heading_at(&self, s: f64) -> f64 {
+        let i = self.segment_at(s);
+        let l = self.cum[i + 1] - self.cum[i];
+        let seg = (self.pts[i + 1] - self.pts[i]).angle();
+        let blend = (l / 2.0).min(1.0);
+        let (from_start, to_end) = (s - self.cum[i], self.cum[i + 1] - s);
+        if from_start < blend {
+            let w = 0.5 * (1.0 - from_start.max(0.0) / blend);
+            wrap_angle(seg + wrap_angle(self.tangents[i] - seg) * 2.0 * w)
+        } else if to_end < blend {
+            let w = 0.5 * (1.0 - to_end.max(0.0) / blend);
+            wrap_angle(seg + wrap_angle(self.tangents[i + 1] - seg) * 2.0 * w)
+        } else {
+            seg
+        }
+    }
+
+    /// Closest point over the segments that overlap `[s_lo, s_hi]`.
+    pub fn project_window(&self, p: V2, s_lo: f64, s_hi: f64) -> Option<Projection> {
+        let first = self.segment_at(s_lo.max(0.0));
+        let mut best: Option<(f64, Projection)> = None;
+        for i in first..self.pts.len() - 1 {
+            if self.cum[i] > s_hi {
+                break;
+            }
+            let (a, b) = (self.pts[i], self.pts[i + 1]);
+            let ab = b - a;
+            let l2 = ab.dot(ab);
+            let t = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
+            let q = a + ab.scale(t);
+            let dist = (p - q).norm();
+            if best.is_none_or(|(bd, _)| dist < bd) {
+                let side = if ab.cross(p - a) >= 0.0 { 1.0 } else { -1.0 };
+                best = Some((
+                    dist,
+                    Projection {
+                        s: self.cum[i] + t * l2.sqrt(),
+                        d: side * dist,
+                    },
+                ));
+            }
+        }
+        best.map(|(_, pr)| pr)
+    }
+
+    /// Closest point on the whole polyline.
+    pub fn project(&self, p: V2) -> Projection {
+        self.project_window(p, 0.0, f64::INFINITY)
+            .unwrap_or(Projection { s: 0.0, d: 0.0 })
+    }
+
+    /// At most `max_points` points evenly spaced over `[s_lo, s_hi]` (clamped
+    /// to the polyline).
+    pub fn window_points(&self, s_lo: f64, s_hi: f64, max_points: usize) -> Vec<V2> {
+        let lo = s_lo.clamp(0.0, self.length());
+        let hi = s_hi.clamp(0.0, self.length());
+        if hi - lo < 1e-3 || max_points < 2 {
+            return Vec::new();
+        }
+        let n = max_points.min(((hi - lo) / 1.0).ceil() as usize + 1).max(2);
+        (0..n)
+            .map(|k| self.point_at(lo + (hi - lo) * k as f64 / (n - 1) as f64))
+            .collect()
+    }
+}
+
+/// Points of a circular arc (counter-clockwise for positive sweep) at about
+/// 1 m spacing.
+pub fn arc_points(center: V2, radius: f64, start_deg: f64, sweep_deg: f64) -> Vec<V2> {
+    let len = (radius * sweep_deg.to_radians()).abs();
+    let n = ((len / 1.0).ceil() as usize).clamp(2, 20_000);
+    (0..=n)
+        .map(|k| {
+            let a = (start_deg + sweep_deg * k as f64 / n as f64).to_radians();
+            center + V2::new(a.cos(), a.sin()).scale(radius)
+        })
+        .collect()
+}
+
+/// Points of a cubic Bézier from pose `a` to pose `b` (x, y, heading in
+/// degrees), tangent lengths a third of the chord.
+pub fn bezier_points(a: [f64; 3], b: [f64; 3]) -> Vec<V2> {
+    let p0 = V2::new(a[0], a[1]);
+    let p3 = V2::new(b[0], b[1]);
+    let k = (p3 - p0).norm() / 3.0;
+    let p1 = p0 + V2::from_heading(a[2].to_radians()).scale(k);
+    let p2 = p3 - V2::from_heading(b[2].to_radians()).scale(k);
+    let n = (((p3 - p0).norm() * 1.5).ceil() as usize).clamp(4, 2000);
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            let u = 1.0 - t;
+            p0.scale(u * u * u)
+                + p1.scale(3.0 * u * u * t)
+                + p2.scale(3.0 * u * t * t)
+                + p3.scale(t * t * t)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boxes_touching_edges_collide_and_a_gap_does_not() {
+        let a = Obb::new(0.0, 0.0, 0.0, 4.0, 2.0);
+        // Face to face: a's front at x = 2, b's rear at x = 2.
+        assert!(a.intersects(&Obb::new(4.0, 0.0, 0.0, 4.0, 2.0)));
+        assert!(!a.intersects(&Obb::new(4.0 + 1e-9, 0.0, 0.0, 4.0, 2.0)));
+        // Side by side, 1 cm apart.
+        assert!(!a.intersects(&Obb::new(0.0, 2.01, 0.0, 4.0, 2.0)));
+        assert!(a.intersects(&Obb::new(0.0, 1.99, 0.0, 4.0, 2.0)));
+    }
+
+    #[test]
+    fn rotated_box_near_a_corner_is_exact() {
+        // A unit square rotated 45°: its corner reaches sqrt(2)/2 from the
+        // centre. Axis-aligned bounding boxes overlap in both cases below;
+        // only the oriented test separates them.
+        let a = Obb::new(0.0, 0.0, 0.0, 2.0, 2.0); // [-1, 1]²
+        let r = std::f64::consts::FRAC_PI_4;
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        // A diamond (side 1) centred on the diagonal: its lower-left edge
+        // lies 0.5 from its centre along (1, 1)/sqrt2, a's corner (1, 1) at
+        // sqrt2, so they separate exactly when c > 1 + 0.5/sqrt2.
+        let edge = 1.0 + 0.5 / 2.0_f64.sqrt();
+        let near_miss = Obb::new(edge + 0.01, edge + 0.01, r, 1.0, 1.0);
+        assert!(!a.intersects(&near_miss));
+        assert!(a.intersects(&Obb::new(edge - 0.01, edge - 0.01, r, 1.0, 1.0)));
+        // The same diamond shifted so its corner pokes 1 cm into a's right face.
+        let poke = Obb::new(1.0 + h - 0.01, 0.0, r, 1.0, 1.0);
+        assert!(a.intersects(&poke));
+        let clear = Obb::new(1.0 + h + 0.01, 0.0, r, 1.0, 1.0);
+        assert!(!a.intersects(&clear));
+        // Containment.
+        assert!(a.intersects(&Obb::new(0.1, -0.2, 0.3, 0.5, 0.2)));
+    }
+
+    #[test]
+    fn perpendicular_cross_through_collides() {
+        // A long thin box crossing a short wide one, no corner inside the other.
+        let a = Obb::new(0.0, 0.0, 0.0, 10.0, 0.5);
+        let b = Obb::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 10.0, 0.5);
+        assert!(a.corners().iter().all(|c| c.x.abs() > 0.25 || c.y.abs() > 5.0));
+        assert!(a.intersects(&b));
+    }
+
+    #[test]
+    fn polyline_projection_and_heading() {
+        let l = Polyline::new(&[V2::new(0.0, 0.0), V2::new(10.0, 0.0), V2::new(10.0, 10.0)])
+            .unwrap();
+        assert!((l.length() - 20.0).abs() < 1e-12);
+        let p = l.project(V2::new(5.0, 1.0));
+        assert!((p.s - 5.0).abs() < 1e-12 && (p.d - 1.0).abs() < 1e-12);
+        let p = l.project(V2::new(11.0, 5.0));
+        assert!((p.s - 15.0).abs() < 1e-12 && (p.d + 1.0).abs() < 1e-12);
+        assert!((l.heading_at(15.0) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // At the corner vertex the heading is halfway round.
+        assert!((l.heading_at(10.0) - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        let w = l.window_points(2.0, 18.0, 5);
+        assert_eq!(w.len(), 5);
+        assert!((w[0].x - 2.0).abs() < 1e-12 && (w[4].y - 8.0).abs() < 1e-12);
+    }
+}

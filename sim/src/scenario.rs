@@ -1,0 +1,640 @@
+//! Scenarios as data. A [`Template`] (TOML) describes a road layout, the
+//! ego's start, route and goal, traffic streams and perturbation ranges;
+//! [`Template::generate`] draws one concrete [`Scenario`] from a seed. The
+//! twelve built-in templates live in `sim/scenarios/*.toml`.
+
+use crate::geom::{arc_points, bezier_points, Polyline, V2};
+use crate::rng::{mix, Rng};
+use serde::{Deserialize, Serialize};
+
+/// A lane centreline: exactly one of `points`, `arc` or `bezier`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaneDef {
+    /// Unique name (routes and goals refer to it).
+    pub name: String,
+    /// Speed limit, m/s.
+    pub speed_limit: f64,
+    /// Lane width, m (default 3.5): the corridor actors watch is this wide.
+    #[serde(default = "default_lane_width")]
+    pub width: f64,
+    /// Polyline points in driving order, m.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points: Vec<[f64; 2]>,
+    /// Circular arc.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arc: Option<ArcDef>,
+    /// Cubic Bézier between two poses.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bezier: Option<BezierDef>,
+}
+
+fn default_lane_width() -> f64 {
+    3.5
+}
+
+/// A circular arc lane (positive sweep = counter-clockwise).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArcDef {
+    /// Centre, m.
+    pub center: [f64; 2],
+    /// Radius, m.
+    pub radius: f64,
+    /// Start angle, degrees.
+    pub start_deg: f64,
+    /// Sweep, degrees (may exceed 360 for several laps).
+    pub sweep_deg: f64,
+}
+
+/// A cubic Bézier lane between two poses `[x, y, heading_deg]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BezierDef {
+    /// Start pose.
+    pub from: [f64; 3],
+    /// End pose.
+    pub to: [f64; 3],
+}
+
+impl LaneDef {
+    /// The centreline, resampled at 2 m; errors name the lane.
+    pub fn polyline(&self) -> Result<Polyline, String> {
+        let given = [
+            !self.points.is_empty(),
+            self.arc.is_some(),
+            self.bezier.is_some(),
+        ];
+        if given.iter().filter(|g| **g).count() != 1 {
+            return Err(format!(
+                "lane {}: give exactly one of points, arc, bezier",
+                self.name
+            ));
+        }
+        let pts: Vec<V2> = if let Some(a) = self.arc {
+            arc_points(V2::new(a.center[0], a.center[1]), a.radius, a.start_deg, a.sweep_deg)
+        } else if let Some(b) = self.bezier {
+            bezier_points(b.from, b.to)
+        } else {
+            self.points.iter().map(|p| V2::new(p[0], p[1])).collect()
+        };
+        Polyline::new(&pts)
+            .map(|p| p.resampled(2.0))
+            .ok_or_else(|| format!("lane {}: needs two distinct finite points", self.name))
+    }
+}
+
+/// A static obstacle (e.g. the barrier where a lane ends).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleDef {
+    /// Centre x, m.
+    pub x: f64,
+    /// Centre y, m.
+    pub y: f64,
+    /// Heading, degrees.
+    #[serde(default)]
+    pub heading_deg: f64,
+    /// Length, m.
+    pub length: f64,
+    /// Width, m.
+    pub width: f64,
+}
+
+/// The ego's goal and when it counts as reached.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum GoalDef {
+    /// Reach a point: success when the ego centre is within `radius_m`.
+    Point {
+        /// x, m.
+        x: f64,
+        /// y, m.
+        y: f64,
+        /// Success radius, m (default 3).
+        #[serde(default = "default_radius")]
+        radius_m: f64,
+    },
+    /// Be in a lane: success when the ego centre is within `tolerance_m` of
+    /// its centreline and the heading within `heading_tol_deg` of the lane's.
+    Lane {
+        /// Lane name.
+        lane: String,
+        /// Lateral tolerance, m (default 1).
+        #[serde(default = "default_tolerance")]
+        tolerance_m: f64,
+        /// Heading tolerance, degrees (default 15).
+        #[serde(default = "default_heading_tol")]
+        heading_tol_deg: f64,
+    },
+}
+
+fn default_radius() -> f64 {
+    3.0
+}
+fn default_tolerance() -> f64 {
+    1.0
+}
+fn default_heading_tol() -> f64 {
+    15.0
+}
+
+/// Gap acceptance of the rule-based baseline ego.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GapDef {
+    /// Lanes whose traffic the ego must cross or join.
+    pub conflict_lanes: Vec<String>,
+    /// Route arc length of the conflict point, m.
+    pub conflict_s: f64,
+    /// Route arc length of the stop line where the ego waits for a gap, m.
+    pub commit_s: f64,
+    /// Minimum time gap between the ego's and an approaching actor's
+    /// arrival at the conflict point, s.
+    pub critical_gap_s: f64,
+    /// Free space wanted ahead of the conflict point on the conflict lane
+    /// (0 for crossings), m.
+    #[serde(default)]
+    pub min_lead_gap_m: f64,
+}
+
+/// The ego's start (on its route) and size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EgoDef {
+    /// Lanes whose centrelines, joined, form the route (used for the start
+    /// pose and by the baseline ego).
+    pub route: Vec<String>,
+    /// Start arc length along the route, m.
+    pub s: f64,
+    /// Start speed, m/s.
+    pub speed: f64,
+    /// Box length, m.
+    #[serde(default = "default_length")]
+    pub length: f64,
+    /// Box width, m.
+    #[serde(default = "default_width")]
+    pub width: f64,
+    /// Baseline gap acceptance.
+    pub gap: GapDef,
+}
+
+fn default_length() -> f64 {
+    4.6
+}
+fn default_width() -> f64 {
+    1.9
+}
+
+/// A platoon of actors along one lane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamDef {
+    /// Lane name.
+    pub lane: String,
+    /// Number of actors.
+    pub count: usize,
+    /// Arc length of the rearmost actor's centre, m.
+    pub s0: f64,
+    /// Mean bumper-to-bumper gap, m.
+    pub gap_m: f64,
+    /// Initial speed, m/s.
+    pub speed: f64,
+}
+
+/// Ranges from which each scenario is drawn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PerturbDef {
+    /// Ego start jitter along its route, ± m.
+    pub ego_s_m: f64,
+    /// Ego speed jitter, ± m/s.
+    pub ego_speed: f64,
+    /// Shift of each whole stream, ± m.
+    pub stream_shift_m: f64,
+    /// Gap jitter per actor, ± m (gaps never below 3 m).
+    pub gap_jitter_m: f64,
+    /// Speed jitter per actor, ± m/s.
+    pub speed_jitter: f64,
+    /// Actor length range, m.
+    pub length: [f64; 2],
+    /// Actor width range, m.
+    pub width: [f64; 2],
+    /// Hazard detection range, m.
+    pub detection_range_m: [f64; 2],
+    /// Desired speed as a factor of the lane's limit.
+    pub desired_speed_factor: [f64; 2],
+    /// IDM time headway, s.
+    pub headway_s: [f64; 2],
+    /// Politeness in [0, 1]: widens the corridor an actor watches by up to
+    /// 0.5 m, so polite actors yield to a vehicle that only noses in.
+    pub politeness: [f64; 2],
+    /// Reaction delay to a new intruder, s.
+    pub reaction_delay_s: [f64; 2],
+    /// Fraction of actors that only react once an intruder's box is fully
+    /// inside their lane.
+    pub late_fraction: f64,
+}
+
+impl Default for PerturbDef {
+    fn default() -> Self {
+        PerturbDef {
+            ego_s_m: 2.0,
+            ego_speed: 0.5,
+            stream_shift_m: 4.0,
+            gap_jitter_m: 2.0,
+            speed_jitter: 0.5,
+            length: [4.2, 5.2],
+            width: [1.8, 2.0],
+            detection_range_m: [25.0, 45.0],
+            desired_speed_factor: [0.95, 1.1],
+            headway_s: [0.8, 1.4],
+            politeness: [0.0, 1.0],
+            reaction_delay_s: [0.0, 0.4],
+            late_fraction: 0.2,
+        }
+    }
+}
+
+/// A scenario template: layout, ego, goal, traffic and perturbation ranges.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Template {
+    /// Unique name.
+    pub name: String,
+    /// One line for humans.
+    #[serde(default)]
+    pub description: String,
+    /// Episode timer, s.
+    pub timer_s: f64,
+    /// Lanes.
+    pub lanes: Vec<LaneDef>,
+    /// Static obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleDef>,
+    /// The ego.
+    pub ego: EgoDef,
+    /// The goal.
+    pub goal: GoalDef,
+    /// Traffic.
+    #[serde(default)]
+    pub traffic: Vec<StreamDef>,
+    /// Perturbation ranges.
+    #[serde(default)]
+    pub perturb: PerturbDef,
+}
+
+/// Car-following and hazard-detection parameters of one actor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActorParams {
+    /// IDM desired speed v0, m/s.
+    pub desired_speed: f64,
+    /// IDM time headway T, s.
+    pub headway_s: f64,
+    /// IDM standstill gap s0, m.
+    pub min_gap_m: f64,
+    /// IDM maximum acceleration a, m/s².
+    pub max_accel: f64,
+    /// IDM comfortable deceleration b, m/s².
+    pub comfort_decel: f64,
+    /// Physical braking limit, m/s².
+    pub max_decel: f64,
+    /// Hazard detection range ahead, m.
+    pub detection_range_m: f64,
+    /// Politeness in [0, 1] (corridor margin up to 0.5 m).
+    pub politeness: f64,
+    /// Steps an intruder must stay in the corridor before it is a leader.
+    pub reaction_delay_steps: u32,
+    /// Only react once the intruder is fully inside the lane.
+    pub late_reactor: bool,
+}
+
+/// One actor's start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActorInit {
+    /// Lane followed.
+    pub lane: String,
+    /// Start arc length along the lane, m.
+    pub s: f64,
+    /// Start speed, m/s.
+    pub speed: f64,
+    /// Box length, m.
+    pub length: f64,
+    /// Box width, m.
+    pub width: f64,
+    /// Behaviour.
+    pub params: ActorParams,
+}
+
+/// One concrete, fully specified scenario (what a template and seed give).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Template name.
+    pub template: String,
+    /// Seed it was drawn with.
+    pub seed: u64,
+    /// Episode timer, s.
+    pub timer_s: f64,
+    /// Lanes.
+    pub lanes: Vec<LaneDef>,
+    /// Static obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleDef>,
+    /// The ego (start after perturbation).
+    pub ego: EgoDef,
+    /// The goal.
+    pub goal: GoalDef,
+    /// Actors.
+    pub actors: Vec<ActorInit>,
+}
+
+impl Template {
+    /// Parses a TOML template and checks its references.
+    pub fn from_toml(text: &str) -> Result<Template, String> {
+        let t: Template = toml::from_str(text).map_err(|e| e.to_string())?;
+        t.check()?;
+        Ok(t)
+    }
+
+    /// Checks that lanes build and every reference names a lane.
+    pub fn check(&self) -> Result<(), String> {
+        check_layout(&self.lanes, &self.ego, &self.goal)?;
+        for s in &self.traffic {
+            if !self.lanes.iter().any(|l| l.name == s.lane) {
+                return Err(format!("traffic lane {} does not exist", s.lane));
+            }
+            if s.count > 200 {
+                return Err(format!("stream on {}: at most 200 actors", s.lane));
+            }
+        }
+        if !(self.timer_s > 0.0 && self.timer_s <= 600.0) {
+            return Err("timer_s must be in (0, 600]".into());
+        }
+        Ok(())
+    }
+
+    /// Draws the scenario of `seed`: ego start, stream positions, gaps,
+    /// speeds, sizes and actor parameters, all from the seed.
+    pub fn generate(&self, seed: u64) -> Scenario {
+        let mut rng = Rng::new(seed ^ mix(name_hash(&self.name)));
+        let p = &self.perturb;
+        let mut ego = self.ego.clone();
+        ego.s += rng.sym(p.ego_s_m);
+        ego.speed = (ego.speed + rng.sym(p.ego_speed)).max(0.0);
+        let mut actors = Vec::new();
+        for st in &self.traffic {
+            let limit = self
+                .lanes
+                .iter()
+                .find(|l| l.name == st.lane)
+                .map_or(st.speed, |l| l.speed_limit);
+            let mut s = st.s0 + rng.sym(p.stream_shift_m);
+            let mut prev_half = 0.0;
+            for i in 0..st.count {
+                let length = rng.range(p.length[0], p.length[1]);
+                let width = rng.range(p.width[0], p.width[1]);
+                if i > 0 {
+                    let gap = (st.gap_m + rng.sym(p.gap_jitter_m)).max(3.0);
+                    s += prev_half + gap + length / 2.0;
+                }
+                prev_half = length / 2.0;
+                let params = ActorParams {
+                    desired_speed: limit
+                        * rng.range(p.desired_speed_factor[0], p.desired_speed_factor[1]),
+                    headway_s: rng.range(p.headway_s[0], p.headway_s[1]),
+                    min_gap_m: 2.0,
+                    max_accel: 1.5,
+                    comfort_decel: 2.0,
+                    max_decel: 8.0,
+                    detection_range_m: rng.range(p.detection_range_m[0], p.detection_range_m[1]),
+                    politeness: rng.range(p.politeness[0], p.politeness[1]),
+                    reaction_delay_steps: (rng
+                        .range(p.reaction_delay_s[0], p.reaction_delay_s[1])
+                        / 0.1)
+                        .round() as u32,
+                    late_reactor: rng.chance(p.late_fraction),
+                };
+                actors.push(ActorInit {
+                    lane: st.lane.clone(),
+                    s,
+                    speed: (st.speed + rng.sym(p.speed_jitter)).max(0.0),
+                    length,
+                    width,
+                    params,
+                });
+            }
+        }
+        Scenario {
+            template: self.name.clone(),
+            seed,
+            timer_s: self.timer_s,
+            lanes: self.lanes.clone(),
+            obstacles: self.obstacles.clone(),
+            ego,
+            goal: self.goal.clone(),
+            actors,
+        }
+    }
+}
+
+fn check_layout(lanes: &[LaneDef], ego: &EgoDef, goal: &GoalDef) -> Result<(), String> {
+    if lanes.is_empty() {
+        return Err("at least one lane is needed".into());
+    }
+    for (i, l) in lanes.iter().enumerate() {
+        l.polyline()?;
+        if lanes[..i].iter().any(|m| m.name == l.name) {
+            return Err(format!("lane name {} is used twice", l.name));
+        }
+        if !(l.speed_limit.is_finite() && l.speed_limit > 0.0) {
+            return Err(format!("lane {}: speed_limit must be > 0", l.name));
+        }
+    }
+    let has = |n: &String| lanes.iter().any(|l| &l.name == n);
+    if ego.route.is_empty() {
+        return Err("ego.route needs at least one lane".into());
+    }
+    for n in ego.route.iter().chain(&ego.gap.conflict_lanes) {
+        if !has(n) {
+            return Err(format!("ego refers to lane {n}, which does not exist"));
+        }
+    }
+    if let GoalDef::Lane { lane, .. } = goal {
+        if !has(lane) {
+            return Err(format!("goal lane {lane} does not exist"));
+        }
+    }
+    Ok(())
+}
+
+impl Scenario {
+    /// Parses a concrete scenario (TOML) and checks its references.
+    pub fn from_toml(text: &str) -> Result<Scenario, String> {
+        let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
+        check_layout(&s.lanes, &s.ego, &s.goal)?;
+        for a in &s.actors {
+            if !s.lanes.iter().any(|l| l.name == a.lane) {
+                return Err(format!("actor lane {} does not exist", a.lane));
+            }
+        }
+        Ok(s)
+    }
+
+    /// TOML text of this scenario.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Parses a scenario from JSON.
+    pub fn from_json(text: &str) -> Result<Scenario, String> {
+        serde_json::from_str(text).map_err(|e| e.to_string())
+    }
+
+    /// A label `template#seed`.
+    pub fn label(&self) -> String {
+        format!("{}#{}", self.template, self.seed)
+    }
+}
+
+fn name_hash(s: &str) -> u64 {
+    s.bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+const BUILTIN: [(&str, &str); 12] = [
+    ("merge-tight-slow", include_str!("../scenarios/merge-tight-slow.toml")),
+    ("merge-medium-slow", include_str!("../scenarios/merge-medium-slow.toml")),
+    ("merge-tight-fast", include_str!("../scenarios/merge-tight-fast.toml")),
+    ("merge-medium-fast", include_str!("../scenarios/merge-medium-fast.toml")),
+    ("merge-left-tight", include_str!("../scenarios/merge-left-tight.toml")),
+    ("merge-congested", include_str!("../scenarios/merge-congested.toml")),
+    ("onramp-highway", include_str!("../scenarios/onramp-highway.toml")),
+    ("onramp-dense", include_str!("../scenarios/onramp-dense.toml")),
+    ("left-turn", include_str!("../scenarios/left-turn.toml")),
+    ("left-turn-dense", include_str!("../scenarios/left-turn-dense.toml")),
+    ("right-turn-busy", include_str!("../scenarios/right-turn-busy.toml")),
+    ("roundabout-entry", include_str!("../scenarios/roundabout-entry.toml")),
+];
+
+/// The twelve built-in templates, in a fixed order.
+pub fn builtin_templates() -> Vec<Template> {
+    BUILTIN
+        .iter()
+        .map(|(name, text)| {
+            Template::from_toml(text).unwrap_or_else(|e| panic!("built-in template {name}: {e}"))
+        })
+        .collect()
+}
+
+/// Loads every `*.toml` template in a directory, sorted by file name.
+pub fn load_templates(dir: &std::path::Path) -> Result<Vec<Template>, String> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    let mut out = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).map_err(|e| format!("{}: {e}", f.display()))?;
+        out.push(Template::from_toml(&text).map_err(|e| format!("{}: {e}", f.display()))?);
+    }
+    if out.is_empty() {
+        return Err(format!("{}: no *.toml templates", dir.display()));
+    }
+    Ok(out)
+}
+
+/// Number of scenarios in the validation split.
+pub const VAL_SCENARIOS: u64 = 50;
+/// Number of scenarios in the test split.
+pub const TEST_SCENARIOS: u64 = 250;
+
+/// The seeds of a split: `val` is seeds 0..50, `test` 50..300. Seed `s`
+/// uses template `s mod n` (so 300 seeds give 25 per template of 12).
+pub fn split_seeds(split: &str) -> Option<std::ops::Range<u64>> {
+    match split {
+        "val" => Some(0..VAL_SCENARIOS),
+        "test" => Some(VAL_SCENARIOS..VAL_SCENARIOS + TEST_SCENARIOS),
+        _ => None,
+    }
+}
+
+/// The scenario a seed generates: template `seed mod n`, perturbation from
+/// the seed.
+pub fn scenario_for_seed(templates: &[Template], seed: u64) -> Scenario {
+    let t = &templates[(seed % templates.len() as u64) as usize];
+    t.generate(seed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_templates_parse_and_have_unique_names() {
+        let t = builtin_templates();
+        assert_eq!(t.len(), 12);
+        for (i, a) in t.iter().enumerate() {
+            assert_eq!(a.name, BUILTIN[i].0, "file name and template name agree");
+            assert!(t[..i].iter().all(|b| b.name != a.name));
+        }
+    }
+
+    #[test]
+    fn scenario_round_trips_through_toml_and_json() {
+        for t in builtin_templates() {
+            let s = t.generate(7);
+            let text = s.to_toml();
+            assert_eq!(Scenario::from_toml(&text).unwrap(), s, "{}", t.name);
+            let json = serde_json::to_string(&s).unwrap();
+            assert_eq!(Scenario::from_json(&json).unwrap(), s);
+            // Templates round-trip too.
+            let tt = toml::to_string(&t).unwrap();
+            assert_eq!(Template::from_toml(&tt).unwrap(), t);
+        }
+    }
+
+    #[test]
+    fn generation_depends_only_on_the_seed() {
+        let t = &builtin_templates()[0];
+        assert_eq!(t.generate(3), t.generate(3));
+        assert_ne!(t.generate(3), t.generate(4));
+    }
+
+    #[test]
+    fn splits_are_disjoint_and_balanced() {
+        let (v, t) = (split_seeds("val").unwrap(), split_seeds("test").unwrap());
+        assert_eq!((v.end - v.start, t.end - t.start), (50, 250));
+        assert_eq!(v.end, t.start);
+        let tpl = builtin_templates();
+        let mut per = [0usize; 12];
+        for s in 0..300 {
+            per[(s % 12) as usize] += 1;
+            assert_eq!(scenario_for_seed(&tpl, s).template, tpl[(s % 12) as usize].name);
+        }
+        assert!(per.iter().all(|&n| n == 25));
+    }
+
+    #[test]
+    fn bad_references_are_reported() {
+        let mut t = builtin_templates()[0].clone();
+        t.goal = GoalDef::Lane {
+            lane: "nowhere".into(),
+            tolerance_m: 1.0,
+            heading_tol_deg: 15.0,
+        };
+        assert!(t.check().unwrap_err().contains("nowhere"));
+        let mut t = builtin_templates()[0].clone();
+        t.lanes[0].arc = Some(ArcDef {
+            center: [0.0, 0.0],
+            radius: 5.0,
+            start_deg: 0.0,
+            sweep_deg: 90.0,
+        });
+        assert!(t.check().unwrap_err().contains("exactly one"));
+    }
+}
