@@ -164,24 +164,46 @@ impl Baseline {
             .map_or(10.0, |l| l.1)
     }
 
-    /// True when every conflict lane has an acceptable gap for an ego at
-    /// `s` with speed `v` (accelerating at 1.5 m/s² towards the conflict).
-    pub fn gap_ok(&self, world: &World, s: f64, v: f64) -> bool {
-        let d = (self.gap.conflict_s - s).max(0.0);
+    /// True when every conflict lane has an acceptable gap for the ego now.
+    pub fn gap_ok(&self, world: &World) -> bool {
+        let e = &world.ego;
+        let (elen, ewid, v) = (e.length, e.width, e.pose.speed);
+        let here = V2::new(e.pose.x, e.pose.y);
+        // Crossing: time to clear the conflict point from here at 1.5 m/s².
+        let d = (self.gap.conflict_s - self.s).max(0.0) + elen;
         let a = 1.5;
-        let t_ego = (-v + (v * v + 2.0 * a * d).sqrt()) / a;
-        let (elen, ewid) = (world.ego.length, world.ego.width);
+        let t_clear = (-v + (v * v + 2.0 * a * d).sqrt()) / a;
         for &(lane, s_c) in &self.conflicts {
+            let line = &world.lanes[lane].line;
+            // Rolling merge: the conflict point is beside the ego.
+            let s_c = if self.gap.rolling {
+                line.project(here).s
+            } else {
+                s_c
+            };
             for act in world.actors.iter().filter(|x| x.active && x.lane == lane) {
                 let ds = s_c - act.s;
                 let half = act.veh.length / 2.0;
-                if ds > half + ewid {
-                    // Approaching: its front reaches the conflict after t_a.
-                    if ds > 200.0 {
+                let va = act.veh.pose.speed;
+                if self.gap.rolling {
+                    if ds >= 0.0 {
+                        let lag = ds - half - elen / 2.0;
+                        let need = 2.0 + va * self.gap.critical_gap_s + (va - v).max(0.0);
+                        if lag < need {
+                            return false;
+                        }
+                    } else {
+                        let lead = -ds - half - elen / 2.0;
+                        if lead < self.gap.min_lead_gap_m + (v - va).max(0.0) {
+                            return false;
+                        }
+                    }
+                } else if ds > half + ewid {
+                    if ds > 250.0 {
                         continue;
                     }
-                    let t_a = (ds - half - ewid) / act.veh.pose.speed.max(0.1);
-                    if t_a < t_ego + self.gap.critical_gap_s {
+                    let t_a = (ds - half - ewid) / va.max(0.1);
+                    if t_a < self.gap.critical_gap_s.max(t_clear + 1.0) {
                         return false;
                     }
                 } else if ds > -(half + elen) {
@@ -192,6 +214,46 @@ impl Baseline {
             }
         }
         true
+    }
+
+    /// Rolling merge: pick the nearest gap in the target lane that is big
+    /// enough and line up with it (follow its front actor, or ease off if
+    /// the gap is behind). No suitable gap: no constraint.
+    fn slot_accel(&self, world: &World, p: &ActorParams) -> f64 {
+        let e = &world.ego;
+        let (elen, v) = (e.length, e.pose.speed);
+        let me = V2::new(e.pose.x, e.pose.y);
+        let mut best: Option<(f64, f64)> = None; // (|mid − se|, accel)
+        for &(lane, _) in &self.conflicts {
+            let se = world.lanes[lane].line.project(me).s;
+            let mut cars: Vec<(f64, f64, f64)> = world
+                .actors
+                .iter()
+                .filter(|x| x.active && x.lane == lane && (x.s - se).abs() < 120.0)
+                .map(|x| (x.s, x.veh.length, x.veh.pose.speed))
+                .collect();
+            cars.sort_by(|a, b| a.0.total_cmp(&b.0));
+            for w in cars.windows(2) {
+                let (r, f) = (w[0], w[1]);
+                let g = f.0 - r.0 - (f.1 + r.1) / 2.0;
+                let need = elen + 2.0 + r.2 * self.gap.critical_gap_s + self.gap.min_lead_gap_m;
+                if g < need {
+                    continue;
+                }
+                let mid = (f.0 - f.1 / 2.0 + r.0 + r.1 / 2.0) / 2.0;
+                let front_gap = f.0 - f.1 / 2.0 - se - elen / 2.0;
+                let a = if front_gap > 0.0 {
+                    idm_accel(p, v, Some((front_gap, f.2)))
+                } else {
+                    -1.0
+                };
+                let key = (mid - se).abs();
+                if best.is_none_or(|b| key < b.0) {
+                    best = Some((key, a));
+                }
+            }
+        }
+        best.map_or(f64::INFINITY, |b| b.1)
     }
 
     /// The ego's next pose.
@@ -215,16 +277,28 @@ impl Baseline {
             .filter(|a| a.active)
             .filter_map(|a| corridor.probe(me, &a.veh))
             .min_by(|a, b| a.0.total_cmp(&b.0));
-        if !self.committed && self.s + len / 2.0 > self.gap.commit_s - 40.0 {
-            self.committed = self.gap_ok(world, self.s, now.speed);
+        let window = if self.gap.rolling { 40.0 } else { 1.5 };
+        if !self.committed && self.s + len / 2.0 > self.gap.commit_s - window {
+            self.committed = self.gap_ok(world);
         }
+        let mut consider = |l: (f64, f64)| {
+            if lead.is_none_or(|m| l.0 < m.0) {
+                lead = Some(l);
+            }
+        };
+        let mut a_slot = f64::INFINITY;
         if !self.committed {
-            let stop = (self.gap.commit_s - self.s - len / 2.0).max(0.0);
-            if lead.is_none_or(|l| stop < l.0) {
-                lead = Some((stop, 0.0));
+            // The stop line (front bumper stops on it), once it is within
+            // braking distance + 10 m.
+            let stop = (self.gap.commit_s - self.s - len / 2.0).max(0.0) + p.min_gap_m;
+            if stop <= now.speed * now.speed / (2.0 * p.comfort_decel) + 10.0 + p.min_gap_m {
+                consider((stop, 0.0));
+            }
+            if self.gap.rolling && self.s + len / 2.0 > self.gap.commit_s - window {
+                a_slot = self.slot_accel(world, &p);
             }
         }
-        let a = idm_accel(&p, now.speed, lead);
+        let a = idm_accel(&p, now.speed, lead).min(a_slot);
         let (ds, v1) = integrate(now.speed, a);
         self.s += ds;
         let q = self.route.point_at(self.s);

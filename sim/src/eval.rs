@@ -1,0 +1,327 @@
+//! Many episodes on a rayon pool (one planner backend per worker), the
+//! paper's closed-loop metrics per variant and template, and their text,
+//! CSV and JSON forms.
+
+use crate::backend::PlannerBackend;
+use crate::episode::{run_episode, EpisodeResult, SimOptions, Variant};
+use crate::progress::Progress;
+use crate::scenario::Scenario;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// Builds one backend per worker thread.
+pub type BackendFactory = dyn Fn() -> Result<Box<dyn PlannerBackend>, String> + Sync;
+
+/// Runs every (scenario, variant) pair on `threads` workers. Results come
+/// back in job order (scenario-major), whatever the scheduling.
+pub fn run_all(
+    scenarios: &[Scenario],
+    variants: &[Variant],
+    opts: &SimOptions,
+    factory: &BackendFactory,
+    threads: usize,
+    progress: &Progress,
+) -> Result<Vec<EpisodeResult>, String> {
+    let jobs: Vec<(&Scenario, Variant)> = scenarios
+        .iter()
+        .flat_map(|s| variants.iter().map(move |v| (s, *v)))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .thread_name(|i| format!("rp-sim-{i}"))
+        .build()
+        .map_err(|e| e.to_string())?;
+    pool.install(|| {
+        jobs.par_iter()
+            .with_max_len(1)
+            .map_init(
+                || None::<Box<dyn PlannerBackend>>,
+                |slot, &(sc, v)| {
+                    let r = if v == Variant::Baseline {
+                        run_episode(sc, v, None, opts, None)
+                    } else {
+                        if slot.is_none() {
+                            *slot = Some(factory()?);
+                        }
+                        match slot {
+                            Some(b) => run_episode(sc, v, Some(&mut **b), opts, None),
+                            None => Err("no backend".to_string()),
+                        }
+                    };
+                    progress.inc();
+                    r.map_err(|e| format!("{}: {e}", sc.label()))
+                },
+            )
+            .collect()
+    })
+}
+
+/// The paper's columns over a set of episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct Summary {
+    /// Episodes.
+    pub episodes: usize,
+    /// Fraction that reached the goal.
+    pub success: f64,
+    /// Mean time to completion, s: the success time, or the timer for an
+    /// episode that did not succeed (collision or timeout).
+    pub ttc_s: f64,
+    /// Mean time to completion over successful episodes only, s (NaN if none).
+    pub ttc_success_s: f64,
+    /// Mean distance to the goal at the end, m.
+    pub goal_m: f64,
+    /// Fraction that ended in a collision.
+    pub collision: f64,
+    /// Mean actor brake events (decelerations > 3 m/s²) per episode.
+    pub brakes: f64,
+    /// Mean engine time per plan, ms (0 for the baseline).
+    pub plan_ms: f64,
+    /// Plans that failed, over all episodes.
+    pub plan_failures: u64,
+    /// Degraded plans, over all episodes.
+    pub degraded: u64,
+}
+
+/// Summarises episodes; `timers` gives each template's timer.
+pub fn summarize<'a>(
+    eps: impl IntoIterator<Item = &'a EpisodeResult>,
+    timers: &BTreeMap<String, f64>,
+) -> Summary {
+    let mut s = Summary::default();
+    let (mut succ, mut col, mut ttc, mut ttc_ok, mut goal, mut brakes) =
+        (0usize, 0usize, 0.0, 0.0, 0.0, 0.0);
+    let (mut plans, mut ns) = (0u64, 0u64);
+    for e in eps {
+        s.episodes += 1;
+        if e.success() {
+            succ += 1;
+            ttc += e.time_s;
+            ttc_ok += e.time_s;
+        } else {
+            ttc += timers.get(&e.template).copied().unwrap_or(e.time_s);
+        }
+        col += e.collision() as usize;
+        goal += e.goal_m;
+        brakes += e.brakes as f64;
+        plans += e.plans as u64;
+        ns += e.planner_ns;
+        s.plan_failures += e.plan_failures as u64;
+        s.degraded += e.degraded as u64;
+    }
+    let n = s.episodes.max(1) as f64;
+    s.success = succ as f64 / n;
+    s.collision = col as f64 / n;
+    s.ttc_s = ttc / n;
+    s.ttc_success_s = if succ > 0 {
+        ttc_ok / succ as f64
+    } else {
+        f64::NAN
+    };
+    s.goal_m = goal / n;
+    s.brakes = brakes / n;
+    s.plan_ms = if plans > 0 {
+        ns as f64 / plans as f64 / 1e6
+    } else {
+        0.0
+    };
+    s
+}
+
+/// Overall and per-template summaries of an evaluation.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// Split label (`val`, `test`, or `seeds A..B`).
+    pub split: String,
+    /// Scenarios run.
+    pub scenarios: usize,
+    /// Variant names in run order.
+    pub variants: Vec<String>,
+    /// Template names in first-seen order.
+    pub templates: Vec<String>,
+    /// Variant → overall summary.
+    pub overall: BTreeMap<String, Summary>,
+    /// (template, variant) → summary.
+    pub per_template: BTreeMap<(String, String), Summary>,
+    /// Every episode.
+    pub episodes: Vec<EpisodeResult>,
+}
+
+impl Report {
+    /// Groups episode results.
+    pub fn new(
+        split: &str,
+        scenarios: &[Scenario],
+        variants: &[Variant],
+        episodes: Vec<EpisodeResult>,
+    ) -> Report {
+        let timers: BTreeMap<String, f64> = scenarios
+            .iter()
+            .map(|s| (s.template.clone(), s.timer_s))
+            .collect();
+        let mut templates: Vec<String> = Vec::new();
+        for s in scenarios {
+            if !templates.contains(&s.template) {
+                templates.push(s.template.clone());
+            }
+        }
+        let names: Vec<String> = variants.iter().map(|v| v.name()).collect();
+        let mut overall = BTreeMap::new();
+        let mut per_template = BTreeMap::new();
+        for v in &names {
+            overall.insert(
+                v.clone(),
+                summarize(episodes.iter().filter(|e| &e.variant == v), &timers),
+            );
+            for t in &templates {
+                per_template.insert(
+                    (t.clone(), v.clone()),
+                    summarize(
+                        episodes
+                            .iter()
+                            .filter(|e| &e.variant == v && &e.template == t),
+                        &timers,
+                    ),
+                );
+            }
+        }
+        Report {
+            split: split.to_string(),
+            scenarios: scenarios.len(),
+            variants: names,
+            templates,
+            overall,
+            per_template,
+            episodes,
+        }
+    }
+
+    /// The overall table and the per-template tables as text.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        let head = format!(
+            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>7} {:>8}",
+            "variant", "succ %", "TTC s", "goal m", "coll %", "brakes", "plan ms"
+        );
+        let row = |out: &mut String, name: &str, s: &Summary| {
+            let _ = writeln!(
+                out,
+                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>7.2} {:>8.2}",
+                name,
+                100.0 * s.success,
+                s.ttc_s,
+                s.goal_m,
+                100.0 * s.collision,
+                s.brakes,
+                s.plan_ms
+            );
+        };
+        let _ = writeln!(
+            out,
+            "split {}: {} scenarios x {} variants",
+            self.split,
+            self.scenarios,
+            self.variants.len()
+        );
+        let _ = writeln!(out, "{head}");
+        for v in &self.variants {
+            row(&mut out, v, &self.overall[v]);
+        }
+        for t in &self.templates {
+            let n = self
+                .per_template
+                .get(&(t.clone(), self.variants[0].clone()))
+                .map_or(0, |s| s.episodes);
+            let _ = writeln!(out, "\n{t} ({n} scenarios)\n{head}");
+            for v in &self.variants {
+                row(&mut out, v, &self.per_template[&(t.clone(), v.clone())]);
+            }
+        }
+        out
+    }
+
+    /// The JSON object: `{"split", "scenarios", "variants": {NAME:
+    /// {"success", "ttc_s", "goal_m", "collision", "brakes"}}}`.
+    pub fn json(&self) -> serde_json::Value {
+        let variants: serde_json::Map<String, serde_json::Value> = self
+            .variants
+            .iter()
+            .map(|v| {
+                let s = &self.overall[v];
+                (
+                    v.clone(),
+                    serde_json::json!({
+                        "success": s.success,
+                        "ttc_s": s.ttc_s,
+                        "goal_m": s.goal_m,
+                        "collision": s.collision,
+                        "brakes": s.brakes,
+                    }),
+                )
+            })
+            .collect();
+        serde_json::json!({
+            "split": self.split,
+            "scenarios": self.scenarios,
+            "variants": variants,
+        })
+    }
+
+    /// Summary CSV: one row per (template or `ALL`, variant).
+    pub fn summary_csv(&self) -> String {
+        let mut out = String::from(
+            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,brakes,plan_ms,plan_failures,degraded\n",
+        );
+        let mut put = |t: &str, v: &str, s: &Summary| {
+            let _ = writeln!(
+                out,
+                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.3},{:.3},{},{}",
+                s.episodes,
+                s.success,
+                s.ttc_s,
+                s.ttc_success_s,
+                s.goal_m,
+                s.collision,
+                s.brakes,
+                s.plan_ms,
+                s.plan_failures,
+                s.degraded
+            );
+        };
+        for v in &self.variants {
+            put("ALL", v, &self.overall[v]);
+        }
+        for t in &self.templates {
+            for v in &self.variants {
+                put(t, v, &self.per_template[&(t.clone(), v.clone())]);
+            }
+        }
+        out
+    }
+
+    /// Per-episode CSV.
+    pub fn episodes_csv(&self) -> String {
+        let mut out = String::from(
+            "template,seed,variant,outcome,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms\n",
+        );
+        for e in &self.episodes {
+            let _ = writeln!(
+                out,
+                "{},{},{},{:?},{:.1},{:.3},{},{},{},{},{:.3}",
+                e.template,
+                e.seed,
+                e.variant,
+                e.outcome,
+                e.time_s,
+                e.goal_m,
+                e.brakes,
+                e.plans,
+                e.plan_failures,
+                e.degraded,
+                e.planner_ns as f64 / 1e6
+            );
+        }
+        out
+    }
+}

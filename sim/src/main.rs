@@ -1,1 +1,438 @@
-fn main() {}
+//! `planner-sim`: closed-loop evaluation of the reactive planner.
+//!
+//! ```text
+//! planner-sim eval --split test            # every variant, table + CSV
+//! planner-sim eval --seeds 1000..1100 --json
+//! planner-sim sweep --split val            # λ_b / λ_c trade-off (SVG)
+//! planner-sim render --scenario merge-tight-slow --seed 3 --variant reactive
+//! planner-sim list | planner-sim dump --scenario left-turn --seed 5
+//! ```
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use rp_planner::Weights;
+use rp_sim::backend::{InProcess, PlannerBackend};
+use rp_sim::ego::Controller;
+use rp_sim::episode::{run_episode, SimOptions, Variant};
+use rp_sim::eval::{run_all, BackendFactory, Report};
+use rp_sim::progress::Progress;
+use rp_sim::render;
+use rp_sim::scenario::{
+    builtin_templates, load_templates, scenario_for_seed, split_seeds, Scenario, Template,
+};
+use rp_sim::world::World;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "planner-sim", about = "Closed-loop simulation of the reactive planner")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run scenarios for every variant and print the paper's metrics.
+    Eval(EvalArgs),
+    /// Vary λ_b and λ_c and plot success against collisions (SVG + CSV).
+    Sweep(SweepArgs),
+    /// Write an SVG strip of one episode at t = 0, 1, 2, 3 s.
+    Render(RenderArgs),
+    /// List the templates.
+    List(TemplateArgs),
+    /// Print the concrete scenario a template and seed give (TOML).
+    Dump(DumpArgs),
+}
+
+#[derive(Args, Clone)]
+struct TemplateArgs {
+    /// Directory of *.toml templates to use instead of the built-in twelve.
+    #[arg(long)]
+    templates: Option<PathBuf>,
+}
+
+#[derive(Args, Clone)]
+struct SimArgs {
+    #[command(flatten)]
+    tpl: TemplateArgs,
+    /// Samples per agent K.
+    #[arg(long, default_value_t = 50)]
+    samples: u16,
+    /// Horizon T, steps of 0.1 s.
+    #[arg(long, default_value_t = 30)]
+    horizon: u16,
+    /// λ_b: weight of the expected ego–actor interaction energy.
+    #[arg(long, default_value_t = 1.0)]
+    lambda_b: f32,
+    /// λ_c: weight of the expected actor energies (reactive terms).
+    #[arg(long, default_value_t = 1.0)]
+    lambda_c: f32,
+    /// Goal weight (default: the engine's).
+    #[arg(long)]
+    w_goal: Option<f32>,
+    /// Plan tracking: perfect (first waypoint) or bicycle (pure pursuit).
+    #[arg(long, default_value = "perfect")]
+    controller: Controller,
+    /// Nearest actors sent to the planner (within 60 m).
+    #[arg(long, default_value_t = 24)]
+    max_actors: usize,
+    /// Unary weights file (JSON, rp-planner format).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Plan through a running plannerd on this service instead of in process.
+    #[arg(long)]
+    ipc: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Scenario split: val (50) or test (250).
+    #[arg(long, default_value = "test")]
+    split: String,
+    /// Instead of a split, the scenarios of seeds A..B (half-open).
+    #[arg(long)]
+    seeds: Option<String>,
+    /// Comma-separated variants (default: all seven).
+    #[arg(long)]
+    variants: Option<String>,
+    /// Print one JSON object instead of the tables.
+    #[arg(long)]
+    json: bool,
+    /// Directory for summary.csv and episodes.csv.
+    #[arg(long, default_value = "sim-results")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Scenario split.
+    #[arg(long, default_value = "val")]
+    split: String,
+    /// Instead of a split, the scenarios of seeds A..B.
+    #[arg(long)]
+    seeds: Option<String>,
+    /// λ_b values (λ_c held at --lambda-c).
+    #[arg(long, default_value = "0.25,0.5,1,2,4,8")]
+    lambda_b_values: String,
+    /// λ_c values (λ_b held at --lambda-b).
+    #[arg(long, default_value = "0,0.5,1,2,4")]
+    lambda_c_values: String,
+    /// Variants to sweep.
+    #[arg(long, default_value = "reactive,nonreactive")]
+    variants: String,
+    /// Output directory (sweep.csv, sweep.svg).
+    #[arg(long, default_value = "sim-results")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Template name.
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Perturbation seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// A concrete scenario file (TOML) instead of --scenario/--seed.
+    #[arg(long)]
+    scenario_file: Option<PathBuf>,
+    /// Variant.
+    #[arg(long, default_value = "reactive")]
+    variant: String,
+    /// Panel times, s.
+    #[arg(long, default_value = "0,1,2,3")]
+    times: String,
+    /// Output SVG (default: render-<scenario>-<seed>-<variant>.svg).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct DumpArgs {
+    #[command(flatten)]
+    tpl: TemplateArgs,
+    /// Template name.
+    #[arg(long)]
+    scenario: String,
+    /// Perturbation seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn templates(a: &TemplateArgs) -> Result<Vec<Template>> {
+    match &a.templates {
+        Some(d) => load_templates(d).map_err(|e| anyhow!(e)),
+        None => Ok(builtin_templates()),
+    }
+}
+
+fn options(a: &SimArgs) -> SimOptions {
+    SimOptions {
+        samples: a.samples,
+        horizon: a.horizon,
+        lambda_b: a.lambda_b,
+        lambda_c: a.lambda_c,
+        w_goal: a.w_goal,
+        controller: a.controller,
+        max_actors: a.max_actors,
+        ..SimOptions::default()
+    }
+}
+
+fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
+    let weights = match &a.weights {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
+            Weights::from_json(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?
+        }
+        None => Weights::default(),
+    };
+    if let Some(service) = &a.ipc {
+        return ipc_factory(service.clone());
+    }
+    // Fail early on a bad configuration rather than inside a worker.
+    InProcess::new(weights).map_err(|e| anyhow!(e))?;
+    Ok(Box::new(move || {
+        InProcess::new(weights).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+    }))
+}
+
+fn ipc_factory(service: String) -> Result<Box<BackendFactory>> {
+    bail!("--ipc {service}: this build has no IPC backend yet (rp-client is not on main)")
+}
+
+fn parse_range(s: &str) -> Result<std::ops::Range<u64>> {
+    let (a, b) = s
+        .split_once("..")
+        .ok_or_else(|| anyhow!("--seeds wants A..B, got {s}"))?;
+    let (a, b): (u64, u64) = (a.trim().parse()?, b.trim().parse()?);
+    if b <= a || b - a > 1_000_000 {
+        bail!("--seeds {s}: need A < B and at most 1e6 seeds");
+    }
+    Ok(a..b)
+}
+
+fn scenarios(tpl: &[Template], split: &str, seeds: Option<&str>) -> Result<(String, Vec<Scenario>)> {
+    let (label, range) = match seeds {
+        Some(s) => (format!("seeds {s}"), parse_range(s)?),
+        None => (
+            split.to_string(),
+            split_seeds(split).ok_or_else(|| anyhow!("unknown split {split} (val, test)"))?,
+        ),
+    };
+    Ok((label, range.map(|s| scenario_for_seed(tpl, s)).collect()))
+}
+
+fn parse_variants(s: &str) -> Result<Vec<Variant>> {
+    s.split(',')
+        .map(|v| Variant::parse(v.trim()).map_err(|e| anyhow!(e)))
+        .collect()
+}
+
+fn threads(a: &SimArgs) -> usize {
+    a.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(2)
+    })
+}
+
+fn eval(a: EvalArgs) -> Result<()> {
+    let tpl = templates(&a.sim.tpl)?;
+    let (label, scs) = scenarios(&tpl, &a.split, a.seeds.as_deref())?;
+    let variants = match &a.variants {
+        Some(v) => parse_variants(v)?,
+        None => Variant::all(),
+    };
+    let opts = options(&a.sim);
+    let f = factory(&a.sim)?;
+    let start = std::time::Instant::now();
+    let progress = Progress::new("eval", scs.len() * variants.len(), !a.sim.quiet);
+    let eps = run_all(&scs, &variants, &opts, &*f, threads(&a.sim), &progress)
+        .map_err(|e| anyhow!(e))?;
+    let wall = start.elapsed().as_secs_f64();
+    let report = Report::new(&label, &scs, &variants, eps);
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    std::fs::write(a.out.join("summary.csv"), report.summary_csv())?;
+    std::fs::write(a.out.join("episodes.csv"), report.episodes_csv())?;
+    if a.json {
+        println!("{}", report.json());
+    } else {
+        print!("{}", report.table());
+        println!(
+            "\n{} episodes in {wall:.1} s on {} threads (K = {}, λ_b = {}, λ_c = {}); CSV in {}",
+            report.episodes.len(),
+            threads(&a.sim),
+            opts.samples,
+            opts.lambda_b,
+            opts.lambda_c,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn parse_list(s: &str) -> Result<Vec<f32>> {
+    s.split(',')
+        .map(|x| x.trim().parse::<f32>().map_err(|e| anyhow!("{x}: {e}")))
+        .collect()
+}
+
+fn sweep(a: SweepArgs) -> Result<()> {
+    let tpl = templates(&a.sim.tpl)?;
+    let (label, scs) = scenarios(&tpl, &a.split, a.seeds.as_deref())?;
+    let variants = parse_variants(&a.variants)?;
+    let base = options(&a.sim);
+    let f = factory(&a.sim)?;
+    let lb = parse_list(&a.lambda_b_values)?;
+    let lc = parse_list(&a.lambda_c_values)?;
+    let mut settings: Vec<(&str, f32, SimOptions)> = Vec::new();
+    for &v in &lb {
+        settings.push(("lambda_b", v, SimOptions { lambda_b: v, ..base.clone() }));
+    }
+    for &v in &lc {
+        settings.push(("lambda_c", v, SimOptions { lambda_c: v, ..base.clone() }));
+    }
+    let progress = Progress::new(
+        "sweep",
+        settings.len() * scs.len() * variants.len(),
+        !a.sim.quiet,
+    );
+    let mut csv = String::from("swept,value,lambda_b,lambda_c,variant,success,ttc_s,goal_m,collision,brakes\n");
+    let mut panels: Vec<(String, Vec<render::Series>)> = vec![
+        ("λ_b sweep".into(), Vec::new()),
+        ("λ_c sweep".into(), Vec::new()),
+    ];
+    for (which, value, opts) in &settings {
+        let eps = run_all(&scs, &variants, opts, &*f, threads(&a.sim), &progress)
+            .map_err(|e| anyhow!(e))?;
+        let r = Report::new(&label, &scs, &variants, eps);
+        let panel = if *which == "lambda_b" { 0 } else { 1 };
+        for v in &r.variants {
+            let s = r.overall[v];
+            csv.push_str(&format!(
+                "{which},{value},{},{},{v},{:.4},{:.3},{:.3},{:.4},{:.3}\n",
+                opts.lambda_b, opts.lambda_c, s.success, s.ttc_s, s.goal_m, s.collision, s.brakes
+            ));
+            let series = &mut panels[panel].1;
+            let idx = match series.iter().position(|(n, _)| n == v) {
+                Some(i) => i,
+                None => {
+                    series.push((v.clone(), Vec::new()));
+                    series.len() - 1
+                }
+            };
+            series[idx]
+                .1
+                .push((100.0 * s.collision, 100.0 * s.success, format!("{value}")));
+        }
+    }
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("sweep.csv"), &csv)?;
+    let svg = render::tradeoff_plot(
+        &panels
+            .into_iter()
+            .map(|(t, s)| (format!("{t} ({label})"), "collision %".into(), "success %".into(), s))
+            .collect::<Vec<_>>(),
+    );
+    std::fs::write(a.out.join("sweep.svg"), svg)?;
+    print!("{csv}");
+    eprintln!("wrote {0}/sweep.csv and {0}/sweep.svg", a.out.display());
+    Ok(())
+}
+
+fn render_cmd(a: RenderArgs) -> Result<()> {
+    let sc = match (&a.scenario_file, &a.scenario) {
+        (Some(p), _) => {
+            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
+            Scenario::from_toml(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?
+        }
+        (None, Some(name)) => {
+            let tpl = templates(&a.sim.tpl)?;
+            let t = tpl
+                .iter()
+                .find(|t| &t.name == name)
+                .ok_or_else(|| anyhow!("no template {name} (see planner-sim list)"))?;
+            t.generate(a.seed)
+        }
+        (None, None) => bail!("give --scenario NAME or --scenario-file FILE"),
+    };
+    let variant = Variant::parse(&a.variant).map_err(|e| anyhow!(e))?;
+    let opts = options(&a.sim);
+    let mut backend = if variant == Variant::Baseline {
+        None
+    } else {
+        Some(factory(&a.sim)?().map_err(|e| anyhow!(e))?)
+    };
+    let mut frames = Vec::new();
+    let res = match backend.as_mut() {
+        Some(b) => run_episode(&sc, variant, Some(&mut **b), &opts, Some(&mut frames)),
+        None => run_episode(&sc, variant, None, &opts, Some(&mut frames)),
+    }
+    .map_err(|e| anyhow!(e))?;
+    let world = World::new(&sc).map_err(|e| anyhow!(e))?;
+    let times: Vec<f64> = parse_list(&a.times)?.iter().map(|t| *t as f64).collect();
+    let title = format!(
+        "{} seed {} — {}: {:?} at {:.1} s, goal {:.1} m, {} actor brake events",
+        sc.template,
+        sc.seed,
+        variant.name(),
+        res.outcome,
+        res.time_s,
+        res.goal_m,
+        res.brakes
+    );
+    let svg = render::strip(&title, &world.lanes, &world.obstacles, &sc.goal, &frames, &times);
+    let out = a.out.unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "render-{}-{}-{}.svg",
+            sc.template,
+            sc.seed,
+            variant.name()
+        ))
+    });
+    std::fs::write(&out, svg).with_context(|| out.display().to_string())?;
+    println!("{title}\nwrote {}", out.display());
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Eval(a) => eval(a),
+        Cmd::Sweep(a) => sweep(a),
+        Cmd::Render(a) => render_cmd(a),
+        Cmd::List(a) => {
+            for t in templates(&a)? {
+                println!(
+                    "{:<20} {:>4.0} s  {:>3} actors  {}",
+                    t.name,
+                    t.timer_s,
+                    t.traffic.iter().map(|s| s.count).sum::<usize>(),
+                    t.description
+                );
+            }
+            Ok(())
+        }
+        Cmd::Dump(a) => {
+            let tpl = templates(&a.tpl)?;
+            let t = tpl
+                .iter()
+                .find(|t| t.name == a.scenario)
+                .ok_or_else(|| anyhow!("no template {}", a.scenario))?;
+            print!("{}", t.generate(a.seed).to_toml());
+            Ok(())
+        }
+    }
+}

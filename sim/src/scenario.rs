@@ -156,6 +156,12 @@ pub struct GapDef {
     /// (0 for crossings), m.
     #[serde(default)]
     pub min_lead_gap_m: f64,
+    /// Rolling merge: judge the gap alongside while driving up to the stop
+    /// line (lag gap ≥ 2 m + v_lag·critical_gap_s + closing speed·1 s, lead
+    /// gap ≥ `min_lead_gap_m`); otherwise wait at the stop line for an
+    /// approaching-actor time gap (crossings).
+    #[serde(default)]
+    pub rolling: bool,
 }
 
 /// The ego's start (on its route) and size.
