@@ -73,7 +73,7 @@ impl Variant {
 /// engine's defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimOptions {
-    /// Samples per agent K (default 50: see the README for why not 100).
+    /// Samples per agent K (default 32: see the README for why not 100).
     pub samples: u16,
     /// Horizon T, steps (default 30 = 3 s).
     pub horizon: u16,
@@ -94,13 +94,13 @@ pub struct SimOptions {
 impl Default for SimOptions {
     fn default() -> Self {
         SimOptions {
-            samples: 50,
+            samples: 32,
             horizon: 30,
             lambda_b: 1.0,
             lambda_c: 1.0,
             w_goal: None,
             controller: Controller::Perfect,
-            max_actors: 24,
+            max_actors: 12,
             sense_radius_m: 60.0,
         }
     }
@@ -204,7 +204,12 @@ fn to_f32(points: &[V2]) -> Vec<[f32; 2]> {
 /// The planner's view of the world now: the ego with its last second, the
 /// nearest actors within the perception radius (id = actor index + 1),
 /// lanes and the goal lane clipped to a window around the ego.
-pub fn build_scene(world: &World, sc: &Scenario, params: ParamOverrides, opts: &SimOptions) -> Scene {
+pub fn build_scene(
+    world: &World,
+    sc: &Scenario,
+    params: ParamOverrides,
+    opts: &SimOptions,
+) -> Scene {
     let e = V2::new(world.ego.pose.x, world.ego.pose.y);
     let mut near: Vec<(f64, usize)> = world
         .actors
@@ -218,7 +223,10 @@ pub fn build_scene(world: &World, sc: &Scenario, params: ParamOverrides, opts: &
     near.truncate(opts.max_actors.min(MAX_ACTORS));
     let window = |line: &crate::geom::Polyline, max: usize| {
         let pr = line.project(e);
-        (pr.d.abs(), line.window_points(pr.s - 20.0, pr.s + 80.0, max))
+        (
+            pr.d.abs(),
+            line.window_points(pr.s - 20.0, pr.s + 80.0, max),
+        )
     };
     let mut lanes: Vec<(f64, LaneSpec)> = world
         .lanes
@@ -290,7 +298,12 @@ pub fn build_scene(world: &World, sc: &Scenario, params: ParamOverrides, opts: &
 
 /// The per-request overrides of a variant at one step (the sampler seed
 /// changes every step, deterministically).
-pub fn overrides(variant: Variant, opts: &SimOptions, scenario_seed: u64, step: u64) -> ParamOverrides {
+pub fn overrides(
+    variant: Variant,
+    opts: &SimOptions,
+    scenario_seed: u64,
+    step: u64,
+) -> ParamOverrides {
     let (mode, k) = match variant {
         Variant::Reactive | Variant::Baseline => ("reactive", None),
         Variant::NonReactive => ("nonreactive", None),
@@ -349,13 +362,22 @@ pub fn run_episode(
     let mut world = World::new(sc)?;
     let mut baseline = if variant == Variant::Baseline {
         let route = route_polyline(&world.lanes, &sc.ego.route)?;
-        Some(Baseline::new(&world.lanes, &sc.ego.route, route, sc.ego.s, &sc.ego.gap))
+        Some(Baseline::new(
+            &world.lanes,
+            &sc.ego.route,
+            route,
+            sc.ego.s,
+            &sc.ego.gap,
+        ))
     } else {
         None
     };
     let mut backend = backend;
     if baseline.is_none() && backend.is_none() {
-        return Err(format!("variant {} needs a planner backend", variant.name()));
+        return Err(format!(
+            "variant {} needs a planner backend",
+            variant.name()
+        ));
     }
     let mut res = EpisodeResult {
         template: sc.template.clone(),
@@ -419,7 +441,11 @@ pub fn run_episode(
 }
 
 fn frame(world: &World, step: u64, plan: Option<&Plan>) -> Frame {
-    let pts = |v: &[[f32; 2]]| v.iter().map(|p| V2::new(p[0] as f64, p[1] as f64)).collect();
+    let pts = |v: &[[f32; 2]]| {
+        v.iter()
+            .map(|p| V2::new(p[0] as f64, p[1] as f64))
+            .collect()
+    };
     Frame {
         t: step as f64 * DT,
         ego: world.ego.obb(),
@@ -441,7 +467,11 @@ fn frame(world: &World, step: u64, plan: Option<&Plan>) -> Frame {
                 .iter()
                 .filter_map(|pr| {
                     let t = pr.trajectories.first()?;
-                    Some(((pr.id as usize).saturating_sub(1), t.probability, pts(&t.points)))
+                    Some((
+                        (pr.id as usize).saturating_sub(1),
+                        t.probability,
+                        pts(&t.points),
+                    ))
                 })
                 .collect()
         }),

@@ -395,14 +395,17 @@ mod tests {
         // A long thin box crossing a short wide one, no corner inside the other.
         let a = Obb::new(0.0, 0.0, 0.0, 10.0, 0.5);
         let b = Obb::new(0.0, 0.0, std::f64::consts::FRAC_PI_2, 10.0, 0.5);
-        assert!(a.corners().iter().all(|c| c.x.abs() > 0.25 || c.y.abs() > 5.0));
+        assert!(a
+            .corners()
+            .iter()
+            .all(|c| c.x.abs() > 0.25 || c.y.abs() > 5.0));
         assert!(a.intersects(&b));
     }
 
     #[test]
     fn polyline_projection_and_heading() {
-        let l = Polyline::new(&[V2::new(0.0, 0.0), V2::new(10.0, 0.0), V2::new(10.0, 10.0)])
-            .unwrap();
+        let l =
+            Polyline::new(&[V2::new(0.0, 0.0), V2::new(10.0, 0.0), V2::new(10.0, 10.0)]).unwrap();
         assert!((l.length() - 20.0).abs() < 1e-12);
         let p = l.project(V2::new(5.0, 1.0));
         assert!((p.s - 5.0).abs() < 1e-12 && (p.d - 1.0).abs() < 1e-12);

@@ -24,7 +24,10 @@ use rp_sim::world::World;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "planner-sim", about = "Closed-loop simulation of the reactive planner")]
+#[command(
+    name = "planner-sim",
+    about = "Closed-loop simulation of the reactive planner"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -55,8 +58,8 @@ struct TemplateArgs {
 struct SimArgs {
     #[command(flatten)]
     tpl: TemplateArgs,
-    /// Samples per agent K.
-    #[arg(long, default_value_t = 50)]
+    /// Samples per agent K (32 by default to fit the 5-minute budget).
+    #[arg(long, default_value_t = 32)]
     samples: u16,
     /// Horizon T, steps of 0.1 s.
     #[arg(long, default_value_t = 30)]
@@ -74,7 +77,7 @@ struct SimArgs {
     #[arg(long, default_value = "perfect")]
     controller: Controller,
     /// Nearest actors sent to the planner (within 60 m).
-    #[arg(long, default_value_t = 24)]
+    #[arg(long, default_value_t = 12)]
     max_actors: usize,
     /// Unary weights file (JSON, rp-planner format).
     #[arg(long)]
@@ -224,7 +227,11 @@ fn parse_range(s: &str) -> Result<std::ops::Range<u64>> {
     Ok(a..b)
 }
 
-fn scenarios(tpl: &[Template], split: &str, seeds: Option<&str>) -> Result<(String, Vec<Scenario>)> {
+fn scenarios(
+    tpl: &[Template],
+    split: &str,
+    seeds: Option<&str>,
+) -> Result<(String, Vec<Scenario>)> {
     let (label, range) = match seeds {
         Some(s) => (format!("seeds {s}"), parse_range(s)?),
         None => (
@@ -260,8 +267,8 @@ fn eval(a: EvalArgs) -> Result<()> {
     let f = factory(&a.sim)?;
     let start = std::time::Instant::now();
     let progress = Progress::new("eval", scs.len() * variants.len(), !a.sim.quiet);
-    let eps = run_all(&scs, &variants, &opts, &*f, threads(&a.sim), &progress)
-        .map_err(|e| anyhow!(e))?;
+    let eps =
+        run_all(&scs, &variants, &opts, &*f, threads(&a.sim), &progress).map_err(|e| anyhow!(e))?;
     let wall = start.elapsed().as_secs_f64();
     let report = Report::new(&label, &scs, &variants, eps);
     std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
@@ -300,17 +307,33 @@ fn sweep(a: SweepArgs) -> Result<()> {
     let lc = parse_list(&a.lambda_c_values)?;
     let mut settings: Vec<(&str, f32, SimOptions)> = Vec::new();
     for &v in &lb {
-        settings.push(("lambda_b", v, SimOptions { lambda_b: v, ..base.clone() }));
+        settings.push((
+            "lambda_b",
+            v,
+            SimOptions {
+                lambda_b: v,
+                ..base.clone()
+            },
+        ));
     }
     for &v in &lc {
-        settings.push(("lambda_c", v, SimOptions { lambda_c: v, ..base.clone() }));
+        settings.push((
+            "lambda_c",
+            v,
+            SimOptions {
+                lambda_c: v,
+                ..base.clone()
+            },
+        ));
     }
     let progress = Progress::new(
         "sweep",
         settings.len() * scs.len() * variants.len(),
         !a.sim.quiet,
     );
-    let mut csv = String::from("swept,value,lambda_b,lambda_c,variant,success,ttc_s,goal_m,collision,brakes\n");
+    let mut csv = String::from(
+        "swept,value,lambda_b,lambda_c,variant,success,ttc_s,goal_m,collision,brakes\n",
+    );
     let mut panels: Vec<(String, Vec<render::Series>)> = vec![
         ("λ_b sweep".into(), Vec::new()),
         ("λ_c sweep".into(), Vec::new()),
@@ -344,7 +367,14 @@ fn sweep(a: SweepArgs) -> Result<()> {
     let svg = render::tradeoff_plot(
         &panels
             .into_iter()
-            .map(|(t, s)| (format!("{t} ({label})"), "collision %".into(), "success %".into(), s))
+            .map(|(t, s)| {
+                (
+                    format!("{t} ({label})"),
+                    "collision %".into(),
+                    "success %".into(),
+                    s,
+                )
+            })
             .collect::<Vec<_>>(),
     );
     std::fs::write(a.out.join("sweep.svg"), svg)?;
@@ -394,7 +424,14 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         res.goal_m,
         res.brakes
     );
-    let svg = render::strip(&title, &world.lanes, &world.obstacles, &sc.goal, &frames, &times);
+    let svg = render::strip(
+        &title,
+        &world.lanes,
+        &world.obstacles,
+        &sc.goal,
+        &frames,
+        &times,
+    );
     let out = a.out.unwrap_or_else(|| {
         PathBuf::from(format!(
             "render-{}-{}-{}.svg",

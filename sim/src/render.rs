@@ -64,13 +64,14 @@ pub fn strip(
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{total_w:.0}" height="{:.0}" font-family="sans-serif" font-size="12">"#,
         ph + 20.0
     );
-    let _ = writeln!(s, r#"<text x="4" y="{:.0}">{}</text>"#, ph + 14.0, xml(title));
+    let _ = writeln!(
+        s,
+        r#"<text x="4" y="{:.0}">{}</text>"#,
+        ph + 14.0,
+        xml(title)
+    );
     for (k, &t) in times.iter().enumerate() {
-        let Some(f) = frames
-            .iter()
-            .find(|f| f.t + 1e-6 >= t)
-            .or(frames.last())
-        else {
+        let Some(f) = frames.iter().find(|f| f.t + 1e-6 >= t).or(frames.last()) else {
             continue;
         };
         let p = Panel {
@@ -149,7 +150,9 @@ pub fn strip(
 }
 
 fn xml(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// One line of the trade-off plot: (label, [(x, y, point label)]).
@@ -159,7 +162,9 @@ pub type Series = (String, Vec<(f64, f64, String)>);
 /// y label, series).
 pub fn tradeoff_plot(panels: &[(String, String, String, Vec<Series>)]) -> String {
     let (w, h, m) = (420.0, 320.0, 50.0);
-    let colors = ["#10a010", "#e07010", "#3070e0", "#a030c0", "#c03030", "#707070"];
+    let colors = [
+        "#10a010", "#e07010", "#3070e0", "#a030c0", "#c03030", "#707070",
+    ];
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -217,7 +222,12 @@ pub fn tradeoff_plot(panels: &[(String, String, String, Vec<Series>)]) -> String
                 .iter()
                 .enumerate()
                 .map(|(i, (x, y, _))| {
-                    format!("{}{:.1},{:.1}", if i == 0 { "M" } else { "L" }, px(*x), py(*y))
+                    format!(
+                        "{}{:.1},{:.1}",
+                        if i == 0 { "M" } else { "L" },
+                        px(*x),
+                        py(*y)
+                    )
                 })
                 .collect();
             let _ = writeln!(

@@ -72,7 +72,12 @@ impl LaneDef {
             ));
         }
         let pts: Vec<V2> = if let Some(a) = self.arc {
-            arc_points(V2::new(a.center[0], a.center[1]), a.radius, a.start_deg, a.sweep_deg)
+            arc_points(
+                V2::new(a.center[0], a.center[1]),
+                a.radius,
+                a.start_deg,
+                a.sweep_deg,
+            )
         } else if let Some(b) = self.bezier {
             bezier_points(b.from, b.to)
         } else {
@@ -417,8 +422,7 @@ impl Template {
                     max_decel: 8.0,
                     detection_range_m: rng.range(p.detection_range_m[0], p.detection_range_m[1]),
                     politeness: rng.range(p.politeness[0], p.politeness[1]),
-                    reaction_delay_steps: (rng
-                        .range(p.reaction_delay_s[0], p.reaction_delay_s[1])
+                    reaction_delay_steps: (rng.range(p.reaction_delay_s[0], p.reaction_delay_s[1])
                         / 0.1)
                         .round() as u32,
                     late_reactor: rng.chance(p.late_fraction),
@@ -506,23 +510,57 @@ impl Scenario {
 }
 
 fn name_hash(s: &str) -> u64 {
-    s.bytes()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 const BUILTIN: [(&str, &str); 12] = [
-    ("merge-tight-slow", include_str!("../scenarios/merge-tight-slow.toml")),
-    ("merge-medium-slow", include_str!("../scenarios/merge-medium-slow.toml")),
-    ("merge-tight-fast", include_str!("../scenarios/merge-tight-fast.toml")),
-    ("merge-medium-fast", include_str!("../scenarios/merge-medium-fast.toml")),
-    ("merge-left-tight", include_str!("../scenarios/merge-left-tight.toml")),
-    ("merge-congested", include_str!("../scenarios/merge-congested.toml")),
-    ("onramp-highway", include_str!("../scenarios/onramp-highway.toml")),
-    ("onramp-dense", include_str!("../scenarios/onramp-dense.toml")),
+    (
+        "merge-tight-slow",
+        include_str!("../scenarios/merge-tight-slow.toml"),
+    ),
+    (
+        "merge-medium-slow",
+        include_str!("../scenarios/merge-medium-slow.toml"),
+    ),
+    (
+        "merge-tight-fast",
+        include_str!("../scenarios/merge-tight-fast.toml"),
+    ),
+    (
+        "merge-medium-fast",
+        include_str!("../scenarios/merge-medium-fast.toml"),
+    ),
+    (
+        "merge-left-tight",
+        include_str!("../scenarios/merge-left-tight.toml"),
+    ),
+    (
+        "merge-congested",
+        include_str!("../scenarios/merge-congested.toml"),
+    ),
+    (
+        "onramp-highway",
+        include_str!("../scenarios/onramp-highway.toml"),
+    ),
+    (
+        "onramp-dense",
+        include_str!("../scenarios/onramp-dense.toml"),
+    ),
     ("left-turn", include_str!("../scenarios/left-turn.toml")),
-    ("left-turn-dense", include_str!("../scenarios/left-turn-dense.toml")),
-    ("right-turn-busy", include_str!("../scenarios/right-turn-busy.toml")),
-    ("roundabout-entry", include_str!("../scenarios/roundabout-entry.toml")),
+    (
+        "left-turn-dense",
+        include_str!("../scenarios/left-turn-dense.toml"),
+    ),
+    (
+        "right-turn-busy",
+        include_str!("../scenarios/right-turn-busy.toml"),
+    ),
+    (
+        "roundabout-entry",
+        include_str!("../scenarios/roundabout-entry.toml"),
+    ),
 ];
 
 /// The twelve built-in templates, in a fixed order.
@@ -620,7 +658,10 @@ mod tests {
         let mut per = [0usize; 12];
         for s in 0..300 {
             per[(s % 12) as usize] += 1;
-            assert_eq!(scenario_for_seed(&tpl, s).template, tpl[(s % 12) as usize].name);
+            assert_eq!(
+                scenario_for_seed(&tpl, s).template,
+                tpl[(s % 12) as usize].name
+            );
         }
         assert!(per.iter().all(|&n| n == 25));
     }

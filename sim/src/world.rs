@@ -186,7 +186,10 @@ impl Corridor<'_> {
             return None;
         }
         let along = wrap_angle(other.pose.heading - self.line.heading_at(nearest)).cos();
-        Some(((nearest - front).max(0.0), (other.pose.speed * along).max(0.0)))
+        Some((
+            (nearest - front).max(0.0),
+            (other.pose.speed * along).max(0.0),
+        ))
     }
 }
 
@@ -333,10 +336,7 @@ impl World {
         if j == 0 {
             Some(&self.ego)
         } else {
-            self.actors
-                .get(j - 1)
-                .filter(|a| a.active)
-                .map(|a| &a.veh)
+            self.actors.get(j - 1).filter(|a| a.active).map(|a| &a.veh)
         }
     }
 
@@ -372,8 +372,7 @@ impl World {
                 None => a.seen[j] = 0,
                 Some((gap, speed)) => {
                     a.seen[j] = a.seen[j].saturating_add(1);
-                    if a.seen[j] > a.params.reaction_delay_steps
-                        && best.is_none_or(|b| gap < b.gap)
+                    if a.seen[j] > a.params.reaction_delay_steps && best.is_none_or(|b| gap < b.gap)
                     {
                         best = Some(Leader {
                             vehicle: j,
