@@ -81,6 +81,9 @@ pub struct SimOptions {
     pub lambda_b: f32,
     /// λ_c, weight of the expected actor energies (default 1).
     pub lambda_c: f32,
+    /// λ_b of the non-reactive variant, tuned separately as in the paper
+    /// (None = `lambda_b`).
+    pub nonreactive_lambda_b: Option<f32>,
     /// Goal weight, 1/m (None = engine default).
     pub w_goal: Option<f32>,
     /// Tracking of the plan.
@@ -98,6 +101,7 @@ impl Default for SimOptions {
             horizon: 30,
             lambda_b: 1.0,
             lambda_c: 1.0,
+            nonreactive_lambda_b: None,
             w_goal: None,
             controller: Controller::Perfect,
             max_actors: 12,
@@ -312,10 +316,14 @@ pub fn overrides(
             Some(((f * opts.samples as f32).round() as u16).clamp(1, opts.samples)),
         ),
     };
+    let lambda_b = match variant {
+        Variant::NonReactive => opts.nonreactive_lambda_b.unwrap_or(opts.lambda_b),
+        _ => opts.lambda_b,
+    };
     ParamOverrides {
         mode: Some(mode.into()),
         k,
-        lambda_b: Some(opts.lambda_b),
+        lambda_b: Some(lambda_b),
         lambda_c: Some(opts.lambda_c),
         lambda_d: None,
         w_goal: opts.w_goal,

@@ -70,6 +70,10 @@ struct SimArgs {
     /// λ_c: weight of the expected actor energies (reactive terms).
     #[arg(long, default_value_t = 1.0)]
     lambda_c: f32,
+    /// λ_b of the non-reactive variant (default: --lambda-b); the paper
+    /// tunes it separately on the validation split.
+    #[arg(long)]
+    nr_lambda_b: Option<f32>,
     /// Goal weight (default: the engine's).
     #[arg(long)]
     w_goal: Option<f32>,
@@ -187,6 +191,7 @@ fn options(a: &SimArgs) -> SimOptions {
         horizon: a.horizon,
         lambda_b: a.lambda_b,
         lambda_c: a.lambda_c,
+        nonreactive_lambda_b: a.nr_lambda_b,
         w_goal: a.w_goal,
         controller: a.controller,
         max_actors: a.max_actors,
@@ -279,11 +284,12 @@ fn eval(a: EvalArgs) -> Result<()> {
     } else {
         print!("{}", report.table());
         println!(
-            "\n{} episodes in {wall:.1} s on {} threads (K = {}, λ_b = {}, λ_c = {}); CSV in {}",
+            "\n{} episodes in {wall:.1} s on {} threads (K = {}, λ_b = {} (non-reactive {}), λ_c = {}); CSV in {}",
             report.episodes.len(),
             threads(&a.sim),
             opts.samples,
             opts.lambda_b,
+            opts.nonreactive_lambda_b.unwrap_or(opts.lambda_b),
             opts.lambda_c,
             a.out.display()
         );
