@@ -63,6 +63,10 @@ fn ema(old: &mut f64, new: f64) {
     }
 }
 
+/// Factor applied to every stage-cost estimate before comparing it with
+/// the deadline (estimates are running means; the tail is what matters).
+const ESTIMATE_SAFETY: f64 = 1.5;
+
 /// What the chosen answer is made of (written to the response once).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Answer {
@@ -299,7 +303,7 @@ impl Engine {
 
         // Stage 1, if its estimate fits.
         let units1 = (self.ws.nodes * k * t) as f64;
-        let est1 = self.costs.stage1_per_unit * units1 + self.costs.finish_ns;
+        let est1 = ESTIMATE_SAFETY * (self.costs.stage1_per_unit * units1 + self.costs.finish_ns);
         if (t0_end as f64 + est1) < deadline as f64 {
             let s1 = now_ns();
             self.stage1(out);
@@ -314,8 +318,8 @@ impl Engine {
             let n_actor_pairs =
                 self.ws.nodes.saturating_sub(1) * self.ws.nodes.saturating_sub(2) / 2;
             let pair_units = (n_actor_pairs * k * k) as f64;
-            let est_pairs = self.costs.pair_per_unit * pair_units;
-            if (now_ns() as f64 + est_pairs + self.costs.finish_ns) < deadline as f64 {
+            let est_pairs = ESTIMATE_SAFETY * (self.costs.pair_per_unit * pair_units + self.costs.finish_ns);
+            if (now_ns() as f64 + est_pairs) < deadline as f64 {
                 let p0 = now_ns();
                 self.actor_edges();
                 let p1 = now_ns();
@@ -520,7 +524,7 @@ impl Engine {
             let mut last_iter = est_iter;
             for _ in 0..p.max_iters {
                 let now = now_ns() as f64;
-                if now + last_iter + self.costs.finish_ns > deadline as f64 {
+                if now + ESTIMATE_SAFETY * (last_iter + self.costs.finish_ns) > deadline as f64 {
                     res.stop_reason = rp_proto::stop_reason::DEADLINE;
                     break;
                 }
