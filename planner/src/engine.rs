@@ -318,7 +318,8 @@ impl Engine {
             let n_actor_pairs =
                 self.ws.nodes.saturating_sub(1) * self.ws.nodes.saturating_sub(2) / 2;
             let pair_units = (n_actor_pairs * k * k) as f64;
-            let est_pairs = ESTIMATE_SAFETY * (self.costs.pair_per_unit * pair_units + self.costs.finish_ns);
+            let est_pairs =
+                ESTIMATE_SAFETY * (self.costs.pair_per_unit * pair_units + self.costs.finish_ns);
             if (now_ns() as f64 + est_pairs) < deadline as f64 {
                 let p0 = now_ns();
                 self.actor_edges();

@@ -49,3 +49,31 @@ impl<F: FnMut(&Scene) -> Plan> PlannerBackend for Scripted<F> {
         Ok((self.0)(scene))
     }
 }
+
+/// Plans through a running `plannerd` over iceoryx2 (`--ipc SERVICE`). The
+/// daemon plans with its own configuration (weights, defaults); the scene's
+/// parameter overrides travel with each request. A generous budget keeps
+/// every plan at stage 2, so metrics match the in-process engine.
+pub struct Ipc {
+    client: rp_client::PlannerClient,
+}
+
+/// Budget of each IPC plan: far above any plan time, so nothing degrades.
+pub const IPC_BUDGET: std::time::Duration = std::time::Duration::from_secs(20);
+
+impl Ipc {
+    /// Connects to the daemon on `service`.
+    pub fn connect(service: &str) -> Result<Ipc, String> {
+        rp_client::PlannerClient::connect(service)
+            .map(|client| Ipc { client })
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl PlannerBackend for Ipc {
+    fn plan(&mut self, scene: &Scene) -> Result<Plan, String> {
+        self.client
+            .plan(scene, IPC_BUDGET)
+            .map_err(|e| e.to_string())
+    }
+}

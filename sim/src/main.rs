@@ -218,7 +218,11 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
 }
 
 fn ipc_factory(service: String) -> Result<Box<BackendFactory>> {
-    bail!("--ipc {service}: this build has no IPC backend yet (rp-client is not on main)")
+    // Fail early when no daemon answers on the service.
+    rp_sim::backend::Ipc::connect(&service).map_err(|e| anyhow!("--ipc {service}: {e}"))?;
+    Ok(Box::new(move || {
+        rp_sim::backend::Ipc::connect(&service).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+    }))
 }
 
 fn parse_range(s: &str) -> Result<std::ops::Range<u64>> {

@@ -7,3 +7,4 @@ mod lifecycle;
 mod parallel;
 mod python;
 mod roundtrip;
+mod sim_ipc;
