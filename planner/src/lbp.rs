@@ -283,7 +283,11 @@ fn compute_message(
         // j → i over the few live b only.
         for (a, ma) in m.iter_mut().enumerate() {
             let row = &psi[a * k..(a + 1) * k];
-            *ma = sc.live.iter().map(|&b| row[b as usize] * w[b as usize]).sum();
+            *ma = sc
+                .live
+                .iter()
+                .map(|&b| row[b as usize] * w[b as usize])
+                .sum();
         }
     }
     let s: f32 = m.iter().sum();

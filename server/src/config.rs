@@ -7,7 +7,7 @@
 //! | `service` | – | `rp/plan` | base iceoryx2 service name |
 //! | `threads` | – | 1 | engine worker threads for one plan |
 //! | `weights_file` | path | none (built-in) | unary weights JSON |
-//! | `budget_ms` | ms | 100 | longest a request may be planned: effective deadline = min(request deadline, receive + budget) |
+//! | `budget_ms` | ms | 100 | longest a request may be planned: deadline given to the engine = min(request deadline, start of planning + budget) |
 //! | `margin_us` | µs | 200 | safety margin the engine keeps before every deadline |
 //! | `max_clients` | – | 16 | client ports the service admits |
 //! | `max_requests_per_client` | – | 4 | requests one client may have in flight |
@@ -33,7 +33,7 @@ pub struct ServerConfig {
     pub threads: usize,
     /// Unary weights file (JSON); `None` = built-in defaults.
     pub weights_file: Option<PathBuf>,
-    /// Per-request planning budget cap, ms.
+    /// Cap on planning time per request (from the start of planning), ms.
     pub budget_ms: f64,
     /// Engine deadline safety margin, µs.
     pub margin_us: u64,

@@ -21,7 +21,8 @@ pub struct DemoReport {
     pub service: String,
     /// The plan as received.
     pub plan: Plan,
-    /// Client-side round trip (loan → response in hand), ns.
+    /// Client-side round trip of the second (warm) request, loan →
+    /// response in hand, ns.
     pub round_trip_ns: u64,
 }
 
@@ -75,16 +76,24 @@ pub fn run(
         .map_err(|_| "daemon thread ended early".to_string())??;
     let result: Result<DemoReport, String> = (|| {
         let client = PlannerClient::connect(&service).map_err(|e| e.to_string())?;
-        let t0 = monotonic_ns();
-        let mut loan = client.loan().map_err(|e| e.to_string())?;
-        let now = monotonic_ns();
-        scene
-            .write_snapshot(now, now + budget.as_nanos() as u64, &mut loan)
-            .map_err(|e| PlanError::InvalidScene(e).to_string())?;
-        let reply = loan
-            .send()
-            .and_then(|p| p.wait(budget + Duration::from_secs(2)))
-            .map_err(|e| e.to_string())?;
+        // The first request also opens the daemon's notifier to this client
+        // and faults in the shared memory: send it once unmeasured.
+        let mut reply = None;
+        let mut t0 = 0;
+        for _ in 0..2 {
+            t0 = monotonic_ns();
+            let mut loan = client.loan().map_err(|e| e.to_string())?;
+            let now = monotonic_ns();
+            scene
+                .write_snapshot(now, now + budget.as_nanos() as u64, &mut loan)
+                .map_err(|e| PlanError::InvalidScene(e).to_string())?;
+            reply = Some(
+                loan.send()
+                    .and_then(|p| p.wait(budget + Duration::from_secs(2)))
+                    .map_err(|e| e.to_string())?,
+            );
+        }
+        let reply = reply.ok_or("no reply")?;
         let round_trip_ns = monotonic_ns() - t0;
         let plan = reply.to_plan();
         Ok(DemoReport {
@@ -156,7 +165,7 @@ pub fn render(r: &DemoReport) -> String {
     let total = p.timings_ns.get("total").copied().unwrap_or(0);
     let _ = writeln!(
         s,
-        "round trip: {:.1} us (daemon receive->send {:.1} us, engine {:.1} us)",
+        "round trip (second request, warm): {:.1} us (daemon receive->send {:.1} us, engine {:.1} us)",
         r.round_trip_ns as f64 / 1e3,
         p.daemon_ns[2].saturating_sub(p.daemon_ns[0]) as f64 / 1e3,
         total as f64 / 1e3

@@ -89,7 +89,7 @@ struct ServeArgs {
     /// Unary weights JSON file [default: built-in].
     #[arg(long)]
     weights: Option<PathBuf>,
-    /// Per-request planning budget cap, ms [default: 100].
+    /// Cap on planning time per request (from the start of planning), ms [default: 100].
     #[arg(long)]
     budget_ms: Option<f64>,
     /// Deadline safety margin, µs [default: 200].

@@ -10,8 +10,9 @@
 //!    preallocated queue slot and validated there; invalid → `rejected`,
 //!    echo → `echo`, past its deadline → `expired`, queue full →
 //!    `unavailable`, all answered at once; the rest is queued by deadline;
-//! 3. the earliest deadline is planned straight into a response loaned in
-//!    shared memory, sent, and the client's listener is notified;
+//! 3. the earliest deadline is planned (for at most `budget_ms` from the
+//!    start of planning) straight into a response loaned in shared memory,
+//!    sent, and the client's listener is notified;
 //! 4. back to 2 before sleeping, so arrivals during a plan join the queue.
 
 use crate::config::ServerConfig;
@@ -415,9 +416,7 @@ impl Daemon {
                 }
                 None => {
                     let slot = self.queue.slot_mut(i);
-                    let cap = recv_ns.saturating_add(self.budget_ns);
-                    slot.deadline_ns = header.deadline_ns.min(cap);
-                    slot.snap.header.deadline_ns = slot.deadline_ns;
+                    slot.deadline_ns = header.deadline_ns;
                     slot.handle = Some(active);
                     self.queue.push(i);
                 }
@@ -500,8 +499,11 @@ impl Daemon {
             self.queue.release(i);
             return;
         }
-        if clamp_ns < header.deadline_ns {
-            self.queue.slot_mut(i).snap.header.deadline_ns = clamp_ns;
+        // Planning time is capped by the budget (and, on shutdown, by the
+        // grace period); the request's own deadline still bounds it.
+        let limit = clamp_ns.min(dequeue_ns.saturating_add(self.budget_ns));
+        if limit < header.deadline_ns {
+            self.queue.slot_mut(i).snap.header.deadline_ns = limit;
         }
         let slot = self.queue.slot(i);
         let engine = &mut self.engine;

@@ -78,5 +78,6 @@ fn demo_plans_the_merge_scene() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("status: ok"), "{text}");
     assert!(text.contains("stage:"), "{text}");
-    assert!(text.contains("round trip:"), "{text}");
+    assert!(text.contains("round trip"), "{text}");
+    assert!(text.contains("predicted reactions"), "{text}");
 }

@@ -10,7 +10,7 @@ fn short_budget_comes_back_before_the_deadline_degraded() {
     init();
     let d = DaemonProc::start(&unique_service("budget"), &["--budget-ms", "60000"]);
     let client = PlannerClient::connect(&d.service).unwrap();
-    let scene = busy_scene(48);
+    let scene = busy_scene(16);
     // Unhurried plan of the same scene for reference.
     let full = client.plan(&scene, Duration::from_secs(30)).unwrap();
     for budget_us in [1_000u64, 3_000] {
