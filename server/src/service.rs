@@ -188,14 +188,23 @@ impl Daemon {
             .max_active_requests_per_client(cfg.max_requests_per_client)
             .max_response_buffer_size(1)
             .max_borrowed_responses_per_pending_response(1)
+            // A client that never takes its responses must not stall the
+            // daemon: its oldest response is overwritten instead. Set
+            // explicitly so an incompatible pre-existing service is refused.
+            .enable_safe_overflow_for_responses(true)
+            .enable_safe_overflow_for_requests(true)
             .open_or_create()
             .map_err(err("request-response service"))?;
-        let server = rr.server_builder().create().map_err(|e| {
-            ServeError(format!(
-                "cannot create the server port ({e:?}); is another plannerd serving {:?}?",
-                cfg.service
-            ))
-        })?;
+        let server = rr
+            .server_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| {
+                ServeError(format!(
+                    "cannot create the server port ({e:?}); is another plannerd serving {:?}?",
+                    cfg.service
+                ))
+            })?;
         let req_event = node
             .service_builder(&sname(&names::request_event(&cfg.service))?)
             .event()
