@@ -374,6 +374,8 @@ impl Daemon {
         }
         self.publish_status();
         self.log_summary();
+        // Leave no resources of clients that died while we served.
+        self.node.try_cleanup_dead_nodes();
     }
 
     /// Receives everything available: copy once, validate, answer or queue.
