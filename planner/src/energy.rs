@@ -112,7 +112,6 @@ pub fn unary_features(
     ns: &NodeSamples<'_>,
     a: usize,
     init: &AgentInit,
-    map: &MapContext,
     speed_limit: Option<f32>,
     lane_segments: &[(Vec2, Vec2)],
     obstacles: &[Obb],
@@ -175,7 +174,6 @@ pub fn unary_features(
         }
         f.lane_offset /= probes.len() as f32;
     }
-    let _ = map;
     f.deviation *= inv_t;
     f.accel *= inv_t;
     f.jerk *= inv_t;
@@ -230,17 +228,7 @@ pub fn unary_node(
     nearby_map(init, map, horizon_s, segs, obs);
     let limit = map.speed_limit_near(Vec2::new(init.x, init.y));
     for (a, o) in out.iter_mut().enumerate().take(ns.k) {
-        let f = unary_features(
-            ns,
-            a,
-            init,
-            map,
-            limit,
-            segs,
-            obs,
-            w.obstacle_clearance,
-            p.dt,
-        );
+        let f = unary_features(ns, a, init, limit, segs, obs, w.obstacle_clearance, p.dt);
         *o = f.energy(w, p.gamma);
     }
 }

@@ -290,7 +290,7 @@ impl Engine {
         let k = params.num_samples as usize;
         let t = params.horizon as usize;
         self.ws.params = params;
-        setup_scene(&mut self.ws, snap, &self.config);
+        setup_scene(&mut self.ws, snap);
         out.mode = params.mode;
         out.num_samples = k as u16;
         out.k_cond = params.k_cond;
@@ -657,7 +657,7 @@ pub fn write_rejection(out: &mut PlanResponse, r: &Rejection) {
 }
 
 /// Converts the validated snapshot into the planning frame.
-fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot, _cfg: &EngineConfig) {
+fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     let stamp = snap.header.stamp_ns;
     let ego_now = &snap.ego.history[(snap.ego.history_len as usize).clamp(1, MAX_HISTORY) - 1];
     let frame = Frame::new(Vec2::new(ego_now.x, ego_now.y), ego_now.heading);
