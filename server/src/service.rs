@@ -26,6 +26,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::server::ServerCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 use iceoryx2_bb_posix::signal::SignalHandler;
 use rp_client::names;
@@ -61,6 +62,39 @@ fn err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServeError + '_ {
 
 fn sname(s: &str) -> Result<ServiceName, ServeError> {
     ServiceName::new(s).map_err(|e| ServeError(format!("invalid service name {s:?}: {e:?}")))
+}
+
+/// How long start-up waits for a dead daemon's resources to be removed
+/// (by this process or by another node that is already cleaning them).
+const CLEANUP_WAIT: Duration = Duration::from_secs(3);
+
+/// Creates the service's single server port. A slot still held by a dead
+/// daemon is freed by dead-node cleanup, which may be running in another
+/// process; retry for [`CLEANUP_WAIT`] before reporting a live rival.
+fn create_server(
+    node: &Node<ipc::Service>,
+    rr: &request_response::PortFactory<ipc::Service, SceneSnapshot, (), PlanResponse, ()>,
+    service: &str,
+) -> Result<RrServer, ServeError> {
+    let start = std::time::Instant::now();
+    loop {
+        match rr
+            .server_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+        {
+            Ok(s) => return Ok(s),
+            Err(ServerCreateError::ExceedsMaxSupportedServers)
+                if start.elapsed() < CLEANUP_WAIT =>
+            {
+                node.blocking_cleanup_dead_nodes(CLEANUP_WAIT);
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(e) => return Err(ServeError(format!(
+                "cannot create the server port ({e:?}); is another plannerd serving {service:?}?"
+            ))),
+        }
+    }
 }
 
 /// Lets another thread stop a running daemon (used by `plannerd demo`).
@@ -168,7 +202,10 @@ impl Daemon {
             .name(&"plannerd".try_into().map_err(err("node name"))?)
             .create::<ipc::Service>()
             .map_err(err("iceoryx2 node"))?;
-        let cleaned = node.try_cleanup_dead_nodes();
+        // Blocking: a dead daemon's resources may be being removed by another
+        // process right now (every node cleans up), and its server port holds
+        // the service's only server slot until that finishes.
+        let cleaned = node.blocking_cleanup_dead_nodes(CLEANUP_WAIT);
         if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
             info!(
                 cleaned = cleaned.cleanups,
@@ -195,16 +232,7 @@ impl Daemon {
             .enable_safe_overflow_for_requests(true)
             .open_or_create()
             .map_err(err("request-response service"))?;
-        let server = rr
-            .server_builder()
-            .backpressure_strategy(BackpressureStrategy::DiscardData)
-            .create()
-            .map_err(|e| {
-                ServeError(format!(
-                    "cannot create the server port ({e:?}); is another plannerd serving {:?}?",
-                    cfg.service
-                ))
-            })?;
+        let server = create_server(&node, &rr, &cfg.service)?;
         let req_event = node
             .service_builder(&sname(&names::request_event(&cfg.service))?)
             .event()

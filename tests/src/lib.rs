@@ -152,8 +152,13 @@ impl DaemonProc {
     fn wait_ready(&mut self) {
         let start = Instant::now();
         loop {
-            if PlannerClient::connect(&self.service).is_ok() {
-                return;
+            // Ready means a live daemon answers, not just that a server port
+            // is registered: a killed daemon's port stays listed until
+            // dead-node cleanup removes it.
+            if let Ok(c) = PlannerClient::connect(&self.service) {
+                if c.echo(Duration::from_millis(500)).is_ok() {
+                    return;
+                }
             }
             if let Some(st) = self
                 .child

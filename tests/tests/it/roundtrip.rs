@@ -101,14 +101,18 @@ fn status_subcommand_reports_counters() {
             .unwrap();
         let v: serde_json::Value =
             serde_json::from_slice(&out.stdout).map_err(|_| PlanError::Ipc)?;
-        if v["received"].as_u64() == Some(4) {
+        // Readiness probing (DaemonProc::start) sent at least one echo too.
+        if v["served"].as_u64() == Some(3) && v["echoed"].as_u64() >= Some(2) {
             Ok(v)
         } else {
             Err(PlanError::Timeout)
         }
     });
-    assert_eq!(v["served"].as_u64(), Some(3));
-    assert_eq!(v["echoed"].as_u64(), Some(1));
+    assert_eq!(
+        v["received"].as_u64(),
+        Some(3 + v["echoed"].as_u64().unwrap()),
+        "{v}"
+    );
     assert_eq!(v["rejected"].as_u64(), Some(0));
     assert_eq!(v["pid"].as_u64(), Some(d.pid() as u64));
     // Text form.
