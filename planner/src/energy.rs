@@ -406,6 +406,8 @@ pub fn may_interact(bi: &NodeBounds, bj: &NodeBounds, reach: f32) -> bool {
 #[derive(Debug, Default, Clone)]
 pub struct PairScratch {
     near_buf: Vec<u16>,
+    touch_buf: Vec<u16>,
+    cand: Vec<u16>,
     d2: Vec<f32>,
     hit: Vec<u8>,
 }
@@ -415,6 +417,8 @@ impl PairScratch {
     pub fn with_capacity(k: usize) -> PairScratch {
         PairScratch {
             near_buf: vec![0; k.max(1) + 1],
+            touch_buf: vec![0; k.max(1) + 1],
+            cand: vec![0; k.max(1) + 1],
             d2: vec![0.0; k],
             hit: vec![0; k],
         }
@@ -539,6 +543,36 @@ pub fn interaction_matrix(
             if gx * gx + gy * gy >= (g.reach + cra) * (g.reach + cra) {
                 continue;
             }
+            // Exact chunk broad phase: b can come within `reach` of a at
+            // some step of the chunk only if their enclosing circles do.
+            let (cxs, cys, crs) = (
+                &bj.cx[c * k..(c + 1) * k],
+                &bj.cy[c * k..(c + 1) * k],
+                &bj.cr[c * k..(c + 1) * k],
+            );
+            let cand = &mut scratch.cand;
+            let mut n_cand = 0usize;
+            for b in 0..k {
+                let dx = cxs[b] - cxa;
+                let dy = cys[b] - cya;
+                let r = g.reach + cra + crs[b];
+                cand[n_cand] = b as u16;
+                n_cand += (dx * dx + dy * dy < r * r) as usize;
+            }
+            if n_cand == 0 {
+                continue;
+            }
+            let dense = n_cand > dense_threshold;
+            let me = |xa: f32, ya: f32, ca: f32, sa: f32| Obb {
+                centre: Vec2::new(xa, ya),
+                c: ca,
+                s: sa,
+                hl: g.hl_i,
+                hw: g.hw_i,
+            };
+            // Boxes can only touch if b's enclosing circle reaches a's box
+            // (cheap test in a's frame before the exact SAT).
+            let (ex, ey) = (g.hl_i + g.r_j, g.hw_i + g.r_j);
             for step in t0..t1 {
                 let ia = step * k + a;
                 let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
@@ -557,25 +591,63 @@ pub fn interaction_matrix(
                     &nj.s[o..o + k],
                     &nj.v[o..o + k],
                 );
-                // Exact per-step broad phase: centre distances (vectorised),
-                // then the near b's only.
+                if !dense {
+                    // Few candidates: test each exactly.
+                    for &b in &scratch.cand[..n_cand] {
+                        let b = b as usize;
+                        let dx = xs[b] - xa;
+                        let dy = ys[b] - ya;
+                        let d2 = dx * dx + dy * dy;
+                        if d2 >= reach2 {
+                            continue;
+                        }
+                        any = true;
+                        row[b] += ws_dt
+                            * safety_term(
+                                xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
+                            );
+                        if d2 < touch2 && scratch.hit[b] == 0 {
+                            let lx = (dx * ca + dy * sa).abs();
+                            let ly = (-dx * sa + dy * ca).abs();
+                            if lx <= ex && ly <= ey {
+                                let other = Obb {
+                                    centre: Vec2::new(xs[b], ys[b]),
+                                    c: cs[b],
+                                    s: ss[b],
+                                    hl: g.hl_j,
+                                    hw: g.hw_j,
+                                };
+                                if obb_overlap(&me(xa, ya, ca, sa), &other) {
+                                    scratch.hit[b] = 1;
+                                    row[b] += gamma;
+                                }
+                            }
+                        }
+                    }
+                    continue;
+                }
+                // Many candidates: centre distances over the whole step
+                // (vectorised), the vectorised dense row if a's near set is
+                // large, and the exact box test on the touching few.
                 let d2 = &mut scratch.d2[..k];
                 for b in 0..k {
                     let dx = xs[b] - xa;
                     let dy = ys[b] - ya;
                     d2[b] = dx * dx + dy * dy;
                 }
-                // Branch-free compaction of the near indices.
+                // Branch-free compaction of the near and touching indices.
                 let near = &mut scratch.near_buf;
-                let mut n_near = 0usize;
+                let touch = &mut scratch.touch_buf;
+                let (mut n_near, mut n_touch) = (0usize, 0usize);
                 for (b, &d) in d2.iter().enumerate() {
                     near[n_near] = b as u16;
+                    touch[n_touch] = b as u16;
                     n_near += (d < reach2) as usize;
+                    n_touch += (d < touch2) as usize;
                 }
                 if n_near == 0 {
                     continue;
                 }
-                let near = &near[..n_near];
                 any = true;
                 if n_near > dense_threshold {
                     dense_safety_row(
@@ -587,7 +659,7 @@ pub fn interaction_matrix(
                         row,
                     );
                 } else {
-                    for &b in near {
+                    for &b in &near[..n_near] {
                         let b = b as usize;
                         row[b] += ws_dt
                             * safety_term(
@@ -595,23 +667,16 @@ pub fn interaction_matrix(
                             );
                     }
                 }
-                let me = Obb {
-                    centre: Vec2::new(xa, ya),
-                    c: ca,
-                    s: sa,
-                    hl: g.hl_i,
-                    hw: g.hw_i,
-                };
-                // Boxes can only touch if b's enclosing circle reaches a's
-                // box (cheap test in a's frame before the exact SAT).
-                let (ex, ey) = (g.hl_i + g.r_j, g.hw_i + g.r_j);
-                for &b in near {
+                for &b in &touch[..n_touch] {
                     let b = b as usize;
+                    if scratch.hit[b] != 0 {
+                        continue;
+                    }
                     let dx = xs[b] - xa;
                     let dy = ys[b] - ya;
                     let lx = (dx * ca + dy * sa).abs();
                     let ly = (-dx * sa + dy * ca).abs();
-                    if d2[b] < touch2 && lx <= ex && ly <= ey && scratch.hit[b] == 0 {
+                    if lx <= ex && ly <= ey {
                         let other = Obb {
                             centre: Vec2::new(xs[b], ys[b]),
                             c: cs[b],
@@ -619,7 +684,7 @@ pub fn interaction_matrix(
                             hl: g.hl_j,
                             hw: g.hw_j,
                         };
-                        if obb_overlap(&me, &other) {
+                        if obb_overlap(&me(xa, ya, ca, sa), &other) {
                             scratch.hit[b] = 1;
                             row[b] += gamma;
                         }

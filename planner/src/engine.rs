@@ -17,7 +17,7 @@ use crate::explain::{self, Explanation};
 use crate::geometry::{Frame, Obb};
 use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
 use crate::objective::{self, ObjectiveTerms};
-use crate::params::{EngineConfig, ModelParams, ParamsError};
+use crate::params::{EngineConfig, LbpSchedule, ModelParams, ParamsError};
 use crate::sampler::{self, AgentInit, Samples};
 use glam::Vec2;
 use rayon::prelude::*;
@@ -529,15 +529,28 @@ impl Engine {
                     res.stop_reason = rp_proto::stop_reason::DEADLINE;
                     break;
                 }
-                let r = lbp::flood_iteration(
-                    &pb,
-                    &ws.logm,
-                    &mut ws.logm_next,
-                    p.damping,
-                    self.pool.as_ref(),
-                    &mut ws.msg_scratch,
-                );
-                std::mem::swap(&mut ws.logm, &mut ws.logm_next);
+                let r = match p.schedule {
+                    LbpSchedule::Sweep => lbp::sweep_iteration(
+                        &pb,
+                        &mut ws.logm,
+                        &mut ws.logm_next,
+                        p.damping,
+                        self.pool.as_ref(),
+                        &mut ws.msg_scratch,
+                    ),
+                    LbpSchedule::Flood => {
+                        let r = lbp::flood_iteration(
+                            &pb,
+                            &ws.logm,
+                            &mut ws.logm_next,
+                            p.damping,
+                            self.pool.as_ref(),
+                            &mut ws.msg_scratch,
+                        );
+                        std::mem::swap(&mut ws.logm, &mut ws.logm_next);
+                        r
+                    }
+                };
                 last_iter = now_ns() as f64 - now;
                 res.iterations += 1;
                 res.residual = r;

@@ -46,6 +46,8 @@ pub struct ExplainParams {
     pub tolerance: f32,
     /// LBP iteration cap.
     pub cap: u32,
+    /// LBP schedule on loopy graphs (`sweep` or `flood`).
+    pub schedule: String,
     /// Seed.
     pub seed: u64,
 }
@@ -240,6 +242,7 @@ pub(crate) fn build_from(
             damping: p.damping,
             tolerance: p.tolerance,
             cap: p.max_iters,
+            schedule: p.schedule.name().to_string(),
             seed: p.seed,
         },
         nodes,

@@ -270,6 +270,7 @@ pub struct MsgScratch {
     w: Vec<f32>,
     m: Vec<f32>,
     live: Vec<u16>,
+    out: Vec<f32>,
 }
 
 impl MsgScratch {
@@ -280,6 +281,43 @@ impl MsgScratch {
             w: vec![0.0; k],
             m: vec![0.0; k],
             live: Vec::with_capacity(k),
+            out: vec![0.0; k],
+        }
+    }
+}
+
+/// Where the current messages are read from: messages `own_lo..own_hi`
+/// from `own` (a block updated in place), all others from `rest`.
+#[derive(Clone, Copy)]
+pub struct MsgView<'a> {
+    own: &'a [f32],
+    own_lo: usize,
+    own_hi: usize,
+    rest: &'a [f32],
+    k: usize,
+}
+
+impl<'a> MsgView<'a> {
+    /// Every message from one buffer.
+    pub fn whole(logm: &'a [f32], k: usize) -> MsgView<'a> {
+        MsgView {
+            own: logm,
+            own_lo: 0,
+            own_hi: logm.len() / k.max(1),
+            rest: logm,
+            k,
+        }
+    }
+
+    /// Log-message `d`.
+    #[inline]
+    pub fn get(&self, d: usize) -> &'a [f32] {
+        let k = self.k;
+        if d >= self.own_lo && d < self.own_hi {
+            let o = (d - self.own_lo) * k;
+            &self.own[o..o + k]
+        } else {
+            &self.rest[d * k..(d + 1) * k]
         }
     }
 }
@@ -289,7 +327,7 @@ impl MsgScratch {
 /// returns the residual max |m_new − m_old| of the normalised message.
 fn compute_message(
     pb: &LbpProblem<'_>,
-    logm: &[f32],
+    logm: &MsgView<'_>,
     d: usize,
     alpha: f32,
     sc: &mut MsgScratch,
@@ -307,7 +345,7 @@ fn compute_message(
         if din == rev {
             continue;
         }
-        for (l, &m) in lw.iter_mut().zip(&logm[din * k..(din + 1) * k]) {
+        for (l, &m) in lw.iter_mut().zip(logm.get(din)) {
             *l += m;
         }
     }
@@ -390,7 +428,7 @@ fn compute_message(
     } else {
         0.0
     };
-    let old = &logm[d * k..(d + 1) * k];
+    let old = logm.get(d);
     let mut residual: f32 = 0.0;
     for ((o, mv), &ol) in out.iter_mut().zip(m.iter()).zip(old) {
         let p = if inv > 0.0 { *mv * inv } else { 1.0 / k as f32 };
@@ -444,7 +482,7 @@ pub fn run_forest(
 ) -> LbpResult {
     let k = pb.k;
     for &d in &pb.graph.schedule {
-        compute_message(pb, logm, d, 0.0, sc, &mut tmp[..k]);
+        compute_message(pb, &MsgView::whole(logm, k), d, 0.0, sc, &mut tmp[..k]);
         logm[d * k..(d + 1) * k].copy_from_slice(&tmp[..k]);
     }
     LbpResult {
@@ -468,6 +506,7 @@ pub fn flood_iteration(
     let k = pb.k;
     let n_msgs = 2 * pb.graph.edges.len();
     let next = &mut next[..n_msgs * k];
+    let view = MsgView::whole(&logm[..n_msgs * k], k);
     match pool {
         Some(pool) if n_msgs >= 8 => {
             let threads = scratch.len().max(1);
@@ -480,7 +519,7 @@ pub fn flood_iteration(
                         let mut r: f32 = 0.0;
                         for (off, out) in chunk.chunks_mut(k).enumerate() {
                             let d = ci * per + off;
-                            r = r.max(compute_message(pb, logm, d, alpha, sc, out));
+                            r = r.max(compute_message(pb, &view, d, alpha, sc, out));
                         }
                         r
                     })
@@ -491,12 +530,85 @@ pub fn flood_iteration(
             let sc = &mut scratch[0];
             let mut r: f32 = 0.0;
             for (d, out) in next.chunks_mut(k).enumerate() {
-                r = r.max(compute_message(pb, logm, d, alpha, sc, out));
+                r = r.max(compute_message(pb, &view, d, alpha, sc, out));
             }
             r
         }
     }
 }
+
+/// Messages of block `lo..hi` updated in place in id order, each from the
+/// newest messages of its own block and the iteration-start `snap` of the
+/// others; returns the block's max residual.
+fn sweep_block(
+    pb: &LbpProblem<'_>,
+    region: &mut [f32],
+    lo: usize,
+    hi: usize,
+    snap: &[f32],
+    alpha: f32,
+    sc: &mut MsgScratch,
+) -> f32 {
+    let k = pb.k;
+    let mut out = std::mem::take(&mut sc.out);
+    let mut r: f32 = 0.0;
+    for d in lo..hi {
+        let view = MsgView {
+            own: region,
+            own_lo: lo,
+            own_hi: hi,
+            rest: snap,
+            k,
+        };
+        r = r.max(compute_message(pb, &view, d, alpha, sc, &mut out[..k]));
+        region[(d - lo) * k..(d - lo + 1) * k].copy_from_slice(&out[..k]);
+    }
+    sc.out = out;
+    r
+}
+
+/// One block Gauss–Seidel sweep: the messages are split into
+/// [`SWEEP_BLOCKS`] fixed blocks by id; within a block they are updated in
+/// place from the newest values (so information crosses the graph within
+/// one sweep and the damped iteration converges where flooding
+/// oscillates), across blocks from the values at the start of the sweep
+/// (kept in `snap`), so blocks run in parallel and the result does not
+/// depend on the thread count. Returns the max residual.
+pub fn sweep_iteration(
+    pb: &LbpProblem<'_>,
+    logm: &mut [f32],
+    snap: &mut [f32],
+    alpha: f32,
+    pool: Option<&rayon::ThreadPool>,
+    scratch: &mut [MsgScratch],
+) -> f32 {
+    let k = pb.k;
+    let n_msgs = 2 * pb.graph.edges.len();
+    let (logm, snap) = (&mut logm[..n_msgs * k], &mut snap[..n_msgs * k]);
+    snap.copy_from_slice(logm);
+    let snap = &*snap;
+    let mid = n_msgs.div_ceil(SWEEP_BLOCKS);
+    let (r0, r1) = logm.split_at_mut(mid * k);
+    match (pool, scratch) {
+        (Some(pool), [s0, s1, ..]) if n_msgs >= 8 => {
+            let (a, b) = pool.join(
+                || sweep_block(pb, r0, 0, mid, snap, alpha, s0),
+                || sweep_block(pb, r1, mid, n_msgs, snap, alpha, s1),
+            );
+            a.max(b)
+        }
+        (_, [s0, ..]) => {
+            let a = sweep_block(pb, r0, 0, mid, snap, alpha, s0);
+            let b = sweep_block(pb, r1, mid, n_msgs, snap, alpha, s0);
+            a.max(b)
+        }
+        (_, []) => 0.0,
+    }
+}
+
+/// Fixed number of blocks of [`sweep_iteration`] (not the thread count,
+/// so that plans are identical for any number of threads).
+pub const SWEEP_BLOCKS: usize = 2;
 
 /// Node beliefs `b_n ∝ exp(−U_n) Π_in m` into `out` (node-major, len nodes·K).
 pub fn beliefs(pb: &LbpProblem<'_>, logm: &[f32], lw: &mut [f32], out: &mut [f32]) {

@@ -25,4 +25,4 @@ pub mod sampler;
 
 pub use engine::Engine;
 pub use explain::Explanation;
-pub use params::{EngineConfig, ModelParams, ParamsError, UnaryWeights, Weights};
+pub use params::{EngineConfig, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights};

@@ -38,6 +38,8 @@ pub struct ModelParams {
     pub tolerance: f32,
     /// LBP iteration cap; default 50.
     pub max_iters: u32,
+    /// LBP message schedule on loopy graphs; default sweep.
+    pub schedule: LbpSchedule,
     /// Sampler seed used when the request leaves it unset; default 0x5EED.
     pub seed: u64,
     /// Curvature cap κ_max, 1/m; default 0.2.
@@ -66,10 +68,35 @@ impl Default for ModelParams {
             damping: 0.5,
             tolerance: 1e-3,
             max_iters: 50,
+            schedule: LbpSchedule::Sweep,
             seed: 0x5EED,
             kappa_max: 0.2,
             a_lat_max: 4.0,
             ego_accel: [-6.0, 3.0],
+        }
+    }
+}
+
+/// Order in which loopy LBP updates its messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LbpSchedule {
+    /// Block Gauss–Seidel (`lbp::sweep_iteration`): messages updated in
+    /// place, each from the newest ones. The default: on the dense bench
+    /// scenes it converges (N = 32: 35 sweeps to 1e-3 at damping 0.5) where
+    /// flooding still oscillates after 200 iterations.
+    Sweep,
+    /// Flooding (`lbp::flood_iteration`): every message from the previous
+    /// iteration's — the textbook parallel schedule.
+    Flood,
+}
+
+impl LbpSchedule {
+    /// The name used in configuration files and dumps.
+    pub fn name(self) -> &'static str {
+        match self {
+            LbpSchedule::Sweep => "sweep",
+            LbpSchedule::Flood => "flood",
         }
     }
 }

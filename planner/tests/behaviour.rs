@@ -55,20 +55,27 @@ fn moving_the_whole_scene_changes_nothing() {
 #[test]
 fn same_snapshot_and_seed_give_bit_identical_plans() {
     let s = example("lane_merge.json");
-    let snap = s.to_snapshot(FILE_STAMP_NS, u64::MAX / 2).unwrap();
-    let mut outs = Vec::new();
-    for threads in [1, 2, 1] {
-        let mut e = engine(threads);
-        let mut out = PlanResponse::new_boxed();
-        e.plan(&snap, &mut out);
-        outs.push(out);
-    }
-    for o in &outs[1..] {
-        assert_eq!(o.chosen_index, outs[0].chosen_index);
-        assert_eq!(o.waypoints(), outs[0].waypoints());
-        assert_eq!(o.cost, outs[0].cost);
-        assert_eq!(o.lbp_residual.to_bits(), outs[0].lbp_residual.to_bits());
-        assert_eq!(o.predictions(), outs[0].predictions());
+    // A dense loopy scene too (parallel LBP sweeps, parallel pair energies).
+    let mut dense = example("highway_cruise_32.json");
+    dense.params.samples = Some(40);
+    for scene in [&s, &dense] {
+        let snap = scene.to_snapshot(FILE_STAMP_NS, u64::MAX / 2).unwrap();
+        let mut outs = Vec::new();
+        for threads in [1, 2, 1] {
+            let mut e = engine(threads);
+            let mut out = PlanResponse::new_boxed();
+            e.plan(&snap, &mut out);
+            outs.push(out);
+        }
+        assert_eq!(outs[0].stage, 2);
+        for o in &outs[1..] {
+            assert_eq!(o.chosen_index, outs[0].chosen_index);
+            assert_eq!(o.waypoints(), outs[0].waypoints());
+            assert_eq!(o.cost, outs[0].cost);
+            assert_eq!(o.lbp_iterations, outs[0].lbp_iterations);
+            assert_eq!(o.lbp_residual.to_bits(), outs[0].lbp_residual.to_bits());
+            assert_eq!(o.predictions(), outs[0].predictions());
+        }
     }
     // A different seed gives different samples.
     let mut s2 = s.clone();

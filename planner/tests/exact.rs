@@ -154,6 +154,36 @@ fn loopy_marginals_are_close() {
     }
 }
 
+/// Both LBP schedules converge on the triangle to the same fixed point
+/// (within their tolerance), and both stay within the stated tolerance of
+/// brute force.
+#[test]
+fn sweep_and_flood_schedules_agree_on_a_loopy_graph() {
+    let run = |schedule| {
+        let mut cfg = EngineConfig::default();
+        cfg.params.schedule = schedule;
+        cfg.params.tolerance = 1e-5;
+        cfg.params.max_iters = 500;
+        let mut e = Engine::new(cfg).unwrap();
+        e.explain(&small(loopy_scene(), 6)).unwrap().1
+    };
+    let sweep = run(rp_planner::LbpSchedule::Sweep);
+    let flood = run(rp_planner::LbpSchedule::Flood);
+    assert!(sweep.lbp.converged && flood.lbp.converged);
+    let (marg, _) = brute_force(&sweep);
+    for i in 0..sweep.nodes.len() {
+        let d: f64 = max_diff(
+            &sweep.beliefs[i],
+            &flood.beliefs[i]
+                .iter()
+                .map(|&x| x as f64)
+                .collect::<Vec<_>>(),
+        );
+        assert!(d < 1e-3, "node {i}: schedules differ by {d}");
+        assert!(max_diff(&sweep.beliefs[i], &marg[i]) < 0.1);
+    }
+}
+
 /// Recomputes every candidate's reactive cost from the dump.
 fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
     let k = ex.params.num_samples as usize;

@@ -7,7 +7,7 @@ use crate::ego::{stop_step, track, Baseline, Controller};
 use crate::geom::{wrap_angle, Obb, V2};
 use crate::rng::mix;
 use crate::scenario::{GoalDef, Scenario};
-use crate::world::{route_polyline, Pose, Vehicle, World, DT};
+use crate::world::{route_polyline, CollisionKind, Pose, Vehicle, World, DT};
 use rp_proto::{
     Agent, AgentClass, GoalSpec, LaneSpec, ObstacleSpec, ParamOverrides, Plan, PoseSpec, Scene,
     MAX_ACTORS, MAX_GOAL_POINTS, MAX_LANES, MAX_LANE_POINTS, MAX_OBSTACLES,
@@ -147,6 +147,8 @@ pub struct EpisodeResult {
     pub degraded: u32,
     /// Engine time summed over plans (the plan's `total` timing), ns.
     pub planner_ns: u64,
+    /// What the ego hit (or what hit it), on collision.
+    pub collision_kind: Option<CollisionKind>,
 }
 
 impl EpisodeResult {
@@ -399,6 +401,7 @@ pub fn run_episode(
         plan_failures: 0,
         degraded: 0,
         planner_ns: 0,
+        collision_kind: None,
     };
     let max_steps = (sc.timer_s / DT).round() as u64;
     for step in 0..max_steps {
@@ -432,8 +435,9 @@ pub fn run_episode(
         res.time_s = (step + 1) as f64 * DT;
         let (d, reached) = goal_status(&world, &sc.goal);
         res.goal_m = d;
-        if world.ego_collides() {
+        if let Some(kind) = world.ego_collision() {
             res.outcome = Outcome::Collision;
+            res.collision_kind = Some(kind);
             break;
         }
         if reached {

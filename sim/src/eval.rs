@@ -82,6 +82,9 @@ pub struct Summary {
     pub plan_failures: u64,
     /// Degraded plans, over all episodes.
     pub degraded: u64,
+    /// Collisions by kind (fractions of episodes, summing to `collision`):
+    /// obstacle, rear-ended, ego-into-leader, crossing.
+    pub collision_by: [f64; 4],
 }
 
 /// Summarises episodes; `timers` gives each template's timer.
@@ -103,6 +106,9 @@ pub fn summarize<'a>(
             ttc += timers.get(&e.template).copied().unwrap_or(e.time_s);
         }
         col += e.collision() as usize;
+        if let Some(k) = e.collision_kind {
+            s.collision_by[k as usize] += 1.0;
+        }
         goal += e.goal_m;
         brakes += e.brakes as f64;
         plans += e.plans as u64;
@@ -113,6 +119,9 @@ pub fn summarize<'a>(
     let n = s.episodes.max(1) as f64;
     s.success = succ as f64 / n;
     s.collision = col as f64 / n;
+    for c in &mut s.collision_by {
+        *c /= n;
+    }
     s.ttc_s = ttc / n;
     s.ttc_success_s = if succ > 0 {
         ttc_ok / succ as f64
@@ -201,18 +210,32 @@ impl Report {
     pub fn table(&self) -> String {
         let mut out = String::new();
         let head = format!(
-            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>7} {:>8}",
-            "variant", "succ %", "TTC s", "goal m", "coll %", "brakes", "plan ms"
+            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>15} {:>7} {:>8}",
+            "variant",
+            "succ %",
+            "TTC s",
+            "goal m",
+            "coll %",
+            "obst/rear/ego/x",
+            "brakes",
+            "plan ms"
         );
         let row = |out: &mut String, name: &str, s: &Summary| {
             let _ = writeln!(
                 out,
-                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>7.2} {:>8.2}",
+                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>15} {:>7.2} {:>8.2}",
                 name,
                 100.0 * s.success,
                 s.ttc_s,
                 s.goal_m,
                 100.0 * s.collision,
+                format!(
+                    "{:.0}/{:.0}/{:.0}/{:.0}",
+                    100.0 * s.collision_by[0],
+                    100.0 * s.collision_by[1],
+                    100.0 * s.collision_by[2],
+                    100.0 * s.collision_by[3]
+                ),
                 s.brakes,
                 s.plan_ms
             );
@@ -271,18 +294,22 @@ impl Report {
     /// Summary CSV: one row per (template or `ALL`, variant).
     pub fn summary_csv(&self) -> String {
         let mut out = String::from(
-            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,brakes,plan_ms,plan_failures,degraded\n",
+            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,coll_obstacle,coll_rear_ended,coll_ego_into_leader,coll_crossing,brakes,plan_ms,plan_failures,degraded\n",
         );
         let mut put = |t: &str, v: &str, s: &Summary| {
             let _ = writeln!(
                 out,
-                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.3},{:.3},{},{}",
+                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{}",
                 s.episodes,
                 s.success,
                 s.ttc_s,
                 s.ttc_success_s,
                 s.goal_m,
                 s.collision,
+                s.collision_by[0],
+                s.collision_by[1],
+                s.collision_by[2],
+                s.collision_by[3],
                 s.brakes,
                 s.plan_ms,
                 s.plan_failures,
@@ -303,16 +330,17 @@ impl Report {
     /// Per-episode CSV.
     pub fn episodes_csv(&self) -> String {
         let mut out = String::from(
-            "template,seed,variant,outcome,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms\n",
+            "template,seed,variant,outcome,collision_with,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms\n",
         );
         for e in &self.episodes {
             let _ = writeln!(
                 out,
-                "{},{},{},{:?},{:.1},{:.3},{},{},{},{},{:.3}",
+                "{},{},{},{:?},{},{:.1},{:.3},{},{},{},{},{:.3}",
                 e.template,
                 e.seed,
                 e.variant,
                 e.outcome,
+                e.collision_kind.map_or("", |k| k.name()),
                 e.time_s,
                 e.goal_m,
                 e.brakes,

@@ -42,6 +42,35 @@ pub struct Pose {
     pub speed: f64,
 }
 
+/// What an ego collision was with, judged from the boxes' poses at contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CollisionKind {
+    /// A static obstacle (e.g. the barrier at a dropped lane's end).
+    Obstacle,
+    /// An actor heading the same way (within 45°) from behind the ego:
+    /// the actor ran into the ego (it did not yield, or the ego cut in or
+    /// braked in front of it).
+    RearEnded,
+    /// An actor heading the same way ahead of (or beside) the ego's centre:
+    /// the ego ran into it.
+    EgoIntoLeader,
+    /// An actor crossing or oncoming (heading differs by 45° or more).
+    Crossing,
+}
+
+impl CollisionKind {
+    /// Short name used in CSV and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            CollisionKind::Obstacle => "obstacle",
+            CollisionKind::RearEnded => "rear-ended",
+            CollisionKind::EgoIntoLeader => "ego-into-leader",
+            CollisionKind::Crossing => "crossing",
+        }
+    }
+}
+
 /// A vehicle's body, motion and recent past.
 #[derive(Debug, Clone)]
 pub struct Vehicle {
@@ -428,12 +457,30 @@ impl World {
 
     /// True when the ego's box touches an active actor or an obstacle.
     pub fn ego_collides(&self) -> bool {
+        self.ego_collision().is_some()
+    }
+
+    /// What the ego's box touches, if anything (obstacles first, then the
+    /// first actor in index order), classified by geometry.
+    pub fn ego_collision(&self) -> Option<CollisionKind> {
         let e = self.ego.obb();
-        self.actors
+        if self.obstacles.iter().any(|o| o.intersects(&e)) {
+            return Some(CollisionKind::Obstacle);
+        }
+        let a = self
+            .actors
             .iter()
-            .filter(|a| a.active)
-            .any(|a| a.veh.obb().intersects(&e))
-            || self.obstacles.iter().any(|o| o.intersects(&e))
+            .find(|a| a.active && a.veh.obb().intersects(&e))?;
+        let ego = self.ego.pose;
+        let dir = V2::from_heading(ego.heading);
+        let rel = V2::new(a.veh.pose.x - ego.x, a.veh.pose.y - ego.y);
+        let same_way =
+            wrap_angle(a.veh.pose.heading - ego.heading).abs() < std::f64::consts::FRAC_PI_4;
+        Some(match (same_way, rel.dot(dir) < 0.0) {
+            (true, true) => CollisionKind::RearEnded,
+            (true, false) => CollisionKind::EgoIntoLeader,
+            (false, _) => CollisionKind::Crossing,
+        })
     }
 
     /// Brake events of all actors so far.

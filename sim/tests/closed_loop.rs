@@ -7,6 +7,7 @@ use rp_sim::episode::{run_episode, Outcome, SimOptions, Variant};
 use rp_sim::scenario::{
     builtin_templates, ActorInit, ActorParams, EgoDef, GapDef, GoalDef, LaneDef, Scenario,
 };
+use rp_sim::world::CollisionKind;
 
 fn params() -> ActorParams {
     ActorParams {
@@ -169,6 +170,20 @@ fn driving_into_the_actor_is_a_collision() {
     let r = run_scripted(&two_lanes(-3.0, params(), 3.0), 0.1, 0.0);
     assert_eq!(r.outcome, Outcome::Collision, "{r:?}");
     assert!(r.time_s < 3.0);
+    // The actor's centre is ahead of the ego's, same heading.
+    assert_eq!(
+        r.collision_kind,
+        Some(CollisionKind::EgoIntoLeader),
+        "{r:?}"
+    );
+    // Mirrored: the ego 3 m ahead moves sideways onto the actor, whose
+    // centre is behind the ego's.
+    let r = run_scripted(&two_lanes(3.0, params(), 3.0), 0.1, 0.0);
+    assert_eq!(r.outcome, Outcome::Collision, "{r:?}");
+    assert_eq!(r.collision_kind, Some(CollisionKind::RearEnded), "{r:?}");
+    // Staying in its lane is no collision at all.
+    let r = run_scripted(&two_lanes(3.0, params(), 3.0), 0.0, -3.5);
+    assert_eq!(r.collision_kind, None, "{r:?}");
 }
 
 #[test]
