@@ -107,6 +107,14 @@ impl UnaryFeatures {
     }
 }
 
+/// A lane segment runs a sample's way when their directions are within
+/// 60° (cos 60° = 0.5).
+pub const LANE_DIRECTION_COS: f32 = 0.5;
+
+/// Lane offset charged beyond the nearest centreline when no lane nearby
+/// runs the sample's way (wrong-way driving), m: one lane width.
+pub const WRONG_WAY_M: f32 = 3.5;
+
 /// Features of sample `a` of a node.
 pub fn unary_features(
     ns: &NodeSamples<'_>,
@@ -166,10 +174,19 @@ pub fn unary_features(
         for &step in &probes {
             let i = step * k + a;
             let p = Vec2::new(ns.x[i], ns.y[i]);
-            let d = lane_segments
-                .iter()
-                .map(|&(s0, s1)| point_segment_distance(p, s0, s1))
-                .fold(f32::INFINITY, f32::min);
+            let f_dir = Vec2::new(ns.c[i], ns.s[i]);
+            // Only lanes running the sample's way count: a car on the
+            // oncoming lane (or swerving onto it) is not "on a lane".
+            let (mut same, mut any) = (f32::INFINITY, f32::INFINITY);
+            for &(s0, s1) in lane_segments {
+                let d = point_segment_distance(p, s0, s1);
+                any = any.min(d);
+                let seg = s1 - s0;
+                if seg.dot(f_dir) >= LANE_DIRECTION_COS * seg.length() {
+                    same = same.min(d);
+                }
+            }
+            let d = same.min(any + WRONG_WAY_M);
             f.lane_offset += d * d;
         }
         f.lane_offset /= probes.len() as f32;

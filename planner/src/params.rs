@@ -229,7 +229,9 @@ pub struct UnaryWeights {
     pub overspeed: f32,
     /// Squared speed below the nearest lane's limit (progress), s²/m².
     pub underspeed: f32,
-    /// Squared distance to the nearest lane centreline, 1/m².
+    /// Squared distance to the nearest lane centreline running the
+    /// sample's way (within 60°; otherwise the nearest centreline + 3.5 m),
+    /// mean of 3 probes, 1/m².
     pub lane_offset: f32,
     /// Squared violation of `obstacle_clearance` to static obstacles, 1/m².
     pub obstacle: f32,

@@ -256,3 +256,44 @@ proptest! {
         }
     }
 }
+
+/// Lane keeping counts only lanes running the agent's way: an actor on the
+/// oncoming lane (heading against its points) is charged as one lane width
+/// off, while the same actor on a lane of its own direction is not.
+#[test]
+fn lane_offset_is_direction_aware() {
+    let lanes = vec![
+        LaneSpec {
+            speed_limit: 15.0,
+            points: vec![[-200.0, 0.0], [200.0, 0.0]],
+        },
+        LaneSpec {
+            speed_limit: 15.0,
+            points: vec![[200.0, 3.5], [-200.0, 3.5]],
+        },
+    ];
+    let unary_of_actor = |y: f32, heading: f32| {
+        let mut s = scene(
+            agent(0, -60.0, 0.0, 0.0, 10.0),
+            vec![agent(1, 0.0, y, heading, 10.0)],
+        );
+        s.lanes = lanes.clone();
+        s.params.samples = Some(8);
+        let (_, ex) = engine(1).explain(&s).unwrap();
+        ex.nodes[1].unary[0]
+    };
+    let with_traffic = unary_of_actor(0.0, 0.0);
+    let oncoming_right_way = unary_of_actor(3.5, std::f32::consts::PI);
+    let wrong_way = unary_of_actor(3.5, 0.0);
+    // Keep-speed samples on their own lane cost the same either way.
+    assert!(
+        close(with_traffic, oncoming_right_way, 1e-3),
+        "{with_traffic} {oncoming_right_way}"
+    );
+    // Wrong way: 3.5 m from the nearest lane of its direction, weight 0.3.
+    let w = rp_planner::Weights::default().vehicle.lane_offset;
+    assert!(
+        close(wrong_way - with_traffic, w * 3.5 * 3.5, 1e-2),
+        "{wrong_way} vs {with_traffic}"
+    );
+}

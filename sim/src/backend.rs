@@ -19,13 +19,17 @@ pub struct InProcess {
 }
 
 impl InProcess {
-    /// An engine with default parameters and the given unary weights.
-    pub fn new(weights: Weights) -> Result<InProcess, String> {
-        let config = EngineConfig {
+    /// An engine with default parameters, the given unary weights and,
+    /// if given, collision energy γ.
+    pub fn new(weights: Weights, gamma: Option<f32>) -> Result<InProcess, String> {
+        let mut config = EngineConfig {
             weights,
             threads: 1,
             ..EngineConfig::default()
         };
+        if let Some(g) = gamma {
+            config.params.gamma = g;
+        }
         Ok(InProcess {
             engine: Engine::new(config).map_err(|e| e.to_string())?,
         })

@@ -52,6 +52,11 @@ struct TemplateArgs {
     /// Directory of *.toml templates to use instead of the built-in twelve.
     #[arg(long)]
     templates: Option<PathBuf>,
+    /// Ablation of the actor model: every actor reacts at once (no reaction
+    /// delay, no late reactors, full politeness). Not the benchmark: it
+    /// shows how much of a result depends on how reliably actors yield.
+    #[arg(long)]
+    attentive_actors: bool,
 }
 
 #[derive(Args, Clone)]
@@ -83,6 +88,11 @@ struct SimArgs {
     /// Nearest actors sent to the planner (within 60 m).
     #[arg(long, default_value_t = 12)]
     max_actors: usize,
+    /// Collision energy γ of the in-process engine (default: the engine's,
+    /// 10). A model parameter, not a request override: with --ipc it is
+    /// the daemon's.
+    #[arg(long)]
+    gamma: Option<f32>,
     /// Unary weights file (JSON, rp-planner format).
     #[arg(long)]
     weights: Option<PathBuf>,
@@ -179,10 +189,18 @@ struct DumpArgs {
 }
 
 fn templates(a: &TemplateArgs) -> Result<Vec<Template>> {
-    match &a.templates {
-        Some(d) => load_templates(d).map_err(|e| anyhow!(e)),
-        None => Ok(builtin_templates()),
+    let mut t = match &a.templates {
+        Some(d) => load_templates(d).map_err(|e| anyhow!(e))?,
+        None => builtin_templates(),
+    };
+    if a.attentive_actors {
+        for t in &mut t {
+            t.perturb.reaction_delay_s = [0.0, 0.0];
+            t.perturb.late_fraction = 0.0;
+            t.perturb.politeness = [1.0, 1.0];
+        }
     }
+    Ok(t)
 }
 
 fn options(a: &SimArgs) -> SimOptions {
@@ -208,12 +226,16 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         None => Weights::default(),
     };
     if let Some(service) = &a.ipc {
+        if a.gamma.is_some() || a.weights.is_some() {
+            bail!("--gamma and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
+        }
         return ipc_factory(service.clone());
     }
+    let gamma = a.gamma;
     // Fail early on a bad configuration rather than inside a worker.
-    InProcess::new(weights).map_err(|e| anyhow!(e))?;
+    InProcess::new(weights, gamma).map_err(|e| anyhow!(e))?;
     Ok(Box::new(move || {
-        InProcess::new(weights).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+        InProcess::new(weights, gamma).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
     }))
 }
 

@@ -176,9 +176,9 @@ fn driving_into_the_actor_is_a_collision() {
         Some(CollisionKind::EgoIntoLeader),
         "{r:?}"
     );
-    // Mirrored: the ego 3 m ahead moves sideways onto the actor, whose
-    // centre is behind the ego's.
-    let r = run_scripted(&two_lanes(3.0, params(), 3.0), 0.1, 0.0);
+    // Mirrored: the ego 1 m ahead (alongside, so the actor cannot see it
+    // ahead) moves sideways onto the actor, whose centre is behind the ego's.
+    let r = run_scripted(&two_lanes(1.0, params(), 3.0), 0.1, 0.0);
     assert_eq!(r.outcome, Outcome::Collision, "{r:?}");
     assert_eq!(r.collision_kind, Some(CollisionKind::RearEnded), "{r:?}");
     // Staying in its lane is no collision at all.
@@ -201,7 +201,7 @@ fn same_scenario_seed_and_variant_give_identical_metrics() {
         ..SimOptions::default()
     };
     let run = |v: Variant| {
-        let mut b = InProcess::new(Default::default()).unwrap();
+        let mut b = InProcess::new(Default::default(), None).unwrap();
         run_episode(&sc, v, Some(&mut b), &opts, None).unwrap()
     };
     let (a, b) = (run(Variant::Reactive), run(Variant::Reactive));
