@@ -4,7 +4,7 @@
 //! culling, so the cost follows the number of near (a, b, t) triples.
 
 use crate::geometry::{
-    obb_overlap, point_box_distance, point_polyline_distance, point_segment_distance, Obb,
+    obb_overlap, point_box_distance, point_polyline_distance, point_segment_distance_sq, Obb,
 };
 use crate::params::{ModelParams, UnaryWeights};
 use crate::sampler::{AgentInit, NodeSamples};
@@ -115,16 +115,49 @@ pub const LANE_DIRECTION_COS: f32 = 0.5;
 /// runs the sample's way (wrong-way driving), m: one lane width.
 pub const WRONG_WAY_M: f32 = 3.5;
 
+/// Lane offsets saturate here, m (two lane widths): farther from every
+/// lane of one's direction is uniformly "off the map", which also lets the
+/// per-probe segment lists hold only segments this close to the samples.
+pub const LANE_OFFSET_CAP_M: f32 = 7.0;
+
+/// The steps at which the lane offset is probed (a third, two thirds and
+/// the end of the horizon).
+pub fn lane_probes(t: usize) -> [usize; 3] {
+    [t / 3, (2 * t) / 3, t - 1]
+}
+
+/// Map scratch of the unary pass: nearby lane segments, per lane-probe
+/// step those within [`LANE_OFFSET_CAP_M`] of the node's samples, and
+/// nearby obstacles.
+#[derive(Debug, Default)]
+pub struct MapScratch {
+    near: Vec<(Vec2, Vec2)>,
+    probe: Vec<(Vec2, Vec2)>,
+    obs: Vec<Obb>,
+}
+
+impl MapScratch {
+    /// Storage for `segments` lane segments and `obstacles` obstacles.
+    pub fn with_capacity(segments: usize, obstacles: usize) -> MapScratch {
+        MapScratch {
+            near: Vec::with_capacity(segments),
+            probe: Vec::with_capacity(3 * segments),
+            obs: Vec::with_capacity(obstacles),
+        }
+    }
+}
+
 /// Features of sample `a` of a node.
 pub fn unary_features(
     ns: &NodeSamples<'_>,
     a: usize,
     init: &AgentInit,
     speed_limit: Option<f32>,
-    lane_segments: &[(Vec2, Vec2)],
+    lane_segments: [&[(Vec2, Vec2)]; 3],
     obstacles: &[Obb],
     clearance: f32,
     dt: f32,
+    has_lanes: bool,
 ) -> UnaryFeatures {
     let (k, t) = (ns.k, ns.t);
     let inv_t = 1.0 / t as f32;
@@ -169,27 +202,32 @@ pub fn unary_features(
             }
         }
     }
-    if !lane_segments.is_empty() {
-        let probes = [t / 3, (2 * t) / 3, t - 1];
-        for &step in &probes {
+    if has_lanes {
+        for (&step, segs) in lane_probes(t).iter().zip(lane_segments) {
             let i = step * k + a;
             let p = Vec2::new(ns.x[i], ns.y[i]);
             let f_dir = Vec2::new(ns.c[i], ns.s[i]);
             // Only lanes running the sample's way count: a car on the
             // oncoming lane (or swerving onto it) is not "on a lane".
             let (mut same, mut any) = (f32::INFINITY, f32::INFINITY);
-            for &(s0, s1) in lane_segments {
-                let d = point_segment_distance(p, s0, s1);
-                any = any.min(d);
+            let c2 = LANE_DIRECTION_COS * LANE_DIRECTION_COS;
+            for &(s0, s1) in segs {
+                let d2 = point_segment_distance_sq(p, s0, s1);
+                any = any.min(d2);
+                // cos(angle) ≥ LANE_DIRECTION_COS without a square root.
                 let seg = s1 - s0;
-                if seg.dot(f_dir) >= LANE_DIRECTION_COS * seg.length() {
-                    same = same.min(d);
+                let dot = seg.dot(f_dir);
+                if dot >= 0.0 && dot * dot >= c2 * seg.length_squared() {
+                    same = same.min(d2);
                 }
             }
-            let d = same.min(any + WRONG_WAY_M);
+            let d = same
+                .sqrt()
+                .min(any.sqrt() + WRONG_WAY_M)
+                .min(LANE_OFFSET_CAP_M);
             f.lane_offset += d * d;
         }
-        f.lane_offset /= probes.len() as f32;
+        f.lane_offset /= 3.0;
     }
     f.deviation *= inv_t;
     f.accel *= inv_t;
@@ -216,7 +254,7 @@ pub fn nearby_map(
     let reach = (init.speed + 3.0 * horizon_s) * horizon_s + init.radius() + 10.0;
     for i in 0..map.lanes.len() {
         for w in map.lane(i).windows(2) {
-            if point_segment_distance(p, w[0], w[1]) <= reach {
+            if point_segment_distance_sq(p, w[0], w[1]) <= reach * reach {
                 segs.push((w[0], w[1]));
             }
         }
@@ -237,15 +275,57 @@ pub fn unary_node(
     w: &UnaryWeights,
     map: &MapContext,
     p: &ModelParams,
-    segs: &mut Vec<(Vec2, Vec2)>,
-    obs: &mut Vec<Obb>,
+    scratch: &mut MapScratch,
     out: &mut [f32],
 ) {
     let horizon_s = p.dt * ns.t as f32;
-    nearby_map(init, map, horizon_s, segs, obs);
+    let MapScratch { near, probe, obs } = scratch;
+    nearby_map(init, map, horizon_s, near, obs);
     let limit = map.speed_limit_near(Vec2::new(init.x, init.y));
+    // Per probe step, the segments that can be within the cap of a sample
+    // (segment AABB against the samples' AABB: a lower bound of distance).
+    probe.clear();
+    let mut ends = [0usize; 3];
+    for (pi, &step) in lane_probes(ns.t).iter().enumerate() {
+        let (xs, ys) = (
+            &ns.x[step * ns.k..(step + 1) * ns.k],
+            &ns.y[step * ns.k..(step + 1) * ns.k],
+        );
+        let (x0, x1) = (
+            xs.iter().copied().fold(f32::INFINITY, f32::min),
+            xs.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        );
+        let (y0, y1) = (
+            ys.iter().copied().fold(f32::INFINITY, f32::min),
+            ys.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        );
+        for &(s0, s1) in near.iter() {
+            let gx = (s0.x.min(s1.x) - x1).max(x0 - s0.x.max(s1.x)).max(0.0);
+            let gy = (s0.y.min(s1.y) - y1).max(y0 - s0.y.max(s1.y)).max(0.0);
+            if gx * gx + gy * gy <= LANE_OFFSET_CAP_M * LANE_OFFSET_CAP_M {
+                probe.push((s0, s1));
+            }
+        }
+        ends[pi] = probe.len();
+    }
+    let lists = [
+        &probe[..ends[0]],
+        &probe[ends[0]..ends[1]],
+        &probe[ends[1]..ends[2]],
+    ];
+    let has_lanes = !near.is_empty();
     for (a, o) in out.iter_mut().enumerate().take(ns.k) {
-        let f = unary_features(ns, a, init, limit, segs, obs, w.obstacle_clearance, p.dt);
+        let f = unary_features(
+            ns,
+            a,
+            init,
+            limit,
+            lists,
+            obs,
+            w.obstacle_clearance,
+            p.dt,
+            has_lanes,
+        );
         *o = f.energy(w, p.gamma);
     }
 }

@@ -12,7 +12,7 @@
 //! so the plan is invariant to moving the whole scene; outputs are mapped
 //! back to the world frame.
 
-use crate::energy::{self, MapContext, NodeBounds, PairGeom, PairScratch};
+use crate::energy::{self, MapContext, MapScratch, NodeBounds, PairGeom, PairScratch};
 use crate::explain::{self, Explanation};
 use crate::geometry::{Frame, Obb};
 use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
@@ -27,13 +27,11 @@ use std::cell::RefCell;
 /// Largest number of nodes (ego + actors).
 pub const MAX_NODES: usize = MAX_ACTORS + 1;
 
-/// Per-thread scratch of the unary pass: nearby lane segments and obstacles.
-type MapScratch = (Vec<(Vec2, Vec2)>, Vec<Obb>);
-
+// Per-thread scratch: pair energies and the unary pass's map lists.
 thread_local! {
     static PAIR_SCRATCH: RefCell<PairScratch> = RefCell::new(PairScratch::with_capacity(MAX_SAMPLES));
     static MAP_SCRATCH: RefCell<MapScratch> =
-        RefCell::new((Vec::with_capacity(MAX_LANES * MAX_LANE_POINTS), Vec::with_capacity(MAX_OBSTACLES)));
+        RefCell::new(MapScratch::with_capacity(MAX_LANES * MAX_LANE_POINTS, MAX_OBSTACLES));
 }
 
 /// Running estimates of stage costs, used to decide what fits the deadline.
@@ -399,8 +397,8 @@ impl Engine {
             let fill = |(n, u): (usize, &mut [f32])| {
                 let w = weights.for_class(if n == 0 { None } else { Some(inits[n].class) });
                 MAP_SCRATCH.with(|s| {
-                    let (segs, obs) = &mut *s.borrow_mut();
-                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, segs, obs, u);
+                    let ms = &mut *s.borrow_mut();
+                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, ms, u);
                 });
             };
             match &self.pool {
@@ -732,15 +730,14 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
     ws.unary0.clear();
     ws.unary0.resize(3, 0.0);
     MAP_SCRATCH.with(|s| {
-        let (segs, obs) = &mut *s.borrow_mut();
+        let ms = &mut *s.borrow_mut();
         energy::unary_node(
             &ego,
             &ws.inits[0],
             &cfg.weights.ego,
             &ws.map,
             &p,
-            segs,
-            obs,
+            ms,
             &mut ws.unary0,
         );
     });

@@ -84,6 +84,13 @@ pub fn obb_overlap(a: &Obb, b: &Obb) -> bool {
 /// Distance from a point to a segment.
 #[inline]
 pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f32 {
+    point_segment_distance_sq(p, a, b).sqrt()
+}
+
+/// Squared distance from a point to a segment (no square root, for
+/// taking minima over many segments).
+#[inline]
+pub fn point_segment_distance_sq(p: Vec2, a: Vec2, b: Vec2) -> f32 {
     let ab = b - a;
     let l2 = ab.length_squared();
     let t = if l2 > 0.0 {
@@ -91,7 +98,7 @@ pub fn point_segment_distance(p: Vec2, a: Vec2, b: Vec2) -> f32 {
     } else {
         0.0
     };
-    (p - (a + ab * t)).length()
+    (p - (a + ab * t)).length_squared()
 }
 
 /// Distance from a point to a polyline (∞ for an empty one; the point
@@ -102,8 +109,9 @@ pub fn point_polyline_distance(p: Vec2, pts: &[Vec2]) -> f32 {
         1 => (p - pts[0]).length(),
         _ => pts
             .windows(2)
-            .map(|w| point_segment_distance(p, w[0], w[1]))
-            .fold(f32::INFINITY, f32::min),
+            .map(|w| point_segment_distance_sq(p, w[0], w[1]))
+            .fold(f32::INFINITY, f32::min)
+            .sqrt(),
     }
 }
 

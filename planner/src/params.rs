@@ -20,7 +20,9 @@ pub struct ModelParams {
     pub lambda_d: f32,
     /// Weight of the goal energy, nats/m; default 3.
     pub w_goal: f32,
-    /// Collision energy γ, nats; default 10.
+    /// Collision energy γ, nats; default 100 (tuned on the simulator's
+    /// validation split: at 10 a certain collision cost as much as three
+    /// seconds alongside a neighbour, and both planners drove into traffic).
     pub gamma: f32,
     /// Safety-distance weight w_s, nats/(m²·m); default 0.1.
     pub w_s: f32,
@@ -59,7 +61,7 @@ impl Default for ModelParams {
             lambda_c: 1.0,
             lambda_d: 0.0,
             w_goal: 3.0,
-            gamma: 10.0,
+            gamma: 100.0,
             w_s: 0.1,
             d_safe: 4.0,
             num_samples: 100,

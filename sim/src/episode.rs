@@ -100,7 +100,7 @@ impl Default for SimOptions {
             samples: 32,
             horizon: 30,
             lambda_b: 1.0,
-            lambda_c: 1.0,
+            lambda_c: 16.0,
             nonreactive_lambda_b: None,
             w_goal: None,
             controller: Controller::Perfect,

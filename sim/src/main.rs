@@ -72,8 +72,11 @@ struct SimArgs {
     /// λ_b: weight of the expected ego–actor interaction energy.
     #[arg(long, default_value_t = 1.0)]
     lambda_b: f32,
-    /// λ_c: weight of the expected actor energies (reactive terms).
-    #[arg(long, default_value_t = 1.0)]
+    /// λ_c: weight of the expected actor energies (reactive terms). The
+    /// default 16 was chosen on `val` (λ_b ∈ {1, 4, 16} × λ_c ∈ {4, 16},
+    /// γ = 100): lower values let the reactive planner force actors into
+    /// hard braking for a few metres of progress.
+    #[arg(long, default_value_t = 16.0)]
     lambda_c: f32,
     /// λ_b of the non-reactive variant (default: --lambda-b); the paper
     /// tunes it separately on the validation split.
@@ -89,7 +92,7 @@ struct SimArgs {
     #[arg(long, default_value_t = 12)]
     max_actors: usize,
     /// Collision energy γ of the in-process engine (default: the engine's,
-    /// 10). A model parameter, not a request override: with --ipc it is
+    /// 100). A model parameter, not a request override: with --ipc it is
     /// the daemon's.
     #[arg(long)]
     gamma: Option<f32>,
