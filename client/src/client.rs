@@ -73,6 +73,7 @@ pub struct PlannerClient {
     node: Node<ipc::Service>,
     conn: RefCell<Option<Conn>>,
     seq: Cell<u64>,
+    mismatched: Cell<u64>,
 }
 
 impl std::fmt::Debug for PlannerClient {
@@ -111,6 +112,7 @@ impl PlannerClient {
             node,
             conn: RefCell::new(None),
             seq: Cell::new(0),
+            mismatched: Cell::new(0),
         };
         let conn = c.open_conn()?;
         *c.conn.borrow_mut() = Some(conn);
@@ -210,6 +212,31 @@ impl PlannerClient {
             Some(c) => c.rr.dynamic_config().number_of_servers() > 0,
             None => false,
         }
+    }
+
+    /// Responses this client received and discarded because their `seq` or
+    /// `client_id` did not match the request waited for (a correct daemon
+    /// never sends one; the load client reports the count).
+    pub fn mismatched_responses(&self) -> u64 {
+        self.mismatched.get()
+    }
+
+    /// Process id of the daemon serving the service (from the iceoryx2
+    /// node id of its server port), for CPU accounting by load tools.
+    /// `None` when not connected or no server is registered.
+    pub fn daemon_pid(&self) -> Option<u32> {
+        let conn = self.conn.borrow();
+        let c = conn.as_ref()?;
+        let mut pid = None;
+        c.rr.dynamic_config().list_servers(|s| {
+            pid = s
+                .node_id
+                .pid::<ipc::Service>()
+                .ok()
+                .map(|p| p.value() as u32);
+            CallbackProgression::Stop
+        });
+        pid
     }
 
     /// True if at least one registered daemon node is alive.
@@ -403,6 +430,11 @@ impl<'c> PendingPlan<'c> {
         self.seq
     }
 
+    /// The `client_id` stamped into the request (the response must echo it).
+    pub fn client_id(&self) -> u64 {
+        self.client_id
+    }
+
     /// The request's absolute deadline, ns (monotonic).
     pub fn deadline_ns(&self) -> u64 {
         self.deadline_ns
@@ -442,7 +474,9 @@ impl<'c> PendingPlan<'c> {
                             _client: std::marker::PhantomData,
                         });
                     }
-                    // Not ours (cannot happen with a correct daemon): drop it.
+                    // Not ours (cannot happen with a correct daemon): count
+                    // and drop it.
+                    client.mismatched.set(client.mismatched.get() + 1);
                     continue;
                 }
                 Ok(None) => {}

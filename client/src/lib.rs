@@ -34,6 +34,7 @@
 
 mod client;
 mod error;
+pub mod load;
 pub mod names;
 
 pub use client::{write_minimal, ClientOptions, Loan, PendingPlan, PlannerClient, Reply};

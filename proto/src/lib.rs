@@ -9,6 +9,7 @@
 //! * [`monotonic_ns`]: the shared clock of all processes on a host.
 
 pub mod scene;
+pub mod testscene;
 pub mod validate;
 pub mod wire;
 

@@ -90,9 +90,11 @@ fn create_server(
                 node.blocking_cleanup_dead_nodes(CLEANUP_WAIT);
                 std::thread::sleep(Duration::from_millis(10));
             }
-            Err(e) => return Err(ServeError(format!(
+            Err(e) => {
+                return Err(ServeError(format!(
                 "cannot create the server port ({e:?}); is another plannerd serving {service:?}?"
-            ))),
+            )))
+            }
         }
     }
 }

@@ -1,0 +1,143 @@
+//! Locating sibling binaries, pinning to cores, and stopping children.
+
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+/// The directory of the running executable (`target/<profile>`; for test
+/// and bench executables in `deps/`, its parent).
+pub fn exe_dir() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_default();
+    let mut dir = exe.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+    if dir.ends_with("deps") {
+        dir.pop();
+    }
+    dir
+}
+
+/// Path of binary `name` of package `package`: `$<NAME>_BIN` if set, else
+/// next to the running executable. When it is missing there and we run
+/// under cargo (`$CARGO` set), it is built first with
+/// `cargo build --release -p PACKAGE --bin NAME` (nothing happens if it is
+/// up to date). Fails with a message saying how to build it.
+pub fn locate_bin(name: &str, package: &str) -> Result<PathBuf, String> {
+    let var = format!("{}_BIN", name.to_uppercase().replace('-', "_"));
+    if let Some(p) = std::env::var_os(&var) {
+        return Ok(PathBuf::from(p));
+    }
+    let p = exe_dir().join(name);
+    if !p.exists() {
+        if let Some(cargo) = std::env::var_os("CARGO") {
+            let st = Command::new(cargo)
+                .args(["build", "--release", "-p", package, "--bin", name])
+                .status()
+                .map_err(|e| format!("cargo build {name}: {e}"))?;
+            if !st.success() {
+                return Err(format!("cargo build -p {package} --bin {name} failed"));
+            }
+        }
+    }
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(format!(
+            "{} not found: run `cargo build --release -p {package} --bin {name}` or set {var}",
+            p.display()
+        ))
+    }
+}
+
+/// Pins the calling thread (and threads it spawns later) to `cpus`.
+/// Returns false if the kernel refused (e.g. fewer cores).
+pub fn pin_self(cpus: &[usize]) -> bool {
+    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET write inside it and
+    // sched_setaffinity reads it; pid 0 is the calling thread.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        for &c in cpus {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+    }
+}
+
+/// Number of CPUs this process may run on.
+pub fn available_cpus() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+}
+
+/// A command running `bin ARGS` under `taskset -c CPUS` (if `taskset` is
+/// present; otherwise unpinned), with iceoryx2 quiet and stdout discarded.
+pub fn pinned_command(cpus: &str, bin: &std::path::Path) -> Command {
+    let taskset = ["/usr/bin/taskset", "/bin/taskset"]
+        .into_iter()
+        .find(|p| std::path::Path::new(p).exists());
+    let mut c = match taskset {
+        Some(t) => {
+            let mut c = Command::new(t);
+            c.arg("-c").arg(cpus).arg(bin);
+            c
+        }
+        None => Command::new(bin),
+    };
+    c.env(
+        "IOX2_LOG_LEVEL",
+        std::env::var("IOX2_LOG_LEVEL").unwrap_or_else(|_| "Error".into()),
+    )
+    .env("RUST_LOG", "warn")
+    .stdin(std::process::Stdio::null())
+    .stdout(std::process::Stdio::null());
+    c
+}
+
+/// A child process that is stopped (SIGTERM, then SIGKILL after a grace
+/// period) and reaped when dropped.
+pub struct ChildGuard {
+    child: Option<Child>,
+}
+
+impl ChildGuard {
+    /// Guards `child`.
+    pub fn new(child: Child) -> Self {
+        ChildGuard { child: Some(child) }
+    }
+
+    /// Its pid.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map(|c| c.id()).unwrap_or(0)
+    }
+
+    /// True while the process runs.
+    pub fn running(&mut self) -> bool {
+        matches!(self.child.as_mut().map(|c| c.try_wait()), Some(Ok(None)))
+    }
+
+    /// SIGTERM, wait up to 5 s, then SIGKILL; always reaps.
+    pub fn stop(&mut self) {
+        let Some(mut c) = self.child.take() else {
+            return;
+        };
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe {
+            libc::kill(c.id() as i32, libc::SIGTERM);
+        }
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = c.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+impl Drop for ChildGuard {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}

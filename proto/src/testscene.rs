@@ -1,0 +1,118 @@
+//! Seeded test scenes: the highway bench scene of the engine issue.
+//!
+//! One generator shared by the benchmarks (`rp-bench`), the load client
+//! (`planner-load` in `rp-client`) and tests, so that "N = 32, K = 100"
+//! means the same scene everywhere. Lives here because every one of those
+//! crates already depends on `rp-proto` and none should depend on the
+//! others for a scene.
+
+use crate::*;
+
+/// Deterministic xorshift stream for scene generation.
+pub struct Rng(u64);
+
+impl Rng {
+    /// A stream from a seed.
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn unit(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// Lane spacing of the generated highway, m.
+pub const LANE_WIDTH: f32 = 3.7;
+
+fn vehicle(id: u32, x: f32, y: f32, v: f32, length: f32) -> Agent {
+    Agent {
+        id,
+        class: AgentClass::Vehicle,
+        length,
+        width: 2.0,
+        history: (0..5)
+            .map(|i| {
+                let back = (4 - i) as f32 * 0.1;
+                PoseSpec {
+                    t: -(back as f64),
+                    x: x - v * back,
+                    y,
+                    heading: 0.0,
+                    speed: v,
+                }
+            })
+            .collect(),
+    }
+}
+
+/// The bench scene of the engine issue: `n` actors spread over four lanes
+/// within ±60 m of the ego (±120 m for n > 32) at 15–30 m/s, the ego in
+/// lane 1 at 22 m/s with a lane goal, seeded. Actors never start within
+/// 8 m of another vehicle in the same lane.
+pub fn highway_scene(n: usize, seed: u64) -> Scene {
+    let mut rng = Rng::new(seed);
+    let half = if n > 32 { 120.0 } else { 60.0 };
+    let mut placed: Vec<(f32, usize)> = vec![(0.0, 1)];
+    let mut actors = Vec::with_capacity(n);
+    let mut tries = 0;
+    while actors.len() < n && tries < 100_000 {
+        tries += 1;
+        let lane = (rng.unit() * 4.0) as usize % 4;
+        let x = rng.range(-half, half);
+        if placed
+            .iter()
+            .any(|&(px, pl)| pl == lane && (px - x).abs() < 8.0)
+        {
+            continue;
+        }
+        placed.push((x, lane));
+        let v = rng.range(15.0, 30.0);
+        let len = rng.range(4.2, 5.5);
+        actors.push(vehicle(
+            actors.len() as u32 + 1,
+            x,
+            lane as f32 * LANE_WIDTH,
+            v,
+            len,
+        ));
+    }
+    Scene {
+        seq: 0,
+        client_id: 0,
+        flags: 0,
+        ego: vehicle(0, 0.0, LANE_WIDTH, 22.0, 4.6),
+        actors,
+        goal: GoalSpec::Lane {
+            points: vec![[-500.0, LANE_WIDTH], [3000.0, LANE_WIDTH]],
+        },
+        lanes: (0..4)
+            .map(|l| LaneSpec {
+                speed_limit: 31.0,
+                points: vec![
+                    [-500.0, l as f32 * LANE_WIDTH],
+                    [3000.0, l as f32 * LANE_WIDTH],
+                ],
+            })
+            .collect(),
+        obstacles: vec![],
+        params: ParamOverrides::default(),
+        prev_plan: vec![],
+    }
+}
+
+/// The scene with objective mode and K set.
+pub fn with_mode(mut s: Scene, mode: &str, k: u16) -> Scene {
+    s.params.mode = Some(mode.to_string());
+    s.params.samples = Some(k);
+    s
+}
