@@ -79,7 +79,7 @@ pub fn serve(service: &str, spin: bool) -> Result<(), String> {
         }
         if spin {
             spins = spins.wrapping_add(1);
-            if spins % 65_536 == 0 && SignalHandler::termination_requested() {
+            if spins.is_multiple_of(65_536) && SignalHandler::termination_requested() {
                 return Ok(());
             }
             std::hint::spin_loop();

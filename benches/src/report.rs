@@ -79,6 +79,9 @@ pub struct Measurements {
     pub rate_scene: String,
 }
 
+/// A labelled line of (x, y) points.
+type Curve = (String, Vec<(f64, f64)>);
+
 fn us(ns: u64) -> f64 {
     ns as f64 / 1000.0
 }
@@ -88,11 +91,16 @@ fn p(h: &LatencyHist, q: f64) -> u64 {
 }
 
 impl Measurements {
-    /// The row of `path` for the same pinning / wait / scene.
+    /// The row of `path` for the same pinning / wait / scene, if it has
+    /// samples.
     pub fn find(&self, pinning: &str, wait: &str, scene: &str, path: PathKind) -> Option<&Row> {
-        self.rows
-            .iter()
-            .find(|r| r.pinning == pinning && r.wait == wait && r.scene == scene && r.path == path)
+        self.rows.iter().find(|r| {
+            r.pinning == pinning
+                && r.wait == wait
+                && r.scene == scene
+                && r.path == path
+                && !r.hist.is_empty()
+        })
     }
 
     fn floor(&self, r: &Row) -> Option<&Row> {
@@ -329,7 +337,7 @@ impl Measurements {
         let root = SVGBackend::new(path, (1280, 520)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
         let (left, right) = root.split_horizontally(640);
-        let mut panels: Vec<(String, Vec<(String, Vec<(f64, f64)>)>)> = Vec::new();
+        let mut panels: Vec<(String, Vec<Curve>)> = Vec::new();
         let curve = |r: &Row| -> Vec<(f64, f64)> {
             r.hist
                 .quantile_curve()

@@ -38,7 +38,7 @@ enum Mode {
         #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=64))]
         clients: u16,
         /// Requests per second per client.
-        #[arg(long, default_value_t = 20.0, value_parser = parse_hz)]
+        #[arg(long, default_value_t = 20.0, value_parser = parse_hz, allow_negative_numbers = true)]
         hz: f64,
     },
 }
@@ -70,17 +70,17 @@ struct Common {
     #[arg(long)]
     spin: bool,
     /// Deadline of each request after its stamp, ms.
-    #[arg(long, default_value_t = 100.0, value_parser = parse_budget)]
+    #[arg(long, default_value_t = 100.0, value_parser = parse_budget, allow_negative_numbers = true)]
     budget_ms: f64,
     /// Wait per response before counting it lost, ms [default: budget + 1000].
-    #[arg(long, value_parser = parse_budget)]
+    #[arg(long, value_parser = parse_budget, allow_negative_numbers = true)]
     timeout_ms: Option<f64>,
     /// Requests to send (per client in rate mode) [default: 1000 for
     /// ping-pong without --duration].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=load::HARD_MAX_COUNT))]
     count: Option<u64>,
     /// Stop after this many seconds [rate default: 10].
-    #[arg(long, value_parser = parse_duration)]
+    #[arg(long, value_parser = parse_duration, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Requests per client before measuring (not counted).
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(0..=100_000u64))]

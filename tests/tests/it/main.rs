@@ -4,6 +4,7 @@ mod common;
 mod deadline;
 mod hostile;
 mod lifecycle;
+mod load;
 mod parallel;
 mod python;
 mod roundtrip;
