@@ -59,7 +59,9 @@ struct Conn {
     // Ports first: they are dropped before the service factories.
     client: RrClient,
     notifier: Notifier<ipc::Service>,
-    listener: Listener<ipc::Service>,
+    /// `None` in spin mode: nobody listens, so the daemon's notify after
+    /// each response finds no listener and costs no syscall.
+    listener: Option<Listener<ipc::Service>>,
     rr: Rr,
     _req_event: event::PortFactory<ipc::Service>,
     _own_event: event::PortFactory<ipc::Service>,
@@ -167,10 +169,16 @@ impl PlannerClient {
             .event()
             .create()
             .map_err(|_| ConnectError::Resources)?;
-        let listener = own_event
-            .listener_builder()
-            .create()
-            .map_err(|_| ConnectError::Resources)?;
+        let listener = if self.options.spin {
+            None
+        } else {
+            Some(
+                own_event
+                    .listener_builder()
+                    .create()
+                    .map_err(|_| ConnectError::Resources)?,
+            )
+        };
         let client_id = self.options.client_id.unwrap_or(port_id as u64);
         Ok(Conn {
             client,
@@ -502,9 +510,9 @@ impl<'c> PendingPlan<'c> {
             }
             let sleep = Duration::from_nanos(next_check.min(end).saturating_sub(now));
             let conn = client.conn.borrow();
-            match &*conn {
-                Some(c) => {
-                    if c.listener.timed_wait(|_| {}, sleep).is_err() {
+            match conn.as_ref().and_then(|c| c.listener.as_ref()) {
+                Some(listener) => {
+                    if listener.timed_wait(|_| {}, sleep).is_err() {
                         drop(conn);
                         client.disconnect();
                         return Err(PlanError::Ipc);

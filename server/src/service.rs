@@ -136,7 +136,11 @@ struct ClientNotifiers {
 }
 
 impl ClientNotifiers {
-    fn notify(&mut self, node: &Node<ipc::Service>, origin: UniqueClientId) {
+    /// Wakes the client `origin`. `connected` says whether its request port
+    /// is still connected: a connected client without a listener is a
+    /// spinning one (it creates none, so this notify costs no syscall) and
+    /// keeps its entry; a gone client's entry is dropped.
+    fn notify(&mut self, node: &Node<ipc::Service>, origin: UniqueClientId, connected: bool) {
         let key = origin.value();
         if !self.map.contains_key(&key) {
             if self.map.len() >= self.cap {
@@ -152,6 +156,7 @@ impl ClientNotifiers {
         }
         if let Some(Some((_, n))) = self.map.get(&key) {
             match n.notify() {
+                Ok(0) if connected => {}
                 Ok(0) | Err(_) => {
                     self.map.remove(&key);
                 }
@@ -328,6 +333,14 @@ impl Daemon {
             queue_depth = self.cfg.queue_depth,
             "plannerd serving"
         );
+        // Spinning, nobody waits on the request event: without a listener a
+        // client's notify after each send finds none and costs no syscall.
+        let listener = if self.cfg.spin {
+            drop(listener);
+            None
+        } else {
+            Some(listener)
+        };
         let period_ns = period.as_nanos() as u64;
         let summary_ns = self.cfg.summary_secs * 1_000_000_000;
         let mut next_status = monotonic_ns();
@@ -366,6 +379,9 @@ impl Daemon {
             // do the same over epoll but allocates a Vec per wake-up in
             // iceoryx2 0.10; with one event to wait on the listener suffices.)
             // SIGINT/SIGTERM interrupt the wait; `check_stop` sees them.
+            let Some(listener) = &listener else {
+                continue;
+            };
             if let Err(e) = listener.timed_wait(|_| {}, timeout) {
                 if e != ListenerWaitError::InterruptSignal {
                     warn!(error = ?e, "listener wait failed");
@@ -428,17 +444,9 @@ impl Daemon {
                 continue;
             };
             let slot = self.queue.slot_mut(i);
-            // SAFETY: source is the request payload in shared memory (a whole
-            // SceneSnapshot of plain numbers), destination our own boxed
-            // slot; they cannot overlap. This is the one copy of the request;
-            // everything after works on it, never on shared memory.
-            unsafe {
-                std::ptr::copy_nonoverlapping(
-                    active.payload() as *const SceneSnapshot,
-                    &mut *slot.snap as *mut SceneSnapshot,
-                    1,
-                );
-            }
+            // The one copy of the request; everything after works on it,
+            // never on shared memory.
+            copy_counted(active.payload(), &mut slot.snap);
             let verdict = validate(&slot.snap);
             let validated_ns = monotonic_ns();
             slot.recv_ns = recv_ns;
@@ -622,6 +630,32 @@ impl Daemon {
     }
 }
 
+/// Copies the request `src` (in shared memory) into `dst`, reading every
+/// byte at most once: the fixed parts whole, and of the counted arrays
+/// (actors, lanes, previous plan) only the entries the copied counts cover,
+/// clamped to capacity. Entries past the counts keep stale values, which
+/// nothing reads (validation and the engine only use counted slices).
+///
+/// Why: the client has just written the chunk on another core, so the
+/// copy is cross-core cache traffic; a full 20.8 KB copy cost ~2 µs of an
+/// echo round trip, while a small scene uses a few KB of it.
+fn copy_counted(src: &SceneSnapshot, dst: &mut SceneSnapshot) {
+    use rp_proto::{MAX_ACTORS, MAX_LANES, MAX_WAYPOINTS};
+    dst.header = src.header;
+    dst.params = src.params;
+    dst.ego = src.ego;
+    dst.goal = src.goal;
+    dst.obstacles = src.obstacles;
+    let n = (dst.header.num_actors as usize).min(MAX_ACTORS);
+    dst.actors[..n].copy_from_slice(&src.actors[..n]);
+    let n = (dst.header.num_lanes as usize).min(MAX_LANES);
+    dst.lanes[..n].copy_from_slice(&src.lanes[..n]);
+    dst.prev_plan.num_waypoints = src.prev_plan.num_waypoints;
+    dst.prev_plan._pad = src.prev_plan._pad;
+    let n = (dst.prev_plan.num_waypoints as usize).min(MAX_WAYPOINTS);
+    dst.prev_plan.waypoints[..n].copy_from_slice(&src.prev_plan.waypoints[..n]);
+}
+
 /// Loans a response for `active`, lets `fill` write it in place, stamps
 /// `send_ns`, sends it and notifies the client's listener. Returns the send
 /// time, or `None` when loaning or sending failed (client gone).
@@ -653,6 +687,47 @@ fn respond_with(
         debug!(error = ?e, "response send failed");
         return None;
     }
-    notifiers.notify(node, active.origin());
+    notifiers.notify(node, active.origin(), active.is_connected());
     Some(send_ns)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rp_proto::testscene::highway_scene;
+    use rp_proto::{Scene, FILE_STAMP_NS};
+
+    #[test]
+    fn counted_copy_equals_the_request_on_everything_read() {
+        for n in [0usize, 8, 64] {
+            let mut scene = highway_scene(n, 7);
+            scene.prev_plan = vec![rp_proto::Waypoint::default(); 3];
+            let src = scene.to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1).unwrap();
+            // A slot full of garbage from "earlier requests".
+            let mut dst = SceneSnapshot::new_boxed();
+            // SAFETY: SceneSnapshot is plain numbers, valid for any bytes.
+            unsafe {
+                std::ptr::write_bytes(&mut *dst as *mut SceneSnapshot as *mut u8, 0xff, 1);
+            }
+            copy_counted(&src, &mut dst);
+            assert!(validate(&dst).is_ok(), "n = {n}");
+            assert_eq!(
+                Scene::from_snapshot(&dst).unwrap(),
+                Scene::from_snapshot(&src).unwrap()
+            );
+        }
+    }
+
+    #[test]
+    fn counted_copy_clamps_hostile_counts() {
+        let mut src = highway_scene(2, 1)
+            .to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1)
+            .unwrap();
+        src.header.num_actors = u16::MAX;
+        src.header.num_lanes = u8::MAX;
+        src.prev_plan.num_waypoints = u16::MAX;
+        let mut dst = SceneSnapshot::new_boxed();
+        copy_counted(&src, &mut dst);
+        assert!(validate(&dst).is_err());
+    }
 }
