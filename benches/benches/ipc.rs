@@ -34,7 +34,7 @@ fn bench_echo(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(2));
     for spin in [false, true] {
         let service = format!("rp-bench/{}/crit-echo-{spin}", std::process::id());
-        let mut cmd = pinned_command("0", &plannerd);
+        let mut cmd = pinned_command("0", &plannerd, false);
         cmd.args(["serve", "--service", &service]);
         if spin {
             cmd.arg("--spin");
@@ -74,7 +74,7 @@ fn bench_echo(c: &mut Criterion) {
     let raw = std::path::PathBuf::from(env!("CARGO_BIN_EXE_raw_iox_server"));
     for spin in [false, true] {
         let service = format!("rp-bench/{}/crit-raw-{spin}", std::process::id());
-        let mut cmd = pinned_command("0", &raw);
+        let mut cmd = pinned_command("0", &raw, false);
         cmd.arg("--service").arg(&service);
         if spin {
             cmd.arg("--spin");

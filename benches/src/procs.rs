@@ -69,19 +69,41 @@ pub fn available_cpus() -> usize {
         .unwrap_or(1)
 }
 
+/// Gives the calling thread SCHED_FIFO at `prio` (threads it spawns later
+/// inherit it). False if not permitted.
+pub fn set_fifo(prio: i32) -> bool {
+    let p = libc::sched_param {
+        sched_priority: prio,
+    };
+    // SAFETY: plain syscall wrapper on the calling thread with a valid param.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &p) == 0 }
+}
+
 /// A command running `bin ARGS` under `taskset -c CPUS` (if `taskset` is
-/// present; otherwise unpinned), with iceoryx2 quiet and stdout discarded.
-pub fn pinned_command(cpus: &str, bin: &std::path::Path) -> Command {
+/// present; otherwise unpinned), with `rt`: under `chrt -f 10` (SCHED_FIFO,
+/// so other load on the machine cannot preempt it); iceoryx2 quiet and
+/// stdout discarded.
+pub fn pinned_command(cpus: &str, bin: &std::path::Path, rt: bool) -> Command {
     let taskset = ["/usr/bin/taskset", "/bin/taskset"]
         .into_iter()
         .find(|p| std::path::Path::new(p).exists());
-    let mut c = match taskset {
-        Some(t) => {
+    let mut c = match (taskset, rt) {
+        (Some(t), true) => {
+            let mut c = Command::new("chrt");
+            c.args(["-f", "10"]).arg(t).arg("-c").arg(cpus).arg(bin);
+            c
+        }
+        (Some(t), false) => {
             let mut c = Command::new(t);
             c.arg("-c").arg(cpus).arg(bin);
             c
         }
-        None => Command::new(bin),
+        (None, true) => {
+            let mut c = Command::new("chrt");
+            c.args(["-f", "10"]).arg(bin);
+            c
+        }
+        (None, false) => Command::new(bin),
     };
     c.env(
         "IOX2_LOG_LEVEL",

@@ -6,6 +6,8 @@
 //!   [`Rejection`]s with a reason code, a field code and an index.
 //! * [`scene`]: owned serde twins ([`Scene`], [`Plan`]) for files and
 //!   in-process use.
+//! * [`testscene`]: the seeded highway bench scene (one generator for the
+//!   benches, the load client and tests).
 //! * [`monotonic_ns`]: the shared clock of all processes on a host.
 
 pub mod scene;
