@@ -7,13 +7,13 @@
 #![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use rp_bench::procs::{locate_bin, pinned_command, ChildGuard};
+use rp_bench::procs::{locate_bin, pinned_command, start_plannerd, ChildGuard};
 use rp_bench::raw::RawClient;
 use rp_bench::{highway_scene, with_mode};
 use rp_client::load::Template;
-use rp_client::{ClientOptions, PlannerClient};
+use rp_client::ClientOptions;
 use rp_proto::monotonic_ns;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const TIMEOUT: Duration = Duration::from_secs(5);
 
@@ -34,26 +34,13 @@ fn bench_echo(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(2));
     for spin in [false, true] {
         let service = format!("rp-bench/{}/crit-echo-{spin}", std::process::id());
-        let mut cmd = pinned_command("0", &plannerd, false);
-        cmd.args(["serve", "--service", &service]);
-        if spin {
-            cmd.arg("--spin");
-        }
-        let mut server = ChildGuard::new(cmd.spawn().expect("spawn plannerd"));
         let options = ClientOptions {
             spin,
             ..Default::default()
         };
-        let start = Instant::now();
-        let client = loop {
-            match PlannerClient::connect_with(&service, options) {
-                Ok(c) if c.echo(Duration::from_millis(500)).is_ok() => break c,
-                _ => {
-                    assert!(server.running() && start.elapsed() < Duration::from_secs(30));
-                    std::thread::sleep(Duration::from_millis(20));
-                }
-            }
-        };
+        let args: &[&str] = if spin { &["--spin"] } else { &[] };
+        let (mut server, client) =
+            start_plannerd(&plannerd, "0", false, &service, args, options).expect("plannerd");
         let name = if spin {
             "plannerd_spin"
         } else {

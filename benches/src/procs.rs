@@ -115,6 +115,32 @@ pub fn pinned_command(cpus: &str, bin: &std::path::Path, rt: bool) -> Command {
     c
 }
 
+/// Starts `plannerd serve --service SERVICE ARGS...` under
+/// [`pinned_command`] and waits (up to 30 s) until a client with `options`
+/// gets an echo back; returns the guarded process and that client.
+pub fn start_plannerd(
+    bin: &std::path::Path,
+    cpus: &str,
+    rt: bool,
+    service: &str,
+    args: &[&str],
+    options: rp_client::ClientOptions,
+) -> Result<(ChildGuard, rp_client::PlannerClient), String> {
+    let mut cmd = pinned_command(cpus, bin, rt);
+    cmd.args(["serve", "--service", service]).args(args);
+    let mut server = ChildGuard::new(cmd.spawn().map_err(|e| format!("plannerd: {e}"))?);
+    let start = Instant::now();
+    loop {
+        match rp_client::PlannerClient::connect_with(service, options) {
+            Ok(c) if c.echo(Duration::from_millis(500)).is_ok() => return Ok((server, c)),
+            _ if start.elapsed() > Duration::from_secs(30) || !server.running() => {
+                return Err(format!("plannerd on {service} did not come up"))
+            }
+            _ => std::thread::sleep(Duration::from_millis(20)),
+        }
+    }
+}
+
 /// A child process that is stopped (SIGTERM, then SIGKILL after a grace
 /// period) and reaped when dropped.
 pub struct ChildGuard {

@@ -7,13 +7,15 @@
 //!
 //! `cargo run --release -p rp-bench --bin latency [-- --quick] [--out DIR]`
 
-use rp_bench::procs::{available_cpus, locate_bin, pin_self, pinned_command, ChildGuard};
+use rp_bench::procs::{
+    available_cpus, locate_bin, pin_self, pinned_command, start_plannerd, ChildGuard,
+};
 use rp_bench::raw::RawClient;
 use rp_bench::report::{Measurements, PathKind, RateRow, Row};
 use rp_bench::uds::UdsClient;
 use rp_bench::{highway_scene, with_mode};
 use rp_client::load::{self, LatencyHist, Limits, RunConfig, Template};
-use rp_client::{ClientOptions, PlannerClient};
+use rp_client::ClientOptions;
 use rp_planner::{Engine, EngineConfig};
 use rp_proto::{monotonic_ns, PlanResponse, Scene, SceneSnapshot};
 use std::path::{Path, PathBuf};
@@ -204,26 +206,23 @@ fn daemon_rows(
 ) -> Result<(), String> {
     let wait = if spin { "spin" } else { "event" };
     let service = ctx.service("plannerd");
-    let mut cmd = pinned_command(pin.server, &ctx.bins.plannerd, ctx.rt);
-    cmd.args(["serve", "--service", &service, "--budget-ms", "60000"]);
-    if spin {
-        cmd.arg("--spin");
-    }
-    let mut server = ChildGuard::new(cmd.spawn().map_err(|e| format!("plannerd: {e}"))?);
     let options = ClientOptions {
         spin,
         ..Default::default()
     };
-    let start = Instant::now();
-    let client = loop {
-        match PlannerClient::connect_with(&service, options) {
-            Ok(c) if c.echo(Duration::from_millis(500)).is_ok() => break c,
-            _ if start.elapsed() > START_WAIT || !server.running() => {
-                return Err(format!("plannerd on {service} did not come up"))
-            }
-            _ => std::thread::sleep(Duration::from_millis(20)),
-        }
+    let args: &[&str] = if spin {
+        &["--budget-ms", "60000", "--spin"]
+    } else {
+        &["--budget-ms", "60000"]
     };
+    let (mut server, client) = start_plannerd(
+        &ctx.bins.plannerd,
+        pin.server,
+        ctx.rt,
+        &service,
+        args,
+        options,
+    )?;
     for sc in scenes {
         let st = load::ping_pong(&client, &sc.echo, &run_cfg(&ctx.budget, false));
         report_failures(&st, sc.label);
@@ -316,19 +315,15 @@ fn engine_rows(ctx: &mut Ctx, pin: &Pinning, scenes: &[SceneCase]) -> Result<(),
 
 fn rate_rows(ctx: &mut Ctx, pin: &Pinning) -> Result<(), String> {
     let service = ctx.service("rate");
-    let mut cmd = pinned_command(pin.server, &ctx.bins.plannerd, ctx.rt);
-    cmd.args(["serve", "--service", &service, "--budget-ms", "20"]);
-    let mut server = ChildGuard::new(cmd.spawn().map_err(|e| format!("plannerd: {e}"))?);
-    let start = Instant::now();
-    loop {
-        match PlannerClient::connect(&service) {
-            Ok(c) if c.echo(Duration::from_millis(500)).is_ok() => break,
-            _ if start.elapsed() > START_WAIT || !server.running() => {
-                return Err(format!("plannerd on {service} did not come up"))
-            }
-            _ => std::thread::sleep(Duration::from_millis(20)),
-        }
-    }
+    let (mut server, probe) = start_plannerd(
+        &ctx.bins.plannerd,
+        pin.server,
+        ctx.rt,
+        &service,
+        &["--budget-ms", "20"],
+        ClientOptions::default(),
+    )?;
+    drop(probe);
     let scene = with_mode(highway_scene(8, 1), "reactive", 50);
     let t = Template::new(&scene, false).map_err(|e| e.to_string())?;
     ctx.m.rate_scene = "N8 K50, 20 ms budget".into();
