@@ -27,11 +27,7 @@ fn main() {
     let sc = scenario_for_seed(&templates, seed);
     assert_eq!(&sc.template, name, "seed {seed} generates {}", sc.template);
     let variant = Variant::parse(variant).unwrap();
-    let opts = SimOptions {
-        lambda_b: 4.0,
-        nonreactive_lambda_b: Some(1.0),
-        ..SimOptions::default()
-    };
+    let opts = SimOptions::default();
     let gamma = a.get(3).map(|g| g.parse::<f32>().unwrap());
     let mut backend = Recording {
         inner: InProcess::new(Default::default(), gamma).unwrap(),

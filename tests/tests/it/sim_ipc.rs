@@ -4,8 +4,10 @@
 use rp_tests::*;
 use std::process::Command;
 
-fn eval(extra: &[&str]) -> serde_json::Value {
+fn eval(out_dir: &str, extra: &[&str]) -> serde_json::Value {
     let bin = target_profile_dir().join("planner-sim");
+    // CSVs go to a private folder, never into the source tree.
+    let dir = std::env::temp_dir().join(format!("rp-sim-ipc-{}-{out_dir}", std::process::id()));
     let out = Command::new(&bin)
         .args([
             "eval",
@@ -15,7 +17,9 @@ fn eval(extra: &[&str]) -> serde_json::Value {
             "reactive,nonreactive",
             "--json",
             "--quiet",
+            "--out",
         ])
+        .arg(&dir)
         .args(extra)
         .env("IOX2_LOG_LEVEL", "Warn")
         .output()
@@ -25,6 +29,11 @@ fn eval(extra: &[&str]) -> serde_json::Value {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    assert!(
+        dir.join("summary.csv").exists(),
+        "eval writes its CSVs to --out"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
     serde_json::from_slice(&out.stdout).expect("eval --json prints one JSON object")
 }
 
@@ -32,8 +41,8 @@ fn eval(extra: &[&str]) -> serde_json::Value {
 fn ipc_metrics_equal_in_process() {
     init();
     let d = DaemonProc::start(&unique_service("sim-ipc"), &[]);
-    let local = eval(&[]);
-    let remote = eval(&["--ipc", &d.service]);
+    let local = eval("local", &[]);
+    let remote = eval("ipc", &["--ipc", &d.service]);
     assert_eq!(local["variants"], remote["variants"], "in process vs --ipc");
     assert_eq!(local["scenarios"], 3);
 }
