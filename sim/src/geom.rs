@@ -31,7 +31,9 @@ impl V2 {
     }
     /// Euclidean length.
     pub fn norm(self) -> f64 {
-        self.x.hypot(self.y)
+        // sqrt of the squares, not `hypot`: no overflow at map scales, and
+        // libm's hypot showed up at 4 % of a whole evaluation run.
+        (self.x * self.x + self.y * self.y).sqrt()
     }
     /// Direction angle, rad.
     pub fn angle(self) -> f64 {
