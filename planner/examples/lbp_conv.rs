@@ -1,5 +1,5 @@
 //! LBP convergence against damping, cap and schedule on a scene file:
-//! `cargo run --release -p rp-planner --example lbp_conv -- FILE THREADS DAMPING MAX_ITERS [sweep|flood]`.
+//! `cargo run --release -p rp-planner --example lbp_conv -- FILE THREADS DAMPING MAX_ITERS [sweep|flood [GAMMA]]`.
 use rp_planner::{Engine, EngineConfig};
 use rp_proto::Scene;
 
@@ -12,6 +12,9 @@ fn main() {
     };
     cfg.params.damping = a[2].parse().unwrap();
     cfg.params.max_iters = a[3].parse().unwrap();
+    if let Some(g) = a.get(5) {
+        cfg.params.gamma = g.parse().unwrap();
+    }
     if a.get(4).map(String::as_str) == Some("flood") {
         cfg.params.schedule = rp_planner::LbpSchedule::Flood;
     }

@@ -16,6 +16,10 @@ use rayon::prelude::*;
 /// (e^-23: its contribution is below f32 resolution of the sum).
 pub const W_SKIP: f32 = 1e-10;
 
+/// Entries of a dense factor ψ = e^{−(E − min E)} below this are stored as
+/// 0 (e^-69: far below f32 resolution next to the entry equal to 1).
+pub const PSI_FLOOR: f32 = 1e-30;
+
 /// Smallest probability kept in a message (its log is finite).
 pub const MSG_FLOOR: f32 = 1e-30;
 
@@ -256,7 +260,10 @@ impl SparseFactors {
             } else {
                 self.index.push(None);
                 for (q, &x) in psi[e * kk..(e + 1) * kk].iter_mut().zip(en) {
-                    *q = fast_exp(-(x - mn));
+                    // Flushed below PSI_FLOOR: products of such entries are
+                    // subnormal, which costs ~100x per operation on x86.
+                    let v = fast_exp(-(x - mn));
+                    *q = if v < PSI_FLOOR { 0.0 } else { v };
                 }
             }
         }
@@ -352,7 +359,10 @@ fn compute_message(
     let mx = max_of(lw);
     let w = &mut sc.w[..k];
     for (wv, &l) in w.iter_mut().zip(lw.iter()) {
-        *wv = fast_exp(l - mx);
+        // Weights below W_SKIP are dropped everywhere (and would make
+        // subnormal products in the dense kernels).
+        let v = fast_exp(l - mx);
+        *wv = if v > W_SKIP { v } else { 0.0 };
     }
     let e = d / 2;
     let m = &mut sc.m[..k];
