@@ -160,17 +160,8 @@ fn serve(args: &ServeArgs) -> Result<(), Failure> {
 
 fn status_cmd(service: &str, json: bool, timeout_ms: u64) -> Result<(), Failure> {
     match status::read_status(service, Duration::from_millis(timeout_ms)) {
-        Ok(s) if json => {
-            println!(
-                "{}",
-                serde_json::to_string_pretty(&s).map_err(|e| runtime(e.into()))?
-            );
-            Ok(())
-        }
-        Ok(s) => {
-            println!("{}", status::render(&s));
-            Ok(())
-        }
+        Ok(s) if json => out(&serde_json::to_string_pretty(&s).map_err(|e| runtime(e.into()))?),
+        Ok(s) => out(&status::render(&s)),
         Err(e @ (status::StatusError::NoDaemon | status::StatusError::NoSample)) => {
             Err(Failure(3, anyhow::anyhow!("{service}: {e}")))
         }
@@ -186,8 +177,7 @@ fn demo(scene: Option<&PathBuf>, budget_ms: f64, args: &ServeArgs) -> Result<(),
     let budget = Duration::from_secs_f64(budget_ms / 1e3);
     let r = rp_server::demo::run(cfg, scene.map(|p| p.as_path()), budget)
         .map_err(|e| runtime(anyhow::anyhow!(e)))?;
-    print!("{}", rp_server::demo::render(&r));
-    Ok(())
+    out(rp_server::demo::render(&r).trim_end())
 }
 
 fn engine_and_scene(scene: &PathBuf, args: &ServeArgs) -> Result<(Engine, Scene), Failure> {
@@ -208,11 +198,7 @@ fn plan(scene: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
     let p = engine
         .plan_scene(&s, None)
         .map_err(|e| usage(anyhow::anyhow!("scene rejected: {e}")))?;
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?
-    );
-    Ok(())
+    out(&serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?)
 }
 
 fn explain(scene: &PathBuf, dump: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
@@ -224,11 +210,19 @@ fn explain(scene: &PathBuf, dump: &PathBuf, args: &ServeArgs) -> Result<(), Fail
     std::fs::write(dump, text)
         .with_context(|| dump.display().to_string())
         .map_err(runtime)?;
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?
-    );
-    Ok(())
+    out(&serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?)
+}
+
+/// Prints `text` and a newline to stdout; a closed pipe (`plannerd plan |
+/// head`) ends the command quietly instead of panicking.
+fn out(text: &str) -> Result<(), Failure> {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    match writeln!(o, "{text}").and_then(|_| o.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(runtime(e.into())),
+    }
 }
 
 fn init_logging(filter: Option<&str>) {
