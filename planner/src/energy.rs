@@ -84,7 +84,8 @@ pub struct UnaryFeatures {
     pub overspeed: f32,
     /// Mean squared speed below the limit.
     pub underspeed: f32,
-    /// Mean squared distance to the nearest lane centreline (3 probe steps).
+    /// Mean squared distance to the nearest lane centreline running the
+    /// sample's way, capped at [`LANE_OFFSET_CAP_M`] (3 probe steps).
     pub lane_offset: f32,
     /// Mean squared obstacle-clearance violation.
     pub obstacle: f32,
@@ -660,15 +661,7 @@ pub fn interaction_matrix(
                 continue;
             }
             let dense = n_cand > dense_threshold;
-            let me = |xa: f32, ya: f32, ca: f32, sa: f32| Obb {
-                centre: Vec2::new(xa, ya),
-                c: ca,
-                s: sa,
-                hl: g.hl_i,
-                hw: g.hw_i,
-            };
-            // Boxes can only touch if b's enclosing circle reaches a's box
-            // (cheap test in a's frame before the exact SAT).
+            // Reach of b's enclosing circle around a's box, in a's frame.
             let (ex, ey) = (g.hl_i + g.r_j, g.hw_i + g.r_j);
             for step in t0..t1 {
                 let ia = step * k + a;
@@ -688,6 +681,32 @@ pub fn interaction_matrix(
                     &nj.s[o..o + k],
                     &nj.v[o..o + k],
                 );
+                // Exact box overlap of a and b at this step; b's enclosing
+                // circle must reach a's box first (cheap test in a's frame).
+                let me = Obb {
+                    centre: Vec2::new(xa, ya),
+                    c: ca,
+                    s: sa,
+                    hl: g.hl_i,
+                    hw: g.hw_i,
+                };
+                let touches = |b: usize| {
+                    let (dx, dy) = (xs[b] - xa, ys[b] - ya);
+                    let lx = (dx * ca + dy * sa).abs();
+                    let ly = (-dx * sa + dy * ca).abs();
+                    lx <= ex
+                        && ly <= ey
+                        && obb_overlap(
+                            &me,
+                            &Obb {
+                                centre: Vec2::new(xs[b], ys[b]),
+                                c: cs[b],
+                                s: ss[b],
+                                hl: g.hl_j,
+                                hw: g.hw_j,
+                            },
+                        )
+                };
                 if !dense {
                     // Few candidates: test each exactly.
                     for &b in &scratch.cand[..n_cand] {
@@ -703,22 +722,9 @@ pub fn interaction_matrix(
                             * safety_term(
                                 xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
                             );
-                        if d2 < touch2 && scratch.hit[b] == 0 {
-                            let lx = (dx * ca + dy * sa).abs();
-                            let ly = (-dx * sa + dy * ca).abs();
-                            if lx <= ex && ly <= ey {
-                                let other = Obb {
-                                    centre: Vec2::new(xs[b], ys[b]),
-                                    c: cs[b],
-                                    s: ss[b],
-                                    hl: g.hl_j,
-                                    hw: g.hw_j,
-                                };
-                                if obb_overlap(&me(xa, ya, ca, sa), &other) {
-                                    scratch.hit[b] = 1;
-                                    row[b] += gamma;
-                                }
-                            }
+                        if d2 < touch2 && scratch.hit[b] == 0 && touches(b) {
+                            scratch.hit[b] = 1;
+                            row[b] += gamma;
                         }
                     }
                     continue;
@@ -766,25 +772,9 @@ pub fn interaction_matrix(
                 }
                 for &b in &touch[..n_touch] {
                     let b = b as usize;
-                    if scratch.hit[b] != 0 {
-                        continue;
-                    }
-                    let dx = xs[b] - xa;
-                    let dy = ys[b] - ya;
-                    let lx = (dx * ca + dy * sa).abs();
-                    let ly = (-dx * sa + dy * ca).abs();
-                    if lx <= ex && ly <= ey {
-                        let other = Obb {
-                            centre: Vec2::new(xs[b], ys[b]),
-                            c: cs[b],
-                            s: ss[b],
-                            hl: g.hl_j,
-                            hw: g.hw_j,
-                        };
-                        if obb_overlap(&me(xa, ya, ca, sa), &other) {
-                            scratch.hit[b] = 1;
-                            row[b] += gamma;
-                        }
+                    if scratch.hit[b] == 0 && touches(b) {
+                        scratch.hit[b] = 1;
+                        row[b] += gamma;
                     }
                 }
             }

@@ -84,9 +84,9 @@ impl Default for ModelParams {
 #[serde(rename_all = "lowercase")]
 pub enum LbpSchedule {
     /// Block Gauss–Seidel (`lbp::sweep_iteration`): messages updated in
-    /// place, each from the newest ones. The default: on the dense bench
-    /// scenes it converges (N = 32: 35 sweeps to 1e-3 at damping 0.5) where
-    /// flooding still oscillates after 200 iterations.
+    /// place, each from the newest ones. The default: on the N = 32 /
+    /// K = 100 bench scene at γ = 10 it converges (54 sweeps to 1e-3 at
+    /// damping 0.5) where flooding still oscillates after 200 iterations.
     Sweep,
     /// Flooding (`lbp::flood_iteration`): every message from the previous
     /// iteration's — the textbook parallel schedule.
@@ -233,7 +233,7 @@ pub struct UnaryWeights {
     pub underspeed: f32,
     /// Squared distance to the nearest lane centreline running the
     /// sample's way (within 60°; otherwise the nearest centreline + 3.5 m),
-    /// mean of 3 probes, 1/m².
+    /// capped at 7 m, mean of 3 probes, 1/m².
     pub lane_offset: f32,
     /// Squared violation of `obstacle_clearance` to static obstacles, 1/m².
     pub obstacle: f32,

@@ -87,7 +87,7 @@ fn create_server(
             Err(ServerCreateError::ExceedsMaxSupportedServers)
                 if start.elapsed() < CLEANUP_WAIT =>
             {
-                node.blocking_cleanup_dead_nodes(CLEANUP_WAIT);
+                node.blocking_cleanup_dead_nodes(CLEANUP_WAIT.saturating_sub(start.elapsed()));
                 std::thread::sleep(Duration::from_millis(10));
             }
             Err(e) => {

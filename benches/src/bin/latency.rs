@@ -223,31 +223,19 @@ fn daemon_rows(
         args,
         options,
     )?;
-    for sc in scenes {
-        let st = load::ping_pong(&client, &sc.echo, &run_cfg(&ctx.budget, false));
-        report_failures(&st, sc.label);
-        let errors = st.sent - st.echoed + st.errors;
-        ctx.m.rows.push(row(
-            pin,
-            wait,
-            sc,
-            PathKind::DaemonEcho,
-            (st.rtt, errors),
-            SHM,
-        ));
-    }
-    for sc in scenes {
-        let st = load::ping_pong(&client, &sc.plain, &run_cfg(&ctx.budget, true));
-        report_failures(&st, sc.label);
-        let errors = st.sent - st.ok + st.errors;
-        ctx.m.rows.push(row(
-            pin,
-            wait,
-            sc,
-            PathKind::DaemonPlan,
-            (st.rtt, errors),
-            SHM,
-        ));
+    // Echo rows for every scene first, then the planning rows.
+    for kind in [PathKind::DaemonEcho, PathKind::DaemonPlan] {
+        let planning = kind == PathKind::DaemonPlan;
+        for sc in scenes {
+            let scene = if planning { &sc.plain } else { &sc.echo };
+            let st = load::ping_pong(&client, scene, &run_cfg(&ctx.budget, planning));
+            report_failures(&st, sc.label);
+            let good = if planning { st.ok } else { st.echoed };
+            let errors = st.sent - good + st.errors;
+            ctx.m
+                .rows
+                .push(row(pin, wait, sc, kind, (st.rtt, errors), SHM));
+        }
     }
     drop(client);
     server.stop();
