@@ -11,6 +11,7 @@ use iceoryx2::port::LoanError;
 use iceoryx2::prelude::*;
 use iceoryx2::request_mut_uninit::RequestMutUninit;
 use iceoryx2::response::Response;
+use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::builder::request_response::RequestResponseOpenError;
 use iceoryx2::service::port_factory::{event, request_response};
 use rp_proto::{monotonic_ns, status, Plan, PlanResponse, Scene, SceneSnapshot};
@@ -152,8 +153,13 @@ impl PlannerClient {
             .node
             .service_builder(&service_name(&names::request_event(&self.service))?)
             .event()
-            .open_or_create()
-            .map_err(|_| ConnectError::Resources)?;
+            .open()
+            .map_err(|e| match e {
+                // The daemon creates it before its server port; not there
+                // means the daemon is gone or still starting.
+                EventOpenError::DoesNotExist => ConnectError::DaemonAbsent,
+                _ => ConnectError::Resources,
+            })?;
         let notifier = req_event
             .notifier_builder()
             .create()

@@ -223,6 +223,18 @@ impl Daemon {
 
         let clients = cfg.max_clients;
         let nodes = clients + 4;
+        // The request event service exists before the request-response
+        // service does: a client that sees the daemon's server can therefore
+        // always open it (clients only open it; were they to create it, its
+        // default notifier limit could race ahead of the daemon's).
+        let req_event = node
+            .service_builder(&sname(&names::request_event(&cfg.service))?)
+            .event()
+            .max_notifiers(clients + 4)
+            .max_listeners(2)
+            .max_nodes(nodes)
+            .open_or_create()
+            .map_err(err("request event service"))?;
         let rr = node
             .service_builder(&sname(&names::request_response(&cfg.service))?)
             .request_response::<SceneSnapshot, PlanResponse>()
@@ -240,14 +252,6 @@ impl Daemon {
             .open_or_create()
             .map_err(err("request-response service"))?;
         let server = create_server(&node, &rr, &cfg.service)?;
-        let req_event = node
-            .service_builder(&sname(&names::request_event(&cfg.service))?)
-            .event()
-            .max_notifiers(clients + 4)
-            .max_listeners(2)
-            .max_nodes(nodes)
-            .open_or_create()
-            .map_err(err("request event service"))?;
         let listener = req_event
             .listener_builder()
             .create()

@@ -175,11 +175,18 @@ class PlannerClient:
             raise ConnectError(f"{self.service}: {e}") from e
         if rr.dynamic_config.number_of_servers == 0:
             raise DaemonAbsent(self.service)
-        req_event = (
-            node.service_builder(iox2.ServiceName.new(names.request_event(self.service)))
-            .event()
-            .open_or_create()
-        )
+        # Only opened: the daemon creates it before its server port, so it
+        # missing means the daemon is gone or still starting.
+        try:
+            req_event = (
+                node.service_builder(iox2.ServiceName.new(names.request_event(self.service)))
+                .event()
+                .open()
+            )
+        except iox2.EventOpenError as e:
+            if "DoesNotExist" in repr(e) or "DoesNotExist" in str(e):
+                raise DaemonAbsent(self.service) from e
+            raise ConnectError(f"{self.service}: {e}") from e
         notifier = req_event.notifier_builder().create()
         client = rr.client_builder().create()
         port_id = client.id.value
