@@ -10,9 +10,6 @@ use crate::params::{ModelParams, UnaryWeights};
 use crate::sampler::{AgentInit, NodeSamples};
 use glam::Vec2;
 
-/// Steps per chunk of the coarse-to-fine interaction test.
-pub const CHUNK: usize = 5;
-
 /// Lanes, obstacles and goal in the planning frame, with preallocated storage.
 #[derive(Debug, Default, Clone)]
 pub struct MapContext {
@@ -354,25 +351,75 @@ pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, out: &mut [f32]) {
     }
 }
 
-/// Per-node culling data: per-step AABB of all sample centres and, per
-/// chunk of [`CHUNK`] steps, an enclosing circle per sample.
+/// Per-node culling data and a sample-major copy of the poses: per-step
+/// AABB of all sample centres; per chunk of [`LANES`] steps the chunk's
+/// AABB, and per sample its chord over the chunk (start, per-step
+/// displacement, largest deviation of a pose from the chord) and the
+/// chunk's poses as eight lanes.
 #[derive(Debug, Default, Clone)]
 pub struct NodeBounds {
     /// Per step: [min x, max x, min y, max y].
     pub step_aabb: Vec<[f32; 4]>,
     /// Per chunk: AABB over the chunk's steps.
     pub chunk_aabb: Vec<[f32; 4]>,
-    /// Per chunk, per sample: circle centre x.
-    pub cx: Vec<f32>,
-    /// Circle centre y.
-    pub cy: Vec<f32>,
-    /// Circle radius.
-    pub cr: Vec<f32>,
+    /// Per chunk, per sample (index `chunk * K + a`): chord start x.
+    pub x0: Vec<f32>,
+    /// Chord start y.
+    pub y0: Vec<f32>,
+    /// Chord displacement per step, x.
+    pub ux: Vec<f32>,
+    /// Chord displacement per step, y.
+    pub uy: Vec<f32>,
+    /// Largest distance of a pose of the chunk from its chord point,
+    /// inflated against rounding.
+    pub dev: Vec<f32>,
+    /// Per sample, per chunk (index `a * chunks + chunk`): x, y, cos, sin,
+    /// speed of the chunk's steps as lanes (steps past T repeat the last).
+    pub lanes: Vec<ChunkLanes>,
+}
+
+/// Steps per chunk of the coarse-to-fine interaction test, and SIMD lanes
+/// of its exact pass (eight f32 = one AVX2 register).
+pub const LANES: usize = 8;
+
+/// One sample's poses over one chunk, one lane per step.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ChunkLanes {
+    /// x, m.
+    pub x: [f32; LANES],
+    /// y, m.
+    pub y: [f32; LANES],
+    /// cos(heading).
+    pub c: [f32; LANES],
+    /// sin(heading).
+    pub s: [f32; LANES],
+    /// Speed, m/s.
+    pub v: [f32; LANES],
 }
 
 /// Number of chunks for T steps.
 pub fn num_chunks(t: usize) -> usize {
-    t.div_ceil(CHUNK)
+    t.div_ceil(LANES)
+}
+
+/// Absolute slack (m) added to chord deviations: covers f32 rounding of
+/// coordinates up to the 10 km the wire accepts.
+const CHORD_SLACK: f32 = 0.01;
+
+fn bbox_of(xs: impl Iterator<Item = (f32, f32)>) -> [f32; 4] {
+    let mut bb = [
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+    ];
+    for (x, y) in xs {
+        bb[0] = bb[0].min(x);
+        bb[1] = bb[1].max(x);
+        bb[2] = bb[2].min(y);
+        bb[3] = bb[3].max(y);
+    }
+    bb
 }
 
 impl NodeBounds {
@@ -382,68 +429,82 @@ impl NodeBounds {
         NodeBounds {
             step_aabb: Vec::with_capacity(t),
             chunk_aabb: Vec::with_capacity(c),
-            cx: Vec::with_capacity(c * k),
-            cy: Vec::with_capacity(c * k),
-            cr: Vec::with_capacity(c * k),
+            x0: Vec::with_capacity(c * k),
+            y0: Vec::with_capacity(c * k),
+            ux: Vec::with_capacity(c * k),
+            uy: Vec::with_capacity(c * k),
+            dev: Vec::with_capacity(c * k),
+            lanes: Vec::with_capacity(c * k),
         }
     }
 
-    /// Recomputes the bounds of a node's samples.
+    /// Recomputes the bounds and lanes of a node's samples.
     pub fn compute(&mut self, ns: &NodeSamples<'_>) {
         let (k, t) = (ns.k, ns.t);
         let nc = num_chunks(t);
         self.step_aabb.clear();
         for step in 0..t {
-            let xs = &ns.x[step * k..(step + 1) * k];
-            let ys = &ns.y[step * k..(step + 1) * k];
-            let mut bb = [
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-            ];
-            for (&x, &y) in xs.iter().zip(ys) {
-                bb[0] = bb[0].min(x);
-                bb[1] = bb[1].max(x);
-                bb[2] = bb[2].min(y);
-                bb[3] = bb[3].max(y);
-            }
+            let o = step * k;
+            let bb = bbox_of(
+                ns.x[o..o + k]
+                    .iter()
+                    .copied()
+                    .zip(ns.y[o..o + k].iter().copied()),
+            );
             self.step_aabb.push(bb);
         }
         self.chunk_aabb.clear();
-        self.cx.clear();
-        self.cy.clear();
-        self.cr.clear();
         for c in 0..nc {
-            let (t0, t1) = (c * CHUNK, ((c + 1) * CHUNK).min(t));
-            let mut bb = [
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-                f32::INFINITY,
-                f32::NEG_INFINITY,
-            ];
-            for s in &self.step_aabb[t0..t1] {
-                bb[0] = bb[0].min(s[0]);
-                bb[1] = bb[1].max(s[1]);
-                bb[2] = bb[2].min(s[2]);
-                bb[3] = bb[3].max(s[3]);
-            }
+            let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
+            let bb = bbox_of(
+                self.step_aabb[t0..t1]
+                    .iter()
+                    .flat_map(|s| [(s[0], s[2]), (s[1], s[3])]),
+            );
             self.chunk_aabb.push(bb);
-            for a in 0..k {
-                let (ia, ib) = (t0 * k + a, (t1 - 1) * k + a);
-                let mx = 0.5 * (ns.x[ia] + ns.x[ib]);
-                let my = 0.5 * (ns.y[ia] + ns.y[ib]);
-                let mut r2: f32 = 0.0;
-                for s in t0..t1 {
-                    let i = s * k + a;
-                    let dx = ns.x[i] - mx;
-                    let dy = ns.y[i] - my;
-                    r2 = r2.max(dx * dx + dy * dy);
+        }
+        for v in [
+            &mut self.x0,
+            &mut self.y0,
+            &mut self.ux,
+            &mut self.uy,
+            &mut self.dev,
+        ] {
+            v.clear();
+            v.resize(nc * k, 0.0);
+        }
+        self.lanes.clear();
+        self.lanes.resize(nc * k, ChunkLanes::default());
+        for a in 0..k {
+            for c in 0..nc {
+                let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
+                let lane = &mut self.lanes[a * nc + c];
+                for l in 0..LANES {
+                    let i = (t0 + l).min(t1 - 1) * k + a;
+                    lane.x[l] = ns.x[i];
+                    lane.y[l] = ns.y[i];
+                    lane.c[l] = ns.c[i];
+                    lane.s[l] = ns.s[i];
+                    lane.v[l] = ns.v[i];
                 }
-                self.cx.push(mx);
-                self.cy.push(my);
-                // Inflate a hair so rounding cannot cull a touching pair.
-                self.cr.push(r2.sqrt() * 1.0001 + 1e-4);
+                let (ia, ib) = (t0 * k + a, (t1 - 1) * k + a);
+                let span = (t1 - t0 - 1).max(1) as f32;
+                let (x0, y0) = (ns.x[ia], ns.y[ia]);
+                let ux = (ns.x[ib] - x0) / span;
+                let uy = (ns.y[ib] - y0) / span;
+                let mut d2: f32 = 0.0;
+                for (n, st) in (t0..t1).enumerate() {
+                    let i = st * k + a;
+                    let dx = ns.x[i] - (x0 + n as f32 * ux);
+                    let dy = ns.y[i] - (y0 + n as f32 * uy);
+                    d2 = d2.max(dx * dx + dy * dy);
+                }
+                let q = c * k + a;
+                self.x0[q] = x0;
+                self.y0[q] = y0;
+                self.ux[q] = ux;
+                self.uy[q] = uy;
+                self.dev[q] = d2.sqrt() * 1.001 + CHORD_SLACK;
             }
         }
     }
@@ -503,10 +564,9 @@ pub fn may_interact(bi: &NodeBounds, bj: &NodeBounds, reach: f32) -> bool {
 /// Scratch for one interaction matrix computation.
 #[derive(Debug, Default, Clone)]
 pub struct PairScratch {
-    near_buf: Vec<u16>,
-    touch_buf: Vec<u16>,
-    cand: Vec<u16>,
     d2: Vec<f32>,
+    r2: Vec<f32>,
+    cand: Vec<u16>,
     hit: Vec<u8>,
 }
 
@@ -514,10 +574,9 @@ impl PairScratch {
     /// Storage for K samples.
     pub fn with_capacity(k: usize) -> PairScratch {
         PairScratch {
-            near_buf: vec![0; k.max(1) + 1],
-            touch_buf: vec![0; k.max(1) + 1],
-            cand: vec![0; k.max(1) + 1],
             d2: vec![0.0; k],
+            r2: vec![0.0; k],
+            cand: vec![0; k.max(1) + 1],
             hit: vec![0; k],
         }
     }
@@ -548,56 +607,95 @@ fn safety_term(
     va * ha * ha + vb * hb * hb
 }
 
-/// Adds `ws_dt ×` the safety term of sample state `a` (x, y, cos, sin, v)
-/// against every b of one step (SoA slices) to `row`. Written so that it
-/// vectorises (no gathers, no branches, locals only).
-#[inline(never)]
-fn dense_safety_row(
-    a: [f32; 5],
-    bs: [&[f32]; 5],
+/// Sum of eight lanes as a tree (a fixed order, fewer dependent adds than
+/// a left fold).
+#[inline(always)]
+fn hsum(v: &[f32; LANES]) -> f32 {
+    ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]))
+}
+
+/// True when any lane is set (a mask reduction, no branches).
+#[inline(always)]
+fn any_lane(v: &[bool; LANES]) -> bool {
+    let mut m = 0u8;
+    for (l, &x) in v.iter().enumerate() {
+        m |= (x as u8) << l;
+    }
+    m != 0
+}
+
+/// Exact energy terms of one (a, b) pair over one chunk, all steps as
+/// lanes: the safety sum over the `valid` steps and whether the boxes
+/// overlapped at one of them (tested only when `want_hit`). Branch-free
+/// per lane so it vectorises.
+#[inline(always)]
+fn chunk_terms(
+    a: &ChunkLanes,
+    b: &ChunkLanes,
+    valid: &[f32; LANES],
     g: &PairGeom,
     d_safe: f32,
-    ws_dt: f32,
-    row: &mut [f32],
-) {
-    let [xa, ya, ca, sa, va] = a;
+    want_hit: bool,
+) -> (f32, bool) {
     let (hl_i, hw_i, hl_j, hw_j) = (g.hl_i, g.hw_i, g.hl_j, g.hw_j);
-    let n = row.len();
-    let (xs, ys, cs, ss, vs) = (
-        &bs[0][..n],
-        &bs[1][..n],
-        &bs[2][..n],
-        &bs[3][..n],
-        &bs[4][..n],
-    );
-    for b in 0..n {
-        let dx = xs[b] - xa;
-        let dy = ys[b] - ya;
-        // a's centre in b's frame.
-        let lx = (dx * cs[b] + dy * ss[b]).abs() - hl_j;
-        let ly = (-dx * ss[b] + dy * cs[b]).abs() - hw_j;
-        let ox = if lx > 0.0 { lx } else { 0.0 };
-        let oy = if ly > 0.0 { ly } else { 0.0 };
+    // Boxes can only overlap within the sum of their half diagonals
+    // (inflated against rounding); this only gates the exact test.
+    let touch = g.touch * 1.0001 + 1e-3;
+    let touch2 = touch * touch;
+    let mut pen = [0.0f32; LANES];
+    let mut close = [false; LANES];
+    for l in 0..LANES {
+        let dx = b.x[l] - a.x[l];
+        let dy = b.y[l] - a.y[l];
+        let (ca, sa, cb, sb) = (a.c[l], a.s[l], b.c[l], b.s[l]);
+        // a's centre in b's frame (b's centre minus a's, negated: |·| is
+        // symmetric).
+        let lx = (dx * cb + dy * sb).abs() - hl_j;
+        let ly = (-dx * sb + dy * cb).abs() - hw_j;
+        let (ox, oy) = (lx.max(0.0), ly.max(0.0));
         let dab = (ox * ox + oy * oy).sqrt();
         // b's centre in a's frame.
         let mx = (dx * ca + dy * sa).abs() - hl_i;
         let my = (-dx * sa + dy * ca).abs() - hw_i;
-        let px = if mx > 0.0 { mx } else { 0.0 };
-        let py = if my > 0.0 { my } else { 0.0 };
+        let (px, py) = (mx.max(0.0), my.max(0.0));
         let dba = (px * px + py * py).sqrt();
-        let ha = d_safe - dab;
-        let hb = d_safe - dba;
-        let ha = if ha > 0.0 { ha } else { 0.0 };
-        let hb = if hb > 0.0 { hb } else { 0.0 };
-        row[b] += ws_dt * (va * ha * ha + vs[b] * hb * hb);
+        let ha = (d_safe - dab).max(0.0);
+        let hb = (d_safe - dba).max(0.0);
+        pen[l] = valid[l] * (a.v[l] * ha * ha + b.v[l] * hb * hb);
+        let d2 = dx * dx + dy * dy;
+        close[l] = (d2 < touch2) & (valid[l] > 0.0);
     }
+    let sum = hsum(&pen);
+    if !(want_hit && any_lane(&close)) {
+        return (sum, false);
+    }
+    // Separating-axis test per lane, the same closed-set formulas as
+    // `geometry::obb_overlap`.
+    let mut hit = [false; LANES];
+    for l in 0..LANES {
+        let dx = b.x[l] - a.x[l];
+        let dy = b.y[l] - a.y[l];
+        let (ca, sa, cb, sb) = (a.c[l], a.s[l], b.c[l], b.s[l]);
+        // |axis_a · axis_b| terms.
+        let cc = (ca * cb + sa * sb).abs();
+        let cs = (-ca * sb + sa * cb).abs();
+        let sc = (-sa * cb + ca * sb).abs();
+        let ss = (sa * sb + ca * cb).abs();
+        let s1 = (dx * ca + dy * sa).abs() <= hl_i + (hl_j * cc + hw_j * cs);
+        let s2 = (-dx * sa + dy * ca).abs() <= hw_i + (hl_j * sc + hw_j * ss);
+        let s3 = (dx * cb + dy * sb).abs() <= hl_j + (hl_i * cc + hw_i * sc);
+        let s4 = (-dx * sb + dy * cb).abs() <= hw_j + (hl_i * cs + hw_i * ss);
+        hit[l] = s1 & s2 & s3 & s4 & (valid[l] > 0.0);
+    }
+    (sum, any_lane(&hit))
 }
 
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
-/// entry is non-zero (a zero edge is dropped). Exact: a chunk of steps is
-/// skipped when a's enclosing circle cannot reach j's samples, a step when
-/// a's centre is beyond `reach` of j's step AABB, and within a step only
-/// the b's closer than `reach` are evaluated; the rest are provably 0.
+/// entry is non-zero (a zero edge is dropped). Exact: per chunk of
+/// [`LANES`] steps, a sample a is skipped when its chord cannot reach j's
+/// chunk AABB, and a pair (a, b) when the closest approach of their chords
+/// (less both deviations) stays beyond `reach`; the rest is evaluated at
+/// every step, eight steps at a time.
 #[allow(clippy::too_many_arguments)]
 pub fn interaction_matrix(
     ni: &NodeSamples<'_>,
@@ -610,14 +708,13 @@ pub fn interaction_matrix(
     out: &mut [f32],
 ) -> bool {
     let (k, t) = (ni.k, ni.t);
+    debug_assert!(nj.k == k && nj.t == t);
     out[..k * k].fill(0.0);
     let ws_dt = p.w_s * p.dt;
     let (gamma, d_safe) = (p.gamma, p.d_safe);
-    let touch2 = g.touch * g.touch;
     let mut any = false;
-    let dense_threshold = k / 4;
     let nc = num_chunks(t);
-    let mut active = [false; rp_proto::MAX_WAYPOINTS.div_ceil(CHUNK)];
+    let mut active = [false; rp_proto::MAX_WAYPOINTS.div_ceil(LANES)];
     let mut any_active = false;
     for (c, act) in active.iter_mut().enumerate().take(nc) {
         *act = aabb_gap(&bi.chunk_aabb[c], &bj.chunk_aabb[c]) < g.reach;
@@ -626,156 +723,77 @@ pub fn interaction_matrix(
     if !any_active {
         return false;
     }
-    let reach2 = g.reach * g.reach;
+    let reach = g.reach;
     for a in 0..k {
         // Collision is an indicator over time: count it once per (a, b).
         scratch.hit[..k].fill(0);
         let row = &mut out[a * k..(a + 1) * k];
         for c in (0..nc).filter(|&c| active[c]) {
-            let (t0, t1) = (c * CHUNK, ((c + 1) * CHUNK).min(t));
+            let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
+            let span = (t1 - t0 - 1) as f32;
+            let q = c * k + a;
+            let (xa, ya, uxa, uya, ea) = (bi.x0[q], bi.y0[q], bi.ux[q], bi.uy[q], bi.dev[q]);
+            // a's chord box (plus deviation) against j's chunk AABB.
             let jb = &bj.chunk_aabb[c];
-            let (cxa, cya, cra) = (bi.cx[c * k + a], bi.cy[c * k + a], bi.cr[c * k + a]);
-            // Circle of a over the chunk against j's chunk AABB.
-            let gx = (jb[0] - cxa).max(cxa - jb[1]).max(0.0);
-            let gy = (jb[2] - cya).max(cya - jb[3]).max(0.0);
-            if gx * gx + gy * gy >= (g.reach + cra) * (g.reach + cra) {
+            let (xe, ye) = (xa + span * uxa, ya + span * uya);
+            let abox = [
+                xa.min(xe) - ea,
+                xa.max(xe) + ea,
+                ya.min(ye) - ea,
+                ya.max(ye) + ea,
+            ];
+            if aabb_gap(&abox, jb) >= reach {
                 continue;
             }
-            // Exact chunk broad phase: b can come within `reach` of a at
-            // some step of the chunk only if their enclosing circles do.
-            let (cxs, cys, crs) = (
-                &bj.cx[c * k..(c + 1) * k],
-                &bj.cy[c * k..(c + 1) * k],
-                &bj.cr[c * k..(c + 1) * k],
+            // Closest approach of the two chords over the chunk, for every b
+            // (vectorised), then the candidates compacted.
+            let o = c * k;
+            let (x0, y0, ux, uy, dev) = (
+                &bj.x0[o..o + k],
+                &bj.y0[o..o + k],
+                &bj.ux[o..o + k],
+                &bj.uy[o..o + k],
+                &bj.dev[o..o + k],
             );
+            let (d2s, r2s) = (&mut scratch.d2[..k], &mut scratch.r2[..k]);
+            for b in 0..k {
+                let (dx, dy) = (xa - x0[b], ya - y0[b]);
+                let (vx, vy) = (span * (uxa - ux[b]), span * (uya - uy[b]));
+                let vv = vx * vx + vy * vy;
+                let tau = if vv > 0.0 {
+                    (-(dx * vx + dy * vy) / vv).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                let (qx, qy) = (dx + tau * vx, dy + tau * vy);
+                d2s[b] = qx * qx + qy * qy;
+                let r = reach + ea + dev[b];
+                r2s[b] = r * r;
+            }
             let cand = &mut scratch.cand;
             let mut n_cand = 0usize;
             for b in 0..k {
-                let dx = cxs[b] - cxa;
-                let dy = cys[b] - cya;
-                let r = g.reach + cra + crs[b];
                 cand[n_cand] = b as u16;
-                n_cand += (dx * dx + dy * dy < r * r) as usize;
+                n_cand += (d2s[b] < r2s[b]) as usize;
             }
             if n_cand == 0 {
                 continue;
             }
-            let dense = n_cand > dense_threshold;
-            // Reach of b's enclosing circle around a's box, in a's frame.
-            let (ex, ey) = (g.hl_i + g.r_j, g.hw_i + g.r_j);
-            for step in t0..t1 {
-                let ia = step * k + a;
-                let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
-                // Point a against j's AABB at this step.
-                let sb = &bj.step_aabb[step];
-                let gx = (sb[0] - xa).max(xa - sb[1]).max(0.0);
-                let gy = (sb[2] - ya).max(ya - sb[3]).max(0.0);
-                if gx * gx + gy * gy >= reach2 {
-                    continue;
-                }
-                let o = step * k;
-                let (xs, ys, cs, ss, vs) = (
-                    &nj.x[o..o + k],
-                    &nj.y[o..o + k],
-                    &nj.c[o..o + k],
-                    &nj.s[o..o + k],
-                    &nj.v[o..o + k],
-                );
-                // Exact box overlap of a and b at this step; b's enclosing
-                // circle must reach a's box first (cheap test in a's frame).
-                let me = Obb {
-                    centre: Vec2::new(xa, ya),
-                    c: ca,
-                    s: sa,
-                    hl: g.hl_i,
-                    hw: g.hw_i,
-                };
-                let touches = |b: usize| {
-                    let (dx, dy) = (xs[b] - xa, ys[b] - ya);
-                    let lx = (dx * ca + dy * sa).abs();
-                    let ly = (-dx * sa + dy * ca).abs();
-                    lx <= ex
-                        && ly <= ey
-                        && obb_overlap(
-                            &me,
-                            &Obb {
-                                centre: Vec2::new(xs[b], ys[b]),
-                                c: cs[b],
-                                s: ss[b],
-                                hl: g.hl_j,
-                                hw: g.hw_j,
-                            },
-                        )
-                };
-                if !dense {
-                    // Few candidates: test each exactly.
-                    for &b in &scratch.cand[..n_cand] {
-                        let b = b as usize;
-                        let dx = xs[b] - xa;
-                        let dy = ys[b] - ya;
-                        let d2 = dx * dx + dy * dy;
-                        if d2 >= reach2 {
-                            continue;
-                        }
-                        any = true;
-                        row[b] += ws_dt
-                            * safety_term(
-                                xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
-                            );
-                        if d2 < touch2 && scratch.hit[b] == 0 && touches(b) {
-                            scratch.hit[b] = 1;
-                            row[b] += gamma;
-                        }
-                    }
-                    continue;
-                }
-                // Many candidates: centre distances over the whole step
-                // (vectorised), the vectorised dense row if a's near set is
-                // large, and the exact box test on the touching few.
-                let d2 = &mut scratch.d2[..k];
-                for b in 0..k {
-                    let dx = xs[b] - xa;
-                    let dy = ys[b] - ya;
-                    d2[b] = dx * dx + dy * dy;
-                }
-                // Branch-free compaction of the near and touching indices.
-                let near = &mut scratch.near_buf;
-                let touch = &mut scratch.touch_buf;
-                let (mut n_near, mut n_touch) = (0usize, 0usize);
-                for (b, &d) in d2.iter().enumerate() {
-                    near[n_near] = b as u16;
-                    touch[n_touch] = b as u16;
-                    n_near += (d < reach2) as usize;
-                    n_touch += (d < touch2) as usize;
-                }
-                if n_near == 0 {
-                    continue;
-                }
-                any = true;
-                if n_near > dense_threshold {
-                    dense_safety_row(
-                        [xa, ya, ca, sa, va],
-                        [xs, ys, cs, ss, vs],
-                        g,
-                        d_safe,
-                        ws_dt,
-                        row,
-                    );
-                } else {
-                    for &b in &near[..n_near] {
-                        let b = b as usize;
-                        row[b] += ws_dt
-                            * safety_term(
-                                xa, ya, ca, sa, va, xs[b], ys[b], cs[b], ss[b], vs[b], g, d_safe,
-                            );
-                    }
-                }
-                for &b in &touch[..n_touch] {
-                    let b = b as usize;
-                    if scratch.hit[b] == 0 && touches(b) {
-                        scratch.hit[b] = 1;
-                        row[b] += gamma;
-                    }
+            let mut valid = [0.0f32; LANES];
+            for (l, v) in valid.iter_mut().enumerate() {
+                *v = if t0 + l < t1 { 1.0 } else { 0.0 };
+            }
+            let la = &bi.lanes[a * nc + c];
+            for &b in &scratch.cand[..n_cand] {
+                let b = b as usize;
+                let lb = &bj.lanes[b * nc + c];
+                let want_hit = scratch.hit[b] == 0;
+                let (pen, hit) = chunk_terms(la, lb, &valid, g, d_safe, want_hit);
+                row[b] += ws_dt * pen;
+                any |= pen > 0.0 || hit;
+                if hit {
+                    scratch.hit[b] = 1;
+                    row[b] += gamma;
                 }
             }
         }

@@ -96,6 +96,7 @@ struct Workspace {
     n_ego_edges: usize,
     logm: Vec<f32>,
     logm_next: Vec<f32>,
+    lazy: lbp::LazySweep,
     beliefs: Vec<f32>,
     log_b0: Vec<f32>,
     cond: Vec<f32>,
@@ -135,6 +136,7 @@ impl Workspace {
             n_ego_edges: 0,
             logm: Vec::new(),
             logm_next: Vec::new(),
+            lazy: lbp::LazySweep::with_capacity(MAX_NODES, MAX_NODES * (MAX_NODES - 1) / 2),
             beliefs: Vec::with_capacity(MAX_NODES * k),
             log_b0: Vec::with_capacity(k),
             cond: Vec::new(),
@@ -501,6 +503,7 @@ impl Engine {
         ws.logm_next.clear();
         ws.logm_next.resize(n_msgs * k, 0.0);
         lbp::init_messages(k, n_msgs, &mut ws.logm);
+        ws.lazy.reset(ws.nodes, n_msgs);
         let pb = LbpProblem {
             k,
             graph: &ws.graph,
@@ -533,6 +536,8 @@ impl Engine {
                         &mut ws.logm,
                         &mut ws.logm_next,
                         p.damping,
+                        p.tolerance,
+                        &mut ws.lazy,
                         self.pool.as_ref(),
                         &mut ws.msg_scratch,
                     ),

@@ -6,8 +6,10 @@
 //! in normalisation). Damping is applied to log-messages (geometric mixing),
 //! which stays stable when energies span hundreds of nats. Forests are
 //! solved exactly with an undamped two-pass schedule; loopy graphs use
-//! flooding until the residual (max change of a normalised message, before
-//! damping) falls below the tolerance, the iteration cap, or the deadline.
+//! block Gauss–Seidel sweeps (default; messages that have stopped moving
+//! are not recomputed) or flooding, until the residual (max change of a
+//! normalised message, before damping) falls below the tolerance, the
+//! iteration cap, or the deadline.
 
 use crate::math::{fast_exp, fast_ln, max_of};
 use rayon::prelude::*;
@@ -229,7 +231,9 @@ pub struct SparseFactors {
 impl SparseFactors {
     /// Builds the factors of every edge from its energies: an edge whose
     /// minimum energy is 0 (so ψ = e^{−E} exactly) and whose non-zero
-    /// entries are at most a third is stored as CSR of `ψ − 1`; the others
+    /// entries are at most 1/16 is stored as CSR of `ψ − 1` (measured: the
+    /// scalar sparse product loses to the 8-wide dense one above ~8 %
+    /// density, on the N = 32 bench scene 1/16 beat 1/3 by 1.4×); the others
     /// get a dense ψ = e^{−(E − min E)} in `psi` (slot e).
     pub fn build(&mut self, energy: &[f32], n_edges: usize, k: usize, psi: &mut [f32]) {
         self.index.clear();
@@ -245,7 +249,7 @@ impl SparseFactors {
                 mn = mn.min(x);
                 nnz += (x > 0.0) as usize;
             }
-            if mn == 0.0 && nnz * 3 <= kk {
+            if mn == 0.0 && nnz * 16 <= kk {
                 self.index.push(Some(self.rowptr.len()));
                 for a in 0..k {
                     self.rowptr.push(self.col.len() as u32);
@@ -432,21 +436,29 @@ fn compute_message(
                 .sum();
         }
     }
-    let s: f32 = m.iter().sum();
-    let inv = if s > 0.0 && s.is_finite() {
-        1.0 / s
-    } else {
-        0.0
-    };
+    let mut s: f32 = m.iter().sum();
+    if !(s > 0.0 && s.is_finite()) {
+        // Nothing survives (all weights or factors zero): uniform.
+        m.fill(1.0);
+        s = k as f32;
+    }
+    let inv = 1.0 / s;
     let old = logm.get(d);
-    let mut residual: f32 = 0.0;
-    for ((o, mv), &ol) in out.iter_mut().zip(m.iter()).zip(old) {
-        let p = if inv > 0.0 { *mv * inv } else { 1.0 / k as f32 };
-        residual = residual.max((p - fast_exp(ol)).abs());
-        let nl = fast_ln(p.max(MSG_FLOOR));
-        *o = (1.0 - alpha) * nl + alpha * ol;
+    // Separate branch-free loops so each vectorises: normalise, residual
+    // against the old message, log, damping.
+    let lw = &mut sc.lw[..k];
+    for ((mv, &ol), r) in m.iter_mut().zip(old).zip(lw.iter_mut()) {
+        *mv *= inv;
+        *r = (*mv - fast_exp(ol)).abs();
+    }
+    let residual = max_of(lw);
+    for (o, &p) in out.iter_mut().zip(m.iter()) {
+        *o = fast_ln(p.max(MSG_FLOOR));
     }
     if alpha > 0.0 {
+        for (o, &ol) in out.iter_mut().zip(old) {
+            *o = (1.0 - alpha) * *o + alpha * ol;
+        }
         // Renormalise the geometric mixture.
         let lse = crate::math::log_sum_exp(out);
         for o in out.iter_mut() {
@@ -547,9 +559,68 @@ pub fn flood_iteration(
     }
 }
 
+/// Residual bookkeeping of the lazy sweep: a message is recomputed only
+/// while it or its inputs still move. Per directed message: its residual
+/// when last computed and the input change accumulated since; per node and
+/// sweep: the largest (and, for excluding the reverse message, second
+/// largest) residual of a message into it.
+#[derive(Debug, Default, Clone)]
+pub struct LazySweep {
+    res: Vec<f32>,
+    acc: Vec<f32>,
+    /// Node changes of the previous sweep: (largest, its source, second).
+    prev: Vec<(f32, u32, f32)>,
+    /// Node changes of this sweep, per block (merged after the sweep).
+    next: [Vec<(f32, u32, f32)>; SWEEP_BLOCKS],
+    /// Messages computed in the last sweep (the rest were still).
+    pub computed: usize,
+}
+
+impl LazySweep {
+    /// Storage for up to `nodes` nodes and `edges` edges.
+    pub fn with_capacity(nodes: usize, edges: usize) -> LazySweep {
+        LazySweep {
+            res: Vec::with_capacity(2 * edges),
+            acc: Vec::with_capacity(2 * edges),
+            prev: Vec::with_capacity(nodes),
+            next: std::array::from_fn(|_| Vec::with_capacity(nodes)),
+            computed: 0,
+        }
+    }
+
+    /// Marks every message as moving (before the first sweep).
+    pub fn reset(&mut self, nodes: usize, n_msgs: usize) {
+        self.res.clear();
+        self.res.resize(n_msgs, f32::INFINITY);
+        self.acc.clear();
+        self.acc.resize(n_msgs, 0.0);
+        self.prev.clear();
+        self.prev
+            .resize(nodes, (f32::INFINITY, u32::MAX, f32::INFINITY));
+        for n in &mut self.next {
+            n.clear();
+            n.resize(nodes, (0.0, u32::MAX, 0.0));
+        }
+        self.computed = 0;
+    }
+}
+
+/// Records residual `r` of a message from `from` into node change `slot`.
+#[inline]
+fn note_change(slot: &mut (f32, u32, f32), r: f32, from: usize) {
+    if r > slot.0 {
+        *slot = (r, from as u32, slot.0);
+    } else if r > slot.2 {
+        slot.2 = r;
+    }
+}
+
 /// Messages of block `lo..hi` updated in place in id order, each from the
 /// newest messages of its own block and the iteration-start `snap` of the
-/// others; returns the block's max residual.
+/// others; a message whose own last residual and accumulated input change
+/// are both below `still` is left as it is. Returns the block's max
+/// residual over the messages computed and how many were.
+#[allow(clippy::too_many_arguments)]
 fn sweep_block(
     pb: &LbpProblem<'_>,
     region: &mut [f32],
@@ -557,12 +628,27 @@ fn sweep_block(
     hi: usize,
     snap: &[f32],
     alpha: f32,
+    still: f32,
+    res: &mut [f32],
+    acc: &mut [f32],
+    prev: &[(f32, u32, f32)],
+    next: &mut [(f32, u32, f32)],
     sc: &mut MsgScratch,
-) -> f32 {
+) -> (f32, usize) {
     let k = pb.k;
+    let edges = &pb.graph.edges;
     let mut out = std::mem::take(&mut sc.out);
     let mut r: f32 = 0.0;
+    let mut computed = 0;
     for d in lo..hi {
+        let (u, v) = (msg_from(edges, d), msg_to(edges, d));
+        let pc = prev[u];
+        let input = if pc.1 as usize == v { pc.2 } else { pc.0 };
+        let i = d - lo;
+        acc[i] += input;
+        if res[i] < still && acc[i] < still {
+            continue;
+        }
         let view = MsgView {
             own: region,
             own_lo: lo,
@@ -570,11 +656,16 @@ fn sweep_block(
             rest: snap,
             k,
         };
-        r = r.max(compute_message(pb, &view, d, alpha, sc, &mut out[..k]));
-        region[(d - lo) * k..(d - lo + 1) * k].copy_from_slice(&out[..k]);
+        let rd = compute_message(pb, &view, d, alpha, sc, &mut out[..k]);
+        region[i * k..(i + 1) * k].copy_from_slice(&out[..k]);
+        res[i] = rd;
+        acc[i] = 0.0;
+        note_change(&mut next[v], rd, u);
+        r = r.max(rd);
+        computed += 1;
     }
     sc.out = out;
-    r
+    (r, computed)
 }
 
 /// One block Gauss–Seidel sweep: the messages are split into
@@ -583,12 +674,20 @@ fn sweep_block(
 /// one sweep and the damped iteration converges where flooding
 /// oscillates), across blocks from the values at the start of the sweep
 /// (kept in `snap`), so blocks run in parallel and the result does not
-/// depend on the thread count. Returns the max residual.
+/// depend on the thread count. Messages that have stopped moving (own
+/// residual and the change of their inputs since they were last computed
+/// both below `still`, in probability) are not recomputed: on dense scenes
+/// most of the graph settles within a few sweeps while a few strong
+/// factors keep oscillating. Returns the max residual of the messages
+/// computed.
+#[allow(clippy::too_many_arguments)]
 pub fn sweep_iteration(
     pb: &LbpProblem<'_>,
     logm: &mut [f32],
     snap: &mut [f32],
     alpha: f32,
+    still: f32,
+    lazy: &mut LazySweep,
     pool: Option<&rayon::ThreadPool>,
     scratch: &mut [MsgScratch],
 ) -> f32 {
@@ -599,21 +698,40 @@ pub fn sweep_iteration(
     let snap = &*snap;
     let mid = n_msgs.div_ceil(SWEEP_BLOCKS);
     let (r0, r1) = logm.split_at_mut(mid * k);
-    match (pool, scratch) {
-        (Some(pool), [s0, s1, ..]) if n_msgs >= 8 => {
-            let (a, b) = pool.join(
-                || sweep_block(pb, r0, 0, mid, snap, alpha, s0),
-                || sweep_block(pb, r1, mid, n_msgs, snap, alpha, s1),
-            );
-            a.max(b)
-        }
-        (_, [s0, ..]) => {
-            let a = sweep_block(pb, r0, 0, mid, snap, alpha, s0);
-            let b = sweep_block(pb, r1, mid, n_msgs, snap, alpha, s0);
-            a.max(b)
-        }
-        (_, []) => 0.0,
+    let (res0, res1) = lazy.res[..n_msgs].split_at_mut(mid);
+    let (acc0, acc1) = lazy.acc[..n_msgs].split_at_mut(mid);
+    let prev = &lazy.prev[..];
+    let [n0, n1] = &mut lazy.next;
+    for n in [&mut *n0, &mut *n1] {
+        n.fill((0.0, u32::MAX, 0.0));
     }
+    let ((a, ca), (b, cb)) = match (pool, scratch) {
+        (Some(pool), [s0, s1, ..]) if n_msgs >= 8 => pool.join(
+            || sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
+            || {
+                sweep_block(
+                    pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s1,
+                )
+            },
+        ),
+        (_, [s0, ..]) => (
+            sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
+            sweep_block(
+                pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s0,
+            ),
+        ),
+        (_, []) => ((0.0, 0), (0.0, 0)),
+    };
+    // This sweep's node changes become the next sweep's inputs.
+    // (Messages into a node come from distinct sources, so the merged
+    // second largest is the larger of the winner's second and the other's
+    // largest.)
+    for (p, (&x, &y)) in lazy.prev.iter_mut().zip(n0.iter().zip(n1.iter())) {
+        let (hi, lo) = if x.0 >= y.0 { (x, y) } else { (y, x) };
+        *p = (hi.0, hi.1, hi.2.max(lo.0));
+    }
+    lazy.computed = ca + cb;
+    a.max(b)
 }
 
 /// Fixed number of blocks of [`sweep_iteration`] (not the thread count,

@@ -59,7 +59,17 @@ pub fn fast_ln(x: f32) -> f32 {
 /// Maximum of a slice (−∞ when empty).
 #[inline]
 pub fn max_of(v: &[f32]) -> f32 {
-    v.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x))
+    // Eight lanes so the reduction vectorises (a plain fold stays scalar).
+    let mut acc = [f32::NEG_INFINITY; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..8 {
+            acc[l] = acc[l].max(c[l]);
+        }
+    }
+    let m = rest.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x));
+    acc.iter().fold(m, |m, &x| m.max(x))
 }
 
 /// log Σ exp(v), stable.
@@ -68,7 +78,15 @@ pub fn log_sum_exp(v: &[f32]) -> f32 {
     if !m.is_finite() {
         return m;
     }
-    let s: f32 = v.iter().map(|&x| fast_exp(x - m)).sum();
+    let mut acc = [0.0f32; 8];
+    let chunks = v.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..8 {
+            acc[l] += fast_exp(c[l] - m);
+        }
+    }
+    let s = rest.iter().map(|&x| fast_exp(x - m)).sum::<f32>() + acc.iter().sum::<f32>();
     m + fast_ln(s)
 }
 

@@ -268,8 +268,7 @@ fn interpolated_limits() {
 
 #[test]
 fn interaction_matrix_matches_definition() {
-    use rp_planner::energy::{interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch};
-    use rp_planner::sampler::{node_seed, sample_node, AgentInit, Samples};
+    use rp_planner::sampler::AgentInit;
     let p = rp_planner::ModelParams::default();
     let (k, t) = (40usize, p.horizon as usize);
     let inits = [
@@ -306,18 +305,34 @@ fn interaction_matrix_matches_definition() {
             ..Default::default()
         },
     ];
-    let mut s = Samples::with_capacity(4, k, t);
-    s.reshape(4, k, t);
-    let mut bounds: Vec<NodeBounds> = (0..4).map(|_| NodeBounds::with_capacity(k, t)).collect();
-    for n in 0..4 {
-        sample_node(&inits[n], &p, k, t, node_seed(3, n), s.block_mut(n));
-        bounds[n].compute(&s.node(n));
+    let (nonzero_pairs, _) = check_against_definition(&inits, k, t, 3, &p);
+    assert!((2..6).contains(&nonzero_pairs), "{nonzero_pairs}");
+}
+
+/// Every pair's interaction matrix against `pair_energy` (the definition,
+/// no culling); returns (non-zero pairs, entries with a collision).
+fn check_against_definition(
+    inits: &[rp_planner::sampler::AgentInit],
+    k: usize,
+    t: usize,
+    seed: u64,
+    p: &rp_planner::ModelParams,
+) -> (usize, usize) {
+    use rp_planner::energy::{interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch};
+    use rp_planner::sampler::{node_seed, sample_node, Samples};
+    let n = inits.len();
+    let mut s = Samples::with_capacity(n, k, t);
+    s.reshape(n, k, t);
+    let mut bounds: Vec<NodeBounds> = (0..n).map(|_| NodeBounds::with_capacity(k, t)).collect();
+    for i in 0..n {
+        sample_node(&inits[i], p, k, t, node_seed(seed, i), s.block_mut(i));
+        bounds[i].compute(&s.node(i));
     }
     let mut scratch = PairScratch::with_capacity(k);
     let mut out = vec![0.0; k * k];
-    let mut nonzero_pairs = 0;
-    for i in 0..4 {
-        for j in i + 1..4 {
+    let (mut nonzero_pairs, mut collisions) = (0, 0);
+    for i in 0..n {
+        for j in i + 1..n {
             let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
             let any = interaction_matrix(
                 &s.node(i),
@@ -325,25 +340,83 @@ fn interaction_matrix_matches_definition() {
                 &bounds[i],
                 &bounds[j],
                 &g,
-                &p,
+                p,
                 &mut scratch,
                 &mut out,
             );
             let mut ref_any = false;
             for a in 0..k {
                 for b in 0..k {
-                    let want = pair_energy(&s.node(i), a, &s.node(j), b, &g, &p);
+                    let want = pair_energy(&s.node(i), a, &s.node(j), b, &g, p);
                     ref_any |= want > 0.0;
+                    collisions += (want >= p.gamma) as usize;
                     let got = out[a * k + b];
                     assert!(
                         (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
-                        "({i},{j}) a={a} b={b}: {got} vs {want}"
+                        "T={t} ({i},{j}) a={a} b={b}: {got} vs {want}"
                     );
                 }
             }
-            assert_eq!(any, ref_any);
+            assert_eq!(any, ref_any, "T={t} ({i},{j})");
             nonzero_pairs += any as usize;
         }
     }
-    assert!((2..6).contains(&nonzero_pairs), "{nonzero_pairs}");
+    (nonzero_pairs, collisions)
+}
+
+/// Dense traffic (three lanes, an oncoming car, a crossing car, a truck
+/// and a motorbike) at horizons that do and do not fill the last chunk of
+/// eight steps: the culled matrices equal the definition everywhere.
+#[test]
+fn interaction_matrix_matches_definition_in_dense_traffic() {
+    use rp_planner::sampler::AgentInit;
+    let p = rp_planner::ModelParams::default();
+    let mut inits = Vec::new();
+    for i in 0..9 {
+        let lane = (i % 3) as f32 - 1.0;
+        inits.push(AgentInit {
+            x: -30.0 + 8.0 * i as f32,
+            y: 3.6 * lane,
+            speed: 12.0 + 2.0 * (i % 4) as f32,
+            accel: if i % 2 == 0 { -1.0 } else { 0.5 },
+            yaw_rate: 0.02 * lane,
+            length: 4.5,
+            width: 1.9,
+            ..Default::default()
+        });
+    }
+    inits.push(AgentInit {
+        x: 40.0,
+        y: 7.2,
+        heading: std::f32::consts::PI,
+        speed: 15.0,
+        length: 4.8,
+        width: 2.0,
+        ..Default::default()
+    });
+    inits.push(AgentInit {
+        x: 10.0,
+        y: -25.0,
+        heading: std::f32::consts::FRAC_PI_2,
+        speed: 9.0,
+        length: 12.0,
+        width: 2.6,
+        ..Default::default()
+    });
+    inits.push(AgentInit {
+        x: 2.0,
+        y: 1.0,
+        heading: 0.3,
+        speed: 0.0,
+        length: 2.0,
+        width: 0.8,
+        ..Default::default()
+    });
+    for t in [30usize, 13, 8, 1] {
+        let (pairs, collisions) = check_against_definition(&inits, 24, t, 11 + t as u64, &p);
+        if t >= 8 {
+            assert!(pairs >= 5, "T={t}: {pairs} pairs");
+            assert!(collisions > 0, "T={t}: the box test was not exercised");
+        }
+    }
 }
