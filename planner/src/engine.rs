@@ -497,7 +497,8 @@ impl Engine {
         // ψ = exp(−(E − min E)).
         ws.psi.clear();
         ws.psi.resize(n_edges * k * k, 0.0);
-        ws.factors.build(&ws.energy, n_edges, k, &mut ws.psi);
+        ws.factors
+            .build(&ws.energy, n_edges, k, &mut ws.psi, self.pool.as_ref());
         ws.logm.clear();
         ws.logm.resize(n_msgs * k, 0.0);
         ws.logm_next.clear();
@@ -618,7 +619,15 @@ impl Engine {
                 mode::INTERPOLATED => ws.terms.add_interpolated(
                     cond, en, uj, &ws.sets, &ws.set_w, kc, p.lambda_b, p.lambda_c,
                 ),
-                _ => ws.terms.add_reactive(cond, en, uj, p.lambda_b, p.lambda_c),
+                _ => ws.terms.add_reactive(
+                    cond,
+                    en,
+                    uj,
+                    &ws.beliefs[j * k..(j + 1) * k],
+                    p.yield_doubt,
+                    p.lambda_b,
+                    p.lambda_c,
+                ),
             }
         }
         let chosen = ws.terms.finish();

@@ -32,6 +32,9 @@ pub struct ExplainParams {
     pub d_safe: f32,
     /// w_goal.
     pub w_goal: f32,
+    /// Yield doubt ε of the reactive objective (0 = the paper's).
+    #[serde(default)]
+    pub yield_doubt: f32,
     /// Samples per node K.
     #[serde(rename = "K")]
     pub num_samples: u16,
@@ -236,6 +239,7 @@ pub(crate) fn build_from(
             w_s: p.w_s,
             d_safe: p.d_safe,
             w_goal: p.w_goal,
+            yield_doubt: p.yield_doubt,
             num_samples: p.num_samples,
             horizon: p.horizon,
             dt: p.dt,

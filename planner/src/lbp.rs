@@ -226,6 +226,8 @@ pub struct SparseFactors {
     pub col: Vec<u16>,
     /// Values `ψ − 1`.
     pub val: Vec<f32>,
+    /// Per edge: stored sparse (scratch of `build`).
+    sparse: Vec<bool>,
 }
 
 impl SparseFactors {
@@ -235,43 +237,88 @@ impl SparseFactors {
     /// scalar sparse product loses to the 8-wide dense one above ~8 %
     /// density, on the N = 32 bench scene 1/16 beat 1/3 by 1.4×); the others
     /// get a dense ψ = e^{−(E − min E)} in `psi` (slot e).
-    pub fn build(&mut self, energy: &[f32], n_edges: usize, k: usize, psi: &mut [f32]) {
+    /// Dense edges are filled in parallel on `pool`.
+    pub fn build(
+        &mut self,
+        energy: &[f32],
+        n_edges: usize,
+        k: usize,
+        psi: &mut [f32],
+        pool: Option<&rayon::ThreadPool>,
+    ) {
         self.index.clear();
         self.rowptr.clear();
         self.col.clear();
         self.val.clear();
         let kk = k * k;
-        for e in 0..n_edges {
-            let en = &energy[e * kk..(e + 1) * kk];
-            let mut mn = f32::INFINITY;
-            let mut nnz = 0usize;
-            for &x in en {
-                mn = mn.min(x);
-                nnz += (x > 0.0) as usize;
-            }
-            if mn == 0.0 && nnz * 16 <= kk {
-                self.index.push(Some(self.rowptr.len()));
-                for a in 0..k {
-                    self.rowptr.push(self.col.len() as u32);
-                    for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
-                        if x > 0.0 {
-                            self.col.push(b as u16);
-                            self.val.push(fast_exp(-x) - 1.0);
-                        }
-                    }
-                }
-                self.rowptr.push(self.col.len() as u32);
-            } else {
-                self.index.push(None);
-                for (q, &x) in psi[e * kk..(e + 1) * kk].iter_mut().zip(en) {
+        self.sparse.clear();
+        self.sparse.resize(n_edges, false);
+        let dense_edge = |(en, (q, sp)): (&[f32], (&mut [f32], &mut bool))| {
+            let (mn, nnz) = min_and_nonzeros(en);
+            *sp = mn == 0.0 && nnz * 16 <= kk;
+            if !*sp {
+                for (q, &x) in q.iter_mut().zip(en) {
                     // Flushed below PSI_FLOOR: products of such entries are
                     // subnormal, which costs ~100x per operation on x86.
                     let v = fast_exp(-(x - mn));
                     *q = if v < PSI_FLOOR { 0.0 } else { v };
                 }
             }
+        };
+        let (energy, psi) = (&energy[..n_edges * kk], &mut psi[..n_edges * kk]);
+        match pool {
+            Some(pool) if n_edges > 1 => pool.install(|| {
+                energy
+                    .par_chunks(kk)
+                    .zip(psi.par_chunks_mut(kk).zip(self.sparse.par_iter_mut()))
+                    .for_each(dense_edge)
+            }),
+            _ => energy
+                .chunks(kk)
+                .zip(psi.chunks_mut(kk).zip(self.sparse.iter_mut()))
+                .for_each(dense_edge),
+        }
+        for e in 0..n_edges {
+            if !self.sparse[e] {
+                self.index.push(None);
+                continue;
+            }
+            let en = &energy[e * kk..(e + 1) * kk];
+            self.index.push(Some(self.rowptr.len()));
+            for a in 0..k {
+                self.rowptr.push(self.col.len() as u32);
+                for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
+                    if x > 0.0 {
+                        self.col.push(b as u16);
+                        self.val.push(fast_exp(-x) - 1.0);
+                    }
+                }
+            }
+            self.rowptr.push(self.col.len() as u32);
         }
     }
+}
+
+/// Minimum and number of positive entries of an energy matrix (eight
+/// lanes, so it vectorises).
+fn min_and_nonzeros(en: &[f32]) -> (f32, usize) {
+    let mut mn = [f32::INFINITY; 8];
+    let mut nz = [0u32; 8];
+    let chunks = en.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..8 {
+            mn[l] = mn[l].min(c[l]);
+            nz[l] += (c[l] > 0.0) as u32;
+        }
+    }
+    let mut m = mn.iter().fold(f32::INFINITY, |a, &b| a.min(b));
+    let mut n: usize = nz.iter().map(|&x| x as usize).sum();
+    for &x in rest {
+        m = m.min(x);
+        n += (x > 0.0) as usize;
+    }
+    (m, n)
 }
 
 /// Scratch of one message computation (len K each).

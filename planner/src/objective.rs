@@ -45,12 +45,17 @@ impl ObjectiveTerms {
     }
 
     /// Adds the reactive terms of one ego edge: `cond` is p(b|a) (K×K,
-    /// row a), `energy` is E_0i (row a), `unary_i` is U_i.
+    /// row a), `energy` is E_0i (row a), `unary_i` is U_i. With yield
+    /// doubt `doubt` = ε > 0 the interaction is expected under
+    /// `(1 − ε)·p(b|a) + ε·belief_i(b)` (see `ModelParams::yield_doubt`).
+    #[allow(clippy::too_many_arguments)]
     pub fn add_reactive(
         &mut self,
         cond: &[f32],
         energy: &[f32],
         unary_i: &[f32],
+        belief_i: &[f32],
+        doubt: f32,
         lambda_b: f32,
         lambda_c: f32,
     ) {
@@ -63,6 +68,10 @@ impl ObjectiveTerms {
             for b in 0..k {
                 ie += p[b] * e[b];
                 iu += p[b] * unary_i[b];
+            }
+            if doubt > 0.0 {
+                let ne: f32 = belief_i.iter().zip(e).map(|(q, x)| q * x).sum();
+                ie = (1.0 - doubt) * ie + doubt * ne;
             }
             self.interaction[a] += lambda_b * ie;
             self.actor[a] += lambda_c * iu;
@@ -188,6 +197,42 @@ pub fn set_weights(log_b0: &[f32], sets: &[u16], k: usize, kc: usize, out: &mut 
         }
         for o in out[a * kc..(a + 1) * kc].iter_mut() {
             *o /= s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Yield doubt mixes the conditional and the marginal: ε = 0 is the
+    /// reactive expectation, ε = 1 the non-reactive one, 0.25 in between.
+    #[test]
+    fn yield_doubt_mixes_conditional_and_marginal() {
+        let k = 3;
+        let cond = [0.7, 0.2, 0.1, 0.1, 0.8, 0.1, 0.3, 0.3, 0.4];
+        let energy = [0.0, 5.0, 100.0, 2.0, 0.0, 1.0, 0.5, 0.5, 0.5];
+        let unary_i = [1.0, 2.0, 3.0];
+        let belief = [0.2, 0.5, 0.3];
+        let zero = [0.0; 3];
+        let run = |doubt: f32| {
+            let mut t = ObjectiveTerms::with_capacity(k);
+            t.reset(&zero, &zero, 0.0);
+            t.add_reactive(&cond, &energy, &unary_i, &belief, doubt, 2.0, 1.0);
+            t
+        };
+        let mut nr = ObjectiveTerms::with_capacity(k);
+        nr.reset(&zero, &zero, 0.0);
+        nr.add_nonreactive(&belief, &energy, 2.0);
+        let (r0, r1, rq) = (run(0.0), run(1.0), run(0.25));
+        for a in 0..k {
+            let by_hand: f32 = (0..k).map(|b| cond[a * k + b] * energy[a * k + b]).sum();
+            assert!((r0.interaction[a] - 2.0 * by_hand).abs() < 1e-4);
+            assert!((r1.interaction[a] - nr.interaction[a]).abs() < 1e-4);
+            let mix = 0.75 * r0.interaction[a] + 0.25 * r1.interaction[a];
+            assert!((rq.interaction[a] - mix).abs() < 1e-4);
+            // The actor term stays the conditional expectation.
+            assert_eq!(r0.actor[a], r1.actor[a]);
         }
     }
 }

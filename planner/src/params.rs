@@ -20,6 +20,13 @@ pub struct ModelParams {
     pub lambda_d: f32,
     /// Weight of the goal energy, nats/m; default 3.
     pub w_goal: f32,
+    /// Yield doubt ε of the reactive objective, in [0, 1]; default 0 (the
+    /// paper's objective). The expected ego–actor interaction is taken
+    /// under `(1 − ε)·p(y_i | y_0) + ε·b_i(y_i)`: with probability ε the
+    /// actor does not react to the plan. Under a strong collision energy
+    /// the conditional gives a colliding response almost no mass, so the
+    /// pure reactive objective trusts every yield; ε prices the doubt.
+    pub yield_doubt: f32,
     /// Collision energy γ, nats; default 100 (tuned on the simulator's
     /// validation split: at 10 a certain collision cost as much as three
     /// seconds alongside a neighbour, and both planners drove into traffic).
@@ -61,6 +68,7 @@ impl Default for ModelParams {
             lambda_c: 1.0,
             lambda_d: 0.0,
             w_goal: 3.0,
+            yield_doubt: 0.0,
             gamma: 100.0,
             w_s: 0.1,
             d_safe: 4.0,
@@ -163,6 +171,9 @@ impl ModelParams {
         }
         if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
             return err("dt", "must be in (0, 1] s");
+        }
+        if !(0.0..=1.0).contains(&self.yield_doubt) {
+            return err("yield_doubt", "must be in [0, 1]");
         }
         if !(0.0..1.0).contains(&self.damping) {
             return err("damping", "must be in [0, 1)");

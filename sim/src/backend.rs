@@ -22,6 +22,17 @@ impl InProcess {
     /// An engine with default parameters, the given unary weights and,
     /// if given, collision energy γ.
     pub fn new(weights: Weights, gamma: Option<f32>) -> Result<InProcess, String> {
+        InProcess::tuned(weights, gamma, None, None)
+    }
+
+    /// As [`InProcess::new`], and if given, the LBP iteration cap and the
+    /// reactive objective's yield doubt ε.
+    pub fn tuned(
+        weights: Weights,
+        gamma: Option<f32>,
+        lbp_cap: Option<u32>,
+        yield_doubt: Option<f32>,
+    ) -> Result<InProcess, String> {
         let mut config = EngineConfig {
             weights,
             threads: 1,
@@ -29,6 +40,12 @@ impl InProcess {
         };
         if let Some(g) = gamma {
             config.params.gamma = g;
+        }
+        if let Some(c) = lbp_cap {
+            config.params.max_iters = c;
+        }
+        if let Some(e) = yield_doubt {
+            config.params.yield_doubt = e;
         }
         Ok(InProcess {
             engine: Engine::new(config).map_err(|e| e.to_string())?,

@@ -96,6 +96,15 @@ struct SimArgs {
     /// the daemon's.
     #[arg(long)]
     gamma: Option<f32>,
+    /// LBP iteration cap of the in-process engine (default: the engine's,
+    /// 50); the paper unrolls a fixed few iterations.
+    #[arg(long)]
+    lbp_cap: Option<u32>,
+    /// Yield doubt ε of the in-process engine's reactive objective
+    /// (default 0, the paper's): the expected ego–actor interaction is taken
+    /// under (1 − ε)·p(y_i | y_0) + ε·b_i(y_i).
+    #[arg(long)]
+    yield_doubt: Option<f32>,
     /// Unary weights file (JSON, rp-planner format).
     #[arg(long)]
     weights: Option<PathBuf>,
@@ -229,16 +238,21 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         None => Weights::default(),
     };
     if let Some(service) = &a.ipc {
-        if a.gamma.is_some() || a.weights.is_some() {
-            bail!("--gamma and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
+        if a.gamma.is_some()
+            || a.lbp_cap.is_some()
+            || a.yield_doubt.is_some()
+            || a.weights.is_some()
+        {
+            bail!("--gamma, --lbp-cap, --yield-doubt and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
         }
         return ipc_factory(service.clone());
     }
-    let gamma = a.gamma;
+    let (gamma, cap, doubt) = (a.gamma, a.lbp_cap, a.yield_doubt);
     // Fail early on a bad configuration rather than inside a worker.
-    InProcess::new(weights, gamma).map_err(|e| anyhow!(e))?;
+    InProcess::tuned(weights, gamma, cap, doubt).map_err(|e| anyhow!(e))?;
     Ok(Box::new(move || {
-        InProcess::new(weights, gamma).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+        InProcess::tuned(weights, gamma, cap, doubt)
+            .map(|b| Box::new(b) as Box<dyn PlannerBackend>)
     }))
 }
 
