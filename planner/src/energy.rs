@@ -642,6 +642,18 @@ fn chunk_terms(
     // (inflated against rounding); this only gates the exact test.
     let touch = g.touch * 1.0001 + 1e-3;
     let touch2 = touch * touch;
+    // Centres beyond `reach` at every step: exactly zero (the chord test
+    // is a bound over the continuous chunk, so this still happens).
+    let reach2 = g.reach * g.reach;
+    let mut near = [false; LANES];
+    for l in 0..LANES {
+        let dx = b.x[l] - a.x[l];
+        let dy = b.y[l] - a.y[l];
+        near[l] = (dx * dx + dy * dy < reach2) & (valid[l] > 0.0);
+    }
+    if !any_lane(&near) {
+        return (0.0, false);
+    }
     let mut pen = [0.0f32; LANES];
     let mut close = [false; LANES];
     for l in 0..LANES {

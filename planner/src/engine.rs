@@ -495,8 +495,11 @@ impl Engine {
         let n_msgs = 2 * n_edges;
         // Factors: sparse ψ − 1 where exact and worthwhile, else dense
         // ψ = exp(−(E − min E)).
-        ws.psi.clear();
-        ws.psi.resize(n_edges * k * k, 0.0);
+        // Every dense edge's slot is written in full by `build` and sparse
+        // edges never read theirs: grow only, no zeroing pass.
+        if ws.psi.len() < n_edges * k * k {
+            ws.psi.resize(n_edges * k * k, 0.0);
+        }
         ws.factors
             .build(&ws.energy, n_edges, k, &mut ws.psi, self.pool.as_ref());
         ws.logm.clear();
