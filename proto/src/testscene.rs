@@ -116,3 +116,59 @@ pub fn with_mode(mut s: Scene, mode: &str, k: u16) -> Scene {
     s.params.samples = Some(k);
     s
 }
+
+/// [`highway_scene`] filled towards capacity, for validation benches and
+/// tests: every history has [`MAX_HISTORY`] poses (0.1 s apart), every lane
+/// and the goal lane [`MAX_LANE_POINTS`] points, plus 4 obstacles beside the
+/// road and a 30-waypoint previous plan.
+pub fn dense_scene(n: usize, seed: u64) -> Scene {
+    let mut s = highway_scene(n, seed);
+    for a in std::iter::once(&mut s.ego).chain(s.actors.iter_mut()) {
+        let now = *a.history.last().expect("generated agents have a history");
+        a.history = (0..MAX_HISTORY)
+            .map(|i| {
+                let back = (MAX_HISTORY - 1 - i) as f32 * 0.1;
+                PoseSpec {
+                    t: -(back as f64),
+                    x: now.x - now.speed * back,
+                    ..now
+                }
+            })
+            .collect();
+    }
+    let polyline = |y: f32| -> Vec<[f32; 2]> {
+        (0..MAX_LANE_POINTS)
+            .map(|i| [-500.0 + 3500.0 * i as f32 / (MAX_LANE_POINTS - 1) as f32, y])
+            .collect()
+    };
+    for (l, lane) in s.lanes.iter_mut().enumerate() {
+        lane.points = polyline(l as f32 * LANE_WIDTH);
+    }
+    s.goal = GoalSpec::Lane {
+        points: polyline(LANE_WIDTH),
+    };
+    s.obstacles = (0..4)
+        .map(|i| ObstacleSpec {
+            x: -60.0 + 40.0 * i as f32,
+            y: -2.0 * LANE_WIDTH,
+            heading: 0.0,
+            length: 6.0,
+            width: 1.0,
+        })
+        .collect();
+    s.prev_plan = (1..=30)
+        .map(|k| {
+            let t = k as f32 * 0.1;
+            Waypoint {
+                t,
+                x: 22.0 * t,
+                y: LANE_WIDTH,
+                heading: 0.0,
+                speed: 22.0,
+                accel: 0.0,
+                curvature: 0.0,
+            }
+        })
+        .collect();
+    s
+}

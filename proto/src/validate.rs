@@ -3,8 +3,22 @@
 //!
 //! A failure is a [`Rejection`]: a reason code, a field code and an element
 //! index that go on the wire, plus a message for people.
+//!
+//! [`validate`] is on the daemon's hot path, so accepting is a branch-free
+//! pass of float compares over the populated prefixes; the detailed checks
+//! that name the first offending field run only for an item that pass
+//! refuses. `reference` (tests, feature `reference`) keeps the previous,
+//! purely detailed validator as the oracle both must agree with.
 
 use crate::wire::*;
+
+mod lanes;
+#[cfg(any(test, feature = "reference"))]
+#[doc(hidden)]
+pub mod reference;
+#[cfg(test)]
+mod tests;
+use lanes::Within4;
 
 /// Largest accepted |coordinate|, m.
 pub const MAX_COORD_M: f32 = 10_000.0;
@@ -329,6 +343,7 @@ fn actor_fields(i: usize) -> AgentFields {
     }
 }
 
+#[cold]
 fn agent_ok(a: &AgentState, stamp_ns: u64, f: &AgentFields) -> Check {
     if class::name(a.class).is_none() {
         return Err(Rejection::new(
@@ -551,17 +566,124 @@ pub fn validate_params(p: &PlanParams) -> Check {
     Ok(())
 }
 
-/// Validates a whole snapshot. Reads every field at most once per check and
-/// never panics, whatever the bytes.
-pub fn validate(s: &SceneSnapshot) -> Check {
-    let h = &s.header;
-    validate_header(h)?;
-    validate_params(&s.params)?;
-    agent_ok(&s.ego, h.stamp_ns, &EGO_FIELDS)?;
-    for (i, a) in s.actors[..h.num_actors as usize].iter().enumerate() {
-        agent_ok(a, h.stamp_ns, &actor_fields(i))?;
+// --- Fast path -------------------------------------------------------------
+//
+// Each `*_accepted` predicate is true exactly when the matching detailed
+// check below returns `Ok`, but only answers yes/no: it `&`s float compares
+// over the populated prefix of an array, without branches or `Result`s.
+// `validate` runs the detailed check (the slow path that finds the first
+// offending field and its index) only for an item the predicate refuses, so
+// reason, field and index are always the detailed check's.
+
+/// Pose lanes `[x, y, heading, speed]`: lower bounds, as `agent_ok` checks.
+const POSE_LO: [f32; 4] = [-MAX_COORD_M, -MAX_COORD_M, -MAX_ABS_HEADING, 0.0];
+/// Pose lanes: upper bounds.
+const POSE_HI: [f32; 4] = [MAX_COORD_M, MAX_COORD_M, MAX_ABS_HEADING, MAX_SPEED_MPS];
+/// Waypoint lanes `[t, x, y, heading]` and `[speed, accel, curvature, 0]`
+/// (the 0 pads the row): lower bounds, as [`prev_plan_ok`] checks.
+const WAYPOINT_LO: [[f32; 4]; 2] = [
+    [-60.0, -MAX_COORD_M, -MAX_COORD_M, -MAX_ABS_HEADING],
+    [0.0, -100.0, -100.0, 0.0],
+];
+/// Waypoint lanes: upper bounds.
+const WAYPOINT_HI: [[f32; 4]; 2] = [
+    [60.0, MAX_COORD_M, MAX_COORD_M, MAX_ABS_HEADING],
+    [MAX_SPEED_MPS, 100.0, 100.0, 0.0],
+];
+
+/// `v` in `(0, hi]`: what [`size_ok`] accepts.
+#[inline(always)]
+fn sized(v: f32, hi: f32) -> bool {
+    (0.0 < v) & (v <= hi)
+}
+
+/// Both coordinates of every point within ±[`MAX_COORD_M`] ([`point_ok`]).
+#[inline(always)]
+fn points_accepted(points: &[Point2]) -> bool {
+    points.iter().fold(true, |ok, p| {
+        ok & (p.x.abs() <= MAX_COORD_M) & (p.y.abs() <= MAX_COORD_M)
+    })
+}
+
+/// Whether [`agent_ok`] accepts `a`: known class, 1..=10 poses, box size,
+/// pose values in range, stamps strictly increasing and the last (hence
+/// every one) not after `stamp_ns`.
+#[inline(always)]
+fn agent_accepted(a: &AgentState, stamp_ns: u64) -> bool {
+    let n = a.history_len as usize;
+    let poses = &a.history[..n.min(MAX_HISTORY)];
+    let mut values = Within4::new();
+    let mut increasing = true;
+    let mut prev: Option<u64> = None;
+    for p in poses {
+        values = values.row([p.x, p.y, p.heading, p.speed], POSE_LO, POSE_HI);
+        increasing &= prev.is_none_or(|q| q < p.stamp_ns);
+        prev = Some(p.stamp_ns);
     }
-    let g = &s.goal;
+    class::name(a.class).is_some()
+        & (1..=MAX_HISTORY).contains(&n)
+        & sized(a.length, MAX_AGENT_LENGTH_M)
+        & sized(a.width, MAX_AGENT_WIDTH_M)
+        & values.all()
+        & increasing
+        & prev.is_some_and(|last| last <= stamp_ns)
+}
+
+/// Whether [`goal_ok`] accepts `g`.
+#[inline(always)]
+fn goal_accepted(g: &Goal) -> bool {
+    let n = g.num_points as usize;
+    let min = match g.kind {
+        goal_kind::NONE => return true,
+        goal_kind::POINT => 1,
+        goal_kind::LANE => 2,
+        _ => return false,
+    };
+    (min..=MAX_GOAL_POINTS).contains(&n) && points_accepted(&g.points[..n])
+}
+
+/// Whether [`lane_ok`] accepts `l`.
+#[inline(always)]
+fn lane_accepted(l: &Lane) -> bool {
+    let n = l.num_points as usize;
+    (2..=MAX_LANE_POINTS).contains(&n)
+        & sized(l.speed_limit, MAX_SPEED_MPS)
+        & points_accepted(&l.points[..n.min(MAX_LANE_POINTS)])
+}
+
+/// Whether [`obstacle_ok`] accepts every obstacle.
+#[inline(always)]
+fn obstacles_accepted(obstacles: &[Obstacle]) -> bool {
+    obstacles.iter().fold(true, |ok, o| {
+        ok & (o.x.abs() <= MAX_COORD_M)
+            & (o.y.abs() <= MAX_COORD_M)
+            & (o.heading.abs() <= MAX_ABS_HEADING)
+            & sized(o.length, MAX_OBSTACLE_EXTENT_M)
+            & sized(o.width, MAX_OBSTACLE_EXTENT_M)
+    })
+}
+
+/// Whether [`prev_plan_ok`] accepts `pp`.
+#[inline(always)]
+fn prev_plan_accepted(pp: &PreviousPlan) -> bool {
+    let n = pp.num_waypoints as usize;
+    let mut values = [Within4::new(); 2];
+    for w in &pp.waypoints[..n.min(MAX_WAYPOINTS)] {
+        values[0] = values[0].row([w.t, w.x, w.y, w.heading], WAYPOINT_LO[0], WAYPOINT_HI[0]);
+        values[1] = values[1].row(
+            [w.speed, w.accel, w.curvature, 0.0],
+            WAYPOINT_LO[1],
+            WAYPOINT_HI[1],
+        );
+    }
+    (n <= MAX_WAYPOINTS) & values[0].all() & values[1].all()
+}
+
+// --- Slow path: first offending field ------------------------------------
+
+/// Checks the goal: kind, point count for the kind, points.
+#[cold]
+fn goal_ok(g: &Goal) -> Check {
     let gn = g.num_points as usize;
     match g.kind {
         goal_kind::NONE => {}
@@ -596,59 +718,72 @@ pub fn validate(s: &SceneSnapshot) -> Check {
             ))
         }
     }
-    for (i, l) in s.lanes[..h.num_lanes as usize].iter().enumerate() {
-        let n = l.num_points as usize;
-        if n > MAX_LANE_POINTS {
-            return Err(Rejection::new(
-                reason::OVER_CAPACITY,
-                field::LANE_NUM_POINTS,
-                i,
-                "lane num_points must be <= 32",
-            ));
-        }
-        if n < 2 {
-            return Err(Rejection::new(
-                reason::TOO_FEW,
-                field::LANE_NUM_POINTS,
-                i,
-                "a lane needs at least 2 points",
-            ));
-        }
-        finite_in(
-            l.speed_limit,
-            0.0,
-            MAX_SPEED_MPS,
+    Ok(())
+}
+
+/// Checks lane `i`: point count, speed limit, points.
+#[cold]
+fn lane_ok(l: &Lane, i: usize) -> Check {
+    let n = l.num_points as usize;
+    if n > MAX_LANE_POINTS {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::LANE_NUM_POINTS,
+            i,
+            "lane num_points must be <= 32",
+        ));
+    }
+    if n < 2 {
+        return Err(Rejection::new(
+            reason::TOO_FEW,
+            field::LANE_NUM_POINTS,
+            i,
+            "a lane needs at least 2 points",
+        ));
+    }
+    finite_in(
+        l.speed_limit,
+        0.0,
+        MAX_SPEED_MPS,
+        field::LANE_SPEED_LIMIT,
+        i,
+        "speed_limit must be in (0, 100] m/s",
+    )?;
+    if l.speed_limit <= 0.0 {
+        return Err(Rejection::new(
+            reason::OUT_OF_RANGE,
             field::LANE_SPEED_LIMIT,
             i,
             "speed_limit must be in (0, 100] m/s",
-        )?;
-        if l.speed_limit <= 0.0 {
-            return Err(Rejection::new(
-                reason::OUT_OF_RANGE,
-                field::LANE_SPEED_LIMIT,
-                i,
-                "speed_limit must be in (0, 100] m/s",
-            ));
-        }
-        for (j, p) in l.points[..n].iter().enumerate() {
-            point_ok(p, field::LANE_POINT, i * MAX_LANE_POINTS + j)?;
-        }
+        ));
     }
-    for (i, o) in s.obstacles[..h.num_obstacles as usize].iter().enumerate() {
-        point_ok(&Point2 { x: o.x, y: o.y }, field::OBSTACLE_POSE, i)?;
-        finite_in(
-            o.heading,
-            -MAX_ABS_HEADING,
-            MAX_ABS_HEADING,
-            field::OBSTACLE_POSE,
-            i,
-            "heading must be finite radians with |heading| <= 100",
-        )?;
-        const D: &str = "obstacle length and width must be in (0, 200] m";
-        size_ok(o.length, MAX_OBSTACLE_EXTENT_M, field::OBSTACLE_SIZE, i, D)?;
-        size_ok(o.width, MAX_OBSTACLE_EXTENT_M, field::OBSTACLE_SIZE, i, D)?;
+    for (j, p) in l.points[..n].iter().enumerate() {
+        point_ok(p, field::LANE_POINT, i * MAX_LANE_POINTS + j)?;
     }
-    let pn = s.prev_plan.num_waypoints as usize;
+    Ok(())
+}
+
+/// Checks obstacle `i`: position, heading, length, width.
+#[cold]
+fn obstacle_ok(o: &Obstacle, i: usize) -> Check {
+    point_ok(&Point2 { x: o.x, y: o.y }, field::OBSTACLE_POSE, i)?;
+    finite_in(
+        o.heading,
+        -MAX_ABS_HEADING,
+        MAX_ABS_HEADING,
+        field::OBSTACLE_POSE,
+        i,
+        "heading must be finite radians with |heading| <= 100",
+    )?;
+    const D: &str = "obstacle length and width must be in (0, 200] m";
+    size_ok(o.length, MAX_OBSTACLE_EXTENT_M, field::OBSTACLE_SIZE, i, D)?;
+    size_ok(o.width, MAX_OBSTACLE_EXTENT_M, field::OBSTACLE_SIZE, i, D)
+}
+
+/// Checks the previous plan: waypoint count, then every waypoint value.
+#[cold]
+fn prev_plan_ok(pp: &PreviousPlan) -> Check {
+    let pn = pp.num_waypoints as usize;
     if pn > MAX_WAYPOINTS {
         return Err(Rejection::new(
             reason::OVER_CAPACITY,
@@ -657,7 +792,7 @@ pub fn validate(s: &SceneSnapshot) -> Check {
             "prev_plan num_waypoints must be <= 50",
         ));
     }
-    for (j, w) in s.prev_plan.waypoints[..pn].iter().enumerate() {
+    for (j, w) in pp.waypoints[..pn].iter().enumerate() {
         const D: &str = "waypoint values must be finite and in range";
         let f = field::PREV_PLAN_WAYPOINT;
         finite_in(w.t, -60.0, 60.0, f, j, D)?;
@@ -667,6 +802,47 @@ pub fn validate(s: &SceneSnapshot) -> Check {
         finite_in(w.speed, 0.0, MAX_SPEED_MPS, f, j, D)?;
         finite_in(w.accel, -100.0, 100.0, f, j, D)?;
         finite_in(w.curvature, -100.0, 100.0, f, j, D)?;
+    }
+    Ok(())
+}
+
+/// Validates a whole snapshot and reports the first problem, in field order:
+/// header, params, ego, actors, goal, lanes, obstacles, previous plan.
+/// Never panics, whatever the bytes.
+///
+/// Accepting costs one pass of branch-free compares (`agent_accepted` and
+/// friends); the detailed check runs only for an item that pass refused, so
+/// a refused item is read twice: validate a private copy (as the daemon
+/// does), never memory a peer can still write.
+pub fn validate(s: &SceneSnapshot) -> Check {
+    let h = &s.header;
+    validate_header(h)?;
+    validate_params(&s.params)?;
+    let stamp = h.stamp_ns;
+    if !agent_accepted(&s.ego, stamp) {
+        agent_ok(&s.ego, stamp, &EGO_FIELDS)?;
+    }
+    for (i, a) in s.actors[..h.num_actors as usize].iter().enumerate() {
+        if !agent_accepted(a, stamp) {
+            agent_ok(a, stamp, &actor_fields(i))?;
+        }
+    }
+    if !goal_accepted(&s.goal) {
+        goal_ok(&s.goal)?;
+    }
+    for (i, l) in s.lanes[..h.num_lanes as usize].iter().enumerate() {
+        if !lane_accepted(l) {
+            lane_ok(l, i)?;
+        }
+    }
+    let obstacles = &s.obstacles[..h.num_obstacles as usize];
+    if !obstacles_accepted(obstacles) {
+        for (i, o) in obstacles.iter().enumerate() {
+            obstacle_ok(o, i)?;
+        }
+    }
+    if !prev_plan_accepted(&s.prev_plan) {
+        prev_plan_ok(&s.prev_plan)?;
     }
     Ok(())
 }
