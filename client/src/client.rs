@@ -502,6 +502,18 @@ impl<'c> PendingPlan<'c> {
             let now = monotonic_ns();
             if now >= next_check || now >= end {
                 if !self.pending.is_connected() || !client.daemon_alive() {
+                    // The daemon may have answered and exited between the
+                    // receive above and this check (it answers everything
+                    // in flight on SIGTERM): take a response that is there.
+                    if let Ok(Some(resp)) = self.pending.receive() {
+                        let r: &PlanResponse = &resp;
+                        if r.seq == self.seq && r.client_id == self.client_id {
+                            return Ok(Reply {
+                                resp,
+                                _client: std::marker::PhantomData,
+                            });
+                        }
+                    }
                     client.disconnect();
                     return Err(PlanError::DaemonGone);
                 }

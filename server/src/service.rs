@@ -555,7 +555,8 @@ impl Daemon {
         // Planning time is capped by the budget (and, on shutdown, by the
         // grace period); the request's own deadline still bounds it.
         let limit = clamp_ns.min(dequeue_ns.saturating_add(self.budget_ns));
-        if limit < header.deadline_ns {
+        let clamped = limit < header.deadline_ns;
+        if clamped {
             self.queue.slot_mut(i).snap.header.deadline_ns = limit;
         }
         let slot = self.queue.slot(i);
@@ -564,6 +565,11 @@ impl Daemon {
         let mut result = (status::OK, 0u8, stop_reason::NOT_RUN);
         let sent = respond_with(&self.node, &mut self.notifiers, &active, |out| {
             engine.plan_validated(&slot.snap, out);
+            if clamped && out.status == status::EXPIRED {
+                // Our cap (budget, shutdown grace) ran out, not the
+                // request's own deadline: the daemon could not plan it.
+                out.status = status::UNAVAILABLE;
+            }
             out.recv_ns = recv_ns;
             out.dequeue_ns = dequeue_ns;
             out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);

@@ -251,8 +251,7 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
     // Fail early on a bad configuration rather than inside a worker.
     InProcess::tuned(weights, gamma, cap, doubt).map_err(|e| anyhow!(e))?;
     Ok(Box::new(move || {
-        InProcess::tuned(weights, gamma, cap, doubt)
-            .map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+        InProcess::tuned(weights, gamma, cap, doubt).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
     }))
 }
 

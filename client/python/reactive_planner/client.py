@@ -269,6 +269,14 @@ class PlannerClient:
             now = time.monotonic()
             if now >= next_check or now >= end:
                 if not p._pending.is_connected or not self._daemon_alive():
+                    # The daemon may have answered and exited since the
+                    # receive above: take a response that is there.
+                    resp = p._pending.receive()
+                    if resp is not None:
+                        r = resp.payload().contents
+                        if r.seq == p.seq and r.client_id == p.client_id:
+                            return Reply(resp)
+                        resp.delete()
                     self._conn = None
                     raise DaemonGone(self.service)
                 next_check = now + self.liveness_interval
