@@ -211,7 +211,8 @@ pub struct LbpProblem<'a> {
     pub sp_rowptr: &'a [u32],
     /// CSR column (sample of `edge.j`) of each non-zero of `ψ − 1`.
     pub sp_col: &'a [u16],
-    /// CSR value `ψ − 1 = e^{−E} − 1` of each non-zero.
+    /// CSR value `ψ = e^{−E}` of each non-zero of `ψ − 1` (ψ itself keeps
+    /// full relative precision where ψ − 1 in f32 would round to −1).
     pub sp_val: &'a [f32],
 }
 
@@ -224,7 +225,7 @@ pub struct SparseFactors {
     pub rowptr: Vec<u32>,
     /// Columns.
     pub col: Vec<u16>,
-    /// Values `ψ − 1`.
+    /// Values `ψ` at the non-zeros of `ψ − 1`.
     pub val: Vec<f32>,
     /// Per edge: stored sparse (scratch of `build`).
     sparse: Vec<bool>,
@@ -290,7 +291,8 @@ impl SparseFactors {
                 for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
                     if x > 0.0 {
                         self.col.push(b as u16);
-                        self.val.push(fast_exp(-x) - 1.0);
+                        let v = fast_exp(-x);
+                        self.val.push(if v < PSI_FLOOR { 0.0 } else { v });
                     }
                 }
             }
@@ -327,6 +329,7 @@ pub struct MsgScratch {
     lw: Vec<f32>,
     w: Vec<f32>,
     m: Vec<f32>,
+    m64: Vec<f64>,
     live: Vec<u16>,
     out: Vec<f32>,
 }
@@ -338,6 +341,7 @@ impl MsgScratch {
             lw: vec![0.0; k],
             w: vec![0.0; k],
             m: vec![0.0; k],
+            m64: vec![0.0; k],
             live: Vec::with_capacity(k),
             out: vec![0.0; k],
         }
@@ -420,38 +424,40 @@ fn compute_message(
     // Weights below W_SKIP (relative to the largest, which is 1) change the
     // message by less than K·W_SKIP relative: skip them.
     sc.live.clear();
-    let mut w_sum = 0.0;
     for (i, &wv) in w.iter().enumerate() {
         if wv > W_SKIP {
             sc.live.push(i as u16);
-            w_sum += wv;
         }
     }
     if let Some(base) = pb.sparse[e] {
-        // ψ = 1 + (ψ − 1) with ψ − 1 sparse: m = Σw + sparse product.
+        // ψ = 1 + (ψ − 1) with ψ − 1 sparse: m = Σw + sparse product. The
+        // sum cancels (to 0 where every live sample collides), so it is
+        // accumulated in f64 from ψ stored with full relative precision.
         let rp = &pb.sp_rowptr[base..base + k + 1];
-        m.fill(w_sum);
+        let m64 = &mut sc.m64[..k];
+        m64.fill(0.0);
+        let w_sum: f64 = sc.live.iter().map(|&a| w[a as usize] as f64).sum();
         if d & 1 == 0 {
             for &a in &sc.live {
                 let a = a as usize;
-                let wa = w[a];
+                let wa = w[a] as f64;
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
                 for (&b, &v) in pb.sp_col[s0..s1].iter().zip(&pb.sp_val[s0..s1]) {
-                    m[b as usize] += wa * v;
+                    m64[b as usize] += wa * (v as f64 - 1.0);
                 }
             }
         } else {
-            for (a, ma) in m.iter_mut().enumerate() {
+            for (a, ma) in m64.iter_mut().enumerate() {
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
-                let mut acc = 0.0;
+                let mut acc = 0.0f64;
                 for (&b, &v) in pb.sp_col[s0..s1].iter().zip(&pb.sp_val[s0..s1]) {
-                    acc += v * w[b as usize];
+                    acc += (v as f64 - 1.0) * w[b as usize] as f64;
                 }
-                *ma += acc;
+                *ma = acc;
             }
         }
-        for v in m.iter_mut() {
-            *v = v.max(0.0);
+        for (mv, &x) in m.iter_mut().zip(m64.iter()) {
+            *mv = (w_sum + x).max(0.0) as f32;
         }
     } else if d & 1 == 0 {
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
