@@ -1,5 +1,6 @@
-//! Criterion: `rp_proto::validate` against the pre-fast-path validator
-//! (`rp_proto::validate::reference`, same run) on the dense highway scene
+//! Criterion: `rp_proto::validate` against the detailed checks alone
+//! (`rp_proto::validate_detailed`, what validation cost before its fast
+//! path; same run) on the dense highway scene
 //! (`rp_proto::testscene::dense_scene`: 10-pose histories, 4 × 32-point
 //! lanes, 32-point goal lane, 4 obstacles, 30-waypoint previous plan) at
 //! N ∈ {0, 8, 32, 64}, plus two rejected N = 64 snapshots (NaN in the
@@ -11,7 +12,6 @@
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use rp_proto::testscene::dense_scene;
-use rp_proto::validate::reference;
 use rp_proto::*;
 use std::time::Duration;
 
@@ -19,7 +19,7 @@ type Validator = fn(&SceneSnapshot) -> Result<(), Rejection>;
 
 const VALIDATORS: [(&str, Validator); 2] = [
     ("new", rp_proto::validate),
-    ("reference", reference::validate),
+    ("detailed", rp_proto::validate_detailed),
 ];
 
 fn bench_validate(c: &mut Criterion) {
@@ -41,7 +41,7 @@ fn bench_validate(c: &mut Criterion) {
     last.actors[63].history[9].speed = f32::NAN;
     cases.push(("N64_reject_last_actor".into(), last));
     for (name, snap) in &cases {
-        let expected = reference::validate(snap);
+        let expected = rp_proto::validate_detailed(snap);
         for (which, f) in VALIDATORS {
             assert_eq!(f(snap), expected, "{which} on {name}");
             let id = BenchmarkId::new(which, name);

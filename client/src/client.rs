@@ -470,6 +470,31 @@ impl<'c> PendingPlan<'c> {
         }
     }
 
+    /// Our response if it has arrived; responses that are not ours
+    /// (cannot happen with a correct daemon) are counted and dropped.
+    fn take_ours(&self) -> Result<Option<Reply<'c>>, PlanError> {
+        loop {
+            match self.pending.receive() {
+                Ok(Some(resp)) => {
+                    let r: &PlanResponse = &resp;
+                    if r.seq == self.seq && r.client_id == self.client_id {
+                        return Ok(Some(Reply {
+                            resp,
+                            _client: std::marker::PhantomData,
+                        }));
+                    }
+                    let c = self.client;
+                    c.mismatched.set(c.mismatched.get() + 1);
+                }
+                Ok(None) => return Ok(None),
+                Err(_) => {
+                    self.client.disconnect();
+                    return Err(PlanError::Ipc);
+                }
+            }
+        }
+    }
+
     /// Waits up to `timeout` for the response whatever its status (for
     /// callers that inspect rejected or expired responses themselves).
     pub fn wait_raw(self, timeout: Duration) -> Result<Reply<'c>, PlanError> {
@@ -479,25 +504,8 @@ impl<'c> PendingPlan<'c> {
         let liveness = client.options.liveness_interval.as_nanos().max(1) as u64;
         let mut next_check = start.saturating_add(liveness);
         loop {
-            match self.pending.receive() {
-                Ok(Some(resp)) => {
-                    let r: &PlanResponse = &resp;
-                    if r.seq == self.seq && r.client_id == self.client_id {
-                        return Ok(Reply {
-                            resp,
-                            _client: std::marker::PhantomData,
-                        });
-                    }
-                    // Not ours (cannot happen with a correct daemon): count
-                    // and drop it.
-                    client.mismatched.set(client.mismatched.get() + 1);
-                    continue;
-                }
-                Ok(None) => {}
-                Err(_) => {
-                    client.disconnect();
-                    return Err(PlanError::Ipc);
-                }
+            if let Some(reply) = self.take_ours()? {
+                return Ok(reply);
             }
             let now = monotonic_ns();
             if now >= next_check || now >= end {
@@ -505,14 +513,8 @@ impl<'c> PendingPlan<'c> {
                     // The daemon may have answered and exited between the
                     // receive above and this check (it answers everything
                     // in flight on SIGTERM): take a response that is there.
-                    if let Ok(Some(resp)) = self.pending.receive() {
-                        let r: &PlanResponse = &resp;
-                        if r.seq == self.seq && r.client_id == self.client_id {
-                            return Ok(Reply {
-                                resp,
-                                _client: std::marker::PhantomData,
-                            });
-                        }
+                    if let Ok(Some(reply)) = self.take_ours() {
+                        return Ok(reply);
                     }
                     client.disconnect();
                     return Err(PlanError::DaemonGone);

@@ -7,15 +7,13 @@
 //! [`validate`] is on the daemon's hot path, so accepting is a branch-free
 //! pass of float compares over the populated prefixes; the detailed checks
 //! that name the first offending field run only for an item that pass
-//! refuses. `reference` (tests, feature `reference`) keeps the previous,
-//! purely detailed validator as the oracle both must agree with.
+//! refuses. [`validate_detailed`] runs the detailed checks on every item
+//! (what `validate` did before its fast path): the oracle the fast path must
+//! agree with, and the benchmark's reference.
 
 use crate::wire::*;
 
 mod lanes;
-#[cfg(any(test, feature = "reference"))]
-#[doc(hidden)]
-pub mod reference;
 #[cfg(test)]
 mod tests;
 use lanes::Within4;
@@ -845,4 +843,25 @@ pub fn validate(s: &SceneSnapshot) -> Check {
         prev_plan_ok(&s.prev_plan)?;
     }
     Ok(())
+}
+
+/// The same verdict as [`validate`] (reason, field, index) from the
+/// detailed checks alone, item by item, without the fast pass: the oracle
+/// of the fast path's tests and the reference of the `validate` bench.
+pub fn validate_detailed(s: &SceneSnapshot) -> Check {
+    let h = &s.header;
+    validate_header(h)?;
+    validate_params(&s.params)?;
+    agent_ok(&s.ego, h.stamp_ns, &EGO_FIELDS)?;
+    for (i, a) in s.actors[..h.num_actors as usize].iter().enumerate() {
+        agent_ok(a, h.stamp_ns, &actor_fields(i))?;
+    }
+    goal_ok(&s.goal)?;
+    for (i, l) in s.lanes[..h.num_lanes as usize].iter().enumerate() {
+        lane_ok(l, i)?;
+    }
+    for (i, o) in s.obstacles[..h.num_obstacles as usize].iter().enumerate() {
+        obstacle_ok(o, i)?;
+    }
+    prev_plan_ok(&s.prev_plan)
 }

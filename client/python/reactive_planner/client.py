@@ -255,28 +255,33 @@ class PlannerClient:
         c["rr"].try_cleanup_dead_nodes()
         return c["rr"].dynamic_config.number_of_servers > 0
 
+    @staticmethod
+    def _take_ours(p: PendingPlan):
+        """The response to ``p`` if one has arrived (others are dropped)."""
+        while True:
+            resp = p._pending.receive()
+            if resp is None:
+                return None
+            r = resp.payload().contents
+            if r.seq == p.seq and r.client_id == p.client_id:
+                return Reply(resp)
+            resp.delete()
+
     def _wait(self, p: PendingPlan, timeout: float) -> Reply:
         end = time.monotonic() + timeout
         next_check = time.monotonic() + self.liveness_interval
         while True:
-            resp = p._pending.receive()
-            if resp is not None:
-                r = resp.payload().contents
-                if r.seq == p.seq and r.client_id == p.client_id:
-                    return Reply(resp)
-                resp.delete()
-                continue
+            reply = self._take_ours(p)
+            if reply is not None:
+                return reply
             now = time.monotonic()
             if now >= next_check or now >= end:
                 if not p._pending.is_connected or not self._daemon_alive():
                     # The daemon may have answered and exited since the
                     # receive above: take a response that is there.
-                    resp = p._pending.receive()
-                    if resp is not None:
-                        r = resp.payload().contents
-                        if r.seq == p.seq and r.client_id == p.client_id:
-                            return Reply(resp)
-                        resp.delete()
+                    reply = self._take_ours(p)
+                    if reply is not None:
+                        return reply
                     self._conn = None
                     raise DaemonGone(self.service)
                 next_check = now + self.liveness_interval

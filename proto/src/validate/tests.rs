@@ -1,4 +1,5 @@
-//! The fast validator against the frozen reference: identical verdicts,
+//! The fast validator against the detailed checks alone (the pre-fast-path
+//! validator, item by item): identical verdicts,
 //! including reason, field and index, on systematically and randomly
 //! corrupted snapshots; and every fast predicate agrees with its detailed
 //! check (otherwise a refusal would silently fall to the slow path).
@@ -12,7 +13,7 @@ use std::sync::OnceLock;
 const SIZE: usize = std::mem::size_of::<SceneSnapshot>();
 
 /// A valid snapshot to corrupt, with its live slots grouped by the field
-/// the reference names: the 4-aligned offsets where a NaN, and the bytes
+/// the detailed check names: the 4-aligned offsets where a NaN, and the bytes
 /// where 0x00 or 0xff, make it reject. The live corruptions pick a field
 /// first, so rare fields (goal count, lane speed limit) get hit as often as
 /// the 650 actor poses.
@@ -56,7 +57,7 @@ fn bases() -> &'static [Base] {
                 let field_of = |off: usize, bytes: &[u8]| {
                     let mut t = snap.clone();
                     bytes_mut(&mut t)[off..off + bytes.len()].copy_from_slice(bytes);
-                    reference::validate(&t).err().map(|r| (r.field, off))
+                    super::validate_detailed(&t).err().map(|r| (r.field, off))
                 };
                 let nan = f32::NAN.to_ne_bytes();
                 let live_floats = by_field((0..SIZE).step_by(4).filter_map(|o| field_of(o, &nan)));
@@ -113,10 +114,10 @@ fn bytes_mut(s: &mut SceneSnapshot) -> &mut [u8] {
     unsafe { std::slice::from_raw_parts_mut((s as *mut SceneSnapshot).cast::<u8>(), SIZE) }
 }
 
-/// The new validator, the reference, and the fast predicates must agree.
+/// The fast validator, the detailed checks and the fast predicates agree.
 fn check(s: &SceneSnapshot) -> Result<(), TestCaseError> {
     let new = validate(s);
-    let old = reference::validate(s);
+    let old = super::validate_detailed(s);
     prop_assert_eq!(new, old);
     predicates_agree(s)
 }
@@ -322,7 +323,7 @@ proptest! {
     /// slots: same verdict, reason, field and index from both validators
     /// (several corruptions test which problem counts as the first).
     #[test]
-    fn random_corruptions_agree_with_reference(
+    fn random_corruptions_agree_with_detailed(
         base in 0..7usize,
         cs in proptest::collection::vec(corruption(), 1..5),
     ) {
