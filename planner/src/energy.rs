@@ -523,8 +523,6 @@ pub struct PairGeom {
     pub hw_j: f32,
     /// Centre distance below which boxes may touch: r_i + r_j.
     pub touch: f32,
-    /// Half diagonal of j (inflated a hair against rounding).
-    pub r_j: f32,
     /// Centre distance at or beyond which the energy is exactly 0:
     /// max(d_safe + max(r_i, r_j), r_i + r_j).
     pub reach: f32,
@@ -540,7 +538,6 @@ impl PairGeom {
             hl_j: 0.5 * j.length,
             hw_j: 0.5 * j.width,
             touch: ri + rj,
-            r_j: rj * 1.0001 + 1e-4,
             reach: (d_safe + ri.max(rj)).max(ri + rj) * 1.0001 + 1e-3,
         }
     }
