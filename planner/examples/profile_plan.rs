@@ -18,15 +18,15 @@ fn main() {
     })
     .expect("engine");
     let mut stages: std::collections::BTreeMap<String, Vec<f64>> = Default::default();
+    let mut lbp = None;
     for _ in 0..reps {
         let plan = engine.plan_scene(&scene, None).expect("plan");
         for (k, v) in &plan.timings_ns {
             stages.entry(k.clone()).or_default().push(*v as f64 / 1e6);
         }
-        if stages.len() == plan.timings_ns.len() && reps == 1 {
-            println!("lbp {:?}", plan.lbp);
-        }
+        lbp = Some(plan.lbp);
     }
+    println!("lbp {lbp:?}");
     for (k, mut v) in stages {
         v.sort_by(f64::total_cmp);
         println!(

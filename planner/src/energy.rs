@@ -732,6 +732,14 @@ pub fn interaction_matrix(
     if !any_active {
         return false;
     }
+    // Per chunk: which of its lanes are real steps (the last chunk of a
+    // horizon that is not a multiple of eight is padded).
+    let mut valid = [[0.0f32; LANES]; rp_proto::MAX_WAYPOINTS.div_ceil(LANES)];
+    for (c, v) in valid.iter_mut().enumerate().take(nc) {
+        for (l, x) in v.iter_mut().enumerate() {
+            *x = if c * LANES + l < t { 1.0 } else { 0.0 };
+        }
+    }
     let reach = g.reach;
     for a in 0..k {
         // Collision is an indicator over time: count it once per (a, b).
@@ -788,16 +796,12 @@ pub fn interaction_matrix(
             if n_cand == 0 {
                 continue;
             }
-            let mut valid = [0.0f32; LANES];
-            for (l, v) in valid.iter_mut().enumerate() {
-                *v = if t0 + l < t1 { 1.0 } else { 0.0 };
-            }
             let la = &bi.lanes[a * nc + c];
             for &b in &scratch.cand[..n_cand] {
                 let b = b as usize;
                 let lb = &bj.lanes[b * nc + c];
                 let want_hit = scratch.hit[b] == 0;
-                let (pen, hit) = chunk_terms(la, lb, &valid, g, d_safe, want_hit);
+                let (pen, hit) = chunk_terms(la, lb, &valid[c], g, d_safe, want_hit);
                 row[b] += ws_dt * pen;
                 any |= pen > 0.0 || hit;
                 if hit {

@@ -625,8 +625,6 @@ pub struct LazySweep {
     prev: Vec<(f32, u32, f32)>,
     /// Node changes of this sweep, per block (merged after the sweep).
     next: [Vec<(f32, u32, f32)>; SWEEP_BLOCKS],
-    /// Messages computed in the last sweep (the rest were still).
-    pub computed: usize,
 }
 
 impl LazySweep {
@@ -637,7 +635,6 @@ impl LazySweep {
             acc: Vec::with_capacity(2 * edges),
             prev: Vec::with_capacity(nodes),
             next: std::array::from_fn(|_| Vec::with_capacity(nodes)),
-            computed: 0,
         }
     }
 
@@ -654,7 +651,6 @@ impl LazySweep {
             n.clear();
             n.resize(nodes, (0.0, u32::MAX, 0.0));
         }
-        self.computed = 0;
     }
 }
 
@@ -672,7 +668,7 @@ fn note_change(slot: &mut (f32, u32, f32), r: f32, from: usize) {
 /// newest messages of its own block and the iteration-start `snap` of the
 /// others; a message whose own last residual and accumulated input change
 /// are both below `still` is left as it is. Returns the block's max
-/// residual over the messages computed and how many were.
+/// residual over the messages computed.
 #[allow(clippy::too_many_arguments)]
 fn sweep_block(
     pb: &LbpProblem<'_>,
@@ -687,12 +683,11 @@ fn sweep_block(
     prev: &[(f32, u32, f32)],
     next: &mut [(f32, u32, f32)],
     sc: &mut MsgScratch,
-) -> (f32, usize) {
+) -> f32 {
     let k = pb.k;
     let edges = &pb.graph.edges;
     let mut out = std::mem::take(&mut sc.out);
     let mut r: f32 = 0.0;
-    let mut computed = 0;
     for d in lo..hi {
         let (u, v) = (msg_from(edges, d), msg_to(edges, d));
         let pc = prev[u];
@@ -715,10 +710,9 @@ fn sweep_block(
         acc[i] = 0.0;
         note_change(&mut next[v], rd, u);
         r = r.max(rd);
-        computed += 1;
     }
     sc.out = out;
-    (r, computed)
+    r
 }
 
 /// One block Gauss–Seidel sweep: the messages are split into
@@ -758,7 +752,7 @@ pub fn sweep_iteration(
     for n in [&mut *n0, &mut *n1] {
         n.fill((0.0, u32::MAX, 0.0));
     }
-    let ((a, ca), (b, cb)) = match (pool, scratch) {
+    let (a, b) = match (pool, scratch) {
         (Some(pool), [s0, s1, ..]) if n_msgs >= 8 => pool.join(
             || sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
             || {
@@ -773,7 +767,7 @@ pub fn sweep_iteration(
                 pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s0,
             ),
         ),
-        (_, []) => ((0.0, 0), (0.0, 0)),
+        (_, []) => (0.0, 0.0),
     };
     // This sweep's node changes become the next sweep's inputs.
     // (Messages into a node come from distinct sources, so the merged
@@ -783,7 +777,6 @@ pub fn sweep_iteration(
         let (hi, lo) = if x.0 >= y.0 { (x, y) } else { (y, x) };
         *p = (hi.0, hi.1, hi.2.max(lo.0));
     }
-    lazy.computed = ca + cb;
     a.max(b)
 }
 
