@@ -108,6 +108,12 @@ struct Workspace {
     tmp: Vec<f32>,
     /// Per actor node: prediction distribution under the chosen plan.
     pred: Vec<f32>,
+    /// Per ego edge, per ego candidate: whether the actor reacts to it
+    /// (rear blindness; all true when off).
+    reacts: Vec<bool>,
+    /// Per ego edge: the actor's cavity distribution (as if it ignored the
+    /// ego), len K each.
+    cavity: Vec<f32>,
 }
 
 impl Workspace {
@@ -147,6 +153,8 @@ impl Workspace {
             msg_scratch: (0..threads.max(1)).map(|_| MsgScratch::new(k)).collect(),
             tmp: vec![0.0; k],
             pred: Vec::with_capacity(MAX_NODES * k),
+            reacts: Vec::with_capacity(MAX_ACTORS * k),
+            cavity: Vec::with_capacity(MAX_ACTORS * k),
         }
     }
 }
@@ -574,6 +582,8 @@ impl Engine {
         // Ego-conditioned marginals for every ego edge.
         ws.cond.clear();
         ws.cond.resize(ws.n_ego_edges * k * k, 0.0);
+        ws.cavity.clear();
+        ws.cavity.resize(ws.n_ego_edges * k, 0.0);
         for e in 0..ws.n_ego_edges {
             lbp::conditional(
                 &pb,
@@ -582,6 +592,7 @@ impl Engine {
                 &ws.energy[e * k * k..(e + 1) * k * k],
                 &mut ws.tmp,
                 &mut ws.cond[e * k * k..(e + 1) * k * k],
+                &mut ws.cavity[e * k..(e + 1) * k],
             );
         }
         res
@@ -609,6 +620,16 @@ impl Engine {
             );
             objective::set_weights(&ws.log_b0, &ws.sets, k, kc, &mut ws.set_w);
         }
+        ws.reacts.clear();
+        ws.reacts.resize(ws.n_ego_edges * k, true);
+        if p.rear_blind && p.mode == mode::REACTIVE {
+            for e in 0..ws.n_ego_edges {
+                let j = ws.graph.edges[e].j;
+                let (ego, actor) = (ws.samples.node(0), ws.samples.node(j));
+                let reach = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe).reach;
+                objective::reacts_to_ego(&ego, &actor, reach, &mut ws.reacts[e * k..(e + 1) * k]);
+            }
+        }
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
             let en = &ws.energy[e * k * k..(e + 1) * k * k];
@@ -627,6 +648,12 @@ impl Engine {
                     en,
                     uj,
                     &ws.beliefs[j * k..(j + 1) * k],
+                    p.rear_blind.then(|| {
+                        (
+                            &ws.reacts[e * k..(e + 1) * k],
+                            &ws.cavity[e * k..(e + 1) * k],
+                        )
+                    }),
                     p.yield_doubt,
                     p.lambda_b,
                     p.lambda_c,
@@ -651,8 +678,10 @@ impl Engine {
                             *d += w * c;
                         }
                     }
-                } else {
+                } else if ws.reacts[e * k + chosen] {
                     dst.copy_from_slice(&cond[chosen * k..(chosen + 1) * k]);
+                } else {
+                    dst.copy_from_slice(&ws.cavity[e * k..(e + 1) * k]);
                 }
             }
         }

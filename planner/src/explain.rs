@@ -35,6 +35,9 @@ pub struct ExplainParams {
     /// Yield doubt ε of the reactive objective (0 = the paper's).
     #[serde(default)]
     pub yield_doubt: f32,
+    /// Rear blindness of the reactive objective (false = the paper's).
+    #[serde(default)]
+    pub rear_blind: bool,
     /// Samples per node K.
     #[serde(rename = "K")]
     pub num_samples: u16,
@@ -240,6 +243,7 @@ pub(crate) fn build_from(
             d_safe: p.d_safe,
             w_goal: p.w_goal,
             yield_doubt: p.yield_doubt,
+            rear_blind: p.rear_blind,
             num_samples: p.num_samples,
             horizon: p.horizon,
             dt: p.dt,

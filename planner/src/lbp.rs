@@ -805,6 +805,9 @@ pub fn beliefs(pb: &LbpProblem<'_>, logm: &[f32], lw: &mut [f32], out: &mut [f32
 /// `p(b | a) ∝ φ_i(b) ψ_0i(a, b) Π_{k∈N(i)\0} m_{k→i}(b)`, as the product of
 /// incoming messages (not a belief divided by a message). Writes K×K rows
 /// (row = ego sample a, each summing to 1) into `out`; `energy` is E_0i.
+/// Also writes the cavity `φ_i(b) Π_{k∈N(i)\0} m_{k→i}(b)`, normalised,
+/// into `cavity` (len K): the actor's distribution as if it ignored the
+/// ego, which is what a row of `out` equals where E_0i(a, ·) is zero.
 pub fn conditional(
     pb: &LbpProblem<'_>,
     logm: &[f32],
@@ -812,6 +815,7 @@ pub fn conditional(
     energy: &[f32],
     lq: &mut [f32],
     out: &mut [f32],
+    cavity: &mut [f32],
 ) {
     let k = pb.k;
     let edge = pb.graph.edges[e];
@@ -830,6 +834,7 @@ pub fn conditional(
             *x += m;
         }
     }
+    crate::math::softmax_into(lq, &mut cavity[..k]);
     for a in 0..k {
         let row = &mut out[a * k..(a + 1) * k];
         let er = &energy[a * k..(a + 1) * k];

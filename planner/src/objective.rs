@@ -48,6 +48,10 @@ impl ObjectiveTerms {
     /// row a), `energy` is E_0i (row a), `unary_i` is U_i. With yield
     /// doubt `doubt` = ε > 0 the interaction is expected under
     /// `(1 − ε)·p(b|a) + ε·belief_i(b)` (see `ModelParams::yield_doubt`).
+    /// With rear blindness, `blind = (reacts, cavity)`: where `reacts[a]`
+    /// is false (see [`reacts_to_ego`]) both terms are expected under the
+    /// actor's cavity distribution instead (its distribution as if it
+    /// ignored the ego): it does not respond to candidate a.
     #[allow(clippy::too_many_arguments)]
     pub fn add_reactive(
         &mut self,
@@ -55,14 +59,26 @@ impl ObjectiveTerms {
         energy: &[f32],
         unary_i: &[f32],
         belief_i: &[f32],
+        blind: Option<(&[bool], &[f32])>,
         doubt: f32,
         lambda_b: f32,
         lambda_c: f32,
     ) {
         let k = self.unary.len();
         for a in 0..k {
-            let p = &cond[a * k..(a + 1) * k];
             let e = &energy[a * k..(a + 1) * k];
+            if let Some((_, cav)) = blind.filter(|(r, _)| !r[a]) {
+                let mut ie = 0.0;
+                let mut iu = 0.0;
+                for b in 0..k {
+                    ie += cav[b] * e[b];
+                    iu += cav[b] * unary_i[b];
+                }
+                self.interaction[a] += lambda_b * ie;
+                self.actor[a] += lambda_c * iu;
+                continue;
+            }
+            let p = &cond[a * k..(a + 1) * k];
             let mut ie = 0.0;
             let mut iu = 0.0;
             for b in 0..k {
@@ -142,6 +158,41 @@ impl ObjectiveTerms {
     }
 }
 
+/// Rear blindness: for each ego candidate a, whether actor i can react to
+/// it, i.e. whether the ego's centre is ahead of the actor's (along the
+/// actor's heading) at the first step where candidate a comes within
+/// `reach` of the actor's keep-speed sample (sample 0), or at their closest
+/// approach if it never does. Drivers respond to what is in front of them
+/// when it first concerns them; a leader does not make way for a follower.
+/// An ego exactly abreast counts as ahead (the actor may react).
+pub fn reacts_to_ego(
+    ego: &crate::sampler::NodeSamples<'_>,
+    actor: &crate::sampler::NodeSamples<'_>,
+    reach: f32,
+    out: &mut [bool],
+) {
+    let (k, t) = (ego.k, ego.t.min(actor.t));
+    let reach2 = reach * reach;
+    for (a, o) in out.iter_mut().enumerate().take(k) {
+        let mut best = (f32::INFINITY, 0.0f32);
+        for step in 0..t {
+            let (ie, ia) = (step * k + a, step * actor.k);
+            let dx = ego.x[ie] - actor.x[ia];
+            let dy = ego.y[ie] - actor.y[ia];
+            let d2 = dx * dx + dy * dy;
+            let ahead = dx * actor.c[ia] + dy * actor.s[ia];
+            if d2 < reach2 {
+                best.1 = ahead;
+                break;
+            }
+            if d2 < best.0 {
+                best = (d2, ahead);
+            }
+        }
+        *o = best.1 >= 0.0;
+    }
+}
+
 /// Conditioning sets of the interpolated objective: for each ego sample a,
 /// {a} plus the k − 1 other samples with the smallest (D, index), where D
 /// is the L2 distance over the T future positions. Writes K×k indices.
@@ -218,7 +269,7 @@ mod tests {
         let run = |doubt: f32| {
             let mut t = ObjectiveTerms::with_capacity(k);
             t.reset(&zero, &zero, 0.0);
-            t.add_reactive(&cond, &energy, &unary_i, &belief, doubt, 2.0, 1.0);
+            t.add_reactive(&cond, &energy, &unary_i, &belief, None, doubt, 2.0, 1.0);
             t
         };
         let mut nr = ObjectiveTerms::with_capacity(k);
@@ -234,5 +285,91 @@ mod tests {
             // The actor term stays the conditional expectation.
             assert_eq!(r0.actor[a], r1.actor[a]);
         }
+    }
+
+    /// Rear blindness: a candidate the actor does not react to gets both
+    /// terms under the cavity distribution; the others keep the
+    /// conditional.
+    #[test]
+    fn rear_blind_candidates_use_the_cavity() {
+        let k = 3;
+        let cond = [0.7, 0.2, 0.1, 0.1, 0.8, 0.1, 0.3, 0.3, 0.4];
+        let energy = [0.0, 5.0, 100.0, 2.0, 0.0, 1.0, 0.5, 0.5, 0.5];
+        let unary_i = [1.0, 2.0, 3.0];
+        let belief = [0.2, 0.5, 0.3];
+        let cavity = [0.6, 0.3, 0.1];
+        let reacts = [true, false, true];
+        let zero = [0.0; 3];
+        let mut t = ObjectiveTerms::with_capacity(k);
+        t.reset(&zero, &zero, 0.0);
+        let blind = Some((&reacts[..], &cavity[..]));
+        t.add_reactive(&cond, &energy, &unary_i, &belief, blind, 0.0, 2.0, 1.0);
+        for a in 0..k {
+            let q = if reacts[a] {
+                &cond[a * k..(a + 1) * k]
+            } else {
+                &cavity[..]
+            };
+            let ie: f32 = (0..k).map(|b| q[b] * energy[a * k + b]).sum();
+            let iu: f32 = (0..k).map(|b| q[b] * unary_i[b]).sum();
+            assert!((t.interaction[a] - 2.0 * ie).abs() < 1e-4, "a = {a}");
+            assert!((t.actor[a] - iu).abs() < 1e-4, "a = {a}");
+        }
+    }
+
+    /// Straight-line samples along +x: one node, K = `x0.len()` samples
+    /// starting at `x0[s]` (y = `y0[s]`) with speed `v[s]`.
+    fn straight(x0: &[f32], y0: &[f32], v: &[f32], t: usize) -> Vec<Vec<f32>> {
+        let k = x0.len();
+        let mut cols = vec![vec![0.0; k * t]; 8];
+        for step in 0..t {
+            for s in 0..k {
+                let i = step * k + s;
+                cols[0][i] = x0[s] + v[s] * 0.1 * (step + 1) as f32;
+                cols[1][i] = y0[s];
+                cols[2][i] = 1.0;
+                cols[4][i] = v[s];
+            }
+        }
+        cols
+    }
+
+    fn view(c: &[Vec<f32>], k: usize, t: usize) -> crate::sampler::NodeSamples<'_> {
+        crate::sampler::NodeSamples {
+            k,
+            t,
+            x: &c[0],
+            y: &c[1],
+            c: &c[2],
+            s: &c[3],
+            v: &c[4],
+            heading: &c[5],
+            accel: &c[6],
+            curv: &c[7],
+        }
+    }
+
+    /// An actor reacts to an ego candidate that first comes near it from
+    /// ahead (cutting in, crossing in front) and not to one that closes in
+    /// from behind; a candidate that never comes near is judged at the
+    /// closest approach.
+    #[test]
+    fn rear_blindness_tells_leaders_from_followers() {
+        let t = 30;
+        // The actor at the origin, 10 m/s along +x, in lane y = 0.
+        let actor = straight(&[0.0], &[0.0], &[10.0], t);
+        // Ego candidates: 0 closes in from 20 m behind at 15 m/s; 1 merges
+        // from the next lane 3 m ahead at 8 m/s (the actor catches up);
+        // 2 far behind and slower (never near: closest at the start);
+        // 3 far ahead and faster.
+        let ego = straight(
+            &[-20.0, 3.0, -60.0, 60.0],
+            &[0.0, -3.0, 0.0, 0.0],
+            &[15.0, 8.0, 5.0, 20.0],
+            t,
+        );
+        let mut out = [false; 4];
+        reacts_to_ego(&view(&ego, 4, t), &view(&actor, 1, t), 6.0, &mut out);
+        assert_eq!(out, [false, true, false, true]);
     }
 }

@@ -27,6 +27,15 @@ pub struct ModelParams {
     /// the conditional gives a colliding response almost no mass, so the
     /// pure reactive objective trusts every yield; ε prices the doubt.
     pub yield_doubt: f32,
+    /// Rear blindness of the reactive objective; default false (the
+    /// paper's). When set, an actor is taken not to react to an ego
+    /// candidate that passes behind it (see
+    /// [`crate::objective::reacts_to_ego`]): both its terms for that
+    /// candidate are expected under its marginal b_i, as drivers respond
+    /// to what is ahead of them and a leader does not make way for a
+    /// follower. Without it the conditional lets the ego push a leader
+    /// forward by closing in on it.
+    pub rear_blind: bool,
     /// Collision energy γ, nats; default 100 (tuned on the simulator's
     /// validation split: at 10 a certain collision cost as much as three
     /// seconds alongside a neighbour, and both planners drove into traffic).
@@ -69,6 +78,7 @@ impl Default for ModelParams {
             lambda_d: 0.0,
             w_goal: 3.0,
             yield_doubt: 0.0,
+            rear_blind: false,
             gamma: 100.0,
             w_s: 0.1,
             d_safe: 4.0,

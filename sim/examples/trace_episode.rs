@@ -1,9 +1,10 @@
 //! Prints an episode step by step (ego pose, plan end, nearby actors and
 //! their predicted reactions) to see why a planner did what it did:
-//! `cargo run --release -p rp-sim --example trace_episode -- TEMPLATE SEED VARIANT [GAMMA]`.
+//! `cargo run --release -p rp-sim --example trace_episode -- TEMPLATE SEED VARIANT [GAMMA]`
+//! (`REAR_BLIND=1` and `YIELD_DOUBT=ε` set those model parameters).
 
 use rp_proto::{Plan, Scene};
-use rp_sim::backend::{InProcess, PlannerBackend};
+use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 
 /// Delegates to the engine and keeps every scene (written with `SCENES=DIR`).
 struct Recording {
@@ -30,7 +31,18 @@ fn main() {
     let opts = SimOptions::default();
     let gamma = a.get(3).map(|g| g.parse::<f32>().unwrap());
     let mut backend = Recording {
-        inner: InProcess::new(Default::default(), gamma).unwrap(),
+        inner: InProcess::tuned(
+            Default::default(),
+            Tuning {
+                gamma,
+                yield_doubt: std::env::var("YIELD_DOUBT")
+                    .ok()
+                    .map(|e| e.parse().unwrap()),
+                rear_blind: std::env::var("REAR_BLIND").is_ok(),
+                ..Tuning::default()
+            },
+        )
+        .unwrap(),
         scenes: Vec::new(),
     };
     let mut frames = Vec::new();

@@ -18,35 +18,50 @@ pub struct InProcess {
     engine: Engine,
 }
 
+/// Model parameters of the in-process engine that the simulator may set
+/// (each `None` / `false` keeps the engine's default).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Tuning {
+    /// Collision energy γ.
+    pub gamma: Option<f32>,
+    /// LBP iteration cap.
+    pub lbp_cap: Option<u32>,
+    /// Yield doubt ε of the reactive objective.
+    pub yield_doubt: Option<f32>,
+    /// Rear blindness of the reactive objective.
+    pub rear_blind: bool,
+}
+
 impl InProcess {
     /// An engine with default parameters, the given unary weights and,
     /// if given, collision energy γ.
     pub fn new(weights: Weights, gamma: Option<f32>) -> Result<InProcess, String> {
-        InProcess::tuned(weights, gamma, None, None)
+        InProcess::tuned(
+            weights,
+            Tuning {
+                gamma,
+                ..Tuning::default()
+            },
+        )
     }
 
-    /// As [`InProcess::new`], and if given, the LBP iteration cap and the
-    /// reactive objective's yield doubt ε.
-    pub fn tuned(
-        weights: Weights,
-        gamma: Option<f32>,
-        lbp_cap: Option<u32>,
-        yield_doubt: Option<f32>,
-    ) -> Result<InProcess, String> {
+    /// An engine with the given unary weights and model parameters.
+    pub fn tuned(weights: Weights, tuning: Tuning) -> Result<InProcess, String> {
         let mut config = EngineConfig {
             weights,
             threads: 1,
             ..EngineConfig::default()
         };
-        if let Some(g) = gamma {
+        if let Some(g) = tuning.gamma {
             config.params.gamma = g;
         }
-        if let Some(c) = lbp_cap {
+        if let Some(c) = tuning.lbp_cap {
             config.params.max_iters = c;
         }
-        if let Some(e) = yield_doubt {
+        if let Some(e) = tuning.yield_doubt {
             config.params.yield_doubt = e;
         }
+        config.params.rear_blind = tuning.rear_blind;
         Ok(InProcess {
             engine: Engine::new(config).map_err(|e| e.to_string())?,
         })

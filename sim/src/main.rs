@@ -11,7 +11,7 @@
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use rp_planner::Weights;
-use rp_sim::backend::{InProcess, PlannerBackend};
+use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 use rp_sim::ego::Controller;
 use rp_sim::episode::{run_episode, SimOptions, Variant};
 use rp_sim::eval::{run_all, BackendFactory, Report};
@@ -105,6 +105,12 @@ struct SimArgs {
     /// under (1 − ε)·p(y_i | y_0) + ε·b_i(y_i).
     #[arg(long)]
     yield_doubt: Option<f32>,
+    /// Rear blindness of the in-process engine's reactive objective (off
+    /// by default, the paper's): an actor is taken not to react to an ego
+    /// candidate that passes behind it, so the ego cannot count on a
+    /// leader making way.
+    #[arg(long)]
+    rear_blind: bool,
     /// Unary weights file (JSON, rp-planner format).
     #[arg(long)]
     weights: Option<PathBuf>,
@@ -241,17 +247,23 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         if a.gamma.is_some()
             || a.lbp_cap.is_some()
             || a.yield_doubt.is_some()
+            || a.rear_blind
             || a.weights.is_some()
         {
-            bail!("--gamma, --lbp-cap, --yield-doubt and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
+            bail!("--gamma, --lbp-cap, --yield-doubt, --rear-blind and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
         }
         return ipc_factory(service.clone());
     }
-    let (gamma, cap, doubt) = (a.gamma, a.lbp_cap, a.yield_doubt);
+    let tuning = Tuning {
+        gamma: a.gamma,
+        lbp_cap: a.lbp_cap,
+        yield_doubt: a.yield_doubt,
+        rear_blind: a.rear_blind,
+    };
     // Fail early on a bad configuration rather than inside a worker.
-    InProcess::tuned(weights, gamma, cap, doubt).map_err(|e| anyhow!(e))?;
+    InProcess::tuned(weights, tuning).map_err(|e| anyhow!(e))?;
     Ok(Box::new(move || {
-        InProcess::tuned(weights, gamma, cap, doubt).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+        InProcess::tuned(weights, tuning).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
     }))
 }
 
