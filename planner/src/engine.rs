@@ -278,6 +278,8 @@ impl Engine {
             energy: &ws.energy,
             beliefs: &ws.beliefs,
             cond: &ws.cond,
+            reacts: &ws.reacts,
+            cavity: &ws.cavity,
             n_ego_edges: ws.n_ego_edges,
             terms: &ws.terms,
         }

@@ -94,6 +94,14 @@ pub struct ExplainConditional {
     pub i: usize,
     /// K×K, row = ego sample a, each row summing to 1.
     pub p: Vec<Vec<f32>>,
+    /// With `rear_blind` only: per ego sample a, whether the actor reacts
+    /// to it (else the objective uses `cavity` for that row).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reacts: Option<Vec<bool>>,
+    /// With `rear_blind` only: the actor's cavity distribution [K] (as if
+    /// it ignored the ego).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cavity: Option<Vec<f32>>,
 }
 
 /// Objective terms of one ego candidate.
@@ -159,6 +167,8 @@ pub(crate) struct View<'a> {
     pub energy: &'a [f32],
     pub beliefs: &'a [f32],
     pub cond: &'a [f32],
+    pub reacts: &'a [bool],
+    pub cavity: &'a [f32],
     pub n_ego_edges: usize,
     pub terms: &'a ObjectiveTerms,
 }
@@ -215,6 +225,14 @@ pub(crate) fn build_from(
         .map(|e| ExplainConditional {
             i: v.graph.edges[e].j,
             p: rows(&v.cond[e * k * k..(e + 1) * k * k], k),
+            reacts: v
+                .params
+                .rear_blind
+                .then(|| v.reacts[e * k..(e + 1) * k].to_vec()),
+            cavity: v
+                .params
+                .rear_blind
+                .then(|| v.cavity[e * k..(e + 1) * k].to_vec()),
         })
         .collect();
     let tr = v.terms;

@@ -194,8 +194,14 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 + p.w_goal as f64 * ex.nodes[0].goal.as_ref().unwrap()[a] as f64;
             for c in &ex.conditional {
                 let e = ex.edges.iter().find(|e| e.i == 0 && e.j == c.i).unwrap();
+                // Rear blindness: rows the actor does not react to use its
+                // cavity distribution.
+                let row = match (&c.reacts, &c.cavity) {
+                    (Some(r), Some(cav)) if !r[a] => cav,
+                    _ => &c.p[a],
+                };
                 for b in 0..k {
-                    let pb = c.p[a][b] as f64;
+                    let pb = row[b] as f64;
                     f += p.lambda_b as f64 * pb * e.energy[a][b] as f64;
                     f += p.lambda_c as f64 * pb * ex.nodes[c.i].unary[b] as f64;
                 }
@@ -207,13 +213,33 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
 
 #[test]
 fn reactive_cost_recomputed_from_dump() {
-    for s in [
-        example("lane_merge.json"),
-        small(star_scene(), 8),
-        loopy_scene(),
+    for rear_blind in [false, true] {
+        let mut cfg = EngineConfig::default();
+        cfg.params.rear_blind = rear_blind;
+        check_reactive_dump(cfg);
+    }
+}
+
+fn check_reactive_dump(cfg: EngineConfig) {
+    // (scene, whether it has actors both ahead of and behind the ego's
+    // candidates: in the star every candidate passes behind the actors).
+    for (s, mixed) in [
+        (example("lane_merge.json"), true),
+        (small(star_scene(), 8), false),
+        (loopy_scene(), true),
     ] {
-        let (plan, ex) = explain(&s);
+        let (plan, ex) = Engine::new(cfg.clone()).unwrap().explain(&s).unwrap();
         assert_eq!(ex.params.mode, "reactive");
+        assert_eq!(ex.params.rear_blind, cfg.params.rear_blind);
+        if cfg.params.rear_blind && mixed {
+            // Both kinds of row are exercised.
+            let r: Vec<bool> = ex
+                .conditional
+                .iter()
+                .flat_map(|c| c.reacts.clone().unwrap())
+                .collect();
+            assert!(r.iter().any(|&x| x) && r.iter().any(|&x| !x));
+        }
         let f = reactive_from_dump(&ex);
         for (a, c) in ex.candidates.iter().enumerate() {
             assert!(
