@@ -228,7 +228,7 @@ fn check_reactive_dump(cfg: EngineConfig) {
         (small(star_scene(), 8), false),
         (loopy_scene(), true),
     ] {
-        let (plan, ex) = Engine::new(cfg.clone()).unwrap().explain(&s).unwrap();
+        let (plan, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
         assert_eq!(ex.params.mode, "reactive");
         assert_eq!(ex.params.rear_blind, cfg.params.rear_blind);
         if cfg.params.rear_blind && mixed {
