@@ -298,17 +298,24 @@ fn lane_offset_is_direction_aware() {
     );
 }
 
-/// LBP reaches its tolerance on the dense 32-actor bench scene at the
-/// default γ = 100 (323 loopy edges). It did not when the sparse factors
-/// were accumulated in f32 from `ψ − 1`: a near-zero ψ rounded to −1 and
-/// the cancelling sum kept a few messages oscillating to the cap.
+/// LBP reaches its tolerance on the dense 32- and 64-actor bench scenes
+/// at the default γ = 100 (~300 / ~670 loopy edges). It did not when the
+/// sparse factors were accumulated in f32 from `ψ − 1` (a near-zero ψ
+/// rounded to −1 and the cancelling sum kept a few messages oscillating to
+/// the cap), nor at 64 actors while the bench scene put actors on
+/// unavoidable collision courses (near-hard constraints on loops).
 #[test]
 fn lbp_converges_on_the_dense_bench_scene() {
-    let scene =
-        rp_proto::testscene::with_mode(rp_proto::testscene::highway_scene(32, 1), "reactive", 100);
-    let mut e = engine(2);
-    let plan = e.plan_scene(&scene, None).unwrap();
-    assert_eq!(plan.stage, 2);
-    assert_eq!(plan.lbp.stop_reason, "converged", "{:?}", plan.lbp);
-    assert!(plan.lbp.residual < 1e-3, "{:?}", plan.lbp);
+    for n in [32, 64] {
+        let scene = rp_proto::testscene::with_mode(
+            rp_proto::testscene::highway_scene(n, 1),
+            "reactive",
+            100,
+        );
+        let mut e = engine(2);
+        let plan = e.plan_scene(&scene, None).unwrap();
+        assert_eq!(plan.stage, 2);
+        assert_eq!(plan.lbp.stop_reason, "converged", "n {n}: {:?}", plan.lbp);
+        assert!(plan.lbp.residual < 1e-3, "n {n}: {:?}", plan.lbp);
+    }
 }

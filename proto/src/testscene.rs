@@ -55,29 +55,53 @@ fn vehicle(id: u32, x: f32, y: f32, v: f32, length: f32) -> Agent {
     }
 }
 
+/// Comfortable deceleration (m/s²) a follower may need to match its
+/// leader's speed in [`highway_scene`].
+const BENCH_BRAKE: f32 = 3.0;
+/// Bumper-to-bumper gap (m) left after that braking.
+const BENCH_MIN_GAP: f32 = 2.0;
+
 /// The bench scene of the engine issue: `n` actors spread over four lanes
 /// within ±60 m of the ego (±120 m for n > 32) at 15–30 m/s, the ego in
-/// lane 1 at 22 m/s with a lane goal, seeded. Actors never start within
-/// 8 m of another vehicle in the same lane.
+/// lane 1 at 22 m/s with a lane goal, seeded. Each lane has its own speed
+/// (drawn in 15–30 m/s) and each actor its speed within ±2 m/s of it.
+/// Traffic is physically possible: actors never start within 8 m of
+/// another vehicle in the same lane, nor so close behind a slower one that
+/// braking at 3 m/s² would not stop the closing with 2 m to spare. (Speeds
+/// drawn independently per actor put a 30 m/s car 8 m behind a 15 m/s one:
+/// pairs whose every sample pair collides, crashes no plan can avoid,
+/// which also kept loopy BP from converging.)
 pub fn highway_scene(n: usize, seed: u64) -> Scene {
     let mut rng = Rng::new(seed);
     let half = if n > 32 { 120.0 } else { 60.0 };
-    let mut placed: Vec<(f32, usize)> = vec![(0.0, 1)];
+    let lane_speed: [f32; 4] = std::array::from_fn(|_| rng.range(15.0, 30.0));
+    // (x, lane, speed, length) of every vehicle placed, the ego first.
+    let mut placed: Vec<(f32, usize, f32, f32)> = vec![(0.0, 1, 22.0, 4.6)];
     let mut actors = Vec::with_capacity(n);
     let mut tries = 0;
     while actors.len() < n && tries < 100_000 {
         tries += 1;
         let lane = (rng.unit() * 4.0) as usize % 4;
         let x = rng.range(-half, half);
-        if placed
-            .iter()
-            .any(|&(px, pl)| pl == lane && (px - x).abs() < 8.0)
-        {
+        let v = (lane_speed[lane] + rng.range(-2.0, 2.0)).clamp(15.0, 30.0);
+        let len = rng.range(4.2, 5.5);
+        let clash = placed.iter().any(|&(px, pl, pv, plen)| {
+            if pl != lane {
+                return false;
+            }
+            // Follower f behind leader l: gap and closing speed.
+            let (gap, closing) = if x < px {
+                (px - x - 0.5 * (len + plen), v - pv)
+            } else {
+                (x - px - 0.5 * (len + plen), pv - v)
+            };
+            let need = BENCH_MIN_GAP + closing.max(0.0).powi(2) / (2.0 * BENCH_BRAKE);
+            (px - x).abs() < 8.0 || gap < need
+        });
+        if clash {
             continue;
         }
-        placed.push((x, lane));
-        let v = rng.range(15.0, 30.0);
-        let len = rng.range(4.2, 5.5);
+        placed.push((x, lane, v, len));
         actors.push(vehicle(
             actors.len() as u32 + 1,
             x,
@@ -171,4 +195,47 @@ pub fn dense_scene(n: usize, seed: u64) -> Scene {
         })
         .collect();
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bench scene is full and physically possible: every actor is
+    /// placed, speeds stay in 15–30 m/s, and no follower starts closer to
+    /// a same-lane leader than 3 m/s² braking needs.
+    #[test]
+    fn highway_scene_is_full_and_possible() {
+        for n in [8, 32, 64] {
+            for seed in 1..20 {
+                let s = highway_scene(n, seed);
+                assert_eq!(s.actors.len(), n, "n {n} seed {seed}");
+                let mut all: Vec<&Agent> = s.actors.iter().collect();
+                all.push(&s.ego);
+                let now = |a: &Agent| *a.history.last().unwrap();
+                for a in &s.actors {
+                    assert!((15.0..=30.0).contains(&now(a).speed));
+                }
+                for (i, f) in all.iter().enumerate() {
+                    for l in &all[i + 1..] {
+                        let (pf, pl) = (now(f), now(l));
+                        if (pf.y - pl.y).abs() > 0.1 {
+                            continue;
+                        }
+                        let (f, l, pf, pl) = if pf.x < pl.x {
+                            (f, l, pf, pl)
+                        } else {
+                            (l, f, pl, pf)
+                        };
+                        let gap = pl.x - pf.x - 0.5 * (f.length + l.length);
+                        let closing = (pf.speed - pl.speed).max(0.0);
+                        assert!(
+                            gap >= BENCH_MIN_GAP + closing * closing / (2.0 * BENCH_BRAKE) - 1e-3,
+                            "n {n} seed {seed}: gap {gap} closing {closing}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
