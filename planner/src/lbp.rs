@@ -323,27 +323,45 @@ fn min_and_nonzeros(en: &[f32]) -> (f32, usize) {
     (m, n)
 }
 
-/// Scratch of one message computation (len K each).
+/// Scratch of one direction of a message computation (len K each): the
+/// source weights, their live list and the raw message.
 #[derive(Debug, Clone, Default)]
-pub struct MsgScratch {
+struct DirScratch {
     lw: Vec<f32>,
     w: Vec<f32>,
     m: Vec<f32>,
     m64: Vec<f64>,
     live: Vec<u16>,
+}
+
+impl DirScratch {
+    fn new(k: usize) -> DirScratch {
+        DirScratch {
+            lw: vec![0.0; k],
+            w: vec![0.0; k],
+            m: vec![0.0; k],
+            m64: vec![0.0; k],
+            live: Vec::with_capacity(k),
+        }
+    }
+}
+
+/// Scratch of one message computation, or of both directions of one edge
+/// at once (len K each).
+#[derive(Debug, Clone, Default)]
+pub struct MsgScratch {
+    dirs: [DirScratch; 2],
     out: Vec<f32>,
+    out2: Vec<f32>,
 }
 
 impl MsgScratch {
     /// Storage for K samples.
     pub fn new(k: usize) -> MsgScratch {
         MsgScratch {
-            lw: vec![0.0; k],
-            w: vec![0.0; k],
-            m: vec![0.0; k],
-            m64: vec![0.0; k],
-            live: Vec::with_capacity(k),
+            dirs: [DirScratch::new(k), DirScratch::new(k)],
             out: vec![0.0; k],
+            out2: vec![0.0; k],
         }
     }
 }
@@ -384,22 +402,15 @@ impl<'a> MsgView<'a> {
     }
 }
 
-/// Computes directed message `d` from the current messages `logm` into
-/// `out` (normalised log domain) with log-damping `alpha` toward `old`;
-/// returns the residual max |m_new − m_old| of the normalised message.
-fn compute_message(
-    pb: &LbpProblem<'_>,
-    logm: &MsgView<'_>,
-    d: usize,
-    alpha: f32,
-    sc: &mut MsgScratch,
-    out: &mut [f32],
-) -> f32 {
+/// Source weights of directed message `d` into `ds`: `w(a) ∝ φ_u(a)
+/// Π_{in u except the reverse} m(a)`, scaled to max 1, entries at most
+/// [`W_SKIP`] set to 0, and the list of the others (`live`).
+fn source_weights(pb: &LbpProblem<'_>, logm: &MsgView<'_>, d: usize, ds: &mut DirScratch) {
     let k = pb.k;
     let edges = &pb.graph.edges;
     let u = msg_from(edges, d);
     let rev = d ^ 1;
-    let lw = &mut sc.lw[..k];
+    let lw = &mut ds.lw[..k];
     for (l, &un) in lw.iter_mut().zip(&pb.unary[u * k..(u + 1) * k]) {
         *l = -un;
     }
@@ -412,33 +423,45 @@ fn compute_message(
         }
     }
     let mx = max_of(lw);
-    let w = &mut sc.w[..k];
+    let w = &mut ds.w[..k];
     for (wv, &l) in w.iter_mut().zip(lw.iter()) {
         // Weights below W_SKIP are dropped everywhere (and would make
         // subnormal products in the dense kernels).
         let v = fast_exp(l - mx);
         *wv = if v > W_SKIP { v } else { 0.0 };
     }
-    let e = d / 2;
-    let m = &mut sc.m[..k];
     // Weights below W_SKIP (relative to the largest, which is 1) change the
     // message by less than K·W_SKIP relative: skip them.
-    sc.live.clear();
+    ds.live.clear();
     for (i, &wv) in w.iter().enumerate() {
         if wv > W_SKIP {
-            sc.live.push(i as u16);
+            ds.live.push(i as u16);
         }
     }
+}
+
+/// `Σ w` over the live samples in f64 (the exact part of a sparse factor's
+/// message, which cancels against the sparse part).
+fn live_sum(ds: &DirScratch) -> f64 {
+    ds.live.iter().map(|&a| ds.w[a as usize] as f64).sum()
+}
+
+/// The raw message of `d` (from the weights in `ds`) into `ds.m`.
+fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch) {
+    let k = pb.k;
+    let e = d / 2;
+    let w = &ds.w[..k];
+    let m = &mut ds.m[..k];
     if let Some(base) = pb.sparse[e] {
         // ψ = 1 + (ψ − 1) with ψ − 1 sparse: m = Σw + sparse product. The
         // sum cancels (to 0 where every live sample collides), so it is
         // accumulated in f64 from ψ stored with full relative precision.
         let rp = &pb.sp_rowptr[base..base + k + 1];
-        let m64 = &mut sc.m64[..k];
+        let m64 = &mut ds.m64[..k];
         m64.fill(0.0);
-        let w_sum: f64 = sc.live.iter().map(|&a| w[a as usize] as f64).sum();
+        let w_sum: f64 = ds.live.iter().map(|&a| w[a as usize] as f64).sum();
         if d & 1 == 0 {
-            for &a in &sc.live {
+            for &a in &ds.live {
                 let a = a as usize;
                 let wa = w[a] as f64;
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
@@ -449,11 +472,7 @@ fn compute_message(
         } else {
             for (a, ma) in m64.iter_mut().enumerate() {
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
-                let mut acc = 0.0f64;
-                for (&b, &v) in pb.sp_col[s0..s1].iter().zip(&pb.sp_val[s0..s1]) {
-                    acc += (v as f64 - 1.0) * w[b as usize] as f64;
-                }
-                *ma = acc;
+                *ma = sparse_row_dot(&pb.sp_col[s0..s1], &pb.sp_val[s0..s1], w);
             }
         }
         for (mv, &x) in m.iter_mut().zip(m64.iter()) {
@@ -463,32 +482,104 @@ fn compute_message(
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // i → j: m(b) = Σ_a w(a) ψ(a, b).
         m.fill(0.0);
-        for &a in &sc.live {
+        for &a in &ds.live {
             let a = a as usize;
-            let wa = w[a];
-            let row = &psi[a * k..(a + 1) * k];
-            for (mb, &p) in m.iter_mut().zip(row) {
-                *mb += wa * p;
-            }
-        }
-    } else if sc.live.len() * 2 > k {
-        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
-        // j → i: m(a) = Σ_b ψ(a, b) w(b), dense.
-        for (a, ma) in m.iter_mut().enumerate() {
-            *ma = dot(&psi[a * k..(a + 1) * k], w);
+            axpy(w[a], &psi[a * k..(a + 1) * k], m);
         }
     } else {
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
-        // j → i over the few live b only.
+        // j → i: m(a) = Σ_b ψ(a, b) w(b), dense or over the few live b.
+        let gather = ds.live.len() * 2 <= k;
         for (a, ma) in m.iter_mut().enumerate() {
-            let row = &psi[a * k..(a + 1) * k];
-            *ma = sc
-                .live
-                .iter()
-                .map(|&b| row[b as usize] * w[b as usize])
-                .sum();
+            *ma = row_dot(&psi[a * k..(a + 1) * k], w, &ds.live, gather);
         }
     }
+}
+
+/// Both raw messages of edge `e` (`i → j` from `d0`, `j → i` from `d1`)
+/// in one pass over its factor, so each row of ψ is read once for both
+/// (the sweep is memory-bound). Every output is computed with exactly the
+/// operations, in the same order, of [`message_kernel`].
+fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1: &mut DirScratch) {
+    let k = pb.k;
+    let (w0, w1) = (&d0.w[..k], &d1.w[..k]);
+    if let Some(base) = pb.sparse[e] {
+        let rp = &pb.sp_rowptr[base..base + k + 1];
+        let (m0, m1) = (&mut d0.m64[..k], &mut d1.m64[..k]);
+        m0.fill(0.0);
+        for (a, ma) in m1.iter_mut().enumerate() {
+            let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
+            let (cols, vals) = (&pb.sp_col[s0..s1], &pb.sp_val[s0..s1]);
+            *ma = sparse_row_dot(cols, vals, w1);
+            if w0[a] > W_SKIP {
+                let wa = w0[a] as f64;
+                for (&b, &v) in cols.iter().zip(vals) {
+                    m0[b as usize] += wa * (v as f64 - 1.0);
+                }
+            }
+        }
+        for ds in [d0, d1] {
+            let w_sum = live_sum(ds);
+            for (mv, &x) in ds.m[..k].iter_mut().zip(ds.m64[..k].iter()) {
+                *mv = (w_sum + x).max(0.0) as f32;
+            }
+        }
+    } else {
+        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
+        let (m0, m1) = (&mut d0.m[..k], &mut d1.m[..k]);
+        m0.fill(0.0);
+        let gather = d1.live.len() * 2 <= k;
+        for (a, ma) in m1.iter_mut().enumerate() {
+            let row = &psi[a * k..(a + 1) * k];
+            *ma = row_dot(row, w1, &d1.live, gather);
+            // `live` of d0 is exactly the samples with w0 > W_SKIP, in order.
+            if w0[a] > W_SKIP {
+                axpy(w0[a], row, m0);
+            }
+        }
+    }
+}
+
+/// `Σ (ψ − 1) w` over one sparse row, in f64.
+#[inline(always)]
+fn sparse_row_dot(cols: &[u16], vals: &[f32], w: &[f32]) -> f64 {
+    let mut acc = 0.0f64;
+    for (&b, &v) in cols.iter().zip(vals) {
+        acc += (v as f64 - 1.0) * w[b as usize] as f64;
+    }
+    acc
+}
+
+/// `m += wa · row` (vectorises).
+#[inline(always)]
+fn axpy(wa: f32, row: &[f32], m: &mut [f32]) {
+    for (mb, &p) in m.iter_mut().zip(row) {
+        *mb += wa * p;
+    }
+}
+
+/// `Σ_b row(b) w(b)`: dense, or over the `live` b only when `gather`.
+#[inline(always)]
+fn row_dot(row: &[f32], w: &[f32], live: &[u16], gather: bool) -> f32 {
+    if gather {
+        live.iter().map(|&b| row[b as usize] * w[b as usize]).sum()
+    } else {
+        dot(row, w)
+    }
+}
+
+/// Normalises the raw message in `ds.m` into `out` (log domain) with
+/// log-damping `alpha` toward the old message `d`; returns the residual
+/// max |m_new − m_old| of the normalised message.
+fn finish_message(
+    logm: &MsgView<'_>,
+    d: usize,
+    alpha: f32,
+    ds: &mut DirScratch,
+    out: &mut [f32],
+) -> f32 {
+    let k = out.len();
+    let m = &mut ds.m[..k];
     let mut s: f32 = m.iter().sum();
     if !(s > 0.0 && s.is_finite()) {
         // Nothing survives (all weights or factors zero): uniform.
@@ -499,7 +590,7 @@ fn compute_message(
     let old = logm.get(d);
     // Separate branch-free loops so each vectorises: normalise, residual
     // against the old message, log, damping.
-    let lw = &mut sc.lw[..k];
+    let lw = &mut ds.lw[..k];
     for ((mv, &ol), r) in m.iter_mut().zip(old).zip(lw.iter_mut()) {
         *mv *= inv;
         *r = (*mv - fast_exp(ol)).abs();
@@ -519,6 +610,47 @@ fn compute_message(
         }
     }
     residual
+}
+
+/// Computes directed message `d` from the current messages `logm` into
+/// `out` (normalised log domain) with log-damping `alpha` toward `old`;
+/// returns the residual max |m_new − m_old| of the normalised message.
+fn compute_message(
+    pb: &LbpProblem<'_>,
+    logm: &MsgView<'_>,
+    d: usize,
+    alpha: f32,
+    sc: &mut MsgScratch,
+    out: &mut [f32],
+) -> f32 {
+    let ds = &mut sc.dirs[0];
+    source_weights(pb, logm, d, ds);
+    message_kernel(pb, d, ds);
+    finish_message(logm, d, alpha, ds, &mut out[..pb.k])
+}
+
+/// Computes both messages of edge `e` (`2e` into `out0`, `2e + 1` into
+/// `out1`) from the same current messages, reading the factor once;
+/// identical to two [`compute_message`] calls (neither reads the other).
+/// Returns both residuals.
+fn compute_pair(
+    pb: &LbpProblem<'_>,
+    logm: &MsgView<'_>,
+    e: usize,
+    alpha: f32,
+    sc: &mut MsgScratch,
+    out0: &mut [f32],
+    out1: &mut [f32],
+) -> (f32, f32) {
+    let k = pb.k;
+    let [d0, d1] = &mut sc.dirs;
+    source_weights(pb, logm, 2 * e, d0);
+    source_weights(pb, logm, 2 * e + 1, d1);
+    pair_kernel(pb, e, d0, d1);
+    (
+        finish_message(logm, 2 * e, alpha, d0, &mut out0[..k]),
+        finish_message(logm, 2 * e + 1, alpha, d1, &mut out1[..k]),
+    )
 }
 
 /// Dot product with eight independent accumulators (vectorises; the
@@ -585,31 +717,38 @@ pub fn flood_iteration(
     match pool {
         Some(pool) if n_msgs >= 8 => {
             let threads = scratch.len().max(1);
-            let per = n_msgs.div_ceil(threads);
+            // Whole edges per chunk: both messages of an edge in one pass.
+            let per = 2 * (n_msgs / 2).div_ceil(threads);
             pool.install(|| {
                 next.par_chunks_mut(per * k)
                     .zip(scratch.par_iter_mut())
                     .enumerate()
-                    .map(|(ci, (chunk, sc))| {
-                        let mut r: f32 = 0.0;
-                        for (off, out) in chunk.chunks_mut(k).enumerate() {
-                            let d = ci * per + off;
-                            r = r.max(compute_message(pb, &view, d, alpha, sc, out));
-                        }
-                        r
-                    })
+                    .map(|(ci, (chunk, sc))| flood_edges(pb, &view, ci * per / 2, chunk, alpha, sc))
                     .reduce(|| 0.0f32, f32::max)
             })
         }
-        _ => {
-            let sc = &mut scratch[0];
-            let mut r: f32 = 0.0;
-            for (d, out) in next.chunks_mut(k).enumerate() {
-                r = r.max(compute_message(pb, &view, d, alpha, sc, out));
-            }
-            r
-        }
+        _ => flood_edges(pb, &view, 0, next, alpha, &mut scratch[0]),
     }
+}
+
+/// Both messages of the edges from `e0` on into `chunk` (two messages per
+/// edge); returns their max residual.
+fn flood_edges(
+    pb: &LbpProblem<'_>,
+    view: &MsgView<'_>,
+    e0: usize,
+    chunk: &mut [f32],
+    alpha: f32,
+    sc: &mut MsgScratch,
+) -> f32 {
+    let k = pb.k;
+    let mut r: f32 = 0.0;
+    for (off, pair) in chunk.chunks_mut(2 * k).enumerate() {
+        let (o0, o1) = pair.split_at_mut(k);
+        let (r0, r1) = compute_pair(pb, view, e0 + off, alpha, sc, o0, o1);
+        r = r.max(r0).max(r1);
+    }
+    r
 }
 
 /// Residual bookkeeping of the lazy sweep: a message is recomputed only
@@ -687,16 +826,25 @@ fn sweep_block(
     let k = pb.k;
     let edges = &pb.graph.edges;
     let mut out = std::mem::take(&mut sc.out);
+    let mut out2 = std::mem::take(&mut sc.out2);
     let mut r: f32 = 0.0;
-    for d in lo..hi {
+    // Whether message d must be recomputed (accumulates its input change).
+    let needed = |d: usize, res: &[f32], acc: &mut [f32]| {
         let (u, v) = (msg_from(edges, d), msg_to(edges, d));
         let pc = prev[u];
         let input = if pc.1 as usize == v { pc.2 } else { pc.0 };
         let i = d - lo;
         acc[i] += input;
-        if res[i] < still && acc[i] < still {
-            continue;
-        }
+        !(res[i] < still && acc[i] < still)
+    };
+    let mut d = lo;
+    while d < hi {
+        // Both messages of an edge are consecutive ids and neither reads
+        // the other, so when both move they are computed in one pass over
+        // the factor, with the same result as one after the other.
+        let pair = d & 1 == 0 && d + 1 < hi;
+        let n0 = needed(d, res, acc);
+        let n1 = pair && needed(d + 1, res, acc);
         let view = MsgView {
             own: region,
             own_lo: lo,
@@ -704,14 +852,35 @@ fn sweep_block(
             rest: snap,
             k,
         };
-        let rd = compute_message(pb, &view, d, alpha, sc, &mut out[..k]);
-        region[i * k..(i + 1) * k].copy_from_slice(&out[..k]);
-        res[i] = rd;
-        acc[i] = 0.0;
-        note_change(&mut next[v], rd, u);
-        r = r.max(rd);
+        let (r0, r1) = match (n0, n1) {
+            (true, true) => {
+                let (a, b) = compute_pair(pb, &view, d / 2, alpha, sc, &mut out, &mut out2);
+                (Some(a), Some(b))
+            }
+            (true, false) => (
+                Some(compute_message(pb, &view, d, alpha, sc, &mut out)),
+                None,
+            ),
+            (false, true) => {
+                let b = compute_message(pb, &view, d + 1, alpha, sc, &mut out2);
+                (None, Some(b))
+            }
+            (false, false) => (None, None),
+        };
+        for (dd, rd, o) in [(d, r0, &out), (d + 1, r1, &out2)] {
+            let Some(rd) = rd else { continue };
+            let i = dd - lo;
+            region[i * k..(i + 1) * k].copy_from_slice(&o[..k]);
+            res[i] = rd;
+            acc[i] = 0.0;
+            let (u, v) = (msg_from(edges, dd), msg_to(edges, dd));
+            note_change(&mut next[v], rd, u);
+            r = r.max(rd);
+        }
+        d += if pair { 2 } else { 1 };
     }
     sc.out = out;
+    sc.out2 = out2;
     r
 }
 
