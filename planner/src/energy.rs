@@ -571,9 +571,9 @@ impl PairScratch {
     /// Storage for K samples.
     pub fn with_capacity(k: usize) -> PairScratch {
         PairScratch {
-            d2: vec![0.0; k],
-            r2: vec![0.0; k],
-            cand: vec![0; k.max(1) + 1],
+            d2: vec![0.0; k.next_multiple_of(LANES)],
+            r2: vec![0.0; k.next_multiple_of(LANES)],
+            cand: vec![0; k.max(1)],
             hit: vec![0; k],
         }
     }
@@ -621,6 +621,30 @@ fn any_lane(v: &[bool; LANES]) -> bool {
     m != 0
 }
 
+/// Bit `l` set where `a[l] < b[l]` (one compare and a move-mask with
+/// AVX; the scalar loop elsewhere).
+#[inline(always)]
+fn lt_mask(a: &[f32; LANES], b: &[f32; LANES]) -> u32 {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::{_mm256_cmp_ps, _mm256_loadu_ps, _mm256_movemask_ps, _CMP_LT_OQ};
+        // SAFETY: AVX is enabled at compile time and both loads read
+        // exactly the eight f32 of a borrowed array.
+        unsafe {
+            let (va, vb) = (_mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()));
+            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(va, vb)) as u32
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        let mut m = 0u32;
+        for l in 0..LANES {
+            m |= ((a[l] < b[l]) as u32) << l;
+        }
+        m
+    }
+}
+
 /// Exact energy terms of one (a, b) pair over one chunk, all steps as
 /// lanes: the safety sum over the `valid` steps and whether the boxes
 /// overlapped at one of them (tested only when `want_hit`). Branch-free
@@ -651,52 +675,44 @@ fn chunk_terms(
     if !any_lane(&near) {
         return (0.0, false);
     }
+    // One pass per lane: the four centre projections serve both the
+    // penalty and the separating-axis test (the same closed-set formulas
+    // as `geometry::obb_overlap`, using |a_x · b_x| = |a_y · b_y| and
+    // |a_x · b_y| = |a_y · b_x|, which hold exactly in floating point:
+    // the products and sums are the same up to commutation and sign).
     let mut pen = [0.0f32; LANES];
     let mut close = [false; LANES];
+    let mut hit = [false; LANES];
     for l in 0..LANES {
         let dx = b.x[l] - a.x[l];
         let dy = b.y[l] - a.y[l];
         let (ca, sa, cb, sb) = (a.c[l], a.s[l], b.c[l], b.s[l]);
-        // a's centre in b's frame (b's centre minus a's, negated: |·| is
-        // symmetric).
-        let lx = (dx * cb + dy * sb).abs() - hl_j;
-        let ly = (-dx * sb + dy * cb).abs() - hw_j;
-        let (ox, oy) = (lx.max(0.0), ly.max(0.0));
+        // The centre offset on b's axes (a's centre in b's frame, negated:
+        // |·| is symmetric) and on a's axes.
+        let pb1 = (dx * cb + dy * sb).abs();
+        let pb2 = (-dx * sb + dy * cb).abs();
+        let pa1 = (dx * ca + dy * sa).abs();
+        let pa2 = (-dx * sa + dy * ca).abs();
+        let (ox, oy) = ((pb1 - hl_j).max(0.0), (pb2 - hw_j).max(0.0));
         let dab = (ox * ox + oy * oy).sqrt();
-        // b's centre in a's frame.
-        let mx = (dx * ca + dy * sa).abs() - hl_i;
-        let my = (-dx * sa + dy * ca).abs() - hw_i;
-        let (px, py) = (mx.max(0.0), my.max(0.0));
+        let (px, py) = ((pa1 - hl_i).max(0.0), (pa2 - hw_i).max(0.0));
         let dba = (px * px + py * py).sqrt();
         let ha = (d_safe - dab).max(0.0);
         let hb = (d_safe - dba).max(0.0);
         pen[l] = valid[l] * (a.v[l] * ha * ha + b.v[l] * hb * hb);
         let d2 = dx * dx + dy * dy;
         close[l] = (d2 < touch2) & (valid[l] > 0.0);
-    }
-    let sum = hsum(&pen);
-    if !(want_hit && any_lane(&close)) {
-        return (sum, false);
-    }
-    // Separating-axis test per lane, the same closed-set formulas as
-    // `geometry::obb_overlap`.
-    let mut hit = [false; LANES];
-    for l in 0..LANES {
-        let dx = b.x[l] - a.x[l];
-        let dy = b.y[l] - a.y[l];
-        let (ca, sa, cb, sb) = (a.c[l], a.s[l], b.c[l], b.s[l]);
         // |axis_a · axis_b| terms.
         let cc = (ca * cb + sa * sb).abs();
         let cs = (-ca * sb + sa * cb).abs();
-        let sc = (-sa * cb + ca * sb).abs();
-        let ss = (sa * sb + ca * cb).abs();
-        let s1 = (dx * ca + dy * sa).abs() <= hl_i + (hl_j * cc + hw_j * cs);
-        let s2 = (-dx * sa + dy * ca).abs() <= hw_i + (hl_j * sc + hw_j * ss);
-        let s3 = (dx * cb + dy * sb).abs() <= hl_j + (hl_i * cc + hw_i * sc);
-        let s4 = (-dx * sb + dy * cb).abs() <= hw_j + (hl_i * cs + hw_i * ss);
+        let s1 = pa1 <= hl_i + (hl_j * cc + hw_j * cs);
+        let s2 = pa2 <= hw_i + (hl_j * cs + hw_j * cc);
+        let s3 = pb1 <= hl_j + (hl_i * cc + hw_i * cs);
+        let s4 = pb2 <= hw_j + (hl_i * cs + hw_i * cc);
         hit[l] = s1 & s2 & s3 & s4 & (valid[l] > 0.0);
     }
-    (sum, any_lane(&hit))
+    let sum = hsum(&pen);
+    (sum, want_hit & any_lane(&close) & any_lane(&hit))
 }
 
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
@@ -741,6 +757,11 @@ pub fn interaction_matrix(
         }
     }
     let reach = g.reach;
+    // Candidate tests run over whole blocks of eight b: the padding past K
+    // never passes (d² = ∞ against r² = 0).
+    let kp = k.next_multiple_of(LANES);
+    scratch.d2[k..kp].fill(f32::INFINITY);
+    scratch.r2[k..kp].fill(0.0);
     for a in 0..k {
         // Collision is an indicator over time: count it once per (a, b).
         scratch.hit[..k].fill(0);
@@ -787,11 +808,22 @@ pub fn interaction_matrix(
                 let r = reach + ea + dev[b];
                 r2s[b] = r * r;
             }
+            // Compacted eight b at a time from a comparison mask (the
+            // padding past K never passes), in increasing b.
+            let (d2s, r2s) = (&scratch.d2[..kp], &scratch.r2[..kp]);
             let cand = &mut scratch.cand;
             let mut n_cand = 0usize;
-            for b in 0..k {
-                cand[n_cand] = b as u16;
-                n_cand += (d2s[b] < r2s[b]) as usize;
+            for (blk, (d2, r2)) in d2s
+                .chunks_exact(LANES)
+                .zip(r2s.chunks_exact(LANES))
+                .enumerate()
+            {
+                let mut m = lt_mask(d2.try_into().unwrap(), r2.try_into().unwrap());
+                while m != 0 {
+                    cand[n_cand] = (blk * LANES + m.trailing_zeros() as usize) as u16;
+                    n_cand += 1;
+                    m &= m - 1;
+                }
             }
             if n_cand == 0 {
                 continue;
@@ -802,12 +834,11 @@ pub fn interaction_matrix(
                 let lb = &bj.lanes[b * nc + c];
                 let want_hit = scratch.hit[b] == 0;
                 let (pen, hit) = chunk_terms(la, lb, &valid[c], g, d_safe, want_hit);
-                row[b] += ws_dt * pen;
-                any |= pen > 0.0 || hit;
-                if hit {
-                    scratch.hit[b] = 1;
-                    row[b] += gamma;
-                }
+                // Branch-free: adding 0.0 leaves a non-negative entry as
+                // it is, so this is the sum of before.
+                scratch.hit[b] |= hit as u8;
+                row[b] = (row[b] + ws_dt * pen) + gamma * (hit as u8 as f32);
+                any |= (pen > 0.0) | hit;
             }
         }
     }
