@@ -6,6 +6,7 @@
 use crate::geometry::{
     obb_overlap, point_box_distance, point_polyline_distance, point_segment_distance_sq, Obb,
 };
+use crate::math::lt_mask;
 use crate::params::{ModelParams, UnaryWeights};
 use crate::sampler::{AgentInit, NodeSamples};
 use glam::Vec2;
@@ -619,30 +620,6 @@ fn any_lane(v: &[bool; LANES]) -> bool {
         m |= (x as u8) << l;
     }
     m != 0
-}
-
-/// Bit `l` set where `a[l] < b[l]` (one compare and a move-mask with
-/// AVX; the scalar loop elsewhere).
-#[inline(always)]
-fn lt_mask(a: &[f32; LANES], b: &[f32; LANES]) -> u32 {
-    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
-    {
-        use std::arch::x86_64::{_mm256_cmp_ps, _mm256_loadu_ps, _mm256_movemask_ps, _CMP_LT_OQ};
-        // SAFETY: AVX is enabled at compile time and both loads read
-        // exactly the eight f32 of a borrowed array.
-        unsafe {
-            let (va, vb) = (_mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()));
-            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(va, vb)) as u32
-        }
-    }
-    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
-    {
-        let mut m = 0u32;
-        for l in 0..LANES {
-            m |= ((a[l] < b[l]) as u32) << l;
-        }
-        m
-    }
 }
 
 /// Exact energy terms of one (a, b) pair over one chunk, all steps as

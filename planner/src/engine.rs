@@ -105,6 +105,8 @@ struct Workspace {
     set_scratch: Vec<(f32, u16)>,
     terms: ObjectiveTerms,
     msg_scratch: Vec<MsgScratch>,
+    /// Per worker: scratch of the ego-conditioned marginals (K each).
+    cond_lq: Vec<f32>,
     tmp: Vec<f32>,
     /// Per actor node: prediction distribution under the chosen plan.
     pred: Vec<f32>,
@@ -145,6 +147,7 @@ impl Workspace {
             set_scratch: Vec::with_capacity(k),
             terms: ObjectiveTerms::with_capacity(k),
             msg_scratch: (0..threads.max(1)).map(|_| MsgScratch::new(k)).collect(),
+            cond_lq: vec![0.0; threads.max(1) * k],
             tmp: vec![0.0; k],
             pred: Vec::with_capacity(MAX_NODES * k),
         }
@@ -572,17 +575,36 @@ impl Engine {
         ws.beliefs.resize(ws.nodes * k, 0.0);
         lbp::beliefs(&pb, &ws.logm, &mut ws.tmp, &mut ws.beliefs);
         // Ego-conditioned marginals for every ego edge.
+        // Independent per ego edge: split over the workers in contiguous
+        // chunks (identical results for any thread count).
+        let kk = k * k;
+        let n_ego = ws.n_ego_edges;
         ws.cond.clear();
-        ws.cond.resize(ws.n_ego_edges * k * k, 0.0);
-        for e in 0..ws.n_ego_edges {
-            lbp::conditional(
-                &pb,
-                &ws.logm,
-                e,
-                &ws.energy[e * k * k..(e + 1) * k * k],
-                &mut ws.tmp,
-                &mut ws.cond[e * k * k..(e + 1) * k * k],
-            );
+        ws.cond.resize(n_ego * kk, 0.0);
+        let logm = &ws.logm;
+        let energy = &ws.energy[..n_ego * kk];
+        let per = n_ego.div_ceil(ws.cond_lq.len() / MAX_SAMPLES).max(1);
+        let chunk = |(ci, (out, lq)): (usize, (&mut [f32], &mut [f32]))| {
+            for (o, out) in out.chunks_mut(kk).enumerate() {
+                let e = ci * per + o;
+                let en = &energy[e * kk..(e + 1) * kk];
+                lbp::conditional(&pb, logm, e, en, lq, out);
+            }
+        };
+        match self.pool.as_ref() {
+            Some(pool) if n_ego > 1 => pool.install(|| {
+                ws.cond
+                    .par_chunks_mut(per * kk)
+                    .zip(ws.cond_lq.par_chunks_mut(MAX_SAMPLES))
+                    .enumerate()
+                    .for_each(chunk)
+            }),
+            _ => ws
+                .cond
+                .chunks_mut(per * kk)
+                .zip(ws.cond_lq.chunks_mut(MAX_SAMPLES))
+                .enumerate()
+                .for_each(chunk),
         }
         res
     }

@@ -331,7 +331,9 @@ struct DirScratch {
     w: Vec<f32>,
     m: Vec<f32>,
     m64: Vec<f64>,
+    /// The samples with weight above [`W_SKIP`], increasing: `live[..n_live]`.
     live: Vec<u16>,
+    n_live: usize,
 }
 
 impl DirScratch {
@@ -341,7 +343,8 @@ impl DirScratch {
             w: vec![0.0; k],
             m: vec![0.0; k],
             m64: vec![0.0; k],
-            live: Vec::with_capacity(k),
+            live: vec![0; k],
+            n_live: 0,
         }
     }
 }
@@ -432,18 +435,33 @@ fn source_weights(pb: &LbpProblem<'_>, logm: &MsgView<'_>, d: usize, ds: &mut Di
     }
     // Weights below W_SKIP (relative to the largest, which is 1) change the
     // message by less than K·W_SKIP relative: skip them.
-    ds.live.clear();
-    for (i, &wv) in w.iter().enumerate() {
-        if wv > W_SKIP {
-            ds.live.push(i as u16);
+    // Compacted eight at a time from a comparison mask.
+    let live = &mut ds.live[..k];
+    let mut n = 0;
+    let chunks = w.chunks_exact(8);
+    let rest = chunks.remainder();
+    for (blk, c) in chunks.enumerate() {
+        let mut msk = crate::math::lt_mask(&[W_SKIP; 8], c.try_into().unwrap());
+        while msk != 0 {
+            live[n] = (blk * 8 + msk.trailing_zeros() as usize) as u16;
+            n += 1;
+            msk &= msk - 1;
         }
     }
+    for (i, &wv) in rest.iter().enumerate() {
+        live[n] = (k - rest.len() + i) as u16;
+        n += (wv > W_SKIP) as usize;
+    }
+    ds.n_live = n;
 }
 
 /// `Σ w` over the live samples in f64 (the exact part of a sparse factor's
 /// message, which cancels against the sparse part).
 fn live_sum(ds: &DirScratch) -> f64 {
-    ds.live.iter().map(|&a| ds.w[a as usize] as f64).sum()
+    ds.live[..ds.n_live]
+        .iter()
+        .map(|&a| ds.w[a as usize] as f64)
+        .sum()
 }
 
 /// The raw message of `d` (from the weights in `ds`) into `ds.m`.
@@ -459,9 +477,10 @@ fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch) {
         let rp = &pb.sp_rowptr[base..base + k + 1];
         let m64 = &mut ds.m64[..k];
         m64.fill(0.0);
-        let w_sum: f64 = ds.live.iter().map(|&a| w[a as usize] as f64).sum();
+        let live = &ds.live[..ds.n_live];
+        let w_sum: f64 = live.iter().map(|&a| w[a as usize] as f64).sum();
         if d & 1 == 0 {
-            for &a in &ds.live {
+            for &a in live {
                 let a = a as usize;
                 let wa = w[a] as f64;
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
@@ -482,16 +501,17 @@ fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch) {
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // i → j: m(b) = Σ_a w(a) ψ(a, b).
         m.fill(0.0);
-        for &a in &ds.live {
+        for &a in &ds.live[..ds.n_live] {
             let a = a as usize;
             axpy(w[a], &psi[a * k..(a + 1) * k], m);
         }
     } else {
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // j → i: m(a) = Σ_b ψ(a, b) w(b), dense or over the few live b.
-        let gather = ds.live.len() * 2 <= k;
+        let live = &ds.live[..ds.n_live];
+        let gather = live.len() * 2 <= k;
         for (a, ma) in m.iter_mut().enumerate() {
-            *ma = row_dot(&psi[a * k..(a + 1) * k], w, &ds.live, gather);
+            *ma = row_dot(&psi[a * k..(a + 1) * k], w, live, gather);
         }
     }
 }
@@ -528,10 +548,11 @@ fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1: &mut DirS
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         let (m0, m1) = (&mut d0.m[..k], &mut d1.m[..k]);
         m0.fill(0.0);
-        let gather = d1.live.len() * 2 <= k;
+        let live1 = &d1.live[..d1.n_live];
+        let gather = live1.len() * 2 <= k;
         for (a, ma) in m1.iter_mut().enumerate() {
             let row = &psi[a * k..(a + 1) * k];
-            *ma = row_dot(row, w1, &d1.live, gather);
+            *ma = row_dot(row, w1, live1, gather);
             // `live` of d0 is exactly the samples with w0 > W_SKIP, in order.
             if w0[a] > W_SKIP {
                 axpy(w0[a], row, m0);

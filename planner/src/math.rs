@@ -130,6 +130,31 @@ pub fn wrap_angle(a: f32) -> f32 {
     x - std::f32::consts::PI
 }
 
+/// Bit `l` set where `a[l] < b[l]` (one compare and a move-mask with
+/// AVX; the scalar loop elsewhere): compacting the lanes that pass a test
+/// from the mask's set bits costs per passing lane, not per lane.
+#[inline(always)]
+pub fn lt_mask(a: &[f32; 8], b: &[f32; 8]) -> u32 {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::{_mm256_cmp_ps, _mm256_loadu_ps, _mm256_movemask_ps, _CMP_LT_OQ};
+        // SAFETY: AVX is enabled at compile time and both loads read
+        // exactly the eight f32 of a borrowed array.
+        unsafe {
+            let (va, vb) = (_mm256_loadu_ps(a.as_ptr()), _mm256_loadu_ps(b.as_ptr()));
+            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LT_OQ>(va, vb)) as u32
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    {
+        let mut m = 0u32;
+        for l in 0..8 {
+            m |= ((a[l] < b[l]) as u32) << l;
+        }
+        m
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
