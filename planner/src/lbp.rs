@@ -571,10 +571,30 @@ fn sparse_row_dot(cols: &[u16], vals: &[f32], w: &[f32]) -> f64 {
     acc
 }
 
-/// `m += wa · row` (vectorises).
+/// `m += wa · row` (multiply, then add, per element). Written with AVX
+/// intrinsics where available: the compiler's own vectorisation of this
+/// and of [`dot`] used 4-wide registers and shuffles.
 #[inline(always)]
 fn axpy(wa: f32, row: &[f32], m: &mut [f32]) {
-    for (mb, &p) in m.iter_mut().zip(row) {
+    let n = m.len().min(row.len());
+    let (row, m) = (&row[..n], &mut m[..n]);
+    let mut i = 0;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX is enabled at compile time; every load and store
+        // covers elements i..i + 8 with i + 8 <= n, inside both slices.
+        unsafe {
+            let va = _mm256_set1_ps(wa);
+            while i + 8 <= n {
+                let p = _mm256_mul_ps(va, _mm256_loadu_ps(row.as_ptr().add(i)));
+                let y = _mm256_loadu_ps(m.as_ptr().add(i));
+                _mm256_storeu_ps(m.as_mut_ptr().add(i), _mm256_add_ps(y, p));
+                i += 8;
+            }
+        }
+    }
+    for (mb, &p) in m[i..].iter_mut().zip(&row[i..]) {
         *mb += wa * p;
     }
 }
@@ -674,22 +694,43 @@ fn compute_pair(
     )
 }
 
-/// Dot product with eight independent accumulators (vectorises; the
-/// summation order is fixed, so results do not depend on threads).
+/// Dot product with eight independent accumulators (lane l sums the
+/// products of elements 8i + l; the summation order is fixed, so results
+/// do not depend on threads), with AVX intrinsics where available.
 #[inline]
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
+    let full = n - n % 8;
     let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX is enabled at compile time; every load covers
+        // elements i..i + 8 with i + 8 <= full <= n, inside both slices, and
+        // the store writes the eight f32 of `acc`.
+        unsafe {
+            let mut v = _mm256_setzero_ps();
+            let mut i = 0;
+            while i < full {
+                let p = _mm256_mul_ps(
+                    _mm256_loadu_ps(a.as_ptr().add(i)),
+                    _mm256_loadu_ps(b.as_ptr().add(i)),
+                );
+                v = _mm256_add_ps(v, p);
+                i += 8;
+            }
+            _mm256_storeu_ps(acc.as_mut_ptr(), v);
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    for (x, y) in a[..full].chunks_exact(8).zip(b[..full].chunks_exact(8)) {
         for l in 0..8 {
             acc[l] += x[l] * y[l];
         }
     }
     let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
-    for (x, y) in ra.iter().zip(rb) {
+    for (x, y) in a[full..].iter().zip(&b[full..]) {
         s += x * y;
     }
     s
