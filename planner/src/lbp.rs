@@ -221,11 +221,11 @@ pub struct LbpProblem<'a> {
 pub struct SparseFactors {
     /// Per edge: offset of its K + 1 row pointers in `rowptr`, if sparse.
     pub index: Vec<Option<usize>>,
-    /// Row pointers.
+    /// Row pointers (slot of K + 1 per edge; absolute positions in `col`).
     pub rowptr: Vec<u32>,
-    /// Columns.
+    /// Columns (slot of K²/16 per edge).
     pub col: Vec<u16>,
-    /// Values `ψ` at the non-zeros of `ψ − 1`.
+    /// Values `ψ` at the non-zeros of `ψ − 1` (slot of K²/16 per edge).
     pub val: Vec<f32>,
     /// Per edge: stored sparse (scratch of `build`).
     sparse: Vec<bool>,
@@ -238,7 +238,7 @@ impl SparseFactors {
     /// scalar sparse product loses to the 8-wide dense one above ~8 %
     /// density, on the N = 32 bench scene 1/16 beat 1/3 by 1.4×); the others
     /// get a dense ψ = e^{−(E − min E)} in `psi` (slot e).
-    /// Dense edges are filled in parallel on `pool`.
+    /// All edges are filled in parallel on `pool`, each into fixed slots.
     pub fn build(
         &mut self,
         energy: &[f32],
@@ -247,17 +247,47 @@ impl SparseFactors {
         psi: &mut [f32],
         pool: Option<&rayon::ThreadPool>,
     ) {
-        self.index.clear();
-        self.rowptr.clear();
-        self.col.clear();
-        self.val.clear();
         let kk = k * k;
+        // Every edge has fixed CSR slots (K + 1 row pointers, at most
+        // K²/16 non-zeros, the sparse criterion), so sparse edges are
+        // filled in parallel too. Grow only: every slot of a sparse edge is
+        // written before it is read and other slots are never read.
+        let cap = (kk / 16).max(1);
+        if self.rowptr.len() < n_edges * (k + 1) {
+            self.rowptr.resize(n_edges * (k + 1), 0);
+        }
+        if self.col.len() < n_edges * cap {
+            self.col.resize(n_edges * cap, 0);
+            self.val.resize(n_edges * cap, 0.0);
+        }
         self.sparse.clear();
         self.sparse.resize(n_edges, false);
-        let dense_edge = |(en, (q, sp)): (&[f32], (&mut [f32], &mut bool))| {
+        type Slots<'s> = (
+            &'s mut [f32],
+            (
+                (&'s mut [u32], (&'s mut [u16], &'s mut [f32])),
+                &'s mut bool,
+            ),
+        );
+        let edge = |(e, (en, (q, ((rp, (col, val)), sp)))): (usize, (&[f32], Slots<'_>))| {
             let (mn, nnz) = min_and_nonzeros(en);
             *sp = mn == 0.0 && nnz * 16 <= kk;
-            if !*sp {
+            if *sp {
+                let base = e * cap;
+                let mut n = 0;
+                for a in 0..k {
+                    rp[a] = (base + n) as u32;
+                    for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
+                        if x > 0.0 {
+                            col[n] = b as u16;
+                            let v = fast_exp(-x);
+                            val[n] = if v < PSI_FLOOR { 0.0 } else { v };
+                            n += 1;
+                        }
+                    }
+                }
+                rp[k] = (base + n) as u32;
+            } else {
                 for (q, &x) in q.iter_mut().zip(en) {
                     // Flushed below PSI_FLOOR: products of such entries are
                     // subnormal, which costs ~100x per operation on x86.
@@ -267,36 +297,42 @@ impl SparseFactors {
             }
         };
         let (energy, psi) = (&energy[..n_edges * kk], &mut psi[..n_edges * kk]);
+        let rowptr = &mut self.rowptr[..n_edges * (k + 1)];
+        let (col, val) = (
+            &mut self.col[..n_edges * cap],
+            &mut self.val[..n_edges * cap],
+        );
         match pool {
             Some(pool) if n_edges > 1 => pool.install(|| {
                 energy
                     .par_chunks(kk)
-                    .zip(psi.par_chunks_mut(kk).zip(self.sparse.par_iter_mut()))
-                    .for_each(dense_edge)
+                    .zip(
+                        psi.par_chunks_mut(kk).zip(
+                            rowptr
+                                .par_chunks_mut(k + 1)
+                                .zip(col.par_chunks_mut(cap).zip(val.par_chunks_mut(cap)))
+                                .zip(self.sparse.par_iter_mut()),
+                        ),
+                    )
+                    .enumerate()
+                    .for_each(edge)
             }),
             _ => energy
                 .chunks(kk)
-                .zip(psi.chunks_mut(kk).zip(self.sparse.iter_mut()))
-                .for_each(dense_edge),
+                .zip(
+                    psi.chunks_mut(kk).zip(
+                        rowptr
+                            .chunks_mut(k + 1)
+                            .zip(col.chunks_mut(cap).zip(val.chunks_mut(cap)))
+                            .zip(self.sparse.iter_mut()),
+                    ),
+                )
+                .enumerate()
+                .for_each(edge),
         }
+        self.index.clear();
         for e in 0..n_edges {
-            if !self.sparse[e] {
-                self.index.push(None);
-                continue;
-            }
-            let en = &energy[e * kk..(e + 1) * kk];
-            self.index.push(Some(self.rowptr.len()));
-            for a in 0..k {
-                self.rowptr.push(self.col.len() as u32);
-                for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
-                    if x > 0.0 {
-                        self.col.push(b as u16);
-                        let v = fast_exp(-x);
-                        self.val.push(if v < PSI_FLOOR { 0.0 } else { v });
-                    }
-                }
-            }
-            self.rowptr.push(self.col.len() as u32);
+            self.index.push(self.sparse[e].then_some(e * (k + 1)));
         }
     }
 }
