@@ -221,11 +221,11 @@ pub struct LbpProblem<'a> {
 pub struct SparseFactors {
     /// Per edge: offset of its K + 1 row pointers in `rowptr`, if sparse.
     pub index: Vec<Option<usize>>,
-    /// Row pointers.
+    /// Row pointers (slot of K + 1 per edge; absolute positions in `col`).
     pub rowptr: Vec<u32>,
-    /// Columns.
+    /// Columns (slot of K²/16 per edge).
     pub col: Vec<u16>,
-    /// Values `ψ` at the non-zeros of `ψ − 1`.
+    /// Values `ψ` at the non-zeros of `ψ − 1` (slot of K²/16 per edge).
     pub val: Vec<f32>,
     /// Per edge: stored sparse (scratch of `build`).
     sparse: Vec<bool>,
@@ -238,7 +238,7 @@ impl SparseFactors {
     /// scalar sparse product loses to the 8-wide dense one above ~8 %
     /// density, on the N = 32 bench scene 1/16 beat 1/3 by 1.4×); the others
     /// get a dense ψ = e^{−(E − min E)} in `psi` (slot e).
-    /// Dense edges are filled in parallel on `pool`.
+    /// All edges are filled in parallel on `pool`, each into fixed slots.
     pub fn build(
         &mut self,
         energy: &[f32],
@@ -247,17 +247,47 @@ impl SparseFactors {
         psi: &mut [f32],
         pool: Option<&rayon::ThreadPool>,
     ) {
-        self.index.clear();
-        self.rowptr.clear();
-        self.col.clear();
-        self.val.clear();
         let kk = k * k;
+        // Every edge has fixed CSR slots (K + 1 row pointers, at most
+        // K²/16 non-zeros, the sparse criterion), so sparse edges are
+        // filled in parallel too. Grow only: every slot of a sparse edge is
+        // written before it is read and other slots are never read.
+        let cap = (kk / 16).max(1);
+        if self.rowptr.len() < n_edges * (k + 1) {
+            self.rowptr.resize(n_edges * (k + 1), 0);
+        }
+        if self.col.len() < n_edges * cap {
+            self.col.resize(n_edges * cap, 0);
+            self.val.resize(n_edges * cap, 0.0);
+        }
         self.sparse.clear();
         self.sparse.resize(n_edges, false);
-        let dense_edge = |(en, (q, sp)): (&[f32], (&mut [f32], &mut bool))| {
+        type Slots<'s> = (
+            &'s mut [f32],
+            (
+                (&'s mut [u32], (&'s mut [u16], &'s mut [f32])),
+                &'s mut bool,
+            ),
+        );
+        let edge = |(e, (en, (q, ((rp, (col, val)), sp)))): (usize, (&[f32], Slots<'_>))| {
             let (mn, nnz) = min_and_nonzeros(en);
             *sp = mn == 0.0 && nnz * 16 <= kk;
-            if !*sp {
+            if *sp {
+                let base = e * cap;
+                let mut n = 0;
+                for a in 0..k {
+                    rp[a] = (base + n) as u32;
+                    for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
+                        if x > 0.0 {
+                            col[n] = b as u16;
+                            let v = fast_exp(-x);
+                            val[n] = if v < PSI_FLOOR { 0.0 } else { v };
+                            n += 1;
+                        }
+                    }
+                }
+                rp[k] = (base + n) as u32;
+            } else {
                 for (q, &x) in q.iter_mut().zip(en) {
                     // Flushed below PSI_FLOOR: products of such entries are
                     // subnormal, which costs ~100x per operation on x86.
@@ -267,36 +297,42 @@ impl SparseFactors {
             }
         };
         let (energy, psi) = (&energy[..n_edges * kk], &mut psi[..n_edges * kk]);
+        let rowptr = &mut self.rowptr[..n_edges * (k + 1)];
+        let (col, val) = (
+            &mut self.col[..n_edges * cap],
+            &mut self.val[..n_edges * cap],
+        );
         match pool {
             Some(pool) if n_edges > 1 => pool.install(|| {
                 energy
                     .par_chunks(kk)
-                    .zip(psi.par_chunks_mut(kk).zip(self.sparse.par_iter_mut()))
-                    .for_each(dense_edge)
+                    .zip(
+                        psi.par_chunks_mut(kk).zip(
+                            rowptr
+                                .par_chunks_mut(k + 1)
+                                .zip(col.par_chunks_mut(cap).zip(val.par_chunks_mut(cap)))
+                                .zip(self.sparse.par_iter_mut()),
+                        ),
+                    )
+                    .enumerate()
+                    .for_each(edge)
             }),
             _ => energy
                 .chunks(kk)
-                .zip(psi.chunks_mut(kk).zip(self.sparse.iter_mut()))
-                .for_each(dense_edge),
+                .zip(
+                    psi.chunks_mut(kk).zip(
+                        rowptr
+                            .chunks_mut(k + 1)
+                            .zip(col.chunks_mut(cap).zip(val.chunks_mut(cap)))
+                            .zip(self.sparse.iter_mut()),
+                    ),
+                )
+                .enumerate()
+                .for_each(edge),
         }
+        self.index.clear();
         for e in 0..n_edges {
-            if !self.sparse[e] {
-                self.index.push(None);
-                continue;
-            }
-            let en = &energy[e * kk..(e + 1) * kk];
-            self.index.push(Some(self.rowptr.len()));
-            for a in 0..k {
-                self.rowptr.push(self.col.len() as u32);
-                for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
-                    if x > 0.0 {
-                        self.col.push(b as u16);
-                        let v = fast_exp(-x);
-                        self.val.push(if v < PSI_FLOOR { 0.0 } else { v });
-                    }
-                }
-            }
-            self.rowptr.push(self.col.len() as u32);
+            self.index.push(self.sparse[e].then_some(e * (k + 1)));
         }
     }
 }
@@ -323,27 +359,48 @@ fn min_and_nonzeros(en: &[f32]) -> (f32, usize) {
     (m, n)
 }
 
-/// Scratch of one message computation (len K each).
+/// Scratch of one direction of a message computation (len K each): the
+/// source weights, their live list and the raw message.
 #[derive(Debug, Clone, Default)]
-pub struct MsgScratch {
+struct DirScratch {
     lw: Vec<f32>,
     w: Vec<f32>,
     m: Vec<f32>,
     m64: Vec<f64>,
+    /// The samples with weight above [`W_SKIP`], increasing: `live[..n_live]`.
     live: Vec<u16>,
+    n_live: usize,
+}
+
+impl DirScratch {
+    fn new(k: usize) -> DirScratch {
+        DirScratch {
+            lw: vec![0.0; k],
+            w: vec![0.0; k],
+            m: vec![0.0; k],
+            m64: vec![0.0; k],
+            live: vec![0; k],
+            n_live: 0,
+        }
+    }
+}
+
+/// Scratch of one message computation, or of both directions of one edge
+/// at once (len K each).
+#[derive(Debug, Clone, Default)]
+pub struct MsgScratch {
+    dirs: [DirScratch; 2],
     out: Vec<f32>,
+    out2: Vec<f32>,
 }
 
 impl MsgScratch {
     /// Storage for K samples.
     pub fn new(k: usize) -> MsgScratch {
         MsgScratch {
-            lw: vec![0.0; k],
-            w: vec![0.0; k],
-            m: vec![0.0; k],
-            m64: vec![0.0; k],
-            live: Vec::with_capacity(k),
+            dirs: [DirScratch::new(k), DirScratch::new(k)],
             out: vec![0.0; k],
+            out2: vec![0.0; k],
         }
     }
 }
@@ -384,22 +441,15 @@ impl<'a> MsgView<'a> {
     }
 }
 
-/// Computes directed message `d` from the current messages `logm` into
-/// `out` (normalised log domain) with log-damping `alpha` toward `old`;
-/// returns the residual max |m_new − m_old| of the normalised message.
-fn compute_message(
-    pb: &LbpProblem<'_>,
-    logm: &MsgView<'_>,
-    d: usize,
-    alpha: f32,
-    sc: &mut MsgScratch,
-    out: &mut [f32],
-) -> f32 {
+/// Source weights of directed message `d` into `ds`: `w(a) ∝ φ_u(a)
+/// Π_{in u except the reverse} m(a)`, scaled to max 1, entries at most
+/// [`W_SKIP`] set to 0, and the list of the others (`live`).
+fn source_weights(pb: &LbpProblem<'_>, logm: &MsgView<'_>, d: usize, ds: &mut DirScratch) {
     let k = pb.k;
     let edges = &pb.graph.edges;
     let u = msg_from(edges, d);
     let rev = d ^ 1;
-    let lw = &mut sc.lw[..k];
+    let lw = &mut ds.lw[..k];
     for (l, &un) in lw.iter_mut().zip(&pb.unary[u * k..(u + 1) * k]) {
         *l = -un;
     }
@@ -412,33 +462,61 @@ fn compute_message(
         }
     }
     let mx = max_of(lw);
-    let w = &mut sc.w[..k];
+    let w = &mut ds.w[..k];
     for (wv, &l) in w.iter_mut().zip(lw.iter()) {
         // Weights below W_SKIP are dropped everywhere (and would make
         // subnormal products in the dense kernels).
         let v = fast_exp(l - mx);
         *wv = if v > W_SKIP { v } else { 0.0 };
     }
-    let e = d / 2;
-    let m = &mut sc.m[..k];
     // Weights below W_SKIP (relative to the largest, which is 1) change the
     // message by less than K·W_SKIP relative: skip them.
-    sc.live.clear();
-    for (i, &wv) in w.iter().enumerate() {
-        if wv > W_SKIP {
-            sc.live.push(i as u16);
+    // Compacted eight at a time from a comparison mask.
+    let live = &mut ds.live[..k];
+    let mut n = 0;
+    let chunks = w.chunks_exact(8);
+    let rest = chunks.remainder();
+    for (blk, c) in chunks.enumerate() {
+        let mut msk = crate::math::lt_mask(&[W_SKIP; 8], c.try_into().unwrap());
+        while msk != 0 {
+            live[n] = (blk * 8 + msk.trailing_zeros() as usize) as u16;
+            n += 1;
+            msk &= msk - 1;
         }
     }
+    for (i, &wv) in rest.iter().enumerate() {
+        live[n] = (k - rest.len() + i) as u16;
+        n += (wv > W_SKIP) as usize;
+    }
+    ds.n_live = n;
+}
+
+/// `Σ w` over the live samples in f64 (the exact part of a sparse factor's
+/// message, which cancels against the sparse part).
+fn live_sum(ds: &DirScratch) -> f64 {
+    ds.live[..ds.n_live]
+        .iter()
+        .map(|&a| ds.w[a as usize] as f64)
+        .sum()
+}
+
+/// The raw message of `d` (from the weights in `ds`) into `ds.m`.
+fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch) {
+    let k = pb.k;
+    let e = d / 2;
+    let w = &ds.w[..k];
+    let m = &mut ds.m[..k];
     if let Some(base) = pb.sparse[e] {
         // ψ = 1 + (ψ − 1) with ψ − 1 sparse: m = Σw + sparse product. The
         // sum cancels (to 0 where every live sample collides), so it is
         // accumulated in f64 from ψ stored with full relative precision.
         let rp = &pb.sp_rowptr[base..base + k + 1];
-        let m64 = &mut sc.m64[..k];
+        let m64 = &mut ds.m64[..k];
         m64.fill(0.0);
-        let w_sum: f64 = sc.live.iter().map(|&a| w[a as usize] as f64).sum();
+        let live = &ds.live[..ds.n_live];
+        let w_sum: f64 = live.iter().map(|&a| w[a as usize] as f64).sum();
         if d & 1 == 0 {
-            for &a in &sc.live {
+            for &a in live {
                 let a = a as usize;
                 let wa = w[a] as f64;
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
@@ -449,11 +527,7 @@ fn compute_message(
         } else {
             for (a, ma) in m64.iter_mut().enumerate() {
                 let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
-                let mut acc = 0.0f64;
-                for (&b, &v) in pb.sp_col[s0..s1].iter().zip(&pb.sp_val[s0..s1]) {
-                    acc += (v as f64 - 1.0) * w[b as usize] as f64;
-                }
-                *ma = acc;
+                *ma = sparse_row_dot(&pb.sp_col[s0..s1], &pb.sp_val[s0..s1], w);
             }
         }
         for (mv, &x) in m.iter_mut().zip(m64.iter()) {
@@ -463,32 +537,126 @@ fn compute_message(
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         // i → j: m(b) = Σ_a w(a) ψ(a, b).
         m.fill(0.0);
-        for &a in &sc.live {
+        for &a in &ds.live[..ds.n_live] {
             let a = a as usize;
-            let wa = w[a];
-            let row = &psi[a * k..(a + 1) * k];
-            for (mb, &p) in m.iter_mut().zip(row) {
-                *mb += wa * p;
-            }
-        }
-    } else if sc.live.len() * 2 > k {
-        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
-        // j → i: m(a) = Σ_b ψ(a, b) w(b), dense.
-        for (a, ma) in m.iter_mut().enumerate() {
-            *ma = dot(&psi[a * k..(a + 1) * k], w);
+            axpy(w[a], &psi[a * k..(a + 1) * k], m);
         }
     } else {
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
-        // j → i over the few live b only.
+        // j → i: m(a) = Σ_b ψ(a, b) w(b), dense or over the few live b.
+        let live = &ds.live[..ds.n_live];
+        let gather = live.len() * 2 <= k;
         for (a, ma) in m.iter_mut().enumerate() {
-            let row = &psi[a * k..(a + 1) * k];
-            *ma = sc
-                .live
-                .iter()
-                .map(|&b| row[b as usize] * w[b as usize])
-                .sum();
+            *ma = row_dot(&psi[a * k..(a + 1) * k], w, live, gather);
         }
     }
+}
+
+/// Both raw messages of edge `e` (`i → j` from `d0`, `j → i` from `d1`)
+/// in one pass over its factor, so each row of ψ is read once for both
+/// (the sweep is memory-bound). Every output is computed with exactly the
+/// operations, in the same order, of [`message_kernel`].
+fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1: &mut DirScratch) {
+    let k = pb.k;
+    let (w0, w1) = (&d0.w[..k], &d1.w[..k]);
+    if let Some(base) = pb.sparse[e] {
+        let rp = &pb.sp_rowptr[base..base + k + 1];
+        let (m0, m1) = (&mut d0.m64[..k], &mut d1.m64[..k]);
+        m0.fill(0.0);
+        for (a, ma) in m1.iter_mut().enumerate() {
+            let (s0, s1) = (rp[a] as usize, rp[a + 1] as usize);
+            let (cols, vals) = (&pb.sp_col[s0..s1], &pb.sp_val[s0..s1]);
+            *ma = sparse_row_dot(cols, vals, w1);
+            if w0[a] > W_SKIP {
+                let wa = w0[a] as f64;
+                for (&b, &v) in cols.iter().zip(vals) {
+                    m0[b as usize] += wa * (v as f64 - 1.0);
+                }
+            }
+        }
+        for ds in [d0, d1] {
+            let w_sum = live_sum(ds);
+            for (mv, &x) in ds.m[..k].iter_mut().zip(ds.m64[..k].iter()) {
+                *mv = (w_sum + x).max(0.0) as f32;
+            }
+        }
+    } else {
+        let psi = &pb.psi[e * k * k..(e + 1) * k * k];
+        let (m0, m1) = (&mut d0.m[..k], &mut d1.m[..k]);
+        m0.fill(0.0);
+        let live1 = &d1.live[..d1.n_live];
+        let gather = live1.len() * 2 <= k;
+        for (a, ma) in m1.iter_mut().enumerate() {
+            let row = &psi[a * k..(a + 1) * k];
+            *ma = row_dot(row, w1, live1, gather);
+            // `live` of d0 is exactly the samples with w0 > W_SKIP, in order.
+            if w0[a] > W_SKIP {
+                axpy(w0[a], row, m0);
+            }
+        }
+    }
+}
+
+/// `Σ (ψ − 1) w` over one sparse row, in f64.
+#[inline(always)]
+fn sparse_row_dot(cols: &[u16], vals: &[f32], w: &[f32]) -> f64 {
+    let mut acc = 0.0f64;
+    for (&b, &v) in cols.iter().zip(vals) {
+        acc += (v as f64 - 1.0) * w[b as usize] as f64;
+    }
+    acc
+}
+
+/// `m += wa · row` (multiply, then add, per element). Written with AVX
+/// intrinsics where available: the compiler's own vectorisation of this
+/// and of [`dot`] used 4-wide registers and shuffles.
+#[inline(always)]
+fn axpy(wa: f32, row: &[f32], m: &mut [f32]) {
+    let n = m.len().min(row.len());
+    let (row, m) = (&row[..n], &mut m[..n]);
+    let mut i = 0;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX is enabled at compile time; every load and store
+        // covers elements i..i + 8 with i + 8 <= n, inside both slices.
+        unsafe {
+            let va = _mm256_set1_ps(wa);
+            while i + 8 <= n {
+                let p = _mm256_mul_ps(va, _mm256_loadu_ps(row.as_ptr().add(i)));
+                let y = _mm256_loadu_ps(m.as_ptr().add(i));
+                _mm256_storeu_ps(m.as_mut_ptr().add(i), _mm256_add_ps(y, p));
+                i += 8;
+            }
+        }
+    }
+    for (mb, &p) in m[i..].iter_mut().zip(&row[i..]) {
+        *mb += wa * p;
+    }
+}
+
+/// `Σ_b row(b) w(b)`: dense, or over the `live` b only when `gather`.
+#[inline(always)]
+fn row_dot(row: &[f32], w: &[f32], live: &[u16], gather: bool) -> f32 {
+    if gather {
+        live.iter().map(|&b| row[b as usize] * w[b as usize]).sum()
+    } else {
+        dot(row, w)
+    }
+}
+
+/// Normalises the raw message in `ds.m` into `out` (log domain) with
+/// log-damping `alpha` toward the old message `d`; returns the residual
+/// max |m_new − m_old| of the normalised message.
+fn finish_message(
+    logm: &MsgView<'_>,
+    d: usize,
+    alpha: f32,
+    ds: &mut DirScratch,
+    out: &mut [f32],
+) -> f32 {
+    let k = out.len();
+    let m = &mut ds.m[..k];
     let mut s: f32 = m.iter().sum();
     if !(s > 0.0 && s.is_finite()) {
         // Nothing survives (all weights or factors zero): uniform.
@@ -499,7 +667,7 @@ fn compute_message(
     let old = logm.get(d);
     // Separate branch-free loops so each vectorises: normalise, residual
     // against the old message, log, damping.
-    let lw = &mut sc.lw[..k];
+    let lw = &mut ds.lw[..k];
     for ((mv, &ol), r) in m.iter_mut().zip(old).zip(lw.iter_mut()) {
         *mv *= inv;
         *r = (*mv - fast_exp(ol)).abs();
@@ -521,22 +689,84 @@ fn compute_message(
     residual
 }
 
-/// Dot product with eight independent accumulators (vectorises; the
-/// summation order is fixed, so results do not depend on threads).
+/// Computes directed message `d` from the current messages `logm` into
+/// `out` (normalised log domain) with log-damping `alpha` toward `old`;
+/// returns the residual max |m_new − m_old| of the normalised message.
+fn compute_message(
+    pb: &LbpProblem<'_>,
+    logm: &MsgView<'_>,
+    d: usize,
+    alpha: f32,
+    sc: &mut MsgScratch,
+    out: &mut [f32],
+) -> f32 {
+    let ds = &mut sc.dirs[0];
+    source_weights(pb, logm, d, ds);
+    message_kernel(pb, d, ds);
+    finish_message(logm, d, alpha, ds, &mut out[..pb.k])
+}
+
+/// Computes both messages of edge `e` (`2e` into `out0`, `2e + 1` into
+/// `out1`) from the same current messages, reading the factor once;
+/// identical to two [`compute_message`] calls (neither reads the other).
+/// Returns both residuals.
+fn compute_pair(
+    pb: &LbpProblem<'_>,
+    logm: &MsgView<'_>,
+    e: usize,
+    alpha: f32,
+    sc: &mut MsgScratch,
+    out0: &mut [f32],
+    out1: &mut [f32],
+) -> (f32, f32) {
+    let k = pb.k;
+    let [d0, d1] = &mut sc.dirs;
+    source_weights(pb, logm, 2 * e, d0);
+    source_weights(pb, logm, 2 * e + 1, d1);
+    pair_kernel(pb, e, d0, d1);
+    (
+        finish_message(logm, 2 * e, alpha, d0, &mut out0[..k]),
+        finish_message(logm, 2 * e + 1, alpha, d1, &mut out1[..k]),
+    )
+}
+
+/// Dot product with eight independent accumulators (lane l sums the
+/// products of elements 8i + l; the summation order is fixed, so results
+/// do not depend on threads), with AVX intrinsics where available.
 #[inline]
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
+    let full = n - n % 8;
     let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX is enabled at compile time; every load covers
+        // elements i..i + 8 with i + 8 <= full <= n, inside both slices, and
+        // the store writes the eight f32 of `acc`.
+        unsafe {
+            let mut v = _mm256_setzero_ps();
+            let mut i = 0;
+            while i < full {
+                let p = _mm256_mul_ps(
+                    _mm256_loadu_ps(a.as_ptr().add(i)),
+                    _mm256_loadu_ps(b.as_ptr().add(i)),
+                );
+                v = _mm256_add_ps(v, p);
+                i += 8;
+            }
+            _mm256_storeu_ps(acc.as_mut_ptr(), v);
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    for (x, y) in a[..full].chunks_exact(8).zip(b[..full].chunks_exact(8)) {
         for l in 0..8 {
             acc[l] += x[l] * y[l];
         }
     }
     let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
-    for (x, y) in ra.iter().zip(rb) {
+    for (x, y) in a[full..].iter().zip(&b[full..]) {
         s += x * y;
     }
     s
@@ -585,31 +815,38 @@ pub fn flood_iteration(
     match pool {
         Some(pool) if n_msgs >= 8 => {
             let threads = scratch.len().max(1);
-            let per = n_msgs.div_ceil(threads);
+            // Whole edges per chunk: both messages of an edge in one pass.
+            let per = 2 * (n_msgs / 2).div_ceil(threads);
             pool.install(|| {
                 next.par_chunks_mut(per * k)
                     .zip(scratch.par_iter_mut())
                     .enumerate()
-                    .map(|(ci, (chunk, sc))| {
-                        let mut r: f32 = 0.0;
-                        for (off, out) in chunk.chunks_mut(k).enumerate() {
-                            let d = ci * per + off;
-                            r = r.max(compute_message(pb, &view, d, alpha, sc, out));
-                        }
-                        r
-                    })
+                    .map(|(ci, (chunk, sc))| flood_edges(pb, &view, ci * per / 2, chunk, alpha, sc))
                     .reduce(|| 0.0f32, f32::max)
             })
         }
-        _ => {
-            let sc = &mut scratch[0];
-            let mut r: f32 = 0.0;
-            for (d, out) in next.chunks_mut(k).enumerate() {
-                r = r.max(compute_message(pb, &view, d, alpha, sc, out));
-            }
-            r
-        }
+        _ => flood_edges(pb, &view, 0, next, alpha, &mut scratch[0]),
     }
+}
+
+/// Both messages of the edges from `e0` on into `chunk` (two messages per
+/// edge); returns their max residual.
+fn flood_edges(
+    pb: &LbpProblem<'_>,
+    view: &MsgView<'_>,
+    e0: usize,
+    chunk: &mut [f32],
+    alpha: f32,
+    sc: &mut MsgScratch,
+) -> f32 {
+    let k = pb.k;
+    let mut r: f32 = 0.0;
+    for (off, pair) in chunk.chunks_mut(2 * k).enumerate() {
+        let (o0, o1) = pair.split_at_mut(k);
+        let (r0, r1) = compute_pair(pb, view, e0 + off, alpha, sc, o0, o1);
+        r = r.max(r0).max(r1);
+    }
+    r
 }
 
 /// Residual bookkeeping of the lazy sweep: a message is recomputed only
@@ -687,16 +924,25 @@ fn sweep_block(
     let k = pb.k;
     let edges = &pb.graph.edges;
     let mut out = std::mem::take(&mut sc.out);
+    let mut out2 = std::mem::take(&mut sc.out2);
     let mut r: f32 = 0.0;
-    for d in lo..hi {
+    // Whether message d must be recomputed (accumulates its input change).
+    let needed = |d: usize, res: &[f32], acc: &mut [f32]| {
         let (u, v) = (msg_from(edges, d), msg_to(edges, d));
         let pc = prev[u];
         let input = if pc.1 as usize == v { pc.2 } else { pc.0 };
         let i = d - lo;
         acc[i] += input;
-        if res[i] < still && acc[i] < still {
-            continue;
-        }
+        !(res[i] < still && acc[i] < still)
+    };
+    let mut d = lo;
+    while d < hi {
+        // Both messages of an edge are consecutive ids and neither reads
+        // the other, so when both move they are computed in one pass over
+        // the factor, with the same result as one after the other.
+        let pair = d & 1 == 0 && d + 1 < hi;
+        let n0 = needed(d, res, acc);
+        let n1 = pair && needed(d + 1, res, acc);
         let view = MsgView {
             own: region,
             own_lo: lo,
@@ -704,14 +950,35 @@ fn sweep_block(
             rest: snap,
             k,
         };
-        let rd = compute_message(pb, &view, d, alpha, sc, &mut out[..k]);
-        region[i * k..(i + 1) * k].copy_from_slice(&out[..k]);
-        res[i] = rd;
-        acc[i] = 0.0;
-        note_change(&mut next[v], rd, u);
-        r = r.max(rd);
+        let (r0, r1) = match (n0, n1) {
+            (true, true) => {
+                let (a, b) = compute_pair(pb, &view, d / 2, alpha, sc, &mut out, &mut out2);
+                (Some(a), Some(b))
+            }
+            (true, false) => (
+                Some(compute_message(pb, &view, d, alpha, sc, &mut out)),
+                None,
+            ),
+            (false, true) => {
+                let b = compute_message(pb, &view, d + 1, alpha, sc, &mut out2);
+                (None, Some(b))
+            }
+            (false, false) => (None, None),
+        };
+        for (dd, rd, o) in [(d, r0, &out), (d + 1, r1, &out2)] {
+            let Some(rd) = rd else { continue };
+            let i = dd - lo;
+            region[i * k..(i + 1) * k].copy_from_slice(&o[..k]);
+            res[i] = rd;
+            acc[i] = 0.0;
+            let (u, v) = (msg_from(edges, dd), msg_to(edges, dd));
+            note_change(&mut next[v], rd, u);
+            r = r.max(rd);
+        }
+        d += if pair { 2 } else { 1 };
     }
     sc.out = out;
+    sc.out2 = out2;
     r
 }
 
