@@ -554,7 +554,7 @@ fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch) {
 
 /// Both raw messages of edge `e` (`i → j` from `d0`, `j → i` from `d1`)
 /// in one pass over its factor, so each row of ψ is read once for both
-/// (the sweep is memory-bound). Every output is computed with exactly the
+/// (half the factor reads). Every output is computed with exactly the
 /// operations, in the same order, of [`message_kernel`].
 fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1: &mut DirScratch) {
     let k = pb.k;
