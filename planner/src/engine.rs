@@ -648,7 +648,7 @@ impl Engine {
         }
         ws.reacts.clear();
         ws.reacts.resize(ws.n_ego_edges * k, true);
-        if p.rear_blind && p.mode == mode::REACTIVE {
+        if p.rear_blind {
             for e in 0..ws.n_ego_edges {
                 let j = ws.graph.edges[e].j;
                 let (ego, actor) = (ws.samples.node(0), ws.samples.node(j));

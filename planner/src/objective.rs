@@ -256,15 +256,23 @@ pub fn set_weights(log_b0: &[f32], sets: &[u16], k: usize, kc: usize, out: &mut 
 mod tests {
     use super::*;
 
+    /// A 3-candidate, 3-sample edge: p(b|a), E_0i, U_i and the marginal.
+    #[allow(clippy::type_complexity)]
+    fn fixture() -> ([f32; 9], [f32; 9], [f32; 3], [f32; 3]) {
+        (
+            [0.7, 0.2, 0.1, 0.1, 0.8, 0.1, 0.3, 0.3, 0.4],
+            [0.0, 5.0, 100.0, 2.0, 0.0, 1.0, 0.5, 0.5, 0.5],
+            [1.0, 2.0, 3.0],
+            [0.2, 0.5, 0.3],
+        )
+    }
+
     /// Yield doubt mixes the conditional and the marginal: ε = 0 is the
     /// reactive expectation, ε = 1 the non-reactive one, 0.25 in between.
     #[test]
     fn yield_doubt_mixes_conditional_and_marginal() {
         let k = 3;
-        let cond = [0.7, 0.2, 0.1, 0.1, 0.8, 0.1, 0.3, 0.3, 0.4];
-        let energy = [0.0, 5.0, 100.0, 2.0, 0.0, 1.0, 0.5, 0.5, 0.5];
-        let unary_i = [1.0, 2.0, 3.0];
-        let belief = [0.2, 0.5, 0.3];
+        let (cond, energy, unary_i, belief) = fixture();
         let zero = [0.0; 3];
         let run = |doubt: f32| {
             let mut t = ObjectiveTerms::with_capacity(k);
@@ -293,10 +301,7 @@ mod tests {
     #[test]
     fn rear_blind_candidates_use_the_cavity() {
         let k = 3;
-        let cond = [0.7, 0.2, 0.1, 0.1, 0.8, 0.1, 0.3, 0.3, 0.4];
-        let energy = [0.0, 5.0, 100.0, 2.0, 0.0, 1.0, 0.5, 0.5, 0.5];
-        let unary_i = [1.0, 2.0, 3.0];
-        let belief = [0.2, 0.5, 0.3];
+        let (cond, energy, unary_i, belief) = fixture();
         let cavity = [0.6, 0.3, 0.1];
         let reacts = [true, false, true];
         let zero = [0.0; 3];
