@@ -16,7 +16,7 @@ pub mod validate;
 pub mod wire;
 
 pub use scene::*;
-pub use validate::{field, reason, validate, validate_detailed, Rejection};
+pub use validate::{copy_validated, field, reason, validate, validate_detailed, Rejection};
 pub use wire::*;
 
 /// CLOCK_MONOTONIC now, in nanoseconds (the time base of stamps and deadlines).

@@ -845,6 +845,80 @@ pub fn validate(s: &SceneSnapshot) -> Check {
     Ok(())
 }
 
+/// How many actors ahead [`copy_validated`] asks for the source's lines.
+const PREFETCH_AHEAD: usize = 8;
+
+/// Hints the cache lines of `actors[i]` into L1; nothing where there is no
+/// prefetch instruction or `i` is past the end.
+#[inline(always)]
+fn prefetch_actor(actors: &[AgentState; MAX_ACTORS], i: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(a) = actors.get(i) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let p = (a as *const AgentState).cast::<i8>();
+        for line in 0..std::mem::size_of::<AgentState>().div_ceil(64) {
+            // SAFETY: a prefetch is only a hint: it never faults and
+            // changes nothing the program can observe; `p` points into
+            // `actors`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (actors, i);
+}
+
+/// Copies the untrusted snapshot `src` (e.g. in shared memory a peer can
+/// still write) into private memory `dst` and validates the copy, in one
+/// pass: the verdict is [`validate`]`(dst)`'s.
+///
+/// Why one pass: a request just written on another core is cross-core
+/// cache traffic, and copying an item then checking it from `dst` while the
+/// next item's lines are in flight hides most of the checks behind the
+/// copy's memory stalls. Reads every byte of `src` at most once (TOCTOU
+/// free: every check reads `dst`); of the counted arrays (actors, lanes,
+/// previous plan) only the entries the copied counts cover, clamped to
+/// capacity. Entries past the counts keep stale values, which nothing reads
+/// (validation and the engine only use counted slices). On a refused header
+/// the rest is not copied.
+pub fn copy_validated(src: &SceneSnapshot, dst: &mut SceneSnapshot) -> Check {
+    dst.header = src.header;
+    validate_header(&dst.header)?;
+    dst.params = src.params;
+    dst.ego = src.ego;
+    let h = dst.header;
+    let stamp = h.stamp_ns;
+    // Counts are within capacity now (the header check), `min` only spares
+    // the bounds checks.
+    let na = (h.num_actors as usize).min(MAX_ACTORS);
+    let mut ok = agent_accepted(&dst.ego, stamp);
+    for i in 0..na {
+        prefetch_actor(&src.actors, i + PREFETCH_AHEAD);
+        dst.actors[i] = src.actors[i];
+        ok &= agent_accepted(&dst.actors[i], stamp);
+    }
+    dst.goal = src.goal;
+    ok &= goal_accepted(&dst.goal);
+    let nl = (h.num_lanes as usize).min(MAX_LANES);
+    for (d, l) in dst.lanes[..nl].iter_mut().zip(&src.lanes[..nl]) {
+        *d = *l;
+        ok &= lane_accepted(d);
+    }
+    dst.obstacles = src.obstacles;
+    let no = (h.num_obstacles as usize).min(MAX_OBSTACLES);
+    ok &= obstacles_accepted(&dst.obstacles[..no]);
+    dst.prev_plan.num_waypoints = src.prev_plan.num_waypoints;
+    dst.prev_plan._pad = src.prev_plan._pad;
+    let nw = (dst.prev_plan.num_waypoints as usize).min(MAX_WAYPOINTS);
+    dst.prev_plan.waypoints[..nw].copy_from_slice(&src.prev_plan.waypoints[..nw]);
+    ok &= prev_plan_accepted(&dst.prev_plan);
+    if ok {
+        validate_params(&dst.params)
+    } else {
+        // Something was refused: the detailed verdict, in field order.
+        validate(dst)
+    }
+}
+
 /// The same verdict as [`validate`] (reason, field, index) from the
 /// detailed checks alone, item by item, without the fast pass: the oracle
 /// of the fast path's tests and the reference of the `validate` bench.

@@ -7,7 +7,8 @@
 //! 1. the daemon sleeps on the request event's listener until a client
 //!    notifies (or `--spin` polls);
 //! 2. every received request is copied once out of shared memory into a
-//!    preallocated queue slot and validated there; invalid → `rejected`,
+//!    preallocated queue slot and validated there, in the same pass
+//!    (`rp_proto::copy_validated`); invalid → `rejected`,
 //!    echo → `echo`, past its deadline → `expired`, queue full →
 //!    `unavailable`, all answered at once; the rest is queued by deadline;
 //! 3. the earliest deadline is planned (for at most `budget_ms` from the
@@ -32,7 +33,7 @@ use iceoryx2_bb_posix::signal::SignalHandler;
 use rp_client::names;
 use rp_planner::Engine;
 use rp_proto::{
-    flags, monotonic_ns, status, stop_reason, timing, validate, PlanResponse, SceneHeader,
+    copy_validated, flags, monotonic_ns, status, stop_reason, timing, PlanResponse, SceneHeader,
     SceneSnapshot,
 };
 use std::collections::HashMap;
@@ -44,6 +45,9 @@ use tracing::{debug, info, warn};
 type ActiveReq = ActiveRequest<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
 type RrServer = Server<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
 
+/// Idle polls between housekeeping rounds in spin mode (a poll is ~0.1 µs,
+/// so stop requests and status periods are seen within ~30 µs).
+const SPIN_HOUSEKEEPING: u32 = 256;
 /// Why the daemon could not start or had to stop.
 #[derive(Debug)]
 pub struct ServeError(pub String);
@@ -349,12 +353,24 @@ impl Daemon {
         let summary_ns = self.cfg.summary_secs * 1_000_000_000;
         let mut next_status = monotonic_ns();
         let mut next_summary = monotonic_ns() + summary_ns;
+        let mut polls = 0u32;
         loop {
             self.intake();
             if let Some(i) = self.queue.pop() {
                 self.answer_queued(i, u64::MAX);
                 self.check_stop();
                 if !self.shutdown {
+                    continue;
+                }
+            }
+            // Spinning, an idle poll is only `intake`: the clock, the
+            // status period and the stop check (a global lock in iceoryx2's
+            // signal handler) come every SPIN_HOUSEKEEPING polls, so a
+            // request arriving is seen sooner.
+            if self.cfg.spin && !self.shutdown {
+                polls = polls.wrapping_add(1);
+                if !polls.is_multiple_of(SPIN_HOUSEKEEPING) {
+                    std::hint::spin_loop();
                     continue;
                 }
             }
@@ -450,8 +466,7 @@ impl Daemon {
             let slot = self.queue.slot_mut(i);
             // The one copy of the request; everything after works on it,
             // never on shared memory.
-            copy_counted(active.payload(), &mut slot.snap);
-            let verdict = validate(&slot.snap);
+            let verdict = copy_validated(active.payload(), &mut slot.snap);
             let validated_ns = monotonic_ns();
             slot.recv_ns = recv_ns;
             slot.validated_ns = validated_ns;
@@ -640,32 +655,6 @@ impl Daemon {
     }
 }
 
-/// Copies the request `src` (in shared memory) into `dst`, reading every
-/// byte at most once: the fixed parts whole, and of the counted arrays
-/// (actors, lanes, previous plan) only the entries the copied counts cover,
-/// clamped to capacity. Entries past the counts keep stale values, which
-/// nothing reads (validation and the engine only use counted slices).
-///
-/// Why: the client has just written the chunk on another core, so the
-/// copy is cross-core cache traffic; a full 20.8 KB copy cost ~2 µs of an
-/// echo round trip, while a small scene uses a few KB of it.
-fn copy_counted(src: &SceneSnapshot, dst: &mut SceneSnapshot) {
-    use rp_proto::{MAX_ACTORS, MAX_LANES, MAX_WAYPOINTS};
-    dst.header = src.header;
-    dst.params = src.params;
-    dst.ego = src.ego;
-    dst.goal = src.goal;
-    dst.obstacles = src.obstacles;
-    let n = (dst.header.num_actors as usize).min(MAX_ACTORS);
-    dst.actors[..n].copy_from_slice(&src.actors[..n]);
-    let n = (dst.header.num_lanes as usize).min(MAX_LANES);
-    dst.lanes[..n].copy_from_slice(&src.lanes[..n]);
-    dst.prev_plan.num_waypoints = src.prev_plan.num_waypoints;
-    dst.prev_plan._pad = src.prev_plan._pad;
-    let n = (dst.prev_plan.num_waypoints as usize).min(MAX_WAYPOINTS);
-    dst.prev_plan.waypoints[..n].copy_from_slice(&src.prev_plan.waypoints[..n]);
-}
-
 /// Loans a response for `active`, lets `fill` write it in place, stamps
 /// `send_ns`, sends it and notifies the client's listener. Returns the send
 /// time, or `None` when loaning or sending failed (client gone).
@@ -699,45 +688,4 @@ fn respond_with(
     }
     notifiers.notify(node, active.origin(), active.is_connected());
     Some(send_ns)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use rp_proto::testscene::highway_scene;
-    use rp_proto::{Scene, FILE_STAMP_NS};
-
-    #[test]
-    fn counted_copy_equals_the_request_on_everything_read() {
-        for n in [0usize, 8, 64] {
-            let mut scene = highway_scene(n, 7);
-            scene.prev_plan = vec![rp_proto::Waypoint::default(); 3];
-            let src = scene.to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1).unwrap();
-            // A slot full of garbage from "earlier requests".
-            let mut dst = SceneSnapshot::new_boxed();
-            // SAFETY: SceneSnapshot is plain numbers, valid for any bytes.
-            unsafe {
-                std::ptr::write_bytes(&mut *dst as *mut SceneSnapshot as *mut u8, 0xff, 1);
-            }
-            copy_counted(&src, &mut dst);
-            assert!(validate(&dst).is_ok(), "n = {n}");
-            assert_eq!(
-                Scene::from_snapshot(&dst).unwrap(),
-                Scene::from_snapshot(&src).unwrap()
-            );
-        }
-    }
-
-    #[test]
-    fn counted_copy_clamps_hostile_counts() {
-        let mut src = highway_scene(2, 1)
-            .to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1)
-            .unwrap();
-        src.header.num_actors = u16::MAX;
-        src.header.num_lanes = u8::MAX;
-        src.prev_plan.num_waypoints = u16::MAX;
-        let mut dst = SceneSnapshot::new_boxed();
-        copy_counted(&src, &mut dst);
-        assert!(validate(&dst).is_err());
-    }
 }

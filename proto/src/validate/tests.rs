@@ -1,5 +1,5 @@
-//! The fast validator against the detailed checks alone (the pre-fast-path
-//! validator, item by item): identical verdicts,
+//! The fast validator and the fused copy-and-validate against the detailed
+//! checks alone (the pre-fast-path validator, item by item): identical verdicts,
 //! including reason, field and index, on systematically and randomly
 //! corrupted snapshots; and every fast predicate agrees with its detailed
 //! check (otherwise a refusal would silently fall to the slow path).
@@ -114,11 +114,62 @@ fn bytes_mut(s: &mut SceneSnapshot) -> &mut [u8] {
     unsafe { std::slice::from_raw_parts_mut((s as *mut SceneSnapshot).cast::<u8>(), SIZE) }
 }
 
-/// The fast validator, the detailed checks and the fast predicates agree.
+/// The bytes of one value (plain data, see [`bytes_mut`]).
+fn bytes_of<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: T is one of the wire types, repr(C) plain data whose every
+    // byte is initialised; the slice covers exactly `v`.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
+}
+
+/// Whether `a` and `b` agree bitwise on everything a validated snapshot's
+/// readers read: the fixed parts and the counted prefixes.
+fn counted_parts_equal(a: &SceneSnapshot, b: &SceneSnapshot) -> bool {
+    let (na, nl) = (a.header.num_actors as usize, a.header.num_lanes as usize);
+    let nw = a.prev_plan.num_waypoints as usize;
+    bytes_of(&a.header) == bytes_of(&b.header)
+        && bytes_of(&a.params) == bytes_of(&b.params)
+        && bytes_of(&a.ego) == bytes_of(&b.ego)
+        && a.actors[..na]
+            .iter()
+            .zip(&b.actors[..na])
+            .all(|(x, y)| bytes_of(x) == bytes_of(y))
+        && bytes_of(&a.goal) == bytes_of(&b.goal)
+        && a.lanes[..nl]
+            .iter()
+            .zip(&b.lanes[..nl])
+            .all(|(x, y)| bytes_of(x) == bytes_of(y))
+        && bytes_of(&a.obstacles) == bytes_of(&b.obstacles)
+        && a.prev_plan.num_waypoints == b.prev_plan.num_waypoints
+        && a.prev_plan.waypoints[..nw]
+            .iter()
+            .zip(&b.prev_plan.waypoints[..nw])
+            .all(|(x, y)| bytes_of(x) == bytes_of(y))
+}
+
+thread_local! {
+    /// The private copy [`copy_validated`] writes, as a daemon queue slot:
+    /// 0xff garbage at first, then whatever the previous check left.
+    static SLOT: std::cell::RefCell<Box<SceneSnapshot>> = std::cell::RefCell::new({
+        let mut d = SceneSnapshot::new_boxed();
+        bytes_mut(&mut d).fill(0xff);
+        d
+    });
+}
+
+/// The fast validator, the fused copy-and-validate, the detailed checks and
+/// the fast predicates agree; an accepted copy equals the source on
+/// everything counted.
 fn check(s: &SceneSnapshot) -> Result<(), TestCaseError> {
     let new = validate(s);
     let old = super::validate_detailed(s);
     prop_assert_eq!(new, old);
+    let (copied, equal) = SLOT.with(|d| {
+        let mut d = d.borrow_mut();
+        let v = copy_validated(s, &mut d);
+        (v, v.is_err() || counted_parts_equal(s, &d))
+    });
+    prop_assert_eq!(copied, old);
+    prop_assert!(equal, "accepted copy differs from its source");
     predicates_agree(s)
 }
 
@@ -333,5 +384,44 @@ proptest! {
             apply(&mut s, base, c);
         }
         check(&s)?;
+    }
+}
+
+/// The daemon's copy of a real request into a slot full of garbage from
+/// earlier requests: accepted, and the same scene on everything read.
+#[test]
+fn copy_into_a_stale_slot_is_the_request() {
+    for n in [0usize, 8, 64] {
+        let mut scene = dense_scene(n, 7);
+        scene.prev_plan = vec![crate::Waypoint::default(); 3];
+        let src = scene.to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1).unwrap();
+        let mut dst = SceneSnapshot::new_boxed();
+        bytes_mut(&mut dst).fill(0xff);
+        assert_eq!(copy_validated(&src, &mut dst), Ok(()), "n = {n}");
+        assert_eq!(
+            crate::Scene::from_snapshot(&dst).unwrap(),
+            crate::Scene::from_snapshot(&src).unwrap()
+        );
+    }
+}
+
+/// Counts far past capacity are refused on the header, before anything
+/// counted is read.
+#[test]
+fn copy_refuses_hostile_counts() {
+    let base = highway_scene(2, 1)
+        .to_snapshot(FILE_STAMP_NS, FILE_STAMP_NS + 1)
+        .unwrap();
+    for f in [
+        |s: &mut SceneSnapshot| s.header.num_actors = u16::MAX,
+        |s: &mut SceneSnapshot| s.header.num_lanes = u8::MAX,
+        |s: &mut SceneSnapshot| s.prev_plan.num_waypoints = u16::MAX,
+    ] {
+        let mut src = base.clone();
+        f(&mut src);
+        let mut dst = SceneSnapshot::new_boxed();
+        let v = copy_validated(&src, &mut dst);
+        assert!(v.is_err());
+        assert_eq!(v, validate_detailed(&src));
     }
 }
