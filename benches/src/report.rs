@@ -183,13 +183,14 @@ impl Measurements {
                 "\n## Rate runs (scene {}, through plannerd)\n",
                 self.rate_scene
             );
-            let _ = writeln!(o, "| run | sent | answered | lost | mismatched | expired | degraded | late sends | p50 µs | p99 µs | max µs |");
-            let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|---|---|");
+            let _ = writeln!(o, "Round trip from the send; the last column times each answer from the request's scheduled send time (open loop, so a backlog shows).\n");
+            let _ = writeln!(o, "| run | sent | answered | lost | mismatched | expired | degraded | late sends | p50 µs | p99 µs | max µs | from schedule p99 µs |");
+            let _ = writeln!(o, "|---|---|---|---|---|---|---|---|---|---|---|---|");
             for r in &self.rate {
                 let s = &r.stats;
                 let _ = writeln!(
                     o,
-                    "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} |",
+                    "| {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
                     r.label,
                     s.sent,
                     s.answered,
@@ -200,7 +201,8 @@ impl Measurements {
                     s.late_sends,
                     us(p(&s.rtt, 0.5)),
                     us(p(&s.rtt, 0.99)),
-                    us(s.rtt.max_ns())
+                    us(s.rtt.max_ns()),
+                    us(p(&s.from_schedule, 0.99))
                 );
             }
         }

@@ -90,6 +90,8 @@ impl Report {
             "rtt": pct_json(&s.rtt.percentiles()),
             "queue": pct_json(&s.queue.percentiles()),
             "compute": pct_json(&s.compute.percentiles()),
+            // Rate mode only (null in ping-pong): scheduled send → answer.
+            "from_schedule": self.hz.map(|_| pct_json(&s.from_schedule.percentiles())),
             "cpu": {
                 "client_ms": self.stats.client_cpu_ns as f64 / 1e6,
                 "client_pct": self.share(self.stats.client_cpu_ns),
@@ -147,6 +149,9 @@ impl Report {
         row(&mut o, "round trip", &s.rtt);
         row(&mut o, "daemon queue", &s.queue);
         row(&mut o, "daemon compute", &s.compute);
+        if self.hz.is_some() {
+            row(&mut o, "from schedule", &s.from_schedule);
+        }
         let daemon = match (self.stats.daemon_cpu_ns, self.daemon_pid) {
             (Some(ns), Some(pid)) => format!(
                 "daemon (pid {pid}) {:.1} ms ({:.1} % of wall)",

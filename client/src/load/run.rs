@@ -156,8 +156,16 @@ impl Clock {
 }
 
 /// Sends one request from `t` and waits for its answer, accounting
-/// everything into `stats`. Allocates nothing.
-fn one_request(client: &PlannerClient, t: &Template, cfg: &RunConfig, stats: &mut RunStats) {
+/// everything into `stats`; `due_ns` is the request's scheduled send time
+/// in rate mode (its answer also goes into `stats.from_schedule`).
+/// Allocates nothing.
+fn one_request(
+    client: &PlannerClient,
+    t: &Template,
+    cfg: &RunConfig,
+    stats: &mut RunStats,
+    due_ns: Option<u64>,
+) {
     let mut loan = match client.loan() {
         Ok(l) => l,
         Err(_) => {
@@ -187,8 +195,11 @@ fn one_request(client: &PlannerClient, t: &Template, cfg: &RunConfig, stats: &mu
     let (seq, client_id) = (pending.seq(), pending.client_id());
     match pending.wait_raw(cfg.timeout) {
         Ok(r) => {
-            let rtt = monotonic_ns().saturating_sub(t0);
-            stats.record_response(&r, seq, client_id, rtt);
+            let now = monotonic_ns();
+            stats.record_response(&r, seq, client_id, now.saturating_sub(t0));
+            if let Some(due) = due_ns {
+                stats.from_schedule.record(now.saturating_sub(due));
+            }
         }
         Err(PlanError::Timeout) | Err(PlanError::DaemonGone) | Err(_) => stats.lost += 1,
     }
@@ -203,7 +214,7 @@ fn one_request(client: &PlannerClient, t: &Template, cfg: &RunConfig, stats: &mu
 pub fn ping_pong(client: &PlannerClient, t: &Template, cfg: &RunConfig) -> RunStats {
     let mut scratch = RunStats::new();
     for _ in 0..cfg.warmup.min(HARD_MAX_COUNT) {
-        one_request(client, t, cfg, &mut scratch);
+        one_request(client, t, cfg, &mut scratch, None);
     }
     let mut stats = RunStats::new();
     let live = Live::default();
@@ -213,7 +224,7 @@ pub fn ping_pong(client: &PlannerClient, t: &Template, cfg: &RunConfig) -> RunSt
     let mut attempts = 0u64;
     while attempts < cfg.limits.count && monotonic_ns() < end {
         attempts += 1;
-        one_request(client, t, cfg, &mut stats);
+        one_request(client, t, cfg, &mut stats, None);
         if progress.on {
             live.sent.store(stats.sent, Ordering::Relaxed);
             live.answered.store(stats.answered, Ordering::Relaxed);
@@ -242,6 +253,9 @@ pub struct RateResult {
 /// is spread). A client waits for each response before its next request;
 /// one due while the previous was still outstanding is sent as soon as that
 /// answer arrives and counted in `late_sends` (the schedule is not reset).
+/// Answers are timed from the send (`rtt`) and from the schedule
+/// (`from_schedule`, which includes that wait: the latency an open-loop
+/// caller sees, free of coordinated omission).
 pub fn rate(
     service: &str,
     options: ClientOptions,
@@ -272,7 +286,7 @@ pub fn rate(
                     if let Ok(client) = &conn {
                         let mut scratch = RunStats::new();
                         for _ in 0..cfg.warmup.min(HARD_MAX_COUNT) {
-                            one_request(client, t, cfg, &mut scratch);
+                            one_request(client, t, cfg, &mut scratch, None);
                         }
                     }
                     warmed.wait();
@@ -294,7 +308,7 @@ pub fn rate(
                             st.late_sends += 1;
                         }
                         let (s0, a0) = (st.sent, st.answered);
-                        one_request(&client, t, cfg, &mut st);
+                        one_request(&client, t, cfg, &mut st, Some(due));
                         live.sent.fetch_add(st.sent - s0, Ordering::Relaxed);
                         live.answered.fetch_add(st.answered - a0, Ordering::Relaxed);
                         k += 1;

@@ -164,6 +164,11 @@ pub struct RunStats {
     pub queue: LatencyHist,
     /// Daemon compute time: `send_ns − dequeue_ns`.
     pub compute: LatencyHist,
+    /// Rate mode: scheduled send time → response in hand. Unlike `rtt` it
+    /// counts the wait of a request due while the previous one was still
+    /// outstanding, so a slow daemon cannot hide its backlog (coordinated
+    /// omission). Empty in ping-pong.
+    pub from_schedule: LatencyHist,
     /// Wall-clock time of the measured part, ns.
     pub wall_ns: u64,
     /// CPU time of this process during the measured part, ns.
@@ -226,6 +231,7 @@ impl RunStats {
         self.rtt.merge(&o.rtt);
         self.queue.merge(&o.queue);
         self.compute.merge(&o.compute);
+        self.from_schedule.merge(&o.from_schedule);
     }
 }
 

@@ -83,6 +83,10 @@ fn ping_pong_echo_json() {
     // The daemon was found from the service (its pid), and its CPU time read.
     assert_eq!(v["cpu"]["daemon_pid"].as_i64(), Some(d.pid() as i64), "{v}");
     assert!(v["cpu"]["daemon_ms"].as_f64().is_some(), "{v}");
+    assert!(
+        v["from_schedule"].is_null(),
+        "ping-pong has no schedule: {v}"
+    );
     // Echo work is copy + validate: the daemon's share of the round trip
     // is below the round trip itself.
     assert!(v["compute"]["p50_us"].as_f64().unwrap() <= v["rtt"]["p50_us"].as_f64().unwrap());
@@ -114,6 +118,49 @@ fn rate_mode_json() {
     assert_eq!(u(&v, "ok"), 24, "planned, not echoed: {v}");
     assert_eq!(v["mode"], "rate");
     assert_eq!(u(&v, "clients"), 3);
+    assert_eq!(v["from_schedule"]["count"].as_u64(), Some(24), "{v}");
+}
+
+/// Asking for more than the daemon can answer: 5 000 plans per second of
+/// an 8-actor scene (each takes ~2 ms on one engine thread here, well over
+/// the 0.2 ms period anywhere), so the schedule falls further behind with
+/// every request. The round trip from the send hides that backlog; the
+/// latency from the schedule shows it, and is never below the round trip.
+#[test]
+fn rate_beyond_capacity_shows_in_the_latency_from_the_schedule() {
+    init();
+    let d = DaemonProc::start(&unique_service("load"), &[]);
+    let v = planner_load(&[
+        "rate",
+        "--service",
+        &d.service,
+        "--clients",
+        "1",
+        "--hz",
+        "5000",
+        "--count",
+        "30",
+        "--actors",
+        "8",
+        "--samples",
+        "50",
+        "--budget-ms",
+        "500",
+        "--json",
+    ]);
+    check_clean(&v, 30);
+    assert!(u(&v, "late_sends") > 0, "{v}");
+    let f = |h: &str, k: &str| v[h][k].as_f64().unwrap_or_else(|| panic!("{h}.{k} in {v}"));
+    for k in ["p50_us", "p90_us", "p99_us", "p999_us", "max_us"] {
+        assert!(f("from_schedule", k) >= f("rtt", k), "{k}: {v}");
+    }
+    // The last request was due ~6 ms after the first but sent ≥ 29 plans
+    // later: ≥ 20 ms behind at 1 ms per plan.
+    assert!(
+        f("from_schedule", "max_us") > f("rtt", "max_us") + 10_000.0,
+        "{v}"
+    );
+    assert_eq!(v["from_schedule"]["count"].as_u64(), Some(30), "{v}");
 }
 
 #[test]
