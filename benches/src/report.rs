@@ -123,6 +123,7 @@ impl Measurements {
         for r in &self.rows {
             let h = &r.hist;
             let ratio = match self.floor(r) {
+                _ if r.path == PathKind::Engine => "–".to_string(),
                 Some(f) if r.path != PathKind::RawIox && !f.hist.is_empty() => format!(
                     "{:.2} / {:.2}",
                     p(h, 0.5) as f64 / p(&f.hist, 0.5).max(1) as f64,
@@ -133,7 +134,7 @@ impl Measurements {
             };
             let mut note = String::new();
             if r.path == PathKind::DaemonPlan {
-                if let Some(e) = self.find(r.pinning, "-", &r.scene, PathKind::Engine) {
+                if let Some(e) = self.find(r.pinning, r.wait, &r.scene, PathKind::Engine) {
                     let _ = write!(
                         note,
                         "p99 − engine p99 = {:.0} µs",
@@ -280,7 +281,7 @@ impl Measurements {
             for wait in ["event", "spin"] {
                 if let (Some(d), Some(e)) = (
                     self.find(pin, wait, "N32 K100", PathKind::DaemonPlan),
-                    self.find(pin, "-", "N32 K100", PathKind::Engine),
+                    self.find(pin, wait, "N32 K100", PathKind::Engine),
                 ) {
                     let dp = us(p(&d.hist, 0.99));
                     let ep = us(p(&e.hist, 0.99));
@@ -363,7 +364,8 @@ impl Measurements {
                     plan.push((format!("plannerd plan {sc} ({wait})"), curve(r)));
                 }
             }
-            if let Some(r) = self.find("split", "-", sc, PathKind::Engine) {
+            // The engine samples taken alternately with the event plans.
+            if let Some(r) = self.find("split", "event", sc, PathKind::Engine) {
                 plan.push((format!("engine in process {sc}"), curve(r)));
             }
         }

@@ -67,8 +67,10 @@ fn quick_run_writes_the_report() {
                     assert!(!line.contains("errors"), "failures: {line}");
                 }
             }
-            let key = format!("| {pin} | - | {sc} | engine in process |");
-            assert!(md.contains(&key), "row {key} missing");
+            for wait in ["event", "spin"] {
+                let key = format!("| {pin} | {wait} | {sc} | engine in process |");
+                assert!(md.contains(&key), "row {key} missing");
+            }
         }
     }
     assert!(md.contains("## Targets"), "targets section");

@@ -224,22 +224,96 @@ fn daemon_rows(
         options,
     )?;
     // Echo rows for every scene first, then the planning rows.
-    for kind in [PathKind::DaemonEcho, PathKind::DaemonPlan] {
-        let planning = kind == PathKind::DaemonPlan;
-        for sc in scenes {
-            let scene = if planning { &sc.plain } else { &sc.echo };
-            let st = load::ping_pong(&client, scene, &run_cfg(&ctx.budget, planning));
-            report_failures(&st, sc.label);
-            let good = if planning { st.ok } else { st.echoed };
-            let errors = st.sent - good + st.errors;
-            ctx.m
-                .rows
-                .push(row(pin, wait, sc, kind, (st.rtt, errors), SHM));
-        }
+    for sc in scenes {
+        let st = load::ping_pong(&client, &sc.echo, &run_cfg(&ctx.budget, false));
+        report_failures(&st, sc.label);
+        let errors = st.sent - st.echoed + st.errors;
+        ctx.m.rows.push(row(
+            pin,
+            wait,
+            sc,
+            PathKind::DaemonEcho,
+            (st.rtt, errors),
+            SHM,
+        ));
+    }
+    let mut engine = Engine::new(EngineConfig::default()).map_err(|e| format!("engine: {e:?}"))?;
+    for sc in scenes {
+        let (daemon, in_process) = interleaved_plans(&ctx.budget, &client, &mut engine, sc);
+        ctx.m
+            .rows
+            .push(row(pin, wait, sc, PathKind::DaemonPlan, daemon, SHM));
+        ctx.m
+            .rows
+            .push(row(pin, wait, sc, PathKind::Engine, in_process, (0, 0)));
     }
     drop(client);
     server.stop();
     Ok(())
+}
+
+/// End to end through the daemon and the engine in process, alternating
+/// one plan of each, so both see the same machine (on a shared VM the
+/// speed drifts by tens of percent within minutes, and measuring them one
+/// after the other made the end-to-end verdict flip). Returns the daemon's
+/// round trips and the in-process plan times.
+fn interleaved_plans(
+    b: &Budget,
+    client: &rp_client::PlannerClient,
+    engine: &mut Engine,
+    sc: &SceneCase,
+) -> ((LatencyHist, u64), (LatencyHist, u64)) {
+    let mut snap = SceneSnapshot::new_boxed();
+    let mut out = PlanResponse::new_boxed();
+    let deadline = PLAN_DEADLINE.as_nanos() as u64;
+    let daemon_plan = || -> Result<u64, String> {
+        let mut loan = client.loan().map_err(|e| e.to_string())?;
+        let now = monotonic_ns();
+        sc.plain.fill(&mut loan, now, now + deadline);
+        let t0 = monotonic_ns();
+        let reply = loan
+            .send()
+            .and_then(|p| p.wait_raw(PLAN_DEADLINE))
+            .map_err(|e| e.to_string())?;
+        let t = monotonic_ns() - t0;
+        (reply.status == rp_proto::status::OK)
+            .then_some(t)
+            .ok_or_else(|| format!("status {}", rp_proto::status::name(reply.status)))
+    };
+    let mut engine_plan = || -> Result<u64, String> {
+        let now = monotonic_ns();
+        sc.plain.fill(&mut snap, now, now + deadline);
+        let t0 = monotonic_ns();
+        engine.plan(&snap, &mut out);
+        let t = monotonic_ns() - t0;
+        (out.status == rp_proto::status::OK)
+            .then_some(t)
+            .ok_or_else(|| format!("status {}", rp_proto::status::name(out.status)))
+    };
+    for _ in 0..b.plan_warmup {
+        let _ = daemon_plan();
+        let _ = engine_plan();
+    }
+    let (mut d, mut e) = ((LatencyHist::new(), 0), (LatencyHist::new(), 0));
+    let record = |h: &mut (LatencyHist, u64), r: Result<u64, String>| match r {
+        Ok(ns) => h.0.record(ns),
+        Err(err) => {
+            if h.1 == 0 {
+                eprintln!("  {}: {err}", sc.label);
+            }
+            h.1 += 1;
+        }
+    };
+    // Both kinds share the row budget of the earlier back-to-back rows
+    // (2 × plan_time), at least one pair.
+    let start = Instant::now();
+    let mut n = 0;
+    while n < b.plan_max && (n == 0 || start.elapsed() < 2 * b.plan_time) {
+        n += 1;
+        record(&mut d, daemon_plan());
+        record(&mut e, engine_plan());
+    }
+    (d, e)
 }
 
 /// Prints what went wrong in a daemon row (the table only counts it).
@@ -272,32 +346,6 @@ fn uds_rows(ctx: &mut Ctx, pin: &Pinning, spin: bool, scenes: &[SceneCase]) -> R
     }
     server.stop();
     let _ = std::fs::remove_file(&path);
-    Ok(())
-}
-
-fn engine_rows(ctx: &mut Ctx, pin: &Pinning, scenes: &[SceneCase]) -> Result<(), String> {
-    let mut engine = Engine::new(EngineConfig::default()).map_err(|e| format!("engine: {e:?}"))?;
-    let mut snap = SceneSnapshot::new_boxed();
-    let mut out = PlanResponse::new_boxed();
-    let b = ctx.budget;
-    for sc in scenes {
-        let r = sample(b.plan_warmup, b.plan_max, b.plan_time, || {
-            let now = monotonic_ns();
-            sc.plain
-                .fill(&mut snap, now, now + PLAN_DEADLINE.as_nanos() as u64);
-            let t0 = monotonic_ns();
-            engine.plan(&snap, &mut out);
-            let t = monotonic_ns() - t0;
-            if out.status == rp_proto::status::OK {
-                Ok(t)
-            } else {
-                Err("not ok".into())
-            }
-        });
-        ctx.m
-            .rows
-            .push(row(pin, "-", sc, PathKind::Engine, r, (0, 0)));
-    }
     Ok(())
 }
 
@@ -416,7 +464,6 @@ fn run(quick: bool, rt: bool, out_dir: &Path) -> Result<(), String> {
             daemon_rows(&mut ctx, pin, spin, &scenes)?;
             uds_rows(&mut ctx, pin, spin, &scenes)?;
         }
-        engine_rows(&mut ctx, pin, &scenes)?;
     }
     let split = &pinnings[0];
     pin_self(split.client);
@@ -441,7 +488,7 @@ fn run(quick: bool, rt: bool, out_dir: &Path) -> Result<(), String> {
          `split`: server `taskset -c 0`, client on core 1; `shared`: both on cores 0,1. \
          Echo and raw rows send the full scene (20 824 B snapshot) and get the 80 208 B response type; \
          plan rows plan the scene (reactive, 1 engine thread, deadline 30 s so nothing degrades); \
-         the engine row times `Engine::plan` in process on the client's cores."
+         the engine rows time `Engine::plan` in process on the client's cores, one plan alternating with each daemon plan of the row above (same time, same machine state)."
             .to_string(),
         format!(
             "Samples per row: IPC ≤ {} or {:.1} s after {} warm-up; planning ≤ {} or {:.1} s (≥ 1) after {} warm-up.{}",
