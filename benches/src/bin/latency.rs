@@ -491,12 +491,12 @@ fn run(quick: bool, rt: bool, out_dir: &Path) -> Result<(), String> {
          the engine rows time `Engine::plan` in process on the client's cores, one plan alternating with each daemon plan of the row above (same time, same machine state)."
             .to_string(),
         format!(
-            "Samples per row: IPC ≤ {} or {:.1} s after {} warm-up; planning ≤ {} or {:.1} s (≥ 1) after {} warm-up.{}",
+            "Samples per row: IPC ≤ {} or {:.1} s after {} warm-up; planning ≤ {} (daemon, in-process) pairs or {:.1} s (≥ 1) after {} warm-up pairs.{}",
             ctx.budget.ipc_max,
             ctx.budget.ipc_time.as_secs_f64(),
             ctx.budget.ipc_warmup,
             ctx.budget.plan_max,
-            ctx.budget.plan_time.as_secs_f64(),
+            2.0 * ctx.budget.plan_time.as_secs_f64(),
             ctx.budget.plan_warmup,
             if quick { " **Quick run: too few samples for tails.**" } else { "" }
         ),
