@@ -7,9 +7,9 @@
 #![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use rp_bench::harness_scene;
 use rp_bench::procs::{locate_bin, pinned_command, start_plannerd, ChildGuard};
 use rp_bench::raw::RawClient;
-use rp_bench::{highway_scene, with_mode};
 use rp_client::load::Template;
 use rp_client::ClientOptions;
 use rp_proto::monotonic_ns;
@@ -18,7 +18,7 @@ use std::time::Duration;
 const TIMEOUT: Duration = Duration::from_secs(5);
 
 fn template() -> Template {
-    Template::new(&with_mode(highway_scene(32, 1), "reactive", 100), true).expect("scene")
+    Template::new(&harness_scene(32, 100), true).expect("scene")
 }
 
 fn bench_echo(c: &mut Criterion) {

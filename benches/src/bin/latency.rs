@@ -13,7 +13,7 @@ use rp_bench::procs::{
 use rp_bench::raw::RawClient;
 use rp_bench::report::{Measurements, PathKind, RateRow, Row};
 use rp_bench::uds::UdsClient;
-use rp_bench::{highway_scene, with_mode};
+use rp_bench::{harness_scene, HARNESS_SCENES};
 use rp_client::load::{self, LatencyHist, Limits, RunConfig, Template};
 use rp_client::ClientOptions;
 use rp_planner::{Engine, EngineConfig};
@@ -360,7 +360,7 @@ fn rate_rows(ctx: &mut Ctx, pin: &Pinning) -> Result<(), String> {
         ClientOptions::default(),
     )?;
     drop(probe);
-    let scene = with_mode(highway_scene(8, 1), "reactive", 50);
+    let scene = harness_scene(8, 50);
     let t = Template::new(&scene, false).map_err(|e| e.to_string())?;
     ctx.m.rate_scene = "N8 K50, 20 ms budget".into();
     for clients in [1usize, 4] {
@@ -428,13 +428,8 @@ fn run(quick: bool, rt: bool, out_dir: &Path) -> Result<(), String> {
         }]
     };
     let mut scenes = Vec::new();
-    for (label, n, k) in [
-        ("empty", 0usize, 50u16),
-        ("N8 K50", 8, 50),
-        ("N32 K100", 32, 100),
-        ("N64 K100", 64, 100),
-    ] {
-        let scene = with_mode(highway_scene(n, 1), "reactive", k);
+    for (label, n, k) in HARNESS_SCENES {
+        let scene = harness_scene(n, k);
         scenes.push(SceneCase {
             label,
             plain: Template::new(&scene, false).map_err(|e| e.to_string())?,

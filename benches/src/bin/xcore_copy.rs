@@ -14,7 +14,7 @@
 //! `cargo run --release -p rp-bench --bin xcore_copy [-- --count N]`
 
 use rp_bench::procs::{available_cpus, pin_self};
-use rp_bench::{highway_scene, with_mode};
+use rp_bench::{harness_scene, HARNESS_SCENES};
 use rp_client::load::Template;
 use rp_proto::{copy_validated, monotonic_ns, validate, SceneSnapshot};
 use std::cell::UnsafeCell;
@@ -139,14 +139,9 @@ fn main() -> ExitCode {
     println!("Snapshot written on core 1, operation timed on core 0; {count} runs per row after 500 warm-up.\n");
     println!("| scene | operation | p50 µs | p90 µs | p99 µs |");
     println!("|---|---|---|---|---|");
-    for (label, n, k) in [
-        ("empty", 0usize, 50u16),
-        ("N8 K50", 8, 50),
-        ("N32 K100", 32, 100),
-        ("N64 K100", 64, 100),
-    ] {
-        // The latency harness's scenes, as its echo rows send them.
-        let scene = with_mode(highway_scene(n, 1), "reactive", k);
+    for (label, n, k) in HARNESS_SCENES {
+        // Sent as the latency harness's echo rows send them.
+        let scene = harness_scene(n, k);
         let template = match Template::new(&scene, true) {
             Ok(t) => t,
             Err(e) => {
