@@ -472,13 +472,16 @@ impl<'c> PendingPlan<'c> {
 
     /// Our response if it has arrived; responses that are not ours
     /// (cannot happen with a correct daemon) are counted and dropped.
-    fn take_ours(&self) -> Result<Option<Resp>, PlanError> {
+    fn take_ours(&self) -> Result<Option<Reply<'c>>, PlanError> {
         loop {
             match self.pending.receive() {
                 Ok(Some(resp)) => {
                     let r: &PlanResponse = &resp;
                     if r.seq == self.seq && r.client_id == self.client_id {
-                        return Ok(Some(resp));
+                        return Ok(Some(Reply {
+                            resp,
+                            _client: std::marker::PhantomData,
+                        }));
                     }
                     let c = self.client;
                     c.mismatched.set(c.mismatched.get() + 1);
@@ -492,17 +495,6 @@ impl<'c> PendingPlan<'c> {
         }
     }
 
-    /// The reply for our response `resp`. It keeps the pending request,
-    /// so closing the request's response channel happens when the reply is
-    /// dropped, after the caller has the plan in hand, not before.
-    fn into_reply(self, resp: Resp) -> Reply<'c> {
-        Reply {
-            resp,
-            _pending: self.pending,
-            _client: std::marker::PhantomData,
-        }
-    }
-
     /// Waits up to `timeout` for the response whatever its status (for
     /// callers that inspect rejected or expired responses themselves).
     pub fn wait_raw(self, timeout: Duration) -> Result<Reply<'c>, PlanError> {
@@ -512,8 +504,8 @@ impl<'c> PendingPlan<'c> {
         let liveness = client.options.liveness_interval.as_nanos().max(1) as u64;
         let mut next_check = start.saturating_add(liveness);
         loop {
-            if let Some(resp) = self.take_ours()? {
-                return Ok(self.into_reply(resp));
+            if let Some(reply) = self.take_ours()? {
+                return Ok(reply);
             }
             let now = monotonic_ns();
             if now >= next_check || now >= end {
@@ -521,8 +513,8 @@ impl<'c> PendingPlan<'c> {
                     // The daemon may have answered and exited between the
                     // receive above and this check (it answers everything
                     // in flight on SIGTERM): take a response that is there.
-                    if let Ok(Some(resp)) = self.take_ours() {
-                        return Ok(self.into_reply(resp));
+                    if let Ok(Some(reply)) = self.take_ours() {
+                        return Ok(reply);
                     }
                     client.disconnect();
                     return Err(PlanError::DaemonGone);
@@ -560,8 +552,6 @@ impl<'c> PendingPlan<'c> {
 /// A response in shared memory; dereferences to the [`PlanResponse`].
 pub struct Reply<'c> {
     resp: Resp,
-    /// Dropped after `resp` (field order): see [`PendingPlan::into_reply`].
-    _pending: Pending,
     _client: std::marker::PhantomData<&'c PlannerClient>,
 }
 

@@ -48,6 +48,7 @@ type RrServer = Server<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
 /// Idle polls between housekeeping rounds in spin mode (a poll is ~0.1 µs,
 /// so stop requests and status periods are seen within ~30 µs).
 const SPIN_HOUSEKEEPING: u32 = 256;
+
 /// Why the daemon could not start or had to stop.
 #[derive(Debug)]
 pub struct ServeError(pub String);

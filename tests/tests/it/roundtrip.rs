@@ -124,3 +124,22 @@ fn status_subcommand_reports_counters() {
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("served 3"));
 }
+
+/// Replies kept alive do not use up the client's in-flight requests: more
+/// replies than the daemon admits in flight per client (4 by default) can
+/// be held at once while new requests go out.
+#[test]
+fn held_replies_do_not_block_new_requests() {
+    init();
+    let d = DaemonProc::start(&unique_service("roundtrip"), &[]);
+    let client = PlannerClient::connect(&d.service).unwrap();
+    let held: Vec<_> = (0..10)
+        .map(|i| {
+            client
+                .echo(Duration::from_secs(5))
+                .unwrap_or_else(|e| panic!("echo {i} with {i} replies held: {e}"))
+        })
+        .collect();
+    let seqs: Vec<u64> = held.iter().map(|r| r.seq).collect();
+    assert_eq!(seqs, (1..=10).collect::<Vec<_>>());
+}
