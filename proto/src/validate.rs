@@ -851,7 +851,7 @@ const PREFETCH_AHEAD: usize = 8;
 /// Hints the cache lines of `actors[i]` into L1; nothing where there is no
 /// prefetch instruction or `i` is past the end.
 #[inline(always)]
-fn prefetch_actor(actors: &[AgentState; MAX_ACTORS], i: usize) {
+fn prefetch_actor(actors: &[AgentState], i: usize) {
     #[cfg(target_arch = "x86_64")]
     if let Some(a) = actors.get(i) {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
@@ -872,9 +872,11 @@ fn prefetch_actor(actors: &[AgentState; MAX_ACTORS], i: usize) {
 /// pass: the verdict is [`validate`]`(dst)`'s.
 ///
 /// Why one pass: a request just written on another core is cross-core
-/// cache traffic, and copying an item then checking it from `dst` while the
-/// next item's lines are in flight hides most of the checks behind the
-/// copy's memory stalls. Reads every byte of `src` at most once (TOCTOU
+/// cache traffic, and copying an actor then checking it from `dst` while
+/// the lines of the actors ahead are in flight (prefetched 8 actors
+/// ahead) hides the checks behind the copy's
+/// memory stalls: at 64 actors this costs what the bare copy does
+/// (`xcore_copy` bench). Reads every byte of `src` at most once (TOCTOU
 /// free: every check reads `dst`); of the counted arrays (actors, lanes,
 /// previous plan) only the entries the copied counts cover, clamped to
 /// capacity. Entries past the counts keep stale values, which nothing reads
@@ -892,7 +894,7 @@ pub fn copy_validated(src: &SceneSnapshot, dst: &mut SceneSnapshot) -> Check {
     let na = (h.num_actors as usize).min(MAX_ACTORS);
     let mut ok = agent_accepted(&dst.ego, stamp);
     for i in 0..na {
-        prefetch_actor(&src.actors, i + PREFETCH_AHEAD);
+        prefetch_actor(&src.actors[..na], i + PREFETCH_AHEAD);
         dst.actors[i] = src.actors[i];
         ok &= agent_accepted(&dst.actors[i], stamp);
     }
