@@ -3,11 +3,7 @@
 //! (standard config), framed by a little-endian u32 length.
 //!
 //! Request: the owned [`Scene`] (what a client holds), stamped in
-//! [`UdsRequest`]. `Scene` and `Plan` themselves cannot go through bincode:
-//! `GoalSpec` is an internally tagged enum (needs a self-describing format)
-//! and `skip_serializing_if` fields shift every later field, so the
-//! baseline sends field-for-field mirrors ([`UdsScene`], [`UdsPlan`]) that
-//! are converted from and into the owned types on each side. The server decodes it, converts it into a validated
+//! [`UdsRequest`]. The server decodes it, converts it into a validated
 //! [`SceneSnapshot`] (the daemon's copy + validate), and answers with a full
 //! [`Plan`] (the owned twin of a `PlanResponse`): 30 waypoints and, per
 //! actor, three predicted trajectories of 30 points — the size of a real
@@ -15,12 +11,10 @@
 //! reads; spin variant: non-blocking sockets polled in a loop.
 
 use rp_proto::{
-    monotonic_ns, status, timing, Agent, CostBreakdown, GoalSpec, LaneSpec, LbpSummary,
-    ObstacleSpec, ParamOverrides, Plan, PlanResponse, Point2, Prediction, RejectInfo, Scene,
-    SceneSnapshot, Waypoint, MAX_ACTORS, TOP_PREDICTIONS,
+    monotonic_ns, status, timing, Plan, PlanResponse, Point2, Scene, SceneSnapshot, Waypoint,
+    MAX_ACTORS, TOP_PREDICTIONS,
 };
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::io::{ErrorKind, Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::Path;
@@ -36,205 +30,12 @@ const STEPS: usize = 30;
 /// A request on the socket.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct UdsRequest {
-    /// Caller's sequence number (echoed).
-    pub seq: u64,
     /// Stamp, ns (monotonic).
     pub stamp_ns: u64,
     /// Absolute deadline, ns.
     pub deadline_ns: u64,
-    /// The scene.
-    pub scene: UdsScene,
-}
-
-/// bincode-compatible goal (externally tagged).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub enum UdsGoal {
-    /// No goal.
-    None,
-    /// A goal point.
-    Point {
-        /// x, m.
-        x: f32,
-        /// y, m.
-        y: f32,
-    },
-    /// A goal lane.
-    Lane {
-        /// Polyline points.
-        points: Vec<[f32; 2]>,
-    },
-}
-
-/// bincode-compatible parameter overrides (no skipped fields).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct UdsParams {
-    /// Mode name.
-    pub mode: Option<String>,
-    /// k of the interpolated objective.
-    pub k: Option<u16>,
-    /// λ_b.
-    pub lambda_b: Option<f32>,
-    /// λ_c.
-    pub lambda_c: Option<f32>,
-    /// λ_d.
-    pub lambda_d: Option<f32>,
-    /// w_goal.
-    pub w_goal: Option<f32>,
-    /// K.
-    pub samples: Option<u16>,
-    /// T.
-    pub horizon: Option<u16>,
-    /// Seed.
-    pub seed: Option<u64>,
-}
-
-/// bincode-compatible mirror of [`Scene`].
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct UdsScene {
-    /// Caller's id.
-    pub client_id: u64,
-    /// Request flags.
-    pub flags: u32,
-    /// The ego.
-    pub ego: Agent,
-    /// Other agents.
-    pub actors: Vec<Agent>,
-    /// Goal.
-    pub goal: UdsGoal,
-    /// Lanes.
-    pub lanes: Vec<LaneSpec>,
-    /// Obstacles.
-    pub obstacles: Vec<ObstacleSpec>,
-    /// Overrides.
-    pub params: UdsParams,
-    /// Previous plan.
-    pub prev_plan: Vec<Waypoint>,
-}
-
-impl From<&Scene> for UdsScene {
-    fn from(s: &Scene) -> Self {
-        let p = &s.params;
-        UdsScene {
-            client_id: s.client_id,
-            flags: s.flags,
-            ego: s.ego.clone(),
-            actors: s.actors.clone(),
-            goal: match &s.goal {
-                GoalSpec::None => UdsGoal::None,
-                GoalSpec::Point { x, y } => UdsGoal::Point { x: *x, y: *y },
-                GoalSpec::Lane { points } => UdsGoal::Lane {
-                    points: points.clone(),
-                },
-            },
-            lanes: s.lanes.clone(),
-            obstacles: s.obstacles.clone(),
-            params: UdsParams {
-                mode: p.mode.clone(),
-                k: p.k,
-                lambda_b: p.lambda_b,
-                lambda_c: p.lambda_c,
-                lambda_d: p.lambda_d,
-                w_goal: p.w_goal,
-                samples: p.samples,
-                horizon: p.horizon,
-                seed: p.seed,
-            },
-            prev_plan: s.prev_plan.clone(),
-        }
-    }
-}
-
-impl UdsScene {
-    /// The owned [`Scene`] (moves the vectors).
-    pub fn into_scene(self, seq: u64) -> Scene {
-        let p = self.params;
-        Scene {
-            seq,
-            client_id: self.client_id,
-            flags: self.flags,
-            ego: self.ego,
-            actors: self.actors,
-            goal: match self.goal {
-                UdsGoal::None => GoalSpec::None,
-                UdsGoal::Point { x, y } => GoalSpec::Point { x, y },
-                UdsGoal::Lane { points } => GoalSpec::Lane { points },
-            },
-            lanes: self.lanes,
-            obstacles: self.obstacles,
-            params: ParamOverrides {
-                mode: p.mode,
-                k: p.k,
-                lambda_b: p.lambda_b,
-                lambda_c: p.lambda_c,
-                lambda_d: p.lambda_d,
-                w_goal: p.w_goal,
-                samples: p.samples,
-                horizon: p.horizon,
-                seed: p.seed,
-            },
-            prev_plan: self.prev_plan,
-        }
-    }
-}
-
-/// bincode-compatible mirror of [`Plan`] (same fields, none skipped).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct UdsPlan {
-    /// Echoed seq.
-    pub seq: u64,
-    /// Echoed client id.
-    pub client_id: u64,
-    /// Status name.
-    pub status: String,
-    /// Rejection details.
-    pub rejection: Option<RejectInfo>,
-    /// Stage reached.
-    pub stage: u8,
-    /// Mode name.
-    pub mode: String,
-    /// Chosen ego sample.
-    pub chosen_index: u16,
-    /// Effective K.
-    pub num_samples: u16,
-    /// Effective k.
-    pub k_cond: u16,
-    /// Plan waypoints.
-    pub waypoints: Vec<Waypoint>,
-    /// Cost terms.
-    pub cost: CostBreakdown,
-    /// LBP summary.
-    pub lbp: LbpSummary,
-    /// Kept / total / ego edges.
-    pub edges: [u32; 3],
-    /// Stage times by name, ns.
-    pub timings_ns: BTreeMap<String, u64>,
-    /// Daemon receive / dequeue / send stamps.
-    pub daemon_ns: [u64; 3],
-    /// Predicted reactions.
-    pub predictions: Vec<Prediction>,
-}
-
-impl From<Plan> for UdsPlan {
-    fn from(p: Plan) -> Self {
-        UdsPlan {
-            seq: p.seq,
-            client_id: p.client_id,
-            status: p.status,
-            rejection: p.rejection,
-            stage: p.stage,
-            mode: p.mode,
-            chosen_index: p.chosen_index,
-            num_samples: p.num_samples,
-            k_cond: p.k_cond,
-            waypoints: p.waypoints,
-            cost: p.cost,
-            lbp: p.lbp,
-            edges: p.edges,
-            timings_ns: p.timings_ns,
-            daemon_ns: p.daemon_ns,
-            predictions: p.predictions,
-        }
-    }
+    /// The scene (its `seq` is echoed).
+    pub scene: Scene,
 }
 
 fn cfg() -> bincode::config::Configuration {
@@ -345,8 +146,9 @@ fn handle(mut s: UnixStream, spin: bool) -> Result<(), String> {
             Err(_) => return Ok(()), // client gone (or garbage): drop it
         };
         let recv_ns = monotonic_ns();
-        let scene = req.scene.into_scene(req.seq);
-        let valid = scene.write_snapshot(req.stamp_ns, req.deadline_ns, &mut snap);
+        let valid = req
+            .scene
+            .write_snapshot(req.stamp_ns, req.deadline_ns, &mut snap);
         let n = snap.header.num_actors as usize;
         if n != resp_actors {
             resp = full_response(n);
@@ -355,7 +157,7 @@ fn handle(mut s: UnixStream, spin: bool) -> Result<(), String> {
         resp.reset_for(&snap.header);
         resp.num_waypoints = STEPS as u16;
         resp.num_predictions = n as u16;
-        resp.seq = req.seq;
+        resp.seq = req.scene.seq;
         resp.status = if valid.is_ok() {
             status::ECHO
         } else {
@@ -365,8 +167,7 @@ fn handle(mut s: UnixStream, spin: bool) -> Result<(), String> {
         resp.dequeue_ns = monotonic_ns();
         resp.stage_ns[timing::VALIDATE] = resp.dequeue_ns - recv_ns;
         resp.send_ns = monotonic_ns();
-        let plan = UdsPlan::from(Plan::from_response(&resp));
-        encode_frame(&plan, &mut outbuf)?;
+        encode_frame(&Plan::from_response(&resp), &mut outbuf)?;
         if write_full(&mut s, &outbuf, spin).is_err() {
             return Ok(());
         }
@@ -422,10 +223,12 @@ impl UdsClient {
             s,
             spin,
             req: UdsRequest {
-                seq: 0,
                 stamp_ns: 0,
                 deadline_ns: 0,
-                scene: UdsScene::from(scene),
+                scene: Scene {
+                    seq: 0,
+                    ..scene.clone()
+                },
             },
             outbuf: Vec::new(),
             inbuf: Vec::new(),
@@ -434,23 +237,23 @@ impl UdsClient {
         })
     }
 
-    /// One round trip: encode, write, read and decode the answer (decoded
-    /// into the mirror; converting it into a [`Plan`] would add a few
-    /// moves). Returns the round trip in ns (before encoding → answer
+    /// One round trip: encode, write, read and decode the answer into a
+    /// [`Plan`]. Returns the round trip in ns (before encoding → answer
     /// decoded: serialisation is part of this transport's cost).
     pub fn round_trip(&mut self) -> Result<u64, String> {
         let t0 = monotonic_ns();
-        self.req.seq += 1;
+        self.req.scene.seq += 1;
         self.req.stamp_ns = t0;
         self.req.deadline_ns = t0 + 1_000_000_000;
         encode_frame(&self.req, &mut self.outbuf)?;
         self.req_bytes = self.outbuf.len();
         write_full(&mut self.s, &self.outbuf, self.spin).map_err(|e| format!("write: {e}"))?;
-        let plan: UdsPlan = read_frame(&mut self.s, &mut self.inbuf, self.spin)?;
+        let plan: Plan = read_frame(&mut self.s, &mut self.inbuf, self.spin)?;
         let t1 = monotonic_ns();
         self.resp_bytes = self.inbuf.len() + 4;
-        if plan.seq != self.req.seq {
-            return Err(format!("mismatched seq {} != {}", plan.seq, self.req.seq));
+        let seq = self.req.scene.seq;
+        if plan.seq != seq {
+            return Err(format!("mismatched seq {} != {seq}", plan.seq));
         }
         Ok(t1 - t0)
     }

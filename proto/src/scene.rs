@@ -83,9 +83,10 @@ impl Agent {
     }
 }
 
-/// The ego's goal.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+/// The ego's goal. In JSON `{"kind": "point", "x": .., "y": ..}` (kind
+/// `none`, `point` or `lane`); in binary formats (bincode) a plain enum,
+/// since a tag inside the object needs a self-describing format.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub enum GoalSpec {
     /// No goal.
     #[default]
@@ -102,6 +103,83 @@ pub enum GoalSpec {
         /// Centreline points.
         points: Vec<[f32; 2]>,
     },
+}
+
+/// [`GoalSpec`]'s text form: the kind as a tag inside the object.
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+enum GoalText<P> {
+    None,
+    Point { x: f32, y: f32 },
+    Lane { points: P },
+}
+
+/// [`GoalSpec`]'s binary form: serde's default (externally tagged) enum.
+#[derive(Serialize, Deserialize)]
+enum GoalBinary<P> {
+    None,
+    Point { x: f32, y: f32 },
+    Lane { points: P },
+}
+
+impl Serialize for GoalSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let text = s.is_human_readable();
+        match (self, text) {
+            (GoalSpec::None, true) => GoalText::<&[[f32; 2]]>::None.serialize(s),
+            (GoalSpec::None, false) => GoalBinary::<&[[f32; 2]]>::None.serialize(s),
+            (&GoalSpec::Point { x, y }, true) => {
+                GoalText::<&[[f32; 2]]>::Point { x, y }.serialize(s)
+            }
+            (&GoalSpec::Point { x, y }, false) => {
+                GoalBinary::<&[[f32; 2]]>::Point { x, y }.serialize(s)
+            }
+            (GoalSpec::Lane { points }, true) => GoalText::Lane {
+                points: &points[..],
+            }
+            .serialize(s),
+            (GoalSpec::Lane { points }, false) => GoalBinary::Lane {
+                points: &points[..],
+            }
+            .serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for GoalSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        type Points = Vec<[f32; 2]>;
+        Ok(if d.is_human_readable() {
+            match GoalText::<Points>::deserialize(d)? {
+                GoalText::None => GoalSpec::None,
+                GoalText::Point { x, y } => GoalSpec::Point { x, y },
+                GoalText::Lane { points } => GoalSpec::Lane { points },
+            }
+        } else {
+            match GoalBinary::<Points>::deserialize(d)? {
+                GoalBinary::None => GoalSpec::None,
+                GoalBinary::Point { x, y } => GoalSpec::Point { x, y },
+                GoalBinary::Lane { points } => GoalSpec::Lane { points },
+            }
+        })
+    }
+}
+
+/// Writes field `name` of a struct, or, in a text format when `absent`,
+/// leaves it out (JSON files stay short; readers default it). Binary
+/// formats always get every field: they are read back by position.
+fn field_or_skip<S: serde::ser::SerializeStruct, T: Serialize + ?Sized>(
+    st: &mut S,
+    text: bool,
+    name: &'static str,
+    value: &T,
+    absent: bool,
+) -> Result<(), S::Error> {
+    if text && absent {
+        st.skip_field(name)
+    } else {
+        st.serialize_field(name, value)
+    }
 }
 
 /// A lane centreline.
@@ -131,37 +209,53 @@ pub struct ObstacleSpec {
     pub width: f32,
 }
 
-/// Per-request parameter overrides; `None` means daemon default.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+/// Per-request parameter overrides; `None` means daemon default (left out
+/// of JSON).
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParamOverrides {
     /// `reactive`, `nonreactive` or `interpolated`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub mode: Option<String>,
     /// Conditioning-set size k (interpolated mode).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub k: Option<u16>,
     /// λ_b.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lambda_b: Option<f32>,
     /// λ_c.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lambda_c: Option<f32>,
     /// λ_d.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lambda_d: Option<f32>,
     /// Goal weight.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub w_goal: Option<f32>,
     /// Samples per agent K.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub samples: Option<u16>,
     /// Horizon T, steps.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub horizon: Option<u16>,
     /// Sampler seed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub seed: Option<u64>,
+}
+
+impl Serialize for ParamOverrides {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let text = s.is_human_readable();
+        let mut st = s.serialize_struct("ParamOverrides", 9)?;
+        macro_rules! optional {
+            ($($f:ident),*) => {
+                $(field_or_skip(&mut st, text, stringify!($f), &self.$f, self.$f.is_none())?;)*
+            };
+        }
+        optional!(mode, k, lambda_b, lambda_c, lambda_d, w_goal, samples, horizon, seed);
+        st.end()
+    }
 }
 
 impl ParamOverrides {
@@ -211,8 +305,9 @@ impl ParamOverrides {
 }
 
 /// A whole planning problem, owned. Times are relative to the stamp, so
-/// the same file can be sent at any time.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// the same file can be sent at any time. JSON for files, any serde binary
+/// format (bincode) for recordings: both round-trip.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// Caller's sequence number.
@@ -241,9 +336,29 @@ pub struct Scene {
     /// Parameter overrides.
     #[serde(default)]
     pub params: ParamOverrides,
-    /// Previous plan (optional).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    /// Previous plan (optional; left out of JSON when empty).
+    #[serde(default)]
     pub prev_plan: Vec<Waypoint>,
+}
+
+impl Serialize for Scene {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let text = s.is_human_readable();
+        let mut st = s.serialize_struct("Scene", 10)?;
+        st.serialize_field("seq", &self.seq)?;
+        st.serialize_field("client_id", &self.client_id)?;
+        st.serialize_field("flags", &self.flags)?;
+        st.serialize_field("ego", &self.ego)?;
+        st.serialize_field("actors", &self.actors)?;
+        st.serialize_field("goal", &self.goal)?;
+        st.serialize_field("lanes", &self.lanes)?;
+        st.serialize_field("obstacles", &self.obstacles)?;
+        st.serialize_field("params", &self.params)?;
+        let pp = &self.prev_plan;
+        field_or_skip(&mut st, text, "prev_plan", pp, pp.is_empty())?;
+        st.end()
+    }
 }
 
 /// Stamp used for scenes planned from files: far enough from 0 that any
@@ -536,8 +651,9 @@ pub struct LbpSummary {
     pub stop_reason: String,
 }
 
-/// The owned twin of a [`PlanResponse`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The owned twin of a [`PlanResponse`]; round-trips through JSON and
+/// binary serde formats (bincode) alike.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Plan {
     /// Echoed seq.
     pub seq: u64,
@@ -545,8 +661,8 @@ pub struct Plan {
     pub client_id: u64,
     /// Status name (`ok`, `rejected`, `expired`, `echo`, ...).
     pub status: String,
-    /// Rejection details when rejected.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Rejection details when rejected (left out of JSON otherwise).
+    #[serde(default)]
     pub rejection: Option<RejectInfo>,
     /// Stage reached.
     pub stage: u8,
@@ -572,6 +688,32 @@ pub struct Plan {
     pub daemon_ns: [u64; 3],
     /// Predicted reactions, per actor.
     pub predictions: Vec<Prediction>,
+}
+
+impl Serialize for Plan {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let text = s.is_human_readable();
+        let mut st = s.serialize_struct("Plan", 16)?;
+        st.serialize_field("seq", &self.seq)?;
+        st.serialize_field("client_id", &self.client_id)?;
+        st.serialize_field("status", &self.status)?;
+        let r = &self.rejection;
+        field_or_skip(&mut st, text, "rejection", r, r.is_none())?;
+        st.serialize_field("stage", &self.stage)?;
+        st.serialize_field("mode", &self.mode)?;
+        st.serialize_field("chosen_index", &self.chosen_index)?;
+        st.serialize_field("num_samples", &self.num_samples)?;
+        st.serialize_field("k_cond", &self.k_cond)?;
+        st.serialize_field("waypoints", &self.waypoints)?;
+        st.serialize_field("cost", &self.cost)?;
+        st.serialize_field("lbp", &self.lbp)?;
+        st.serialize_field("edges", &self.edges)?;
+        st.serialize_field("timings_ns", &self.timings_ns)?;
+        st.serialize_field("daemon_ns", &self.daemon_ns)?;
+        st.serialize_field("predictions", &self.predictions)?;
+        st.end()
+    }
 }
 
 impl Plan {
