@@ -35,7 +35,9 @@
 mod client;
 mod error;
 pub mod load;
-pub mod names;
+
+/// The service names (defined in `rp-proto` with the wire types).
+pub use rp_proto::names;
 
 pub use client::{write_minimal, ClientOptions, Loan, PendingPlan, PlannerClient, Reply};
 pub use error::{ConnectError, PlanError};

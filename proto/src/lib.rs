@@ -10,6 +10,7 @@
 //!   benches, the load client and tests).
 //! * [`monotonic_ns`]: the shared clock of all processes on a host.
 
+pub mod names;
 pub mod scene;
 pub mod testscene;
 pub mod validate;

@@ -29,6 +29,10 @@ fn sizes_and_alignments() {
         (size_of::<PlanResponse>(), align_of::<PlanResponse>()),
         (80208, 8)
     );
+    assert_eq!(
+        (size_of::<DaemonStatus>(), align_of::<DaemonStatus>()),
+        (152, 8)
+    );
 }
 
 #[test]
@@ -59,6 +63,10 @@ fn field_offsets() {
     assert_eq!(offset_of!(PlanResponse, predictions), 1616);
     assert_eq!(offset_of!(ActorPrediction, probability), 16);
     assert_eq!(offset_of!(ActorPrediction, trajectories), 28);
+    assert_eq!(offset_of!(DaemonStatus, started_ns), 8);
+    assert_eq!(offset_of!(DaemonStatus, queue_len), 96);
+    assert_eq!(offset_of!(DaemonStatus, window_ns), 104);
+    assert_eq!(offset_of!(DaemonStatus, max_ns), 144);
 }
 
 #[test]
@@ -68,5 +76,7 @@ fn type_names_carry_the_version() {
     let (s, p) = unsafe { (SceneSnapshot::type_name(), PlanResponse::type_name()) };
     assert_eq!(s, SCENE_TYPE_NAME);
     assert_eq!(p, PLAN_TYPE_NAME);
+    // SAFETY: as above.
+    assert_eq!(unsafe { DaemonStatus::type_name() }, STATUS_TYPE_NAME);
     assert!(s.ends_with(&format!("v{WIRE_VERSION}")));
 }

@@ -60,7 +60,7 @@ pub struct ServerConfig {
 impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
-            service: rp_client::names::DEFAULT_SERVICE.to_string(),
+            service: rp_proto::names::DEFAULT_SERVICE.to_string(),
             threads: 1,
             weights_file: None,
             budget_ms: 100.0,

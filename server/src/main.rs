@@ -33,7 +33,7 @@ enum Cmd {
     /// Print the status topic of a running daemon.
     Status {
         /// Base service name.
-        #[arg(long, default_value = rp_client::names::DEFAULT_SERVICE)]
+        #[arg(long, default_value = rp_proto::names::DEFAULT_SERVICE)]
         service: String,
         /// Print JSON instead of text.
         #[arg(long)]

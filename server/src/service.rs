@@ -30,8 +30,8 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 use iceoryx2_bb_posix::signal::SignalHandler;
-use rp_client::names;
 use rp_planner::Engine;
+use rp_proto::names;
 use rp_proto::{
     copy_validated, flags, monotonic_ns, status, stop_reason, timing, PlanResponse, SceneHeader,
     SceneSnapshot,

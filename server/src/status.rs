@@ -1,75 +1,14 @@
 //! The daemon's status topic: counters and latency percentiles of the last
-//! window, published on `<service>/status` (see [`rp_client::names::status`]).
-//!
-//! [`DaemonStatus`] belongs in `rp-proto` with the other wire types; it lives
-//! here until the lead moves it.
+//! window, published on `<service>/status` (see [`rp_proto::names::status`])
+//! as [`DaemonStatus`] (a wire type, in `rp-proto`).
 
 use iceoryx2::prelude::*;
 use rp_proto::monotonic_ns;
-use serde::Serialize;
+pub use rp_proto::{DaemonStatus, STATUS_TYPE_NAME};
 use std::time::Duration;
-
-/// iceoryx2 type name of [`DaemonStatus`].
-pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v1";
 
 /// Latency samples kept per window (older ones of a window are overwritten).
 pub const WINDOW_CAPACITY: usize = 4096;
-
-/// One status sample. Counters are totals since start; latency fields
-/// describe the requests answered in the last window (receive → send, ns).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, Serialize)]
-#[type_name("rp::DaemonStatus::v1")]
-pub struct DaemonStatus {
-    /// Process id of the daemon.
-    pub pid: u32,
-    /// 1 when the daemon busy-polls.
-    pub spin: u8,
-    /// 1 when the daemon answers everything as echo.
-    pub echo: u8,
-    /// 1 once a shutdown was requested.
-    pub shutting_down: u8,
-    /// Explicit padding.
-    pub _pad: u8,
-    /// Daemon start, ns (monotonic).
-    pub started_ns: u64,
-    /// When this sample was taken, ns (monotonic).
-    pub now_ns: u64,
-    /// Requests received.
-    pub received: u64,
-    /// Answered with a plan (`ok`).
-    pub served: u64,
-    /// Answered `echo`.
-    pub echoed: u64,
-    /// Answered `rejected`.
-    pub rejected: u64,
-    /// Answered `expired`.
-    pub expired: u64,
-    /// Answered `unavailable` (queue full or shutdown).
-    pub unavailable: u64,
-    /// Plans that were degraded (stage < 2 or LBP cut by the deadline).
-    pub degraded: u64,
-    /// Requests dropped because their client disconnected first.
-    pub dropped: u64,
-    /// Responses that could not be loaned or sent.
-    pub send_failures: u64,
-    /// Requests queued now.
-    pub queue_len: u32,
-    /// Most requests queued at once.
-    pub queue_peak: u32,
-    /// Length of the last window, ns.
-    pub window_ns: u64,
-    /// Requests answered in the last window.
-    pub window_count: u64,
-    /// Median receive → send latency of the window, ns.
-    pub p50_ns: u64,
-    /// 90th percentile, ns.
-    pub p90_ns: u64,
-    /// 99th percentile, ns.
-    pub p99_ns: u64,
-    /// Maximum, ns.
-    pub max_ns: u64,
-}
 
 /// Running counters plus a fixed latency ring (no allocation per request).
 pub struct Stats {
@@ -176,7 +115,7 @@ pub fn read_status(service: &str, timeout: Duration) -> Result<DaemonStatus, Sta
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|_| StatusError::Ipc)?;
-    let name = ServiceName::new(&rp_client::names::status(service))
+    let name = ServiceName::new(&rp_proto::names::status(service))
         .map_err(|_| StatusError::InvalidName)?;
     let svc = node
         .service_builder(&name)

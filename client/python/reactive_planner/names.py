@@ -1,4 +1,4 @@
-"""Service names derived from the base name (mirror of ``rp_client::names``)."""
+"""Service names derived from the base name (mirror of ``rp_proto::names``)."""
 
 DEFAULT_SERVICE = "rp/plan"
 

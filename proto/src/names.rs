@@ -1,6 +1,7 @@
 //! Service names derived from the planner's base service name.
 //!
-//! The daemon, the Rust client and the Python client must agree on these;
+//! The daemon, the Rust client and the Python client must agree on these
+//! (they are part of the protocol, like the wire types);
 //! `client/python/reactive_planner/names.py` mirrors them.
 
 /// Default base service name.
