@@ -23,7 +23,8 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 /// Sample counts: IPC rows stop at `ipc_max` samples or `ipc_time`,
-/// planning rows at `plan_max` or `plan_time` (at least one sample).
+/// planning rows at `plan_max` (daemon, in-process) pairs or `plan_time`
+/// (at least one).
 #[derive(Clone, Copy)]
 struct Budget {
     ipc_warmup: u64,
@@ -41,7 +42,7 @@ const FULL: Budget = Budget {
     ipc_time: Duration::from_millis(1500),
     plan_warmup: 1,
     plan_max: 2_000,
-    plan_time: Duration::from_secs(3),
+    plan_time: Duration::from_secs(6),
     rate_time: Duration::from_secs(5),
 };
 
@@ -51,7 +52,7 @@ const QUICK: Budget = Budget {
     ipc_time: Duration::from_millis(150),
     plan_warmup: 0,
     plan_max: 3,
-    plan_time: Duration::from_millis(1),
+    plan_time: Duration::from_millis(2),
     rate_time: Duration::from_millis(600),
 };
 
@@ -96,34 +97,28 @@ impl Ctx {
     }
 }
 
-fn run_cfg(b: &Budget, plan: bool) -> RunConfig {
+/// The load loop's configuration for the echo rows.
+fn echo_cfg(b: &Budget) -> RunConfig {
     RunConfig {
-        budget: if plan {
-            PLAN_DEADLINE
-        } else {
-            Duration::from_secs(1)
-        },
-        timeout: if plan { PLAN_DEADLINE } else { IO_TIMEOUT },
-        limits: if plan {
-            Limits::new(Some(b.plan_max), Some(b.plan_time), 0)
-        } else {
-            Limits::new(Some(b.ipc_max), Some(b.ipc_time), 0)
-        },
-        warmup: if plan { b.plan_warmup } else { b.ipc_warmup },
+        budget: Duration::from_secs(1),
+        timeout: IO_TIMEOUT,
+        limits: Limits::new(Some(b.ipc_max), Some(b.ipc_time), 0),
+        warmup: b.ipc_warmup,
         daemon_pid: None,
         progress: false,
     }
 }
 
-/// Samples `f` (which returns one latency in ns) per the limits.
-fn sample(
+/// Samples `f` per the limits: each call returns `N` latencies in ns (one
+/// per path measured together), each recorded in its own histogram with
+/// its error count; the first error of each path is printed.
+fn sample<const N: usize>(
     warmup: u64,
     max: u64,
     time: Duration,
-    mut f: impl FnMut() -> Result<u64, String>,
-) -> (LatencyHist, u64) {
-    let mut h = LatencyHist::new();
-    let mut errors = 0;
+    mut f: impl FnMut() -> [Result<u64, String>; N],
+) -> [(LatencyHist, u64); N] {
+    let mut out = std::array::from_fn(|_| (LatencyHist::new(), 0));
     for _ in 0..warmup {
         let _ = f();
     }
@@ -131,12 +126,19 @@ fn sample(
     let mut n = 0;
     while n < max && (n == 0 || start.elapsed() < time) {
         n += 1;
-        match f() {
-            Ok(ns) => h.record(ns),
-            Err(_) => errors += 1,
+        for ((h, errors), r) in out.iter_mut().zip(f()) {
+            match r {
+                Ok(ns) => h.record(ns),
+                Err(e) => {
+                    if *errors == 0 {
+                        eprintln!("  first error: {e}");
+                    }
+                    *errors += 1;
+                }
+            }
         }
     }
-    (h, errors)
+    out
 }
 
 fn row(
@@ -186,8 +188,8 @@ fn raw_rows(ctx: &mut Ctx, pin: &Pinning, spin: bool, scenes: &[SceneCase]) -> R
     let mut c = RawClient::connect(&service, spin, START_WAIT)?;
     let b = ctx.budget;
     for sc in scenes {
-        let r = sample(b.ipc_warmup, b.ipc_max, b.ipc_time, || {
-            c.round_trip(&sc.echo, IO_TIMEOUT)
+        let [r] = sample(b.ipc_warmup, b.ipc_max, b.ipc_time, || {
+            [c.round_trip(&sc.echo, IO_TIMEOUT)]
         });
         ctx.m
             .rows
@@ -225,7 +227,7 @@ fn daemon_rows(
     )?;
     // Echo rows for every scene first, then the planning rows.
     for sc in scenes {
-        let st = load::ping_pong(&client, &sc.echo, &run_cfg(&ctx.budget, false));
+        let st = load::ping_pong(&client, &sc.echo, &echo_cfg(&ctx.budget));
         report_failures(&st, sc.label);
         let errors = st.sent - st.echoed + st.errors;
         ctx.m.rows.push(row(
@@ -239,7 +241,7 @@ fn daemon_rows(
     }
     let mut engine = Engine::new(EngineConfig::default()).map_err(|e| format!("engine: {e:?}"))?;
     for sc in scenes {
-        let (daemon, in_process) = interleaved_plans(&ctx.budget, &client, &mut engine, sc);
+        let [daemon, in_process] = interleaved_plans(&ctx.budget, &client, &mut engine, sc);
         ctx.m
             .rows
             .push(row(pin, wait, sc, PathKind::DaemonPlan, daemon, SHM));
@@ -262,7 +264,7 @@ fn interleaved_plans(
     client: &rp_client::PlannerClient,
     engine: &mut Engine,
     sc: &SceneCase,
-) -> ((LatencyHist, u64), (LatencyHist, u64)) {
+) -> [(LatencyHist, u64); 2] {
     let mut snap = SceneSnapshot::new_boxed();
     let mut out = PlanResponse::new_boxed();
     let deadline = PLAN_DEADLINE.as_nanos() as u64;
@@ -290,30 +292,9 @@ fn interleaved_plans(
             .then_some(t)
             .ok_or_else(|| format!("status {}", rp_proto::status::name(out.status)))
     };
-    for _ in 0..b.plan_warmup {
-        let _ = daemon_plan();
-        let _ = engine_plan();
-    }
-    let (mut d, mut e) = ((LatencyHist::new(), 0), (LatencyHist::new(), 0));
-    let record = |h: &mut (LatencyHist, u64), r: Result<u64, String>| match r {
-        Ok(ns) => h.0.record(ns),
-        Err(err) => {
-            if h.1 == 0 {
-                eprintln!("  {}: {err}", sc.label);
-            }
-            h.1 += 1;
-        }
-    };
-    // Both kinds share the row budget of the earlier back-to-back rows
-    // (2 × plan_time), at least one pair.
-    let start = Instant::now();
-    let mut n = 0;
-    while n < b.plan_max && (n == 0 || start.elapsed() < 2 * b.plan_time) {
-        n += 1;
-        record(&mut d, daemon_plan());
-        record(&mut e, engine_plan());
-    }
-    (d, e)
+    sample(b.plan_warmup, b.plan_max, b.plan_time, || {
+        [daemon_plan(), engine_plan()]
+    })
 }
 
 /// Prints what went wrong in a daemon row (the table only counts it).
@@ -340,7 +321,7 @@ fn uds_rows(ctx: &mut Ctx, pin: &Pinning, spin: bool, scenes: &[SceneCase]) -> R
     let b = ctx.budget;
     for sc in scenes {
         let mut c = UdsClient::connect(&path, spin, &sc.scene, START_WAIT)?;
-        let r = sample(b.ipc_warmup, b.ipc_max, b.ipc_time, || c.round_trip());
+        let [r] = sample(b.ipc_warmup, b.ipc_max, b.ipc_time, || [c.round_trip()]);
         let bytes = (c.req_bytes, c.resp_bytes);
         ctx.m.rows.push(row(pin, wait, sc, PathKind::Uds, r, bytes));
     }
@@ -491,7 +472,7 @@ fn run(quick: bool, rt: bool, out_dir: &Path) -> Result<(), String> {
             ctx.budget.ipc_time.as_secs_f64(),
             ctx.budget.ipc_warmup,
             ctx.budget.plan_max,
-            2.0 * ctx.budget.plan_time.as_secs_f64(),
+            ctx.budget.plan_time.as_secs_f64(),
             ctx.budget.plan_warmup,
             if quick { " **Quick run: too few samples for tails.**" } else { "" }
         ),
