@@ -358,8 +358,10 @@ pub fn write_minimal(s: &mut SceneSnapshot, stamp_ns: u64, deadline_ns: u64) {
     s.goal.kind = rp_proto::goal_kind::NONE;
     s.goal._pad = 0;
     s.goal.num_points = 0;
+    s.route = rp_proto::Route::default();
+    s.prev_plan.stamp_ns = 0;
     s.prev_plan.num_waypoints = 0;
-    s.prev_plan._pad = [0; 2];
+    s.prev_plan._pad = [0; 6];
 }
 
 /// A request loaned in shared memory; dereferences to the snapshot.

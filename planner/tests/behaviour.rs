@@ -263,14 +263,8 @@ proptest! {
 #[test]
 fn lane_offset_is_direction_aware() {
     let lanes = vec![
-        LaneSpec {
-            speed_limit: 15.0,
-            points: vec![[-200.0, 0.0], [200.0, 0.0]],
-        },
-        LaneSpec {
-            speed_limit: 15.0,
-            points: vec![[200.0, 3.5], [-200.0, 3.5]],
-        },
+        LaneSpec::new(15.0, vec![[-200.0, 0.0], [200.0, 0.0]]),
+        LaneSpec::new(15.0, vec![[200.0, 3.5], [-200.0, 3.5]]),
     ];
     let unary_of_actor = |y: f32, heading: f32| {
         let mut s = scene(

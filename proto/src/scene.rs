@@ -59,7 +59,7 @@ impl AgentClass {
 }
 
 /// The ego or an actor.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Agent {
     /// Track id.
@@ -103,6 +103,10 @@ pub enum GoalSpec {
         /// Centreline points.
         points: Vec<[f32; 2]>,
     },
+    /// Follow the scene's `route`: progress along the route's joined
+    /// centrelines (up to what the speed limit allows) and the offset from
+    /// them.
+    Route,
 }
 
 /// [`GoalSpec`]'s text form: the kind as a tag inside the object.
@@ -112,6 +116,7 @@ enum GoalText<P> {
     None,
     Point { x: f32, y: f32 },
     Lane { points: P },
+    Route,
 }
 
 /// [`GoalSpec`]'s binary form: serde's default (externally tagged) enum.
@@ -120,6 +125,7 @@ enum GoalBinary<P> {
     None,
     Point { x: f32, y: f32 },
     Lane { points: P },
+    Route,
 }
 
 impl Serialize for GoalSpec {
@@ -142,6 +148,8 @@ impl Serialize for GoalSpec {
                 points: &points[..],
             }
             .serialize(s),
+            (GoalSpec::Route, true) => GoalText::<&[[f32; 2]]>::Route.serialize(s),
+            (GoalSpec::Route, false) => GoalBinary::<&[[f32; 2]]>::Route.serialize(s),
         }
     }
 }
@@ -154,12 +162,14 @@ impl<'de> Deserialize<'de> for GoalSpec {
                 GoalText::None => GoalSpec::None,
                 GoalText::Point { x, y } => GoalSpec::Point { x, y },
                 GoalText::Lane { points } => GoalSpec::Lane { points },
+                GoalText::Route => GoalSpec::Route,
             }
         } else {
             match GoalBinary::<Points>::deserialize(d)? {
                 GoalBinary::None => GoalSpec::None,
                 GoalBinary::Point { x, y } => GoalSpec::Point { x, y },
                 GoalBinary::Lane { points } => GoalSpec::Lane { points },
+                GoalBinary::Route => GoalSpec::Route,
             }
         })
     }
@@ -182,13 +192,109 @@ fn field_or_skip<S: serde::ser::SerializeStruct, T: Serialize + ?Sized>(
     }
 }
 
-/// A lane centreline.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Lane width when a file leaves it out, m.
+pub const DEFAULT_LANE_WIDTH_M: f32 = 3.5;
+
+fn default_lane_width() -> f32 {
+    DEFAULT_LANE_WIDTH_M
+}
+
+/// A lane: centreline in driving order, speed limit, width and links.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LaneSpec {
     /// Speed limit, m/s.
     pub speed_limit: f32,
+    /// Lane width, m (default 3.5).
+    #[serde(default = "default_lane_width")]
+    pub width: f32,
     /// Centreline points in driving order.
+    pub points: Vec<[f32; 2]>,
+    /// Indices (into the scene's lanes) of the lanes this one leads to.
+    #[serde(default)]
+    pub successors: Vec<u8>,
+    /// Indices of the lanes leading into this one.
+    #[serde(default)]
+    pub predecessors: Vec<u8>,
+}
+
+impl LaneSpec {
+    /// A lane with the default width and no links.
+    pub fn new(speed_limit: f32, points: Vec<[f32; 2]>) -> LaneSpec {
+        LaneSpec {
+            speed_limit,
+            width: DEFAULT_LANE_WIDTH_M,
+            points,
+            successors: Vec::new(),
+            predecessors: Vec::new(),
+        }
+    }
+}
+
+impl Serialize for LaneSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let text = s.is_human_readable();
+        let mut st = s.serialize_struct("LaneSpec", 5)?;
+        st.serialize_field("speed_limit", &self.speed_limit)?;
+        let w = self.width;
+        field_or_skip(&mut st, text, "width", &w, w == DEFAULT_LANE_WIDTH_M)?;
+        st.serialize_field("points", &self.points)?;
+        let (su, pr) = (&self.successors, &self.predecessors);
+        field_or_skip(&mut st, text, "successors", su, su.is_empty())?;
+        field_or_skip(&mut st, text, "predecessors", pr, pr.is_empty())?;
+        st.end()
+    }
+}
+
+/// Kind of a drivable-area boundary, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BoundaryKind {
+    /// Edge of the paved road.
+    #[default]
+    RoadEdge,
+    /// A kerb.
+    Kerb,
+    /// The end of a lane that may not be driven past.
+    LaneEnd,
+    /// A traffic island's outline.
+    Island,
+}
+
+impl BoundaryKind {
+    /// Wire code.
+    pub fn code(self) -> u8 {
+        match self {
+            BoundaryKind::RoadEdge => boundary_kind::ROAD_EDGE,
+            BoundaryKind::Kerb => boundary_kind::KERB,
+            BoundaryKind::LaneEnd => boundary_kind::LANE_END,
+            BoundaryKind::Island => boundary_kind::ISLAND,
+        }
+    }
+
+    /// From a wire code (validation rejects unknown codes first).
+    pub fn from_code(c: u8) -> Self {
+        match c {
+            boundary_kind::KERB => BoundaryKind::Kerb,
+            boundary_kind::LANE_END => BoundaryKind::LaneEnd,
+            boundary_kind::ISLAND => BoundaryKind::Island,
+            _ => BoundaryKind::RoadEdge,
+        }
+    }
+}
+
+/// A line (or, `closed`, a polygon) no box may touch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundarySpec {
+    /// What it is (informative).
+    #[serde(default)]
+    pub kind: BoundaryKind,
+    /// The last point joins the first.
+    #[serde(default)]
+    pub closed: bool,
+    /// The points, m.
     pub points: Vec<[f32; 2]>,
 }
 
@@ -307,7 +413,7 @@ impl ParamOverrides {
 /// A whole planning problem, owned. Times are relative to the stamp, so
 /// the same file can be sent at any time. JSON for files, any serde binary
 /// format (bincode) for recordings: both round-trip.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scene {
     /// Caller's sequence number.
@@ -333,19 +439,31 @@ pub struct Scene {
     /// Static obstacles.
     #[serde(default)]
     pub obstacles: Vec<ObstacleSpec>,
+    /// Drivable-area boundaries (left out of JSON when empty).
+    #[serde(default)]
+    pub boundaries: Vec<BoundarySpec>,
+    /// The ego's route: lane indices in driving order (left out of JSON
+    /// when empty).
+    #[serde(default)]
+    pub route: Vec<u8>,
     /// Parameter overrides.
     #[serde(default)]
     pub params: ParamOverrides,
     /// Previous plan (optional; left out of JSON when empty).
     #[serde(default)]
     pub prev_plan: Vec<Waypoint>,
+    /// When the previous plan was stamped, s relative to this scene's
+    /// stamp (≤ 0; its waypoints' `t` count from then). Left out of JSON
+    /// when 0.
+    #[serde(default)]
+    pub prev_plan_t: f64,
 }
 
 impl Serialize for Scene {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
         let text = s.is_human_readable();
-        let mut st = s.serialize_struct("Scene", 10)?;
+        let mut st = s.serialize_struct("Scene", 13)?;
         st.serialize_field("seq", &self.seq)?;
         st.serialize_field("client_id", &self.client_id)?;
         st.serialize_field("flags", &self.flags)?;
@@ -354,9 +472,15 @@ impl Serialize for Scene {
         st.serialize_field("goal", &self.goal)?;
         st.serialize_field("lanes", &self.lanes)?;
         st.serialize_field("obstacles", &self.obstacles)?;
+        let b = &self.boundaries;
+        field_or_skip(&mut st, text, "boundaries", b, b.is_empty())?;
+        let r = &self.route;
+        field_or_skip(&mut st, text, "route", r, r.is_empty())?;
         st.serialize_field("params", &self.params)?;
         let pp = &self.prev_plan;
         field_or_skip(&mut st, text, "prev_plan", pp, pp.is_empty())?;
+        let ppt = self.prev_plan_t;
+        field_or_skip(&mut st, text, "prev_plan_t", &ppt, ppt == 0.0)?;
         st.end()
     }
 }
@@ -451,7 +575,7 @@ impl Scene {
             return Err(over(
                 field::HEADER_NUM_LANES,
                 self.lanes.len(),
-                "at most 8 lanes",
+                "at most 32 lanes",
             ));
         }
         if self.obstacles.len() > MAX_OBSTACLES {
@@ -459,6 +583,20 @@ impl Scene {
                 field::HEADER_NUM_OBSTACLES,
                 self.obstacles.len(),
                 "at most 16 obstacles",
+            ));
+        }
+        if self.boundaries.len() > MAX_BOUNDARIES {
+            return Err(over(
+                field::HEADER_NUM_BOUNDARIES,
+                self.boundaries.len(),
+                "at most 32 boundaries",
+            ));
+        }
+        if self.route.len() > MAX_ROUTE_LANES {
+            return Err(over(
+                field::ROUTE_NUM_LANES,
+                self.route.len(),
+                "a route holds at most 16 lanes",
             ));
         }
         if self.prev_plan.len() > MAX_WAYPOINTS {
@@ -479,6 +617,8 @@ impl Scene {
             num_actors: self.actors.len() as u16,
             num_lanes: self.lanes.len() as u8,
             num_obstacles: self.obstacles.len() as u8,
+            num_boundaries: self.boundaries.len() as u8,
+            _pad: [0; 7],
         };
         out.params = self.params.to_wire();
         agent_to_wire(&self.ego, stamp_ns, &mut out.ego, field::EGO_HISTORY_LEN, 0)?;
@@ -499,7 +639,7 @@ impl Scene {
                     return Err(over(
                         field::GOAL_NUM_POINTS,
                         points.len(),
-                        "a goal lane holds at most 32 points",
+                        "a goal lane holds at most 64 points",
                     ));
                 }
                 g.kind = goal_kind::LANE;
@@ -508,19 +648,32 @@ impl Scene {
                     *d = Point2 { x: p[0], y: p[1] };
                 }
             }
+            GoalSpec::Route => g.kind = goal_kind::ROUTE,
         }
         for (i, l) in self.lanes.iter().enumerate() {
             if l.points.len() > MAX_LANE_POINTS {
                 return Err(over(
                     field::LANE_NUM_POINTS,
                     i,
-                    "a lane holds at most 32 points",
+                    "a lane holds at most 64 points",
+                ));
+            }
+            if l.successors.len() > MAX_LANE_LINKS || l.predecessors.len() > MAX_LANE_LINKS {
+                return Err(over(
+                    field::LANE_NUM_LINKS,
+                    i,
+                    "a lane has at most 4 successors and 4 predecessors",
                 ));
             }
             let d = &mut out.lanes[i];
             *d = Lane::zeroed();
             d.num_points = l.points.len() as u16;
             d.speed_limit = l.speed_limit;
+            d.width = l.width;
+            d.num_successors = l.successors.len() as u8;
+            d.num_predecessors = l.predecessors.len() as u8;
+            d.successors[..l.successors.len()].copy_from_slice(&l.successors);
+            d.predecessors[..l.predecessors.len()].copy_from_slice(&l.predecessors);
             for (q, p) in d.points.iter_mut().zip(&l.points) {
                 *q = Point2 { x: p[0], y: p[1] };
             }
@@ -534,8 +687,36 @@ impl Scene {
                 width: o.width,
             };
         }
+        for (i, b) in self.boundaries.iter().enumerate() {
+            if b.points.len() > MAX_BOUNDARY_POINTS {
+                return Err(over(
+                    field::BOUNDARY_NUM_POINTS,
+                    i,
+                    "a boundary holds at most 64 points",
+                ));
+            }
+            let d = &mut out.boundaries[i];
+            *d = Boundary::zeroed();
+            d.kind = b.kind.code();
+            d.closed = b.closed as u8;
+            d.num_points = b.points.len() as u16;
+            for (q, p) in d.points.iter_mut().zip(&b.points) {
+                *q = Point2 { x: p[0], y: p[1] };
+            }
+        }
+        out.route = Route::default();
+        out.route.num_lanes = self.route.len() as u8;
+        out.route.lanes[..self.route.len()].copy_from_slice(&self.route);
         out.prev_plan.num_waypoints = self.prev_plan.len() as u16;
-        out.prev_plan._pad = [0; 2];
+        out.prev_plan._pad = [0; 6];
+        let rel = (self.prev_plan_t * 1e9).round();
+        out.prev_plan.stamp_ns = if self.prev_plan.is_empty() {
+            0
+        } else if rel.is_finite() {
+            (stamp_ns as i128 + rel as i128).clamp(0, u64::MAX as i128) as u64
+        } else {
+            u64::MAX
+        };
         out.prev_plan.waypoints[..self.prev_plan.len()].copy_from_slice(&self.prev_plan);
         validate(out)
     }
@@ -566,8 +747,10 @@ impl Scene {
                     .map(|p| [p.x, p.y])
                     .collect(),
             },
+            goal_kind::ROUTE => GoalSpec::Route,
             _ => GoalSpec::None,
         };
+        let pp_n = s.prev_plan.num_waypoints as usize;
         Ok(Scene {
             seq: h.seq,
             client_id: h.client_id,
@@ -583,10 +766,13 @@ impl Scene {
                 .iter()
                 .map(|l| LaneSpec {
                     speed_limit: l.speed_limit,
+                    width: l.width,
                     points: l.points[..l.num_points as usize]
                         .iter()
                         .map(|p| [p.x, p.y])
                         .collect(),
+                    successors: l.successors[..l.num_successors as usize].to_vec(),
+                    predecessors: l.predecessors[..l.num_predecessors as usize].to_vec(),
                 })
                 .collect(),
             obstacles: s.obstacles[..h.num_obstacles as usize]
@@ -599,8 +785,26 @@ impl Scene {
                     width: o.width,
                 })
                 .collect(),
+            boundaries: s
+                .boundaries()
+                .iter()
+                .map(|b| BoundarySpec {
+                    kind: BoundaryKind::from_code(b.kind),
+                    closed: b.closed == 1,
+                    points: b.points[..b.num_points as usize]
+                        .iter()
+                        .map(|p| [p.x, p.y])
+                        .collect(),
+                })
+                .collect(),
+            route: s.route_lanes().to_vec(),
             params: ParamOverrides::from_wire(&s.params),
-            prev_plan: s.prev_plan.waypoints[..s.prev_plan.num_waypoints as usize].to_vec(),
+            prev_plan: s.prev_plan.waypoints[..pp_n].to_vec(),
+            prev_plan_t: if pp_n == 0 {
+                0.0
+            } else {
+                (s.prev_plan.stamp_ns as i128 - h.stamp_ns as i128) as f64 * 1e-9
+            },
         })
     }
 }

@@ -120,17 +120,20 @@ pub fn highway_scene(n: usize, seed: u64) -> Scene {
             points: vec![[-500.0, LANE_WIDTH], [3000.0, LANE_WIDTH]],
         },
         lanes: (0..4)
-            .map(|l| LaneSpec {
-                speed_limit: 31.0,
-                points: vec![
-                    [-500.0, l as f32 * LANE_WIDTH],
-                    [3000.0, l as f32 * LANE_WIDTH],
-                ],
+            .map(|l| {
+                LaneSpec::new(
+                    31.0,
+                    vec![
+                        [-500.0, l as f32 * LANE_WIDTH],
+                        [3000.0, l as f32 * LANE_WIDTH],
+                    ],
+                )
             })
             .collect(),
         obstacles: vec![],
         params: ParamOverrides::default(),
         prev_plan: vec![],
+        ..Default::default()
     }
 }
 

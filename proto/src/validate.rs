@@ -57,6 +57,9 @@ pub mod reason {
     pub const TOO_FEW: u16 = 9;
     /// A known but not yet supported option (mode `exact`).
     pub const UNSUPPORTED: u16 = 10;
+    /// An index refers to nothing (a lane link or route lane past the
+    /// snapshot's lanes, a route goal without a route).
+    pub const BAD_REFERENCE: u16 = 11;
 
     /// Text name of a reason code.
     pub fn name(code: u16) -> &'static str {
@@ -72,6 +75,7 @@ pub mod reason {
             BAD_VERSION => "bad_version",
             TOO_FEW => "too_few",
             UNSUPPORTED => "unsupported",
+            BAD_REFERENCE => "bad_reference",
             _ => "unknown",
         }
     }
@@ -171,6 +175,28 @@ pub mod field {
     pub const PREV_PLAN_NUM_WAYPOINTS: u16 = 70;
     /// `prev_plan.waypoints[i]`.
     pub const PREV_PLAN_WAYPOINT: u16 = 71;
+    /// `prev_plan.stamp_ns`.
+    pub const PREV_PLAN_STAMP: u16 = 72;
+    /// `lanes[i].width`.
+    pub const LANE_WIDTH: u16 = 53;
+    /// `lanes[i].num_successors` / `num_predecessors` (index: the lane).
+    pub const LANE_NUM_LINKS: u16 = 54;
+    /// `lanes[i].successors[j]` / `predecessors[j]` (index: `lane *
+    /// MAX_LANE_LINKS + j`, predecessors after successors by
+    /// `MAX_LANES * MAX_LANE_LINKS`).
+    pub const LANE_LINK: u16 = 55;
+    /// `header.num_boundaries`.
+    pub const HEADER_NUM_BOUNDARIES: u16 = 80;
+    /// `boundaries[i].kind` or `closed`.
+    pub const BOUNDARY_KIND: u16 = 81;
+    /// `boundaries[i].num_points`.
+    pub const BOUNDARY_NUM_POINTS: u16 = 82;
+    /// `boundaries[i].points[j]` (index `boundary * MAX_BOUNDARY_POINTS + j`).
+    pub const BOUNDARY_POINT: u16 = 83;
+    /// `route.num_lanes`.
+    pub const ROUTE_NUM_LANES: u16 = 90;
+    /// `route.lanes[i]`.
+    pub const ROUTE_LANE: u16 = 91;
 
     /// Dotted path of a field code, for messages.
     pub fn name(code: u16) -> &'static str {
@@ -215,6 +241,16 @@ pub mod field {
             LANE_NUM_POINTS => "lanes.num_points",
             LANE_SPEED_LIMIT => "lanes.speed_limit",
             LANE_POINT => "lanes.points",
+            LANE_WIDTH => "lanes.width",
+            LANE_NUM_LINKS => "lanes.num_links",
+            LANE_LINK => "lanes.links",
+            HEADER_NUM_BOUNDARIES => "header.num_boundaries",
+            BOUNDARY_KIND => "boundaries.kind",
+            BOUNDARY_NUM_POINTS => "boundaries.num_points",
+            BOUNDARY_POINT => "boundaries.points",
+            ROUTE_NUM_LANES => "route.num_lanes",
+            ROUTE_LANE => "route.lanes",
+            PREV_PLAN_STAMP => "prev_plan.stamp_ns",
             OBSTACLE_POSE => "obstacles.pose",
             OBSTACLE_SIZE => "obstacles.size",
             PREV_PLAN_NUM_WAYPOINTS => "prev_plan.num_waypoints",
@@ -444,7 +480,7 @@ pub fn validate_header(h: &SceneHeader) -> Check {
             reason::BAD_VERSION,
             field::HEADER_VERSION,
             0,
-            "wire version must be 1",
+            "wire version must be 2 (this daemon speaks wire v2 only)",
         ));
     }
     if h.deadline_ns <= h.stamp_ns {
@@ -476,7 +512,7 @@ pub fn validate_header(h: &SceneHeader) -> Check {
             reason::OVER_CAPACITY,
             field::HEADER_NUM_LANES,
             h.num_lanes as usize,
-            "num_lanes must be <= 8",
+            "num_lanes must be <= 32",
         ));
     }
     if h.num_obstacles as usize > MAX_OBSTACLES {
@@ -485,6 +521,14 @@ pub fn validate_header(h: &SceneHeader) -> Check {
             field::HEADER_NUM_OBSTACLES,
             h.num_obstacles as usize,
             "num_obstacles must be <= 16",
+        ));
+    }
+    if h.num_boundaries as usize > MAX_BOUNDARIES {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::HEADER_NUM_BOUNDARIES,
+            h.num_boundaries as usize,
+            "num_boundaries must be <= 32",
         ));
     }
     Ok(())
@@ -627,12 +671,13 @@ fn agent_accepted(a: &AgentState, stamp_ns: u64) -> bool {
         & prev.is_some_and(|last| last <= stamp_ns)
 }
 
-/// Whether [`goal_ok`] accepts `g`.
+/// Whether [`goal_ok`] accepts `g` (`route_lanes`: the route's count).
 #[inline(always)]
-fn goal_accepted(g: &Goal) -> bool {
+fn goal_accepted(g: &Goal, route_lanes: u8) -> bool {
     let n = g.num_points as usize;
     let min = match g.kind {
         goal_kind::NONE => return true,
+        goal_kind::ROUTE => return route_lanes > 0,
         goal_kind::POINT => 1,
         goal_kind::LANE => 2,
         _ => return false,
@@ -640,14 +685,50 @@ fn goal_accepted(g: &Goal) -> bool {
     (min..=MAX_GOAL_POINTS).contains(&n) && points_accepted(&g.points[..n])
 }
 
-/// Whether [`lane_ok`] accepts `l`.
+/// Largest accepted lane width, m.
+pub const MAX_LANE_WIDTH_M: f32 = 20.0;
+
+/// Whether [`lane_ok`] accepts `l` in a snapshot of `num_lanes` lanes.
 #[inline(always)]
-fn lane_accepted(l: &Lane) -> bool {
+fn lane_accepted(l: &Lane, num_lanes: usize) -> bool {
     let n = l.num_points as usize;
+    let (ns, np) = (l.num_successors as usize, l.num_predecessors as usize);
+    let links = l.successors[..ns.min(MAX_LANE_LINKS)]
+        .iter()
+        .chain(&l.predecessors[..np.min(MAX_LANE_LINKS)])
+        .fold(true, |ok, &j| ok & ((j as usize) < num_lanes));
     (2..=MAX_LANE_POINTS).contains(&n)
         & sized(l.speed_limit, MAX_SPEED_MPS)
+        & sized(l.width, MAX_LANE_WIDTH_M)
+        & (ns <= MAX_LANE_LINKS)
+        & (np <= MAX_LANE_LINKS)
+        & links
         & points_accepted(&l.points[..n.min(MAX_LANE_POINTS)])
 }
+
+/// Whether [`boundary_ok`] accepts `b`.
+#[inline(always)]
+fn boundary_accepted(b: &Boundary) -> bool {
+    let n = b.num_points as usize;
+    let min = if b.closed == 1 { 3 } else { 2 };
+    (b.kind < boundary_kind::COUNT)
+        & (b.closed <= 1)
+        & (min..=MAX_BOUNDARY_POINTS).contains(&n)
+        & points_accepted(&b.points[..n.min(MAX_BOUNDARY_POINTS)])
+}
+
+/// Whether [`route_ok`] accepts `r` in a snapshot of `num_lanes` lanes.
+#[inline(always)]
+fn route_accepted(r: &Route, num_lanes: usize) -> bool {
+    let n = r.num_lanes as usize;
+    (n <= MAX_ROUTE_LANES)
+        & r.lanes[..n.min(MAX_ROUTE_LANES)]
+            .iter()
+            .fold(true, |ok, &j| ok & ((j as usize) < num_lanes))
+}
+
+/// Longest accepted age of a previous plan, ns (10 s).
+pub const MAX_PREV_PLAN_AGE_NS: u64 = 10_000_000_000;
 
 /// Whether [`obstacle_ok`] accepts every obstacle.
 #[inline(always)]
@@ -661,10 +742,12 @@ fn obstacles_accepted(obstacles: &[Obstacle]) -> bool {
     })
 }
 
-/// Whether [`prev_plan_ok`] accepts `pp`.
+/// Whether [`prev_plan_ok`] accepts `pp` for a snapshot stamped `stamp_ns`.
 #[inline(always)]
-fn prev_plan_accepted(pp: &PreviousPlan) -> bool {
+fn prev_plan_accepted(pp: &PreviousPlan, stamp_ns: u64) -> bool {
     let n = pp.num_waypoints as usize;
+    let stamp_ok =
+        n == 0 || (pp.stamp_ns <= stamp_ns && stamp_ns - pp.stamp_ns <= MAX_PREV_PLAN_AGE_NS);
     let mut values = [Within4::new(); 2];
     for w in &pp.waypoints[..n.min(MAX_WAYPOINTS)] {
         values[0] = values[0].row([w.t, w.x, w.y, w.heading], WAYPOINT_LO[0], WAYPOINT_HI[0]);
@@ -674,17 +757,28 @@ fn prev_plan_accepted(pp: &PreviousPlan) -> bool {
             WAYPOINT_HI[1],
         );
     }
-    (n <= MAX_WAYPOINTS) & values[0].all() & values[1].all()
+    (n <= MAX_WAYPOINTS) & stamp_ok & values[0].all() & values[1].all()
 }
 
 // --- Slow path: first offending field ------------------------------------
 
-/// Checks the goal: kind, point count for the kind, points.
+/// Checks the goal: kind, point count for the kind, points (a route goal
+/// needs a route of at least one lane).
 #[cold]
-fn goal_ok(g: &Goal) -> Check {
+fn goal_ok(g: &Goal, route_lanes: u8) -> Check {
     let gn = g.num_points as usize;
     match g.kind {
         goal_kind::NONE => {}
+        goal_kind::ROUTE => {
+            if route_lanes == 0 {
+                return Err(Rejection::new(
+                    reason::BAD_REFERENCE,
+                    field::ROUTE_NUM_LANES,
+                    0,
+                    "a route goal needs a route of at least 1 lane",
+                ));
+            }
+        }
         goal_kind::POINT | goal_kind::LANE => {
             let min = if g.kind == goal_kind::POINT { 1 } else { 2 };
             if gn > MAX_GOAL_POINTS {
@@ -692,7 +786,7 @@ fn goal_ok(g: &Goal) -> Check {
                     reason::OVER_CAPACITY,
                     field::GOAL_NUM_POINTS,
                     gn,
-                    "goal num_points must be <= 32",
+                    "goal num_points must be <= 64",
                 ));
             }
             if gn < min {
@@ -712,23 +806,24 @@ fn goal_ok(g: &Goal) -> Check {
                 reason::UNKNOWN_CODE,
                 field::GOAL_KIND,
                 0,
-                "goal kind must be 0 (none), 1 (point) or 2 (lane)",
+                "goal kind must be 0 (none), 1 (point), 2 (lane) or 3 (route)",
             ))
         }
     }
     Ok(())
 }
 
-/// Checks lane `i`: point count, speed limit, points.
+/// Checks lane `i` of `num_lanes`: point count, speed limit, width,
+/// links, points.
 #[cold]
-fn lane_ok(l: &Lane, i: usize) -> Check {
+fn lane_ok(l: &Lane, i: usize, num_lanes: usize) -> Check {
     let n = l.num_points as usize;
     if n > MAX_LANE_POINTS {
         return Err(Rejection::new(
             reason::OVER_CAPACITY,
             field::LANE_NUM_POINTS,
             i,
-            "lane num_points must be <= 32",
+            "lane num_points must be <= 64",
         ));
     }
     if n < 2 {
@@ -755,8 +850,95 @@ fn lane_ok(l: &Lane, i: usize) -> Check {
             "speed_limit must be in (0, 100] m/s",
         ));
     }
+    const W: &str = "lane width must be in (0, 20] m";
+    size_ok(l.width, MAX_LANE_WIDTH_M, field::LANE_WIDTH, i, W)?;
+    let (ns, np) = (l.num_successors as usize, l.num_predecessors as usize);
+    if ns > MAX_LANE_LINKS || np > MAX_LANE_LINKS {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::LANE_NUM_LINKS,
+            i,
+            "a lane has at most 4 successors and 4 predecessors",
+        ));
+    }
+    let links = l.successors[..ns].iter().enumerate().chain(
+        l.predecessors[..np]
+            .iter()
+            .enumerate()
+            .map(|(j, v)| (j + MAX_LANES * MAX_LANE_LINKS, v)),
+    );
+    for (j, &target) in links {
+        if target as usize >= num_lanes {
+            return Err(Rejection::new(
+                reason::BAD_REFERENCE,
+                field::LANE_LINK,
+                i * MAX_LANE_LINKS + j,
+                "a lane link must name one of the snapshot's lanes",
+            ));
+        }
+    }
     for (j, p) in l.points[..n].iter().enumerate() {
         point_ok(p, field::LANE_POINT, i * MAX_LANE_POINTS + j)?;
+    }
+    Ok(())
+}
+
+/// Checks boundary `i`: kind, closed flag, point count, points.
+#[cold]
+fn boundary_ok(b: &Boundary, i: usize) -> Check {
+    if b.kind >= boundary_kind::COUNT || b.closed > 1 {
+        return Err(Rejection::new(
+            reason::UNKNOWN_CODE,
+            field::BOUNDARY_KIND,
+            i,
+            "boundary kind must be 0..=3 (road_edge, kerb, lane_end, island) and closed 0 or 1",
+        ));
+    }
+    let n = b.num_points as usize;
+    if n > MAX_BOUNDARY_POINTS {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::BOUNDARY_NUM_POINTS,
+            i,
+            "boundary num_points must be <= 64",
+        ));
+    }
+    let min = if b.closed == 1 { 3 } else { 2 };
+    if n < min {
+        return Err(Rejection::new(
+            reason::TOO_FEW,
+            field::BOUNDARY_NUM_POINTS,
+            i,
+            "an open boundary needs at least 2 points, a closed one 3",
+        ));
+    }
+    for (j, p) in b.points[..n].iter().enumerate() {
+        point_ok(p, field::BOUNDARY_POINT, i * MAX_BOUNDARY_POINTS + j)?;
+    }
+    Ok(())
+}
+
+/// Checks the route: count, then every lane index.
+#[cold]
+fn route_ok(r: &Route, num_lanes: usize) -> Check {
+    let n = r.num_lanes as usize;
+    if n > MAX_ROUTE_LANES {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::ROUTE_NUM_LANES,
+            n,
+            "route num_lanes must be <= 16",
+        ));
+    }
+    for (j, &l) in r.lanes[..n].iter().enumerate() {
+        if l as usize >= num_lanes {
+            return Err(Rejection::new(
+                reason::BAD_REFERENCE,
+                field::ROUTE_LANE,
+                j,
+                "a route lane must name one of the snapshot's lanes",
+            ));
+        }
     }
     Ok(())
 }
@@ -778,9 +960,10 @@ fn obstacle_ok(o: &Obstacle, i: usize) -> Check {
     size_ok(o.width, MAX_OBSTACLE_EXTENT_M, field::OBSTACLE_SIZE, i, D)
 }
 
-/// Checks the previous plan: waypoint count, then every waypoint value.
+/// Checks the previous plan: waypoint count, its stamp, then every
+/// waypoint value.
 #[cold]
-fn prev_plan_ok(pp: &PreviousPlan) -> Check {
+fn prev_plan_ok(pp: &PreviousPlan, stamp_ns: u64) -> Check {
     let pn = pp.num_waypoints as usize;
     if pn > MAX_WAYPOINTS {
         return Err(Rejection::new(
@@ -788,6 +971,22 @@ fn prev_plan_ok(pp: &PreviousPlan) -> Check {
             field::PREV_PLAN_NUM_WAYPOINTS,
             pn,
             "prev_plan num_waypoints must be <= 50",
+        ));
+    }
+    if pn > 0 && pp.stamp_ns > stamp_ns {
+        return Err(Rejection::new(
+            reason::NON_MONOTONIC,
+            field::PREV_PLAN_STAMP,
+            0,
+            "prev_plan stamp_ns must not be after the snapshot stamp",
+        ));
+    }
+    if pn > 0 && stamp_ns - pp.stamp_ns > MAX_PREV_PLAN_AGE_NS {
+        return Err(Rejection::new(
+            reason::OUT_OF_RANGE,
+            field::PREV_PLAN_STAMP,
+            0,
+            "prev_plan stamp_ns must be at most 10 s before the snapshot stamp",
         ));
     }
     for (j, w) in pp.waypoints[..pn].iter().enumerate() {
@@ -805,7 +1004,8 @@ fn prev_plan_ok(pp: &PreviousPlan) -> Check {
 }
 
 /// Validates a whole snapshot and reports the first problem, in field order:
-/// header, params, ego, actors, goal, lanes, obstacles, previous plan.
+/// header, params, ego, actors, route, goal, lanes, obstacles, boundaries,
+/// previous plan.
 /// Never panics, whatever the bytes.
 ///
 /// Accepting costs one pass of branch-free compares (`agent_accepted` and
@@ -825,12 +1025,16 @@ pub fn validate(s: &SceneSnapshot) -> Check {
             agent_ok(a, stamp, &actor_fields(i))?;
         }
     }
-    if !goal_accepted(&s.goal) {
-        goal_ok(&s.goal)?;
+    let nl = h.num_lanes as usize;
+    if !route_accepted(&s.route, nl) {
+        route_ok(&s.route, nl)?;
     }
-    for (i, l) in s.lanes[..h.num_lanes as usize].iter().enumerate() {
-        if !lane_accepted(l) {
-            lane_ok(l, i)?;
+    if !goal_accepted(&s.goal, s.route.num_lanes) {
+        goal_ok(&s.goal, s.route.num_lanes)?;
+    }
+    for (i, l) in s.lanes[..nl].iter().enumerate() {
+        if !lane_accepted(l, nl) {
+            lane_ok(l, i, nl)?;
         }
     }
     let obstacles = &s.obstacles[..h.num_obstacles as usize];
@@ -839,8 +1043,13 @@ pub fn validate(s: &SceneSnapshot) -> Check {
             obstacle_ok(o, i)?;
         }
     }
-    if !prev_plan_accepted(&s.prev_plan) {
-        prev_plan_ok(&s.prev_plan)?;
+    for (i, b) in s.boundaries[..h.num_boundaries as usize].iter().enumerate() {
+        if !boundary_accepted(b) {
+            boundary_ok(b, i)?;
+        }
+    }
+    if !prev_plan_accepted(&s.prev_plan, stamp) {
+        prev_plan_ok(&s.prev_plan, stamp)?;
     }
     Ok(())
 }
@@ -898,21 +1107,29 @@ pub fn copy_validated(src: &SceneSnapshot, dst: &mut SceneSnapshot) -> Check {
         dst.actors[i] = src.actors[i];
         ok &= agent_accepted(&dst.actors[i], stamp);
     }
-    dst.goal = src.goal;
-    ok &= goal_accepted(&dst.goal);
+    dst.route = src.route;
     let nl = (h.num_lanes as usize).min(MAX_LANES);
+    ok &= route_accepted(&dst.route, nl);
+    dst.goal = src.goal;
+    ok &= goal_accepted(&dst.goal, dst.route.num_lanes);
     for (d, l) in dst.lanes[..nl].iter_mut().zip(&src.lanes[..nl]) {
         *d = *l;
-        ok &= lane_accepted(d);
+        ok &= lane_accepted(d, nl);
     }
     dst.obstacles = src.obstacles;
     let no = (h.num_obstacles as usize).min(MAX_OBSTACLES);
     ok &= obstacles_accepted(&dst.obstacles[..no]);
+    let nb = (h.num_boundaries as usize).min(MAX_BOUNDARIES);
+    for (d, b) in dst.boundaries[..nb].iter_mut().zip(&src.boundaries[..nb]) {
+        *d = *b;
+        ok &= boundary_accepted(d);
+    }
+    dst.prev_plan.stamp_ns = src.prev_plan.stamp_ns;
     dst.prev_plan.num_waypoints = src.prev_plan.num_waypoints;
     dst.prev_plan._pad = src.prev_plan._pad;
     let nw = (dst.prev_plan.num_waypoints as usize).min(MAX_WAYPOINTS);
     dst.prev_plan.waypoints[..nw].copy_from_slice(&src.prev_plan.waypoints[..nw]);
-    ok &= prev_plan_accepted(&dst.prev_plan);
+    ok &= prev_plan_accepted(&dst.prev_plan, stamp);
     if ok {
         validate_params(&dst.params)
     } else {
@@ -932,12 +1149,17 @@ pub fn validate_detailed(s: &SceneSnapshot) -> Check {
     for (i, a) in s.actors[..h.num_actors as usize].iter().enumerate() {
         agent_ok(a, h.stamp_ns, &actor_fields(i))?;
     }
-    goal_ok(&s.goal)?;
-    for (i, l) in s.lanes[..h.num_lanes as usize].iter().enumerate() {
-        lane_ok(l, i)?;
+    let nl = h.num_lanes as usize;
+    route_ok(&s.route, nl)?;
+    goal_ok(&s.goal, s.route.num_lanes)?;
+    for (i, l) in s.lanes[..nl].iter().enumerate() {
+        lane_ok(l, i, nl)?;
     }
     for (i, o) in s.obstacles[..h.num_obstacles as usize].iter().enumerate() {
         obstacle_ok(o, i)?;
     }
-    prev_plan_ok(&s.prev_plan)
+    for (i, b) in s.boundaries[..h.num_boundaries as usize].iter().enumerate() {
+        boundary_ok(b, i)?;
+    }
+    prev_plan_ok(&s.prev_plan, h.stamp_ns)
 }

@@ -12,12 +12,12 @@ pub const SCENE_MAGIC: u32 = u32::from_le_bytes(*b"RPSS");
 /// Magic word of a [`PlanResponse`] ("RPPL" little endian).
 pub const PLAN_MAGIC: u32 = u32::from_le_bytes(*b"RPPL");
 /// Version of the wire layout; both sides must agree.
-pub const WIRE_VERSION: u32 = 1;
+pub const WIRE_VERSION: u32 = 2;
 
 /// iceoryx2 type name of [`SceneSnapshot`] (carries the version).
-pub const SCENE_TYPE_NAME: &str = "rp::SceneSnapshot::v1";
+pub const SCENE_TYPE_NAME: &str = "rp::SceneSnapshot::v2";
 /// iceoryx2 type name of [`PlanResponse`] (carries the version).
-pub const PLAN_TYPE_NAME: &str = "rp::PlanResponse::v1";
+pub const PLAN_TYPE_NAME: &str = "rp::PlanResponse::v2";
 
 /// Most actors (besides the ego) in one snapshot.
 pub const MAX_ACTORS: usize = 64;
@@ -25,12 +25,22 @@ pub const MAX_ACTORS: usize = 64;
 pub const MAX_HISTORY: usize = 10;
 /// Most future steps of a plan or prediction (horizon T cap).
 pub const MAX_WAYPOINTS: usize = 50;
-/// Most lanes per snapshot.
-pub const MAX_LANES: usize = 8;
-/// Most points per lane centreline polyline.
-pub const MAX_LANE_POINTS: usize = 32;
+/// Most lanes per snapshot (a two-lane roundabout with four arms, each
+/// ring quarter its own lane, needs about 24).
+pub const MAX_LANES: usize = 32;
+/// Most points per lane centreline polyline (a 20 m ring at 2 m spacing
+/// is 63 points; longer lanes are split into successors).
+pub const MAX_LANE_POINTS: usize = 64;
+/// Most successors (and most predecessors) of one lane.
+pub const MAX_LANE_LINKS: usize = 4;
+/// Most drivable-area boundaries (road edges, kerbs, lane ends, islands).
+pub const MAX_BOUNDARIES: usize = 32;
+/// Most points per boundary polyline or polygon.
+pub const MAX_BOUNDARY_POINTS: usize = 64;
+/// Most lanes in the ego's route.
+pub const MAX_ROUTE_LANES: usize = 16;
 /// Most points of a goal lane polyline.
-pub const MAX_GOAL_POINTS: usize = 32;
+pub const MAX_GOAL_POINTS: usize = 64;
 /// Most static obstacles (boxes) per snapshot.
 pub const MAX_OBSTACLES: usize = 16;
 /// Most candidate trajectories per agent (K cap).
@@ -138,6 +148,63 @@ pub mod goal_kind {
     pub const POINT: u8 = 1;
     /// `points[..num_points]` is a lane centreline (mean waypoint distance).
     pub const LANE: u8 = 2;
+    /// Follow the snapshot's [`super::Route`]: progress is measured along
+    /// the route's joined centrelines, the offset from them is charged.
+    pub const ROUTE: u8 = 3;
+}
+
+/// Boundary kind codes ([`Boundary::kind`]). Every kind is a line the
+/// ego's box must not touch; the kind is informative (dumps, rendering).
+pub mod boundary_kind {
+    /// Edge of the paved road.
+    pub const ROAD_EDGE: u8 = 0;
+    /// A kerb (raised edge, e.g. of a median or a refuge).
+    pub const KERB: u8 = 1;
+    /// The end of a lane that may not be driven past (a dropped lane).
+    pub const LANE_END: u8 = 2;
+    /// The outline of a traffic island (usually `closed`).
+    pub const ISLAND: u8 = 3;
+    /// Number of kinds.
+    pub const COUNT: u8 = 4;
+
+    /// Text name of a boundary kind.
+    pub fn name(code: u8) -> Option<&'static str> {
+        match code {
+            ROAD_EDGE => Some("road_edge"),
+            KERB => Some("kerb"),
+            LANE_END => Some("lane_end"),
+            ISLAND => Some("island"),
+            _ => None,
+        }
+    }
+
+    /// Kind code of a text name.
+    pub fn from_name(name: &str) -> Option<u8> {
+        (0..COUNT).find(|&c| self::name(c) == Some(name))
+    }
+}
+
+/// Why a plan is degraded ([`PlanResponse::degrade_reason`]).
+pub mod degrade_reason {
+    /// Not degraded (stage 2, LBP not cut by the deadline).
+    pub const NONE: u8 = 0;
+    /// Stage 1 was skipped: its estimate did not fit before the deadline.
+    pub const STAGE1_SKIPPED: u8 = 1;
+    /// Stage 2 was skipped: its estimate did not fit before the deadline.
+    pub const STAGE2_SKIPPED: u8 = 2;
+    /// LBP was stopped by the deadline.
+    pub const LBP_DEADLINE: u8 = 3;
+
+    /// Text name of a degrade reason.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            NONE => "none",
+            STAGE1_SKIPPED => "stage1_skipped_for_time",
+            STAGE2_SKIPPED => "stage2_skipped_for_time",
+            LBP_DEADLINE => "lbp_cut_by_deadline",
+            _ => "unknown",
+        }
+    }
 }
 
 /// Response status codes ([`PlanResponse::status`]).
@@ -282,19 +349,59 @@ pub struct Point2 {
     pub y: f32,
 }
 
-/// A lane centreline with its speed limit.
+/// A lane: centreline in driving order (the order is the direction of
+/// travel), speed limit, width, and its links in the lane graph.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::Lane::v1")]
+#[type_name("rp::Lane::v2")]
 pub struct Lane {
     /// Valid entries of `points` (2..=MAX_LANE_POINTS).
     pub num_points: u16,
-    /// Explicit padding.
-    pub _pad: [u8; 2],
+    /// Valid entries of `successors` (0..=MAX_LANE_LINKS).
+    pub num_successors: u8,
+    /// Valid entries of `predecessors` (0..=MAX_LANE_LINKS).
+    pub num_predecessors: u8,
     /// Speed limit, m/s (> 0).
     pub speed_limit: f32,
+    /// Lane width, m (> 0).
+    pub width: f32,
+    /// Indices (into the snapshot's lanes) of the lanes this one leads to.
+    pub successors: [u8; MAX_LANE_LINKS],
+    /// Indices of the lanes that lead into this one.
+    pub predecessors: [u8; MAX_LANE_LINKS],
     /// Centreline points in driving order.
     pub points: [Point2; MAX_LANE_POINTS],
+}
+
+/// A drivable-area boundary: a polyline (or, `closed`, a polygon) that no
+/// box may touch: road edges, kerbs, the end of a dropped lane, islands.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::Boundary::v2")]
+pub struct Boundary {
+    /// Kind code ([`boundary_kind`]).
+    pub kind: u8,
+    /// 1: the last point joins the first (a polygon, ≥ 3 points); 0: open.
+    pub closed: u8,
+    /// Valid entries of `points` (2..=MAX_BOUNDARY_POINTS).
+    pub num_points: u16,
+    /// The points.
+    pub points: [Point2; MAX_BOUNDARY_POINTS],
+}
+
+/// The ego's intended lane sequence: indices into the snapshot's lanes, in
+/// driving order. Consecutive lanes are joined end to start (normally a
+/// lane and one of its successors, or a lane change to a neighbour).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rp::Route::v2")]
+pub struct Route {
+    /// Valid entries of `lanes` (0 = no route).
+    pub num_lanes: u8,
+    /// Explicit padding.
+    pub _pad: [u8; 3],
+    /// Lane indices.
+    pub lanes: [u8; MAX_ROUTE_LANES],
 }
 
 /// A static obstacle box.
@@ -314,10 +421,10 @@ pub struct Obstacle {
     pub width: f32,
 }
 
-/// The ego's goal: none, a point, or a lane polyline.
+/// The ego's goal: none, a point, a lane polyline, or the route.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::Goal::v1")]
+#[type_name("rp::Goal::v2")]
 pub struct Goal {
     /// Kind code ([`goal_kind`]).
     pub kind: u8,
@@ -384,15 +491,19 @@ pub struct Waypoint {
     pub curvature: f32,
 }
 
-/// The previous plan the stack is following (optional, informative).
+/// The previous plan the stack is following (optional): the planner
+/// charges a deviation from it over the overlapping horizon.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::PreviousPlan::v1")]
+#[type_name("rp::PreviousPlan::v2")]
 pub struct PreviousPlan {
+    /// CLOCK_MONOTONIC stamp of the snapshot the plan was made for, ns
+    /// (≤ the request's stamp, at most 10 s before it).
+    pub stamp_ns: u64,
     /// Valid entries of `waypoints` (0 = none).
     pub num_waypoints: u16,
     /// Explicit padding.
-    pub _pad: [u8; 2],
+    pub _pad: [u8; 6],
     /// Waypoints; `t` relative to the plan's own stamp.
     pub waypoints: [Waypoint; MAX_WAYPOINTS],
 }
@@ -400,7 +511,7 @@ pub struct PreviousPlan {
 /// Header of a request.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rp::SceneHeader::v1")]
+#[type_name("rp::SceneHeader::v2")]
 pub struct SceneHeader {
     /// Must be [`SCENE_MAGIC`].
     pub magic: u32,
@@ -422,12 +533,16 @@ pub struct SceneHeader {
     pub num_lanes: u8,
     /// Valid entries of [`SceneSnapshot::obstacles`].
     pub num_obstacles: u8,
+    /// Valid entries of [`SceneSnapshot::boundaries`].
+    pub num_boundaries: u8,
+    /// Explicit padding.
+    pub _pad: [u8; 7],
 }
 
 /// A request: everything the planner needs for one cycle.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::SceneSnapshot::v1")]
+#[type_name("rp::SceneSnapshot::v2")]
 pub struct SceneSnapshot {
     /// Header.
     pub header: SceneHeader,
@@ -443,6 +558,10 @@ pub struct SceneSnapshot {
     pub lanes: [Lane; MAX_LANES],
     /// Static obstacles; `header.num_obstacles` valid.
     pub obstacles: [Obstacle; MAX_OBSTACLES],
+    /// Drivable-area boundaries; `header.num_boundaries` valid.
+    pub boundaries: [Boundary; MAX_BOUNDARIES],
+    /// The ego's route (lane indices).
+    pub route: Route,
     /// Optional previous plan.
     pub prev_plan: PreviousPlan,
 }
@@ -494,7 +613,7 @@ pub struct ActorPrediction {
 /// A response: the plan, how it was obtained, and predictions.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::PlanResponse::v1")]
+#[type_name("rp::PlanResponse::v2")]
 pub struct PlanResponse {
     /// [`PLAN_MAGIC`].
     pub magic: u32,
@@ -538,6 +657,12 @@ pub struct PlanResponse {
     pub num_samples: u16,
     /// Effective k of the interpolated objective.
     pub k_cond: u16,
+    /// Why the plan is degraded ([`degrade_reason`]); 0 when it is not.
+    pub degrade_reason: u8,
+    /// Explicit padding.
+    pub _pad: [u8; 7],
+    /// With a skipped stage: the estimate of its time that did not fit, ns.
+    pub skipped_estimate_ns: u64,
     /// Echo of the request's stamp, ns.
     pub stamp_ns: u64,
     /// When the daemon received the request, ns (monotonic).
@@ -571,6 +696,7 @@ macro_rules! zeroed_impl {
 zeroed_impl!(
     AgentState,
     Lane,
+    Boundary,
     Goal,
     PreviousPlan,
     SceneSnapshot,
@@ -591,6 +717,21 @@ impl SceneSnapshot {
     /// Actors in use (count clamped to capacity).
     pub fn actors(&self) -> &[AgentState] {
         &self.actors[..(self.header.num_actors as usize).min(MAX_ACTORS)]
+    }
+
+    /// Lanes in use (count clamped to capacity).
+    pub fn lanes(&self) -> &[Lane] {
+        &self.lanes[..(self.header.num_lanes as usize).min(MAX_LANES)]
+    }
+
+    /// Boundaries in use (count clamped to capacity).
+    pub fn boundaries(&self) -> &[Boundary] {
+        &self.boundaries[..(self.header.num_boundaries as usize).min(MAX_BOUNDARIES)]
+    }
+
+    /// Route lane indices in use (count clamped to capacity).
+    pub fn route_lanes(&self) -> &[u8] {
+        &self.route.lanes[..(self.route.num_lanes as usize).min(MAX_ROUTE_LANES)]
     }
 }
 
@@ -625,6 +766,9 @@ impl PlanResponse {
         self.ego_edges = 0;
         self.num_samples = 0;
         self.k_cond = 0;
+        self.degrade_reason = degrade_reason::NONE;
+        self._pad = [0; 7];
+        self.skipped_estimate_ns = 0;
         self.recv_ns = 0;
         self.dequeue_ns = 0;
         self.send_ns = 0;

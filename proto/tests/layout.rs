@@ -12,22 +12,24 @@ fn sizes_and_alignments() {
         (256, 8)
     );
     assert_eq!((size_of::<Point2>(), align_of::<Point2>()), (8, 4));
-    assert_eq!(size_of::<Lane>(), 264);
+    assert_eq!(size_of::<Lane>(), 532);
+    assert_eq!(size_of::<Boundary>(), 516);
+    assert_eq!(size_of::<Route>(), 20);
     assert_eq!(size_of::<Obstacle>(), 20);
-    assert_eq!(size_of::<Goal>(), 260);
+    assert_eq!(size_of::<Goal>(), 516);
     assert_eq!((size_of::<PlanParams>(), align_of::<PlanParams>()), (40, 8));
     assert_eq!(size_of::<Waypoint>(), 28);
-    assert_eq!(size_of::<PreviousPlan>(), 1404);
-    assert_eq!(size_of::<SceneHeader>(), 48);
+    assert_eq!(size_of::<PreviousPlan>(), 1416);
+    assert_eq!(size_of::<SceneHeader>(), 56);
     assert_eq!(
         (size_of::<SceneSnapshot>(), align_of::<SceneSnapshot>()),
-        (20824, 8)
+        (52544, 8)
     );
     assert_eq!(size_of::<CostBreakdown>(), 24);
     assert_eq!(size_of::<ActorPrediction>(), 1228);
     assert_eq!(
         (size_of::<PlanResponse>(), align_of::<PlanResponse>()),
-        (80208, 8)
+        (80224, 8)
     );
     assert_eq!(
         (size_of::<DaemonStatus>(), align_of::<DaemonStatus>()),
@@ -46,21 +48,32 @@ fn field_offsets() {
     assert_eq!(offset_of!(SceneHeader, deadline_ns), 32);
     assert_eq!(offset_of!(SceneHeader, flags), 40);
     assert_eq!(offset_of!(SceneHeader, num_actors), 44);
-    assert_eq!(offset_of!(SceneSnapshot, params), 48);
-    assert_eq!(offset_of!(SceneSnapshot, ego), 88);
-    assert_eq!(offset_of!(SceneSnapshot, actors), 344);
-    assert_eq!(offset_of!(SceneSnapshot, goal), 16728);
-    assert_eq!(offset_of!(SceneSnapshot, lanes), 16988);
-    assert_eq!(offset_of!(SceneSnapshot, obstacles), 19100);
-    assert_eq!(offset_of!(SceneSnapshot, prev_plan), 19420);
+    assert_eq!(offset_of!(SceneHeader, num_boundaries), 48);
+    assert_eq!(offset_of!(SceneSnapshot, params), 56);
+    assert_eq!(offset_of!(SceneSnapshot, ego), 96);
+    assert_eq!(offset_of!(SceneSnapshot, actors), 352);
+    assert_eq!(offset_of!(SceneSnapshot, goal), 16736);
+    assert_eq!(offset_of!(SceneSnapshot, lanes), 17252);
+    assert_eq!(offset_of!(SceneSnapshot, obstacles), 34276);
+    assert_eq!(offset_of!(SceneSnapshot, boundaries), 34596);
+    assert_eq!(offset_of!(SceneSnapshot, route), 51108);
+    assert_eq!(offset_of!(SceneSnapshot, prev_plan), 51128);
+    assert_eq!(offset_of!(Lane, width), 8);
+    assert_eq!(offset_of!(Lane, successors), 12);
+    assert_eq!(offset_of!(Lane, predecessors), 16);
+    assert_eq!(offset_of!(Lane, points), 20);
+    assert_eq!(offset_of!(PreviousPlan, num_waypoints), 8);
+    assert_eq!(offset_of!(PreviousPlan, waypoints), 16);
     assert_eq!(offset_of!(PlanResponse, status), 24);
     assert_eq!(offset_of!(PlanResponse, reject_reason), 28);
     assert_eq!(offset_of!(PlanResponse, lbp_iterations), 40);
-    assert_eq!(offset_of!(PlanResponse, stamp_ns), 64);
-    assert_eq!(offset_of!(PlanResponse, stage_ns), 96);
-    assert_eq!(offset_of!(PlanResponse, cost), 192);
-    assert_eq!(offset_of!(PlanResponse, waypoints), 216);
-    assert_eq!(offset_of!(PlanResponse, predictions), 1616);
+    assert_eq!(offset_of!(PlanResponse, degrade_reason), 64);
+    assert_eq!(offset_of!(PlanResponse, skipped_estimate_ns), 72);
+    assert_eq!(offset_of!(PlanResponse, stamp_ns), 80);
+    assert_eq!(offset_of!(PlanResponse, stage_ns), 112);
+    assert_eq!(offset_of!(PlanResponse, cost), 208);
+    assert_eq!(offset_of!(PlanResponse, waypoints), 232);
+    assert_eq!(offset_of!(PlanResponse, predictions), 1632);
     assert_eq!(offset_of!(ActorPrediction, probability), 16);
     assert_eq!(offset_of!(ActorPrediction, trajectories), 28);
     assert_eq!(offset_of!(DaemonStatus, started_ns), 8);

@@ -4,7 +4,7 @@
 use proptest::prelude::*;
 use rp_proto::*;
 
-const STAMP: u64 = 5_000_000_000;
+const STAMP: u64 = 100_000_000_000;
 
 fn pose(t: f64, x: f32, y: f32, v: f32) -> PoseSpec {
     PoseSpec {
@@ -40,13 +40,11 @@ fn scene() -> Scene {
         goal: GoalSpec::Lane {
             points: vec![[-50.0, 3.5], [200.0, 3.5]],
         },
-        lanes: vec![LaneSpec {
-            speed_limit: 14.0,
-            points: vec![[-100.0, 0.0], [200.0, 0.0]],
-        }],
+        lanes: vec![LaneSpec::new(14.0, vec![[-100.0, 0.0], [200.0, 0.0]])],
         obstacles: vec![],
         params: ParamOverrides::default(),
         prev_plan: vec![],
+        ..Default::default()
     }
 }
 
@@ -127,7 +125,7 @@ fn counts_over_capacity_are_rejected() {
         (reason::OVER_CAPACITY, field::ACTOR_HISTORY_LEN, 0)
     );
     let mut snap = snap_of(&scene());
-    snap.lanes[0].num_points = 40;
+    snap.lanes[0].num_points = 65;
     assert_eq!(reject(&snap).field, field::LANE_NUM_POINTS);
     let mut snap = snap_of(&scene());
     snap.actors[1].history_len = 0;
@@ -190,8 +188,13 @@ fn stamps_deadline_codes_magic_version() {
     snap.header.magic = 0xdead_beef;
     assert_eq!(reject(&snap).reason, reason::BAD_MAGIC);
     let mut snap = snap_of(&scene());
-    snap.header.version = 2;
-    assert_eq!(reject(&snap).reason, reason::BAD_VERSION);
+    snap.header.version = 1;
+    let r = reject(&snap);
+    assert_eq!(
+        (r.reason, r.field),
+        (reason::BAD_VERSION, field::HEADER_VERSION)
+    );
+    assert!(r.detail.contains("version must be 2"), "{}", r.detail);
     let mut snap = snap_of(&scene());
     snap.actors[1].class = 7;
     assert_eq!(reject(&snap).field, field::ACTOR_CLASS);
@@ -236,5 +239,148 @@ proptest! {
         if validate(&snap).is_ok() {
             prop_assert!(Scene::from_snapshot(&snap).is_ok());
         }
+    }
+}
+
+/// A scene with the v2 map parts: linked lanes, a route goal, boundaries,
+/// a stamped previous plan.
+fn map_scene() -> Scene {
+    let mut s = scene();
+    s.lanes
+        .push(LaneSpec::new(14.0, vec![[200.0, 0.0], [300.0, 10.0]]));
+    s.lanes[0].successors = vec![1];
+    s.lanes[1].predecessors = vec![0];
+    s.route = vec![0, 1];
+    s.goal = GoalSpec::Route;
+    s.boundaries = vec![
+        BoundarySpec {
+            kind: BoundaryKind::RoadEdge,
+            closed: false,
+            points: vec![[-100.0, -2.0], [300.0, -2.0]],
+        },
+        BoundarySpec {
+            kind: BoundaryKind::Island,
+            closed: true,
+            points: vec![[50.0, 10.0], [60.0, 10.0], [55.0, 15.0]],
+        },
+    ];
+    s.prev_plan = vec![Waypoint {
+        t: 0.1,
+        x: 1.0,
+        speed: 10.0,
+        ..Default::default()
+    }];
+    s.prev_plan_t = -0.1;
+    s
+}
+
+#[test]
+fn map_scene_passes_and_round_trips() {
+    let s = map_scene();
+    let snap = snap_of(&s);
+    assert_eq!(validate(&snap), Ok(()));
+    let back = Scene::from_snapshot(&snap).unwrap();
+    assert_eq!(back.route, s.route);
+    assert_eq!(back.boundaries, s.boundaries);
+    assert_eq!(back.lanes, s.lanes);
+    assert_eq!(back.goal, GoalSpec::Route);
+    assert!((back.prev_plan_t + 0.1).abs() < 1e-9);
+}
+
+#[test]
+fn bad_map_parts_name_their_field() {
+    let cases: Vec<(Box<dyn Fn(&mut SceneSnapshot)>, u16, u16, u16)> = vec![
+        (
+            Box::new(|s| s.lanes[0].successors[0] = 7),
+            reason::BAD_REFERENCE,
+            field::LANE_LINK,
+            0,
+        ),
+        (
+            Box::new(|s| s.lanes[1].num_predecessors = 5),
+            reason::OVER_CAPACITY,
+            field::LANE_NUM_LINKS,
+            1,
+        ),
+        (
+            Box::new(|s| s.lanes[1].width = 0.0),
+            reason::OUT_OF_RANGE,
+            field::LANE_WIDTH,
+            1,
+        ),
+        (
+            Box::new(|s| s.lanes[0].width = f32::NAN),
+            reason::NON_FINITE,
+            field::LANE_WIDTH,
+            0,
+        ),
+        (
+            Box::new(|s| s.route.lanes[1] = 2),
+            reason::BAD_REFERENCE,
+            field::ROUTE_LANE,
+            1,
+        ),
+        (
+            Box::new(|s| s.route.num_lanes = 17),
+            reason::OVER_CAPACITY,
+            field::ROUTE_NUM_LANES,
+            17,
+        ),
+        (
+            Box::new(|s| s.route.num_lanes = 0),
+            reason::BAD_REFERENCE,
+            field::ROUTE_NUM_LANES,
+            0,
+        ),
+        (
+            Box::new(|s| s.boundaries[1].kind = 4),
+            reason::UNKNOWN_CODE,
+            field::BOUNDARY_KIND,
+            1,
+        ),
+        (
+            Box::new(|s| s.boundaries[1].num_points = 2),
+            reason::TOO_FEW,
+            field::BOUNDARY_NUM_POINTS,
+            1,
+        ),
+        (
+            Box::new(|s| s.boundaries[0].points[1].x = f32::INFINITY),
+            reason::NON_FINITE,
+            field::BOUNDARY_POINT,
+            1,
+        ),
+        (
+            Box::new(|s| s.header.num_boundaries = 33),
+            reason::OVER_CAPACITY,
+            field::HEADER_NUM_BOUNDARIES,
+            33,
+        ),
+        (
+            Box::new(|s| s.prev_plan.stamp_ns = s.header.stamp_ns + 1),
+            reason::NON_MONOTONIC,
+            field::PREV_PLAN_STAMP,
+            0,
+        ),
+        (
+            Box::new(|s| s.prev_plan.stamp_ns = s.header.stamp_ns - 10_000_000_001),
+            reason::OUT_OF_RANGE,
+            field::PREV_PLAN_STAMP,
+            0,
+        ),
+    ];
+    for (i, (corrupt, r, f, idx)) in cases.iter().enumerate() {
+        let mut snap = snap_of(&map_scene());
+        corrupt(&mut snap);
+        let got = reject(&snap);
+        assert_eq!(
+            (got.reason, got.field, got.index),
+            (*r, *f, *idx),
+            "case {i}: {}",
+            got.detail
+        );
+        assert_eq!(validate_detailed(&snap), Err(got), "case {i}");
+        let mut copy = SceneSnapshot::new_boxed();
+        assert_eq!(copy_validated(&snap, &mut copy), Err(got), "case {i}");
     }
 }

@@ -239,15 +239,8 @@ pub fn build_scene(
         .iter()
         .filter_map(|l| {
             let (d, pts) = window(&l.line, MAX_LANE_POINTS);
-            (d <= opts.sense_radius_m && pts.len() >= 2).then(|| {
-                (
-                    d,
-                    LaneSpec {
-                        speed_limit: l.speed_limit as f32,
-                        points: to_f32(&pts),
-                    },
-                )
-            })
+            (d <= opts.sense_radius_m && pts.len() >= 2)
+                .then(|| (d, LaneSpec::new(l.speed_limit as f32, to_f32(&pts))))
         })
         .collect();
     lanes.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -299,6 +292,7 @@ pub fn build_scene(
         obstacles: obstacles.into_iter().map(|o| o.1).collect(),
         params,
         prev_plan: Vec::new(),
+        ..Default::default()
     }
 }
 

@@ -39,6 +39,7 @@ pub fn scene(ego: Agent, actors: Vec<Agent>) -> Scene {
         obstacles: vec![],
         params: ParamOverrides::default(),
         prev_plan: vec![],
+        ..Default::default()
     }
 }
 
@@ -80,10 +81,21 @@ pub fn transform(s: &Scene, th: f32, dx: f32, dy: f32) -> Scene {
                 .collect(),
         },
         GoalSpec::None => GoalSpec::None,
+        GoalSpec::Route => GoalSpec::Route,
     };
     for o in &mut out.obstacles {
         (o.x, o.y) = tp(o.x, o.y);
         o.heading += th;
+    }
+    for b in &mut out.boundaries {
+        for p in &mut b.points {
+            let q = tp(p[0], p[1]);
+            *p = [q.0, q.1];
+        }
+    }
+    for w in &mut out.prev_plan {
+        (w.x, w.y) = tp(w.x, w.y);
+        w.heading += th;
     }
     out
 }

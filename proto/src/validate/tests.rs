@@ -48,6 +48,7 @@ fn bases() -> &'static [Base] {
         let mut point = dense_scene(2, 7);
         point.goal = GoalSpec::Point { x: 300.0, y: 3.7 };
         scenes.push(point);
+        scenes.push(map_scene());
         scenes
             .iter()
             .map(|s| {
@@ -72,6 +73,42 @@ fn bases() -> &'static [Base] {
             })
             .collect()
     })
+}
+
+/// A v2 map: linked lanes, a route goal, an open road edge and a closed
+/// island, and a stamped previous plan.
+fn map_scene() -> crate::Scene {
+    use crate::{BoundaryKind, BoundarySpec};
+    let mut s = dense_scene(3, 8);
+    let n = s.lanes.len();
+    assert!(n >= 2);
+    s.lanes[0].successors = vec![1];
+    s.lanes[1].predecessors = vec![0];
+    s.lanes[1].width = 3.2;
+    s.route = vec![0, 1];
+    s.goal = GoalSpec::Route;
+    s.boundaries = vec![
+        BoundarySpec {
+            kind: BoundaryKind::RoadEdge,
+            closed: false,
+            points: vec![[-100.0, -6.0], [0.0, -6.0], [300.0, -6.5]],
+        },
+        BoundarySpec {
+            kind: BoundaryKind::Island,
+            closed: true,
+            points: vec![[50.0, 20.0], [60.0, 20.0], [55.0, 28.0]],
+        },
+    ];
+    s.prev_plan = (1..=5)
+        .map(|k| crate::Waypoint {
+            t: 0.1 * k as f32,
+            x: k as f32,
+            speed: 10.0,
+            ..Default::default()
+        })
+        .collect();
+    s.prev_plan_t = -0.1;
+    s
 }
 
 /// Floats at and around every bound the validator uses, plus the specials.
@@ -126,6 +163,7 @@ fn bytes_of<T: Copy>(v: &T) -> &[u8] {
 fn counted_parts_equal(a: &SceneSnapshot, b: &SceneSnapshot) -> bool {
     let (na, nl) = (a.header.num_actors as usize, a.header.num_lanes as usize);
     let nw = a.prev_plan.num_waypoints as usize;
+    let nb = a.header.num_boundaries as usize;
     bytes_of(&a.header) == bytes_of(&b.header)
         && bytes_of(&a.params) == bytes_of(&b.params)
         && bytes_of(&a.ego) == bytes_of(&b.ego)
@@ -139,6 +177,12 @@ fn counted_parts_equal(a: &SceneSnapshot, b: &SceneSnapshot) -> bool {
             .zip(&b.lanes[..nl])
             .all(|(x, y)| bytes_of(x) == bytes_of(y))
         && bytes_of(&a.obstacles) == bytes_of(&b.obstacles)
+        && a.boundaries[..nb]
+            .iter()
+            .zip(&b.boundaries[..nb])
+            .all(|(x, y)| bytes_of(x) == bytes_of(y))
+        && bytes_of(&a.route) == bytes_of(&b.route)
+        && a.prev_plan.stamp_ns == b.prev_plan.stamp_ns
         && a.prev_plan.num_waypoints == b.prev_plan.num_waypoints
         && a.prev_plan.waypoints[..nw]
             .iter()
@@ -188,17 +232,33 @@ fn predicates_agree(s: &SceneSnapshot) -> Result<(), TestCaseError> {
             i
         );
     }
-    prop_assert_eq!(goal_accepted(&s.goal), goal_ok(&s.goal).is_ok());
+    let rl = s.route.num_lanes;
+    prop_assert_eq!(goal_accepted(&s.goal, rl), goal_ok(&s.goal, rl).is_ok());
+    let nl = (s.header.num_lanes as usize).min(MAX_LANES);
     for (i, l) in s.lanes.iter().enumerate() {
-        prop_assert_eq!(lane_accepted(l), lane_ok(l, i).is_ok(), "lane {}", i);
+        prop_assert_eq!(
+            lane_accepted(l, nl),
+            lane_ok(l, i, nl).is_ok(),
+            "lane {}",
+            i
+        );
     }
+    for (i, b) in s.boundaries.iter().enumerate() {
+        prop_assert_eq!(
+            boundary_accepted(b),
+            boundary_ok(b, i).is_ok(),
+            "boundary {}",
+            i
+        );
+    }
+    prop_assert_eq!(route_accepted(&s.route, nl), route_ok(&s.route, nl).is_ok());
     for (i, o) in s.obstacles.iter().enumerate() {
         let one = std::slice::from_ref(o);
         prop_assert_eq!(obstacles_accepted(one), obstacle_ok(o, i).is_ok());
     }
     prop_assert_eq!(
-        prev_plan_accepted(&s.prev_plan),
-        prev_plan_ok(&s.prev_plan).is_ok()
+        prev_plan_accepted(&s.prev_plan, stamp),
+        prev_plan_ok(&s.prev_plan, stamp).is_ok()
     );
     Ok(())
 }
