@@ -11,63 +11,10 @@ use crate::params::{ModelParams, UnaryWeights};
 use crate::sampler::{AgentInit, NodeSamples};
 use glam::Vec2;
 
-/// Lanes, obstacles and goal in the planning frame, with preallocated storage.
-#[derive(Debug, Default, Clone)]
-pub struct MapContext {
-    /// Every lane's points, concatenated.
-    pub lane_points: Vec<Vec2>,
-    /// Per lane: (start, end) into `lane_points` and speed limit.
-    pub lanes: Vec<(usize, usize, f32)>,
-    /// Static obstacle boxes.
-    pub obstacles: Vec<Obb>,
-    /// Goal kind code (`rp_proto::goal_kind`).
-    pub goal_kind: u8,
-    /// Goal point(s).
-    pub goal_points: Vec<Vec2>,
-}
+pub use crate::map::MapContext;
+use crate::map::{box_touches_segment, project, LaneSeg};
 
-impl MapContext {
-    /// Storage for the wire capacities.
-    pub fn with_capacity() -> MapContext {
-        use rp_proto::*;
-        MapContext {
-            lane_points: Vec::with_capacity(MAX_LANES * MAX_LANE_POINTS),
-            lanes: Vec::with_capacity(MAX_LANES),
-            obstacles: Vec::with_capacity(MAX_OBSTACLES),
-            goal_kind: 0,
-            goal_points: Vec::with_capacity(MAX_GOAL_POINTS),
-        }
-    }
-
-    /// Empties it, keeping capacity.
-    pub fn clear(&mut self) {
-        self.lane_points.clear();
-        self.lanes.clear();
-        self.obstacles.clear();
-        self.goal_kind = 0;
-        self.goal_points.clear();
-    }
-
-    /// Points of lane `i`.
-    pub fn lane(&self, i: usize) -> &[Vec2] {
-        let (a, b, _) = self.lanes[i];
-        &self.lane_points[a..b]
-    }
-
-    /// Speed limit of the lane nearest to `p` (None without lanes).
-    pub fn speed_limit_near(&self, p: Vec2) -> Option<f32> {
-        let mut best = (f32::INFINITY, None);
-        for (i, &(_, _, lim)) in self.lanes.iter().enumerate() {
-            let d = point_polyline_distance(p, self.lane(i));
-            if d < best.0 {
-                best = (d, Some(lim));
-            }
-        }
-        best.1
-    }
-}
-
-/// Feature vector of one sample (each a horizon average).
+/// Feature vector of one sample (each a horizon average unless noted).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct UnaryFeatures {
     /// Mean squared deviation from sample 0 (the CV/CTRV continuation), m².
@@ -89,10 +36,26 @@ pub struct UnaryFeatures {
     pub obstacle: f32,
     /// 1 if the box hits a static obstacle at some step.
     pub obstacle_hit: f32,
+    /// 1 if the box touches a drivable-area boundary at some step.
+    pub offroad: f32,
+    /// Mean squared violation of the boundary clearance (centre distance
+    /// minus half width), m².
+    pub boundary: f32,
+    /// 1 if at some step the speed exceeds the lane's limit plus the
+    /// tolerance while not braking towards it at 2.5 m/s² or more.
+    pub speed_hard: f32,
+    /// Mean squared distance beyond the lane's own edge (centreline offset
+    /// minus half the lane width plus half the box width), at the 3 probes,
+    /// m²; 0 without a lane of the sample's direction within reach.
+    pub out_of_lane: f32,
+    /// Mean squared deviation from the previous plan over the steps it
+    /// covers, each capped at `consistency_cap_m`², m².
+    pub consistency: f32,
 }
 
 impl UnaryFeatures {
-    /// The weighted energy (obstacle hits cost `gamma`).
+    /// The weighted energy (obstacle hits, boundary contact and the hard
+    /// speed limit cost `gamma` times their weights).
     pub fn energy(&self, w: &UnaryWeights, gamma: f32) -> f32 {
         w.deviation * self.deviation
             + w.accel * self.accel
@@ -103,6 +66,11 @@ impl UnaryFeatures {
             + w.lane_offset * self.lane_offset
             + w.obstacle * self.obstacle
             + gamma * self.obstacle_hit
+            + gamma * w.offroad * self.offroad
+            + w.boundary * self.boundary
+            + gamma * w.speed_hard * self.speed_hard
+            + w.out_of_lane * self.out_of_lane
+            + w.consistency * self.consistency
     }
 }
 
@@ -119,6 +87,10 @@ pub const WRONG_WAY_M: f32 = 3.5;
 /// per-probe segment lists hold only segments this close to the samples.
 pub const LANE_OFFSET_CAP_M: f32 = 7.0;
 
+/// Deceleration a sample above the limit must at least show to escape the
+/// hard speed term, m/s² (a faster agent entering a slower zone brakes).
+pub const LIMIT_BRAKE: f32 = 2.5;
+
 /// The steps at which the lane offset is probed (a third, two thirds and
 /// the end of the horizon).
 pub fn lane_probes(t: usize) -> [usize; 3] {
@@ -126,24 +98,50 @@ pub fn lane_probes(t: usize) -> [usize; 3] {
 }
 
 /// Map scratch of the unary pass: nearby lane segments, per lane-probe
-/// step those within [`LANE_OFFSET_CAP_M`] of the node's samples, and
-/// nearby obstacles.
+/// step those within [`LANE_OFFSET_CAP_M`] of the node's samples, nearby
+/// obstacles, and per step the boundary segments within reach.
 #[derive(Debug, Default)]
 pub struct MapScratch {
-    near: Vec<(Vec2, Vec2)>,
-    probe: Vec<(Vec2, Vec2)>,
+    near: Vec<LaneSeg>,
+    probe: Vec<LaneSeg>,
     obs: Vec<Obb>,
+    bnear: Vec<(Vec2, Vec2)>,
+    bstep: Vec<(Vec2, Vec2)>,
+    bends: Vec<usize>,
 }
 
 impl MapScratch {
-    /// Storage for `segments` lane segments and `obstacles` obstacles.
-    pub fn with_capacity(segments: usize, obstacles: usize) -> MapScratch {
+    /// Storage for `segments` lane segments, `obstacles` obstacles and
+    /// `boundary` boundary segments.
+    pub fn with_capacity(segments: usize, obstacles: usize, boundary: usize) -> MapScratch {
         MapScratch {
             near: Vec::with_capacity(segments),
             probe: Vec::with_capacity(3 * segments),
             obs: Vec::with_capacity(obstacles),
+            bnear: Vec::with_capacity(boundary),
+            bstep: Vec::with_capacity(4 * boundary),
+            bends: Vec::with_capacity(rp_proto::MAX_WAYPOINTS + 1),
         }
     }
+}
+
+/// What the unary pass of one node sees of the map (borrowed lists).
+#[derive(Clone, Copy)]
+pub struct NodeMap<'a> {
+    /// Speed limit of the lane nearest the agent now.
+    pub speed_limit: Option<f32>,
+    /// Per probe step, the lane segments near the samples.
+    pub lane_segments: [&'a [LaneSeg]; 3],
+    /// Nearby obstacles.
+    pub obstacles: &'a [Obb],
+    /// Boundary segments near step `s`: `bseg[bends[s]..bends[s + 1]]`.
+    pub bseg: &'a [(Vec2, Vec2)],
+    /// Offsets into `bseg` per step (len T + 1), empty without boundaries.
+    pub bends: &'a [usize],
+    /// Previous plan positions per step (ego only; empty otherwise).
+    pub prev_at: &'a [Option<Vec2>],
+    /// Whether any lane segment is near.
+    pub has_lanes: bool,
 }
 
 /// Features of sample `a` of a node.
@@ -151,18 +149,19 @@ pub fn unary_features(
     ns: &NodeSamples<'_>,
     a: usize,
     init: &AgentInit,
-    speed_limit: Option<f32>,
-    lane_segments: [&[(Vec2, Vec2)]; 3],
-    obstacles: &[Obb],
-    clearance: f32,
-    dt: f32,
-    has_lanes: bool,
+    m: &NodeMap<'_>,
+    w: &UnaryWeights,
+    p: &ModelParams,
 ) -> UnaryFeatures {
     let (k, t) = (ns.k, ns.t);
+    let dt = p.dt;
+    let clearance = w.obstacle_clearance;
+    let obstacles = m.obstacles;
     let inv_t = 1.0 / t as f32;
     let mut f = UnaryFeatures::default();
     let mut prev_a = init.accel;
     let hw = 0.5 * init.width;
+    let hl = 0.5 * init.length;
     for step in 0..t {
         let i = step * k + a;
         let r = step * k;
@@ -177,7 +176,7 @@ pub fn unary_features(
         let v = ns.v[i];
         let lat = v * v * ns.curv[i];
         f.lat_accel += lat * lat;
-        if let Some(lim) = speed_limit {
+        if let Some(lim) = m.speed_limit {
             let o = (v - lim).max(0.0);
             let u = (lim - v).max(0.0);
             f.overspeed += o * o;
@@ -188,7 +187,7 @@ pub fn unary_features(
                 centre: Vec2::new(ns.x[i], ns.y[i]),
                 c: ns.c[i],
                 s: ns.s[i],
-                hl: 0.5 * init.length,
+                hl,
                 hw,
             };
             for o in obstacles {
@@ -200,33 +199,79 @@ pub fn unary_features(
                 }
             }
         }
+        if m.bends.len() > step + 1 {
+            let c = Vec2::new(ns.x[i], ns.y[i]);
+            let bc = w.boundary_clearance;
+            for &(s0, s1) in &m.bseg[m.bends[step]..m.bends[step + 1]] {
+                if f.offroad == 0.0 && box_touches_segment(c, ns.c[i], ns.s[i], hl, hw, s0, s1) {
+                    f.offroad = 1.0;
+                }
+                if bc > 0.0 {
+                    let d = point_segment_distance_sq(c, s0, s1).sqrt() - hw;
+                    let viol = (bc - d).max(0.0);
+                    f.boundary += viol * viol;
+                }
+            }
+        }
+        if let Some(Some(q)) = m.prev_at.get(step) {
+            let d2 = (Vec2::new(ns.x[i], ns.y[i]) - *q).length_squared();
+            f.consistency += d2.min(p.consistency_cap_m * p.consistency_cap_m);
+        }
     }
-    if has_lanes {
-        for (&step, segs) in lane_probes(t).iter().zip(lane_segments) {
+    if m.has_lanes {
+        let probes = lane_probes(t);
+        let mut limits = [f32::INFINITY; 3];
+        for (pi, (&step, segs)) in probes.iter().zip(m.lane_segments).enumerate() {
             let i = step * k + a;
             let p = Vec2::new(ns.x[i], ns.y[i]);
             let f_dir = Vec2::new(ns.c[i], ns.s[i]);
             // Only lanes running the sample's way count: a car on the
             // oncoming lane (or swerving onto it) is not "on a lane".
             let (mut same, mut any) = (f32::INFINITY, f32::INFINITY);
+            let mut same_seg = LaneSeg::default();
             let c2 = LANE_DIRECTION_COS * LANE_DIRECTION_COS;
-            for &(s0, s1) in segs {
-                let d2 = point_segment_distance_sq(p, s0, s1);
+            for sg in segs {
+                let d2 = point_segment_distance_sq(p, sg.a, sg.b);
                 any = any.min(d2);
                 // cos(angle) ≥ LANE_DIRECTION_COS without a square root.
-                let seg = s1 - s0;
+                let seg = sg.b - sg.a;
                 let dot = seg.dot(f_dir);
-                if dot >= 0.0 && dot * dot >= c2 * seg.length_squared() {
-                    same = same.min(d2);
+                if dot >= 0.0 && dot * dot >= c2 * seg.length_squared() && d2 < same {
+                    same = d2;
+                    same_seg = *sg;
                 }
             }
-            let d = same
-                .sqrt()
-                .min(any.sqrt() + WRONG_WAY_M)
-                .min(LANE_OFFSET_CAP_M);
+            let d_same = same.sqrt();
+            let d = d_same.min(any.sqrt() + WRONG_WAY_M).min(LANE_OFFSET_CAP_M);
             f.lane_offset += d * d;
+            if same.is_finite() {
+                limits[pi] = same_seg.limit;
+                if same_seg.half_width > 0.0 {
+                    let excess = (d_same - (same_seg.half_width - hw).max(0.0)).max(0.0);
+                    f.out_of_lane += excess * excess;
+                }
+            }
         }
         f.lane_offset /= 3.0;
+        f.out_of_lane /= 3.0;
+        if w.speed_hard > 0.0 {
+            // The limit of step s: that of the first probe at or after it
+            // (a lower limit ahead is anticipated up to a third of the
+            // horizon), or the agent's own lane's.
+            let v0 = init.speed;
+            for step in 0..t {
+                let pi = probes.iter().position(|&q| q >= step).unwrap_or(2);
+                let lim = limits[pi].min(m.speed_limit.unwrap_or(f32::INFINITY));
+                if !lim.is_finite() {
+                    continue;
+                }
+                let allowed = (lim + p.speed_tolerance).max(v0 - LIMIT_BRAKE * dt * (step + 1) as f32);
+                if ns.v[step * k + a] > allowed {
+                    f.speed_hard = 1.0;
+                    break;
+                }
+            }
+        }
     }
     f.deviation *= inv_t;
     f.accel *= inv_t;
@@ -235,26 +280,38 @@ pub fn unary_features(
     f.overspeed *= inv_t;
     f.underspeed *= inv_t;
     f.obstacle *= inv_t;
+    f.boundary *= inv_t;
+    let covered = m.prev_at.iter().take(t).filter(|q| q.is_some()).count();
+    if covered > 0 {
+        f.consistency /= covered as f32;
+    }
     f
 }
 
-/// Lane segments and obstacles within reach of an agent (so the unary pass
-/// does not scan the whole map per sample).
+/// Lane segments, obstacles and boundary segments within reach of an
+/// agent (so the unary pass does not scan the whole map per sample).
 pub fn nearby_map(
     init: &AgentInit,
     map: &MapContext,
     horizon_s: f32,
-    segs: &mut Vec<(Vec2, Vec2)>,
+    segs: &mut Vec<LaneSeg>,
     obs: &mut Vec<Obb>,
+    bsegs: &mut Vec<(Vec2, Vec2)>,
 ) {
     segs.clear();
     obs.clear();
+    bsegs.clear();
     let p = Vec2::new(init.x, init.y);
     let reach = (init.speed + 3.0 * horizon_s) * horizon_s + init.radius() + 10.0;
-    for i in 0..map.lanes.len() {
+    for (i, l) in map.lanes.iter().enumerate() {
         for w in map.lane(i).windows(2) {
             if point_segment_distance_sq(p, w[0], w[1]) <= reach * reach {
-                segs.push((w[0], w[1]));
+                segs.push(LaneSeg {
+                    a: w[0],
+                    b: w[1],
+                    half_width: l.half_width,
+                    limit: l.limit,
+                });
             }
         }
     }
@@ -263,10 +320,37 @@ pub fn nearby_map(
             obs.push(*o);
         }
     }
+    for &(a, b) in &map.boundary_segs {
+        if point_segment_distance_sq(p, a, b) <= reach * reach {
+            bsegs.push((a, b));
+        }
+    }
 }
 
-/// Writes the unary energy of every sample of a node into `out` (len K);
-/// also returns per-sample features into `feats` when given.
+/// The AABB of a node's sample centres at `step`.
+fn step_aabb(ns: &NodeSamples<'_>, step: usize) -> (f32, f32, f32, f32) {
+    let (xs, ys) = (
+        &ns.x[step * ns.k..(step + 1) * ns.k],
+        &ns.y[step * ns.k..(step + 1) * ns.k],
+    );
+    (
+        xs.iter().copied().fold(f32::INFINITY, f32::min),
+        xs.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+        ys.iter().copied().fold(f32::INFINITY, f32::min),
+        ys.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+    )
+}
+
+/// Squared gap between a segment's AABB and an AABB (0 when they overlap).
+fn seg_aabb_gap2(a: Vec2, b: Vec2, bb: (f32, f32, f32, f32)) -> f32 {
+    let (x0, x1, y0, y1) = bb;
+    let gx = (a.x.min(b.x) - x1).max(x0 - a.x.max(b.x)).max(0.0);
+    let gy = (a.y.min(b.y) - y1).max(y0 - a.y.max(b.y)).max(0.0);
+    gx * gx + gy * gy
+}
+
+/// Writes the unary energy of every sample of a node into `out` (len K).
+/// `prev_at` is the previous plan per step (the ego's; empty for actors).
 #[allow(clippy::too_many_arguments)]
 pub fn unary_node(
     ns: &NodeSamples<'_>,
@@ -274,70 +358,91 @@ pub fn unary_node(
     w: &UnaryWeights,
     map: &MapContext,
     p: &ModelParams,
+    prev_at: &[Option<Vec2>],
     scratch: &mut MapScratch,
     out: &mut [f32],
 ) {
     let horizon_s = p.dt * ns.t as f32;
-    let MapScratch { near, probe, obs } = scratch;
-    nearby_map(init, map, horizon_s, near, obs);
+    let MapScratch {
+        near,
+        probe,
+        obs,
+        bnear,
+        bstep,
+        bends,
+    } = scratch;
+    nearby_map(init, map, horizon_s, near, obs, bnear);
     let limit = map.speed_limit_near(Vec2::new(init.x, init.y));
     // Per probe step, the segments that can be within the cap of a sample
     // (segment AABB against the samples' AABB: a lower bound of distance).
     probe.clear();
     let mut ends = [0usize; 3];
     for (pi, &step) in lane_probes(ns.t).iter().enumerate() {
-        let (xs, ys) = (
-            &ns.x[step * ns.k..(step + 1) * ns.k],
-            &ns.y[step * ns.k..(step + 1) * ns.k],
-        );
-        let (x0, x1) = (
-            xs.iter().copied().fold(f32::INFINITY, f32::min),
-            xs.iter().copied().fold(f32::NEG_INFINITY, f32::max),
-        );
-        let (y0, y1) = (
-            ys.iter().copied().fold(f32::INFINITY, f32::min),
-            ys.iter().copied().fold(f32::NEG_INFINITY, f32::max),
-        );
-        for &(s0, s1) in near.iter() {
-            let gx = (s0.x.min(s1.x) - x1).max(x0 - s0.x.max(s1.x)).max(0.0);
-            let gy = (s0.y.min(s1.y) - y1).max(y0 - s0.y.max(s1.y)).max(0.0);
-            if gx * gx + gy * gy <= LANE_OFFSET_CAP_M * LANE_OFFSET_CAP_M {
-                probe.push((s0, s1));
+        let bb = step_aabb(ns, step);
+        for sg in near.iter() {
+            if seg_aabb_gap2(sg.a, sg.b, bb) <= LANE_OFFSET_CAP_M * LANE_OFFSET_CAP_M {
+                probe.push(*sg);
             }
         }
         ends[pi] = probe.len();
     }
-    let lists = [
-        &probe[..ends[0]],
-        &probe[ends[0]..ends[1]],
-        &probe[ends[1]..ends[2]],
-    ];
-    let has_lanes = !near.is_empty();
+    // Per step, the boundary segments a box (or its clearance) can reach.
+    bstep.clear();
+    bends.clear();
+    let use_boundaries = !bnear.is_empty() && (w.offroad > 0.0 || w.boundary > 0.0);
+    if use_boundaries {
+        let r = init.radius() + w.boundary_clearance.max(0.0) + 0.5 * init.width;
+        bends.push(0);
+        for step in 0..ns.t {
+            let bb = step_aabb(ns, step);
+            for &(a, b) in bnear.iter() {
+                if seg_aabb_gap2(a, b, bb) <= r * r {
+                    bstep.push((a, b));
+                }
+            }
+            bends.push(bstep.len());
+        }
+    }
+    let nm = NodeMap {
+        speed_limit: limit,
+        lane_segments: [
+            &probe[..ends[0]],
+            &probe[ends[0]..ends[1]],
+            &probe[ends[1]..ends[2]],
+        ],
+        obstacles: obs,
+        bseg: bstep,
+        bends,
+        prev_at,
+        has_lanes: !near.is_empty(),
+    };
     for (a, o) in out.iter_mut().enumerate().take(ns.k) {
-        let f = unary_features(
-            ns,
-            a,
-            init,
-            limit,
-            lists,
-            obs,
-            w.obstacle_clearance,
-            p.dt,
-            has_lanes,
-        );
+        let f = unary_features(ns, a, init, &nm, w, p);
         *o = f.energy(w, p.gamma);
     }
 }
 
-/// Goal energy G of every ego sample (not weighted): distance of the final
-/// waypoint to a point goal, or mean waypoint distance to a goal lane.
-pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, out: &mut [f32]) {
+/// Goal energy G of every ego sample (not weighted). Point goal: distance
+/// of the final waypoint, but no closer than what the speed limit allows
+/// (`reach_cap`: the farthest the ego may legally get, m; ∞ without a
+/// limit), so that a goal cannot pay for speeding. Lane goal: mean
+/// waypoint distance to the polyline. Route goal: the progress along the
+/// route short of the legal reach plus the mean distance from the route.
+pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, reach_cap: f32, out: &mut [f32]) {
     let (k, t) = (ns.k, ns.t);
+    let d0 = map
+        .goal_points
+        .first()
+        .map(|g| g.length())
+        .unwrap_or(0.0);
+    let point_floor = (d0 - reach_cap).max(0.0);
     for (a, o) in out.iter_mut().enumerate().take(k) {
         *o = match map.goal_kind {
             rp_proto::goal_kind::POINT => {
                 let i = (t - 1) * k + a;
-                (Vec2::new(ns.x[i], ns.y[i]) - map.goal_points[0]).length()
+                (Vec2::new(ns.x[i], ns.y[i]) - map.goal_points[0])
+                    .length()
+                    .max(point_floor)
             }
             rp_proto::goal_kind::LANE => {
                 let mut s = 0.0;
@@ -347,9 +452,36 @@ pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, out: &mut [f32]) {
                 }
                 s / t as f32
             }
+            rp_proto::goal_kind::ROUTE if map.has_route() => route_goal(ns, a, map, reach_cap),
             _ => 0.0,
         };
     }
+}
+
+/// Route goal of sample `a`: `cap − min(progress, cap)` plus the mean
+/// distance of the waypoints from the route, where progress is the arc
+/// length gained along the route (projections searched only ahead of the
+/// previous step's, so a route that turns or loops is followed, not cut).
+pub fn route_goal(ns: &NodeSamples<'_>, a: usize, map: &MapContext, reach_cap: f32) -> f32 {
+    let (k, t) = (ns.k, ns.t);
+    let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
+    let mut s_prev = map.route_s0;
+    let mut lateral = 0.0;
+    for step in 0..t {
+        let i = step * k + a;
+        let p = Vec2::new(ns.x[i], ns.y[i]);
+        let step_reach = 2.0 * ns.v[i].max(1.0) * 0.5 + 5.0;
+        match project(pts, cum, p, s_prev - 1.0, s_prev + step_reach) {
+            Some((s, d)) => {
+                s_prev = s_prev.max(s);
+                lateral += d;
+            }
+            None => lateral += crate::energy::LANE_OFFSET_CAP_M,
+        }
+    }
+    let progress = s_prev - map.route_s0;
+    let cap = reach_cap.min(cum[cum.len() - 1] - map.route_s0).max(0.0);
+    (cap - progress.min(cap)) + lateral / t as f32
 }
 
 /// Per-node culling data and a sample-major copy of the poses: per-step

@@ -30,8 +30,11 @@ pub const MAX_NODES: usize = MAX_ACTORS + 1;
 // Per-thread scratch: pair energies and the unary pass's map lists.
 thread_local! {
     static PAIR_SCRATCH: RefCell<PairScratch> = RefCell::new(PairScratch::with_capacity(MAX_SAMPLES));
-    static MAP_SCRATCH: RefCell<MapScratch> =
-        RefCell::new(MapScratch::with_capacity(MAX_LANES * MAX_LANE_POINTS, MAX_OBSTACLES));
+    static MAP_SCRATCH: RefCell<MapScratch> = RefCell::new(MapScratch::with_capacity(
+        MAX_LANES * MAX_LANE_POINTS,
+        MAX_OBSTACLES,
+        MAX_BOUNDARIES * MAX_BOUNDARY_POINTS,
+    ));
 }
 
 /// Running estimates of stage costs, used to decide what fits the deadline.
@@ -127,7 +130,7 @@ impl Workspace {
             params: ModelParams::default(),
             nodes: 0,
             inits: Vec::with_capacity(MAX_NODES),
-            map: MapContext::with_capacity(),
+            map: MapContext::with_capacity(MAX_NODES),
             samples: Samples::with_capacity(MAX_NODES, 100, 30),
             stage0: Samples::with_capacity(MAX_NODES, 3, t),
             bounds: (0..MAX_NODES)
@@ -379,9 +382,16 @@ impl Engine {
         ws.samples.reshape(nodes, k, t);
         {
             let inits = &ws.inits;
+            let map = &ws.map;
             let bounds = &mut ws.bounds[..nodes];
+            let n_lane = sampler::lane_follow_count(&p, k);
             let fill = |(n, (block, b)): (usize, (&mut [f32], &mut NodeBounds))| {
                 sampler::sample_node(&inits[n], &p, k, t, sampler::node_seed(p.seed, n), block);
+                if let Some(ranges) = map.paths.get(n) {
+                    let br = [map.path(ranges[0]), map.path(ranges[1])];
+                    let off = map.path_offset[n];
+                    sampler::lane_follow_samples(&inits[n], &p, &br, off, k, t, n_lane, block);
+                }
                 let view = sampler::Samples::view_of(block, k, t);
                 b.compute(&view);
             };
@@ -411,9 +421,10 @@ impl Engine {
             let map = &ws.map;
             let fill = |(n, u): (usize, &mut [f32])| {
                 let w = weights.for_class(if n == 0 { None } else { Some(inits[n].class) });
+                let prev: &[Option<Vec2>] = if n == 0 { &map.prev_at } else { &[] };
                 MAP_SCRATCH.with(|s| {
                     let ms = &mut *s.borrow_mut();
-                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, ms, u);
+                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, prev, ms, u);
                 });
             };
             match &self.pool {
@@ -425,7 +436,8 @@ impl Engine {
         }
         ws.goal.clear();
         ws.goal.resize(k, 0.0);
-        energy::goal_energy(&ws.samples.node(0), &ws.map, &mut ws.goal);
+        let cap = legal_reach(&ws.map, &ws.inits[0], &p);
+        energy::goal_energy(&ws.samples.node(0), &ws.map, cap, &mut ws.goal);
         let a2 = now_ns();
         out.stage_ns[timing::UNARY] = a2 - a1;
         // Ego–actor candidate pairs.
@@ -763,12 +775,62 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     ws.nodes = ws.inits.len();
     let map = &mut ws.map;
     map.clear();
-    for l in &snap.lanes[..(snap.header.num_lanes as usize).min(MAX_LANES)] {
+    for l in snap.lanes() {
         let s = map.lane_points.len();
         for p in &l.points[..(l.num_points as usize).min(MAX_LANE_POINTS)] {
             map.lane_points.push(frame.to_local(Vec2::new(p.x, p.y)));
         }
-        map.lanes.push((s, map.lane_points.len(), l.speed_limit));
+        map.lanes.push(crate::map::LaneInfo {
+            start: s,
+            end: map.lane_points.len(),
+            limit: l.speed_limit,
+            half_width: 0.5 * l.width,
+            succ: l.successors,
+            n_succ: l.num_successors.min(MAX_LANE_LINKS as u8),
+        });
+    }
+    for b in snap.boundaries() {
+        let pts = &b.points[..(b.num_points as usize).min(MAX_BOUNDARY_POINTS)];
+        for w in pts.windows(2) {
+            let (a, c) = (Vec2::new(w[0].x, w[0].y), Vec2::new(w[1].x, w[1].y));
+            map.boundary_segs
+                .push((frame.to_local(a), frame.to_local(c)));
+        }
+        if b.closed == 1 && pts.len() >= 3 {
+            let (a, c) = (pts[pts.len() - 1], pts[0]);
+            map.boundary_segs.push((
+                frame.to_local(Vec2::new(a.x, a.y)),
+                frame.to_local(Vec2::new(c.x, c.y)),
+            ));
+        }
+    }
+    let p = ws.params;
+    let horizon_s = p.dt * p.horizon as f32;
+    // Lane paths: long enough for the fastest lane-following sample.
+    let path_len = |v: f32| v * horizon_s + 0.5 * sampler::LANE_ACCEL[1] * horizon_s * horizon_s + 10.0;
+    let route = snap.route_lanes();
+    for (n, init) in ws.inits.iter().enumerate() {
+        let r = if n == 0 { Some(route) } else { None };
+        map.build_paths(Vec2::new(init.x, init.y), init.heading, path_len(init.speed), r);
+    }
+    if !route.is_empty() {
+        map.build_route(route, Vec2::ZERO, path_len(ws.inits[0].speed) + 20.0);
+    }
+    // The previous plan at this plan's steps (stamp + k·dt), in this frame.
+    let pp = &snap.prev_plan;
+    let npp = (pp.num_waypoints as usize).min(MAX_WAYPOINTS);
+    if npp > 0 {
+        let age = (stamp.saturating_sub(pp.stamp_ns)) as f64 * 1e-9;
+        let wps = &pp.waypoints[..npp];
+        for step in 1..=p.horizon as usize {
+            let tq = (age + p.dt as f64 * step as f64) as f32;
+            let at = wps.windows(2).find(|w| w[0].t <= tq && tq <= w[1].t).map(|w| {
+                let u = ((tq - w[0].t) / (w[1].t - w[0].t).max(1e-6)).clamp(0.0, 1.0);
+                let q = Vec2::new(w[0].x + u * (w[1].x - w[0].x), w[0].y + u * (w[1].y - w[0].y));
+                frame.to_local(q)
+            });
+            map.prev_at.push(at);
+        }
     }
     for o in &snap.obstacles[..(snap.header.num_obstacles as usize).min(MAX_OBSTACLES)] {
         let c = frame.to_local(Vec2::new(o.x, o.y));
@@ -787,6 +849,33 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     if map.goal_points.is_empty() {
         map.goal_kind = goal_kind::NONE;
     }
+}
+
+/// The farthest the ego may legally get over the horizon, m: at the
+/// highest limit on its route ahead (or its lane's) plus the tolerance,
+/// from its current speed at the sampler's top acceleration; ∞ without
+/// lanes.
+fn legal_reach(map: &MapContext, ego: &AgentInit, p: &ModelParams) -> f32 {
+    let lim = if map.has_route() && map.route_limit_max > 0.0 {
+        Some(map.route_limit_max)
+    } else {
+        map.speed_limit_near(Vec2::new(ego.x, ego.y))
+    };
+    let Some(lim) = lim else {
+        return f32::INFINITY;
+    };
+    let top = lim + p.speed_tolerance;
+    let (mut v, mut d) = (ego.speed.max(0.0), 0.0f32);
+    for _ in 0..p.horizon {
+        let v1 = if v < top {
+            (v + sampler::MAX_SAMPLE_ACCEL * p.dt).min(top)
+        } else {
+            (v - energy::LIMIT_BRAKE * p.dt).max(top)
+        };
+        d += 0.5 * (v + v1) * p.dt;
+        v = v1;
+    }
+    d
 }
 
 /// Stage 0: the three fixed ego samples against each actor's extrapolation.
@@ -809,12 +898,14 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
             &cfg.weights.ego,
             &ws.map,
             &p,
+            &ws.map.prev_at,
             ms,
             &mut ws.unary0,
         );
     });
     let mut goal = [0.0f32; 3];
-    energy::goal_energy(&ego, &ws.map, &mut goal);
+    let cap = legal_reach(&ws.map, &ws.inits[0], &p);
+    energy::goal_energy(&ego, &ws.map, cap, &mut goal);
     let mut best = (f32::INFINITY, 0usize, CostBreakdown::default());
     for a in 0..3 {
         let mut inter = 0.0;

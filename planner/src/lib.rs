@@ -18,6 +18,7 @@ pub mod engine;
 pub mod explain;
 pub mod geometry;
 pub mod lbp;
+pub mod map;
 pub mod math;
 pub mod objective;
 pub mod params;

@@ -66,6 +66,17 @@ pub struct ModelParams {
     pub a_lat_max: f32,
     /// Ego acceleration limits [min, max], m/s²; default [-6, 3].
     pub ego_accel: [f32; 2],
+    /// Speed above a lane's limit the hard speed term tolerates, m/s;
+    /// default 0.5 (the simulator counts overspeed from +1 m/s).
+    pub speed_tolerance: f32,
+    /// Cap of one step's deviation from the previous plan in the
+    /// consistency term, m; default 4 (beyond it a plan is simply another
+    /// plan, so a changed world is not priced without bound).
+    pub consistency_cap_m: f32,
+    /// Fraction of every agent's K samples that follow its lane path
+    /// (lane and successors, several speed profiles) when it is on a
+    /// lane; default 0.25. 0 gives the paper's sampler alone.
+    pub lane_follow_fraction: f32,
 }
 
 impl Default for ModelParams {
@@ -93,6 +104,9 @@ impl Default for ModelParams {
             kappa_max: 0.2,
             a_lat_max: 4.0,
             ego_accel: [-6.0, 3.0],
+            speed_tolerance: 0.5,
+            consistency_cap_m: 4.0,
+            lane_follow_fraction: 0.25,
         }
     }
 }
@@ -173,6 +187,8 @@ impl ModelParams {
             ("tolerance", self.tolerance),
             ("kappa_max", self.kappa_max),
             ("a_lat_max", self.a_lat_max),
+            ("speed_tolerance", self.speed_tolerance),
+            ("consistency_cap_m", self.consistency_cap_m),
         ];
         for (name, v) in finite_nonneg {
             if !v.is_finite() || v < 0.0 {
@@ -187,6 +203,9 @@ impl ModelParams {
         }
         if !(0.0..1.0).contains(&self.damping) {
             return err("damping", "must be in [0, 1)");
+        }
+        if !(0.0..=0.9).contains(&self.lane_follow_fraction) {
+            return err("lane_follow_fraction", "must be in [0, 0.9]");
         }
         if self.max_iters == 0 {
             return err("max_iters", "must be >= 1");
@@ -260,6 +279,26 @@ pub struct UnaryWeights {
     pub obstacle: f32,
     /// Clearance wanted from static obstacles, m.
     pub obstacle_clearance: f32,
+    /// Touching a drivable-area boundary, × γ (a crossing costs like a
+    /// collision). Absent in version-1 files: 0.
+    #[serde(default)]
+    pub offroad: f32,
+    /// Squared violation of `boundary_clearance` to boundaries, 1/m².
+    #[serde(default)]
+    pub boundary: f32,
+    /// Clearance wanted from boundaries (centre distance minus half
+    /// width), m.
+    #[serde(default)]
+    pub boundary_clearance: f32,
+    /// Exceeding the lane's limit + tolerance while not braking, × γ.
+    #[serde(default)]
+    pub speed_hard: f32,
+    /// Squared distance beyond the edge of one's lane, 1/m².
+    #[serde(default)]
+    pub out_of_lane: f32,
+    /// Squared deviation from the previous plan (the ego), 1/m².
+    #[serde(default)]
+    pub consistency: f32,
 }
 
 /// Versioned file of unary weights: the ego and one set per agent class.
@@ -278,8 +317,10 @@ pub struct Weights {
     pub pedestrian: UnaryWeights,
 }
 
-/// Current weights-file version.
-pub const WEIGHTS_VERSION: u32 = 1;
+/// Current weights-file version. Version 1 files (without the map terms:
+/// offroad, boundary, speed_hard, out_of_lane, consistency) still load;
+/// their map terms are 0, which is the version-1 model exactly.
+pub const WEIGHTS_VERSION: u32 = 2;
 
 impl Default for Weights {
     fn default() -> Self {
@@ -293,6 +334,16 @@ impl Default for Weights {
             lane_offset: 0.3,
             obstacle: 5.0,
             obstacle_clearance: 1.0,
+            // A road edge costs like a collision; predictions keep clear.
+            offroad: 1.0,
+            boundary: 1.0,
+            boundary_clearance: 0.3,
+            // Other drivers' speeding is predicted from their history.
+            speed_hard: 0.0,
+            // Leaving one's lane (e.g. swerving into the oncoming lane to
+            // make room) costs more than a hard stop (0.12·36 ≈ 4.3).
+            out_of_lane: 8.0,
+            consistency: 0.0,
         };
         Weights {
             version: WEIGHTS_VERSION,
@@ -306,6 +357,17 @@ impl Default for Weights {
                 lane_offset: 0.1,
                 obstacle: 10.0,
                 obstacle_clearance: 1.0,
+                // Crossing a boundary costs like a collision.
+                offroad: 1.0,
+                // Keeps 0.4 m of the box from an edge when it can.
+                boundary: 2.0,
+                boundary_clearance: 0.4,
+                // The limit is not for sale: hard above limit + tolerance.
+                speed_hard: 1.0,
+                // Lane changes are the ego's to make (route, goal).
+                out_of_lane: 0.0,
+                // 1 m off the previous plan ≈ 0.2 nats; a 4 m jump ≈ 3.2.
+                consistency: 0.2,
             },
             vehicle,
             cyclist: UnaryWeights {
@@ -318,6 +380,9 @@ impl Default for Weights {
                 lat_accel: 0.05,
                 lane_offset: 0.0,
                 overspeed: 0.0,
+                offroad: 0.0,
+                boundary: 0.0,
+                out_of_lane: 0.0,
                 ..vehicle
             },
         }
@@ -331,11 +396,11 @@ impl Weights {
             field: "weights",
             problem: e.to_string(),
         })?;
-        if w.version != WEIGHTS_VERSION {
+        if w.version != WEIGHTS_VERSION && w.version != 1 {
             return Err(ParamsError {
                 field: "version",
                 problem: format!(
-                    "weights file version {} is not {}",
+                    "weights file version {} is not 1 or {}",
                     w.version, WEIGHTS_VERSION
                 ),
             });
@@ -356,6 +421,12 @@ impl Weights {
                 u.lane_offset,
                 u.obstacle,
                 u.obstacle_clearance,
+                u.offroad,
+                u.boundary,
+                u.boundary_clearance,
+                u.speed_hard,
+                u.out_of_lane,
+                u.consistency,
             ];
             if vals.iter().any(|v| !v.is_finite() || *v < 0.0) {
                 return Err(ParamsError {

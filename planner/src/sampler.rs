@@ -333,6 +333,107 @@ pub fn sample_node(
     }
 }
 
+/// Number of an agent's K samples that follow its lane path (the last
+/// ones; samples 0–2 always stay keep-speed and the two stops).
+pub fn lane_follow_count(p: &ModelParams, k: usize) -> usize {
+    ((p.lane_follow_fraction * k as f32).round() as usize).min(k.saturating_sub(3))
+}
+
+/// Lateral offsets from the lane path fade out over this time, s.
+pub const LANE_MERGE_S: f32 = 2.0;
+/// Accelerations of the lane-following samples span this range, m/s².
+pub const LANE_ACCEL: [f32; 2] = [-4.0, 2.0];
+
+/// Overwrites samples `k − n .. k` of a node's block (n from
+/// [`lane_follow_count`]) with trajectories along its lane paths: each
+/// branch in turn, accelerations stratified over [`LANE_ACCEL`] (≥ 0 when
+/// standing), the start's lateral offset fading out over
+/// [`LANE_MERGE_S`]. Heading and curvature follow the positions;
+/// curvature is clamped to κ_max.
+#[allow(clippy::too_many_arguments)]
+pub fn lane_follow_samples(
+    init: &AgentInit,
+    p: &ModelParams,
+    branches: &[(&[glam::Vec2], &[f32])],
+    offset0: f32,
+    k: usize,
+    t: usize,
+    n: usize,
+    block: &mut [f32],
+) {
+    let nb = branches.iter().filter(|b| b.0.len() >= 2).count();
+    if n == 0 || nb == 0 {
+        return;
+    }
+    let m = k * t;
+    let (x, rest) = block.split_at_mut(m);
+    let (y, rest) = rest.split_at_mut(m);
+    let (cc, rest) = rest.split_at_mut(m);
+    let (ss, rest) = rest.split_at_mut(m);
+    let (vv, rest) = rest.split_at_mut(m);
+    let (hh, rest) = rest.split_at_mut(m);
+    let (aa, kap) = rest.split_at_mut(m);
+    let dt = p.dt;
+    let per_branch = n.div_ceil(nb);
+    let (lo, hi) = if init.speed < STANDING_SPEED {
+        (0.0, LANE_ACCEL[1])
+    } else {
+        (LANE_ACCEL[0], LANE_ACCEL[1])
+    };
+    let mut bi = 0usize;
+    for j in 0..n {
+        // Next usable branch, round robin.
+        let (pts, cum) = loop {
+            let b = branches[bi % branches.len()];
+            bi += 1;
+            if b.0.len() >= 2 {
+                break b;
+            }
+        };
+        let q = j / nb;
+        let accel = lo + (hi - lo) * (q as f32 + 0.5) / per_branch as f32;
+        let sample = k - n + j;
+        let (mut v, mut s) = (init.speed.max(0.0), 0.0f32);
+        let (mut px, mut py) = (init.x, init.y);
+        let mut h = init.heading;
+        for step in 0..t {
+            let v1 = (v + accel * dt).max(0.0);
+            let a_eff = (v1 - v) / dt;
+            s += 0.5 * (v + v1) * dt;
+            v = v1;
+            let time = dt * (step + 1) as f32;
+            let u = (time / LANE_MERGE_S).min(1.0);
+            let e = offset0 * (1.0 - u * u * (3.0 - 2.0 * u));
+            let (c, dir) = crate::map::point_at(pts, cum, s);
+            let q = c + glam::Vec2::new(-dir.y, dir.x) * e;
+            let (dx, dy) = (q.x - px, q.y - py);
+            let ds = (dx * dx + dy * dy).sqrt();
+            let h_new = if ds > 1e-3 {
+                h + crate::math::wrap_angle(dy.atan2(dx) - h)
+            } else {
+                h
+            };
+            let kappa = if ds > 1e-3 {
+                ((h_new - h) / ds).clamp(-p.kappa_max, p.kappa_max)
+            } else {
+                0.0
+            };
+            h = h_new;
+            (px, py) = (q.x, q.y);
+            let i = step * k + sample;
+            x[i] = px;
+            y[i] = py;
+            let (sn, cs) = h.sin_cos();
+            cc[i] = cs;
+            ss[i] = sn;
+            vv[i] = v;
+            hh[i] = h;
+            aa[i] = a_eff;
+            kap[i] = kappa;
+        }
+    }
+}
+
 /// Seed of node `n`'s stream.
 pub fn node_seed(seed: u64, n: usize) -> u64 {
     splitmix64(seed ^ splitmix64(n as u64 + 1))

@@ -284,11 +284,16 @@ fn lane_offset_is_direction_aware() {
         close(with_traffic, oncoming_right_way, 1e-3),
         "{with_traffic} {oncoming_right_way}"
     );
-    // Wrong way: 3.5 m from the nearest lane of its direction, weight 0.3.
-    let w = rp_planner::Weights::default().vehicle.lane_offset;
+    // Wrong way: 3.5 m from the nearest lane of its direction (lane
+    // offset), and 3.5 − (1.75 − half box width) m beyond that lane's edge
+    // (out of lane).
+    let w = rp_planner::Weights::default().vehicle;
+    let hw = 0.5 * scene(agent(0, 0.0, 0.0, 0.0, 1.0), vec![]).ego.width;
+    let excess = 3.5 - (0.5 * rp_proto::DEFAULT_LANE_WIDTH_M - hw);
+    let expected = w.lane_offset * 3.5 * 3.5 + w.out_of_lane * excess * excess;
     assert!(
-        close(wrong_way - with_traffic, w * 3.5 * 3.5, 1e-2),
-        "{wrong_way} vs {with_traffic}"
+        close(wrong_way - with_traffic, expected, 1e-2),
+        "{wrong_way} vs {with_traffic}, expected {expected}"
     );
 }
 

@@ -1,0 +1,508 @@
+//! The scene's map in the planning frame (scene v2): lanes with width,
+//! speed limit and successors, drivable-area boundaries as segments, the
+//! ego's route as one polyline with arc lengths, the previous plan
+//! resampled at the plan's steps, and per agent the lane path it would
+//! follow (for the lane-following samples).
+//!
+//! Everything lives in preallocated vectors sized for the wire capacities,
+//! so rebuilding it per request allocates nothing.
+
+use crate::geometry::point_segment_distance_sq;
+use glam::Vec2;
+use rp_proto::{MAX_BOUNDARIES, MAX_BOUNDARY_POINTS, MAX_LANES, MAX_LANE_LINKS, MAX_LANE_POINTS};
+
+/// Most points of one agent's lane path.
+pub const MAX_PATH_POINTS: usize = 4 * MAX_LANE_POINTS;
+/// Lane paths per agent (a fork's first two branches).
+pub const MAX_BRANCHES: usize = 2;
+/// An agent is on a lane when its centre is this close to a centreline
+/// running its way (× the lane's half width, at least 2 m).
+pub const ON_LANE_FACTOR: f32 = 1.5;
+
+/// A lane's attributes (its points are in [`MapContext::lane_points`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LaneInfo {
+    /// Points `start..end` of `lane_points`.
+    pub start: usize,
+    /// End (exclusive).
+    pub end: usize,
+    /// Speed limit, m/s.
+    pub limit: f32,
+    /// Half the lane width, m.
+    pub half_width: f32,
+    /// Successor lane indices.
+    pub succ: [u8; MAX_LANE_LINKS],
+    /// Valid entries of `succ`.
+    pub n_succ: u8,
+}
+
+/// One lane segment as the unary pass sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LaneSeg {
+    /// Start point.
+    pub a: Vec2,
+    /// End point (driving direction a → b).
+    pub b: Vec2,
+    /// Half width of its lane, m.
+    pub half_width: f32,
+    /// Speed limit of its lane, m/s.
+    pub limit: f32,
+}
+
+/// A polyline with cumulative arc lengths.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathRange {
+    /// Points `start..end` of the owning point vector.
+    pub start: usize,
+    /// End (exclusive).
+    pub end: usize,
+}
+
+impl PathRange {
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.end - self.start
+    }
+
+    /// True when it has fewer than two points (no path).
+    pub fn is_empty(&self) -> bool {
+        self.len() < 2
+    }
+}
+
+/// Position, unit tangent and arc length of the point at arc length `s`
+/// along `pts` (cumulative lengths `cum`), extrapolating past either end.
+pub fn point_at(pts: &[Vec2], cum: &[f32], s: f32) -> (Vec2, Vec2) {
+    let n = pts.len();
+    debug_assert!(n >= 2 && cum.len() == n);
+    // Segments are few (≤ a few hundred) and s grows along a sample, but a
+    // binary search keeps it simple and branch-light.
+    let mut lo = 0usize;
+    let mut hi = n - 1;
+    while hi - lo > 1 {
+        let mid = (lo + hi) / 2;
+        if cum[mid] <= s {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let (a, b) = (pts[lo], pts[lo + 1]);
+    let len = (cum[lo + 1] - cum[lo]).max(1e-6);
+    let dir = (b - a) / len;
+    (a + dir * (s - cum[lo]), dir)
+}
+
+/// Projection of `p` on the polyline `pts` restricted to arc lengths in
+/// `[s_lo, s_hi]`: (arc length, distance). `None` when no segment is in
+/// the window.
+pub fn project(pts: &[Vec2], cum: &[f32], p: Vec2, s_lo: f32, s_hi: f32) -> Option<(f32, f32)> {
+    let mut best: Option<(f32, f32)> = None;
+    for i in 0..pts.len().saturating_sub(1) {
+        if cum[i + 1] < s_lo || cum[i] > s_hi {
+            continue;
+        }
+        let (a, b) = (pts[i], pts[i + 1]);
+        let ab = b - a;
+        let l2 = ab.length_squared().max(1e-12);
+        let u = ((p - a).dot(ab) / l2).clamp(0.0, 1.0);
+        let q = a + ab * u;
+        let d2 = (p - q).length_squared();
+        if best.is_none_or(|(_, bd)| d2 < bd) {
+            best = Some((cum[i] + u * (cum[i + 1] - cum[i]), d2));
+        }
+    }
+    best.map(|(s, d2)| (s, d2.sqrt()))
+}
+
+/// Whether the closed box (centre `c`, unit heading `(cs, sn)`, half
+/// extents `hl`, `hw`) touches the segment `a`–`b` (separating axis test
+/// on the box's two axes and the segment's normal; touching counts).
+#[inline]
+pub fn box_touches_segment(c: Vec2, cs: f32, sn: f32, hl: f32, hw: f32, a: Vec2, b: Vec2) -> bool {
+    let (pa, pb) = (a - c, b - c);
+    // Box axis u = (cs, sn).
+    let (ua, ub) = (pa.x * cs + pa.y * sn, pb.x * cs + pb.y * sn);
+    if ua.min(ub) > hl || ua.max(ub) < -hl {
+        return false;
+    }
+    // Box axis v = (-sn, cs).
+    let (va, vb) = (-pa.x * sn + pa.y * cs, -pb.x * sn + pb.y * cs);
+    if va.min(vb) > hw || va.max(vb) < -hw {
+        return false;
+    }
+    // Segment normal.
+    let d = b - a;
+    let n = Vec2::new(-d.y, d.x);
+    let ln = n.length();
+    if ln < 1e-9 {
+        return true; // a point inside both slabs is inside the box
+    }
+    let n = n / ln;
+    let r = hl * (n.x * cs + n.y * sn).abs() + hw * (-n.x * sn + n.y * cs).abs();
+    n.dot(pa).abs() <= r
+}
+
+/// The map of one request, in the planning frame.
+#[derive(Debug, Default, Clone)]
+pub struct MapContext {
+    /// Every lane's points, concatenated.
+    pub lane_points: Vec<Vec2>,
+    /// Per lane: where its points are, limit, width, successors.
+    pub lanes: Vec<LaneInfo>,
+    /// Static obstacle boxes.
+    pub obstacles: Vec<crate::geometry::Obb>,
+    /// Goal kind code (`rp_proto::goal_kind`).
+    pub goal_kind: u8,
+    /// Goal point(s).
+    pub goal_points: Vec<Vec2>,
+    /// Every boundary segment (closed boundaries include the closing one).
+    pub boundary_segs: Vec<(Vec2, Vec2)>,
+    /// The route's lanes joined into one polyline.
+    pub route_pts: Vec<Vec2>,
+    /// Cumulative arc length of `route_pts`.
+    pub route_cum: Vec<f32>,
+    /// Speed limit of the route segment starting at each point.
+    pub route_limit: Vec<f32>,
+    /// The ego's arc length on the route now.
+    pub route_s0: f32,
+    /// Highest speed limit on the route ahead within the horizon's reach.
+    pub route_limit_max: f32,
+    /// Per plan step 1..=T: where the previous plan is at that time, if
+    /// it covers it.
+    pub prev_at: Vec<Option<Vec2>>,
+    /// Lane-path points of every agent's branches, concatenated.
+    pub path_pts: Vec<Vec2>,
+    /// Cumulative arc length of `path_pts` (per branch from 0).
+    pub path_cum: Vec<f32>,
+    /// Per node: its branches (empty ranges when it is on no lane).
+    pub paths: Vec<[PathRange; MAX_BRANCHES]>,
+    /// Per node: signed lateral offset from its lane path at the start, m.
+    pub path_offset: Vec<f32>,
+}
+
+impl MapContext {
+    /// Storage for the wire capacities and `nodes` agents.
+    pub fn with_capacity(nodes: usize) -> MapContext {
+        use rp_proto::*;
+        let lane_pts = MAX_LANES * MAX_LANE_POINTS;
+        MapContext {
+            lane_points: Vec::with_capacity(lane_pts),
+            lanes: Vec::with_capacity(MAX_LANES),
+            obstacles: Vec::with_capacity(MAX_OBSTACLES),
+            goal_kind: 0,
+            goal_points: Vec::with_capacity(MAX_GOAL_POINTS),
+            boundary_segs: Vec::with_capacity(MAX_BOUNDARIES * MAX_BOUNDARY_POINTS),
+            route_pts: Vec::with_capacity(MAX_ROUTE_LANES * MAX_LANE_POINTS),
+            route_cum: Vec::with_capacity(MAX_ROUTE_LANES * MAX_LANE_POINTS),
+            route_limit: Vec::with_capacity(MAX_ROUTE_LANES * MAX_LANE_POINTS),
+            route_s0: 0.0,
+            route_limit_max: 0.0,
+            prev_at: Vec::with_capacity(MAX_WAYPOINTS),
+            path_pts: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
+            path_cum: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
+            paths: Vec::with_capacity(nodes),
+            path_offset: Vec::with_capacity(nodes),
+        }
+    }
+
+    /// Empties it, keeping capacity.
+    pub fn clear(&mut self) {
+        self.lane_points.clear();
+        self.lanes.clear();
+        self.obstacles.clear();
+        self.goal_kind = 0;
+        self.goal_points.clear();
+        self.boundary_segs.clear();
+        self.route_pts.clear();
+        self.route_cum.clear();
+        self.route_limit.clear();
+        self.route_s0 = 0.0;
+        self.route_limit_max = 0.0;
+        self.prev_at.clear();
+        self.path_pts.clear();
+        self.path_cum.clear();
+        self.paths.clear();
+        self.path_offset.clear();
+    }
+
+    /// Points of lane `i`.
+    pub fn lane(&self, i: usize) -> &[Vec2] {
+        let l = &self.lanes[i];
+        &self.lane_points[l.start..l.end]
+    }
+
+    /// Speed limit of the lane nearest to `p` (None without lanes).
+    pub fn speed_limit_near(&self, p: Vec2) -> Option<f32> {
+        let mut best = (f32::INFINITY, None);
+        for (i, l) in self.lanes.iter().enumerate() {
+            let d = crate::geometry::point_polyline_distance(p, self.lane(i));
+            if d < best.0 {
+                best = (d, Some(l.limit));
+            }
+        }
+        best.1
+    }
+
+    /// The nearest lane running the way of `dir` (within 60°) whose
+    /// centreline is within [`ON_LANE_FACTOR`] half widths of `p`: (lane,
+    /// segment index in the lane, signed lateral offset, left positive).
+    pub fn lane_of(&self, p: Vec2, dir: Vec2) -> Option<(usize, usize, f32)> {
+        let mut best: Option<(usize, usize, f32, f32)> = None;
+        for (li, l) in self.lanes.iter().enumerate() {
+            let pts = &self.lane_points[l.start..l.end];
+            let reach = (ON_LANE_FACTOR * l.half_width).max(2.0);
+            for (si, w) in pts.windows(2).enumerate() {
+                let seg = w[1] - w[0];
+                let len = seg.length();
+                if len < 1e-6 || seg.dot(dir) < 0.5 * len * dir.length() {
+                    continue;
+                }
+                let d2 = point_segment_distance_sq(p, w[0], w[1]);
+                if d2 > reach * reach || best.is_some_and(|b| d2 >= b.3) {
+                    continue;
+                }
+                let side = (seg.x * (p - w[0]).y - seg.y * (p - w[0]).x) / len;
+                best = Some((li, si, side, d2));
+            }
+        }
+        best.map(|(l, s, side, _)| (l, s, side))
+    }
+
+    /// Appends the lane path starting at segment `seg` of lane `lane` and
+    /// continuing through successors (`choose` picks the successor at each
+    /// lane end, given the lane and its successors) until `length` m are
+    /// covered or the points run out. Returns its range.
+    fn push_path(
+        &mut self,
+        lane: usize,
+        seg: usize,
+        length: f32,
+        mut choose: impl FnMut(usize, &[u8]) -> Option<usize>,
+    ) -> PathRange {
+        let start = self.path_pts.len();
+        let cap = start + MAX_PATH_POINTS;
+        let (mut li, mut from) = (lane, seg);
+        let mut total = 0.0f32;
+        let mut hops = 0;
+        loop {
+            let l = self.lanes[li];
+            for i in l.start + from..l.end {
+                if self.path_pts.len() >= cap {
+                    break;
+                }
+                let q = self.lane_points[i];
+                if let Some(&prev) = self.path_pts[start..].last() {
+                    let d = (q - prev).length();
+                    if d < 1e-3 {
+                        continue;
+                    }
+                    total += d;
+                }
+                self.path_pts.push(q);
+                self.path_cum.push(total);
+            }
+            hops += 1;
+            if total >= length || self.path_pts.len() >= cap || hops > MAX_LANES {
+                break;
+            }
+            match choose(li, &l.succ[..l.n_succ as usize]) {
+                Some(next) if next < self.lanes.len() => {
+                    li = next;
+                    from = 0;
+                }
+                _ => break,
+            }
+        }
+        PathRange {
+            start,
+            end: self.path_pts.len(),
+        }
+    }
+
+    /// Builds node `n`'s lane paths (pushes exactly one entry to `paths`):
+    /// from the lane it is on, through successors, `length` m long; a fork
+    /// within reach gives a second branch. For the ego (`route` given) the
+    /// route's next lane is taken where it is a successor.
+    pub fn build_paths(&mut self, pos: Vec2, heading: f32, length: f32, route: Option<&[u8]>) {
+        let dir = Vec2::new(heading.cos(), heading.sin());
+        let mut ranges = [PathRange::default(); MAX_BRANCHES];
+        let mut offset = 0.0;
+        if let Some((lane, seg, side)) = self.lane_of(pos, dir) {
+            offset = side;
+            let route: &[u8] = route.unwrap_or(&[]);
+            let along_route = |li: usize, succ: &[u8]| -> Option<usize> {
+                let at = route.iter().position(|&r| r as usize == li)?;
+                let next = *route.get(at + 1)?;
+                succ.contains(&next).then_some(next as usize)
+            };
+            ranges[0] = self.push_path(lane, seg, length, |li, succ| {
+                along_route(li, succ).or_else(|| succ.first().map(|&s| s as usize))
+            });
+            // A second branch: the other successor at the first fork.
+            let mut forked = false;
+            ranges[1] = self.push_path(lane, seg, length, |li, succ| {
+                if !forked && succ.len() >= 2 {
+                    forked = true;
+                    let first = along_route(li, succ).unwrap_or(succ[0] as usize);
+                    succ.iter().map(|&s| s as usize).find(|&s| s != first)
+                } else {
+                    along_route(li, succ).or_else(|| succ.first().map(|&s| s as usize))
+                }
+            });
+            if !forked {
+                // No fork: drop the duplicate.
+                self.path_pts.truncate(ranges[1].start);
+                self.path_cum.truncate(ranges[1].start);
+                ranges[1] = PathRange::default();
+            }
+            // Start the path at the agent's projection, not at the segment start.
+            for r in ranges.iter_mut().filter(|r| !r.is_empty()) {
+                let pts = &self.path_pts[r.start..r.end];
+                let (a, b) = (pts[0], pts[1]);
+                let ab = b - a;
+                let u = ((pos - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+                let s0 = u * self.path_cum[r.start + 1];
+                for c in &mut self.path_cum[r.start..r.end] {
+                    *c -= s0;
+                }
+            }
+        }
+        self.paths.push(ranges);
+        self.path_offset.push(offset);
+    }
+
+    /// Points and cumulative lengths of a path range.
+    pub fn path(&self, r: PathRange) -> (&[Vec2], &[f32]) {
+        (&self.path_pts[r.start..r.end], &self.path_cum[r.start..r.end])
+    }
+
+    /// Joins the route's lanes into one polyline and finds the ego's arc
+    /// length on it (projection within the first lane's reach).
+    pub fn build_route(&mut self, route: &[u8], ego: Vec2, reach: f32) {
+        let mut total = 0.0f32;
+        for &li in route {
+            let Some(l) = self.lanes.get(li as usize).copied() else {
+                continue;
+            };
+            for i in l.start..l.end {
+                let q = self.lane_points[i];
+                if let Some(&prev) = self.route_pts.last() {
+                    let d = (q - prev).length();
+                    if d < 1e-3 {
+                        continue;
+                    }
+                    total += d;
+                }
+                self.route_pts.push(q);
+                self.route_cum.push(total);
+                self.route_limit.push(l.limit);
+            }
+        }
+        if self.route_pts.len() < 2 {
+            self.route_pts.clear();
+            self.route_cum.clear();
+            self.route_limit.clear();
+            return;
+        }
+        let (pts, cum) = (&self.route_pts, &self.route_cum);
+        self.route_s0 = project(pts, cum, ego, f32::NEG_INFINITY, f32::INFINITY)
+            .map(|(s, _)| s)
+            .unwrap_or(0.0);
+        let (lo, hi) = (self.route_s0 - 1.0, self.route_s0 + reach);
+        self.route_limit_max = (0..pts.len() - 1)
+            .filter(|&i| cum[i + 1] >= lo && cum[i] <= hi)
+            .map(|i| self.route_limit[i])
+            .fold(0.0, f32::max);
+    }
+
+    /// True when the route is usable.
+    pub fn has_route(&self) -> bool {
+        self.route_pts.len() >= 2
+    }
+}
+
+/// Compile-time check that the capacities used above fit the wire's.
+const _: () = assert!(MAX_BOUNDARIES * MAX_BOUNDARY_POINTS >= 64);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_segment_touching_cases() {
+        // Unit heading +x, 4 × 2 box at the origin.
+        let (c, cs, sn, hl, hw) = (Vec2::ZERO, 1.0, 0.0, 2.0, 1.0);
+        let t = |a: [f32; 2], b: [f32; 2]| {
+            box_touches_segment(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
+        };
+        assert!(t([-5.0, 0.5], [5.0, 0.5]), "crosses the box");
+        assert!(t([-5.0, 1.0], [5.0, 1.0]), "touches the long side");
+        assert!(!t([-5.0, 1.01], [5.0, 1.01]), "just clear of it");
+        assert!(!t([2.5, -5.0], [2.5, 5.0]), "beyond the front");
+        assert!(t([2.0, -5.0], [2.0, 5.0]), "touches the front");
+        // Diagonal lines x + y = c near the corner (2, 1), where x + y = 3.
+        assert!(t([1.4, 1.5], [2.9, 0.0]), "clips the corner");
+        assert!(!t([1.6, 1.5], [3.1, 0.0]), "misses the corner");
+        // Segment ending before the box.
+        assert!(!t([-5.0, 0.0], [-2.5, 0.0]));
+        // Rotated box: 45°, corner along +x at 2.12 m.
+        let (cs, sn) = (std::f32::consts::FRAC_1_SQRT_2, std::f32::consts::FRAC_1_SQRT_2);
+        let r = |a: [f32; 2], b: [f32; 2]| {
+            box_touches_segment(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
+        };
+        assert!(r([2.0, -5.0], [2.0, 5.0]));
+        assert!(!r([2.2, -5.0], [2.2, 5.0]));
+    }
+
+    #[test]
+    fn box_segment_agrees_with_dense_point_sampling() {
+        // Brute force: sample the segment densely, test points in the box
+        // (with a tolerance band around the decision boundary).
+        let mut st = 0x1234_5678_9abc_def0u64;
+        let mut rnd = move || {
+            st ^= st << 13;
+            st ^= st >> 7;
+            st ^= st << 17;
+            (st >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut checked = 0;
+        for _ in 0..5000 {
+            let h = rnd() * 6.3;
+            let (sn, cs) = h.sin_cos();
+            let (hl, hw) = (1.0 + 2.0 * rnd(), 0.5 + rnd());
+            let a = Vec2::new(8.0 * rnd() - 4.0, 8.0 * rnd() - 4.0);
+            let b = Vec2::new(8.0 * rnd() - 4.0, 8.0 * rnd() - 4.0);
+            let inside = |p: Vec2, m: f32| {
+                let u = p.x * cs + p.y * sn;
+                let v = -p.x * sn + p.y * cs;
+                u.abs() <= hl + m && v.abs() <= hw + m
+            };
+            let hit_in = (0..=2000).any(|i| inside(a + (b - a) * (i as f32 / 2000.0), -0.01));
+            let hit_out = (0..=2000).any(|i| inside(a + (b - a) * (i as f32 / 2000.0), 0.01));
+            let got = box_touches_segment(Vec2::ZERO, cs, sn, hl, hw, a, b);
+            if hit_in {
+                assert!(got, "missed {a} {b}");
+            }
+            if !hit_out {
+                assert!(!got, "false hit {a} {b}");
+            }
+            checked += 1;
+        }
+        assert_eq!(checked, 5000);
+    }
+
+    #[test]
+    fn projection_and_point_at_follow_a_turning_polyline() {
+        let pts = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 10.0)];
+        let cum = [0.0, 10.0, 20.0];
+        let (p, d) = point_at(&pts, &cum, 15.0);
+        assert!((p - Vec2::new(10.0, 5.0)).length() < 1e-5 && (d - Vec2::Y).length() < 1e-5);
+        // A point beside the second leg projects there (arc length 15), not
+        // onto the straight line between the ends.
+        let (s, dist) = project(&pts, &cum, Vec2::new(11.0, 5.0), -1.0, 100.0).unwrap();
+        assert!((s - 15.0).abs() < 1e-4 && (dist - 1.0).abs() < 1e-4);
+        // The window restricts the search.
+        assert!(project(&pts, &cum, Vec2::new(11.0, 5.0), 30.0, 40.0).is_none());
+    }
+}
