@@ -265,7 +265,8 @@ pub fn unary_features(
                 if !lim.is_finite() {
                     continue;
                 }
-                let allowed = (lim + p.speed_tolerance).max(v0 - LIMIT_BRAKE * dt * (step + 1) as f32);
+                let allowed =
+                    (lim + p.speed_tolerance).max(v0 - LIMIT_BRAKE * dt * (step + 1) as f32);
                 if ns.v[step * k + a] > allowed {
                     f.speed_hard = 1.0;
                     break;
@@ -430,11 +431,7 @@ pub fn unary_node(
 /// route short of the legal reach plus the mean distance from the route.
 pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, reach_cap: f32, out: &mut [f32]) {
     let (k, t) = (ns.k, ns.t);
-    let d0 = map
-        .goal_points
-        .first()
-        .map(|g| g.length())
-        .unwrap_or(0.0);
+    let d0 = map.goal_points.first().map(|g| g.length()).unwrap_or(0.0);
     let point_floor = (d0 - reach_cap).max(0.0);
     for (a, o) in out.iter_mut().enumerate().take(k) {
         *o = match map.goal_kind {

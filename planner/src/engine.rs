@@ -389,8 +389,8 @@ impl Engine {
                 sampler::sample_node(&inits[n], &p, k, t, sampler::node_seed(p.seed, n), block);
                 if let Some(ranges) = map.paths.get(n) {
                     let br = [map.path(ranges[0]), map.path(ranges[1])];
-                    let off = map.path_offset[n];
-                    sampler::lane_follow_samples(&inits[n], &p, &br, off, k, t, n_lane, block);
+                    let (off, lim) = (map.path_offset[n], map.path_limit[n]);
+                    sampler::lane_follow_samples(&inits[n], &p, &br, off, lim, k, t, n_lane, block);
                 }
                 let view = sampler::Samples::view_of(block, k, t);
                 b.compute(&view);
@@ -807,11 +807,17 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     let p = ws.params;
     let horizon_s = p.dt * p.horizon as f32;
     // Lane paths: long enough for the fastest lane-following sample.
-    let path_len = |v: f32| v * horizon_s + 0.5 * sampler::LANE_ACCEL[1] * horizon_s * horizon_s + 10.0;
+    let path_len =
+        |v: f32| v * horizon_s + 0.5 * sampler::LANE_ACCEL[1] * horizon_s * horizon_s + 10.0;
     let route = snap.route_lanes();
     for (n, init) in ws.inits.iter().enumerate() {
         let r = if n == 0 { Some(route) } else { None };
-        map.build_paths(Vec2::new(init.x, init.y), init.heading, path_len(init.speed), r);
+        map.build_paths(
+            Vec2::new(init.x, init.y),
+            init.heading,
+            path_len(init.speed),
+            r,
+        );
     }
     if !route.is_empty() {
         map.build_route(route, Vec2::ZERO, path_len(ws.inits[0].speed) + 20.0);
@@ -824,11 +830,17 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
         let wps = &pp.waypoints[..npp];
         for step in 1..=p.horizon as usize {
             let tq = (age + p.dt as f64 * step as f64) as f32;
-            let at = wps.windows(2).find(|w| w[0].t <= tq && tq <= w[1].t).map(|w| {
-                let u = ((tq - w[0].t) / (w[1].t - w[0].t).max(1e-6)).clamp(0.0, 1.0);
-                let q = Vec2::new(w[0].x + u * (w[1].x - w[0].x), w[0].y + u * (w[1].y - w[0].y));
-                frame.to_local(q)
-            });
+            let at = wps
+                .windows(2)
+                .find(|w| w[0].t <= tq && tq <= w[1].t)
+                .map(|w| {
+                    let u = ((tq - w[0].t) / (w[1].t - w[0].t).max(1e-6)).clamp(0.0, 1.0);
+                    let q = Vec2::new(
+                        w[0].x + u * (w[1].x - w[0].x),
+                        w[0].y + u * (w[1].y - w[0].y),
+                    );
+                    frame.to_local(q)
+                });
             map.prev_at.push(at);
         }
     }
@@ -846,32 +858,26 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     for p in &snap.goal.points[..(snap.goal.num_points as usize).min(MAX_GOAL_POINTS)] {
         map.goal_points.push(frame.to_local(Vec2::new(p.x, p.y)));
     }
-    if map.goal_points.is_empty() {
+    if map.goal_points.is_empty() && map.goal_kind != goal_kind::ROUTE {
         map.goal_kind = goal_kind::NONE;
     }
 }
 
-/// The farthest the ego may legally get over the horizon, m: at the
-/// highest limit on its route ahead (or its lane's) plus the tolerance,
-/// from its current speed at the sampler's top acceleration; ∞ without
-/// lanes.
+/// The farthest the ego may legally get over the horizon, m: what its
+/// lane-following sample that targets the limit covers (the lowest limit
+/// on its lane path ahead, or its lane's), so that no faster sample gets
+/// more goal credit than a legal one; ∞ without lanes.
 fn legal_reach(map: &MapContext, ego: &AgentInit, p: &ModelParams) -> f32 {
-    let lim = if map.has_route() && map.route_limit_max > 0.0 {
-        Some(map.route_limit_max)
-    } else {
-        map.speed_limit_near(Vec2::new(ego.x, ego.y))
+    let lim = match map.path_limit.first() {
+        Some(&l) if l.is_finite() => Some(l),
+        _ => map.speed_limit_near(Vec2::new(ego.x, ego.y)),
     };
     let Some(lim) = lim else {
         return f32::INFINITY;
     };
-    let top = lim + p.speed_tolerance;
     let (mut v, mut d) = (ego.speed.max(0.0), 0.0f32);
     for _ in 0..p.horizon {
-        let v1 = if v < top {
-            (v + sampler::MAX_SAMPLE_ACCEL * p.dt).min(top)
-        } else {
-            (v - energy::LIMIT_BRAKE * p.dt).max(top)
-        };
+        let v1 = sampler::toward(v, lim, p.dt);
         d += 0.5 * (v + v1) * p.dt;
         v = v1;
     }

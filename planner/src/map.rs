@@ -179,6 +179,9 @@ pub struct MapContext {
     pub paths: Vec<[PathRange; MAX_BRANCHES]>,
     /// Per node: signed lateral offset from its lane path at the start, m.
     pub path_offset: Vec<f32>,
+    /// Per node: the lowest speed limit of the lanes on its first path
+    /// (∞ without a path), m/s.
+    pub path_limit: Vec<f32>,
 }
 
 impl MapContext {
@@ -203,6 +206,7 @@ impl MapContext {
             path_cum: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
             paths: Vec::with_capacity(nodes),
             path_offset: Vec::with_capacity(nodes),
+            path_limit: Vec::with_capacity(nodes),
         }
     }
 
@@ -224,6 +228,7 @@ impl MapContext {
         self.path_cum.clear();
         self.paths.clear();
         self.path_offset.clear();
+        self.path_limit.clear();
     }
 
     /// Points of lane `i`.
@@ -279,14 +284,16 @@ impl MapContext {
         seg: usize,
         length: f32,
         mut choose: impl FnMut(usize, &[u8]) -> Option<usize>,
-    ) -> PathRange {
+    ) -> (PathRange, f32) {
         let start = self.path_pts.len();
+        let mut limit = f32::INFINITY;
         let cap = start + MAX_PATH_POINTS;
         let (mut li, mut from) = (lane, seg);
         let mut total = 0.0f32;
         let mut hops = 0;
         loop {
             let l = self.lanes[li];
+            limit = limit.min(l.limit);
             for i in l.start + from..l.end {
                 if self.path_pts.len() >= cap {
                     break;
@@ -314,10 +321,13 @@ impl MapContext {
                 _ => break,
             }
         }
-        PathRange {
-            start,
-            end: self.path_pts.len(),
-        }
+        (
+            PathRange {
+                start,
+                end: self.path_pts.len(),
+            },
+            limit,
+        )
     }
 
     /// Builds node `n`'s lane paths (pushes exactly one entry to `paths`):
@@ -328,6 +338,7 @@ impl MapContext {
         let dir = Vec2::new(heading.cos(), heading.sin());
         let mut ranges = [PathRange::default(); MAX_BRANCHES];
         let mut offset = 0.0;
+        let mut limit = f32::INFINITY;
         if let Some((lane, seg, side)) = self.lane_of(pos, dir) {
             offset = side;
             let route: &[u8] = route.unwrap_or(&[]);
@@ -336,12 +347,12 @@ impl MapContext {
                 let next = *route.get(at + 1)?;
                 succ.contains(&next).then_some(next as usize)
             };
-            ranges[0] = self.push_path(lane, seg, length, |li, succ| {
+            (ranges[0], limit) = self.push_path(lane, seg, length, |li, succ| {
                 along_route(li, succ).or_else(|| succ.first().map(|&s| s as usize))
             });
             // A second branch: the other successor at the first fork.
             let mut forked = false;
-            ranges[1] = self.push_path(lane, seg, length, |li, succ| {
+            (ranges[1], _) = self.push_path(lane, seg, length, |li, succ| {
                 if !forked && succ.len() >= 2 {
                     forked = true;
                     let first = along_route(li, succ).unwrap_or(succ[0] as usize);
@@ -370,11 +381,15 @@ impl MapContext {
         }
         self.paths.push(ranges);
         self.path_offset.push(offset);
+        self.path_limit.push(limit);
     }
 
     /// Points and cumulative lengths of a path range.
     pub fn path(&self, r: PathRange) -> (&[Vec2], &[f32]) {
-        (&self.path_pts[r.start..r.end], &self.path_cum[r.start..r.end])
+        (
+            &self.path_pts[r.start..r.end],
+            &self.path_cum[r.start..r.end],
+        )
     }
 
     /// Joins the route's lanes into one polyline and finds the ego's arc
@@ -447,7 +462,10 @@ mod tests {
         // Segment ending before the box.
         assert!(!t([-5.0, 0.0], [-2.5, 0.0]));
         // Rotated box: 45°, corner along +x at 2.12 m.
-        let (cs, sn) = (std::f32::consts::FRAC_1_SQRT_2, std::f32::consts::FRAC_1_SQRT_2);
+        let (cs, sn) = (
+            std::f32::consts::FRAC_1_SQRT_2,
+            std::f32::consts::FRAC_1_SQRT_2,
+        );
         let r = |a: [f32; 2], b: [f32; 2]| {
             box_touches_segment(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
         };
@@ -494,7 +512,11 @@ mod tests {
 
     #[test]
     fn projection_and_point_at_follow_a_turning_polyline() {
-        let pts = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(10.0, 10.0)];
+        let pts = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(10.0, 0.0),
+            Vec2::new(10.0, 10.0),
+        ];
         let cum = [0.0, 10.0, 20.0];
         let (p, d) = point_at(&pts, &cum, 15.0);
         assert!((p - Vec2::new(10.0, 5.0)).length() < 1e-5 && (d - Vec2::Y).length() < 1e-5);

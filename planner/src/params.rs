@@ -340,9 +340,10 @@ impl Default for Weights {
             boundary_clearance: 0.3,
             // Other drivers' speeding is predicted from their history.
             speed_hard: 0.0,
-            // Leaving one's lane (e.g. swerving into the oncoming lane to
-            // make room) costs more than a hard stop (0.12·36 ≈ 4.3).
-            out_of_lane: 8.0,
+            // Leaving one's lane (e.g. swerving 1.5 m into the oncoming
+            // lane to make room: 0.75 m past the edge, ≈ 22 nats) costs
+            // several hard stops (0.12·36 ≈ 4.3 each).
+            out_of_lane: 40.0,
             consistency: 0.0,
         };
         Weights {

@@ -344,10 +344,28 @@ pub const LANE_MERGE_S: f32 = 2.0;
 /// Accelerations of the lane-following samples span this range, m/s².
 pub const LANE_ACCEL: [f32; 2] = [-4.0, 2.0];
 
+/// Fractions of the path's speed limit that the target-speed profiles of
+/// the lane-following samples approach and hold (as a driver, or
+/// PDM-Closed's IDM proposals, would).
+pub const LANE_TARGETS: [f32; 5] = [1.0, 0.8, 0.6, 0.4, 0.2];
+
+/// One step of a target-speed profile: towards `target` at
+/// [`LANE_ACCEL`]`[1]` up or 3 m/s² down, then holding it.
+#[inline]
+pub fn toward(v: f32, target: f32, dt: f32) -> f32 {
+    if v < target {
+        (v + LANE_ACCEL[1] * dt).min(target)
+    } else {
+        (v + COMFORT_DECEL * dt).max(target).max(0.0)
+    }
+}
+
 /// Overwrites samples `k − n .. k` of a node's block (n from
 /// [`lane_follow_count`]) with trajectories along its lane paths: each
-/// branch in turn, accelerations stratified over [`LANE_ACCEL`] (≥ 0 when
-/// standing), the start's lateral offset fading out over
+/// branch in turn; per branch, half the profiles hold constant
+/// accelerations stratified over [`LANE_ACCEL`] (≥ 0 when standing) and
+/// half approach a fraction of `limit` ([`LANE_TARGETS`], the limit itself
+/// first) and hold it; the start's lateral offset fades out over
 /// [`LANE_MERGE_S`]. Heading and curvature follow the positions;
 /// curvature is clamped to κ_max.
 #[allow(clippy::too_many_arguments)]
@@ -356,6 +374,7 @@ pub fn lane_follow_samples(
     p: &ModelParams,
     branches: &[(&[glam::Vec2], &[f32])],
     offset0: f32,
+    limit: f32,
     k: usize,
     t: usize,
     n: usize,
@@ -391,13 +410,27 @@ pub fn lane_follow_samples(
             }
         };
         let q = j / nb;
-        let accel = lo + (hi - lo) * (q as f32 + 0.5) / per_branch as f32;
+        // Target-speed profiles first (q even), constant accelerations
+        // between them.
+        let n_target = if limit.is_finite() { per_branch / 2 } else { 0 };
+        let target = (q % 2 == 0 && q / 2 < n_target)
+            .then(|| limit * LANE_TARGETS[(q / 2) % LANE_TARGETS.len()]);
+        let n_const = (per_branch - n_target).max(1);
+        let qc = if target.is_some() {
+            0
+        } else {
+            q - (q / 2 + 1).min(n_target)
+        };
+        let accel = lo + (hi - lo) * (qc as f32 + 0.5) / n_const as f32;
         let sample = k - n + j;
         let (mut v, mut s) = (init.speed.max(0.0), 0.0f32);
         let (mut px, mut py) = (init.x, init.y);
         let mut h = init.heading;
         for step in 0..t {
-            let v1 = (v + accel * dt).max(0.0);
+            let v1 = match target {
+                Some(vt) => toward(v, vt, dt),
+                None => (v + accel * dt).max(0.0),
+            };
             let a_eff = (v1 - v) / dt;
             s += 0.5 * (v + v1) * dt;
             v = v1;
