@@ -45,8 +45,9 @@ pub struct UnaryFeatures {
     /// tolerance while not braking towards it at 2.5 m/s² or more.
     pub speed_hard: f32,
     /// Mean squared distance beyond the lane's own edge (centreline offset
-    /// minus half the lane width plus half the box width), at the 3 probes,
-    /// m²; 0 without a lane of the sample's direction within reach.
+    /// minus half the lane width plus half the box width, less
+    /// [`LANE_EDGE_SLACK_M`]), at the 3 probes, m²; 0 without a lane of the
+    /// sample's direction within reach.
     pub out_of_lane: f32,
     /// Mean squared deviation from the previous plan over the steps it
     /// covers, each capped at `consistency_cap_m`², m².
@@ -90,6 +91,10 @@ pub const LANE_OFFSET_CAP_M: f32 = 7.0;
 /// Deceleration a sample above the limit must at least show to escape the
 /// hard speed term, m/s² (a faster agent entering a slower zone brakes).
 pub const LIMIT_BRAKE: f32 = 2.5;
+
+/// How far past its lane's edge a box may reach before the out-of-lane
+/// term starts, m (ordinary weaving within the lane costs nothing).
+pub const LANE_EDGE_SLACK_M: f32 = 0.5;
 
 /// The steps at which the lane offset is probed (a third, two thirds and
 /// the end of the horizon).
@@ -247,7 +252,8 @@ pub fn unary_features(
             if same.is_finite() {
                 limits[pi] = same_seg.limit;
                 if same_seg.half_width > 0.0 {
-                    let excess = (d_same - (same_seg.half_width - hw).max(0.0)).max(0.0);
+                    let edge = (same_seg.half_width - hw).max(0.0) + LANE_EDGE_SLACK_M;
+                    let excess = (d_same - edge).max(0.0);
                     f.out_of_lane += excess * excess;
                 }
             }
@@ -363,6 +369,46 @@ pub fn unary_node(
     scratch: &mut MapScratch,
     out: &mut [f32],
 ) {
+    with_node_map(ns, init, w, map, p, prev_at, scratch, |nm| {
+        for (a, o) in out.iter_mut().enumerate().take(ns.k) {
+            *o = unary_features(ns, a, init, nm, w, p).energy(w, p.gamma);
+        }
+    });
+}
+
+/// The features of every sample of a node (what [`unary_node`] weighs),
+/// for dumps and training.
+#[allow(clippy::too_many_arguments)]
+pub fn unary_node_features(
+    ns: &NodeSamples<'_>,
+    init: &AgentInit,
+    w: &UnaryWeights,
+    map: &MapContext,
+    p: &ModelParams,
+    prev_at: &[Option<Vec2>],
+    scratch: &mut MapScratch,
+    out: &mut [UnaryFeatures],
+) {
+    with_node_map(ns, init, w, map, p, prev_at, scratch, |nm| {
+        for (a, o) in out.iter_mut().enumerate().take(ns.k) {
+            *o = unary_features(ns, a, init, nm, w, p);
+        }
+    });
+}
+
+/// Gathers what a node's unary pass needs of the map into `scratch` and
+/// hands it to `f`.
+#[allow(clippy::too_many_arguments)]
+fn with_node_map(
+    ns: &NodeSamples<'_>,
+    init: &AgentInit,
+    w: &UnaryWeights,
+    map: &MapContext,
+    p: &ModelParams,
+    prev_at: &[Option<Vec2>],
+    scratch: &mut MapScratch,
+    f: impl FnOnce(&NodeMap<'_>),
+) {
     let horizon_s = p.dt * ns.t as f32;
     let MapScratch {
         near,
@@ -417,10 +463,7 @@ pub fn unary_node(
         prev_at,
         has_lanes: !near.is_empty(),
     };
-    for (a, o) in out.iter_mut().enumerate().take(ns.k) {
-        let f = unary_features(ns, a, init, &nm, w, p);
-        *o = f.energy(w, p.gamma);
-    }
+    f(&nm);
 }
 
 /// Goal energy G of every ego sample (not weighted). Point goal: distance

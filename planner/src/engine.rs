@@ -288,6 +288,8 @@ impl Engine {
             cavity: &ws.cavity,
             n_ego_edges: ws.n_ego_edges,
             terms: &ws.terms,
+            map: &ws.map,
+            ego_weights: &self.config.weights.ego,
         }
     }
 
@@ -389,8 +391,11 @@ impl Engine {
                 sampler::sample_node(&inits[n], &p, k, t, sampler::node_seed(p.seed, n), block);
                 if let Some(ranges) = map.paths.get(n) {
                     let br = [map.path(ranges[0]), map.path(ranges[1])];
-                    let (off, lim) = (map.path_offset[n], map.path_limit[n]);
-                    sampler::lane_follow_samples(&inits[n], &p, &br, off, lim, k, t, n_lane, block);
+                    let (off, ms) = (&map.path_offset[n], &map.path_merge_s[n]);
+                    let lim = map.path_limit[n];
+                    sampler::lane_follow_samples(
+                        &inits[n], &p, &br, off, ms, lim, k, t, n_lane, block,
+                    );
                 }
                 let view = sampler::Samples::view_of(block, k, t);
                 b.compute(&view);
@@ -804,6 +809,23 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
             ));
         }
     }
+    for o in &snap.obstacles[..(snap.header.num_obstacles as usize).min(MAX_OBSTACLES)] {
+        let c = frame.to_local(Vec2::new(o.x, o.y));
+        map.obstacles.push(Obb::new(
+            c.x,
+            c.y,
+            o.heading - frame.heading,
+            o.length,
+            o.width,
+        ));
+    }
+    map.goal_kind = snap.goal.kind;
+    for p in &snap.goal.points[..(snap.goal.num_points as usize).min(MAX_GOAL_POINTS)] {
+        map.goal_points.push(frame.to_local(Vec2::new(p.x, p.y)));
+    }
+    if map.goal_points.is_empty() && map.goal_kind != goal_kind::ROUTE {
+        map.goal_kind = goal_kind::NONE;
+    }
     let p = ws.params;
     let horizon_s = p.dt * p.horizon as f32;
     // Lane paths: long enough for the fastest lane-following sample.
@@ -843,23 +865,6 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
                 });
             map.prev_at.push(at);
         }
-    }
-    for o in &snap.obstacles[..(snap.header.num_obstacles as usize).min(MAX_OBSTACLES)] {
-        let c = frame.to_local(Vec2::new(o.x, o.y));
-        map.obstacles.push(Obb::new(
-            c.x,
-            c.y,
-            o.heading - frame.heading,
-            o.length,
-            o.width,
-        ));
-    }
-    map.goal_kind = snap.goal.kind;
-    for p in &snap.goal.points[..(snap.goal.num_points as usize).min(MAX_GOAL_POINTS)] {
-        map.goal_points.push(frame.to_local(Vec2::new(p.x, p.y)));
-    }
-    if map.goal_points.is_empty() && map.goal_kind != goal_kind::ROUTE {
-        map.goal_kind = goal_kind::NONE;
     }
 }
 

@@ -56,6 +56,51 @@ pub struct ExplainParams {
     pub schedule: String,
     /// Seed.
     pub seed: u64,
+    /// Hard speed term's tolerance above the limit, m/s.
+    #[serde(default)]
+    pub speed_tolerance: f32,
+    /// Cap of one step's deviation from the previous plan, m.
+    #[serde(default)]
+    pub consistency_cap_m: f32,
+    /// Fraction of K that follows lane paths.
+    #[serde(default)]
+    pub lane_follow_fraction: f32,
+    /// The ego's weights of the map terms (offroad and speed_hard × γ).
+    #[serde(default)]
+    pub ego_map_weights: MapWeights,
+}
+
+/// The weights of the map terms of an energy.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct MapWeights {
+    /// Boundary contact, × γ.
+    pub offroad: f32,
+    /// Boundary clearance violation², 1/m².
+    pub boundary: f32,
+    /// Clearance wanted from boundaries, m.
+    pub boundary_clearance: f32,
+    /// Speed above limit + tolerance while not braking, × γ.
+    pub speed_hard: f32,
+    /// Distance beyond one's lane edge², 1/m².
+    pub out_of_lane: f32,
+    /// Deviation from the previous plan², 1/m².
+    pub consistency: f32,
+}
+
+/// The weighted map terms inside one ego candidate's U_0 (their sum is
+/// what the map adds to the version-1 energy).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct ExplainMapTerms {
+    /// γ · w · 1[touches a boundary].
+    pub offroad: f32,
+    /// w · mean boundary-clearance violation².
+    pub boundary: f32,
+    /// γ · w · 1[over limit + tolerance, not braking].
+    pub speed_hard: f32,
+    /// w · mean out-of-lane distance².
+    pub out_of_lane: f32,
+    /// w · mean deviation² from the previous plan (capped per step).
+    pub consistency: f32,
 }
 
 /// One node (0 = ego).
@@ -117,6 +162,9 @@ pub struct ExplainCandidate {
     pub actor: f32,
     /// Sum.
     pub total: f32,
+    /// The map terms inside `unary`.
+    #[serde(default)]
+    pub map: ExplainMapTerms,
 }
 
 /// LBP summary.
@@ -171,6 +219,8 @@ pub(crate) struct View<'a> {
     pub cavity: &'a [f32],
     pub n_ego_edges: usize,
     pub terms: &'a ObjectiveTerms,
+    pub map: &'a crate::map::MapContext,
+    pub ego_weights: &'a crate::params::UnaryWeights,
 }
 
 fn rows(v: &[f32], k: usize) -> Vec<Vec<f32>> {
@@ -236,13 +286,40 @@ pub(crate) fn build_from(
         })
         .collect();
     let tr = v.terms;
+    let mut feats = vec![crate::energy::UnaryFeatures::default(); k];
+    let mut scratch = crate::energy::MapScratch::with_capacity(
+        rp_proto::MAX_LANES * rp_proto::MAX_LANE_POINTS,
+        rp_proto::MAX_OBSTACLES,
+        rp_proto::MAX_BOUNDARIES * rp_proto::MAX_BOUNDARY_POINTS,
+    );
+    let ew = v.ego_weights;
+    crate::energy::unary_node_features(
+        &v.samples.node(0),
+        &v.inits[0],
+        ew,
+        v.map,
+        p,
+        &v.map.prev_at,
+        &mut scratch,
+        &mut feats,
+    );
     let candidates = (0..k)
-        .map(|a| ExplainCandidate {
-            unary: tr.unary[a],
-            goal: tr.goal[a],
-            interaction: tr.interaction[a],
-            actor: tr.actor[a],
-            total: tr.total[a],
+        .map(|a| {
+            let f = &feats[a];
+            ExplainCandidate {
+                unary: tr.unary[a],
+                goal: tr.goal[a],
+                interaction: tr.interaction[a],
+                actor: tr.actor[a],
+                total: tr.total[a],
+                map: ExplainMapTerms {
+                    offroad: p.gamma * ew.offroad * f.offroad,
+                    boundary: ew.boundary * f.boundary,
+                    speed_hard: p.gamma * ew.speed_hard * f.speed_hard,
+                    out_of_lane: ew.out_of_lane * f.out_of_lane,
+                    consistency: ew.consistency * f.consistency,
+                },
+            }
         })
         .collect();
     use rp_proto::stop_reason as sr;
@@ -270,6 +347,17 @@ pub(crate) fn build_from(
             cap: p.max_iters,
             schedule: p.schedule.name().to_string(),
             seed: p.seed,
+            speed_tolerance: p.speed_tolerance,
+            consistency_cap_m: p.consistency_cap_m,
+            lane_follow_fraction: p.lane_follow_fraction,
+            ego_map_weights: MapWeights {
+                offroad: ew.offroad,
+                boundary: ew.boundary,
+                boundary_clearance: ew.boundary_clearance,
+                speed_hard: ew.speed_hard,
+                out_of_lane: ew.out_of_lane,
+                consistency: ew.consistency,
+            },
         },
         nodes,
         edges,

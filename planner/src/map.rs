@@ -177,8 +177,12 @@ pub struct MapContext {
     pub path_cum: Vec<f32>,
     /// Per node: its branches (empty ranges when it is on no lane).
     pub paths: Vec<[PathRange; MAX_BRANCHES]>,
-    /// Per node: signed lateral offset from its lane path at the start, m.
-    pub path_offset: Vec<f32>,
+    /// Per node and branch: signed lateral offset from the branch's path
+    /// at the start, m (left positive).
+    pub path_offset: Vec<[f32; MAX_BRANCHES]>,
+    /// Per node and branch: over how long that offset fades out, s (a
+    /// lane change takes longer than settling on one's own lane).
+    pub path_merge_s: Vec<[f32; MAX_BRANCHES]>,
     /// Per node: the lowest speed limit of the lanes on its first path
     /// (∞ without a path), m/s.
     pub path_limit: Vec<f32>,
@@ -206,6 +210,7 @@ impl MapContext {
             path_cum: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
             paths: Vec::with_capacity(nodes),
             path_offset: Vec::with_capacity(nodes),
+            path_merge_s: Vec::with_capacity(nodes),
             path_limit: Vec::with_capacity(nodes),
         }
     }
@@ -228,6 +233,7 @@ impl MapContext {
         self.path_cum.clear();
         self.paths.clear();
         self.path_offset.clear();
+        self.path_merge_s.clear();
         self.path_limit.clear();
     }
 
@@ -253,10 +259,25 @@ impl MapContext {
     /// centreline is within [`ON_LANE_FACTOR`] half widths of `p`: (lane,
     /// segment index in the lane, signed lateral offset, left positive).
     pub fn lane_of(&self, p: Vec2, dir: Vec2) -> Option<(usize, usize, f32)> {
+        self.lane_near(p, dir, None, ON_LANE_FACTOR)
+    }
+
+    /// As [`Self::lane_of`], skipping lane `except`, within `factor` half
+    /// widths.
+    fn lane_near(
+        &self,
+        p: Vec2,
+        dir: Vec2,
+        except: Option<usize>,
+        factor: f32,
+    ) -> Option<(usize, usize, f32)> {
         let mut best: Option<(usize, usize, f32, f32)> = None;
         for (li, l) in self.lanes.iter().enumerate() {
+            if except == Some(li) {
+                continue;
+            }
             let pts = &self.lane_points[l.start..l.end];
-            let reach = (ON_LANE_FACTOR * l.half_width).max(2.0);
+            let reach = (factor * l.half_width).max(2.0);
             for (si, w) in pts.windows(2).enumerate() {
                 let seg = w[1] - w[0];
                 let len = seg.length();
@@ -333,14 +354,18 @@ impl MapContext {
     /// Builds node `n`'s lane paths (pushes exactly one entry to `paths`):
     /// from the lane it is on, through successors, `length` m long; a fork
     /// within reach gives a second branch. For the ego (`route` given) the
-    /// route's next lane is taken where it is a successor.
+    /// route's next lane is taken where it is a successor, and without a
+    /// fork the second branch is a lane change to the neighbouring lane of
+    /// its direction that leads towards the goal (a route lane first).
     pub fn build_paths(&mut self, pos: Vec2, heading: f32, length: f32, route: Option<&[u8]>) {
         let dir = Vec2::new(heading.cos(), heading.sin());
         let mut ranges = [PathRange::default(); MAX_BRANCHES];
-        let mut offset = 0.0;
+        let mut offset = [0.0; MAX_BRANCHES];
+        let mut merge_s = [crate::sampler::LANE_MERGE_S; MAX_BRANCHES];
         let mut limit = f32::INFINITY;
+        let is_ego = route.is_some();
         if let Some((lane, seg, side)) = self.lane_of(pos, dir) {
-            offset = side;
+            offset = [side; MAX_BRANCHES];
             let route: &[u8] = route.unwrap_or(&[]);
             let along_route = |li: usize, succ: &[u8]| -> Option<usize> {
                 let at = route.iter().position(|&r| r as usize == li)?;
@@ -366,6 +391,15 @@ impl MapContext {
                 self.path_pts.truncate(ranges[1].start);
                 self.path_cum.truncate(ranges[1].start);
                 ranges[1] = PathRange::default();
+                if is_ego {
+                    if let Some((nl, nseg, nside)) = self.change_target(pos, dir, lane, route) {
+                        (ranges[1], _) = self.push_path(nl, nseg, length, |li, succ| {
+                            along_route(li, succ).or_else(|| succ.first().map(|&s| s as usize))
+                        });
+                        offset[1] = nside;
+                        merge_s[1] = crate::sampler::LANE_CHANGE_S;
+                    }
+                }
             }
             // Start the path at the agent's projection, not at the segment start.
             for r in ranges.iter_mut().filter(|r| !r.is_empty()) {
@@ -381,7 +415,59 @@ impl MapContext {
         }
         self.paths.push(ranges);
         self.path_offset.push(offset);
+        self.path_merge_s.push(merge_s);
         self.path_limit.push(limit);
+    }
+
+    /// The neighbouring lane (same direction, centreline within 2.5 of
+    /// the own lane's half widths × 2) a lane change should aim for: a
+    /// route lane if one is near, else the one nearest the goal; none
+    /// without a goal or route.
+    fn change_target(
+        &self,
+        pos: Vec2,
+        dir: Vec2,
+        own: usize,
+        route: &[u8],
+    ) -> Option<(usize, usize, f32)> {
+        let factor = 5.0;
+        let mut best: Option<((usize, usize, f32), f32)> = None;
+        let mut except = own;
+        // Up to the two nearest other lanes, scored.
+        for _ in 0..2 {
+            let Some(c) = self.lane_near(pos, dir, Some(except), factor) else {
+                break;
+            };
+            if c.2.abs() < 1.0 {
+                break; // an overlapping duplicate of the own lane
+            }
+            let l = &self.lanes[c.0];
+            let (a, b) = (self.lane_points[l.start + c.1], self.lane_points[l.start + c.1 + 1]);
+            let ab = b - a;
+            let p = a + ab * ((pos - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+            let score = if route.contains(&(c.0 as u8)) {
+                -1.0
+            } else {
+                match self.goal_kind {
+                    rp_proto::goal_kind::POINT => {
+                        let g = self.goal_points[0];
+                        (p - g).length() - (pos - g).length()
+                    }
+                    rp_proto::goal_kind::LANE if self.goal_points.len() >= 2 => {
+                        crate::geometry::point_polyline_distance(p, &self.goal_points)
+                            - crate::geometry::point_polyline_distance(pos, &self.goal_points)
+                    }
+                    _ => f32::INFINITY,
+                }
+            };
+            if score.is_finite() && best.is_none_or(|b| score < b.1) {
+                best = Some((c, score));
+            }
+            except = c.0;
+        }
+        // Only change towards a lane that is nearer the goal than one's own
+        // position (by more than a metre).
+        best.filter(|(_, sc)| *sc < -1.0).map(|(c, _)| c)
     }
 
     /// Points and cumulative lengths of a path range.

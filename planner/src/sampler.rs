@@ -341,12 +341,14 @@ pub fn lane_follow_count(p: &ModelParams, k: usize) -> usize {
 
 /// Lateral offsets from the lane path fade out over this time, s.
 pub const LANE_MERGE_S: f32 = 2.0;
+/// A lane change (the ego's second branch) takes this long, s.
+pub const LANE_CHANGE_S: f32 = 3.0;
 /// Accelerations of the lane-following samples span this range, m/s².
 pub const LANE_ACCEL: [f32; 2] = [-4.0, 2.0];
 
 /// Fractions of the path's speed limit that the target-speed profiles of
 /// the lane-following samples approach and hold (as a driver, or
-/// PDM-Closed's IDM proposals, would).
+/// PDM-Closed's IDM proposals, would): evenly from the first to the last.
 pub const LANE_TARGETS: [f32; 5] = [1.0, 0.8, 0.6, 0.4, 0.2];
 
 /// One step of a target-speed profile: towards `target` at
@@ -373,7 +375,8 @@ pub fn lane_follow_samples(
     init: &AgentInit,
     p: &ModelParams,
     branches: &[(&[glam::Vec2], &[f32])],
-    offset0: f32,
+    offsets: &[f32],
+    merge_s: &[f32],
     limit: f32,
     k: usize,
     t: usize,
@@ -402,19 +405,22 @@ pub fn lane_follow_samples(
     let mut bi = 0usize;
     for j in 0..n {
         // Next usable branch, round robin.
-        let (pts, cum) = loop {
-            let b = branches[bi % branches.len()];
+        let (pts, cum, offset0, merge) = loop {
+            let at = bi % branches.len();
+            let b = branches[at];
             bi += 1;
             if b.0.len() >= 2 {
-                break b;
+                break (b.0, b.1, offsets[at], merge_s[at]);
             }
         };
         let q = j / nb;
         // Target-speed profiles first (q even), constant accelerations
         // between them.
         let n_target = if limit.is_finite() { per_branch / 2 } else { 0 };
-        let target = (q % 2 == 0 && q / 2 < n_target)
-            .then(|| limit * LANE_TARGETS[(q / 2) % LANE_TARGETS.len()]);
+        let target = (q % 2 == 0 && q / 2 < n_target).then(|| {
+            let i = (q / 2) as f32 / (n_target.max(2) - 1) as f32;
+            limit * (LANE_TARGETS[0] - i * (LANE_TARGETS[0] - LANE_TARGETS[4]))
+        });
         let n_const = (per_branch - n_target).max(1);
         let qc = if target.is_some() {
             0
@@ -435,7 +441,7 @@ pub fn lane_follow_samples(
             s += 0.5 * (v + v1) * dt;
             v = v1;
             let time = dt * (step + 1) as f32;
-            let u = (time / LANE_MERGE_S).min(1.0);
+            let u = (time / merge).min(1.0);
             let e = offset0 * (1.0 - u * u * (3.0 - 2.0 * u));
             let (c, dir) = crate::map::point_at(pts, cum, s);
             let q = c + glam::Vec2::new(-dir.y, dir.x) * e;

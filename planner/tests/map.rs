@@ -354,3 +354,48 @@ fn predicted_reactions_stay_in_their_lane() {
         "without the term the car still keeps its lane ({without} m)"
     );
 }
+
+/// `explain` lists the map terms of every ego candidate; their sum is
+/// exactly what they add to U_0 (checked against a run whose ego weights
+/// have the map terms off), and the dump carries their parameters.
+#[test]
+fn explain_dumps_the_map_terms() {
+    let mut s = scene(agent(0, 0.0, 0.0, 0.0, 12.0), vec![]);
+    s.lanes = vec![straight_lane(12.0, 0.0)];
+    s.boundaries = vec![BoundarySpec {
+        kind: BoundaryKind::Kerb,
+        closed: false,
+        points: vec![[0.0, 2.6], [60.0, 2.6]],
+    }];
+    s.goal = GoalSpec::Point { x: 200.0, y: 0.0 };
+    s.prev_plan = (0..31)
+        .map(|k| Waypoint {
+            t: 0.1 * k as f32,
+            x: 12.0 * 0.1 * k as f32,
+            y: 0.5,
+            speed: 12.0,
+            ..Default::default()
+        })
+        .collect();
+    let (_, with) = engine().explain(&s).unwrap();
+    let mut cfg = EngineConfig::default();
+    let e = &mut cfg.weights.ego;
+    (e.offroad, e.boundary, e.speed_hard, e.out_of_lane, e.consistency) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (_, without) = Engine::new(cfg).unwrap().explain(&s).unwrap();
+    let mut seen = [false; 4];
+    for (a, c) in with.candidates.iter().enumerate() {
+        let m = c.map;
+        let sum = m.offroad + m.boundary + m.speed_hard + m.out_of_lane + m.consistency;
+        let diff = with.nodes[0].unary[a] - without.nodes[0].unary[a];
+        assert!((sum - diff).abs() <= 1e-3 * (1.0 + diff.abs()), "sample {a}: {sum} vs {diff}");
+        seen[0] |= m.offroad > 0.0;
+        seen[1] |= m.boundary > 0.0;
+        seen[2] |= m.speed_hard > 0.0;
+        seen[3] |= m.consistency > 0.0;
+    }
+    assert_eq!(seen, [true; 4], "every term shows up somewhere");
+    let w = rp_planner::Weights::default().ego;
+    assert_eq!(with.params.ego_map_weights.offroad, w.offroad);
+    assert_eq!(with.params.ego_map_weights.consistency, w.consistency);
+    assert_eq!(with.params.speed_tolerance, 0.5);
+}
