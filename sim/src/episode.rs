@@ -4,13 +4,14 @@
 
 use crate::backend::PlannerBackend;
 use crate::ego::{stop_step, track, Baseline, Controller};
-use crate::geom::{wrap_angle, Obb, V2};
+use crate::geom::{clip_to_disc, wrap_angle, Obb, V2};
 use crate::rng::mix;
 use crate::scenario::{GoalDef, Scenario};
 use crate::world::{route_polyline, CollisionKind, Pose, Vehicle, World, DT};
 use rp_proto::{
-    Agent, AgentClass, GoalSpec, LaneSpec, ObstacleSpec, ParamOverrides, Plan, PoseSpec, Scene,
-    MAX_ACTORS, MAX_GOAL_POINTS, MAX_LANES, MAX_LANE_POINTS, MAX_OBSTACLES,
+    Agent, AgentClass, BoundarySpec, GoalSpec, LaneSpec, ObstacleSpec, ParamOverrides, Plan,
+    PoseSpec, Scene, Waypoint, MAX_ACTORS, MAX_BOUNDARIES, MAX_BOUNDARY_POINTS, MAX_GOAL_POINTS,
+    MAX_LANES, MAX_LANE_LINKS, MAX_LANE_POINTS, MAX_OBSTACLES, MAX_ROUTE_LANES,
 };
 use serde::Serialize;
 
@@ -120,6 +121,8 @@ pub enum Outcome {
     Collision,
     /// The timer ran out.
     Timeout,
+    /// The ego's box touched a drivable-area boundary.
+    Offroad,
 }
 
 /// Metrics of one episode.
@@ -149,6 +152,99 @@ pub struct EpisodeResult {
     pub planner_ns: u64,
     /// What the ego hit (or what hit it), on collision.
     pub collision_kind: Option<CollisionKind>,
+    /// Steps simulated.
+    pub steps: u32,
+    /// Steps after which the ego's speed exceeded its lane's limit + 1 m/s.
+    pub overspeed_steps: u32,
+    /// Plans compared with the previous plan (steps with both).
+    pub plans_compared: u32,
+    /// Of those, plans more than [`FLIP_M`] from the previous plan at
+    /// t = [`FLIP_T`] (same absolute time).
+    pub plan_flips: u32,
+    /// Largest |longitudinal jerk| of the ego, m/s³ (10 Hz differences).
+    pub max_jerk: f64,
+}
+
+/// Overspeed tolerance above a lane's limit, m/s.
+pub const OVERSPEED_TOL: f64 = 1.0;
+/// Plan-flip threshold, m.
+pub const FLIP_M: f64 = 1.0;
+/// Plan-flip comparison time after the new plan's stamp, s.
+pub const FLIP_T: f64 = 1.0;
+
+/// The position of `plan` (waypoint `t` relative to its stamp) at time
+/// `t`, linearly interpolated; the stamp's own position is `start`. `None`
+/// beyond the last waypoint.
+pub fn plan_point_at(plan: &[Waypoint], start: V2, t: f64) -> Option<V2> {
+    let mut prev = (0.0, start);
+    for w in plan {
+        let (tw, pw) = (w.t as f64, V2::new(w.x as f64, w.y as f64));
+        if t <= tw + 1e-9 {
+            let span = tw - prev.0;
+            let f = if span > 1e-9 {
+                ((t - prev.0) / span).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            return Some(prev.1 + (pw - prev.1).scale(f));
+        }
+        prev = (tw, pw);
+    }
+    None
+}
+
+/// Whether a new plan differs from the previous one by more than
+/// [`FLIP_M`] at [`FLIP_T`] after the new plan's stamp; the previous plan
+/// was stamped `prev_t` s (≤ 0) before it and started at `prev_start`, the
+/// new one at `start`. `None` when the previous plan does not reach that far.
+pub fn plan_flip(
+    plan: &[Waypoint],
+    start: V2,
+    prev: &[Waypoint],
+    prev_start: V2,
+    prev_t: f64,
+) -> Option<bool> {
+    let a = plan_point_at(plan, start, FLIP_T)?;
+    let b = plan_point_at(prev, prev_start, FLIP_T - prev_t)?;
+    Some((a - b).norm() > FLIP_M)
+}
+
+/// Per-step ego metrics of an episode: overspeed steps and the largest
+/// |jerk| from 10 Hz speed differences (the past before t = 0 is at
+/// constant speed, so the acceleration before the first step is 0).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EgoMeter {
+    /// Steps recorded.
+    pub steps: u32,
+    /// Steps with speed > limit + [`OVERSPEED_TOL`].
+    pub overspeed_steps: u32,
+    /// Largest |jerk|, m/s³.
+    pub max_jerk: f64,
+    last: Option<(f64, f64)>,
+}
+
+impl EgoMeter {
+    /// A meter whose speed before the first step was `v0` at rest
+    /// acceleration.
+    pub fn new(v0: f64) -> EgoMeter {
+        EgoMeter {
+            last: Some((v0, 0.0)),
+            ..EgoMeter::default()
+        }
+    }
+
+    /// Records the ego's speed after a step and the limit of its lane.
+    pub fn record(&mut self, speed: f64, limit: f64) {
+        self.steps += 1;
+        self.overspeed_steps += (speed > limit + OVERSPEED_TOL) as u32;
+        if let Some((v, a)) = self.last {
+            let a1 = (speed - v) / DT;
+            self.max_jerk = self.max_jerk.max(((a1 - a) / DT).abs());
+            self.last = Some((speed, a1));
+        } else {
+            self.last = Some((speed, 0.0));
+        }
+    }
 }
 
 impl EpisodeResult {
@@ -159,6 +255,10 @@ impl EpisodeResult {
     /// True on collision.
     pub fn collision(&self) -> bool {
         self.outcome == Outcome::Collision
+    }
+    /// True when the ego left the drivable area.
+    pub fn offroad(&self) -> bool {
+        self.outcome == Outcome::Offroad
     }
 }
 
@@ -207,14 +307,31 @@ fn to_f32(points: &[V2]) -> Vec<[f32; 2]> {
     points.iter().map(|p| [p.x as f32, p.y as f32]).collect()
 }
 
+/// The previous plan the ego is following: its waypoints (`t` relative to
+/// its own stamp), how long before now it was stamped (s, ≤ 0) and where
+/// the ego was then.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PrevPlan {
+    /// Waypoints, `t` relative to the plan's stamp.
+    pub waypoints: Vec<Waypoint>,
+    /// Stamp relative to now, s (≤ 0).
+    pub t: f64,
+    /// Ego position at the plan's stamp.
+    pub start: V2,
+}
+
 /// The planner's view of the world now: the ego with its last second, the
 /// nearest actors within the perception radius (id = actor index + 1),
-/// lanes and the goal lane clipped to a window around the ego.
+/// the map lanes clipped to a window around the ego with their width and
+/// links (re-indexed to the lanes sent), the route as indices of the lanes
+/// sent, the boundaries clipped to the sensing disc, the goal and the
+/// previous plan.
 pub fn build_scene(
     world: &World,
     sc: &Scenario,
     params: ParamOverrides,
     opts: &SimOptions,
+    prev: Option<&PrevPlan>,
 ) -> Scene {
     let e = V2::new(world.ego.pose.x, world.ego.pose.y);
     let mut near: Vec<(f64, usize)> = world
@@ -227,24 +344,67 @@ pub fn build_scene(
         .collect();
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     near.truncate(opts.max_actors.min(MAX_ACTORS));
-    let window = |line: &crate::geom::Polyline, max: usize| {
-        let pr = line.project(e);
-        (
-            pr.d.abs(),
-            line.window_points(pr.s - 20.0, pr.s + 80.0, max),
-        )
-    };
-    let mut lanes: Vec<(f64, LaneSpec)> = world
+    // (distance, world lane, window [lo, hi], lane)
+    let mut lanes: Vec<(f64, usize, f64, f64, LaneSpec)> = world
         .lanes
         .iter()
-        .filter_map(|l| {
-            let (d, pts) = window(&l.line, MAX_LANE_POINTS);
-            (d <= opts.sense_radius_m && pts.len() >= 2)
-                .then(|| (d, LaneSpec::new(l.speed_limit as f32, to_f32(&pts))))
+        .enumerate()
+        .filter(|(_, l)| !l.traffic_only)
+        .filter_map(|(i, l)| {
+            let pr = l.line.project(e);
+            let (lo, hi) = (
+                (pr.s - WINDOW_BACK_M).clamp(0.0, l.line.length()),
+                (pr.s + WINDOW_AHEAD_M).clamp(0.0, l.line.length()),
+            );
+            let pts = l.line.window_points(lo, hi, MAX_LANE_POINTS);
+            (pr.d.abs() <= opts.sense_radius_m && pts.len() >= 2).then(|| {
+                let mut spec = LaneSpec::new(l.speed_limit as f32, to_f32(&pts));
+                spec.width = (2.0 * l.half_width) as f32;
+                (pr.d.abs(), i, lo, hi, spec)
+            })
         })
         .collect();
-    lanes.sort_by(|a, b| a.0.total_cmp(&b.0));
+    lanes.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     lanes.truncate(MAX_LANES);
+    let mut sent_of: Vec<Option<usize>> = vec![None; world.lanes.len()];
+    for (k, l) in lanes.iter().enumerate() {
+        sent_of[l.1] = Some(k);
+    }
+    let sent = |w: usize| sent_of[w];
+    // Links whose join lies inside both windows.
+    let mut links: Vec<(usize, usize)> = Vec::new();
+    for k in &world.links {
+        let (Some(a), Some(b)) = (sent(k.from), sent(k.to)) else {
+            continue;
+        };
+        let la = &world.lanes[k.from].line;
+        let (_, _, _, a_hi, _) = lanes[a];
+        let (_, _, b_lo, b_hi, _) = lanes[b];
+        if a_hi >= la.length() - 1.0 && k.to_s >= b_lo - 1.0 && k.to_s <= b_hi + 1.0 {
+            links.push((a, b));
+        }
+    }
+    for &(a, b) in &links {
+        if lanes[a].4.successors.len() < MAX_LANE_LINKS {
+            lanes[a].4.successors.push(b as u8);
+        }
+        if lanes[b].4.predecessors.len() < MAX_LANE_LINKS {
+            lanes[b].4.predecessors.push(a as u8);
+        }
+    }
+    let mut route: Vec<u8> = Vec::new();
+    for n in &sc.ego.route {
+        let idx = world
+            .lanes
+            .iter()
+            .position(|l| &l.name == n && !l.traffic_only)
+            .and_then(sent);
+        if let Some(i) = idx {
+            if !route.contains(&(i as u8)) && route.len() < MAX_ROUTE_LANES {
+                route.push(i as u8);
+            }
+        }
+    }
     let goal = match &sc.goal {
         GoalDef::Point { x, y, .. } => GoalSpec::Point {
             x: *x as f32,
@@ -254,10 +414,19 @@ pub fn build_scene(
             .lanes
             .iter()
             .find(|l| &l.name == lane)
-            .map(|l| GoalSpec::Lane {
-                points: to_f32(&window(&l.line, MAX_GOAL_POINTS).1),
+            .map(|l| {
+                let pr = l.line.project(e);
+                GoalSpec::Lane {
+                    points: to_f32(&l.line.window_points(
+                        pr.s - WINDOW_BACK_M,
+                        pr.s + WINDOW_AHEAD_M,
+                        MAX_GOAL_POINTS,
+                    )),
+                }
             })
             .unwrap_or(GoalSpec::None),
+        GoalDef::Route { .. } if route.is_empty() => GoalSpec::None,
+        GoalDef::Route { .. } => GoalSpec::Route,
     };
     let mut obstacles: Vec<(f64, ObstacleSpec)> = world
         .obstacles
@@ -278,6 +447,11 @@ pub fn build_scene(
         .collect();
     obstacles.sort_by(|a, b| a.0.total_cmp(&b.0));
     obstacles.truncate(MAX_OBSTACLES);
+    let boundaries = sense_boundaries(world, e, opts.sense_radius_m + 20.0);
+    let (prev_plan, prev_plan_t) = match prev {
+        Some(p) if !p.waypoints.is_empty() => (p.waypoints.clone(), p.t),
+        _ => (Vec::new(), 0.0),
+    };
     Scene {
         seq: world.step,
         client_id: 0,
@@ -288,12 +462,80 @@ pub fn build_scene(
             .map(|&(_, i)| agent(i as u32 + 1, &world.actors[i].veh))
             .collect(),
         goal,
-        lanes: lanes.into_iter().map(|l| l.1).collect(),
+        lanes: lanes.into_iter().map(|l| l.4).collect(),
         obstacles: obstacles.into_iter().map(|o| o.1).collect(),
+        boundaries,
+        route,
         params,
-        prev_plan: Vec::new(),
-        ..Default::default()
+        prev_plan,
+        prev_plan_t,
     }
+}
+
+/// Lane window sent behind the ego's projection, m.
+pub const WINDOW_BACK_M: f64 = 20.0;
+/// Lane window sent ahead of the ego's projection, m.
+pub const WINDOW_AHEAD_M: f64 = 80.0;
+
+/// The boundaries within `radius` of `center`: each cut to the disc (a
+/// closed polygon wholly inside stays closed), pieces longer than
+/// [`MAX_BOUNDARY_POINTS`] points split (sharing their end points), the
+/// nearest [`MAX_BOUNDARIES`] pieces.
+pub fn sense_boundaries(world: &World, center: V2, radius: f64) -> Vec<BoundarySpec> {
+    let mut out: Vec<(f64, BoundarySpec)> = Vec::new();
+    for b in &world.boundaries {
+        for (pts, closed) in clip_to_disc(&b.points, b.closed, center, radius) {
+            let dist = |p: &[V2]| {
+                p.windows(2)
+                    .map(|w| seg_dist(center, w[0], w[1]))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            if closed && pts.len() <= MAX_BOUNDARY_POINTS {
+                let mut ring = pts.clone();
+                ring.push(pts[0]);
+                out.push((
+                    dist(&ring),
+                    BoundarySpec {
+                        kind: b.kind,
+                        closed: true,
+                        points: to_f32(&pts),
+                    },
+                ));
+                continue;
+            }
+            let mut pts = pts;
+            if closed {
+                pts.push(pts[0]);
+            }
+            let mut i = 0;
+            while i + 1 < pts.len() {
+                let j = (i + MAX_BOUNDARY_POINTS - 1).min(pts.len() - 1);
+                out.push((
+                    dist(&pts[i..=j]),
+                    BoundarySpec {
+                        kind: b.kind,
+                        closed: false,
+                        points: to_f32(&pts[i..=j]),
+                    },
+                ));
+                i = j;
+            }
+        }
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out.truncate(MAX_BOUNDARIES);
+    out.into_iter().map(|b| b.1).collect()
+}
+
+fn seg_dist(p: V2, a: V2, b: V2) -> f64 {
+    let d = b - a;
+    let l2 = d.dot(d);
+    let t = if l2 > 0.0 {
+        ((p - a).dot(d) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + d.scale(t) - p).norm()
 }
 
 /// The per-request overrides of a variant at one step (the sampler seed
@@ -351,7 +593,38 @@ pub fn goal_status(world: &World, goal: &GoalDef) -> (f64, bool) {
             let d = pr.d.abs();
             (d, d <= *tolerance_m && dh <= heading_tol_deg.to_radians())
         }
+        GoalDef::Route {
+            from_s,
+            tolerance_m,
+            heading_tol_deg,
+        } => {
+            let last = world
+                .lanes
+                .iter()
+                .find(|l| !l.traffic_only && world_route_last(world).is_some_and(|n| n == l.name));
+            let Some(l) = last else {
+                return (f64::INFINITY, false);
+            };
+            let pr = l.line.project(c);
+            let dh = wrap_angle(p.heading - l.line.heading_at(pr.s)).abs();
+            let d = pr.d.abs();
+            let on = d <= *tolerance_m && dh <= heading_tol_deg.to_radians();
+            let reached = on && pr.s >= *from_s && pr.s <= l.line.length();
+            // Distance: along the last lane to the end region when on it,
+            // else straight to the region's start plus its offset.
+            let start = l.line.point_at(from_s.clamp(0.0, l.line.length()));
+            let dist = if on {
+                (*from_s - pr.s).max(0.0)
+            } else {
+                (c - start).norm()
+            };
+            (dist, reached)
+        }
     }
+}
+
+fn world_route_last(world: &World) -> Option<&str> {
+    world.route.last().map(|s| s.as_str())
 }
 
 /// Runs one episode. `backend` is required for every variant except
@@ -396,21 +669,46 @@ pub fn run_episode(
         degraded: 0,
         planner_ns: 0,
         collision_kind: None,
+        steps: 0,
+        overspeed_steps: 0,
+        plans_compared: 0,
+        plan_flips: 0,
+        max_jerk: 0.0,
     };
     let max_steps = (sc.timer_s / DT).round() as u64;
+    let mut meter = EgoMeter::new(world.ego.pose.speed);
+    let mut prev: Option<PrevPlan> = None;
     for step in 0..max_steps {
         let mut plan: Option<Plan> = None;
+        let here = V2::new(world.ego.pose.x, world.ego.pose.y);
         let next = if let Some(b) = baseline.as_mut() {
             b.step(&world)
         } else {
-            let scene = build_scene(&world, sc, overrides(variant, opts, sc.seed, step), opts);
+            let scene = build_scene(
+                &world,
+                sc,
+                overrides(variant, opts, sc.seed, step),
+                opts,
+                prev.as_ref(),
+            );
             res.plans += 1;
             let got = backend.as_mut().map(|b| b.plan(&scene));
             match got {
                 Some(Ok(p)) if p.status == "ok" && !p.waypoints.is_empty() => {
                     res.planner_ns += p.timings_ns.get("total").copied().unwrap_or(0);
                     res.degraded += p.degraded() as u32;
+                    if let Some(q) = &prev {
+                        if let Some(f) = plan_flip(&p.waypoints, here, &q.waypoints, q.start, q.t) {
+                            res.plans_compared += 1;
+                            res.plan_flips += f as u32;
+                        }
+                    }
                     let n = track(opts.controller, world.ego.pose, &p.waypoints);
+                    prev = Some(PrevPlan {
+                        waypoints: p.waypoints.clone(),
+                        t: 0.0,
+                        start: here,
+                    });
                     plan = Some(p);
                     n
                 }
@@ -420,6 +718,15 @@ pub fn run_episode(
                 }
             }
         };
+        // The plan being followed ages by a step; once its horizon has
+        // passed it is no longer sent.
+        if let Some(q) = prev.as_mut() {
+            q.t -= DT;
+            let end = q.waypoints.last().map_or(0.0, |w| w.t as f64);
+            if -q.t >= end - 1e-6 {
+                prev = None;
+            }
+        }
         if let Some(f) = frames.as_deref_mut() {
             f.push(frame(&world, step, plan.as_ref()));
         }
@@ -427,11 +734,16 @@ pub fn run_episode(
         world.step_actors();
         world.ego.set_pose(next);
         res.time_s = (step + 1) as f64 * DT;
+        meter.record(world.ego.pose.speed, world.ego_speed_limit());
         let (d, reached) = goal_status(&world, &sc.goal);
         res.goal_m = d;
         if let Some(kind) = world.ego_collision() {
             res.outcome = Outcome::Collision;
             res.collision_kind = Some(kind);
+            break;
+        }
+        if world.ego_offroad().is_some() {
+            res.outcome = Outcome::Offroad;
             break;
         }
         if reached {
@@ -443,6 +755,9 @@ pub fn run_episode(
         f.push(frame(&world, world.step, None));
     }
     res.brakes = world.brake_events();
+    res.steps = meter.steps;
+    res.overspeed_steps = meter.overspeed_steps;
+    res.max_jerk = meter.max_jerk;
     Ok(res)
 }
 

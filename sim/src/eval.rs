@@ -85,6 +85,16 @@ pub struct Summary {
     /// Collisions by kind (fractions of episodes, summing to `collision`):
     /// obstacle, rear-ended, ego-into-leader, crossing.
     pub collision_by: [f64; 4],
+    /// Fraction that ended with the ego touching a boundary.
+    pub offroad: f64,
+    /// Fraction of ego time (steps, pooled over episodes) above its lane's
+    /// limit + 1 m/s.
+    pub overspeed: f64,
+    /// Fraction of plans (pooled) more than 1 m from the previous plan at
+    /// t = 1 s (0 without plans: the baseline).
+    pub plan_flips: f64,
+    /// Mean over episodes of the ego's largest |jerk|, m/s³.
+    pub max_jerk: f64,
 }
 
 /// Summarises episodes; `timers` gives each template's timer.
@@ -96,8 +106,16 @@ pub fn summarize<'a>(
     let (mut succ, mut col, mut ttc, mut ttc_ok, mut goal, mut brakes) =
         (0usize, 0usize, 0.0, 0.0, 0.0, 0.0);
     let (mut plans, mut ns) = (0u64, 0u64);
+    let (mut off, mut steps, mut over, mut cmp, mut flips, mut jerk) =
+        (0usize, 0u64, 0u64, 0u64, 0u64, 0.0);
     for e in eps {
         s.episodes += 1;
+        off += e.offroad() as usize;
+        steps += e.steps as u64;
+        over += e.overspeed_steps as u64;
+        cmp += e.plans_compared as u64;
+        flips += e.plan_flips as u64;
+        jerk += e.max_jerk;
         if e.success() {
             succ += 1;
             ttc += e.time_s;
@@ -118,6 +136,10 @@ pub fn summarize<'a>(
     }
     let n = s.episodes.max(1) as f64;
     s.success = succ as f64 / n;
+    s.offroad = off as f64 / n;
+    s.overspeed = over as f64 / steps.max(1) as f64;
+    s.plan_flips = flips as f64 / cmp.max(1) as f64;
+    s.max_jerk = jerk / n;
     s.collision = col as f64 / n;
     for c in &mut s.collision_by {
         *c /= n;
@@ -210,7 +232,7 @@ impl Report {
     pub fn table(&self) -> String {
         let mut out = String::new();
         let head = format!(
-            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>15} {:>7} {:>8}",
+            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>15} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7}",
             "variant",
             "succ %",
             "TTC s",
@@ -218,12 +240,16 @@ impl Report {
             "coll %",
             "obst/rear/ego/x",
             "brakes",
-            "plan ms"
+            "plan ms",
+            "off %",
+            "ovsp %",
+            "flip %",
+            "jerk"
         );
         let row = |out: &mut String, name: &str, s: &Summary| {
             let _ = writeln!(
                 out,
-                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>15} {:>7.2} {:>8.2}",
+                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>15} {:>7.2} {:>8.2} {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
                 name,
                 100.0 * s.success,
                 s.ttc_s,
@@ -237,7 +263,11 @@ impl Report {
                     100.0 * s.collision_by[3]
                 ),
                 s.brakes,
-                s.plan_ms
+                s.plan_ms,
+                100.0 * s.offroad,
+                100.0 * s.overspeed,
+                100.0 * s.plan_flips,
+                s.max_jerk
             );
         };
         let _ = writeln!(
@@ -264,8 +294,9 @@ impl Report {
         out
     }
 
-    /// The JSON object: `{"split", "scenarios", "variants": {NAME:
-    /// {"success", "ttc_s", "goal_m", "collision", "brakes"}}}`.
+    /// The JSON object: `{"split", "scenarios", "variants": {NAME:
+    /// {"success", "ttc_s", "goal_m", "collision", "brakes", "offroad",
+    /// "overspeed", "plan_flips", "max_jerk"}}}`.
     pub fn json(&self) -> serde_json::Value {
         let variants: serde_json::Map<String, serde_json::Value> = self
             .variants
@@ -280,6 +311,10 @@ impl Report {
                         "goal_m": s.goal_m,
                         "collision": s.collision,
                         "brakes": s.brakes,
+                        "offroad": s.offroad,
+                        "overspeed": s.overspeed,
+                        "plan_flips": s.plan_flips,
+                        "max_jerk": s.max_jerk,
                     }),
                 )
             })
@@ -294,12 +329,12 @@ impl Report {
     /// Summary CSV: one row per (template or `ALL`, variant).
     pub fn summary_csv(&self) -> String {
         let mut out = String::from(
-            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,coll_obstacle,coll_rear_ended,coll_ego_into_leader,coll_crossing,brakes,plan_ms,plan_failures,degraded\n",
+            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,coll_obstacle,coll_rear_ended,coll_ego_into_leader,coll_crossing,brakes,plan_ms,plan_failures,degraded,offroad,overspeed,plan_flips,max_jerk\n",
         );
         let mut put = |t: &str, v: &str, s: &Summary| {
             let _ = writeln!(
                 out,
-                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{}",
+                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{},{:.4},{:.4},{:.4},{:.3}",
                 s.episodes,
                 s.success,
                 s.ttc_s,
@@ -313,7 +348,11 @@ impl Report {
                 s.brakes,
                 s.plan_ms,
                 s.plan_failures,
-                s.degraded
+                s.degraded,
+                s.offroad,
+                s.overspeed,
+                s.plan_flips,
+                s.max_jerk
             );
         };
         for v in &self.variants {
@@ -330,12 +369,12 @@ impl Report {
     /// Per-episode CSV.
     pub fn episodes_csv(&self) -> String {
         let mut out = String::from(
-            "template,seed,variant,outcome,collision_with,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms\n",
+            "template,seed,variant,outcome,collision_with,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms,steps,overspeed_steps,plans_compared,plan_flips,max_jerk\n",
         );
         for e in &self.episodes {
             let _ = writeln!(
                 out,
-                "{},{},{},{:?},{},{:.1},{:.3},{},{},{},{},{:.3}",
+                "{},{},{},{:?},{},{:.1},{:.3},{},{},{},{},{:.3},{},{},{},{},{:.3}",
                 e.template,
                 e.seed,
                 e.variant,
@@ -347,7 +386,12 @@ impl Report {
                 e.plans,
                 e.plan_failures,
                 e.degraded,
-                e.planner_ns as f64 / 1e6
+                e.planner_ns as f64 / 1e6,
+                e.steps,
+                e.overspeed_steps,
+                e.plans_compared,
+                e.plan_flips,
+                e.max_jerk
             );
         }
         out

@@ -148,6 +148,146 @@ impl Obb {
     }
 }
 
+impl Obb {
+    /// True when the closed segment `a`–`b` shares at least one point with
+    /// this closed rectangle (the segment is clipped against the box in the
+    /// box's frame, Liang–Barsky; touching counts).
+    pub fn touches_segment(&self, a: V2, b: V2) -> bool {
+        let (u, v) = self.axes();
+        let (pa, pb) = (a - self.center, b - self.center);
+        let p0 = V2::new(pa.dot(u), pa.dot(v));
+        let d = V2::new(pb.dot(u) - p0.x, pb.dot(v) - p0.y);
+        let (hx, hy) = (self.length / 2.0, self.width / 2.0);
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for (p, q) in [
+            (-d.x, p0.x + hx),
+            (d.x, hx - p0.x),
+            (-d.y, p0.y + hy),
+            (d.y, hy - p0.y),
+        ] {
+            if p == 0.0 {
+                if q < 0.0 {
+                    return false;
+                }
+            } else {
+                let r = q / p;
+                if p < 0.0 {
+                    t0 = t0.max(r);
+                } else {
+                    t1 = t1.min(r);
+                }
+                if t0 > t1 {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+}
+
+/// Cuts a polyline (closed: the last point joins the first) to the disc of
+/// `radius` around `center`: the runs of consecutive pieces inside it, each
+/// segment clipped exactly to the circle. A closed polyline wholly inside
+/// comes back as one run with `true` (still closed).
+pub fn clip_to_disc(points: &[V2], closed: bool, center: V2, radius: f64) -> Vec<(Vec<V2>, bool)> {
+    let n = points.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let inside = |p: V2| (p - center).norm() <= radius;
+    if closed && points.iter().all(|&p| inside(p)) {
+        return vec![(points.to_vec(), true)];
+    }
+    let segs = if closed { n } else { n - 1 };
+    let mut runs: Vec<Vec<V2>> = Vec::new();
+    let mut cur: Vec<V2> = Vec::new();
+    for i in 0..segs {
+        let (a, b) = (points[i], points[(i + 1) % n]);
+        // |a + t (b - a) - c|² <= r²: t in [t0, t1].
+        let d = b - a;
+        let f = a - center;
+        let (qa, qb, qc) = (d.dot(d), 2.0 * f.dot(d), f.dot(f) - radius * radius);
+        let disc = qb * qb - 4.0 * qa * qc;
+        let piece = if qa <= 0.0 || disc < 0.0 {
+            None
+        } else {
+            let r = disc.sqrt();
+            let (t0, t1) = ((-qb - r) / (2.0 * qa), (-qb + r) / (2.0 * qa));
+            let (t0, t1) = (t0.max(0.0), t1.min(1.0));
+            (t0 <= t1).then_some((t0, t1))
+        };
+        match piece {
+            Some((t0, t1)) => {
+                let (p, q) = (a + d.scale(t0), a + d.scale(t1));
+                if t0 > 0.0 && !cur.is_empty() {
+                    runs.push(std::mem::take(&mut cur));
+                }
+                if cur.is_empty() {
+                    cur.push(p);
+                }
+                cur.push(q);
+                if t1 < 1.0 {
+                    runs.push(std::mem::take(&mut cur));
+                }
+            }
+            None => {
+                if !cur.is_empty() {
+                    runs.push(std::mem::take(&mut cur));
+                }
+            }
+        }
+    }
+    if !cur.is_empty() {
+        runs.push(cur);
+    }
+    // A closed polyline whose first run starts at point 0 continues the last.
+    if closed && runs.len() > 1 {
+        let first_starts_at_0 = runs[0]
+            .first()
+            .is_some_and(|p| (*p - points[0]).norm() < 1e-9);
+        let last_ends_at_0 = runs
+            .last()
+            .and_then(|r| r.last())
+            .is_some_and(|p| (*p - points[0]).norm() < 1e-9);
+        if first_starts_at_0 && last_ends_at_0 {
+            let first = runs.remove(0);
+            if let Some(last) = runs.last_mut() {
+                last.extend_from_slice(&first[1..]);
+            }
+        }
+    }
+    runs.into_iter()
+        .filter(|r| r.len() >= 2)
+        .map(|r| (r, false))
+        .collect()
+}
+
+/// Drops interior points that lie within `tol` m of the chord between
+/// their kept neighbours (collinear runs collapse to their end points).
+pub fn simplify(points: &[V2], tol: f64) -> Vec<V2> {
+    if points.len() <= 2 {
+        return points.to_vec();
+    }
+    let mut out = vec![points[0]];
+    for i in 1..points.len() - 1 {
+        let (a, p, b) = (*out.last().unwrap_or(&points[0]), points[i], points[i + 1]);
+        let ab = b - a;
+        let l = ab.norm();
+        let off = if l < 1e-9 {
+            (p - a).norm()
+        } else {
+            ab.cross(p - a).abs() / l
+        };
+        // Keep the point when dropping it would move the line, or when the
+        // chord would skip back over it.
+        if off > tol || (p - a).dot(ab) < 0.0 || (b - p).dot(ab) < 0.0 {
+            out.push(p);
+        }
+    }
+    out.push(points[points.len() - 1]);
+    out
+}
+
 /// A polyline parametrised by arc length, with smooth headings (vertex
 /// tangents interpolated along each segment).
 #[derive(Debug, Clone, PartialEq)]
@@ -302,6 +442,27 @@ impl Polyline {
     pub fn project(&self, p: V2) -> Projection {
         self.project_window(p, 0.0, f64::INFINITY)
             .unwrap_or(Projection { s: 0.0, d: 0.0 })
+    }
+
+    /// The points at lateral offset `d` (left positive) from the vertices
+    /// with arc length in `[s_lo, s_hi]`, along each vertex's normal.
+    pub fn offset_points(&self, d: f64, s_lo: f64, s_hi: f64) -> Vec<V2> {
+        let mut out = Vec::new();
+        let lo = s_lo.clamp(0.0, self.length());
+        let hi = s_hi.clamp(0.0, self.length());
+        let mut push = |s: f64, h: f64| {
+            out.push(self.point_at(s) + V2::from_heading(h).perp().scale(d));
+        };
+        push(lo, self.heading_at(lo));
+        for (i, &s) in self.cum.iter().enumerate() {
+            if s > lo + 1e-6 && s < hi - 1e-6 {
+                push(s, self.tangents[i]);
+            }
+        }
+        if hi > lo + 1e-6 {
+            push(hi, self.heading_at(hi));
+        }
+        out
     }
 
     /// At most `max_points` points evenly spaced over `[s_lo, s_hi]` (clamped

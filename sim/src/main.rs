@@ -18,7 +18,7 @@ use rp_sim::eval::{run_all, BackendFactory, Report};
 use rp_sim::progress::Progress;
 use rp_sim::render;
 use rp_sim::scenario::{
-    builtin_templates, load_templates, scenario_for_seed, split_seeds, Scenario, Template,
+    builtin_set, load_templates, scenario_for_seed, set_split_seeds, Scenario, Template,
 };
 use rp_sim::world::World;
 use std::path::PathBuf;
@@ -49,7 +49,12 @@ enum Cmd {
 
 #[derive(Args, Clone)]
 struct TemplateArgs {
-    /// Directory of *.toml templates to use instead of the built-in twelve.
+    /// Built-in template set: classic (the twelve) or map (road edges,
+    /// routes, speed limits: four templates with their own seed splits).
+    #[arg(long, default_value = "classic")]
+    set: String,
+    /// Directory of *.toml templates to use instead of a built-in set
+    /// (seed splits as in the classic set).
     #[arg(long)]
     templates: Option<PathBuf>,
     /// Ablation of the actor model: every actor reacts at once (no reaction
@@ -129,7 +134,7 @@ struct SimArgs {
 struct EvalArgs {
     #[command(flatten)]
     sim: SimArgs,
-    /// Scenario split: val (50) or test (250).
+    /// Scenario split: val or test (classic: 50 / 250 scenarios, map: 40 / 200).
     #[arg(long, default_value = "test")]
     split: String,
     /// Instead of a split, the scenarios of seeds A..B (half-open).
@@ -209,7 +214,9 @@ struct DumpArgs {
 fn templates(a: &TemplateArgs) -> Result<Vec<Template>> {
     let mut t = match &a.templates {
         Some(d) => load_templates(d).map_err(|e| anyhow!(e))?,
-        None => builtin_templates(),
+        None => {
+            builtin_set(&a.set).ok_or_else(|| anyhow!("unknown --set {} (classic, map)", a.set))?
+        }
     };
     if a.attentive_actors {
         for t in &mut t {
@@ -288,14 +295,21 @@ fn parse_range(s: &str) -> Result<std::ops::Range<u64>> {
 
 fn scenarios(
     tpl: &[Template],
+    set: &str,
     split: &str,
     seeds: Option<&str>,
 ) -> Result<(String, Vec<Scenario>)> {
+    let prefix = if set == "classic" {
+        String::new()
+    } else {
+        format!("{set} ")
+    };
     let (label, range) = match seeds {
-        Some(s) => (format!("seeds {s}"), parse_range(s)?),
+        Some(s) => (format!("{prefix}seeds {s}"), parse_range(s)?),
         None => (
-            split.to_string(),
-            split_seeds(split).ok_or_else(|| anyhow!("unknown split {split} (val, test)"))?,
+            format!("{prefix}{split}"),
+            set_split_seeds(set, split)
+                .ok_or_else(|| anyhow!("unknown split {split} (val, test)"))?,
         ),
     };
     Ok((label, range.map(|s| scenario_for_seed(tpl, s)).collect()))
@@ -317,7 +331,7 @@ fn threads(a: &SimArgs) -> usize {
 
 fn eval(a: EvalArgs) -> Result<()> {
     let tpl = templates(&a.sim.tpl)?;
-    let (label, scs) = scenarios(&tpl, &a.split, a.seeds.as_deref())?;
+    let (label, scs) = scenarios(&tpl, &a.sim.tpl.set, &a.split, a.seeds.as_deref())?;
     let variants = match &a.variants {
         Some(v) => parse_variants(v)?,
         None => Variant::all(),
@@ -359,7 +373,7 @@ fn parse_list(s: &str) -> Result<Vec<f32>> {
 
 fn sweep(a: SweepArgs) -> Result<()> {
     let tpl = templates(&a.sim.tpl)?;
-    let (label, scs) = scenarios(&tpl, &a.split, a.seeds.as_deref())?;
+    let (label, scs) = scenarios(&tpl, &a.sim.tpl.set, &a.split, a.seeds.as_deref())?;
     let variants = parse_variants(&a.variants)?;
     let base = options(&a.sim);
     let f = factory(&a.sim)?;
@@ -484,14 +498,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
         res.goal_m,
         res.brakes
     );
-    let svg = render::strip(
-        &title,
-        &world.lanes,
-        &world.obstacles,
-        &sc.goal,
-        &frames,
-        &times,
-    );
+    let svg = render::strip(&title, &world, &sc.goal, &frames, &times);
     let out = a.out.unwrap_or_else(|| {
         PathBuf::from(format!(
             "render-{}-{}-{}.svg",

@@ -5,7 +5,7 @@
 use crate::episode::Frame;
 use crate::geom::{Obb, V2};
 use crate::scenario::GoalDef;
-use crate::world::LaneGeo;
+use crate::world::World;
 use std::fmt::Write as _;
 
 /// Pixels per metre in the strip.
@@ -49,12 +49,12 @@ impl Panel {
 /// each centred on the ego.
 pub fn strip(
     title: &str,
-    lanes: &[LaneGeo],
-    obstacles: &[Obb],
+    world: &World,
     goal: &GoalDef,
     frames: &[Frame],
     times: &[f64],
 ) -> String {
+    let (lanes, obstacles) = (&world.lanes, &world.obstacles);
     let pw = VIEW.0 * SCALE;
     let ph = VIEW.1 * SCALE + 20.0;
     let total_w = pw * times.len() as f64 + 10.0 * (times.len().saturating_sub(1)) as f64;
@@ -110,6 +110,28 @@ pub fn strip(
                     );
                 }
             }
+            GoalDef::Route { from_s, .. } => {
+                let last = world.route.last();
+                if let Some(l) = lanes.iter().find(|l| Some(&l.name) == last) {
+                    let pts = l.line.offset_points(0.0, *from_s, f64::INFINITY);
+                    let _ = writeln!(
+                        s,
+                        r##"<path d="{}" fill="none" stroke="#00cccc" stroke-width="3" stroke-opacity="0.8"/>"##,
+                        p.path(&pts)
+                    );
+                }
+            }
+        }
+        for b in &world.boundaries {
+            let mut pts = b.points.clone();
+            if b.closed {
+                pts.push(b.points[0]);
+            }
+            let _ = writeln!(
+                s,
+                r##"<path d="{}" fill="none" stroke="#c03020" stroke-width="2"/>"##,
+                p.path(&pts)
+            );
         }
         for o in obstacles {
             let _ = writeln!(s, r##"<polygon points="{}" fill="#555"/>"##, p.poly(o));

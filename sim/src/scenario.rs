@@ -27,6 +27,15 @@ pub struct LaneDef {
     /// Cubic Bézier between two poses.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bezier: Option<BezierDef>,
+    /// A traffic path, not a map lane: actors may follow it (e.g. a loop
+    /// round a ring whose map lanes are split at the entries and exits),
+    /// but it is never sent to the planner.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub traffic_only: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn default_lane_width() -> f64 {
@@ -89,6 +98,139 @@ impl LaneDef {
     }
 }
 
+/// Which side of a lane, seen in its driving direction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    /// Left of the driving direction.
+    Left,
+    /// Right of the driving direction.
+    Right,
+}
+
+/// A line parallel to a lane's centreline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OffsetDef {
+    /// Lane name.
+    pub lane: String,
+    /// Side of the lane.
+    pub side: Side,
+    /// Distance from the centreline, m (default: half the lane width, i.e.
+    /// the lane's edge).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_m: Option<f64>,
+    /// First arc length along the lane, m (default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub from_s: Option<f64>,
+    /// Last arc length along the lane, m (default: the lane's end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to_s: Option<f64>,
+}
+
+/// A circle, as a closed polygon inscribed in it (points about 2 m apart).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CircleDef {
+    /// Centre, m.
+    pub center: [f64; 2],
+    /// Radius, m.
+    pub radius: f64,
+}
+
+/// A drivable-area boundary: a line (or, `closed`, a polygon) that no
+/// vehicle box may touch. Exactly one of `points`, `arc`, `offset_of`,
+/// `circle` (a circle is always closed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundaryDef {
+    /// What it is: `road_edge` (default), `kerb`, `lane_end`, `island`.
+    #[serde(default)]
+    pub kind: rp_proto::BoundaryKind,
+    /// The last point joins the first.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub closed: bool,
+    /// Points, m.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub points: Vec<[f64; 2]>,
+    /// A circular arc.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arc: Option<ArcDef>,
+    /// Parallel to a lane (its edge by default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_of: Option<OffsetDef>,
+    /// A circle (closed polygon).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub circle: Option<CircleDef>,
+}
+
+impl BoundaryDef {
+    /// The boundary's points (collinear runs simplified) and whether it is
+    /// closed; `lanes` and `lines` are the scenario's lanes and their
+    /// centrelines. Errors name the boundary.
+    pub fn resolve(
+        &self,
+        i: usize,
+        lanes: &[LaneDef],
+        lines: &[Polyline],
+    ) -> Result<(Vec<V2>, bool), String> {
+        let given = [
+            !self.points.is_empty(),
+            self.arc.is_some(),
+            self.offset_of.is_some(),
+            self.circle.is_some(),
+        ];
+        if given.iter().filter(|g| **g).count() != 1 {
+            return Err(format!(
+                "boundaries[{i}]: give exactly one of points, arc, offset_of, circle"
+            ));
+        }
+        let mut closed = self.closed;
+        let pts: Vec<V2> = if let Some(a) = self.arc {
+            arc_points(
+                V2::new(a.center[0], a.center[1]),
+                a.radius,
+                a.start_deg,
+                a.sweep_deg,
+            )
+        } else if let Some(c) = self.circle {
+            if !(c.radius.is_finite() && c.radius > 0.5) {
+                return Err(format!("boundaries[{i}]: circle radius must be > 0.5 m"));
+            }
+            closed = true;
+            let n = ((2.0 * std::f64::consts::PI * c.radius / 2.0).ceil() as usize).clamp(8, 64);
+            (0..n)
+                .map(|k| {
+                    let a = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+                    V2::new(c.center[0], c.center[1]) + V2::from_heading(a).scale(c.radius)
+                })
+                .collect()
+        } else if let Some(o) = &self.offset_of {
+            let j = lanes
+                .iter()
+                .position(|l| l.name == o.lane)
+                .ok_or_else(|| format!("boundaries[{i}]: lane {} does not exist", o.lane))?;
+            let line = &lines[j];
+            let d = o.offset_m.unwrap_or(lanes[j].width / 2.0);
+            let d = match o.side {
+                Side::Left => d,
+                Side::Right => -d,
+            };
+            line.offset_points(d, o.from_s.unwrap_or(0.0), o.to_s.unwrap_or(f64::INFINITY))
+        } else {
+            self.points.iter().map(|p| V2::new(p[0], p[1])).collect()
+        };
+        let pts = crate::geom::simplify(&pts, 0.01);
+        let min = if closed { 3 } else { 2 };
+        if pts.len() < min || pts.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
+            return Err(format!(
+                "boundaries[{i}]: needs at least {min} distinct finite points"
+            ));
+        }
+        Ok((pts, closed))
+    }
+}
+
 /// A static obstacle (e.g. the barrier where a lane ends).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -125,6 +267,22 @@ pub enum GoalDef {
     Lane {
         /// Lane name.
         lane: String,
+        /// Lateral tolerance, m (default 1).
+        #[serde(default = "default_tolerance")]
+        tolerance_m: f64,
+        /// Heading tolerance, degrees (default 15).
+        #[serde(default = "default_heading_tol")]
+        heading_tol_deg: f64,
+    },
+    /// Follow the ego's route (the planner is sent `goal = route`): success
+    /// when the ego centre is on the route's last lane at arc length ≥
+    /// `from_s`, within `tolerance_m` of its centreline and the heading
+    /// within `heading_tol_deg` of the lane's.
+    Route {
+        /// Arc length along the route's last lane where the end region
+        /// starts, m (default 0).
+        #[serde(default)]
+        from_s: f64,
         /// Lateral tolerance, m (default 1).
         #[serde(default = "default_tolerance")]
         tolerance_m: f64,
@@ -283,6 +441,10 @@ pub struct Template {
     /// Static obstacles.
     #[serde(default)]
     pub obstacles: Vec<ObstacleDef>,
+    /// Drivable-area boundaries (the ego touching one ends the episode
+    /// as `offroad`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub boundaries: Vec<BoundaryDef>,
     /// The ego.
     pub ego: EgoDef,
     /// The goal.
@@ -354,6 +516,9 @@ pub struct Scenario {
     /// Static obstacles.
     #[serde(default)]
     pub obstacles: Vec<ObstacleDef>,
+    /// Drivable-area boundaries.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub boundaries: Vec<BoundaryDef>,
     /// The ego (start after perturbation).
     pub ego: EgoDef,
     /// The goal.
@@ -372,7 +537,7 @@ impl Template {
 
     /// Checks that lanes build and every reference names a lane.
     pub fn check(&self) -> Result<(), String> {
-        check_layout(&self.lanes, &self.ego, &self.goal)?;
+        check_layout(&self.lanes, &self.boundaries, &self.ego, &self.goal)?;
         for s in &self.traffic {
             if !self.lanes.iter().any(|l| l.name == s.lane) {
                 return Err(format!("traffic lane {} does not exist", s.lane));
@@ -443,6 +608,7 @@ impl Template {
             timer_s: self.timer_s,
             lanes: self.lanes.clone(),
             obstacles: self.obstacles.clone(),
+            boundaries: self.boundaries.clone(),
             ego,
             goal: self.goal.clone(),
             actors,
@@ -450,12 +616,23 @@ impl Template {
     }
 }
 
-fn check_layout(lanes: &[LaneDef], ego: &EgoDef, goal: &GoalDef) -> Result<(), String> {
+fn check_layout(
+    lanes: &[LaneDef],
+    boundaries: &[BoundaryDef],
+    ego: &EgoDef,
+    goal: &GoalDef,
+) -> Result<(), String> {
     if lanes.is_empty() {
         return Err("at least one lane is needed".into());
     }
+    let lines = lanes
+        .iter()
+        .map(|l| l.polyline())
+        .collect::<Result<Vec<_>, String>>()?;
+    for (i, b) in boundaries.iter().enumerate() {
+        b.resolve(i, lanes, &lines)?;
+    }
     for (i, l) in lanes.iter().enumerate() {
-        l.polyline()?;
         if lanes[..i].iter().any(|m| m.name == l.name) {
             return Err(format!("lane name {} is used twice", l.name));
         }
@@ -472,6 +649,13 @@ fn check_layout(lanes: &[LaneDef], ego: &EgoDef, goal: &GoalDef) -> Result<(), S
             return Err(format!("ego refers to lane {n}, which does not exist"));
         }
     }
+    for n in &ego.route {
+        if lanes.iter().any(|l| &l.name == n && l.traffic_only) {
+            return Err(format!(
+                "ego.route lane {n} is traffic_only (not a map lane)"
+            ));
+        }
+    }
     if let GoalDef::Lane { lane, .. } = goal {
         if !has(lane) {
             return Err(format!("goal lane {lane} does not exist"));
@@ -484,7 +668,7 @@ impl Scenario {
     /// Parses a concrete scenario (TOML) and checks its references.
     pub fn from_toml(text: &str) -> Result<Scenario, String> {
         let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
-        check_layout(&s.lanes, &s.ego, &s.goal)?;
+        check_layout(&s.lanes, &s.boundaries, &s.ego, &s.goal)?;
         for a in &s.actors {
             if !s.lanes.iter().any(|l| l.name == a.lane) {
                 return Err(format!("actor lane {} does not exist", a.lane));
@@ -563,6 +747,52 @@ const BUILTIN: [(&str, &str); 12] = [
     ),
 ];
 
+const MAP_SET: [(&str, &str); 4] = [
+    (
+        "map-merge-edges",
+        include_str!("../scenarios/map-merge-edges.toml"),
+    ),
+    (
+        "map-turn-oncoming",
+        include_str!("../scenarios/map-turn-oncoming.toml"),
+    ),
+    (
+        "map-roundabout-2lane",
+        include_str!("../scenarios/map-roundabout-2lane.toml"),
+    ),
+    (
+        "map-curve-twoway",
+        include_str!("../scenarios/map-curve-twoway.toml"),
+    ),
+];
+
+/// The built-in template sets: `classic` (the twelve of [`builtin_templates`])
+/// and `map` (road edges, lane ends, routes and speed limits that matter:
+/// [`map_templates`]).
+pub const SETS: [&str; 2] = ["classic", "map"];
+
+/// The four `map` templates, in a fixed order: a merge between road edges
+/// and an acceleration lane's end with a point goal, an unprotected turn
+/// across oncoming traffic with a route goal, a two-lane roundabout left at
+/// another arm, a curved two-way road.
+pub fn map_templates() -> Vec<Template> {
+    MAP_SET
+        .iter()
+        .map(|(name, text)| {
+            Template::from_toml(text).unwrap_or_else(|e| panic!("built-in template {name}: {e}"))
+        })
+        .collect()
+}
+
+/// The built-in templates of a set (`classic` or `map`).
+pub fn builtin_set(set: &str) -> Option<Vec<Template>> {
+    match set {
+        "classic" => Some(builtin_templates()),
+        "map" => Some(map_templates()),
+        _ => None,
+    }
+}
+
 /// The twelve built-in templates, in a fixed order.
 pub fn builtin_templates() -> Vec<Template> {
     BUILTIN
@@ -603,6 +833,23 @@ pub fn split_seeds(split: &str) -> Option<std::ops::Range<u64>> {
     match split {
         "val" => Some(0..VAL_SCENARIOS),
         "test" => Some(VAL_SCENARIOS..VAL_SCENARIOS + TEST_SCENARIOS),
+        _ => None,
+    }
+}
+
+/// Scenarios in the `map` set's validation split.
+pub const MAP_VAL_SCENARIOS: u64 = 40;
+/// Scenarios in the `map` set's test split.
+pub const MAP_TEST_SCENARIOS: u64 = 200;
+
+/// The seeds of a split of a set: `classic` as [`split_seeds`] (`val`
+/// 0..50, `test` 50..300), `map` `val` 0..40 and `test` 40..240 (with its
+/// four templates: 10 and 50 scenarios per template).
+pub fn set_split_seeds(set: &str, split: &str) -> Option<std::ops::Range<u64>> {
+    match (set, split) {
+        ("classic", _) => split_seeds(split),
+        ("map", "val") => Some(0..MAP_VAL_SCENARIOS),
+        ("map", "test") => Some(MAP_VAL_SCENARIOS..MAP_VAL_SCENARIOS + MAP_TEST_SCENARIOS),
         _ => None,
     }
 }

@@ -27,6 +27,103 @@ pub struct LaneGeo {
     pub half_width: f64,
     /// Centreline.
     pub line: Polyline,
+    /// A traffic path only (never sent to the planner).
+    pub traffic_only: bool,
+}
+
+/// A drivable-area boundary in the world.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundaryGeo {
+    /// Kind.
+    pub kind: rp_proto::BoundaryKind,
+    /// The last point joins the first.
+    pub closed: bool,
+    /// Points, m.
+    pub points: Vec<V2>,
+}
+
+impl BoundaryGeo {
+    /// The boundary's segments.
+    pub fn segments(&self) -> impl Iterator<Item = (V2, V2)> + '_ {
+        let n = self.points.len();
+        let segs = if self.closed { n } else { n.saturating_sub(1) };
+        (0..segs).map(move |i| (self.points[i], self.points[(i + 1) % n]))
+    }
+
+    /// True when the box touches one of the segments.
+    pub fn touches(&self, b: &Obb) -> bool {
+        let r = b.length.hypot(b.width) / 2.0;
+        self.segments().any(|(p, q)| {
+            // Cheap reject: the segment's distance from the box centre.
+            let d = q - p;
+            let l2 = d.dot(d);
+            let t = if l2 > 0.0 {
+                ((b.center - p).dot(d) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            (p + d.scale(t) - b.center).norm() <= r && b.touches_segment(p, q)
+        })
+    }
+}
+
+/// A successor link of the lane graph: lane `from` leads to lane `to`,
+/// which it joins at arc length `to_s` (0 for an end-to-start join).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaneLink {
+    /// Index into [`World::lanes`] of the lane that ends.
+    pub from: usize,
+    /// Index of the lane it leads to.
+    pub to: usize,
+    /// Arc length along `to` of the join, m.
+    pub to_s: f64,
+}
+
+/// Join distance of the lane graph: a lane whose start lies within this of
+/// another's end (headings within 30°) is its successor, m.
+pub const JOIN_TOL_M: f64 = 0.5;
+
+/// The lane graph of map lanes (not `traffic_only`): end-to-start joins
+/// (within [`JOIN_TOL_M`], headings within 30°) and every consecutive pair
+/// of `route` lanes (which may join mid-lane, e.g. an entry onto a ring).
+pub fn lane_links(lanes: &[LaneGeo], route: &[String]) -> Vec<LaneLink> {
+    let mut out: Vec<LaneLink> = Vec::new();
+    for (a, la) in lanes.iter().enumerate() {
+        if la.traffic_only {
+            continue;
+        }
+        let end = la.line.length();
+        let (pa, ha) = (la.line.point_at(end), la.line.heading_at(end));
+        for (b, lb) in lanes.iter().enumerate() {
+            if a == b || lb.traffic_only {
+                continue;
+            }
+            let p0 = lb.line.point_at(0.0);
+            let dh = wrap_angle(lb.line.heading_at(0.0) - ha).abs();
+            if (p0 - pa).norm() <= JOIN_TOL_M && dh < 30f64.to_radians() {
+                out.push(LaneLink {
+                    from: a,
+                    to: b,
+                    to_s: 0.0,
+                });
+            }
+        }
+    }
+    let idx = |n: &String| lanes.iter().position(|l| &l.name == n && !l.traffic_only);
+    for w in route.windows(2) {
+        let (Some(a), Some(b)) = (idx(&w[0]), idx(&w[1])) else {
+            continue;
+        };
+        if a != b && !out.iter().any(|l| l.from == a && l.to == b) {
+            let end = lanes[a].line.point_at(lanes[a].line.length());
+            out.push(LaneLink {
+                from: a,
+                to: b,
+                to_s: lanes[b].line.project(end).s,
+            });
+        }
+    }
+    out
 }
 
 /// One pose of a vehicle.
@@ -254,6 +351,12 @@ pub struct World {
     pub lanes: Vec<LaneGeo>,
     /// Static obstacles.
     pub obstacles: Vec<Obb>,
+    /// Drivable-area boundaries.
+    pub boundaries: Vec<BoundaryGeo>,
+    /// The lane graph ([`lane_links`]).
+    pub links: Vec<LaneLink>,
+    /// The ego's route (lane names, from the scenario).
+    pub route: Vec<String>,
     /// The ego.
     pub ego: Vehicle,
     /// The actors.
@@ -298,6 +401,7 @@ impl World {
                     speed_limit: l.speed_limit,
                     half_width: l.width / 2.0,
                     line: l.polyline()?,
+                    traffic_only: l.traffic_only,
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
@@ -343,9 +447,27 @@ impl World {
             .iter()
             .map(|o| Obb::new(o.x, o.y, o.heading_deg.to_radians(), o.length, o.width))
             .collect();
+        let lines: Vec<Polyline> = lanes.iter().map(|l| l.line.clone()).collect();
+        let boundaries = sc
+            .boundaries
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let (points, closed) = b.resolve(i, &sc.lanes, &lines)?;
+                Ok(BoundaryGeo {
+                    kind: b.kind,
+                    closed,
+                    points,
+                })
+            })
+            .collect::<Result<Vec<_>, String>>()?;
+        let links = lane_links(&lanes, &sc.ego.route);
         let mut w = World {
             lanes,
             obstacles,
+            boundaries,
+            links,
+            route: sc.ego.route.clone(),
             ego,
             actors,
             step: 0,
@@ -481,6 +603,39 @@ impl World {
             (true, false) => CollisionKind::EgoIntoLeader,
             (false, _) => CollisionKind::Crossing,
         })
+    }
+
+    /// The first boundary (index) the ego's box touches, if any.
+    pub fn ego_offroad(&self) -> Option<usize> {
+        let e = self.ego.obb();
+        self.boundaries.iter().position(|b| b.touches(&e))
+    }
+
+    /// Speed limit of the lane the ego is in: the nearest lane running its
+    /// way (heading within 60°) whose corridor holds the ego's centre; else
+    /// the nearest lane running its way; else the nearest lane.
+    pub fn ego_speed_limit(&self) -> f64 {
+        let p = self.ego.pose;
+        let c = V2::new(p.x, p.y);
+        let mut inside: Option<(f64, f64)> = None;
+        let mut same_way: Option<(f64, f64)> = None;
+        let mut any: Option<(f64, f64)> = None;
+        let better = |best: Option<(f64, f64)>, d: f64| best.is_none_or(|b| d < b.0);
+        for l in &self.lanes {
+            let pr = l.line.project(c);
+            let d = pr.d.abs();
+            let agrees = wrap_angle(p.heading - l.line.heading_at(pr.s)).abs() < 60f64.to_radians();
+            if better(any, d) {
+                any = Some((d, l.speed_limit));
+            }
+            if agrees && better(same_way, d) {
+                same_way = Some((d, l.speed_limit));
+            }
+            if agrees && d <= l.half_width && better(inside, d) {
+                inside = Some((d, l.speed_limit));
+            }
+        }
+        inside.or(same_way).or(any).map_or(f64::INFINITY, |b| b.1)
     }
 
     /// Brake events of all actors so far.
