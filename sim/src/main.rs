@@ -6,6 +6,7 @@
 //! planner-sim sweep --split val            # λ_b / λ_c trade-off (SVG)
 //! planner-sim render --scenario merge-tight-slow --seed 3 --variant reactive
 //! planner-sim list | planner-sim dump --scenario left-turn --seed 5
+//! planner-sim scene --set map --scenario map-turn-oncoming --seed 3 > turn.json
 //! ```
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -45,6 +46,9 @@ enum Cmd {
     List(TemplateArgs),
     /// Print the concrete scenario a template and seed give (TOML).
     Dump(DumpArgs),
+    /// Print the scene the ego sends at t = 0 (scene JSON, for `plannerd
+    /// plan --scene`).
+    Scene(DumpArgs),
 }
 
 #[derive(Args, Clone)]
@@ -536,6 +540,23 @@ fn main() -> Result<()> {
                 .find(|t| t.name == a.scenario)
                 .ok_or_else(|| anyhow!("no template {}", a.scenario))?;
             print!("{}", t.generate(a.seed).to_toml());
+            Ok(())
+        }
+        Cmd::Scene(a) => {
+            let tpl = templates(&a.tpl)?;
+            let t = tpl
+                .iter()
+                .find(|t| t.name == a.scenario)
+                .ok_or_else(|| anyhow!("no template {}", a.scenario))?;
+            let sc = t.generate(a.seed);
+            let world = World::new(&sc).map_err(|e| anyhow!(e))?;
+            let opts = SimOptions::default();
+            let params = rp_proto::ParamOverrides {
+                mode: Some("reactive".into()),
+                ..Default::default()
+            };
+            let scene = rp_sim::episode::build_scene(&world, &sc, params, &opts, None);
+            println!("{}", serde_json::to_string_pretty(&scene)?);
             Ok(())
         }
     }
