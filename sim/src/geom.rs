@@ -581,4 +581,110 @@ mod tests {
         assert_eq!(w.len(), 5);
         assert!((w[0].x - 2.0).abs() < 1e-12 && (w[4].y - 8.0).abs() < 1e-12);
     }
+    /// Distance from `p` to the closed rectangle `b` (0 inside).
+    fn dist_to_box(b: &Obb, p: V2) -> f64 {
+        let (u, v) = b.axes();
+        let d = p - b.center;
+        let (x, y) = (d.dot(u), d.dot(v));
+        let dx = (x.abs() - b.length / 2.0).max(0.0);
+        let dy = (y.abs() - b.width / 2.0).max(0.0);
+        dx.hypot(dy)
+    }
+
+    #[test]
+    fn segment_box_contact_matches_dense_sampling() {
+        let mut rng = crate::rng::Rng::new(7);
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..4000 {
+            let b = Obb::new(
+                rng.sym(3.0),
+                rng.sym(3.0),
+                rng.sym(3.2),
+                rng.range(1.0, 5.0),
+                rng.range(0.5, 2.5),
+            );
+            let a = V2::new(rng.sym(8.0), rng.sym(8.0));
+            let c = V2::new(rng.sym(8.0), rng.sym(8.0));
+            let n = 4000;
+            let min = (0..=n)
+                .map(|k| dist_to_box(&b, a + (c - a).scale(k as f64 / n as f64)))
+                .fold(f64::INFINITY, f64::min);
+            let step = (c - a).norm() / n as f64;
+            if min > step + 1e-6 {
+                assert!(!b.touches_segment(a, c), "{b:?} {a:?} {c:?} min {min}");
+                misses += 1;
+            } else if min == 0.0 {
+                assert!(b.touches_segment(a, c), "{b:?} {a:?} {c:?}");
+                hits += 1;
+            }
+        }
+        assert!(hits > 500 && misses > 500, "{hits} {misses}");
+        // Exact contact on an edge and at a corner counts; a hair off does not.
+        let b = Obb::new(0.0, 0.0, 0.0, 4.0, 2.0);
+        assert!(b.touches_segment(V2::new(-5.0, 1.0), V2::new(5.0, 1.0)));
+        assert!(!b.touches_segment(V2::new(-5.0, 1.0 + 1e-9), V2::new(5.0, 1.0 + 1e-9)));
+        assert!(b.touches_segment(V2::new(2.0, 1.0), V2::new(3.0, 3.0)));
+        assert!(
+            b.touches_segment(V2::new(0.1, 0.1), V2::new(0.2, 0.2)),
+            "inside"
+        );
+    }
+
+    #[test]
+    fn clipping_to_a_disc_keeps_exactly_the_inside_pieces() {
+        let mut rng = crate::rng::Rng::new(3);
+        for _ in 0..300 {
+            let pts: Vec<V2> = (0..rng.range(2.0, 9.0) as usize)
+                .map(|_| V2::new(rng.sym(50.0), rng.sym(50.0)))
+                .collect();
+            let closed = rng.chance(0.5) && pts.len() >= 3;
+            let (c, r) = (V2::new(rng.sym(20.0), rng.sym(20.0)), rng.range(5.0, 40.0));
+            let runs = clip_to_disc(&pts, closed, c, r);
+            let on_runs = |p: V2| {
+                runs.iter().any(|(run, cl)| {
+                    let n = run.len();
+                    let segs = if *cl { n } else { n - 1 };
+                    (0..segs).any(|i| {
+                        let (a, b) = (run[i], run[(i + 1) % n]);
+                        (p - a).norm() + (p - b).norm() <= (b - a).norm() + 1e-6
+                    })
+                })
+            };
+            let n = pts.len();
+            let segs = if closed { n } else { n - 1 };
+            for i in 0..segs {
+                let (a, b) = (pts[i], pts[(i + 1) % n]);
+                for k in 0..=200 {
+                    let p = a + (b - a).scale(k as f64 / 200.0);
+                    let d = (p - c).norm();
+                    if d < r - 1e-6 {
+                        assert!(on_runs(p), "inside point {p:?} lost");
+                    }
+                }
+            }
+            for (run, _) in &runs {
+                for &p in run {
+                    assert!((p - c).norm() <= r + 1e-6);
+                    let on_orig = (0..segs).any(|i| {
+                        let (a, b) = (pts[i], pts[(i + 1) % n]);
+                        (p - a).norm() + (p - b).norm() <= (b - a).norm() + 1e-6
+                    });
+                    assert!(on_orig);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn simplify_drops_only_collinear_points() {
+        let pts: Vec<V2> = (0..11).map(|k| V2::new(k as f64, 0.0)).collect();
+        assert_eq!(simplify(&pts, 0.01), vec![pts[0], pts[10]]);
+        let bent = [
+            V2::new(0.0, 0.0),
+            V2::new(1.0, 0.0),
+            V2::new(2.0, 0.0),
+            V2::new(2.0, 1.0),
+        ];
+        assert_eq!(simplify(&bent, 0.01), vec![bent[0], bent[2], bent[3]]);
+    }
 }

@@ -32,6 +32,7 @@ fn lane(name: &str, y: f64) -> LaneDef {
         points: vec![[-100.0, y], [400.0, y]],
         arc: None,
         bezier: None,
+        traffic_only: false,
     }
 }
 
@@ -44,6 +45,7 @@ fn two_lanes(ego_x: f64, actor: ActorParams, timer_s: f64) -> Scenario {
         timer_s,
         lanes: vec![lane("main", 0.0), lane("side", -3.5)],
         obstacles: vec![],
+        boundaries: vec![],
         ego: EgoDef {
             route: vec!["side".into()],
             s: 100.0 + ego_x,
