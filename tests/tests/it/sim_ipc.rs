@@ -45,4 +45,13 @@ fn ipc_metrics_equal_in_process() {
     let remote = eval("ipc", &["--ipc", &d.service]);
     assert_eq!(local["variants"], remote["variants"], "in process vs --ipc");
     assert_eq!(local["scenarios"], 3);
+    // The map set: v2 scenes (lane links, boundaries, route goal, the
+    // previous plan) travel over IPC unchanged.
+    let local = eval("local-map", &["--set", "map"]);
+    let remote = eval("ipc-map", &["--set", "map", "--ipc", &d.service]);
+    assert_eq!(
+        local["variants"], remote["variants"],
+        "map set: in process vs --ipc"
+    );
+    assert!(local["variants"]["reactive"]["offroad"].is_number());
 }
