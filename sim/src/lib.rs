@@ -2,13 +2,17 @@
 //! Planning", Table I and the supplement's interpolation table).
 //!
 //! * [`scenario`]: templates and concrete scenarios as TOML data, the
-//!   twelve built-in templates and the `val` / `test` split by seed.
-//! * [`world`]: lanes, boxes, IDM actors with hazard detection, 10 Hz step.
+//!   built-in sets (`classic`: twelve templates, `map`: four with road
+//!   edges, lane ends and routes) and their `val` / `test` splits by seed.
+//! * [`world`]: lanes and their graph, boxes, boundaries, IDM actors with
+//!   hazard detection, 10 Hz step.
 //! * [`ego`]: plan tracking (perfect or kinematic bicycle) and the
 //!   rule-based baseline ego (IDM + gap acceptance).
 //! * [`backend`]: where plans come from ([`backend::PlannerBackend`]: in
 //!   process or over IPC).
-//! * [`episode`]: one closed-loop run and its metrics.
+//! * [`episode`]: one closed-loop run, the scene the ego sends (v2 map,
+//!   route, previous plan) and the metrics (success, collisions, offroad,
+//!   overspeed, plan flips, jerk).
 //! * [`eval`]: many episodes on both cores, tables, CSV and JSON.
 //! * [`render`]: SVG strips and sweep plots.
 

@@ -1,7 +1,8 @@
 //! Scenarios as data. A [`Template`] (TOML) describes a road layout, the
 //! ego's start, route and goal, traffic streams and perturbation ranges;
 //! [`Template::generate`] draws one concrete [`Scenario`] from a seed. The
-//! twelve built-in templates live in `sim/scenarios/*.toml`.
+//! built-in templates live in `sim/scenarios/*.toml`: the twelve of the
+//! `classic` set and the four `map-*` ones of the `map` set.
 
 use crate::geom::{arc_points, bezier_points, Polyline, V2};
 use crate::rng::{mix, Rng};
@@ -886,6 +887,88 @@ mod tests {
             // Templates round-trip too.
             let tt = toml::to_string(&t).unwrap();
             assert_eq!(Template::from_toml(&tt).unwrap(), t);
+        }
+    }
+
+    #[test]
+    fn map_scenarios_round_trip_through_toml_and_json() {
+        for t in map_templates() {
+            let s = t.generate(41);
+            assert!(!s.boundaries.is_empty(), "{}", t.name);
+            let text = s.to_toml();
+            assert_eq!(Scenario::from_toml(&text).unwrap(), s, "{}", t.name);
+            let json = serde_json::to_string(&s).unwrap();
+            assert_eq!(Scenario::from_json(&json).unwrap(), s);
+            let tt = toml::to_string(&t).unwrap();
+            assert_eq!(Template::from_toml(&tt).unwrap(), t);
+        }
+    }
+
+    #[test]
+    fn bad_boundaries_and_route_lanes_are_reported() {
+        let base = map_templates()
+            .into_iter()
+            .find(|t| t.name == "map-merge-edges")
+            .unwrap();
+        let mut t = base.clone();
+        t.boundaries[0].arc = Some(ArcDef {
+            center: [0.0, 0.0],
+            radius: 5.0,
+            start_deg: 0.0,
+            sweep_deg: 90.0,
+        });
+        assert!(t
+            .check()
+            .unwrap_err()
+            .contains("boundaries[0]: give exactly one"));
+        let mut t = base.clone();
+        t.boundaries[1] = BoundaryDef {
+            kind: rp_proto::BoundaryKind::Kerb,
+            closed: false,
+            points: vec![],
+            arc: None,
+            offset_of: Some(OffsetDef {
+                lane: "nowhere".into(),
+                side: Side::Left,
+                offset_m: None,
+                from_s: None,
+                to_s: None,
+            }),
+            circle: None,
+        };
+        assert!(t.check().unwrap_err().contains("lane nowhere"));
+        let mut t = base.clone();
+        t.boundaries[2].points = vec![[1.0, 1.0]];
+        assert!(t
+            .check()
+            .unwrap_err()
+            .contains("boundaries[2]: needs at least 2"));
+        let mut t = base.clone();
+        t.ego.route.push("main-right".into());
+        assert!(t.check().unwrap_err().contains("traffic_only"));
+        let e = Template::from_toml(
+            &toml::to_string(&base)
+                .unwrap()
+                .replace("kind = \"lane_end\"", "kind = \"cliff\""),
+        )
+        .unwrap_err();
+        assert!(e.contains("cliff"), "{e}");
+    }
+
+    #[test]
+    fn offset_boundaries_follow_their_lane() {
+        // The curve's right edge is 2 m (half the lane width) right of the
+        // eastbound centreline everywhere.
+        let t = map_templates()
+            .into_iter()
+            .find(|t| t.name == "map-curve-twoway")
+            .unwrap();
+        let lines: Vec<Polyline> = t.lanes.iter().map(|l| l.polyline().unwrap()).collect();
+        let (pts, closed) = t.boundaries[0].resolve(0, &t.lanes, &lines).unwrap();
+        assert!(!closed && pts.len() > 20);
+        for p in pts {
+            let pr = lines[0].project(p);
+            assert!((pr.d + 2.0).abs() < 0.02, "{p:?}: {pr:?}");
         }
     }
 
