@@ -442,7 +442,10 @@ impl MapContext {
                 break; // an overlapping duplicate of the own lane
             }
             let l = &self.lanes[c.0];
-            let (a, b) = (self.lane_points[l.start + c.1], self.lane_points[l.start + c.1 + 1]);
+            let (a, b) = (
+                self.lane_points[l.start + c.1],
+                self.lane_points[l.start + c.1 + 1],
+            );
             let ab = b - a;
             let p = a + ab * ((pos - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
             let score = if route.contains(&(c.0 as u8)) {

@@ -380,14 +380,23 @@ fn explain_dumps_the_map_terms() {
     let (_, with) = engine().explain(&s).unwrap();
     let mut cfg = EngineConfig::default();
     let e = &mut cfg.weights.ego;
-    (e.offroad, e.boundary, e.speed_hard, e.out_of_lane, e.consistency) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    (
+        e.offroad,
+        e.boundary,
+        e.speed_hard,
+        e.out_of_lane,
+        e.consistency,
+    ) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let (_, without) = Engine::new(cfg).unwrap().explain(&s).unwrap();
     let mut seen = [false; 4];
     for (a, c) in with.candidates.iter().enumerate() {
         let m = c.map;
         let sum = m.offroad + m.boundary + m.speed_hard + m.out_of_lane + m.consistency;
         let diff = with.nodes[0].unary[a] - without.nodes[0].unary[a];
-        assert!((sum - diff).abs() <= 1e-3 * (1.0 + diff.abs()), "sample {a}: {sum} vs {diff}");
+        assert!(
+            (sum - diff).abs() <= 1e-3 * (1.0 + diff.abs()),
+            "sample {a}: {sum} vs {diff}"
+        );
         seen[0] |= m.offroad > 0.0;
         seen[1] |= m.boundary > 0.0;
         seen[2] |= m.speed_hard > 0.0;

@@ -289,7 +289,8 @@ fn map_scene_passes_and_round_trips() {
 
 #[test]
 fn bad_map_parts_name_their_field() {
-    let cases: Vec<(Box<dyn Fn(&mut SceneSnapshot)>, u16, u16, u16)> = vec![
+    type Corrupt = Box<dyn Fn(&mut SceneSnapshot)>;
+    let cases: Vec<(Corrupt, u16, u16, u16)> = vec![
         (
             Box::new(|s| s.lanes[0].successors[0] = 7),
             reason::BAD_REFERENCE,
