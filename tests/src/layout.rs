@@ -1,5 +1,5 @@
 //! The wire layout as JSON (names, sizes, alignments, field offsets and
-//! sizes, constants) for the Python mirror check.
+//! sizes, constants, code tables) for the Python and C mirror checks.
 
 use rp_proto::*;
 use serde_json::{json, Value};
@@ -24,7 +24,20 @@ macro_rules! layout {
     };
 }
 
-/// Every wire struct and constant the Python mirror must match.
+/// `code → name` of every code `name` knows (the ones it does not call
+/// "unknown"), as a JSON object keyed by the decimal code.
+fn code_table(name: impl Fn(u16) -> Option<&'static str>) -> Value {
+    let map: serde_json::Map<String, Value> = (0..=u8::MAX as u16)
+        .filter_map(|c| {
+            name(c)
+                .filter(|n| *n != "unknown")
+                .map(|n| (c.to_string(), json!(n)))
+        })
+        .collect();
+    Value::Object(map)
+}
+
+/// Every wire struct, constant and code table the mirrors must match.
 pub fn layout() -> Value {
     json!({
         "structs": [
@@ -54,32 +67,65 @@ pub fn layout() -> Value {
                 num_samples, k_cond, degrade_reason, _pad, skipped_estimate_ns, stamp_ns, recv_ns, dequeue_ns, send_ns, stage_ns, cost,
                 waypoints, predictions }),
         ],
-        "constants": {
-            "SCENE_MAGIC": SCENE_MAGIC,
-            "PLAN_MAGIC": PLAN_MAGIC,
-            "WIRE_VERSION": WIRE_VERSION,
-            "SCENE_TYPE_NAME": SCENE_TYPE_NAME,
-            "PLAN_TYPE_NAME": PLAN_TYPE_NAME,
-            "MAX_ACTORS": MAX_ACTORS,
-            "MAX_HISTORY": MAX_HISTORY,
-            "MAX_WAYPOINTS": MAX_WAYPOINTS,
-            "MAX_LANES": MAX_LANES,
-            "MAX_LANE_POINTS": MAX_LANE_POINTS,
-            "MAX_GOAL_POINTS": MAX_GOAL_POINTS,
-            "MAX_LANE_LINKS": MAX_LANE_LINKS,
-            "MAX_BOUNDARIES": MAX_BOUNDARIES,
-            "MAX_BOUNDARY_POINTS": MAX_BOUNDARY_POINTS,
-            "MAX_ROUTE_LANES": MAX_ROUTE_LANES,
-            "MAX_OBSTACLES": MAX_OBSTACLES,
-            "TOP_PREDICTIONS": TOP_PREDICTIONS,
-            "NUM_TIMING_SLOTS": NUM_TIMING_SLOTS,
-            "FLAG_ECHO": flags::ECHO,
-            "STATUS_OK": status::OK,
-            "STATUS_REJECTED": status::REJECTED,
-            "STATUS_EXPIRED": status::EXPIRED,
-            "STATUS_ECHO": status::ECHO,
-            "STATUS_UNAVAILABLE": status::UNAVAILABLE,
+        "constants": constants(),
+        "tables": {
+            "reasons": code_table(|c| Some(reason::name(c))),
+            "fields": code_table(|c| Some(field::name(c))),
+            "statuses": code_table(|c| Some(status::name(c as u8))),
+            "modes": code_table(|c| mode::name(c as u8)),
+            "stop_reasons": code_table(|c| Some(stop_reason::name(c as u8))),
+            "degrade_reasons": code_table(|c| Some(degrade_reason::name(c as u8))),
+            "boundary_kinds": code_table(|c| boundary_kind::name(c as u8)),
+            "classes": code_table(|c| class::name(c as u8)),
+            "timing": timing::NAMES,
         },
+    })
+}
+
+/// Constants: capacities, magic words, type names, status and goal codes,
+/// validation ranges.
+fn constants() -> Value {
+    json!({
+        "SCENE_MAGIC": SCENE_MAGIC,
+        "PLAN_MAGIC": PLAN_MAGIC,
+        "WIRE_VERSION": WIRE_VERSION,
+        "SCENE_TYPE_NAME": SCENE_TYPE_NAME,
+        "PLAN_TYPE_NAME": PLAN_TYPE_NAME,
+        "MAX_ACTORS": MAX_ACTORS,
+        "MAX_HISTORY": MAX_HISTORY,
+        "MAX_WAYPOINTS": MAX_WAYPOINTS,
+        "MAX_LANES": MAX_LANES,
+        "MAX_LANE_POINTS": MAX_LANE_POINTS,
+        "MAX_GOAL_POINTS": MAX_GOAL_POINTS,
+        "MAX_LANE_LINKS": MAX_LANE_LINKS,
+        "MAX_BOUNDARIES": MAX_BOUNDARIES,
+        "MAX_BOUNDARY_POINTS": MAX_BOUNDARY_POINTS,
+        "MAX_ROUTE_LANES": MAX_ROUTE_LANES,
+        "MAX_OBSTACLES": MAX_OBSTACLES,
+        "TOP_PREDICTIONS": TOP_PREDICTIONS,
+        "NUM_TIMING_SLOTS": NUM_TIMING_SLOTS,
+        "FLAG_ECHO": flags::ECHO,
+        "STATUS_OK": status::OK,
+        "STATUS_REJECTED": status::REJECTED,
+        "STATUS_EXPIRED": status::EXPIRED,
+        "STATUS_ECHO": status::ECHO,
+        "STATUS_UNAVAILABLE": status::UNAVAILABLE,
+        "GOAL_NONE": goal_kind::NONE,
+        "GOAL_POINT": goal_kind::POINT,
+        "GOAL_LANE": goal_kind::LANE,
+        "GOAL_ROUTE": goal_kind::ROUTE,
+        "MAX_SAMPLES": MAX_SAMPLES,
+        "MIN_SAMPLES": validate::MIN_SAMPLES,
+        "MAX_COORD_M": validate::MAX_COORD_M,
+        "MAX_SPEED_MPS": validate::MAX_SPEED_MPS,
+        "MAX_ABS_HEADING": validate::MAX_ABS_HEADING,
+        "MAX_AGENT_LENGTH_M": validate::MAX_AGENT_LENGTH_M,
+        "MAX_AGENT_WIDTH_M": validate::MAX_AGENT_WIDTH_M,
+        "MAX_OBSTACLE_EXTENT_M": validate::MAX_OBSTACLE_EXTENT_M,
+        "MAX_LANE_WIDTH_M": validate::MAX_LANE_WIDTH_M,
+        "MAX_WEIGHT": validate::MAX_WEIGHT,
+        "MAX_PREV_PLAN_AGE_NS": validate::MAX_PREV_PLAN_AGE_NS,
+        "DEFAULT_LANE_WIDTH_M": DEFAULT_LANE_WIDTH_M,
     })
 }
 

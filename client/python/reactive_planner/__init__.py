@@ -12,13 +12,14 @@ Zero copy: ``loan = client.loan()``; fill ``loan.snapshot`` (or use
 ``reply.response`` is the PlanResponse in shared memory.
 """
 
-from . import names, wire
+from . import codes, names, wire
 from .client import (
     Busy,
     ConnectError,
     DaemonAbsent,
     DaemonGone,
     Expired,
+    Incompatible,
     Loan,
     PendingPlan,
     PlanError,
@@ -27,16 +28,26 @@ from .client import (
     Reply,
     Timeout,
     Unavailable,
+    cost_dict,
+    lbp_dict,
     monotonic_ns,
+    summary_dict,
+    timings_ns,
 )
+from .codes import Field, Reason, field_name, reason_name
 from .scene import SceneError, write_snapshot
 from .wire import PlanResponse, SceneSnapshot
 
 __all__ = [
-    "Busy", "ConnectError", "DaemonAbsent", "DaemonGone", "Expired", "Loan", "PendingPlan",
-    "PlanError", "PlannerClient", "Rejected", "Reply", "Timeout", "Unavailable", "monotonic_ns",
-    "SceneError", "write_snapshot", "PlanResponse", "SceneSnapshot", "names", "wire",
+    "Busy", "ConnectError", "DaemonAbsent", "DaemonGone", "Expired", "Incompatible", "Loan",
+    "PendingPlan", "PlanError", "PlannerClient", "Rejected", "Reply", "Timeout", "Unavailable",
+    "monotonic_ns", "cost_dict", "lbp_dict", "summary_dict", "timings_ns",
+    "Field", "Reason", "field_name", "reason_name",
+    "SceneError", "write_snapshot", "PlanResponse", "SceneSnapshot", "codes", "names", "wire",
+    "__version__",
 ]
+
+__version__ = "0.2.0"
 
 
 def init_logging() -> None:

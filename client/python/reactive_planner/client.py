@@ -2,10 +2,11 @@
 
 import ctypes
 import time
+from typing import Any, Dict, List, Optional
 
 import iceoryx2 as iox2
 
-from . import names, wire
+from . import codes, names, wire
 from .scene import write_snapshot
 
 
@@ -29,12 +30,30 @@ class Timeout(PlanError):
     """No response within the timeout."""
 
 
+class Incompatible(ConnectError):
+    """A service of that name exists with other wire types (a daemon of
+    another wire version, e.g. ``rp::SceneSnapshot::v1``)."""
+
+
 class Rejected(PlanError):
-    """The daemon rejected the request; codes as in ``rp_proto``."""
+    """The daemon rejected the request.
+
+    ``reason`` / ``field`` are the wire codes (:class:`codes.Reason`,
+    :class:`codes.Field`, both ``IntEnum`` so they compare equal to the
+    plain ints); ``reason_name`` / ``field_name`` the daemon's text names
+    (``"out_of_range"``, ``"lanes.width"``); ``index`` the element index
+    (see :mod:`reactive_planner.codes`)."""
 
     def __init__(self, reason: int, field: int, index: int):
-        super().__init__(f"rejected: reason {reason}, field {field}, index {index}")
-        self.reason, self.field, self.index = reason, field, index
+        self.reason_name: str = codes.reason_name(reason)
+        self.field_name: str = codes.field_name(field)
+        super().__init__(
+            f"rejected: {self.reason_name} in {self.field_name} (index {index}; "
+            f"codes reason {reason}, field {field})"
+        )
+        self.reason: int = codes.Reason(reason) if reason in codes.REASON_NAMES else reason
+        self.field: int = codes.Field(field) if field in codes.FIELD_NAMES else field
+        self.index: int = index
 
 
 class Expired(PlanError):
@@ -54,10 +73,64 @@ def monotonic_ns() -> int:
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
 
-class Reply:
-    """A response in shared memory; ``response`` is the ctypes view."""
+_COST_TERMS = ("unary", "goal", "interaction", "actor", "actor_actor", "total")
+_WAYPOINT_FIELDS = ("t", "x", "y", "heading", "speed", "accel", "curvature")
 
-    def __init__(self, resp):
+
+def cost_dict(r: wire.PlanResponse) -> Dict[str, float]:
+    """The chosen plan's cost terms by name (``unary``, ``goal``,
+    ``interaction``, ``actor``, ``actor_actor``, ``total``)."""
+    return {k: getattr(r.cost, k) for k in _COST_TERMS}
+
+
+def timings_ns(r: wire.PlanResponse) -> Dict[str, int]:
+    """Time per stage, ns, by slot name (``validate``, ``sample``, ``lbp``,
+    ``total``, ``queue``, ...; :data:`wire.TIMING_NAMES`)."""
+    return {name: r.stage_ns[i] for i, name in enumerate(wire.TIMING_NAMES) if name != "reserved"}
+
+
+def lbp_dict(r: wire.PlanResponse) -> Dict[str, Any]:
+    """The loopy-BP figures: iterations, last residual, stop reason, and
+    the interaction edges kept / considered / touching the ego."""
+    return {
+        "iterations": r.lbp_iterations,
+        "residual": r.lbp_residual,
+        "stop_reason": wire.STOP_REASON_NAMES.get(r.stop_reason, "unknown"),
+        "edges_kept": r.edges_kept,
+        "edges_total": r.edges_total,
+        "ego_edges": r.ego_edges,
+    }
+
+
+def summary_dict(r: wire.PlanResponse) -> Dict[str, Any]:
+    """Everything of a response but its waypoints and predictions (cheap:
+    no per-actor conversion): status, stage, mode, degrade reason and the
+    skipped stage's estimate, chosen sample, effective K and k, costs,
+    timings, LBP figures and the daemon's stamps."""
+    return {
+        "seq": r.seq,
+        "client_id": r.client_id,
+        "status": wire.STATUS_NAMES.get(r.status, "unknown"),
+        "stage": r.stage,
+        "mode": wire.MODE_NAMES.get(r.mode, "unknown"),
+        "stop_reason": wire.STOP_REASON_NAMES.get(r.stop_reason, "unknown"),
+        "degrade_reason": wire.DEGRADE_REASON_NAMES.get(r.degrade_reason, "unknown"),
+        "skipped_estimate_ns": r.skipped_estimate_ns,
+        "chosen_index": r.chosen_index,
+        "num_samples": r.num_samples,
+        "k_cond": r.k_cond,
+        "cost": cost_dict(r),
+        "timings_ns": timings_ns(r),
+        "lbp": lbp_dict(r),
+        "daemon_ns": [r.recv_ns, r.dequeue_ns, r.send_ns],
+    }
+
+
+class Reply:
+    """A response in shared memory; ``response`` is the ctypes view (valid
+    until :meth:`release`)."""
+
+    def __init__(self, resp: Any):
         self._resp = resp
         self.response: wire.PlanResponse = resp.payload().contents
 
@@ -65,13 +138,46 @@ class Reply:
         """The whole response as bytes (a copy)."""
         return ctypes.string_at(ctypes.addressof(self.response), ctypes.sizeof(self.response))
 
-    def to_dict(self) -> dict:
-        """An owned summary: status, stage, waypoints, predictions (a copy)."""
+    @property
+    def degraded(self) -> bool:
+        """True when the plan is degraded (``degrade_reason`` is not ``none``)."""
+        return self.response.degrade_reason != wire.DEGRADE_NONE
+
+    def cost(self) -> Dict[str, float]:
+        """The chosen plan's cost terms by name."""
+        return cost_dict(self.response)
+
+    def timings_ns(self) -> Dict[str, int]:
+        """Time per stage, ns, by slot name."""
+        return timings_ns(self.response)
+
+    def lbp(self) -> Dict[str, Any]:
+        """Loopy-BP iterations, residual, stop reason and edge counts."""
+        return lbp_dict(self.response)
+
+    def summary(self) -> Dict[str, Any]:
+        """Everything but waypoints and predictions (see :func:`summary_dict`)."""
+        return summary_dict(self.response)
+
+    def waypoints(self) -> List[Dict[str, float]]:
+        """The plan's waypoints as dicts (a copy)."""
         r = self.response
-        wps = [
-            {f: getattr(w, f) for f in ("t", "x", "y", "heading", "speed", "accel", "curvature")}
+        return [
+            {f: getattr(w, f) for f in _WAYPOINT_FIELDS}
             for w in r.waypoints[: min(r.num_waypoints, wire.MAX_WAYPOINTS)]
         ]
+
+    def to_dict(self, predictions: bool = True) -> Dict[str, Any]:
+        """An owned copy: :meth:`summary` plus ``waypoints`` and, unless
+        ``predictions`` is False, every actor's ``predictions``."""
+        out = self.summary()
+        out["waypoints"] = self.waypoints()
+        out["predictions"] = self.predictions() if predictions else []
+        return out
+
+    def predictions(self) -> List[Dict[str, Any]]:
+        """Each actor's top trajectories with probabilities (a copy)."""
+        r = self.response
         preds = []
         for p in r.predictions[: min(r.num_predictions, wire.MAX_ACTORS)]:
             n, steps = min(p.num_trajectories, wire.TOP_PREDICTIONS), min(p.num_steps, wire.MAX_WAYPOINTS)
@@ -88,18 +194,7 @@ class Reply:
                     ],
                 }
             )
-        return {
-            "seq": r.seq,
-            "client_id": r.client_id,
-            "status": wire.STATUS_NAMES.get(r.status, "unknown"),
-            "stage": r.stage,
-            "mode": wire.MODE_NAMES.get(r.mode, "unknown"),
-            "stop_reason": wire.STOP_REASON_NAMES.get(r.stop_reason, "unknown"),
-            "chosen_index": r.chosen_index,
-            "waypoints": wps,
-            "predictions": preds,
-            "daemon_ns": [r.recv_ns, r.dequeue_ns, r.send_ns],
-        }
+        return preds
 
     def release(self) -> None:
         """Returns the response memory to the daemon now."""
@@ -109,7 +204,7 @@ class Reply:
 class Loan:
     """A request loaned in shared memory; fill ``snapshot`` then ``send()``."""
 
-    def __init__(self, client: "PlannerClient", req):
+    def __init__(self, client: "PlannerClient", req: Any):
         self._client = client
         self._req = req
         self.snapshot: wire.SceneSnapshot = req.payload().contents
@@ -122,7 +217,7 @@ class Loan:
 class PendingPlan:
     """A request in flight."""
 
-    def __init__(self, client, pending, seq, client_id):
+    def __init__(self, client: "PlannerClient", pending: Any, seq: int, client_id: int):
         self._client, self._pending = client, pending
         self.seq, self.client_id = seq, client_id
 
@@ -136,9 +231,12 @@ class PendingPlan:
         r = reply.response
         if r.status in (wire.STATUS_OK, wire.STATUS_ECHO):
             return reply
-        if r.status == wire.STATUS_REJECTED:
-            raise Rejected(r.reject_reason, r.reject_field, r.reject_index)
-        if r.status == wire.STATUS_EXPIRED:
+        status, codes_ = r.status, (r.reject_reason, r.reject_field, r.reject_index)
+        # The error carries copies; the response goes back to the daemon now.
+        reply.release()
+        if status == wire.STATUS_REJECTED:
+            raise Rejected(*codes_)
+        if status == wire.STATUS_EXPIRED:
             raise Expired("expired")
         raise Unavailable("unavailable")
 
@@ -147,7 +245,7 @@ class PlannerClient:
     """A connection to ``plannerd`` (one per thread)."""
 
     def __init__(self, service: str = names.DEFAULT_SERVICE, spin: bool = False,
-                 liveness_interval: float = 0.05, client_id=None):
+                 liveness_interval: float = 0.05, client_id: Optional[int] = None):
         self.service = service
         self.spin = spin
         self.liveness_interval = liveness_interval
@@ -158,7 +256,7 @@ class PlannerClient:
             .create(iox2.ServiceType.Ipc)
         )
         self._seq = 0
-        self._conn = None
+        self._conn: Optional[Dict[str, Any]] = None
         self._connect()
 
     def _connect(self) -> None:
@@ -172,6 +270,11 @@ class PlannerClient:
         except iox2.RequestResponseOpenError as e:
             if "DoesNotExist" in repr(e) or "DoesNotExist" in str(e):
                 raise DaemonAbsent(self.service) from e
+            if "Incompatible" in repr(e) or "Incompatible" in str(e):
+                raise Incompatible(
+                    f"{self.service}: the service exists with other wire types "
+                    f"(this client speaks {wire.SCENE_TYPE_NAME}): {e}"
+                ) from e
             raise ConnectError(f"{self.service}: {e}") from e
         if rr.dynamic_config.number_of_servers == 0:
             raise DaemonAbsent(self.service)
@@ -207,7 +310,7 @@ class PlannerClient:
             "client_id": cid,
         }
 
-    def _ensure(self) -> dict:
+    def _ensure(self) -> Dict[str, Any]:
         if self._conn is None:
             self._node.try_cleanup_dead_nodes()
             try:
@@ -256,7 +359,7 @@ class PlannerClient:
         return c["rr"].dynamic_config.number_of_servers > 0
 
     @staticmethod
-    def _take_ours(p: PendingPlan):
+    def _take_ours(p: PendingPlan) -> Optional[Reply]:
         """The response to ``p`` if one has arrived (others are dropped)."""
         while True:
             resp = p._pending.receive()
@@ -296,15 +399,30 @@ class PlannerClient:
             else:
                 c["listener"].timed_wait(iox2.Duration.from_secs_f64(wait_s))
 
-    def plan(self, scene: dict, budget: float) -> dict:
-        """Plans a scene dict stamped now with ``budget`` seconds; returns
-        :meth:`Reply.to_dict`. Waits at most ``budget + 1`` s."""
+    def plan(self, scene: Dict[str, Any], budget: float, predictions: bool = True) -> Dict[str, Any]:
+        """Plans a scene dict (the JSON scene format) stamped now, with the
+        deadline ``budget`` seconds later; returns :meth:`Reply.to_dict`
+        (``predictions=False`` leaves the per-actor predictions out). Waits
+        at most ``budget + 1`` s for the answer.
+
+        The daemon plans until the earlier of this deadline and its own
+        budget cap (``plannerd serve --budget-ms``; deadline given to the
+        engine = min(request deadline, start of planning + cap)), so a
+        ``budget`` above the cap buys no extra planning time. When time ran
+        short the answer is still a plan, marked ``degrade_reason``
+        (``stage1_skipped_for_time``, ``stage2_skipped_for_time``,
+        ``lbp_cut_by_deadline``) with ``skipped_estimate_ns``.
+
+        Raises :class:`Rejected` (reason and field by name), :class:`Expired`,
+        :class:`Unavailable`, :class:`Timeout`, :class:`DaemonGone`,
+        :class:`DaemonAbsent`, :class:`Busy`, or ``SceneError`` when the scene
+        does not fit the wire capacities (nothing sent)."""
         loan = self.loan()
         now = monotonic_ns()
         write_snapshot(scene, now, now + int(budget * 1e9), loan.snapshot)
         reply = loan.send().wait(budget + 1.0)
         try:
-            return reply.to_dict()
+            return reply.to_dict(predictions=predictions)
         finally:
             reply.release()
 

@@ -1,4 +1,4 @@
-"""ctypes mirrors of the rp-proto wire types (layout v1).
+"""ctypes mirrors of the rp-proto wire types (layout v2).
 
 The layout is a public contract: ``tests/test_layout.py`` checks every
 struct's size, alignment and field offsets against the JSON a Rust test
@@ -9,19 +9,39 @@ import ctypes
 
 SCENE_MAGIC = int.from_bytes(b"RPSS", "little")
 PLAN_MAGIC = int.from_bytes(b"RPPL", "little")
-WIRE_VERSION = 1
-SCENE_TYPE_NAME = "rp::SceneSnapshot::v1"
-PLAN_TYPE_NAME = "rp::PlanResponse::v1"
+WIRE_VERSION = 2
+SCENE_TYPE_NAME = "rp::SceneSnapshot::v2"
+PLAN_TYPE_NAME = "rp::PlanResponse::v2"
 
+# Capacities of the fixed-size arrays (``rp_proto::MAX_*``).
 MAX_ACTORS = 64
 MAX_HISTORY = 10
 MAX_WAYPOINTS = 50
-MAX_LANES = 8
-MAX_LANE_POINTS = 32
-MAX_GOAL_POINTS = 32
+MAX_LANES = 32
+MAX_LANE_POINTS = 64
+MAX_LANE_LINKS = 4
+MAX_BOUNDARIES = 32
+MAX_BOUNDARY_POINTS = 64
+MAX_ROUTE_LANES = 16
+MAX_GOAL_POINTS = 64
 MAX_OBSTACLES = 16
+MAX_SAMPLES = 128
 TOP_PREDICTIONS = 3
 NUM_TIMING_SLOTS = 12
+
+# Ranges the daemon's validation accepts (``rp_proto::validate``); values
+# outside are rejected with reason ``out_of_range`` naming the field.
+MIN_SAMPLES = 3                       # smallest K (the three fixed ego samples)
+MAX_COORD_M = 10_000.0                # largest |x|, |y|, m
+MAX_SPEED_MPS = 100.0                 # largest speed (and lane speed limit), m/s
+MAX_ABS_HEADING = 100.0               # largest |heading|, rad
+MAX_AGENT_LENGTH_M = 30.0             # largest agent box length, m
+MAX_AGENT_WIDTH_M = 10.0              # largest agent box width, m
+MAX_OBSTACLE_EXTENT_M = 200.0         # largest obstacle length or width, m
+MAX_LANE_WIDTH_M = 20.0               # largest lane width, m
+MAX_WEIGHT = 1.0e4                    # largest lambda / weight override
+MAX_PREV_PLAN_AGE_NS = 10_000_000_000  # oldest previous plan, ns before the stamp
+DEFAULT_LANE_WIDTH_M = 3.5            # lane width when a scene leaves it out, m
 
 FLAG_ECHO = 1 << 0
 
@@ -33,9 +53,21 @@ STATUS_UNAVAILABLE = 4
 STATUS_NAMES = {0: "ok", 1: "rejected", 2: "expired", 3: "echo", 4: "unavailable"}
 
 CLASS_CODES = {"vehicle": 0, "cyclist": 1, "pedestrian": 2}
-GOAL_NONE, GOAL_POINT, GOAL_LANE = 0, 1, 2
+GOAL_NONE, GOAL_POINT, GOAL_LANE, GOAL_ROUTE = 0, 1, 2, 3
 MODE_NAMES = {0: "reactive", 1: "nonreactive", 2: "interpolated", 3: "exact"}
 STOP_REASON_NAMES = {0: "not_run", 1: "converged", 2: "cap", 3: "deadline", 4: "exact_tree"}
+BOUNDARY_KIND_CODES = {"road_edge": 0, "kerb": 1, "lane_end": 2, "island": 3}
+DEGRADE_NONE, DEGRADE_STAGE1_SKIPPED, DEGRADE_STAGE2_SKIPPED, DEGRADE_LBP_DEADLINE = 0, 1, 2, 3
+DEGRADE_REASON_NAMES = {
+    0: "none",
+    1: "stage1_skipped_for_time",
+    2: "stage2_skipped_for_time",
+    3: "lbp_cut_by_deadline",
+}
+TIMING_NAMES = (
+    "validate", "stage0", "sample", "unary", "ego_edges", "actor_edges",
+    "lbp", "objective", "output", "total", "queue", "reserved",
+)
 
 u8, u16, u32, u64 = ctypes.c_uint8, ctypes.c_uint16, ctypes.c_uint32, ctypes.c_uint64
 f32 = ctypes.c_float
@@ -68,14 +100,35 @@ class Point2(ctypes.Structure):
 
 
 class Lane(ctypes.Structure):
-    """A lane centreline with its speed limit."""
+    """A lane: centreline in driving order, speed limit, width, graph links."""
 
     _fields_ = [
         ("num_points", u16),
-        ("_pad", u8 * 2),
+        ("num_successors", u8),
+        ("num_predecessors", u8),
         ("speed_limit", f32),
+        ("width", f32),
+        ("successors", u8 * MAX_LANE_LINKS),
+        ("predecessors", u8 * MAX_LANE_LINKS),
         ("points", Point2 * MAX_LANE_POINTS),
     ]
+
+
+class Boundary(ctypes.Structure):
+    """A drivable-area boundary: polyline, or polygon when ``closed``."""
+
+    _fields_ = [
+        ("kind", u8),
+        ("closed", u8),
+        ("num_points", u16),
+        ("points", Point2 * MAX_BOUNDARY_POINTS),
+    ]
+
+
+class Route(ctypes.Structure):
+    """The ego's intended lane sequence (indices into the lanes)."""
+
+    _fields_ = [("num_lanes", u8), ("_pad", u8 * 3), ("lanes", u8 * MAX_ROUTE_LANES)]
 
 
 class Obstacle(ctypes.Structure):
@@ -129,9 +182,14 @@ class Waypoint(ctypes.Structure):
 
 
 class PreviousPlan(ctypes.Structure):
-    """The previous plan (optional)."""
+    """The previous plan (optional); ``t`` relative to its own ``stamp_ns``."""
 
-    _fields_ = [("num_waypoints", u16), ("_pad", u8 * 2), ("waypoints", Waypoint * MAX_WAYPOINTS)]
+    _fields_ = [
+        ("stamp_ns", u64),
+        ("num_waypoints", u16),
+        ("_pad", u8 * 6),
+        ("waypoints", Waypoint * MAX_WAYPOINTS),
+    ]
 
 
 class SceneHeader(ctypes.Structure):
@@ -148,11 +206,13 @@ class SceneHeader(ctypes.Structure):
         ("num_actors", u16),
         ("num_lanes", u8),
         ("num_obstacles", u8),
+        ("num_boundaries", u8),
+        ("_pad", u8 * 7),
     ]
 
 
 class SceneSnapshot(ctypes.Structure):
-    """A request (iceoryx2 type name ``rp::SceneSnapshot::v1``)."""
+    """A request (iceoryx2 type name ``rp::SceneSnapshot::v2``)."""
 
     _fields_ = [
         ("header", SceneHeader),
@@ -162,6 +222,8 @@ class SceneSnapshot(ctypes.Structure):
         ("goal", Goal),
         ("lanes", Lane * MAX_LANES),
         ("obstacles", Obstacle * MAX_OBSTACLES),
+        ("boundaries", Boundary * MAX_BOUNDARIES),
+        ("route", Route),
         ("prev_plan", PreviousPlan),
     ]
 
@@ -200,7 +262,7 @@ class ActorPrediction(ctypes.Structure):
 
 
 class PlanResponse(ctypes.Structure):
-    """A response (iceoryx2 type name ``rp::PlanResponse::v1``)."""
+    """A response (iceoryx2 type name ``rp::PlanResponse::v2``)."""
 
     _fields_ = [
         ("magic", u32),
@@ -224,6 +286,9 @@ class PlanResponse(ctypes.Structure):
         ("ego_edges", u32),
         ("num_samples", u16),
         ("k_cond", u16),
+        ("degrade_reason", u8),
+        ("_pad", u8 * 7),
+        ("skipped_estimate_ns", u64),
         ("stamp_ns", u64),
         ("recv_ns", u64),
         ("dequeue_ns", u64),
@@ -250,6 +315,8 @@ STRUCTS = {
         AgentState,
         Point2,
         Lane,
+        Boundary,
+        Route,
         Obstacle,
         Goal,
         PlanParams,

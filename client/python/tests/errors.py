@@ -30,7 +30,9 @@ def main() -> None:
         loan.send().wait(5.0)
         raise SystemExit("NaN was not rejected")
     except rp.Rejected as e:
-        assert e.reason == 1, e.reason
+        assert e.reason == 1 == rp.Reason.NON_FINITE, e.reason
+        assert (e.reason_name, e.field_name, e.index) == ("non_finite", "ego.history.x", 0), e
+        assert e.field == rp.Field.EGO_POSE_X and "non_finite in ego.history.x" in str(e), e
 
     # Wrong magic -> rejected (reason 7 = bad_magic).
     loan = client.loan()
@@ -41,6 +43,31 @@ def main() -> None:
         raise SystemExit("bad magic was not rejected")
     except rp.Rejected as e:
         assert e.reason == 7, e.reason
+        assert (e.reason_name, e.field_name) == ("bad_magic", "header.magic"), e
+
+    # v2 fields are checked by the daemon and named: a route lane past the
+    # scene's lanes, a lane of width 0.
+    bad = dict(scene, route=[0, len(scene["lanes"])])
+    try:
+        client.plan(bad, 5.0)
+        raise SystemExit("route past the lanes was not rejected")
+    except rp.Rejected as e:
+        assert (e.reason, e.field_name, e.index) == (rp.Reason.BAD_REFERENCE, "route.lanes", 1), e
+    lanes = [dict(lane) for lane in scene["lanes"]]
+    lanes[1]["width"] = 0.0
+    try:
+        client.plan(dict(scene, lanes=lanes), 5.0)
+        raise SystemExit("zero lane width was not rejected")
+    except rp.Rejected as e:
+        assert (e.reason_name, e.field_name, e.index) == ("out_of_range", "lanes.width", 1), e
+
+    # Over capacity is caught locally (nothing sent).
+    edge = {"kind": "road_edge", "points": [[0.0, -5.0], [1.0, -5.0]]}
+    try:
+        client.plan(dict(scene, boundaries=[edge] * (rp.wire.MAX_BOUNDARIES + 1)), 5.0)
+        raise SystemExit("too many boundaries were accepted")
+    except rp.SceneError:
+        pass
 
     # Deadline in the past -> expired.
     loan = client.loan()
@@ -52,8 +79,11 @@ def main() -> None:
     except rp.Expired:
         pass
 
-    # Still serving; echo works.
-    assert client.plan(scene, 5.0)["status"] == "ok"
+    # Still serving; echo works. A summary without predictions.
+    plan = client.plan(scene, 5.0, predictions=False)
+    assert plan["status"] == "ok" and plan["predictions"] == [] and plan["waypoints"], plan
+    assert plan["lbp"]["stop_reason"] in rp.wire.STOP_REASON_NAMES.values(), plan
+    assert plan["timings_ns"]["total"] > 0 and "total" in plan["cost"], plan
     r = client.echo(5.0)
     assert r.response.status == rp.wire.STATUS_ECHO
     r.release()

@@ -33,6 +33,8 @@ def main() -> None:
     reply = pending.wait(30.0)
     assert reply.response.seq == pending.seq
     out = reply.to_dict()
+    out["summary"] = reply.summary()
+    assert out["cost"] == reply.cost() and out["lbp"] == reply.lbp()
     out["request_hex"] = request.hex()
     out["response_hex"] = reply.raw_bytes().hex()
     reply.release()

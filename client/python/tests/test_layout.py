@@ -11,7 +11,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from reactive_planner import wire  # noqa: E402
+from reactive_planner import codes, wire  # noqa: E402
 
 
 def check(layout: dict) -> list:
@@ -40,6 +40,27 @@ def check(layout: dict) -> list:
         mine = getattr(wire, name, None)
         if mine != value:
             problems.append(f"constant {name}: {mine!r} != {value!r}")
+    tables = {
+        "reasons": codes.REASON_NAMES,
+        "fields": codes.FIELD_NAMES,
+        "statuses": wire.STATUS_NAMES,
+        "modes": wire.MODE_NAMES,
+        "stop_reasons": wire.STOP_REASON_NAMES,
+        "degrade_reasons": wire.DEGRADE_REASON_NAMES,
+        "boundary_kinds": {c: n for n, c in wire.BOUNDARY_KIND_CODES.items()},
+        "classes": {c: n for n, c in wire.CLASS_CODES.items()},
+    }
+    for name, rust in layout["tables"].items():
+        if name == "timing":
+            if list(wire.TIMING_NAMES) != rust:
+                problems.append(f"table timing: {list(wire.TIMING_NAMES)} != {rust}")
+            continue
+        mine = {str(int(c)): n for c, n in tables[name].items()} if name in tables else None
+        if mine != rust:
+            problems.append(f"table {name}: {mine} != {rust}")
+    for r in codes.Reason:
+        if codes.reason_name(r) != r.name.lower():
+            problems.append(f"Reason.{r.name}: text name {codes.reason_name(r)}")
     if wire.SceneSnapshot.type_name() != layout["constants"]["SCENE_TYPE_NAME"]:
         problems.append("SceneSnapshot.type_name")
     if wire.PlanResponse.type_name() != layout["constants"]["PLAN_TYPE_NAME"]:

@@ -52,19 +52,18 @@ fn from_bytes<T: Copy>(bytes: &[u8], mut into: Box<T>) -> Box<T> {
     into
 }
 
-#[test]
-fn python_plan_equals_in_process_engine() {
-    init();
-    let Some(py) = python() else { return };
-    let d = DaemonProc::start(&unique_service("python"), &["--budget-ms", "60000"]);
-    let scene = workspace_root().join("tests/fixtures/merge.json");
+/// Plans `fixture` through the Python client and checks the daemon's plan
+/// against the in-process engine and the Python-written request against
+/// `Scene::write_snapshot`, field by field.
+fn python_round_trip(py: &PathBuf, service: &str, fixture: &str) {
+    let scene = workspace_root().join(fixture);
     let out = run_py(
-        &py,
+        py,
         "tests/roundtrip.py",
-        &["--service", &d.service, "--scene", scene.to_str().unwrap()],
+        &["--service", service, "--scene", scene.to_str().unwrap()],
     );
     let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
-    assert_eq!(v["status"], "ok");
+    assert_eq!(v["status"], "ok", "{fixture}");
     let snap = from_bytes(
         &hex_decode(v["request_hex"].as_str().unwrap()),
         SceneSnapshot::new_boxed(),
@@ -76,6 +75,17 @@ fn python_plan_equals_in_process_engine() {
     assert_eq!(resp.seq, snap.header.seq);
     let local = in_process(&snap);
     assert_same_plan(&resp, &local);
+    // The summary fields of the Python reply are the response's own.
+    assert_eq!(v["summary"]["chosen_index"], resp.chosen_index as u64);
+    assert_eq!(v["summary"]["lbp"]["iterations"], resp.lbp_iterations as u64);
+    assert_eq!(
+        v["summary"]["cost"]["total"].as_f64().unwrap() as f32,
+        resp.cost.total
+    );
+    assert_eq!(
+        v["summary"]["timings_ns"]["total"],
+        resp.stage_ns[rp_proto::timing::TOTAL]
+    );
     // The Python scene writer agrees with Scene::write_snapshot.
     let rust_scene = rp_proto::Scene::from_json(&std::fs::read_to_string(&scene).unwrap()).unwrap();
     let mut mine = SceneSnapshot::new_boxed();
@@ -84,11 +94,34 @@ fn python_plan_equals_in_process_engine() {
         .unwrap();
     mine.header.seq = snap.header.seq;
     mine.header.client_id = snap.header.client_id;
-    assert_eq!(mine.header, snap.header);
+    assert_eq!(mine.header, snap.header, "{fixture}");
     assert_eq!(mine.ego, snap.ego);
     assert_eq!(mine.actors(), snap.actors());
     assert_eq!(mine.goal, snap.goal);
     assert_eq!(mine.params, snap.params);
+    assert_eq!(mine.lanes(), snap.lanes());
+    let no = mine.header.num_obstacles as usize;
+    assert_eq!(mine.obstacles[..no], snap.obstacles[..no]);
+    assert_eq!(mine.boundaries(), snap.boundaries());
+    assert_eq!(mine.route, snap.route);
+    let nw = mine.prev_plan.num_waypoints as usize;
+    assert_eq!(
+        (mine.prev_plan.stamp_ns, mine.prev_plan.num_waypoints, mine.prev_plan._pad),
+        (snap.prev_plan.stamp_ns, snap.prev_plan.num_waypoints, snap.prev_plan._pad)
+    );
+    assert_eq!(mine.prev_plan.waypoints[..nw], snap.prev_plan.waypoints[..nw]);
+}
+
+#[test]
+fn python_plan_equals_in_process_engine() {
+    init();
+    let Some(py) = python() else { return };
+    let d = DaemonProc::start(&unique_service("python"), &["--budget-ms", "60000"]);
+    python_round_trip(&py, &d.service, "tests/fixtures/merge.json");
+    // Every v2 part: lane widths and links, boundaries, a route goal, a
+    // stamped previous plan, obstacles, parameter overrides.
+    python_round_trip(&py, &d.service, "tests/fixtures/merge_v2.json");
+    let scene = workspace_root().join("tests/fixtures/merge_v2.json");
     // Errors are typed in Python as well (rejected, expired, absent).
     let out = run_py(
         &py,
