@@ -77,7 +77,10 @@ fn python_round_trip(py: &PathBuf, service: &str, fixture: &str) {
     assert_same_plan(&resp, &local);
     // The summary fields of the Python reply are the response's own.
     assert_eq!(v["summary"]["chosen_index"], resp.chosen_index as u64);
-    assert_eq!(v["summary"]["lbp"]["iterations"], resp.lbp_iterations as u64);
+    assert_eq!(
+        v["summary"]["lbp"]["iterations"],
+        resp.lbp_iterations as u64
+    );
     assert_eq!(
         v["summary"]["cost"]["total"].as_f64().unwrap() as f32,
         resp.cost.total
@@ -106,10 +109,21 @@ fn python_round_trip(py: &PathBuf, service: &str, fixture: &str) {
     assert_eq!(mine.route, snap.route);
     let nw = mine.prev_plan.num_waypoints as usize;
     assert_eq!(
-        (mine.prev_plan.stamp_ns, mine.prev_plan.num_waypoints, mine.prev_plan._pad),
-        (snap.prev_plan.stamp_ns, snap.prev_plan.num_waypoints, snap.prev_plan._pad)
+        (
+            mine.prev_plan.stamp_ns,
+            mine.prev_plan.num_waypoints,
+            mine.prev_plan._pad
+        ),
+        (
+            snap.prev_plan.stamp_ns,
+            snap.prev_plan.num_waypoints,
+            snap.prev_plan._pad
+        )
     );
-    assert_eq!(mine.prev_plan.waypoints[..nw], snap.prev_plan.waypoints[..nw]);
+    assert_eq!(
+        mine.prev_plan.waypoints[..nw],
+        snap.prev_plan.waypoints[..nw]
+    );
 }
 
 #[test]
