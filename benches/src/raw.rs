@@ -13,7 +13,7 @@ use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, request_response};
 use iceoryx2_bb_posix::signal::SignalHandler;
-use rp_client::load::Template;
+use rp_load::Template;
 use rp_proto::{monotonic_ns, status, PlanResponse, SceneSnapshot};
 use std::time::Duration;
 

@@ -2,7 +2,7 @@
 //! floor in a column), the targets of the load issue evaluated from the
 //! rows, and an SVG plot of the latency distributions.
 
-use rp_client::load::{LatencyHist, RunStats};
+use rp_load::{LatencyHist, RunStats};
 use std::fmt::Write;
 use std::path::Path;
 

@@ -34,7 +34,6 @@
 
 mod client;
 mod error;
-pub mod load;
 
 /// The service names (defined in `rp-proto` with the wire types).
 pub use rp_proto::names;

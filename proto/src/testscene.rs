@@ -1,7 +1,7 @@
 //! Seeded test scenes: the highway bench scene of the engine issue.
 //!
 //! One generator shared by the benchmarks (`rp-bench`), the load client
-//! (`planner-load` in `rp-client`) and tests, so that "N = 32, K = 100"
+//! (`planner-load` in `rp-load`) and tests, so that "N = 32, K = 100"
 //! means the same scene everywhere. Lives here because every one of those
 //! crates already depends on `rp-proto` and none should depend on the
 //! others for a scene.

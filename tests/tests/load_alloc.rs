@@ -1,4 +1,4 @@
-//! The ping-pong hot loop of `planner-load` (`rp_client::load::ping_pong`)
+//! The ping-pong hot loop of `planner-load` (`rp_load::ping_pong`)
 //! allocates nothing per request in our code, against a real daemon
 //! process, in event and in spin mode. Measured as the difference between
 //! a run of 600 and one of 100 requests (the fixed cost is the histograms).
@@ -9,7 +9,7 @@
 //! side (see `server/tests/alloc.rs`). The bound is exactly that one, so
 //! any allocation the client or the load loop adds makes this fail.
 
-use rp_client::load::{ping_pong, Limits, RunConfig, Template};
+use rp_load::{ping_pong, Limits, RunConfig, Template};
 use rp_client::{ClientOptions, PlannerClient};
 use rp_proto::testscene::highway_scene;
 use rp_tests::{init, unique_service, DaemonProc};

@@ -14,7 +14,7 @@ use rp_bench::raw::RawClient;
 use rp_bench::report::{Measurements, PathKind, RateRow, Row};
 use rp_bench::uds::UdsClient;
 use rp_bench::{harness_scene, HARNESS_SCENES};
-use rp_client::load::{self, LatencyHist, Limits, RunConfig, Template};
+use rp_load::{self as load, LatencyHist, Limits, RunConfig, Template};
 use rp_client::ClientOptions;
 use rp_planner::{Engine, EngineConfig};
 use rp_proto::{monotonic_ns, PlanResponse, Scene, SceneSnapshot};

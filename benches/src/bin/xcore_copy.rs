@@ -15,7 +15,7 @@
 
 use rp_bench::procs::{available_cpus, pin_self};
 use rp_bench::{harness_scene, HARNESS_SCENES};
-use rp_client::load::Template;
+use rp_load::Template;
 use rp_proto::{copy_validated, monotonic_ns, validate, SceneSnapshot};
 use std::cell::UnsafeCell;
 use std::process::ExitCode;

@@ -9,7 +9,7 @@ fn planner_load(args: &[&str]) -> Value {
     let bin = target_profile_dir().join("planner-load");
     assert!(
         bin.exists(),
-        "{} not found: run `cargo build -p rp-client` (or `cargo test --workspace`)",
+        "{} not found: run `cargo build -p rp-load` (or `cargo test --workspace`)",
         bin.display()
     );
     let out = Command::new(&bin)

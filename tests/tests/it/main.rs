@@ -1,6 +1,7 @@
 //! Integration tests: each starts the real `plannerd` on its own service.
 
 mod common;
+mod crates;
 mod deadline;
 mod hostile;
 mod lifecycle;

@@ -1,5 +1,5 @@
 //! `planner-load`: load generator and latency benchmark client for
-//! `plannerd`. The logic lives in [`rp_client::load`]; this is the CLI.
+//! `plannerd`. The logic lives in [`rp_load`]; this is the CLI.
 //!
 //! ```text
 //! planner-load ping-pong --service rp/plan --echo --count 10000 --json
@@ -7,7 +7,7 @@
 //! ```
 
 use clap::{Args, Parser, Subcommand};
-use rp_client::load::{self, Limits, Report, RunConfig, Template};
+use rp_load::{self as load, Limits, Report, RunConfig, Template};
 use rp_client::{ClientOptions, ConnectError, PlannerClient};
 use rp_proto::testscene::{highway_scene, with_mode};
 use rp_proto::{Scene, MAX_ACTORS, MAX_SAMPLES};

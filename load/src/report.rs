@@ -1,6 +1,6 @@
 //! What a load run reports: a human table or one JSON object.
 
-use super::stats::{LatencyHist, Percentiles, RunStats};
+use crate::stats::{LatencyHist, Percentiles, RunStats};
 use serde_json::{json, Value};
 use std::fmt::Write;
 

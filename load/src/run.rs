@@ -5,10 +5,10 @@
 //! asks, and they only ever talk to a daemon on this host (iceoryx2 shared
 //! memory has no remote transport).
 
-use super::cpu::{own_cpu_ns, proc_cpu_ns};
-use super::scene::Template;
-use super::stats::RunStats;
-use crate::{ClientOptions, ConnectError, PlanError, PlannerClient};
+use crate::cpu::{own_cpu_ns, proc_cpu_ns};
+use crate::scene::Template;
+use crate::stats::RunStats;
+use rp_client::{ClientOptions, ConnectError, PlanError, PlannerClient};
 use rp_proto::monotonic_ns;
 use std::io::{IsTerminal, Write};
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -1,5 +1,6 @@
 //! The load generator behind `planner-load`, as a library so the latency
 //! harness in `rp-bench` measures the daemon with exactly the same loop.
+//! It drives `plannerd` through [`rp_client`] (the zero-copy loan path).
 //!
 //! * [`scene`]: a request template built once from a [`rp_proto::Scene`]
 //!   and copied into each loaned snapshot (no allocation per request).
