@@ -10,8 +10,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use rp_bench::harness_scene;
 use rp_bench::procs::{locate_bin, pinned_command, start_plannerd, ChildGuard};
 use rp_bench::raw::RawClient;
-use rp_load::Template;
 use rp_client::ClientOptions;
+use rp_load::Template;
 use rp_proto::monotonic_ns;
 use std::time::Duration;
 

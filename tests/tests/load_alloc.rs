@@ -9,8 +9,8 @@
 //! side (see `server/tests/alloc.rs`). The bound is exactly that one, so
 //! any allocation the client or the load loop adds makes this fail.
 
-use rp_load::{ping_pong, Limits, RunConfig, Template};
 use rp_client::{ClientOptions, PlannerClient};
+use rp_load::{ping_pong, Limits, RunConfig, Template};
 use rp_proto::testscene::highway_scene;
 use rp_tests::{init, unique_service, DaemonProc};
 use std::alloc::{GlobalAlloc, Layout, System};

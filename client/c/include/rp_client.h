@@ -16,6 +16,39 @@
 // Magic word of a response (`rp_proto::PLAN_MAGIC`, "RPPL" little endian).
 #define rp_PLAN_MAGIC 1280331858
 
+// Smallest K a request may ask for.
+#define rp_MIN_SAMPLES 3
+
+// Largest accepted |coordinate|, m.
+#define rp_MAX_COORD_M 10000.0
+
+// Largest accepted speed (and lane speed limit), m/s.
+#define rp_MAX_SPEED_MPS 100.0
+
+// Largest accepted |heading|, rad.
+#define rp_MAX_ABS_HEADING 100.0
+
+// Largest accepted agent box length, m.
+#define rp_MAX_AGENT_LENGTH_M 30.0
+
+// Largest accepted agent box width, m.
+#define rp_MAX_AGENT_WIDTH_M 10.0
+
+// Largest accepted obstacle length or width, m.
+#define rp_MAX_OBSTACLE_EXTENT_M 200.0
+
+// Largest accepted lane width, m.
+#define rp_MAX_LANE_WIDTH_M 20.0
+
+// Largest accepted lambda / weight override.
+#define rp_MAX_WEIGHT 10000.0
+
+// Lane width a scene file gets when it leaves it out, m.
+#define rp_DEFAULT_LANE_WIDTH_M 3.5
+
+// Oldest accepted previous plan, ns before the request's stamp.
+#define rp_MAX_PREV_PLAN_AGE_NS 10000000000
+
 // Request flag: answer without planning (echo).
 #define rp_FLAG_ECHO 1
 
@@ -743,13 +776,15 @@ rp_Error rp_scene_from_json_file(const char *path,
                                  uint64_t deadline_ns,
                                  struct rp_SceneSnapshot *out);
 
-// The message of the last failure on this thread ("" after a success);
-// valid until the next `rp_*` call on this thread.
+// The message of the last failed call on this thread ("" if none failed
+// yet; successful calls leave it); valid until the next failing `rp_*`
+// call on this thread.
 const char *rp_last_error_message(void);
 
-// The codes of the last rejection on this thread ([`Error::Rejected`] or
-// [`Error::InvalidScene`]): writes them to the non-NULL pointers and
-// returns true, or returns false if the last call was not rejected.
+// The codes of the last rejection on this thread: when the last failed
+// call failed with [`Error::Rejected`] or [`Error::InvalidScene`], writes
+// reason, field and index (`rp_reason_name`, `rp_field_name`) to the
+// non-NULL pointers and returns true; otherwise returns false.
 //
 // # Safety
 // Each pointer is NULL or writable.

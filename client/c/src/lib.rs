@@ -20,7 +20,7 @@
 //! ```
 //!
 //! Every fallible function returns an [`Error`] code and, on failure, leaves
-//! a message for [`rp_last_error_message`] (per thread). No function unwinds
+//! a message for [`rp_last_error_message`] (per thread, like `errno`). No function unwinds
 //! into C: a panic is caught and reported as [`Error::Panic`]. A client and
 //! its handles belong to one thread (the Rust client is not `Sync`).
 
@@ -139,25 +139,23 @@ thread_local! {
     static LAST_REJECTION: Cell<Option<(u16, u16, u16)>> = const { Cell::new(None) };
 }
 
+/// Records the thread's last failure (and forgets the last rejection).
 fn set_error(code: Error, msg: impl Into<String>) -> Error {
     let text = msg.into().replace('\0', "?");
     let c = CString::new(text).unwrap_or_default();
     LAST_ERROR.with(|e| *e.borrow_mut() = c);
+    LAST_REJECTION.with(|r| r.set(None));
     code
 }
 
-fn clear_error() {
-    LAST_ERROR.with(|e| *e.borrow_mut() = CString::default());
-    LAST_REJECTION.with(|r| r.set(None));
+fn set_rejection(reason: u16, field: u16, index: u16) {
+    LAST_REJECTION.with(|r| r.set(Some((reason, field, index))));
 }
 
-/// Runs `f`, catching panics; `Ok` clears the thread's last error.
+/// Runs `f`, catching panics. Successes leave the last failure's message.
 fn guard(f: impl FnOnce() -> Result<(), Error>) -> Error {
     match catch_unwind(AssertUnwindSafe(f)) {
-        Ok(Ok(())) => {
-            clear_error();
-            Error::Ok
-        }
+        Ok(Ok(())) => Error::Ok,
         Ok(Err(e)) => e,
         Err(_) => set_error(
             Error::Panic,
@@ -177,6 +175,7 @@ fn connect_error(service: &str, e: ConnectError) -> Error {
 }
 
 fn plan_error(e: PlanError) -> Error {
+    let mut rejection = None;
     let code = match e {
         PlanError::DaemonAbsent => Error::DaemonAbsent,
         PlanError::DaemonGone => Error::DaemonGone,
@@ -186,19 +185,23 @@ fn plan_error(e: PlanError) -> Error {
             field,
             index,
         } => {
-            LAST_REJECTION.with(|r| r.set(Some((reason, field, index))));
+            rejection = Some((reason, field, index));
             Error::Rejected
         }
         PlanError::Expired => Error::Expired,
         PlanError::Unavailable => Error::Unavailable,
         PlanError::InvalidScene(r) => {
-            LAST_REJECTION.with(|c| c.set(Some((r.reason, r.field, r.index))));
+            rejection = Some((r.reason, r.field, r.index));
             Error::InvalidScene
         }
         PlanError::Busy => Error::Busy,
         _ => Error::Ipc,
     };
-    set_error(code, e.to_string())
+    set_error(code, e.to_string());
+    if let Some((r, f, i)) = rejection {
+        set_rejection(r, f, i);
+    }
+    code
 }
 
 fn null_arg(what: &str) -> Error {
@@ -580,22 +583,25 @@ pub unsafe extern "C" fn rp_scene_from_json_file(
         scene
             .write_snapshot(stamp_ns, deadline_ns, out)
             .map_err(|r: Rejection| {
-                LAST_REJECTION.with(|c| c.set(Some((r.reason, r.field, r.index))));
-                set_error(Error::InvalidScene, format!("{path}: {r}"))
+                set_error(Error::InvalidScene, format!("{path}: {r}"));
+                set_rejection(r.reason, r.field, r.index);
+                Error::InvalidScene
             })
     })
 }
 
-/// The message of the last failure on this thread ("" after a success);
-/// valid until the next `rp_*` call on this thread.
+/// The message of the last failed call on this thread ("" if none failed
+/// yet; successful calls leave it); valid until the next failing `rp_*`
+/// call on this thread.
 #[no_mangle]
 pub extern "C" fn rp_last_error_message() -> *const c_char {
     LAST_ERROR.with(|e| e.borrow().as_ptr())
 }
 
-/// The codes of the last rejection on this thread ([`Error::Rejected`] or
-/// [`Error::InvalidScene`]): writes them to the non-NULL pointers and
-/// returns true, or returns false if the last call was not rejected.
+/// The codes of the last rejection on this thread: when the last failed
+/// call failed with [`Error::Rejected`] or [`Error::InvalidScene`], writes
+/// reason, field and index (`rp_reason_name`, `rp_field_name`) to the
+/// non-NULL pointers and returns true; otherwise returns false.
 ///
 /// # Safety
 /// Each pointer is NULL or writable.
@@ -721,6 +727,28 @@ pub mod consts {
     pub const SCENE_MAGIC: u32 = 0x5353_5052;
     /// Magic word of a response (`rp_proto::PLAN_MAGIC`, "RPPL" little endian).
     pub const PLAN_MAGIC: u32 = 0x4C50_5052;
+    /// Smallest K a request may ask for.
+    pub const MIN_SAMPLES: usize = 3;
+    /// Largest accepted |coordinate|, m.
+    pub const MAX_COORD_M: f32 = 10000.0;
+    /// Largest accepted speed (and lane speed limit), m/s.
+    pub const MAX_SPEED_MPS: f32 = 100.0;
+    /// Largest accepted |heading|, rad.
+    pub const MAX_ABS_HEADING: f32 = 100.0;
+    /// Largest accepted agent box length, m.
+    pub const MAX_AGENT_LENGTH_M: f32 = 30.0;
+    /// Largest accepted agent box width, m.
+    pub const MAX_AGENT_WIDTH_M: f32 = 10.0;
+    /// Largest accepted obstacle length or width, m.
+    pub const MAX_OBSTACLE_EXTENT_M: f32 = 200.0;
+    /// Largest accepted lane width, m.
+    pub const MAX_LANE_WIDTH_M: f32 = 20.0;
+    /// Largest accepted lambda / weight override.
+    pub const MAX_WEIGHT: f32 = 10000.0;
+    /// Lane width a scene file gets when it leaves it out, m.
+    pub const DEFAULT_LANE_WIDTH_M: f32 = 3.5;
+    /// Oldest accepted previous plan, ns before the request's stamp.
+    pub const MAX_PREV_PLAN_AGE_NS: u64 = 10_000_000_000;
     /// Request flag: answer without planning (echo).
     pub const FLAG_ECHO: u32 = 1;
     /// Override bit: use `params.mode` even when 0.
@@ -822,6 +850,15 @@ pub mod consts {
 
     // Each value is rp-proto's (cbindgen reads literals, not paths).
     const _: () = {
+        use rp_proto::validate as v;
+        assert!(MIN_SAMPLES == v::MIN_SAMPLES && MAX_PREV_PLAN_AGE_NS == v::MAX_PREV_PLAN_AGE_NS);
+        assert!(MAX_COORD_M == v::MAX_COORD_M && MAX_SPEED_MPS == v::MAX_SPEED_MPS);
+        assert!(MAX_ABS_HEADING == v::MAX_ABS_HEADING && MAX_WEIGHT == v::MAX_WEIGHT);
+        assert!(MAX_AGENT_LENGTH_M == v::MAX_AGENT_LENGTH_M);
+        assert!(MAX_AGENT_WIDTH_M == v::MAX_AGENT_WIDTH_M);
+        assert!(MAX_OBSTACLE_EXTENT_M == v::MAX_OBSTACLE_EXTENT_M);
+        assert!(MAX_LANE_WIDTH_M == v::MAX_LANE_WIDTH_M);
+        assert!(DEFAULT_LANE_WIDTH_M == rp_proto::DEFAULT_LANE_WIDTH_M);
         assert!(SCENE_MAGIC == rp_proto::SCENE_MAGIC);
         assert!(PLAN_MAGIC == rp_proto::PLAN_MAGIC);
         assert!(FLAG_ECHO == rp_proto::flags::ECHO);

@@ -7,8 +7,8 @@
 //! ```
 
 use clap::{Args, Parser, Subcommand};
-use rp_load::{self as load, Limits, Report, RunConfig, Template};
 use rp_client::{ClientOptions, ConnectError, PlannerClient};
+use rp_load::{self as load, Limits, Report, RunConfig, Template};
 use rp_proto::testscene::{highway_scene, with_mode};
 use rp_proto::{Scene, MAX_ACTORS, MAX_SAMPLES};
 use std::path::PathBuf;

@@ -1,5 +1,6 @@
 //! Integration tests: each starts the real `plannerd` on its own service.
 
+mod c_client;
 mod common;
 mod crates;
 mod deadline;

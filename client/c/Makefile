@@ -1,0 +1,32 @@
+# Builds the C and C++ examples against the Rust library (build it first:
+# `cargo build --release -p rp-client-c`). The C example links the static
+# library, the C++ example the shared one (rpath set), so both are exercised.
+#
+#   make -C client/c                 # -> client/c/build/plan_c, plan_cpp
+#   make -C client/c LIBDIR=/path    # another cargo target dir / profile
+LIBDIR ?= ../../target/release
+OUT ?= build
+CC ?= gcc
+CXX ?= g++
+CFLAGS ?= -O2 -std=c11 -Wall -Wextra -Werror
+CXXFLAGS ?= -O2 -std=c++17 -Wall -Wextra -Werror
+# System libraries the Rust static library needs
+# (`cargo rustc -p rp-client-c --lib -- --print native-static-libs`).
+STATIC_LIBS = -lgcc_s -lutil -lrt -lpthread -lm -ldl -lc
+
+all: $(OUT)/plan_c $(OUT)/plan_cpp
+
+$(OUT):
+	mkdir -p $(OUT)
+
+$(OUT)/plan_c: examples/plan.c include/rp_client.h $(LIBDIR)/librp_client_c.a | $(OUT)
+	$(CC) $(CFLAGS) -Iinclude $< $(LIBDIR)/librp_client_c.a $(STATIC_LIBS) -o $@
+
+$(OUT)/plan_cpp: examples/plan.cpp include/rp_client.h $(LIBDIR)/librp_client_c.so | $(OUT)
+	$(CXX) $(CXXFLAGS) -Iinclude $< -L$(abspath $(LIBDIR)) -lrp_client_c \
+		-Wl,-rpath,$(abspath $(LIBDIR)) -o $@
+
+clean:
+	rm -rf $(OUT)
+
+.PHONY: all clean
