@@ -144,3 +144,64 @@ fn python_plan_equals_in_process_engine() {
     );
     assert!(out.contains("errors ok"), "{out}");
 }
+
+/// The first ```python block of the package README.
+fn readme_example() -> String {
+    let readme = std::fs::read_to_string(py_dir().join("README.md")).unwrap();
+    let start = readme.find("```python\n").expect("a python block") + "```python\n".len();
+    let len = readme[start..].find("```").expect("closed block");
+    readme[start..start + len].to_string()
+}
+
+#[test]
+fn python_readme_example_runs_from_a_pip_install() {
+    init();
+    let Some(py) = python() else { return };
+    // `pip install ./client/python` into a fresh venv that sees the
+    // interpreter's site-packages (so its iceoryx2 already satisfies the
+    // dependency; pip fetches only the build backend, setuptools).
+    let dir = std::env::temp_dir().join(format!("rp-pip-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let venv = dir.join("venv");
+    let ok = |c: &mut Command| {
+        let o = c.output().expect("run");
+        assert!(
+            o.status.success(),
+            "{c:?}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    ok(Command::new(&py)
+        .args(["-m", "venv", "--system-site-packages"])
+        .arg(&venv));
+    let vpy = venv.join("bin/python");
+    ok(Command::new(&vpy)
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+        .arg(py_dir()));
+    // The package comes from the install, not from the source tree.
+    let where_ = ok(Command::new(&vpy)
+        .args(["-c", "import reactive_planner as rp; print(rp.__file__)"])
+        .current_dir(&dir)
+        .env_remove("PYTHONPATH"));
+    assert!(
+        where_.trim().starts_with(venv.to_str().unwrap()),
+        "imported from {where_}"
+    );
+
+    let d = DaemonProc::start(&unique_service("py-readme"), &[]);
+    let script = dir.join("plan.py");
+    std::fs::write(&script, readme_example()).unwrap();
+    let scene = workspace_root().join("examples/scenes/lane_merge.json");
+    let out = ok(Command::new(&vpy)
+        .arg(&script)
+        .arg(&scene)
+        .arg(&d.service)
+        .current_dir(&dir)
+        .env_remove("PYTHONPATH")
+        .env("IOX2_LOG_LEVEL", "Error"));
+    assert!(out.contains("status ok stage"), "{out}");
+    assert!(out.contains("zero copy: "), "{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
