@@ -287,9 +287,12 @@ fn map_scene_passes_and_round_trips() {
     assert!((back.prev_plan_t + 0.1).abs() < 1e-9);
 }
 
+/// A corruption of a valid snapshot and the (reason, field, index) it must get.
+type MapCase = (Box<dyn Fn(&mut SceneSnapshot)>, u16, u16, u16);
+
 #[test]
 fn bad_map_parts_name_their_field() {
-    let cases: Vec<(Box<dyn Fn(&mut SceneSnapshot)>, u16, u16, u16)> = vec![
+    let cases: Vec<MapCase> = vec![
         (
             Box::new(|s| s.lanes[0].successors[0] = 7),
             reason::BAD_REFERENCE,

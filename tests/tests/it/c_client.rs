@@ -227,3 +227,122 @@ fn c_and_cpp_examples_plan_lane_merge_through_a_real_daemon() {
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("daemon_absent"), "{stderr}");
 }
+
+/// The ABI's contract called from Rust, as C would: NULL arguments, an
+/// absent daemon, a rejection with its codes, the raw wait, and a client
+/// that refuses to be freed while a handle is alive.
+#[test]
+fn c_abi_reports_misuse_and_rejections_by_code() {
+    use rp_client_c::*;
+    use std::ffi::{CStr, CString};
+    use std::ptr::null_mut;
+    init();
+    let msg = || {
+        // SAFETY: the library returns a NUL-terminated thread-local string.
+        unsafe { CStr::from_ptr(rp_last_error_message()) }
+            .to_string_lossy()
+            .into_owned()
+    };
+    // SAFETY (whole test): every pointer passed is NULL where the contract
+    // allows it, or a live handle from the library, or a local.
+    unsafe {
+        let mut client: *mut Client = null_mut();
+        assert_eq!(
+            rp_client_connect(std::ptr::null(), std::ptr::null(), &mut client),
+            Error::InvalidArgument
+        );
+        assert!(msg().contains("service is NULL"), "{}", msg());
+        let absent = CString::new(unique_service("c-abi-absent")).unwrap();
+        assert_eq!(
+            rp_client_connect(absent.as_ptr(), std::ptr::null(), &mut client),
+            Error::DaemonAbsent
+        );
+        assert!(client.is_null());
+
+        let d = DaemonProc::start(&unique_service("c-abi"), &[]);
+        let service = CString::new(d.service.clone()).unwrap();
+        let mut opts = std::mem::zeroed::<ClientOptions>();
+        rp_client_options_default(&mut opts);
+        assert_eq!(opts.liveness_interval_ns, 50_000_000);
+        assert_eq!(
+            rp_client_connect(service.as_ptr(), &opts, &mut client),
+            Error::Ok
+        );
+        assert_eq!(rp_client_daemon_pid(client), d.pid() as u32);
+
+        // A NaN position: rejected with reason non_finite in ego.history.x[0].
+        let scene = CString::new(
+            workspace_root()
+                .join("examples/scenes/lane_merge.json")
+                .to_str()
+                .unwrap(),
+        )
+        .unwrap();
+        let send = |client: *mut Client, poison: bool| {
+            let mut loan: *mut Loan = null_mut();
+            assert_eq!(rp_client_loan(client, &mut loan), Error::Ok);
+            let now = rp_monotonic_ns();
+            let snap = rp_loan_snapshot(loan);
+            assert_eq!(
+                rp_scene_from_json_file(scene.as_ptr(), now, now + 5_000_000_000, snap),
+                Error::Ok
+            );
+            if poison {
+                (*snap).ego.history[0].x = f32::NAN;
+            }
+            let mut pending: *mut Pending = null_mut();
+            assert_eq!(rp_loan_send(loan, &mut pending), Error::Ok);
+            assert!(rp_pending_seq(pending) > 0);
+            pending
+        };
+        let mut reply: *mut Reply = null_mut();
+        assert_eq!(
+            rp_pending_wait(send(client, true), 5_000_000_000, &mut reply),
+            Error::Rejected
+        );
+        assert!(reply.is_null());
+        let (mut r, mut f, mut i) = (0u16, 0u16, 0u16);
+        assert!(rp_last_rejection(&mut r, &mut f, &mut i));
+        let name = |p: *const std::ffi::c_char| CStr::from_ptr(p).to_str().unwrap().to_string();
+        assert_eq!(
+            (name(rp_reason_name(r)), name(rp_field_name(f)), i),
+            ("non_finite".into(), "ego.history.x".into(), 0)
+        );
+        assert!(msg().contains("non_finite in ego.history.x"), "{}", msg());
+        // The raw wait hands the rejected response over instead.
+        assert_eq!(
+            rp_pending_wait_raw(send(client, true), 5_000_000_000, &mut reply),
+            Error::Ok
+        );
+        let resp = &*rp_reply_response(reply);
+        assert_eq!(resp.status, rp_proto::status::REJECTED);
+        assert_eq!(resp.reject_field, rp_proto::field::EGO_POSE_X);
+
+        // A live reply keeps the client: disconnect refuses, frees nothing.
+        assert_eq!(rp_client_disconnect(client), Error::Outstanding);
+        rp_reply_release(reply);
+        // A good request plans; its reply is read, then released.
+        assert_eq!(
+            rp_pending_wait(send(client, false), 5_000_000_000, &mut reply),
+            Error::Ok
+        );
+        let resp = &*rp_reply_response(reply);
+        assert_eq!(resp.status, rp_proto::status::OK);
+        assert!(resp.num_waypoints > 0);
+        rp_reply_release(reply);
+        // A discarded loan and an abandoned request are released too.
+        let mut loan: *mut Loan = null_mut();
+        assert_eq!(rp_client_loan(client, &mut loan), Error::Ok);
+        rp_loan_discard(loan);
+        rp_pending_discard(send(client, false));
+        // NULL handles are refused by name, not dereferenced.
+        assert_eq!(
+            rp_loan_send(null_mut(), &mut null_mut()),
+            Error::InvalidArgument
+        );
+        assert!(rp_loan_snapshot(null_mut()).is_null());
+        assert_eq!(rp_client_disconnect(client), Error::Ok);
+        assert_eq!(rp_client_disconnect(null_mut()), Error::Ok);
+        assert_eq!(name(rp_error_name(Error::Timeout)), "timeout");
+    }
+}

@@ -178,7 +178,13 @@ fn python_readme_example_runs_from_a_pip_install() {
         .arg(&venv));
     let vpy = venv.join("bin/python");
     ok(Command::new(&vpy)
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+        ])
         .arg(py_dir()));
     // The package comes from the install, not from the source tree.
     let where_ = ok(Command::new(&vpy)
