@@ -94,6 +94,29 @@ def main() -> None:
         raise SystemExit("connect to nothing succeeded")
     except rp.DaemonAbsent:
         pass
+    # A service of another wire version (v1 type names): Incompatible, which
+    # names the version this client speaks.
+    import ctypes
+
+    import iceoryx2 as iox2
+
+    def v1(name: str) -> type:
+        return type(name, (ctypes.Structure,), {
+            "_fields_": [("x", ctypes.c_uint64)],
+            "type_name": staticmethod(lambda: f"rp::{name}::v1"),
+        })
+
+    old_name = args.service + "/v1"
+    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+    old = (node.service_builder(iox2.ServiceName.new(old_name))
+           .request_response(v1("SceneSnapshot"), v1("PlanResponse")).create())
+    old_server = old.server_builder().create()
+    try:
+        rp.PlannerClient(old_name)
+        raise SystemExit("a v1 service was accepted")
+    except rp.Incompatible as e:
+        assert rp.wire.SCENE_TYPE_NAME in str(e), e
+    del old_server, old
     print("errors ok")
 
 
