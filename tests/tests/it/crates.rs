@@ -40,6 +40,14 @@ fn rp_client_pulls_neither_clap_nor_hdrhistogram() {
         }
         assert!(t.lines().any(|l| l.starts_with("iceoryx2 ")), "{t}");
     }
+    // The daemon's demo uses the client, not the load tool.
+    let t = tree("rp-server");
+    for banned in ["hdrhistogram ", "rp-load "] {
+        assert!(
+            !t.lines().any(|l| l.starts_with(banned)),
+            "rp-server: {banned}\n{t}"
+        );
+    }
     // The load tool itself still has them (the check is not vacuous).
     let t = tree("rp-load");
     assert!(t.lines().any(|l| l.starts_with("hdrhistogram ")), "{t}");
