@@ -211,3 +211,40 @@ fn python_readme_example_runs_from_a_pip_install() {
     assert!(out.contains("zero copy: "), "{out}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn python_scene_writer_matches_rust_on_every_scene() {
+    let Some(py) = python() else { return };
+    let mut files: Vec<PathBuf> = ["examples/scenes", "tests/fixtures"]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(workspace_root().join(d)).unwrap())
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 6, "{files:?}");
+    let (stamp, deadline) = (
+        rp_proto::FILE_STAMP_NS,
+        rp_proto::FILE_STAMP_NS + 100_000_000,
+    );
+    let mut args = vec![stamp.to_string(), deadline.to_string()];
+    args.extend(files.iter().map(|p| p.to_str().unwrap().to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = run_py(&py, "tests/write_scene.py", &args);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), files.len(), "{out}");
+    for (line, path) in lines.iter().zip(&files) {
+        let (p, hex) = line.split_once(' ').unwrap();
+        assert_eq!(p, path.to_str().unwrap());
+        let scene = rp_proto::Scene::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let mut mine = SceneSnapshot::new_boxed();
+        // Scenes the validation refuses (degenerate.json) are written all the same.
+        let _ = scene.write_snapshot(stamp, deadline, &mut mine);
+        let theirs = from_bytes(&hex_decode(hex), SceneSnapshot::new_boxed());
+        assert!(
+            *mine == *theirs,
+            "{}: the Python snapshot differs from Scene::write_snapshot",
+            path.display()
+        );
+    }
+}
