@@ -30,10 +30,15 @@ def main() -> None:
     except rp.DaemonAbsent:
         sys.exit(f"no plannerd serves {args.service!r}; start `plannerd serve --service {args.service}`")
     t0 = time.perf_counter()
-    plan = client.plan(scene, args.budget_ms / 1e3)
+    try:
+        plan = client.plan(scene, args.budget_ms / 1e3)
+    except rp.Rejected as e:
+        sys.exit(f"rejected: {e.reason_name} in {e.field_name}[{e.index}]")
     dt = time.perf_counter() - t0
     print(f"status {plan['status']}  stage {plan['stage']}  mode {plan['mode']}  "
-          f"stop {plan['stop_reason']}  round trip {dt * 1e6:.0f} us")
+          f"degrade {plan['degrade_reason']}  round trip {dt * 1e6:.0f} us")
+    print(f"cost {plan['cost']['total']:.3f}  lbp {plan['lbp']['iterations']} iterations "
+          f"({plan['lbp']['stop_reason']})  engine {plan['timings_ns']['total'] / 1e6:.2f} ms")
     for w in plan["waypoints"][4::5]:
         print(f"  t={w['t']:.1f}s  x={w['x']:.2f}  y={w['y']:.2f}  v={w['speed']:.2f}")
     for p in plan["predictions"]:
