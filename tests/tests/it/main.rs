@@ -1,6 +1,8 @@
 //! Integration tests: each starts the real `plannerd` on its own service.
 
+mod c_client;
 mod common;
+mod crates;
 mod deadline;
 mod hostile;
 mod lifecycle;

@@ -52,19 +52,18 @@ fn from_bytes<T: Copy>(bytes: &[u8], mut into: Box<T>) -> Box<T> {
     into
 }
 
-#[test]
-fn python_plan_equals_in_process_engine() {
-    init();
-    let Some(py) = python() else { return };
-    let d = DaemonProc::start(&unique_service("python"), &["--budget-ms", "60000"]);
-    let scene = workspace_root().join("tests/fixtures/merge.json");
+/// Plans `fixture` through the Python client and checks the daemon's plan
+/// against the in-process engine and the Python-written request against
+/// `Scene::write_snapshot`, field by field.
+fn python_round_trip(py: &PathBuf, service: &str, fixture: &str) {
+    let scene = workspace_root().join(fixture);
     let out = run_py(
-        &py,
+        py,
         "tests/roundtrip.py",
-        &["--service", &d.service, "--scene", scene.to_str().unwrap()],
+        &["--service", service, "--scene", scene.to_str().unwrap()],
     );
     let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
-    assert_eq!(v["status"], "ok");
+    assert_eq!(v["status"], "ok", "{fixture}");
     let snap = from_bytes(
         &hex_decode(v["request_hex"].as_str().unwrap()),
         SceneSnapshot::new_boxed(),
@@ -76,6 +75,20 @@ fn python_plan_equals_in_process_engine() {
     assert_eq!(resp.seq, snap.header.seq);
     let local = in_process(&snap);
     assert_same_plan(&resp, &local);
+    // The summary fields of the Python reply are the response's own.
+    assert_eq!(v["summary"]["chosen_index"], resp.chosen_index as u64);
+    assert_eq!(
+        v["summary"]["lbp"]["iterations"],
+        resp.lbp_iterations as u64
+    );
+    assert_eq!(
+        v["summary"]["cost"]["total"].as_f64().unwrap() as f32,
+        resp.cost.total
+    );
+    assert_eq!(
+        v["summary"]["timings_ns"]["total"],
+        resp.stage_ns[rp_proto::timing::TOTAL]
+    );
     // The Python scene writer agrees with Scene::write_snapshot.
     let rust_scene = rp_proto::Scene::from_json(&std::fs::read_to_string(&scene).unwrap()).unwrap();
     let mut mine = SceneSnapshot::new_boxed();
@@ -84,11 +97,45 @@ fn python_plan_equals_in_process_engine() {
         .unwrap();
     mine.header.seq = snap.header.seq;
     mine.header.client_id = snap.header.client_id;
-    assert_eq!(mine.header, snap.header);
+    assert_eq!(mine.header, snap.header, "{fixture}");
     assert_eq!(mine.ego, snap.ego);
     assert_eq!(mine.actors(), snap.actors());
     assert_eq!(mine.goal, snap.goal);
     assert_eq!(mine.params, snap.params);
+    assert_eq!(mine.lanes(), snap.lanes());
+    let no = mine.header.num_obstacles as usize;
+    assert_eq!(mine.obstacles[..no], snap.obstacles[..no]);
+    assert_eq!(mine.boundaries(), snap.boundaries());
+    assert_eq!(mine.route, snap.route);
+    let nw = mine.prev_plan.num_waypoints as usize;
+    assert_eq!(
+        (
+            mine.prev_plan.stamp_ns,
+            mine.prev_plan.num_waypoints,
+            mine.prev_plan._pad
+        ),
+        (
+            snap.prev_plan.stamp_ns,
+            snap.prev_plan.num_waypoints,
+            snap.prev_plan._pad
+        )
+    );
+    assert_eq!(
+        mine.prev_plan.waypoints[..nw],
+        snap.prev_plan.waypoints[..nw]
+    );
+}
+
+#[test]
+fn python_plan_equals_in_process_engine() {
+    init();
+    let Some(py) = python() else { return };
+    let d = DaemonProc::start(&unique_service("python"), &["--budget-ms", "60000"]);
+    python_round_trip(&py, &d.service, "tests/fixtures/merge.json");
+    // Every v2 part: lane widths and links, boundaries, a route goal, a
+    // stamped previous plan, obstacles, parameter overrides.
+    python_round_trip(&py, &d.service, "tests/fixtures/merge_v2.json");
+    let scene = workspace_root().join("tests/fixtures/merge_v2.json");
     // Errors are typed in Python as well (rejected, expired, absent).
     let out = run_py(
         &py,
@@ -96,4 +143,108 @@ fn python_plan_equals_in_process_engine() {
         &["--service", &d.service, "--scene", scene.to_str().unwrap()],
     );
     assert!(out.contains("errors ok"), "{out}");
+}
+
+/// The first ```python block of the package README.
+fn readme_example() -> String {
+    let readme = std::fs::read_to_string(py_dir().join("README.md")).unwrap();
+    let start = readme.find("```python\n").expect("a python block") + "```python\n".len();
+    let len = readme[start..].find("```").expect("closed block");
+    readme[start..start + len].to_string()
+}
+
+#[test]
+fn python_readme_example_runs_from_a_pip_install() {
+    init();
+    let Some(py) = python() else { return };
+    // `pip install ./client/python` into a fresh venv that sees the
+    // interpreter's site-packages (so its iceoryx2 already satisfies the
+    // dependency; pip fetches only the build backend, setuptools).
+    let dir = std::env::temp_dir().join(format!("rp-pip-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let venv = dir.join("venv");
+    let ok = |c: &mut Command| {
+        let o = c.output().expect("run");
+        assert!(
+            o.status.success(),
+            "{c:?}: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    ok(Command::new(&py)
+        .args(["-m", "venv", "--system-site-packages"])
+        .arg(&venv));
+    let vpy = venv.join("bin/python");
+    ok(Command::new(&vpy)
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+        ])
+        .arg(py_dir()));
+    // The package comes from the install, not from the source tree.
+    let where_ = ok(Command::new(&vpy)
+        .args(["-c", "import reactive_planner as rp; print(rp.__file__)"])
+        .current_dir(&dir)
+        .env_remove("PYTHONPATH"));
+    assert!(
+        where_.trim().starts_with(venv.to_str().unwrap()),
+        "imported from {where_}"
+    );
+
+    let d = DaemonProc::start(&unique_service("py-readme"), &[]);
+    let script = dir.join("plan.py");
+    std::fs::write(&script, readme_example()).unwrap();
+    let scene = workspace_root().join("examples/scenes/lane_merge.json");
+    let out = ok(Command::new(&vpy)
+        .arg(&script)
+        .arg(&scene)
+        .arg(&d.service)
+        .current_dir(&dir)
+        .env_remove("PYTHONPATH")
+        .env("IOX2_LOG_LEVEL", "Error"));
+    assert!(out.contains("status ok stage"), "{out}");
+    assert!(out.contains("zero copy: "), "{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn python_scene_writer_matches_rust_on_every_scene() {
+    let Some(py) = python() else { return };
+    let mut files: Vec<PathBuf> = ["examples/scenes", "tests/fixtures"]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(workspace_root().join(d)).unwrap())
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 6, "{files:?}");
+    let (stamp, deadline) = (
+        rp_proto::FILE_STAMP_NS,
+        rp_proto::FILE_STAMP_NS + 100_000_000,
+    );
+    let mut args = vec![stamp.to_string(), deadline.to_string()];
+    args.extend(files.iter().map(|p| p.to_str().unwrap().to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = run_py(&py, "tests/write_scene.py", &args);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), files.len(), "{out}");
+    for (line, path) in lines.iter().zip(&files) {
+        let (p, hex) = line.split_once(' ').unwrap();
+        assert_eq!(p, path.to_str().unwrap());
+        let scene = rp_proto::Scene::from_json(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let mut mine = SceneSnapshot::new_boxed();
+        // Scenes the validation refuses (degenerate.json) are written all the same.
+        let _ = scene.write_snapshot(stamp, deadline, &mut mine);
+        let theirs = from_bytes(&hex_decode(hex), SceneSnapshot::new_boxed());
+        assert!(
+            *mine == *theirs,
+            "{}: the Python snapshot differs from Scene::write_snapshot",
+            path.display()
+        );
+    }
 }
