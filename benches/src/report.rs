@@ -1,5 +1,5 @@
 //! The latency report: one markdown table (ratios to the raw iceoryx2
-//! floor in a column), the targets of the load issue evaluated from the
+//! floor in a column), the latency targets evaluated from the
 //! rows, and an SVG plot of the latency distributions.
 
 use rp_load::{LatencyHist, RunStats};
@@ -210,7 +210,7 @@ impl Measurements {
         o
     }
 
-    /// The issue's targets: (target, measured, met?). `None` = not measured.
+    /// The latency targets: (target, measured, met?). `None` = not measured.
     pub fn targets(&self) -> Vec<(String, String, Option<bool>)> {
         let mut out = Vec::new();
         let scenes: Vec<String> = {

@@ -1,4 +1,4 @@
-//! Seeded test scenes: the highway bench scene of the engine issue.
+//! Seeded test scenes: the highway bench scene used to measure the engine.
 //!
 //! One generator shared by the benchmarks (`rp-bench`), the load client
 //! (`planner-load` in `rp-load`) and tests, so that "N = 32, K = 100"
@@ -61,7 +61,7 @@ const BENCH_BRAKE: f32 = 3.0;
 /// Bumper-to-bumper gap (m) left after that braking.
 const BENCH_MIN_GAP: f32 = 2.0;
 
-/// The bench scene of the engine issue: `n` actors spread over four lanes
+/// The engine's bench scene: `n` actors spread over four lanes
 /// within ±60 m of the ego (±120 m for n > 32) at 15–30 m/s, the ego in
 /// lane 1 at 22 m/s with a lane goal, seeded. Each lane has its own speed
 /// (drawn in 15–30 m/s) and each actor its speed within ±2 m/s of it.
