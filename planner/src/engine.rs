@@ -34,30 +34,122 @@ thread_local! {
         RefCell::new(MapScratch::with_capacity(MAX_LANES * MAX_LANE_POINTS, MAX_OBSTACLES));
 }
 
+/// One stage-cost estimate: a running mean of measurements that relaxes
+/// back toward a slow baseline while the stage is not measured.
+///
+/// A single slow measurement (the process descheduled mid-stage) can raise
+/// the mean at most [`Estimate::MAX_GROWTH`]-fold; while the stage is then
+/// skipped, the excess over the baseline halves every
+/// [`Estimate::HALF_LIFE_NS`], so the stage is re-probed as soon as its
+/// relaxed estimate fits a deadline. The baseline follows the mean down at
+/// once and up by only [`Estimate::BASE_RISE`] of the gap per measurement:
+/// a host that really became slower raises it within tens of runs (and then
+/// stops re-probing a stage that cannot fit); a stall barely moves it.
+#[derive(Debug, Clone, Copy)]
+struct Estimate {
+    mean: f64,
+    base: f64,
+    /// When `mean` was last measured, ns (monotonic).
+    at_ns: u64,
+}
+
+impl Estimate {
+    /// Weight of a new measurement in the mean.
+    const ALPHA: f64 = 0.3;
+    /// Largest factor one measurement may multiply the mean by.
+    const MAX_GROWTH: f64 = 4.0;
+    /// Half-life of the mean's excess over the baseline, ns.
+    const HALF_LIFE_NS: f64 = 50e6;
+    /// Fraction of the gap the baseline rises per measurement.
+    const BASE_RISE: f64 = 0.02;
+
+    const fn new(v: f64) -> Estimate {
+        Estimate {
+            mean: v,
+            base: v,
+            at_ns: 0,
+        }
+    }
+
+    /// The estimate at time `now`.
+    fn at(&self, now: u64) -> f64 {
+        let excess = self.mean - self.base;
+        if excess <= 0.0 {
+            return self.mean;
+        }
+        let age = now.saturating_sub(self.at_ns) as f64;
+        self.base + excess * (-age / Self::HALF_LIFE_NS).exp2()
+    }
+
+    /// Folds in one measurement `x` taken at `now` (ignored unless finite
+    /// and > 0).
+    fn observe(&mut self, x: f64, now: u64) {
+        if !(x.is_finite() && x > 0.0) {
+            return;
+        }
+        let cur = self.at(now);
+        let x = x.min(cur * Self::MAX_GROWTH);
+        self.mean = (1.0 - Self::ALPHA) * cur + Self::ALPHA * x;
+        self.base = if self.mean < self.base {
+            self.mean
+        } else {
+            self.base + Self::BASE_RISE * (self.mean - self.base)
+        };
+        self.at_ns = now;
+    }
+}
+
 /// Running estimates of stage costs, used to decide what fits the deadline.
 #[derive(Debug, Clone, Copy)]
 struct CostModel {
     /// Stage 1 ns per (node · K · T).
-    stage1_per_unit: f64,
+    stage1_per_unit: Estimate,
     /// Actor–actor energies ns per candidate pair per K².
-    pair_per_unit: f64,
+    pair_per_unit: Estimate,
     /// Objective + output, ns.
-    finish_ns: f64,
+    finish_ns: Estimate,
+    /// Requests whose stage 1 was skipped because its estimate did not fit.
+    stage1_skips: u64,
+    /// Requests past stage 1 whose stage 2 was skipped for its estimate.
+    stage2_skips: u64,
 }
 
 impl Default for CostModel {
     fn default() -> Self {
         CostModel {
-            stage1_per_unit: 8.0,
-            pair_per_unit: 1.0,
-            finish_ns: 300_000.0,
+            stage1_per_unit: Estimate::new(8.0),
+            pair_per_unit: Estimate::new(1.0),
+            finish_ns: Estimate::new(300_000.0),
+            stage1_skips: 0,
+            stage2_skips: 0,
         }
     }
 }
 
-fn ema(old: &mut f64, new: f64) {
-    if new.is_finite() && new > 0.0 {
-        *old = 0.7 * *old + 0.3 * new;
+/// The engine's stage-cost estimates at one moment (`plannerd status`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CostEstimates {
+    /// Stage 1 cost, ns per (node · K · T), as used for the next decision.
+    pub stage1_unit_ns: f64,
+    /// Actor–actor energy cost, ns per candidate pair per K².
+    pub pair_unit_ns: f64,
+    /// Objective + output cost, ns.
+    pub finish_ns: f64,
+    /// Requests whose stage 1 was skipped because its estimate did not fit.
+    pub stage1_skips: u64,
+    /// Requests whose stage 2 was skipped because its estimate did not fit.
+    pub stage2_skips: u64,
+}
+
+impl CostModel {
+    fn snapshot(&self, now: u64) -> CostEstimates {
+        CostEstimates {
+            stage1_unit_ns: self.stage1_per_unit.at(now),
+            pair_unit_ns: self.pair_per_unit.at(now),
+            finish_ns: self.finish_ns.at(now),
+            stage1_skips: self.stage1_skips,
+            stage2_skips: self.stage2_skips,
+        }
     }
 }
 
@@ -201,6 +293,11 @@ impl Engine {
         })
     }
 
+    /// The stage-cost estimates the next request's stage decisions use.
+    pub fn cost_estimates(&self) -> CostEstimates {
+        self.costs.snapshot(now_ns())
+    }
+
     /// The configuration this engine was built with.
     pub fn config(&self) -> &EngineConfig {
         &self.config
@@ -316,30 +413,37 @@ impl Engine {
 
         // Stage 1, if its estimate fits.
         let units1 = (self.ws.nodes * k * t) as f64;
-        let est1 = ESTIMATE_SAFETY * (self.costs.stage1_per_unit * units1 + self.costs.finish_ns);
-        if (t0_end as f64 + est1) < deadline as f64 {
+        let est1 = ESTIMATE_SAFETY
+            * (self.costs.stage1_per_unit.at(t0_end) * units1 + self.costs.finish_ns.at(t0_end));
+        if (t0_end as f64 + est1) >= deadline as f64 {
+            self.costs.stage1_skips += 1;
+        } else {
             let s1 = now_ns();
             self.stage1(out);
             let s1_end = now_ns();
-            ema(
-                &mut self.costs.stage1_per_unit,
-                (s1_end - s1) as f64 / units1,
-            );
+            self.costs
+                .stage1_per_unit
+                .observe((s1_end - s1) as f64 / units1, s1_end);
             ans = self.objective_stage1();
             ans.stage = 1;
             // Stage 2.
             let n_actor_pairs =
                 self.ws.nodes.saturating_sub(1) * self.ws.nodes.saturating_sub(2) / 2;
             let pair_units = (n_actor_pairs * k * k) as f64;
-            let est_pairs =
-                ESTIMATE_SAFETY * (self.costs.pair_per_unit * pair_units + self.costs.finish_ns);
-            if (now_ns() as f64 + est_pairs) < deadline as f64 {
+            let now = now_ns();
+            let est_pairs = ESTIMATE_SAFETY
+                * (self.costs.pair_per_unit.at(now) * pair_units + self.costs.finish_ns.at(now));
+            if (now as f64 + est_pairs) >= deadline as f64 {
+                self.costs.stage2_skips += 1;
+            } else {
                 let p0 = now_ns();
                 self.actor_edges();
                 let p1 = now_ns();
                 out.stage_ns[timing::ACTOR_EDGES] = p1 - p0;
                 if pair_units > 0.0 {
-                    ema(&mut self.costs.pair_per_unit, (p1 - p0) as f64 / pair_units);
+                    self.costs
+                        .pair_per_unit
+                        .observe((p1 - p0) as f64 / pair_units, p1);
                 }
                 let res = self.run_lbp(deadline);
                 let p2 = now_ns();
@@ -362,9 +466,9 @@ impl Engine {
         out.stage_ns[timing::OUTPUT] = end - o0;
         out.stage_ns[timing::TOTAL] = end - t_start;
         if ans.stage >= 1 {
-            ema(
-                &mut self.costs.finish_ns,
+            self.costs.finish_ns.observe(
                 (out.stage_ns[timing::OBJECTIVE] + out.stage_ns[timing::OUTPUT]) as f64 * 1.5,
+                end,
             );
         }
     }
@@ -543,7 +647,8 @@ impl Engine {
             let mut last_iter = est_iter;
             for _ in 0..p.max_iters {
                 let now = now_ns() as f64;
-                if now + ESTIMATE_SAFETY * (last_iter + self.costs.finish_ns) > deadline as f64 {
+                let finish = self.costs.finish_ns.at(now as u64);
+                if now + ESTIMATE_SAFETY * (last_iter + finish) > deadline as f64 {
                     res.stop_reason = rp_proto::stop_reason::DEADLINE;
                     break;
                 }
@@ -1023,4 +1128,85 @@ fn plan_ok(ego: &sampler::NodeSamples<'_>, a: usize, p: &ModelParams) -> bool {
             && ego.accel[i] <= p.ego_accel[1].max(sampler::MAX_SAMPLE_ACCEL) + 1e-3
             && ego.curv[i].abs() <= p.kappa_max + 1e-5
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rp_proto::testscene::highway_scene;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn one_stall_is_bounded_and_relaxes() {
+        let mut e = Estimate::new(10.0);
+        for i in 0..20 {
+            e.observe(10.0, i * MS);
+        }
+        // A 60 ms stall in a stage that takes ~10 ns/unit.
+        e.observe(1e7, 20 * MS);
+        let right_after = e.at(20 * MS);
+        assert!(right_after <= 10.0 * (0.7 + 0.3 * Estimate::MAX_GROWTH) + 1e-9);
+        assert!(right_after > 15.0, "the stall still counts for a while");
+        // Unmeasured (the stage skipped), it relaxes to the baseline, which
+        // the stall moved by only BASE_RISE of the gap.
+        let later = e.at(20 * MS + 1000 * MS);
+        let base = 10.0 + Estimate::BASE_RISE * (right_after - 10.0);
+        assert!((later - base).abs() < 1e-3, "{later} vs {base}");
+    }
+
+    #[test]
+    fn a_real_slowdown_is_tracked_and_stops_probing() {
+        let mut e = Estimate::new(10.0);
+        let mut t = 0;
+        for _ in 0..200 {
+            t += MS;
+            e.observe(100.0, t);
+        }
+        assert!(e.at(t) > 90.0, "{}", e.at(t));
+        // Long unmeasured, it settles on a baseline that has followed.
+        assert!(e.at(t + 100_000 * MS) > 90.0, "{}", e.at(t + 100_000 * MS));
+        // And a faster host is believed at once.
+        e.observe(5.0, t + MS);
+        e.observe(5.0, t + 2 * MS);
+        assert!(e.at(t + 3 * MS) < 60.0);
+    }
+
+    #[test]
+    fn garbage_measurements_are_ignored() {
+        let mut e = Estimate::new(10.0);
+        for x in [f64::NAN, f64::INFINITY, -1.0, 0.0] {
+            e.observe(x, MS);
+        }
+        assert_eq!(e.at(MS), 10.0);
+    }
+
+    fn poison(engine: &mut Engine, at_ns: u64) {
+        for e in [
+            &mut engine.costs.stage1_per_unit,
+            &mut engine.costs.pair_per_unit,
+            &mut engine.costs.finish_ns,
+        ] {
+            e.mean = e.base * 1e6;
+            e.at_ns = at_ns;
+        }
+    }
+
+    #[test]
+    fn a_stale_inflated_estimate_no_longer_skips_stages() {
+        let scene = highway_scene(8, 1);
+        let mut engine = Engine::new(EngineConfig::default()).unwrap();
+        let budget = Some(1_000_000_000);
+        assert_eq!(engine.plan_scene(&scene, budget).unwrap().stage, 2);
+        // Just measured as huge: stage 1 and 2 are skipped...
+        poison(&mut engine, now_ns());
+        let p = engine.plan_scene(&scene, budget).unwrap();
+        assert_eq!(p.stage, 0);
+        assert_eq!(engine.cost_estimates().stage1_skips, 1);
+        // ...but an inflation measured 2 s ago has relaxed: full plan again.
+        poison(&mut engine, now_ns() - 2000 * MS);
+        assert_eq!(engine.plan_scene(&scene, budget).unwrap().stage, 2);
+        let c = engine.cost_estimates();
+        assert!(c.stage1_unit_ns < 1e3 && c.finish_ns < 1e8, "{c:?}");
+    }
 }

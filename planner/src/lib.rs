@@ -23,6 +23,6 @@ pub mod objective;
 pub mod params;
 pub mod sampler;
 
-pub use engine::Engine;
+pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;
 pub use params::{EngineConfig, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights};

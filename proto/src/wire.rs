@@ -659,14 +659,14 @@ pub fn boxed_zeroed<T: ZeroCopySend>() -> Box<T> {
 }
 
 /// iceoryx2 type name of [`DaemonStatus`].
-pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v1";
+pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v2";
 
 /// One sample of the daemon's status topic (`names::status`). Counters are
 /// totals since start; latency fields describe the requests answered in the
 /// last window (receive → send, ns).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize)]
-#[type_name("rp::DaemonStatus::v1")]
+#[type_name("rp::DaemonStatus::v2")]
 pub struct DaemonStatus {
     /// Process id of the daemon.
     pub pid: u32,
@@ -716,4 +716,54 @@ pub struct DaemonStatus {
     pub p99_ns: u64,
     /// Maximum, ns.
     pub max_ns: u64,
+    /// Engine estimate of stage 1, ns per (node · K · T), as the next
+    /// request's stage decision would use it.
+    pub est_stage1_unit_ns: f64,
+    /// Engine estimate of actor–actor energies, ns per pair per K².
+    pub est_pair_unit_ns: f64,
+    /// Engine estimate of objective + output, ns.
+    pub est_finish_ns: f64,
+    /// Requests whose stage 1 was skipped because its estimate did not fit.
+    pub stage1_skips: u64,
+    /// Requests whose stage 2 was skipped because its estimate did not fit.
+    pub stage2_skips: u64,
+}
+
+impl PlanResponse {
+    /// Zeroes the waypoints and predictions the counts in this response
+    /// cover, and the counts themselves. A responder reusing a buffer that
+    /// held another request's answer calls this before writing, so nothing
+    /// of that answer survives past the new counts: if every answer writes
+    /// only inside its own counts (the engine and `reset_for` do), every
+    /// byte beyond the counts is zero. Costs the previous answer's size
+    /// (counts clamped to capacity), not the buffer's.
+    pub fn clear_counted_entries(&mut self) {
+        let nw = (self.num_waypoints as usize).min(MAX_WAYPOINTS);
+        let np = (self.num_predictions as usize).min(MAX_ACTORS);
+        for w in &mut self.waypoints[..nw] {
+            *w = Waypoint::default();
+        }
+        for p in &mut self.predictions[..np] {
+            *p = ActorPrediction::zeroed();
+        }
+        self.num_waypoints = 0;
+        self.num_predictions = 0;
+    }
+
+    /// True when every waypoint and prediction beyond the counts is all
+    /// zero bytes (what [`PlanResponse::clear_counted_entries`] guarantees).
+    pub fn beyond_counts_is_zero(&self) -> bool {
+        fn zero<T>(s: &[T]) -> bool {
+            // SAFETY: a slice of plain-data wire values (no padding bytes:
+            // every wire type spells its padding out as fields) viewed as
+            // bytes, for reading only.
+            let b = unsafe {
+                core::slice::from_raw_parts(s.as_ptr() as *const u8, core::mem::size_of_val(s))
+            };
+            b.iter().all(|&x| x == 0)
+        }
+        let nw = (self.num_waypoints as usize).min(MAX_WAYPOINTS);
+        let np = (self.num_predictions as usize).min(MAX_ACTORS);
+        zero(&self.waypoints[nw..]) && zero(&self.predictions[np..])
+    }
 }

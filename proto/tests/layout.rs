@@ -31,7 +31,7 @@ fn sizes_and_alignments() {
     );
     assert_eq!(
         (size_of::<DaemonStatus>(), align_of::<DaemonStatus>()),
-        (152, 8)
+        (192, 8)
     );
 }
 
@@ -67,6 +67,8 @@ fn field_offsets() {
     assert_eq!(offset_of!(DaemonStatus, queue_len), 96);
     assert_eq!(offset_of!(DaemonStatus, window_ns), 104);
     assert_eq!(offset_of!(DaemonStatus, max_ns), 144);
+    assert_eq!(offset_of!(DaemonStatus, est_stage1_unit_ns), 152);
+    assert_eq!(offset_of!(DaemonStatus, stage2_skips), 184);
 }
 
 #[test]

@@ -632,7 +632,13 @@ impl Daemon {
     }
 
     fn publish_status(&mut self) {
-        let s = self.stats.close_window(self.queue.len(), self.queue.peak());
+        let mut s = self.stats.close_window(self.queue.len(), self.queue.peak());
+        let c = self.engine.cost_estimates();
+        s.est_stage1_unit_ns = c.stage1_unit_ns;
+        s.est_pair_unit_ns = c.pair_unit_ns;
+        s.est_finish_ns = c.finish_ns;
+        s.stage1_skips = c.stage1_skips;
+        s.stage2_skips = c.stage2_skips;
         if let Err(e) = self.status_pub.send_copy(s) {
             debug!(error = ?e, "status publish failed");
         }
@@ -678,6 +684,9 @@ fn respond_with(
     // numbers, valid for any bit pattern. `fill` writes the header and every
     // counted entry.
     let out = unsafe { uninit.payload_mut().assume_init_mut() };
+    // The chunk may have carried another client's answer: clear what its
+    // counts covered, so nothing of it survives past this answer's counts.
+    out.clear_counted_entries();
     fill(out);
     let send_ns = monotonic_ns();
     out.send_ns = send_ns;

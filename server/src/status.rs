@@ -149,7 +149,9 @@ pub fn render(s: &DaemonStatus) -> String {
         "plannerd pid {} up {:.1} s{}{}{}\n\
          received {}  served {}  echoed {}  rejected {}  expired {}  unavailable {}\n\
          degraded {}  dropped {}  send failures {}  queue {} (peak {})\n\
-         last window {:.2} s: {} answered, latency p50 {:.1} us  p90 {:.1} us  p99 {:.1} us  max {:.1} us",
+         last window {:.2} s: {} answered, latency p50 {:.1} us  p90 {:.1} us  p99 {:.1} us  max {:.1} us\n\
+         stage estimates: stage 1 {:.2} ns/unit  pairs {:.3} ns/unit  finish {:.1} us  \
+         skipped: stage 1 {}  stage 2 {}",
         s.pid,
         s.now_ns.saturating_sub(s.started_ns) as f64 / 1e9,
         if s.spin != 0 { "  [spin]" } else { "" },
@@ -172,6 +174,11 @@ pub fn render(s: &DaemonStatus) -> String {
         us(s.p90_ns),
         us(s.p99_ns),
         us(s.max_ns),
+        s.est_stage1_unit_ns,
+        s.est_pair_unit_ns,
+        s.est_finish_ns / 1e3,
+        s.stage1_skips,
+        s.stage2_skips,
     )
 }
 
