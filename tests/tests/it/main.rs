@@ -7,5 +7,6 @@ mod lifecycle;
 mod load;
 mod parallel;
 mod python;
+mod reliability;
 mod roundtrip;
 mod sim_ipc;

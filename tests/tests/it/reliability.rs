@@ -1,0 +1,147 @@
+//! Reliability: recovery after stalls (F1) and isolation of answers (F2).
+
+use rp_client::PlannerClient;
+use rp_proto::{monotonic_ns, status, Scene};
+use rp_tests::*;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Sends `scene` with a deadline of `budget` from now and waits for the raw
+/// answer.
+fn ask(client: &PlannerClient, scene: &Scene, budget: Duration) -> rp_proto::PlanResponse {
+    let mut loan = client.loan().unwrap();
+    let now = monotonic_ns();
+    scene
+        .write_snapshot(now, now + budget.as_nanos() as u64, &mut loan)
+        .unwrap();
+    *loan.send().unwrap().wait_raw(WATCHDOG).unwrap()
+}
+
+/// `plannerd status --json` of the daemon, parsed.
+fn status_json(service: &str) -> serde_json::Value {
+    let out = std::process::Command::new(plannerd_bin())
+        .args(["status", "--json", "--service", service])
+        .env("IOX2_LOG_LEVEL", "Error")
+        .output()
+        .expect("plannerd status");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("status JSON")
+}
+
+/// F1: a daemon stopped (SIGSTOP) and continued 50 times while a stream of
+/// small scenes keeps it busy measures some stages as taking the length of
+/// the stop. One second after the last stop, a larger scene with a
+/// generous deadline must again get the full (stage 2) plan.
+#[test]
+fn stalls_do_not_leave_the_daemon_degraded() {
+    init();
+    let d = DaemonProc::start(
+        &unique_service("stall"),
+        &["--budget-ms", "1000", "--status-period-ms", "50"],
+    );
+    let big = busy_scene(12);
+    let probe = PlannerClient::connect(&d.service).unwrap();
+    assert_eq!(ask(&probe, &big, Duration::from_secs(1)).stage, 2);
+
+    let stop = Arc::new(AtomicBool::new(false));
+    let stream = {
+        let (service, stop) = (d.service.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let c = PlannerClient::connect(&service).unwrap();
+            let small = busy_scene(3);
+            let mut n = 0u64;
+            while !stop.load(Ordering::Relaxed) {
+                let r = ask(&c, &small, Duration::from_millis(50));
+                assert_ne!(r.status, status::REJECTED);
+                n += 1;
+            }
+            n
+        })
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    for i in 0..50u64 {
+        d.signal(libc::SIGSTOP);
+        std::thread::sleep(Duration::from_millis(60));
+        d.signal(libc::SIGCONT);
+        std::thread::sleep(Duration::from_millis(10 + (i * 7) % 30));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let streamed = stream.join().unwrap();
+    assert!(
+        streamed > 30,
+        "the stream kept the daemon busy ({streamed})"
+    );
+
+    std::thread::sleep(Duration::from_secs(1));
+    let r = ask(&probe, &big, Duration::from_secs(1));
+    assert_eq!(r.status, status::OK);
+    assert_eq!(
+        r.stage,
+        2,
+        "still degraded 1 s after the stalls; status: {}",
+        status_json(&d.service)
+    );
+    // The estimates are visible in `plannerd status` and have relaxed.
+    std::thread::sleep(Duration::from_millis(120));
+    let s = status_json(&d.service);
+    for k in [
+        "est_stage1_unit_ns",
+        "est_pair_unit_ns",
+        "est_finish_ns",
+        "stage1_skips",
+        "stage2_skips",
+    ] {
+        assert!(s[k].is_number(), "status lacks {k}: {s}");
+    }
+    assert!(s["est_stage1_unit_ns"].as_f64().unwrap() > 0.0);
+}
+
+/// F2: answers that carry no plan (rejected, expired, echo) reuse chunks
+/// that held another client's full plan; past their counts they must be
+/// all zero, and so must a plan's unused entries.
+#[test]
+fn rejected_and_expired_answers_carry_no_other_clients_data() {
+    init();
+    let d = DaemonProc::start(&unique_service("isolation"), &[]);
+    let a = PlannerClient::connect(&d.service).unwrap();
+    let b = PlannerClient::connect(&d.service).unwrap();
+    let big = busy_scene(16);
+    let small = busy_scene(2);
+    for i in 0..50 {
+        let plan = ask(&a, &big, Duration::from_secs(5));
+        assert_eq!(plan.status, status::OK);
+        assert!(plan.num_predictions as usize == big.actors.len());
+        assert!(plan.beyond_counts_is_zero(), "plan {i}: unused entries");
+        // Fewer actors than the chunk's previous answer had.
+        let p2 = ask(&b, &small, Duration::from_secs(5));
+        assert_eq!(p2.status, status::OK);
+        assert!(p2.beyond_counts_is_zero(), "small plan {i} holds old data");
+        ask(&a, &big, Duration::from_secs(5));
+        let mut loan = b.loan().unwrap();
+        let now = monotonic_ns();
+        let (stamp, deadline) = match i % 3 {
+            1 => (now - 20_000_000, now - 10_000_000),
+            _ => (now, now + 5_000_000_000),
+        };
+        big.write_snapshot(stamp, deadline, &mut loan).unwrap();
+        match i % 3 {
+            0 => loan.header.num_actors = 200,
+            1 => {}
+            _ => loan.header.flags |= rp_proto::flags::ECHO,
+        }
+        let r = loan.send().unwrap().wait_raw(WATCHDOG).unwrap();
+        let want = [status::REJECTED, status::EXPIRED, status::ECHO][i % 3];
+        assert_eq!(r.status, want);
+        assert_eq!((r.num_waypoints, r.num_predictions), (0, 0));
+        assert!(
+            r.beyond_counts_is_zero(),
+            "answer {i} ({}) carries another request's plan",
+            status::name(r.status)
+        );
+    }
+}
