@@ -7,12 +7,14 @@ use iceoryx2::pending_response::PendingResponse;
 use iceoryx2::port::client::{Client, RequestSendError};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::LoanError;
+use iceoryx2::port::notifier::NotifierCreateError;
+use iceoryx2::port::{LoanError, ReceiveError};
 use iceoryx2::prelude::*;
 use iceoryx2::request_mut_uninit::RequestMutUninit;
 use iceoryx2::response::Response;
 use iceoryx2::service::builder::event::EventOpenError;
 use iceoryx2::service::builder::request_response::RequestResponseOpenError;
+use iceoryx2::service::port_factory::client::ClientCreateError;
 use iceoryx2::service::port_factory::{event, request_response};
 use rp_proto::{monotonic_ns, status, Plan, PlanResponse, Scene, SceneSnapshot};
 use std::cell::{Cell, RefCell};
@@ -117,7 +119,14 @@ impl PlannerClient {
             seq: Cell::new(0),
             mismatched: Cell::new(0),
         };
-        let conn = c.open_conn()?;
+        let conn = match c.open_conn() {
+            // Ports of dead processes count until cleaned up: clean, retry once.
+            Err(ConnectError::TooManyClients) => {
+                c.node.try_cleanup_dead_nodes();
+                c.open_conn()?
+            }
+            r => r?,
+        };
         *c.conn.borrow_mut() = Some(conn);
         Ok(c)
     }
@@ -141,9 +150,10 @@ impl PlannerClient {
             .map_err(|e| match e {
                 RequestResponseOpenError::DoesNotExist => ConnectError::DaemonAbsent,
                 RequestResponseOpenError::IncompatibleRequestOrResponseType
-                | RequestResponseOpenError::IncompatibleMessagingPattern => {
-                    ConnectError::Incompatible
-                }
+                | RequestResponseOpenError::IncompatibleMessagingPattern
+                | RequestResponseOpenError::IncompatibleAttributes
+                | RequestResponseOpenError::VersionMismatch => ConnectError::Incompatible,
+                RequestResponseOpenError::ExceedsMaxNumberOfNodes => ConnectError::TooManyClients,
                 _ => ConnectError::Resources,
             })?;
         if rr.dynamic_config().number_of_servers() == 0 {
@@ -160,14 +170,14 @@ impl PlannerClient {
                 EventOpenError::DoesNotExist => ConnectError::DaemonAbsent,
                 _ => ConnectError::Resources,
             })?;
-        let notifier = req_event
-            .notifier_builder()
-            .create()
-            .map_err(|_| ConnectError::Resources)?;
-        let client = rr
-            .client_builder()
-            .create()
-            .map_err(|_| ConnectError::Resources)?;
+        let notifier = req_event.notifier_builder().create().map_err(|e| match e {
+            NotifierCreateError::ExceedsMaxSupportedNotifiers => ConnectError::TooManyClients,
+            _ => ConnectError::Resources,
+        })?;
+        let client = rr.client_builder().create().map_err(|e| match e {
+            ClientCreateError::ExceedsMaxSupportedClients => ConnectError::TooManyClients,
+            _ => ConnectError::Resources,
+        })?;
         let port_id = client.id().value();
         let own_event = self
             .node
@@ -211,6 +221,7 @@ impl PlannerClient {
                 Ok(())
             }
             Err(ConnectError::DaemonAbsent) => Err(PlanError::DaemonAbsent),
+            Err(ConnectError::TooManyClients) => Err(PlanError::TooManyClients),
             Err(_) => Err(PlanError::Ipc),
         }
     }
@@ -487,6 +498,7 @@ impl<'c> PendingPlan<'c> {
                     c.mismatched.set(c.mismatched.get() + 1);
                 }
                 Ok(None) => return Ok(None),
+                Err(ReceiveError::ExceedsMaxBorrows) => return Err(PlanError::TooManyHeldReplies),
                 Err(_) => {
                     self.client.disconnect();
                     return Err(PlanError::Ipc);

@@ -14,9 +14,15 @@ pub enum ConnectError {
     /// A service of that name exists with other wire types or another
     /// messaging pattern (version mismatch between client and daemon).
     Incompatible,
-    /// iceoryx2 could not create the node, ports or event services (limits
-    /// such as `max_clients` reached, permissions, shared memory exhausted).
+    /// iceoryx2 could not create the node, ports or event services
+    /// (permissions, shared memory exhausted, ...).
     Resources,
+    /// The service admits no more clients: `max_clients` client ports (or
+    /// its node limit) are in use. Ports of dead processes are reclaimed
+    /// before this is reported; live ones are held by their processes.
+    /// Close a connection, raise the daemon's `max_clients`, or give the
+    /// peer its own service.
+    TooManyClients,
 }
 
 impl std::fmt::Display for ConnectError {
@@ -28,6 +34,9 @@ impl std::fmt::Display for ConnectError {
                 "service exists with incompatible wire types (version mismatch?)"
             }
             ConnectError::Resources => "iceoryx2 could not create the client ports",
+            ConnectError::TooManyClients => {
+                "the service admits no more clients (max_clients ports in use by live processes)"
+            }
         };
         f.write_str(s)
     }
@@ -70,6 +79,12 @@ pub enum PlanError {
     Busy,
     /// An unexpected iceoryx2 failure; the client reconnects on the next call.
     Ipc,
+    /// Reconnecting failed: the service admits no more clients (see
+    /// [`ConnectError::TooManyClients`]).
+    TooManyClients,
+    /// This client holds as many replies as iceoryx2 lets it borrow; drop
+    /// one before receiving another. The connection stays up.
+    TooManyHeldReplies,
 }
 
 impl PlanError {
@@ -105,6 +120,12 @@ impl std::fmt::Display for PlanError {
             PlanError::InvalidScene(r) => write!(f, "invalid scene: {r}"),
             PlanError::Busy => f.write_str("too many requests in flight on this client"),
             PlanError::Ipc => f.write_str("iceoryx2 failure"),
+            PlanError::TooManyClients => f.write_str(
+                "cannot reconnect: the service admits no more clients (max_clients ports in use)",
+            ),
+            PlanError::TooManyHeldReplies => {
+                f.write_str("too many replies held; drop one before receiving another")
+            }
         }
     }
 }

@@ -369,6 +369,67 @@ fn over(field: u16, n: usize, detail: &'static str) -> Rejection {
     Rejection::new(reason::OVER_CAPACITY, field, n, detail)
 }
 
+/// Oldest pose time a scene may hold, s before its stamp.
+pub const MAX_POSE_AGE_S: f64 = 1000.0;
+
+/// A pose time `t` (s relative to the stamp) must be finite and not older
+/// than [`MAX_POSE_AGE_S`]; a time after the stamp is left to `validate`.
+fn check_pose_time(t: f64, hist_field: u16, agent: usize, pose: usize) -> Result<(), Rejection> {
+    let (f, idx) = if hist_field == field::EGO_HISTORY_LEN {
+        (field::EGO_POSE_STAMP, pose)
+    } else {
+        (field::ACTOR_POSE_STAMP, agent * MAX_HISTORY + pose)
+    };
+    if !t.is_finite() {
+        return Err(Rejection::new(
+            reason::NON_FINITE,
+            f,
+            idx,
+            "pose time t must be a finite number of seconds",
+        ));
+    }
+    if t < -MAX_POSE_AGE_S {
+        return Err(Rejection::new(
+            reason::OUT_OF_RANGE,
+            f,
+            idx,
+            "pose time t must be at most 1000 s before the stamp (t >= -1000)",
+        ));
+    }
+    Ok(())
+}
+
+/// Largest scene JSON file [`Scene::read_json_file`] reads (a full scene
+/// with every capacity used is well under 1 MB of JSON).
+pub const MAX_SCENE_FILE_BYTES: u64 = 4 << 20;
+
+/// Why a scene file could not be read.
+#[derive(Debug)]
+pub enum SceneFileError {
+    /// The file could not be opened or read.
+    Io(std::io::Error),
+    /// The file is larger than [`MAX_SCENE_FILE_BYTES`] (not parsed).
+    TooLarge(u64),
+    /// The text is not a scene.
+    Json(serde_json::Error),
+}
+
+impl std::fmt::Display for SceneFileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SceneFileError::Io(e) => write!(f, "{e}"),
+            SceneFileError::TooLarge(n) => write!(
+                f,
+                "file is {n} bytes; a scene file may be at most {MAX_SCENE_FILE_BYTES} bytes \
+                 (at most 64 actors, 8 lanes, 16 obstacles)"
+            ),
+            SceneFileError::Json(e) => write!(f, "not a scene: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for SceneFileError {}
+
 fn agent_to_wire(
     a: &Agent,
     stamp_ns: u64,
@@ -385,7 +446,8 @@ fn agent_to_wire(
     out._pad = [0; 2];
     out.length = a.length;
     out.width = a.width;
-    for (dst, p) in out.history.iter_mut().zip(&a.history) {
+    for (k, (dst, p)) in out.history.iter_mut().zip(&a.history).enumerate() {
+        check_pose_time(p.t, hist_field, index, k)?;
         let rel = (p.t * 1e9).round();
         let stamp = if rel.is_finite() {
             (stamp_ns as i128 + rel as i128).clamp(0, u64::MAX as i128) as u64
@@ -430,6 +492,26 @@ impl Scene {
     /// Parses a scene from JSON text.
     pub fn from_json(text: &str) -> Result<Scene, serde_json::Error> {
         serde_json::from_str(text)
+    }
+
+    /// Reads and parses a scene JSON file, refusing files larger than
+    /// [`MAX_SCENE_FILE_BYTES`] before reading them.
+    pub fn read_json_file(path: &std::path::Path) -> Result<Scene, SceneFileError> {
+        use std::io::Read;
+        let f = std::fs::File::open(path).map_err(SceneFileError::Io)?;
+        let len = f.metadata().map_err(SceneFileError::Io)?.len();
+        if len > MAX_SCENE_FILE_BYTES {
+            return Err(SceneFileError::TooLarge(len));
+        }
+        // The size may change after the check (a pipe, a growing file).
+        let mut text = String::new();
+        f.take(MAX_SCENE_FILE_BYTES + 1)
+            .read_to_string(&mut text)
+            .map_err(SceneFileError::Io)?;
+        if text.len() as u64 > MAX_SCENE_FILE_BYTES {
+            return Err(SceneFileError::TooLarge(text.len() as u64));
+        }
+        Scene::from_json(&text).map_err(SceneFileError::Json)
     }
 
     /// Writes this scene into `out` stamped at `stamp_ns` with an absolute

@@ -57,6 +57,9 @@ pub mod reason {
     pub const TOO_FEW: u16 = 9;
     /// A known but not yet supported option (mode `exact`).
     pub const UNSUPPORTED: u16 = 10;
+    /// The stamp is far from the daemon's clock (more than 1 s ahead or
+    /// 10 s behind its CLOCK_MONOTONIC).
+    pub const STAMP_FAR_FROM_CLOCK: u16 = 11;
 
     /// Text name of a reason code.
     pub fn name(code: u16) -> &'static str {
@@ -72,6 +75,7 @@ pub mod reason {
             BAD_VERSION => "bad_version",
             TOO_FEW => "too_few",
             UNSUPPORTED => "unsupported",
+            STAMP_FAR_FROM_CLOCK => "stamp_far_from_clock",
             _ => "unknown",
         }
     }
@@ -171,6 +175,8 @@ pub mod field {
     pub const PREV_PLAN_NUM_WAYPOINTS: u16 = 70;
     /// `prev_plan.waypoints[i]`.
     pub const PREV_PLAN_WAYPOINT: u16 = 71;
+    /// `header.stamp_ns`.
+    pub const HEADER_STAMP: u16 = 80;
 
     /// Dotted path of a field code, for messages.
     pub fn name(code: u16) -> &'static str {
@@ -219,6 +225,7 @@ pub mod field {
             OBSTACLE_SIZE => "obstacles.size",
             PREV_PLAN_NUM_WAYPOINTS => "prev_plan.num_waypoints",
             PREV_PLAN_WAYPOINT => "prev_plan.waypoints",
+            HEADER_STAMP => "header.stamp_ns",
             _ => "unknown",
         }
     }

@@ -37,9 +37,10 @@ pub fn load_scene(path: Option<&Path>) -> Result<(Scene, String), String> {
         ],
     };
     for c in &candidates {
-        if let Ok(text) = std::fs::read_to_string(c) {
-            let s = Scene::from_json(&text).map_err(|e| format!("{}: {e}", c.display()))?;
-            return Ok((s, c.display().to_string()));
+        match Scene::read_json_file(c) {
+            Ok(s) => return Ok((s, c.display().to_string())),
+            Err(rp_proto::SceneFileError::Io(_)) => {}
+            Err(e) => return Err(format!("{}: {e}", c.display())),
         }
     }
     if path.is_some() {

@@ -14,5 +14,5 @@ pub mod service;
 pub mod status;
 
 pub use config::ServerConfig;
-pub use service::{Daemon, ServeError, StopHandle};
+pub use service::{Daemon, ServeError, ServeErrorKind, StopHandle};
 pub use status::DaemonStatus;

@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use rp_planner::Engine;
 use rp_proto::Scene;
-use rp_server::{status, Daemon, ServerConfig};
+use rp_server::{status, Daemon, ServeError, ServeErrorKind, ServerConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -154,8 +154,19 @@ fn runtime(e: anyhow::Error) -> Failure {
 
 fn serve(args: &ServeArgs) -> Result<(), Failure> {
     let cfg = args.config().map_err(usage)?;
-    let mut d = Daemon::new(cfg).map_err(|e| runtime(e.into()))?;
-    d.run().map_err(|e| runtime(e.into()))
+    let mut d = Daemon::new(cfg).map_err(serve_failure)?;
+    d.run().map_err(serve_failure)
+}
+
+/// Exit code by kind: configuration and service conflicts 2, a signal
+/// during start-up 0, anything else 1.
+fn serve_failure(e: ServeError) -> Failure {
+    let code = match e.kind {
+        ServeErrorKind::Config | ServeErrorKind::Conflict => 2,
+        ServeErrorKind::Interrupted => 0,
+        ServeErrorKind::Runtime => 1,
+    };
+    Failure(code, e.into())
 }
 
 fn status_cmd(service: &str, json: bool, timeout_ms: u64) -> Result<(), Failure> {
@@ -184,10 +195,7 @@ fn engine_and_scene(scene: &PathBuf, args: &ServeArgs) -> Result<(Engine, Scene)
     let cfg = args.config().map_err(usage)?;
     let ecfg = cfg.engine_config().map_err(|e| usage(e.into()))?;
     let engine = Engine::new(ecfg).map_err(|e| usage(e.into()))?;
-    let text = std::fs::read_to_string(scene)
-        .with_context(|| scene.display().to_string())
-        .map_err(usage)?;
-    let s = Scene::from_json(&text)
+    let s = Scene::read_json_file(scene)
         .with_context(|| scene.display().to_string())
         .map_err(usage)?;
     Ok((engine, s))

@@ -21,6 +21,8 @@ pub struct Slot<H> {
     pub deadline_ns: u64,
     /// What is needed to answer (the iceoryx2 active request).
     pub handle: Option<H>,
+    /// Key of the process that sent it (for the per-process queue share).
+    pub owner: u128,
 }
 
 /// EDF queue with a fixed number of slots.
@@ -44,6 +46,7 @@ impl<H> EdfQueue<H> {
                     validated_ns: 0,
                     deadline_ns: 0,
                     handle: None,
+                    owner: 0,
                 })
                 .collect(),
             free: (0..capacity).rev().collect(),

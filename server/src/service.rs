@@ -27,6 +27,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::builder::request_response::RequestResponseOpenOrCreateError;
 use iceoryx2::service::port_factory::server::ServerCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 use iceoryx2_bb_posix::signal::SignalHandler;
@@ -49,29 +52,112 @@ type RrServer = Server<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
 /// so stop requests and status periods are seen within ~30 µs).
 const SPIN_HOUSEKEEPING: u32 = 256;
 
+/// What kind of failure a [`ServeError`] is (decides `plannerd`'s exit code).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServeErrorKind {
+    /// The configuration cannot be used (exit code 2).
+    Config,
+    /// The service already exists with limits or types that this
+    /// configuration cannot open (a peer or another daemon created it);
+    /// serve another service name or stop the other process (exit code 2).
+    Conflict,
+    /// SIGINT/SIGTERM arrived during start-up; nothing was served (exit 0).
+    Interrupted,
+    /// Any other failure (iceoryx2, resources; exit code 1).
+    Runtime,
+}
+
 /// Why the daemon could not start or had to stop.
 #[derive(Debug)]
-pub struct ServeError(pub String);
+pub struct ServeError {
+    /// The kind of failure.
+    pub kind: ServeErrorKind,
+    /// What went wrong, for people.
+    pub message: String,
+}
+
+impl ServeError {
+    fn new(kind: ServeErrorKind, message: impl Into<String>) -> ServeError {
+        ServeError {
+            kind,
+            message: message.into(),
+        }
+    }
+}
 
 impl std::fmt::Display for ServeError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+        f.write_str(&self.message)
     }
 }
 
 impl std::error::Error for ServeError {}
 
 fn err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServeError + '_ {
-    move |e| ServeError(format!("{what}: {e:?}"))
+    move |e| ServeError::new(ServeErrorKind::Runtime, format!("{what}: {e:?}"))
 }
 
 fn sname(s: &str) -> Result<ServiceName, ServeError> {
-    ServiceName::new(s).map_err(|e| ServeError(format!("invalid service name {s:?}: {e:?}")))
+    ServiceName::new(s).map_err(|e| {
+        ServeError::new(
+            ServeErrorKind::Config,
+            format!("invalid service name {s:?}: {e:?}"),
+        )
+    })
+}
+
+fn interrupted() -> Result<(), ServeError> {
+    if SignalHandler::termination_requested() {
+        return Err(ServeError::new(
+            ServeErrorKind::Interrupted,
+            "stopped by a signal during start-up",
+        ));
+    }
+    Ok(())
+}
+
+/// Maps a failure to open an existing service whose limits or types differ
+/// from ours to a [`ServeErrorKind::Conflict`] naming both.
+fn conflict(
+    what: &str,
+    service: &str,
+    error: &dyn std::fmt::Debug,
+    existing: Option<String>,
+    ours: String,
+) -> ServeError {
+    let name = format!("{error:?}");
+    if !(name.starts_with("DoesNotSupport") || name.starts_with("Incompatible")) {
+        return ServeError::new(
+            ServeErrorKind::Runtime,
+            format!("cannot open the {what} service {service:?}: {name}"),
+        );
+    }
+    ServeError::new(
+        ServeErrorKind::Conflict,
+        format!(
+            "the {what} service {service:?} already exists with settings this daemon cannot use ({error:?}); \
+             it has {} but this configuration needs {ours}. Another process created it \
+             (a peer, or a plannerd with other limits): stop it, or serve another --service name",
+            existing.unwrap_or_else(|| "unknown settings".into())
+        ),
+    )
 }
 
 /// How long start-up waits for a dead daemon's resources to be removed
 /// (by this process or by another node that is already cleaning them).
 const CLEANUP_WAIT: Duration = Duration::from_secs(3);
+
+/// Start-up waits in steps this long, checking for SIGINT/SIGTERM between.
+const CLEANUP_STEP: Duration = Duration::from_millis(100);
+
+/// Requests stamped more than this after the daemon's clock are rejected
+/// (`reason::STAMP_FAR_FROM_CLOCK`): a stamp from the future is another
+/// clock or a forged one, and its plan would start in the future.
+pub const MAX_STAMP_AHEAD_NS: u64 = 1_000_000_000;
+
+/// Requests stamped more than this before the daemon's clock are rejected
+/// (`reason::STAMP_FAR_FROM_CLOCK`): their scene is too old to plan from.
+pub const MAX_STAMP_AGE_NS: u64 = 10_000_000_000;
 
 /// Creates the service's single server port. A slot still held by a dead
 /// daemon is freed by dead-node cleanup, which may be running in another
@@ -92,16 +178,38 @@ fn create_server(
             Err(ServerCreateError::ExceedsMaxSupportedServers)
                 if start.elapsed() < CLEANUP_WAIT =>
             {
-                node.blocking_cleanup_dead_nodes(CLEANUP_WAIT.saturating_sub(start.elapsed()));
+                interrupted()?;
+                node.blocking_cleanup_dead_nodes(CLEANUP_STEP);
                 std::thread::sleep(Duration::from_millis(10));
             }
             Err(e) => {
-                return Err(ServeError(format!(
+                return Err(ServeError::new(
+                    ServeErrorKind::Runtime,
+                    format!(
                 "cannot create the server port ({e:?}); is another plannerd serving {service:?}?"
-            )))
+            ),
+                ))
             }
         }
     }
+}
+
+/// The limits of an existing request-response service, for messages.
+fn describe_rr(node: &Node<ipc::Service>, service: &str) -> Option<String> {
+    let name = ServiceName::new(&names::request_response(service)).ok()?;
+    let rr = node
+        .service_builder(&name)
+        .request_response::<SceneSnapshot, PlanResponse>()
+        .open()
+        .ok()?;
+    let c = rr.static_config();
+    Some(format!(
+        "max_clients = {}, max_active_requests_per_client = {}, max_nodes = {}, max_servers = {}",
+        c.max_clients(),
+        c.max_active_requests_per_client(),
+        c.max_nodes(),
+        c.max_servers()
+    ))
 }
 
 /// Lets another thread stop a running daemon (used by `plannerd demo`).
@@ -171,6 +279,63 @@ impl ClientNotifiers {
     }
 }
 
+/// Per-process share of the EDF queue: requests of one process (all its
+/// client ports together) beyond `share` queued at once are answered
+/// `unavailable` at once, so no peer can occupy the whole queue.
+struct ProcessShare {
+    share: usize,
+    /// Client port id → owner key (pid of the port's node, or the port id
+    /// when unknown).
+    owner_of: HashMap<u128, u128>,
+    /// Owner key → requests queued now.
+    queued: HashMap<u128, usize>,
+    cap: usize,
+}
+
+impl ProcessShare {
+    fn owner(&mut self, client: UniqueClientId, rr: &RrFactory) -> u128 {
+        let key = client.value();
+        if let Some(&o) = self.owner_of.get(&key) {
+            return o;
+        }
+        if self.owner_of.len() + rr.static_config().max_clients() > self.cap {
+            self.owner_of.clear();
+        }
+        let map = &mut self.owner_of;
+        rr.dynamic_config().list_clients(|c| {
+            let owner = c
+                .node_id
+                .pid::<ipc::Service>()
+                .map(|p| p.value() as u128)
+                .unwrap_or(c.client_id.value());
+            map.insert(c.client_id.value(), owner);
+            CallbackProgression::Continue
+        });
+        *self.owner_of.entry(key).or_insert(key)
+    }
+
+    /// Takes a queue place for `owner`, or `false` when its share is used.
+    fn admit(&mut self, owner: u128) -> bool {
+        if self.queued.len() >= self.cap {
+            self.queued.retain(|_, n| *n > 0);
+        }
+        let n = self.queued.entry(owner).or_insert(0);
+        if *n >= self.share {
+            return false;
+        }
+        *n += 1;
+        true
+    }
+
+    fn leave(&mut self, owner: u128) {
+        if let Some(n) = self.queued.get_mut(&owner) {
+            *n = n.saturating_sub(1);
+        }
+    }
+}
+
+type RrFactory = request_response::PortFactory<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
+
 /// The running daemon.
 pub struct Daemon {
     cfg: ServerConfig,
@@ -178,6 +343,7 @@ pub struct Daemon {
     queue: EdfQueue<ActiveReq>,
     stats: Stats,
     notifiers: ClientNotifiers,
+    shares: ProcessShare,
     // Ports before their services, services before the node.
     status_pub: Publisher<ipc::Service, DaemonStatus, ()>,
     server: RrServer,
@@ -204,11 +370,16 @@ impl Daemon {
     /// Cleans up resources of dead nodes, creates (or reopens) the services
     /// and ports, and builds the engine.
     pub fn new(cfg: ServerConfig) -> Result<Daemon, ServeError> {
-        cfg.check().map_err(|e| ServeError(e.to_string()))?;
-        let engine_cfg = cfg.engine_config().map_err(|e| ServeError(e.to_string()))?;
-        let engine = Engine::new(engine_cfg).map_err(err("engine"))?;
         // Register iceoryx2's SIGINT/SIGTERM handler before anything can block.
         let _ = SignalHandler::termination_requested();
+        cfg.check()
+            .map_err(|e| ServeError::new(ServeErrorKind::Config, e.to_string()))?;
+        let engine_cfg = cfg
+            .engine_config()
+            .map_err(|e| ServeError::new(ServeErrorKind::Config, e.to_string()))?;
+        let engine = Engine::new(engine_cfg)
+            .map_err(|e| ServeError::new(ServeErrorKind::Config, format!("engine: {e}")))?;
+        interrupted()?;
 
         let node = NodeBuilder::new()
             .name(&"plannerd".try_into().map_err(err("node name"))?)
@@ -216,15 +387,25 @@ impl Daemon {
             .map_err(err("iceoryx2 node"))?;
         // Blocking: a dead daemon's resources may be being removed by another
         // process right now (every node cleans up), and its server port holds
-        // the service's only server slot until that finishes.
-        let cleaned = node.blocking_cleanup_dead_nodes(CLEANUP_WAIT);
-        if cleaned.cleanups > 0 || cleaned.failed_cleanups > 0 {
+        // the service's only server slot until that finishes. In steps, so
+        // SIGTERM is honoured.
+        let t0 = std::time::Instant::now();
+        let mut cleanups = 0;
+        let failed = loop {
+            interrupted()?;
+            let c = node.blocking_cleanup_dead_nodes(CLEANUP_STEP);
+            cleanups += c.cleanups;
+            if c.failed_cleanups == 0 || t0.elapsed() >= CLEANUP_WAIT {
+                break c.failed_cleanups;
+            }
+        };
+        if cleanups > 0 || failed > 0 {
             info!(
-                cleaned = cleaned.cleanups,
-                failed = cleaned.failed_cleanups,
-                "removed stale iceoryx2 resources of dead nodes"
+                cleaned = cleanups,
+                failed, "removed stale iceoryx2 resources of dead nodes"
             );
         }
+        interrupted()?;
 
         let clients = cfg.max_clients;
         let nodes = clients + 4;
@@ -239,7 +420,16 @@ impl Daemon {
             .max_listeners(2)
             .max_nodes(nodes)
             .open_or_create()
-            .map_err(err("request event service"))?;
+            .map_err(|e| match e {
+                EventOpenOrCreateError::EventOpenError(o) => conflict(
+                    "request event",
+                    &cfg.service,
+                    &o,
+                    None,
+                    format!("max_notifiers >= {}, max_nodes >= {nodes}", clients + 4),
+                ),
+                e => err("request event service")(e),
+            })?;
         let rr = node
             .service_builder(&sname(&names::request_response(&cfg.service))?)
             .request_response::<SceneSnapshot, PlanResponse>()
@@ -255,7 +445,21 @@ impl Daemon {
             .enable_safe_overflow_for_responses(true)
             .enable_safe_overflow_for_requests(true)
             .open_or_create()
-            .map_err(err("request-response service"))?;
+            .map_err(|e| match e {
+                RequestResponseOpenOrCreateError::RequestResponseOpenError(o) => conflict(
+                    "request-response",
+                    &cfg.service,
+                    &o,
+                    describe_rr(&node, &cfg.service),
+                    format!(
+                        "max_clients >= {clients}, max_active_requests_per_client >= {}, max_nodes >= {nodes}, safe overflow, types {} -> {}",
+                        cfg.max_requests_per_client,
+                        rp_proto::SCENE_TYPE_NAME,
+                        rp_proto::PLAN_TYPE_NAME,
+                    ),
+                ),
+                e => err("request-response service")(e),
+            })?;
         let server = create_server(&node, &rr, &cfg.service)?;
         let listener = req_event
             .listener_builder()
@@ -269,7 +473,16 @@ impl Daemon {
             .max_publishers(1)
             .max_subscribers(8)
             .open_or_create()
-            .map_err(err("status service"))?;
+            .map_err(|e| match e {
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(o) => conflict(
+                    "status",
+                    &cfg.service,
+                    &o,
+                    None,
+                    format!("type {} with 1 publisher", rp_proto::STATUS_TYPE_NAME),
+                ),
+                e => err("status service")(e),
+            })?;
         let status_pub = status_svc
             .publisher_builder()
             .create()
@@ -291,6 +504,12 @@ impl Daemon {
                 service: cfg.service.clone(),
                 cap: clients * 2,
                 map: HashMap::with_capacity(clients * 2 + 1),
+            },
+            shares: ProcessShare {
+                share: queue_share(&cfg),
+                owner_of: HashMap::with_capacity(clients * 4 + 1),
+                queued: HashMap::with_capacity(clients * 2 + 1),
+                cap: clients * 4,
             },
             status_pub,
             server,
@@ -333,7 +552,7 @@ impl Daemon {
         let listener = self
             .listener
             .take()
-            .ok_or_else(|| ServeError("daemon already ran".into()))?;
+            .ok_or_else(|| ServeError::new(ServeErrorKind::Runtime, "daemon already ran"))?;
         info!(
             service = %self.cfg.service,
             spin = self.cfg.spin,
@@ -357,7 +576,7 @@ impl Daemon {
         let mut polls = 0u32;
         loop {
             self.intake();
-            if let Some(i) = self.queue.pop() {
+            if let Some(i) = self.pop() {
                 self.answer_queued(i, u64::MAX);
                 self.check_stop();
                 if !self.shutdown {
@@ -426,7 +645,7 @@ impl Daemon {
         );
         loop {
             self.intake();
-            match self.queue.pop() {
+            match self.pop() {
                 Some(i) if monotonic_ns() < grace_end => self.answer_queued(i, grace_end),
                 Some(i) => {
                     let active = self.queue.slot_mut(i).handle.take();
@@ -443,6 +662,13 @@ impl Daemon {
         self.log_summary();
         // Leave no resources of clients that died while we served.
         self.node.try_cleanup_dead_nodes();
+    }
+
+    /// The earliest deadline out of the queue (its owner's share freed).
+    fn pop(&mut self) -> Option<usize> {
+        let i = self.queue.pop()?;
+        self.shares.leave(self.queue.slot(i).owner);
+        Some(i)
     }
 
     /// Receives everything available: copy once, validate, answer or queue.
@@ -474,6 +700,14 @@ impl Daemon {
             let header = slot.snap.header;
             let quick = match verdict {
                 Err(r) => Some(Quick::Rejected(r)),
+                Ok(()) if stamp_far_from(header.stamp_ns, validated_ns) => {
+                    Some(Quick::Rejected(rp_proto::Rejection::new(
+                        rp_proto::reason::STAMP_FAR_FROM_CLOCK,
+                        rp_proto::field::HEADER_STAMP,
+                        0,
+                        "stamp_ns must lie within 1 s after and 10 s before the daemon's CLOCK_MONOTONIC",
+                    )))
+                }
                 Ok(()) if self.cfg.echo || header.flags & flags::ECHO != 0 => Some(Quick::Echo),
                 Ok(()) if header.deadline_ns <= validated_ns => Some(Quick::Expired),
                 Ok(()) => None,
@@ -484,9 +718,17 @@ impl Daemon {
                     self.queue.release(i);
                 }
                 None => {
+                    let owner = self.shares.owner(active.origin(), &self._rr);
+                    if !self.shares.admit(owner) {
+                        // This process already holds its share of the queue.
+                        self.quick(&active, &header, recv_ns, Quick::Unavailable);
+                        self.queue.release(i);
+                        continue;
+                    }
                     let slot = self.queue.slot_mut(i);
                     slot.deadline_ns = header.deadline_ns;
                     slot.handle = Some(active);
+                    slot.owner = owner;
                     self.queue.push(i);
                 }
             }
@@ -660,6 +902,18 @@ impl Daemon {
             "summary"
         );
     }
+}
+
+/// Most requests one process may have queued at once:
+/// max(`max_requests_per_client`, `queue_depth` / 2).
+pub fn queue_share(cfg: &ServerConfig) -> usize {
+    cfg.max_requests_per_client.max(cfg.queue_depth / 2)
+}
+
+/// True when `stamp` is more than [`MAX_STAMP_AHEAD_NS`] after or
+/// [`MAX_STAMP_AGE_NS`] before `now`.
+pub fn stamp_far_from(stamp: u64, now: u64) -> bool {
+    stamp > now.saturating_add(MAX_STAMP_AHEAD_NS) || now > stamp.saturating_add(MAX_STAMP_AGE_NS)
 }
 
 /// Loans a response for `active`, lets `fill` write it in place, stamps

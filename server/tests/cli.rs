@@ -81,3 +81,89 @@ fn demo_plans_the_merge_scene() {
     assert!(text.contains("round trip"), "{text}");
     assert!(text.contains("predicted reactions"), "{text}");
 }
+
+/// Runs `plannerd serve` with `args` and returns its exit code and stderr.
+fn serve_exit(args: &[&str]) -> (Option<i32>, String) {
+    let out = plannerd()
+        .arg("serve")
+        .args(args)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Every configuration error exits 2 before anything is allocated or
+/// created, naming the key: the harmful values found by testing, a
+/// missing weights file and invalid service names.
+#[test]
+fn every_configuration_error_exits_2() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--queue-depth", "100000000000"], "queue_depth"),
+        (&["--max-clients", "100000000"], "max_clients"),
+        (&["--threads", "100000000"], "threads"),
+        (&["--threads", "1000"], "threads"),
+        (&["--margin-us", "1000000"], "margin_us"),
+        (
+            &["--status-period-ms", "9223372036854775807"],
+            "status_period_ms",
+        ),
+        (&["--budget-ms", "1e12"], "budget_ms"),
+        (&["--weights", "/nonexistent/weights.json"], "weights_file"),
+        (&["--service", ""], "service"),
+        (&["--service", &"x".repeat(300)], "service"),
+    ];
+    for (args, key) in cases {
+        let mut a = vec!["--service", "rp-cli-test/cfg"];
+        a.extend_from_slice(args);
+        let (code, err) = serve_exit(&a);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(err.contains(key), "{args:?}: {err:?} does not name {key}");
+    }
+    let dir = std::env::temp_dir().join(format!("rp-cli-cfg-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("bad.toml");
+    std::fs::write(&f, "shutdown_grace_ms = 100000000\n").unwrap();
+    let (code, err) = serve_exit(&["--config", f.to_str().unwrap()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("shutdown_grace_ms"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Scene files: size bounded before parsing, pose times out of range named.
+#[test]
+fn scene_file_problems_are_named() {
+    let dir = std::env::temp_dir().join(format!("rp-cli-scene-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let big = dir.join("big.json");
+    std::fs::write(&big, " ".repeat(5 << 20) + "{}").unwrap();
+    let out = plannerd()
+        .args(["plan", "--scene", big.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("at most 4194304 bytes"), "{err}");
+
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/src/demo_scene.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(demo).unwrap()).unwrap();
+    v["ego"]["history"][0]["t"] = serde_json::json!(-1e300);
+    let old = dir.join("old.json");
+    std::fs::write(&old, v.to_string()).unwrap();
+    let out = plannerd()
+        .args(["plan", "--scene", old.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("out_of_range") || err.contains("1000 s before the stamp"),
+        "{err}"
+    );
+    assert!(!err.contains("after the snapshot stamp"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -119,10 +119,8 @@ fn parse_duration(s: &str) -> Result<f64, String> {
 /// The scene to send and a description of where it came from.
 fn load_scene(c: &Common) -> Result<(Scene, String), String> {
     if let Some(path) = &c.scene {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("--scene {}: {e}", path.display()))?;
-        let scene = Scene::from_json(&text)
-            .map_err(|e| format!("--scene {}: not a scene: {e}", path.display()))?;
+        let scene =
+            Scene::read_json_file(path).map_err(|e| format!("--scene {}: {e}", path.display()))?;
         return Ok((scene, path.display().to_string()));
     }
     let n = c.actors.unwrap_or(8) as usize;

@@ -1,6 +1,8 @@
 //! A client process for the hostile-peer tests: `rp-test-peer inflight
 //! SERVICE` keeps requests in flight (and a loan and a response held) until
 //! it is killed; it prints `READY` once the first requests are out.
+//! `rp-test-peer hog SERVICE N` does the same over N client ports at once
+//! (one process trying to hold the whole queue).
 
 use rp_client::{PlanError, PlannerClient};
 use rp_proto::monotonic_ns;
@@ -10,8 +12,11 @@ use std::time::Duration;
 fn main() {
     rp_tests::init();
     let args: Vec<String> = std::env::args().collect();
+    if args.len() == 4 && args[1] == "hog" {
+        hog(&args[2], args[3].parse().expect("N"));
+    }
     if args.len() != 3 || args[1] != "inflight" {
-        eprintln!("usage: rp-test-peer inflight SERVICE");
+        eprintln!("usage: rp-test-peer inflight SERVICE | hog SERVICE N");
         std::process::exit(2);
     }
     let scene = rp_tests::busy_scene(24);
@@ -48,6 +53,40 @@ fn main() {
             if let Ok(r) = p.wait(Duration::from_secs(10)) {
                 replies.push(r);
             }
+        }
+    }
+}
+
+/// N client ports in one process, each keeping every request slot in
+/// flight with long deadlines, forever.
+fn hog(service: &str, n: usize) -> ! {
+    let scene = rp_tests::busy_scene(24);
+    let clients: Vec<PlannerClient> = (0..n)
+        .map(|_| PlannerClient::connect(service).expect("connect"))
+        .collect();
+    let mut ready = false;
+    loop {
+        let mut pendings = Vec::new();
+        for client in &clients {
+            loop {
+                let Ok(mut loan) = client.loan() else { break };
+                let now = monotonic_ns();
+                scene
+                    .write_snapshot(now, now + 10_000_000_000, &mut loan)
+                    .unwrap();
+                match loan.send() {
+                    Ok(p) => pendings.push(p),
+                    Err(_) => break,
+                }
+            }
+        }
+        if !ready {
+            println!("READY");
+            std::io::stdout().flush().unwrap();
+            ready = true;
+        }
+        for p in pendings {
+            let _ = p.wait_raw(Duration::from_secs(10));
         }
     }
 }
