@@ -19,13 +19,19 @@ from .client import (
     DaemonAbsent,
     DaemonGone,
     Expired,
+    Incompatible,
+    InvalidServiceName,
+    IpcError,
     Loan,
     PendingPlan,
     PlanError,
     PlannerClient,
     Rejected,
     Reply,
+    ResourcesError,
     Timeout,
+    TooManyClients,
+    TooManyHeldReplies,
     Unavailable,
     monotonic_ns,
 )
@@ -35,6 +41,8 @@ from .wire import PlanResponse, SceneSnapshot
 __all__ = [
     "Busy", "ConnectError", "DaemonAbsent", "DaemonGone", "Expired", "Loan", "PendingPlan",
     "PlanError", "PlannerClient", "Rejected", "Reply", "Timeout", "Unavailable", "monotonic_ns",
+    "Incompatible", "InvalidServiceName", "IpcError", "ResourcesError", "TooManyClients",
+    "TooManyHeldReplies",
     "SceneError", "write_snapshot", "PlanResponse", "SceneSnapshot", "names", "wire",
 ]
 

@@ -49,6 +49,55 @@ class Busy(PlanError):
     """Too many requests of this client in flight."""
 
 
+class InvalidServiceName(ConnectError):
+    """The service name is not a valid iceoryx2 service name."""
+
+
+class Incompatible(ConnectError):
+    """The service exists with other wire types, pattern or limits
+    (a version mismatch, or a peer created it with other settings)."""
+
+
+class TooManyClients(ConnectError, PlanError):
+    """The service admits no more clients: its ``max_clients`` ports (or
+    node limit) are held by live processes. Ports of dead processes are
+    reclaimed before this is raised."""
+
+
+class ResourcesError(ConnectError):
+    """iceoryx2 could not create the node, ports or event services
+    (permissions, shared memory exhausted, ...)."""
+
+
+class TooManyHeldReplies(PlanError):
+    """This client holds as many replies as iceoryx2 lets it borrow;
+    ``release()`` held replies before waiting for more. The connection
+    stays up."""
+
+
+class IpcError(PlanError):
+    """An unexpected iceoryx2 failure; the next call reconnects."""
+
+
+def _name(e: Exception) -> str:
+    """The iceoryx2 error variant name of an exception (its text)."""
+    return f"{e} {e.args!r}"
+
+
+def _connect_error(service: str, what: str, e: Exception) -> ConnectError:
+    """Maps an iceoryx2 exception raised while connecting to a typed error."""
+    n = _name(e)
+    if "DoesNotExist" in n:
+        return DaemonAbsent(service)
+    if "ExceedsMaxSupported" in n or "ExceedsMaxNumberOfNodes" in n:
+        return TooManyClients(f"{service}: {what}: {e}")
+    if "Incompatible" in n or "DoesNotSupport" in n or "VersionMismatch" in n:
+        return Incompatible(f"{service}: {what}: {e}")
+    if isinstance(e, iox2.SemanticStringError):
+        return InvalidServiceName(f"{service!r}: {e}")
+    return ResourcesError(f"{service}: {what}: {e}")
+
+
 def monotonic_ns() -> int:
     """CLOCK_MONOTONIC in ns (the daemon's time base)."""
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
@@ -152,50 +201,61 @@ class PlannerClient:
         self.spin = spin
         self.liveness_interval = liveness_interval
         self._client_id_opt = client_id
-        self._node = (
-            iox2.NodeBuilder.new()
-            .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
-            .create(iox2.ServiceType.Ipc)
-        )
+        try:
+            self._node = (
+                iox2.NodeBuilder.new()
+                .signal_handling_mode(iox2.SignalHandlingMode.Disabled)
+                .create(iox2.ServiceType.Ipc)
+            )
+        except Exception as e:
+            raise ResourcesError(f"iceoryx2 node: {e}") from e
         self._seq = 0
         self._conn = None
         self._connect()
 
     def _connect(self) -> None:
-        node = self._node
         try:
-            rr = (
-                node.service_builder(iox2.ServiceName.new(names.request_response(self.service)))
-                .request_response(wire.SceneSnapshot, wire.PlanResponse)
-                .open()
-            )
-        except iox2.RequestResponseOpenError as e:
-            if "DoesNotExist" in repr(e) or "DoesNotExist" in str(e):
-                raise DaemonAbsent(self.service) from e
-            raise ConnectError(f"{self.service}: {e}") from e
+            self._connect_raw()
+        except TooManyClients:
+            # Ports of dead processes count until cleaned up: clean, retry once.
+            self._node.try_cleanup_dead_nodes()
+            self._connect_raw()
+
+    def _connect_raw(self) -> None:
+        node = self._node
+        svc = self.service
+
+        def step(what, f):
+            try:
+                return f()
+            except ConnectError:
+                raise
+            except Exception as e:  # every iceoryx2 failure becomes typed
+                raise _connect_error(svc, what, e) from e
+
+        rr = step("request-response service", lambda: (
+            node.service_builder(iox2.ServiceName.new(names.request_response(svc)))
+            .request_response(wire.SceneSnapshot, wire.PlanResponse)
+            .open()
+        ))
         if rr.dynamic_config.number_of_servers == 0:
-            raise DaemonAbsent(self.service)
+            raise DaemonAbsent(svc)
         # Only opened: the daemon creates it before its server port, so it
         # missing means the daemon is gone or still starting.
-        try:
-            req_event = (
-                node.service_builder(iox2.ServiceName.new(names.request_event(self.service)))
-                .event()
-                .open()
-            )
-        except iox2.EventOpenError as e:
-            if "DoesNotExist" in repr(e) or "DoesNotExist" in str(e):
-                raise DaemonAbsent(self.service) from e
-            raise ConnectError(f"{self.service}: {e}") from e
-        notifier = req_event.notifier_builder().create()
-        client = rr.client_builder().create()
+        req_event = step("request event service", lambda: (
+            node.service_builder(iox2.ServiceName.new(names.request_event(svc)))
+            .event()
+            .open()
+        ))
+        notifier = step("request notifier", lambda: req_event.notifier_builder().create())
+        client = step("client port", lambda: rr.client_builder().create())
         port_id = client.id.value
-        own_event = (
-            node.service_builder(iox2.ServiceName.new(names.client_event(self.service, port_id)))
+        own_event = step("response event service", lambda: (
+            node.service_builder(iox2.ServiceName.new(names.client_event(svc, port_id)))
             .event()
             .create()
-        )
-        listener = own_event.listener_builder().create()
+        ))
+        listener = step("response listener", lambda: own_event.listener_builder().create())
         cid = self._client_id_opt if self._client_id_opt is not None else port_id & (2**64 - 1)
         self._conn = {
             "rr": rr,
@@ -212,6 +272,8 @@ class PlannerClient:
             self._node.try_cleanup_dead_nodes()
             try:
                 self._connect()
+            except (DaemonAbsent, TooManyClients):
+                raise
             except ConnectError as e:
                 raise DaemonAbsent(str(e)) from e
         if self._conn["rr"].dynamic_config.number_of_servers == 0:
@@ -240,7 +302,7 @@ class PlannerClient:
             if "ExceedsMaxActiveRequests" in str(e) or "ExceedsMaxActiveRequests" in repr(e):
                 raise Busy(str(e)) from e
             self._conn = None
-            raise PlanError(str(e)) from e
+            raise IpcError(str(e)) from e
         if pending.number_of_server_connections == 0:
             self._conn = None
             raise DaemonAbsent(self.service)
@@ -259,7 +321,13 @@ class PlannerClient:
     def _take_ours(p: PendingPlan):
         """The response to ``p`` if one has arrived (others are dropped)."""
         while True:
-            resp = p._pending.receive()
+            try:
+                resp = p._pending.receive()
+            except iox2.ReceiveError as e:
+                if "ExceedsMaxBorrows" in _name(e):
+                    raise TooManyHeldReplies(str(e)) from e
+                p._client._conn = None
+                raise IpcError(str(e)) from e
             if resp is None:
                 return None
             r = resp.payload().contents

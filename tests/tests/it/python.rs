@@ -97,3 +97,13 @@ fn python_plan_equals_in_process_engine() {
     );
     assert!(out.contains("errors ok"), "{out}");
 }
+
+/// F4: every iceoryx2 limit the Python client meets is a typed error.
+#[test]
+fn python_limits_are_typed_errors() {
+    init();
+    let Some(py) = python() else { return };
+    let d = DaemonProc::start(&unique_service("pylimits"), &["--max-clients", "2"]);
+    let out = run_py(&py, "tests/limits.py", &["--service", &d.service]);
+    assert!(out.contains("limits ok"), "{out}");
+}
