@@ -17,7 +17,10 @@ pub mod validate;
 pub mod wire;
 
 pub use scene::*;
-pub use validate::{copy_validated, field, reason, validate, validate_detailed, Rejection};
+pub use validate::{
+    check_stamp_near, copy_validated, field, reason, validate, validate_detailed, Rejection,
+    MAX_STAMP_AGE_NS, MAX_STAMP_AHEAD_NS,
+};
 pub use wire::*;
 
 /// CLOCK_MONOTONIC now, in nanoseconds (the time base of stamps and deadlines).

@@ -948,3 +948,29 @@ pub fn validate_detailed(s: &SceneSnapshot) -> Check {
     }
     prev_plan_ok(&s.prev_plan)
 }
+
+/// Requests stamped more than this after the daemon's clock are rejected
+/// ([`reason::STAMP_FAR_FROM_CLOCK`]): a stamp from the future is another
+/// clock or a forged one, and its plan would start in the future.
+pub const MAX_STAMP_AHEAD_NS: u64 = 1_000_000_000;
+
+/// Requests stamped more than this before the daemon's clock are rejected
+/// ([`reason::STAMP_FAR_FROM_CLOCK`]): their scene is too old to plan from.
+pub const MAX_STAMP_AGE_NS: u64 = 10_000_000_000;
+
+/// Checks a stamp against the receiver's clock `now` (both
+/// CLOCK_MONOTONIC ns): more than [`MAX_STAMP_AHEAD_NS`] ahead or
+/// [`MAX_STAMP_AGE_NS`] behind is rejected with its own reason.
+pub fn check_stamp_near(stamp_ns: u64, now_ns: u64) -> Check {
+    if stamp_ns > now_ns.saturating_add(MAX_STAMP_AHEAD_NS)
+        || now_ns > stamp_ns.saturating_add(MAX_STAMP_AGE_NS)
+    {
+        return Err(Rejection::new(
+            reason::STAMP_FAR_FROM_CLOCK,
+            field::HEADER_STAMP,
+            0,
+            "stamp_ns must lie within 1 s after and 10 s before the receiver's CLOCK_MONOTONIC",
+        ));
+    }
+    Ok(())
+}

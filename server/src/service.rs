@@ -150,14 +150,6 @@ const CLEANUP_WAIT: Duration = Duration::from_secs(3);
 /// Start-up waits in steps this long, checking for SIGINT/SIGTERM between.
 const CLEANUP_STEP: Duration = Duration::from_millis(100);
 
-/// Requests stamped more than this after the daemon's clock are rejected
-/// (`reason::STAMP_FAR_FROM_CLOCK`): a stamp from the future is another
-/// clock or a forged one, and its plan would start in the future.
-pub const MAX_STAMP_AHEAD_NS: u64 = 1_000_000_000;
-
-/// Requests stamped more than this before the daemon's clock are rejected
-/// (`reason::STAMP_FAR_FROM_CLOCK`): their scene is too old to plan from.
-pub const MAX_STAMP_AGE_NS: u64 = 10_000_000_000;
 
 /// Creates the service's single server port. A slot still held by a dead
 /// daemon is freed by dead-node cleanup, which may be running in another
@@ -700,17 +692,12 @@ impl Daemon {
             let header = slot.snap.header;
             let quick = match verdict {
                 Err(r) => Some(Quick::Rejected(r)),
-                Ok(()) if stamp_far_from(header.stamp_ns, validated_ns) => {
-                    Some(Quick::Rejected(rp_proto::Rejection::new(
-                        rp_proto::reason::STAMP_FAR_FROM_CLOCK,
-                        rp_proto::field::HEADER_STAMP,
-                        0,
-                        "stamp_ns must lie within 1 s after and 10 s before the daemon's CLOCK_MONOTONIC",
-                    )))
-                }
-                Ok(()) if self.cfg.echo || header.flags & flags::ECHO != 0 => Some(Quick::Echo),
-                Ok(()) if header.deadline_ns <= validated_ns => Some(Quick::Expired),
-                Ok(()) => None,
+                Ok(()) => match rp_proto::check_stamp_near(header.stamp_ns, validated_ns) {
+                    Err(r) => Some(Quick::Rejected(r)),
+                    Ok(()) if self.cfg.echo || header.flags & flags::ECHO != 0 => Some(Quick::Echo),
+                    Ok(()) if header.deadline_ns <= validated_ns => Some(Quick::Expired),
+                    Ok(()) => None,
+                },
             };
             match quick {
                 Some(q) => {
@@ -908,12 +895,6 @@ impl Daemon {
 /// max(`max_requests_per_client`, `queue_depth` / 2).
 pub fn queue_share(cfg: &ServerConfig) -> usize {
     cfg.max_requests_per_client.max(cfg.queue_depth / 2)
-}
-
-/// True when `stamp` is more than [`MAX_STAMP_AHEAD_NS`] after or
-/// [`MAX_STAMP_AGE_NS`] before `now`.
-pub fn stamp_far_from(stamp: u64, now: u64) -> bool {
-    stamp > now.saturating_add(MAX_STAMP_AHEAD_NS) || now > stamp.saturating_add(MAX_STAMP_AGE_NS)
 }
 
 /// Loans a response for `active`, lets `fill` write it in place, stamps

@@ -6,6 +6,7 @@
 //! `rp-server` has integration tests of its own. Children are always killed
 //! *and* waited for.
 
+pub mod fuzz;
 pub mod layout;
 
 use rp_client::{PlanError, PlannerClient};
