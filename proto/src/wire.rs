@@ -760,7 +760,9 @@ impl PlanResponse {
             let b = unsafe {
                 core::slice::from_raw_parts(s.as_ptr() as *const u8, core::mem::size_of_val(s))
             };
-            b.iter().all(|&x| x == 0)
+            // OR of every byte: branch-free, so it vectorises (and costs
+            // fuzzers no coverage callback per byte).
+            b.iter().fold(0u8, |a, &x| a | x) == 0
         }
         let nw = (self.num_waypoints as usize).min(MAX_WAYPOINTS);
         let np = (self.num_predictions as usize).min(MAX_ACTORS);

@@ -191,7 +191,7 @@ fn demo(scene: Option<&PathBuf>, budget_ms: f64, args: &ServeArgs) -> Result<(),
     out(rp_server::demo::render(&r).trim_end())
 }
 
-fn engine_and_scene(scene: &PathBuf, args: &ServeArgs) -> Result<(Engine, Scene), Failure> {
+fn engine_and_scene(scene: &std::path::Path, args: &ServeArgs) -> Result<(Engine, Scene), Failure> {
     let cfg = args.config().map_err(usage)?;
     let ecfg = cfg.engine_config().map_err(|e| usage(e.into()))?;
     let engine = Engine::new(ecfg).map_err(|e| usage(e.into()))?;
@@ -201,7 +201,7 @@ fn engine_and_scene(scene: &PathBuf, args: &ServeArgs) -> Result<(Engine, Scene)
     Ok((engine, s))
 }
 
-fn plan(scene: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
+fn plan(scene: &std::path::Path, args: &ServeArgs) -> Result<(), Failure> {
     let (mut engine, s) = engine_and_scene(scene, args)?;
     let p = engine
         .plan_scene(&s, None)
@@ -209,7 +209,7 @@ fn plan(scene: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
     out(&serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?)
 }
 
-fn explain(scene: &PathBuf, dump: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
+fn explain(scene: &std::path::Path, dump: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
     let (mut engine, s) = engine_and_scene(scene, args)?;
     let (p, x) = engine
         .explain(&s)

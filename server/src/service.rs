@@ -150,7 +150,6 @@ const CLEANUP_WAIT: Duration = Duration::from_secs(3);
 /// Start-up waits in steps this long, checking for SIGINT/SIGTERM between.
 const CLEANUP_STEP: Duration = Duration::from_millis(100);
 
-
 /// Creates the service's single server port. A slot still held by a dead
 /// daemon is freed by dead-node cleanup, which may be running in another
 /// process; retry for [`CLEANUP_WAIT`] before reporting a live rival.

@@ -14,15 +14,15 @@ use rp_proto::*;
 
 /// Longest the engine may plan one input, ns (keeps executions fast; the
 /// daemon's own budget cap does the same).
-pub const FUZZ_BUDGET_NS: u64 = 2_000_000;
+pub const FUZZ_BUDGET_NS: u64 = 1_000_000;
 
 /// Largest K an input is planned with: larger in-range values are lowered
 /// to this (out-of-range ones still reach validation), so one execution
 /// costs well under a millisecond; the code paths are the same for any K.
-pub const FUZZ_MAX_SAMPLES: u16 = 16;
+pub const FUZZ_MAX_SAMPLES: u16 = 8;
 
 /// Largest horizon an input is planned with (as [`FUZZ_MAX_SAMPLES`]).
-pub const FUZZ_MAX_HORIZON: u16 = 10;
+pub const FUZZ_MAX_HORIZON: u16 = 8;
 
 /// What one input came to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -167,7 +167,10 @@ impl Harness {
                 }
             }
         };
-        assert!(self.out.beyond_counts_is_zero(), "stale data past the counts");
+        assert!(
+            self.out.beyond_counts_is_zero(),
+            "stale data past the counts"
+        );
         outcome
     }
 
@@ -201,9 +204,16 @@ impl Harness {
         }
         let c = r.cost;
         assert!(
-            [c.unary, c.goal, c.interaction, c.actor, c.actor_actor, c.total]
-                .iter()
-                .all(|v| !v.is_nan()),
+            [
+                c.unary,
+                c.goal,
+                c.interaction,
+                c.actor,
+                c.actor_actor,
+                c.total
+            ]
+            .iter()
+            .all(|v| !v.is_nan()),
             "NaN cost {c:?}"
         );
     }

@@ -41,7 +41,10 @@ fn files_in(dir: &Path) -> Vec<std::path::PathBuf> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
-    let mut v: Vec<_> = rd.map(|e| e.unwrap().path()).filter(|p| p.is_file()).collect();
+    let mut v: Vec<_> = rd
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .collect();
     v.sort();
     v
 }
@@ -95,8 +98,25 @@ fn mutate(rng: &mut Rng, buf: &mut [u8], other: &[u8]) {
         3 => {
             // Small integers where counts and codes live.
             let i = rng.below(len / 2) * 2;
-            let v = [0u16, 1, 2, 3, 7, 31, 32, 49, 50, 51, 63, 64, 65, 127, 128, 129, u16::MAX]
-                [rng.below(17)];
+            let v = [
+                0u16,
+                1,
+                2,
+                3,
+                7,
+                31,
+                32,
+                49,
+                50,
+                51,
+                63,
+                64,
+                65,
+                127,
+                128,
+                129,
+                u16::MAX,
+            ][rng.below(17)];
             buf[i..i + 2].copy_from_slice(&v.to_le_bytes());
         }
         4 => {
@@ -111,7 +131,10 @@ fn mutate(rng: &mut Rng, buf: &mut [u8], other: &[u8]) {
         }
         _ => {
             let a = rng.below(len);
-            let n = rng.below(512).min(len - a).min(other.len().saturating_sub(a));
+            let n = rng
+                .below(512)
+                .min(len - a)
+                .min(other.len().saturating_sub(a));
             buf[a..a + n].copy_from_slice(&other[a..a + n]);
         }
     }

@@ -9,5 +9,5 @@ mod parallel;
 mod python;
 mod reliability;
 mod roundtrip;
-mod soak;
 mod sim_ipc;
+mod soak;

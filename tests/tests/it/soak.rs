@@ -34,7 +34,15 @@ fn soak_rate_8_clients_20_hz() {
     let bin = target_profile_dir().join("planner-load");
     assert!(bin.exists(), "{} not built", bin.display());
     let load = Command::new(&bin)
-        .args(["rate", "--service", &d.service, "--clients", "8", "--hz", "20"])
+        .args([
+            "rate",
+            "--service",
+            &d.service,
+            "--clients",
+            "8",
+            "--hz",
+            "20",
+        ])
         .args(["--duration", &secs.to_string(), "--json", "--no-progress"])
         .env("IOX2_LOG_LEVEL", "Error")
         .stdout(Stdio::piped())
