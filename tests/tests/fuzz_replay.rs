@@ -43,7 +43,7 @@ fn files_in(dir: &Path) -> Vec<std::path::PathBuf> {
     };
     let mut v: Vec<_> = rd
         .map(|e| e.unwrap().path())
-        .filter(|p| p.is_file())
+        .filter(|p| p.is_file() && p.extension().is_none_or(|x| x != "md"))
         .collect();
     v.sort();
     v
