@@ -60,6 +60,9 @@ pub mod reason {
     /// An index refers to nothing (a lane link or route lane past the
     /// snapshot's lanes, a route goal without a route).
     pub const BAD_REFERENCE: u16 = 11;
+    /// The stamp is far from the daemon's clock (more than 1 s ahead or
+    /// 10 s behind its CLOCK_MONOTONIC).
+    pub const STAMP_FAR_FROM_CLOCK: u16 = 12;
 
     /// Text name of a reason code.
     pub fn name(code: u16) -> &'static str {
@@ -76,6 +79,7 @@ pub mod reason {
             TOO_FEW => "too_few",
             UNSUPPORTED => "unsupported",
             BAD_REFERENCE => "bad_reference",
+            STAMP_FAR_FROM_CLOCK => "stamp_far_from_clock",
             _ => "unknown",
         }
     }
@@ -197,6 +201,8 @@ pub mod field {
     pub const ROUTE_NUM_LANES: u16 = 90;
     /// `route.lanes[i]`.
     pub const ROUTE_LANE: u16 = 91;
+    /// `header.stamp_ns`.
+    pub const HEADER_STAMP: u16 = 17;
 
     /// Dotted path of a field code, for messages.
     pub fn name(code: u16) -> &'static str {
@@ -255,6 +261,7 @@ pub mod field {
             OBSTACLE_SIZE => "obstacles.size",
             PREV_PLAN_NUM_WAYPOINTS => "prev_plan.num_waypoints",
             PREV_PLAN_WAYPOINT => "prev_plan.waypoints",
+            HEADER_STAMP => "header.stamp_ns",
             _ => "unknown",
         }
     }
@@ -1162,4 +1169,30 @@ pub fn validate_detailed(s: &SceneSnapshot) -> Check {
         boundary_ok(b, i)?;
     }
     prev_plan_ok(&s.prev_plan, h.stamp_ns)
+}
+
+/// Requests stamped more than this after the daemon's clock are rejected
+/// ([`reason::STAMP_FAR_FROM_CLOCK`]): a stamp from the future is another
+/// clock or a forged one, and its plan would start in the future.
+pub const MAX_STAMP_AHEAD_NS: u64 = 1_000_000_000;
+
+/// Requests stamped more than this before the daemon's clock are rejected
+/// ([`reason::STAMP_FAR_FROM_CLOCK`]): their scene is too old to plan from.
+pub const MAX_STAMP_AGE_NS: u64 = 10_000_000_000;
+
+/// Checks a stamp against the receiver's clock `now` (both
+/// CLOCK_MONOTONIC ns): more than [`MAX_STAMP_AHEAD_NS`] ahead or
+/// [`MAX_STAMP_AGE_NS`] behind is rejected with its own reason.
+pub fn check_stamp_near(stamp_ns: u64, now_ns: u64) -> Check {
+    if stamp_ns > now_ns.saturating_add(MAX_STAMP_AHEAD_NS)
+        || now_ns > stamp_ns.saturating_add(MAX_STAMP_AGE_NS)
+    {
+        return Err(Rejection::new(
+            reason::STAMP_FAR_FROM_CLOCK,
+            field::HEADER_STAMP,
+            0,
+            "stamp_ns must lie within 1 s after and 10 s before the receiver's CLOCK_MONOTONIC",
+        ));
+    }
+    Ok(())
 }

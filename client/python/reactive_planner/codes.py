@@ -46,6 +46,9 @@ class Reason(enum.IntEnum):
     #: An index refers to nothing (a lane link or route lane past the
     #: snapshot's lanes, a route goal without a route).
     BAD_REFERENCE = 11
+    #: The stamp is far from the daemon's clock (more than 1 s ahead or
+    #: 10 s behind its CLOCK_MONOTONIC).
+    STAMP_FAR_FROM_CLOCK = 12
 
 
 class Field(enum.IntEnum):
@@ -68,6 +71,7 @@ class Field(enum.IntEnum):
     PARAMS_LAMBDA_C = 14
     PARAMS_LAMBDA_D = 15
     PARAMS_W_GOAL = 16
+    HEADER_STAMP = 17
     EGO_CLASS = 20
     EGO_HISTORY_LEN = 21
     EGO_LENGTH = 22
@@ -122,6 +126,7 @@ FIELD_NAMES: Dict[int, str] = {
     Field.HEADER_NUM_OBSTACLES: "header.num_obstacles",
     Field.PARAMS_OVERRIDE_MASK: "params.override_mask",
     Field.PARAMS_MODE: "params.mode",
+    Field.HEADER_STAMP: "header.stamp_ns",
     Field.PARAMS_K_COND: "params.k_cond",
     Field.PARAMS_NUM_SAMPLES: "params.num_samples",
     Field.PARAMS_HORIZON: "params.horizon",

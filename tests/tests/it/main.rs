@@ -9,5 +9,7 @@ mod lifecycle;
 mod load;
 mod parallel;
 mod python;
+mod reliability;
 mod roundtrip;
 mod sim_ipc;
+mod soak;

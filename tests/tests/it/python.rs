@@ -248,3 +248,13 @@ fn python_scene_writer_matches_rust_on_every_scene() {
         );
     }
 }
+
+/// F4: every iceoryx2 limit the Python client meets is a typed error.
+#[test]
+fn python_limits_are_typed_errors() {
+    init();
+    let Some(py) = python() else { return };
+    let d = DaemonProc::start(&unique_service("pylimits"), &["--max-clients", "2"]);
+    let out = run_py(&py, "tests/limits.py", &["--service", &d.service]);
+    assert!(out.contains("limits ok"), "{out}");
+}
