@@ -265,8 +265,7 @@ pub fn nearby_map(
     }
 }
 
-/// Writes the unary energy of every sample of a node into `out` (len K);
-/// also returns per-sample features into `feats` when given.
+/// Writes the unary energy of every sample of a node into `out` (len K).
 #[allow(clippy::too_many_arguments)]
 pub fn unary_node(
     ns: &NodeSamples<'_>,
@@ -276,6 +275,23 @@ pub fn unary_node(
     p: &ModelParams,
     scratch: &mut MapScratch,
     out: &mut [f32],
+) {
+    unary_node_features(ns, init, w.obstacle_clearance, map, p, scratch, |a, f| {
+        out[a] = f.energy(w, p.gamma)
+    });
+}
+
+/// Computes the [`UnaryFeatures`] of every sample of a node (the ones
+/// [`unary_node`] weighs) and hands each to `visit(sample, features)`.
+#[allow(clippy::too_many_arguments)]
+pub fn unary_node_features(
+    ns: &NodeSamples<'_>,
+    init: &AgentInit,
+    obstacle_clearance: f32,
+    map: &MapContext,
+    p: &ModelParams,
+    scratch: &mut MapScratch,
+    mut visit: impl FnMut(usize, &UnaryFeatures),
 ) {
     let horizon_s = p.dt * ns.t as f32;
     let MapScratch { near, probe, obs } = scratch;
@@ -313,7 +329,7 @@ pub fn unary_node(
         &probe[ends[1]..ends[2]],
     ];
     let has_lanes = !near.is_empty();
-    for (a, o) in out.iter_mut().enumerate().take(ns.k) {
+    for a in 0..ns.k {
         let f = unary_features(
             ns,
             a,
@@ -321,11 +337,11 @@ pub fn unary_node(
             limit,
             lists,
             obs,
-            w.obstacle_clearance,
+            obstacle_clearance,
             p.dt,
             has_lanes,
         );
-        *o = f.energy(w, p.gamma);
+        visit(a, &f);
     }
 }
 

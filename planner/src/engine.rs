@@ -177,6 +177,11 @@ fn now_ns() -> u64 {
 impl Engine {
     /// Builds an engine (and its worker pool) from a configuration.
     pub fn new(config: EngineConfig) -> Result<Engine, ParamsError> {
+        let mut config = config;
+        // A weights file that sets γ / w_s carries them as part of the model.
+        let iw = config.weights.interaction;
+        config.params.gamma = iw.gamma.unwrap_or(config.params.gamma);
+        config.params.w_s = iw.w_s.unwrap_or(config.params.w_s);
         config.params.check()?;
         let threads = config.threads.max(1);
         let pool = if threads > 1 {
@@ -438,6 +443,7 @@ impl Engine {
         }
         let n_ego = ws.cands.len();
         compute_pairs(ws, self.pool.as_ref(), 0, n_ego);
+        add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), 0, n_ego);
         out.stage_ns[timing::EGO_EDGES] = now_ns() - a2;
     }
 
@@ -457,6 +463,7 @@ impl Engine {
         }
         let end = ws.cands.len();
         compute_pairs(ws, self.pool.as_ref(), start, end);
+        add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), start, end);
         build_graph(ws, true);
     }
 
@@ -885,6 +892,54 @@ fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: us
     }
 }
 
+/// Adds the "who reacts to whom" feature energies
+/// ([`crate::interaction`]) to the kept candidates `start..end`, after
+/// their symmetric matrices are built; nothing when every feature weight is
+/// 0 (the default).
+fn add_interaction_features(
+    ws: &mut Workspace,
+    weights: &crate::params::Weights,
+    pool: Option<&rayon::ThreadPool>,
+    start: usize,
+    end: usize,
+) {
+    let iw = &weights.interaction;
+    if iw.features_off() {
+        return;
+    }
+    let p = ws.params;
+    let kk = (p.num_samples as usize).pow(2);
+    let samples = &ws.samples;
+    let inits = &ws.inits;
+    let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
+        let (i, j, keep) = *c;
+        if keep {
+            let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+            c.2 = crate::interaction::add_extra_energy(
+                &samples.node(i),
+                &samples.node(j),
+                &g,
+                p.d_safe,
+                p.dt,
+                iw,
+                i == 0,
+                out,
+            );
+        }
+    };
+    let cands = &mut ws.cands[start..end];
+    let arena = &mut ws.energy[start * kk..end * kk];
+    match pool {
+        Some(pool) if end - start > 1 => pool.install(|| {
+            cands
+                .par_iter_mut()
+                .zip(arena.par_chunks_mut(kk))
+                .for_each(f)
+        }),
+        _ => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
+    }
+}
+
 /// Compacts kept candidates (non-zero energy) into edges; ego edges first.
 /// With `with_actors` false only ego candidates are considered (stage 1).
 fn build_graph(ws: &mut Workspace, with_actors: bool) {
@@ -1023,4 +1078,34 @@ fn plan_ok(ego: &sampler::NodeSamples<'_>, a: usize, p: &ModelParams) -> bool {
             && ego.accel[i] <= p.ego_accel[1].max(sampler::MAX_SAMPLE_ACCEL) + 1e-3
             && ego.curv[i].abs() <= p.kappa_max + 1e-5
     })
+}
+
+/// A validated scene in the planning frame, as the engine sets it up
+/// before sampling (used to build training problems from recordings).
+pub struct SceneInputs<'a> {
+    /// The ego frame (world ↔ planning).
+    pub frame: Frame,
+    /// Per node (ego first): the sampler's start state.
+    pub inits: &'a [AgentInit],
+    /// Lanes, obstacles and goal in the planning frame.
+    pub map: &'a MapContext,
+    /// The effective model parameters (defaults with the scene's overrides).
+    pub params: ModelParams,
+}
+
+impl Engine {
+    /// Validates `scene` and sets it up exactly as a plan would (frame,
+    /// agent states, map, effective parameters) without planning it.
+    pub fn scene_inputs(&mut self, scene: &Scene) -> Result<SceneInputs<'_>, Rejection> {
+        let snap = scene.to_snapshot(FILE_STAMP_NS, u64::MAX / 2)?;
+        validate(&snap)?;
+        self.ws.params = self.config.params.with_overrides(&snap.params);
+        setup_scene(&mut self.ws, &snap);
+        Ok(SceneInputs {
+            frame: self.ws.frame,
+            inits: &self.ws.inits,
+            map: &self.ws.map,
+            params: self.ws.params,
+        })
+    }
 }

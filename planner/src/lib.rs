@@ -17,6 +17,7 @@ pub mod energy;
 pub mod engine;
 pub mod explain;
 pub mod geometry;
+pub mod interaction;
 pub mod lbp;
 pub mod math;
 pub mod objective;
@@ -25,4 +26,6 @@ pub mod sampler;
 
 pub use engine::Engine;
 pub use explain::Explanation;
-pub use params::{EngineConfig, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights};
+pub use params::{
+    EngineConfig, InteractionWeights, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights,
+};

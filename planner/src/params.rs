@@ -276,10 +276,61 @@ pub struct Weights {
     pub cyclist: UnaryWeights,
     /// Pedestrians.
     pub pedestrian: UnaryWeights,
+    /// Interaction energy weights (absent in a file: the defaults, which are
+    /// today's symmetric collision / safety energy).
+    #[serde(default)]
+    pub interaction: InteractionWeights,
 }
 
-/// Current weights-file version.
-pub const WEIGHTS_VERSION: u32 = 1;
+/// Current weights-file version (2: adds `interaction`).
+pub const WEIGHTS_VERSION: u32 = 2;
+
+/// Weights of the interaction energy E_ij: the collision and safety terms
+/// and the "who reacts to whom" features of [`crate::interaction`]. Every
+/// feature weight defaults to 0, and `gamma` / `w_s` to the configuration's
+/// values, which reproduces the symmetric energy bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InteractionWeights {
+    /// Collision energy γ, nats (None: [`ModelParams::gamma`]). When set it
+    /// replaces the configuration's γ in the engine built with these weights.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gamma: Option<f32>,
+    /// Safety-distance weight w_s, nats/(m²·m) (None: [`ModelParams::w_s`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub w_s: Option<f32>,
+    /// Extra collision energy when, at the first contact, the first agent
+    /// of the pair (the ego on ego edges) is behind the other in the
+    /// other's frame (it runs into a leader), nats.
+    pub collision_behind: f32,
+    /// Extra collision energy when the second agent (the actor on ego
+    /// edges) is behind the first at the first contact, nats.
+    pub collision_ahead: f32,
+    /// Extra safety weight on steps where the first agent is behind the
+    /// second, nats/(m²·m).
+    pub safety_behind: f32,
+    /// Extra safety weight on steps where the second agent is behind the
+    /// first, nats/(m²·m).
+    pub safety_ahead: f32,
+    /// Extra collision energy scaled by how early the first contact is
+    /// (1 at the first step, 0 past the horizon), nats.
+    pub conflict_time: f32,
+    /// Extra collision energy per m/s of closing speed at the first
+    /// contact, nats·s/m.
+    pub closing_speed: f32,
+}
+
+impl InteractionWeights {
+    /// True when every feature weight is 0 (the symmetric energy alone).
+    pub fn features_off(&self) -> bool {
+        self.collision_behind == 0.0
+            && self.collision_ahead == 0.0
+            && self.safety_behind == 0.0
+            && self.safety_ahead == 0.0
+            && self.conflict_time == 0.0
+            && self.closing_speed == 0.0
+    }
+}
 
 impl Default for Weights {
     fn default() -> Self {
@@ -320,6 +371,7 @@ impl Default for Weights {
                 overspeed: 0.0,
                 ..vehicle
             },
+            interaction: InteractionWeights::default(),
         }
     }
 }
@@ -327,19 +379,26 @@ impl Default for Weights {
 impl Weights {
     /// Loads and checks a weights file (JSON).
     pub fn from_json(text: &str) -> Result<Weights, ParamsError> {
-        let w: Weights = serde_json::from_str(text).map_err(|e| ParamsError {
+        let bad = |e: serde_json::Error| ParamsError {
             field: "weights",
             problem: e.to_string(),
-        })?;
-        if w.version != WEIGHTS_VERSION {
+        };
+        // The version first, so an old or newer file gets a version error
+        // rather than one about the fields it has.
+        let v: serde_json::Value = serde_json::from_str(text).map_err(bad)?;
+        let version = v.get("version").and_then(|x| x.as_u64());
+        if version != Some(WEIGHTS_VERSION as u64) {
             return Err(ParamsError {
                 field: "version",
-                problem: format!(
-                    "weights file version {} is not {}",
-                    w.version, WEIGHTS_VERSION
-                ),
+                problem: match version {
+                    Some(n) => format!(
+                        "weights file version {n} is not {WEIGHTS_VERSION} (version 2 added the `interaction` section)"
+                    ),
+                    None => format!("missing or not an integer (this build reads version {WEIGHTS_VERSION})"),
+                },
             });
         }
+        let w: Weights = serde_json::from_value(v).map_err(bad)?;
         for (name, u) in [
             ("ego", w.ego),
             ("vehicle", w.vehicle),
@@ -363,6 +422,23 @@ impl Weights {
                     problem: "every weight must be finite and >= 0".into(),
                 });
             }
+        }
+        let i = &w.interaction;
+        let vals = [
+            i.gamma.unwrap_or(0.0),
+            i.w_s.unwrap_or(0.0),
+            i.collision_behind,
+            i.collision_ahead,
+            i.safety_behind,
+            i.safety_ahead,
+            i.conflict_time,
+            i.closing_speed,
+        ];
+        if vals.iter().any(|v| !v.is_finite() || *v < 0.0) {
+            return Err(ParamsError {
+                field: "interaction",
+                problem: "every weight must be finite and >= 0".into(),
+            });
         }
         Ok(w)
     }

@@ -6,11 +6,14 @@
 //!   [`Rejection`]s with a reason code, a field code and an index.
 //! * [`scene`]: owned serde twins ([`Scene`], [`Plan`]) for files and
 //!   in-process use.
+//! * [`record`]: recordings of scenes with the agents' true futures
+//!   (versioned bincode-2 frames) and their reader.
 //! * [`testscene`]: the seeded highway bench scene (one generator for the
 //!   benches, the load client and tests).
 //! * [`monotonic_ns`]: the shared clock of all processes on a host.
 
 pub mod names;
+pub mod record;
 pub mod scene;
 pub mod testscene;
 pub mod validate;

@@ -367,7 +367,24 @@ pub fn run_episode(
     variant: Variant,
     backend: Option<&mut dyn PlannerBackend>,
     opts: &SimOptions,
+    frames: Option<&mut Vec<Frame>>,
+) -> Result<EpisodeResult, String> {
+    run_episode_observed(sc, variant, backend, opts, frames, None)
+}
+
+/// Sees every step of an episode: the world before anyone moves and the
+/// scene the ego's planner gets (for the baseline, the scene a reactive
+/// planner would get); after the last step once more with no scene.
+pub type Observer<'o> = &'o mut dyn FnMut(&World, Option<&Scene>);
+
+/// [`run_episode`] with an [`Observer`] (the recorder's hook).
+pub fn run_episode_observed(
+    sc: &Scenario,
+    variant: Variant,
+    backend: Option<&mut dyn PlannerBackend>,
+    opts: &SimOptions,
     mut frames: Option<&mut Vec<Frame>>,
+    mut observer: Option<Observer<'_>>,
 ) -> Result<EpisodeResult, String> {
     let mut world = World::new(sc)?;
     let mut baseline = if variant == Variant::Baseline {
@@ -407,9 +424,17 @@ pub fn run_episode(
     for step in 0..max_steps {
         let mut plan: Option<Plan> = None;
         let next = if let Some(b) = baseline.as_mut() {
+            if let Some(obs) = observer.as_deref_mut() {
+                let v = Variant::Reactive;
+                let scene = build_scene(&world, sc, overrides(v, opts, sc.seed, step), opts);
+                obs(&world, Some(&scene));
+            }
             b.step(&world)
         } else {
             let scene = build_scene(&world, sc, overrides(variant, opts, sc.seed, step), opts);
+            if let Some(obs) = observer.as_deref_mut() {
+                obs(&world, Some(&scene));
+            }
             res.plans += 1;
             let got = backend.as_mut().map(|b| b.plan(&scene));
             match got {
@@ -447,6 +472,9 @@ pub fn run_episode(
     }
     if let Some(f) = frames {
         f.push(frame(&world, world.step, None));
+    }
+    if let Some(obs) = observer {
+        obs(&world, None);
     }
     res.brakes = world.brake_events();
     Ok(res)

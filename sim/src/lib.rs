@@ -10,6 +10,8 @@
 //!   process or over IPC).
 //! * [`episode`]: one closed-loop run and its metrics.
 //! * [`eval`]: many episodes on both cores, tables, CSV and JSON.
+//! * [`record`]: recordings (scene + every agent's true future per step)
+//!   for training the joint model.
 //! * [`render`]: SVG strips and sweep plots.
 
 pub mod backend;
@@ -18,6 +20,7 @@ pub mod episode;
 pub mod eval;
 pub mod geom;
 pub mod progress;
+pub mod record;
 pub mod render;
 pub mod rng;
 pub mod scenario;

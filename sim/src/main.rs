@@ -6,6 +6,7 @@
 //! planner-sim sweep --split val            # λ_b / λ_c trade-off (SVG)
 //! planner-sim render --scenario merge-tight-slow --seed 3 --variant reactive
 //! planner-sim list | planner-sim dump --scenario left-turn --seed 5
+//! planner-sim record --seeds 10000..10400 --out rec/train   # training data
 //! ```
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -45,6 +46,24 @@ enum Cmd {
     List(TemplateArgs),
     /// Print the concrete scenario a template and seed give (TOML).
     Dump(DumpArgs),
+    /// Record training data: per step the scene and every agent's true future.
+    Record(RecordArgs),
+}
+
+#[derive(Args)]
+struct RecordArgs {
+    #[command(flatten)]
+    sim: SimArgs,
+    /// Scenario seeds A..B (half-open). Training seeds should be disjoint
+    /// from val (0..50) and test (50..300): e.g. 10000..10400.
+    #[arg(long)]
+    seeds: String,
+    /// Output directory (one ep-SEED.rprec file per episode).
+    #[arg(long)]
+    out: PathBuf,
+    /// Record every n-th step.
+    #[arg(long, default_value_t = 1)]
+    stride: u64,
 }
 
 #[derive(Args, Clone)]
@@ -505,11 +524,88 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     Ok(())
 }
 
+fn record_cmd(a: RecordArgs) -> Result<()> {
+    use rayon::prelude::*;
+    use rp_proto::record::{RecordWriter, KIND_FUTURES};
+    let tpl = templates(&a.sim.tpl)?;
+    let range = parse_range(&a.seeds)?;
+    if range.start < 300 {
+        eprintln!(
+            "warning: seeds {} overlap val (0..50) / test (50..300)",
+            a.seeds
+        );
+    }
+    let base = options(&a.sim);
+    let f = factory(&a.sim)?;
+    std::fs::create_dir_all(&a.out).with_context(|| a.out.display().to_string())?;
+    let seeds: Vec<u64> = range.collect();
+    let progress = Progress::new("record", seeds.len(), !a.sim.quiet);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads(&a.sim))
+        .build()?;
+    let start = std::time::Instant::now();
+    let horizon = a.sim.horizon as usize;
+    let results: Vec<Result<(String, String, usize)>> = pool.install(|| {
+        seeds
+            .par_iter()
+            .with_max_len(1)
+            .map_init(
+                || None::<Box<dyn PlannerBackend>>,
+                |slot, &seed| -> Result<(String, String, usize)> {
+                    let sc = scenario_for_seed(&tpl, seed);
+                    let (variant, opts) = rp_sim::record::ego_mix(seed, &base);
+                    let backend: Option<&mut dyn PlannerBackend> = if variant == Variant::Baseline {
+                        None
+                    } else {
+                        if slot.is_none() {
+                            *slot = Some(f().map_err(|e| anyhow!(e))?);
+                        }
+                        slot.as_deref_mut().map(|b| b as &mut dyn PlannerBackend)
+                    };
+                    let (res, frames) = rp_sim::record::record_episode(
+                        &sc, variant, backend, &opts, horizon, a.stride, seed,
+                    )
+                    .map_err(|e| anyhow!("{}: {e}", sc.label()))?;
+                    let path = a.out.join(format!("ep-{seed:07}.{}", rp_proto::record::EXTENSION));
+                    let mut w = RecordWriter::create(&path, KIND_FUTURES)?;
+                    for fr in &frames {
+                        w.write(fr)?;
+                    }
+                    w.finish()?;
+                    progress.inc();
+                    Ok((variant.name(), format!("{:?}", res.outcome), frames.len()))
+                },
+            )
+            .collect()
+    });
+    let mut by: std::collections::BTreeMap<String, (usize, usize, usize)> = Default::default();
+    let mut total = 0;
+    for r in results {
+        let (v, outcome, n) = r?;
+        let e = by.entry(v).or_default();
+        e.0 += 1;
+        e.1 += (outcome == "Collision") as usize;
+        e.2 += n;
+        total += n;
+    }
+    println!(
+        "{} episodes, {total} frames in {:.1} s into {}",
+        seeds.len(),
+        start.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    for (v, (n, c, fr)) in by {
+        println!("  ego {v:<12} {n:>5} episodes ({c} collisions), {fr:>6} frames");
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     match Cli::parse().cmd {
         Cmd::Eval(a) => eval(a),
         Cmd::Sweep(a) => sweep(a),
         Cmd::Render(a) => render_cmd(a),
+        Cmd::Record(a) => record_cmd(a),
         Cmd::List(a) => {
             for t in templates(&a)? {
                 println!(

@@ -1,0 +1,179 @@
+//! Features of the interaction energy per sample pair, split so that a
+//! learned model can say *who reacts to whom* (DESIGN §6): the collision
+//! and safety terms by which of the two is behind the other in the other's
+//! frame, how early the first contact is, and the closing speed at it.
+//!
+//! `E_ij(a, b) = γ·collision + w_s·safety + Σ_f w_f·f(a, b)` with the `f`
+//! of [`PairFeatures`] and the weights of [`InteractionWeights`]. Every
+//! extra feature is 0 where both the collision and the safety term are 0,
+//! so culled and dropped edges stay exact; with all its weights 0 (the
+//! default) the engine never calls this module and E_ij is the symmetric
+//! energy of [`crate::energy`] bit for bit.
+//!
+//! On an edge (i, j) the *first* agent is i (the ego on ego edges). On
+//! actor–actor edges the order is only the nodes' order, so there the
+//! behind/ahead features count with the mean of their two weights (the
+//! energy does not depend on which actor is listed first).
+
+use crate::energy::PairGeom;
+use crate::geometry::{obb_overlap, point_box_distance, Obb};
+use crate::params::InteractionWeights;
+use crate::sampler::NodeSamples;
+use glam::Vec2;
+
+/// Features of one sample pair (a of i, b of j).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairFeatures {
+    /// 1 if the boxes overlap at some step.
+    pub collision: f32,
+    /// `dt · Σ_t [v_i·h(d(c_i, box_j)) + v_j·h(d(c_j, box_i))]`, the term
+    /// that `w_s` multiplies.
+    pub safety: f32,
+    /// Collision with i behind j at the first contact.
+    pub collision_behind: f32,
+    /// Collision with j behind i at the first contact.
+    pub collision_ahead: f32,
+    /// The safety term over the steps where i is behind j.
+    pub safety_behind: f32,
+    /// The safety term over the steps where j is behind i.
+    pub safety_ahead: f32,
+    /// Collision × (T − t_c)/T with t_c the 0-based step of first contact.
+    pub conflict_time: f32,
+    /// Collision × closing speed at the first contact (≥ 0), m/s.
+    pub closing_speed: f32,
+}
+
+/// True when the centre `p` lies in the rear quarter (±45°) of the agent
+/// at `q` heading `(c, s)`: it is behind that agent.
+#[inline]
+pub fn is_behind(p: Vec2, q: Vec2, c: f32, s: f32) -> bool {
+    let d = p - q;
+    let lon = d.x * c + d.y * s;
+    let lat = -d.x * s + d.y * c;
+    -lon > lat.abs()
+}
+
+/// The features of sample `a` of node i against sample `b` of node j,
+/// straight from the definitions (every step).
+pub fn pair_features(
+    ni: &NodeSamples<'_>,
+    a: usize,
+    nj: &NodeSamples<'_>,
+    b: usize,
+    g: &PairGeom,
+    d_safe: f32,
+    dt: f32,
+) -> PairFeatures {
+    let t = ni.t.min(nj.t);
+    let mut f = PairFeatures::default();
+    let mut first: Option<usize> = None;
+    for step in 0..t {
+        let ia = step * ni.k + a;
+        let ib = step * nj.k + b;
+        let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
+        let (xb, yb, cb, sb, vb) = (nj.x[ib], nj.y[ib], nj.c[ib], nj.s[ib], nj.v[ib]);
+        let dab = point_box_distance(xa, ya, xb, yb, cb, sb, g.hl_j, g.hw_j);
+        let dba = point_box_distance(xb, yb, xa, ya, ca, sa, g.hl_i, g.hw_i);
+        let ha = (d_safe - dab).max(0.0);
+        let hb = (d_safe - dba).max(0.0);
+        let pen = va * ha * ha + vb * hb * hb;
+        let (pa, pb) = (Vec2::new(xa, ya), Vec2::new(xb, yb));
+        let i_behind = is_behind(pa, pb, cb, sb);
+        let j_behind = is_behind(pb, pa, ca, sa);
+        f.safety += pen;
+        if i_behind {
+            f.safety_behind += pen;
+        }
+        if j_behind {
+            f.safety_ahead += pen;
+        }
+        if first.is_none() {
+            let oa = Obb {
+                centre: pa,
+                c: ca,
+                s: sa,
+                hl: g.hl_i,
+                hw: g.hw_i,
+            };
+            let ob = Obb {
+                centre: pb,
+                c: cb,
+                s: sb,
+                hl: g.hl_j,
+                hw: g.hw_j,
+            };
+            if obb_overlap(&oa, &ob) {
+                first = Some(step);
+                f.collision = 1.0;
+                f.collision_behind = i_behind as u8 as f32;
+                f.collision_ahead = j_behind as u8 as f32;
+                f.conflict_time = (t - step) as f32 / t as f32;
+                let d = pb - pa;
+                let n = d.length();
+                if n > 1e-6 {
+                    let vrel = Vec2::new(cb, sb) * vb - Vec2::new(ca, sa) * va;
+                    f.closing_speed = (-vrel.dot(d) / n).max(0.0);
+                }
+            }
+        }
+    }
+    f.safety *= dt;
+    f.safety_behind *= dt;
+    f.safety_ahead *= dt;
+    f
+}
+
+impl PairFeatures {
+    /// The extra energy of the "who reacts to whom" features (not the
+    /// symmetric γ / w_s terms). `ego_edge`: i is the ego (else the
+    /// behind/ahead weights enter as their mean).
+    pub fn extra_energy(&self, w: &InteractionWeights, ego_edge: bool) -> f32 {
+        let (cb, ca, sb, sa) = if ego_edge {
+            (
+                w.collision_behind,
+                w.collision_ahead,
+                w.safety_behind,
+                w.safety_ahead,
+            )
+        } else {
+            let c = 0.5 * (w.collision_behind + w.collision_ahead);
+            let s = 0.5 * (w.safety_behind + w.safety_ahead);
+            (c, c, s, s)
+        };
+        cb * self.collision_behind
+            + ca * self.collision_ahead
+            + sb * self.safety_behind
+            + sa * self.safety_ahead
+            + w.conflict_time * self.conflict_time
+            + w.closing_speed * self.closing_speed
+    }
+}
+
+/// Adds the extra feature energies to an edge's K×K matrix `out` (row =
+/// sample of i) at every entry where the symmetric energy is non-zero
+/// (everywhere a feature can be non-zero while γ > 0 and w_s > 0).
+/// Returns whether any entry is non-zero.
+pub fn add_extra_energy(
+    ni: &NodeSamples<'_>,
+    nj: &NodeSamples<'_>,
+    g: &PairGeom,
+    d_safe: f32,
+    dt: f32,
+    w: &InteractionWeights,
+    ego_edge: bool,
+    out: &mut [f32],
+) -> bool {
+    let k = ni.k;
+    let mut any = false;
+    for a in 0..k {
+        for b in 0..nj.k {
+            let e = &mut out[a * nj.k + b];
+            if *e > 0.0 {
+                let f = pair_features(ni, a, nj, b, g, d_safe, dt);
+                *e += f.extra_energy(w, ego_edge);
+            }
+            any |= *e != 0.0;
+        }
+    }
+    any
+}
