@@ -1,0 +1,145 @@
+//! Held-out evaluation of a model (θ) on recorded problems: NLL of the true
+//! sample under the marginals and under the ego-conditioned marginals,
+//! minADE / minFDE of each actor's top-1 and top-3 marginal samples, the
+//! ego's top-1 FDE and the rate of colliding top-1 predictions between
+//! actors.
+
+use crate::bp::{self, BpConfig, BpGraph};
+use crate::problem::Problem;
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The evaluation figures (means over actors unless said).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
+pub struct EvalReport {
+    /// `−log b_i(y_i*)` with the truth inserted as a sample, nats.
+    pub nll_marginal: f64,
+    /// `−log p(y_i* | y_0 = a*)` with a* the ego's sample nearest its true
+    /// future (the marginal for actors without an ego edge), nats.
+    pub nll_conditional: f64,
+    /// Displacement of the top-1 marginal sample (of the K sampled, no
+    /// truth inserted), mean over steps, m.
+    pub min_ade_1: f64,
+    /// Final displacement of the top-1 sample, m.
+    pub min_fde_1: f64,
+    /// Best mean displacement among the top-3 samples, m.
+    pub min_ade_3: f64,
+    /// Best final displacement among the top-3 samples, m.
+    pub min_fde_3: f64,
+    /// The ego's top-1 marginal sample, final displacement, m (mean over scenes).
+    pub plan_fde_1: f64,
+    /// Fraction of actor pairs whose top-1 samples collide.
+    pub actor_collision_rate: f64,
+    /// Scenes.
+    pub scenes: usize,
+    /// Actors (summed over scenes).
+    pub actors: usize,
+}
+
+#[derive(Default, Clone, Copy)]
+struct Sums {
+    nll_m: f64,
+    nll_c: f64,
+    ade1: f64,
+    fde1: f64,
+    ade3: f64,
+    fde3: f64,
+    plan_fde: f64,
+    coll: f64,
+    pairs: f64,
+    actors: f64,
+}
+
+fn top3(lb: &[f64]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..lb.len()).collect();
+    idx.sort_by(|&a, &b| lb[b].total_cmp(&lb[a]).then(a.cmp(&b)));
+    idx.truncate(3);
+    idx
+}
+
+fn scene(pb: &Problem, theta: &[f64], cfg: &BpConfig) -> Sums {
+    let mut s = Sums::default();
+    let gt = pb.gt.expect("evaluation problems carry the truth");
+    let k = pb.k;
+    let (mut u, mut en) = (Vec::new(), Vec::new());
+    pb.unary_energies(theta, &mut u);
+    pb.pair_energies(theta, &mut en);
+    let g = BpGraph::new(k, pb.nodes, &pb.edges);
+    let tape = bp::forward(&g, &u, &en, cfg);
+    let a0 = pb.nearest[0] as usize;
+    for n in 1..pb.nodes {
+        s.actors += 1.0;
+        let lb = tape.logb[n * k + gt];
+        s.nll_m -= lb;
+        s.nll_c -= match pb.edges.iter().position(|&e| e == (0, n)) {
+            Some(e) => bp::conditional(&g, &u, &en, &tape, e, a0)[gt],
+            None => lb,
+        };
+    }
+    // Without the truth: what the planner's model predicts.
+    let q = pb.without_gt();
+    let k = q.k;
+    q.unary_energies(theta, &mut u);
+    q.pair_energies(theta, &mut en);
+    let g = BpGraph::new(k, q.nodes, &q.edges);
+    let tape = bp::forward(&g, &u, &en, cfg);
+    let tops: Vec<Vec<usize>> = (0..q.nodes)
+        .map(|n| top3(&tape.logb[n * k..(n + 1) * k]))
+        .collect();
+    s.plan_fde = q.fde[tops[0][0]] as f64;
+    for n in 1..q.nodes {
+        let t = &tops[n];
+        s.ade1 += q.ade[n * k + t[0]] as f64;
+        s.fde1 += q.fde[n * k + t[0]] as f64;
+        s.ade3 += t.iter().map(|&a| q.ade[n * k + a]).fold(f32::INFINITY, f32::min) as f64;
+        s.fde3 += t.iter().map(|&a| q.fde[n * k + a]).fold(f32::INFINITY, f32::min) as f64;
+    }
+    let na = q.nodes - 1;
+    s.pairs = (na * na.saturating_sub(1) / 2) as f64;
+    for (e, &(i, j)) in q.edges.iter().enumerate() {
+        if i == 0 {
+            continue;
+        }
+        let want = (tops[i][0] * k + tops[j][0]) as u32;
+        if let Some(p) = (q.pstart[e]..q.pstart[e + 1]).find(|&p| q.pidx[p] == want) {
+            // Slot 0 of the interaction features is the collision indicator.
+            s.coll += q.pval[p][0] as f64;
+        }
+    }
+    s
+}
+
+/// Evaluates θ on problems (carrying the truth) with the unrolled LBP `cfg`.
+pub fn evaluate(pbs: &[&Problem], theta: &[f64], cfg: &BpConfig) -> EvalReport {
+    let parts: Vec<Sums> = pbs
+        .par_iter()
+        .with_max_len(1)
+        .map(|p| scene(p, theta, cfg))
+        .collect();
+    let mut t = Sums::default();
+    for p in &parts {
+        t.nll_m += p.nll_m;
+        t.nll_c += p.nll_c;
+        t.ade1 += p.ade1;
+        t.fde1 += p.fde1;
+        t.ade3 += p.ade3;
+        t.fde3 += p.fde3;
+        t.plan_fde += p.plan_fde;
+        t.coll += p.coll;
+        t.pairs += p.pairs;
+        t.actors += p.actors;
+    }
+    let na = t.actors.max(1.0);
+    EvalReport {
+        nll_marginal: t.nll_m / na,
+        nll_conditional: t.nll_c / na,
+        min_ade_1: t.ade1 / na,
+        min_fde_1: t.fde1 / na,
+        min_ade_3: t.ade3 / na,
+        min_fde_3: t.fde3 / na,
+        plan_fde_1: t.plan_fde / parts.len().max(1) as f64,
+        actor_collision_rate: t.coll / t.pairs.max(1.0),
+        scenes: parts.len(),
+        actors: t.actors as usize,
+    }
+}

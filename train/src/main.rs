@@ -1,0 +1,240 @@
+//! `planner-train`: fit the joint model's weights to recordings and
+//! evaluate weights on held-out recordings.
+//!
+//! ```text
+//! planner-sim record --seeds 10000..10400 --out rec/train
+//! planner-sim record --seeds 20000..20100 --out rec/heldout
+//! planner-train fit --data rec/train --heldout rec/heldout --out weights/learned.json
+//! planner-train eval --data rec/heldout --weights weights/learned.json --json
+//! ```
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use rp_planner::{ModelParams, Weights};
+use rp_train::bp::{BpConfig, LossKind};
+use rp_train::fit::{self, FitOptions, LossOptions};
+use rp_train::{eval, problem::Problem, table};
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "planner-train", about = "Learn the reactive planner's joint model from recordings")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Fit the weights (paper's loss through unrolled LBP, Adam).
+    Fit(FitArgs),
+    /// Prediction metrics of a weights file on held-out recordings.
+    Eval(EvalArgs),
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    /// Use every n-th recorded frame of each episode.
+    #[arg(long, default_value_t = 4)]
+    every: usize,
+    /// Ignore-set size |Δ|: samples nearest the truth not penalised.
+    #[arg(long, default_value_t = 3)]
+    ignore_k: usize,
+    /// Unrolled LBP iterations.
+    #[arg(long, default_value_t = 10)]
+    lbp_iters: usize,
+    /// Log-domain damping of the unrolled LBP on loopy graphs.
+    #[arg(long, default_value_t = 0.5)]
+    damping: f64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Args)]
+struct FitArgs {
+    #[command(flatten)]
+    c: Common,
+    /// Training recordings (directory of *.rprec).
+    #[arg(long)]
+    data: PathBuf,
+    /// Held-out recordings for the loss curve and model selection.
+    #[arg(long)]
+    heldout: Option<PathBuf>,
+    /// Output weights file (JSON, version 2).
+    #[arg(long)]
+    out: PathBuf,
+    /// Starting weights (default: the built-in hand-set ones).
+    #[arg(long)]
+    init: Option<PathBuf>,
+    /// Loss: ignore (the paper's, ignore set Δ) or plain (cross-entropy).
+    #[arg(long, default_value = "ignore")]
+    loss: String,
+    /// Weight of the pairwise-belief terms.
+    #[arg(long, default_value_t = 1.0)]
+    pair_weight: f64,
+    /// Adam step size, relative to each weight's scale.
+    #[arg(long, default_value_t = 0.05)]
+    lr: f64,
+    /// Epochs.
+    #[arg(long, default_value_t = 6)]
+    epochs: usize,
+    /// Scenes per step.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Shuffle seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Comma-separated name prefixes of weights to hold fixed (e.g. `ego.`).
+    #[arg(long, default_value = "")]
+    freeze: String,
+    /// Loss-curve SVG (default: OUT with .svg).
+    #[arg(long)]
+    curve: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[command(flatten)]
+    c: Common,
+    /// Held-out recordings.
+    #[arg(long)]
+    data: PathBuf,
+    /// Weights file (default: the built-in hand-set ones).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// One JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn load_weights(p: &Option<PathBuf>) -> Result<Weights> {
+    match p {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
+            Weights::from_json(&text).map_err(|e| anyhow!("{}: {e}", p.display()))
+        }
+        None => Ok(Weights::default()),
+    }
+}
+
+fn pool(c: &Common) -> Result<()> {
+    if let Some(n) = c.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n.max(1))
+            .build_global()?;
+    }
+    Ok(())
+}
+
+fn bp_cfg(c: &Common) -> BpConfig {
+    BpConfig {
+        iters: c.lbp_iters,
+        damping: c.damping,
+    }
+}
+
+fn run_fit(a: FitArgs) -> Result<()> {
+    pool(&a.c)?;
+    let kind = match a.loss.as_str() {
+        "ignore" => LossKind::Ignore,
+        "plain" => LossKind::Plain,
+        o => bail!("--loss {o}: use ignore or plain"),
+    };
+    let start = std::time::Instant::now();
+    let init = load_weights(&a.init)?;
+    let params = ModelParams::default();
+    let base = table::materialise(&init, &params);
+    let train = fit::load(&a.data, a.c.every, a.c.ignore_k, &base, !a.c.quiet)?;
+    let held = match &a.heldout {
+        Some(d) => fit::load(d, a.c.every, a.c.ignore_k, &base, !a.c.quiet)?,
+        None => Vec::new(),
+    };
+    if train.is_empty() {
+        bail!("{}: no frame with complete futures", a.data.display());
+    }
+    let tr: Vec<&Problem> = train.iter().map(|p| &p.1).collect();
+    let ho: Vec<&Problem> = held.iter().map(|p| &p.1).collect();
+    eprintln!(
+        "{} training scenes, {} held-out ({:.1} s to build features)",
+        tr.len(),
+        ho.len(),
+        start.elapsed().as_secs_f64()
+    );
+    let opts = FitOptions {
+        loss: LossOptions {
+            kind,
+            pair_weight: a.pair_weight,
+            bp: bp_cfg(&a.c),
+        },
+        lr: a.lr,
+        epochs: a.epochs,
+        batch: a.batch,
+        seed: a.seed,
+        freeze: a.freeze.split(',').map(|s| s.trim().to_string()).collect(),
+        progress: !a.c.quiet,
+    };
+    let theta0 = table::read(&base);
+    let (theta, curve) = fit::fit(&tr, &ho, &theta0, &opts);
+    let w = fit::weights_for(&init, &params, &theta);
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    std::fs::write(&a.out, serde_json::to_string_pretty(&w)? + "\n")
+        .with_context(|| a.out.display().to_string())?;
+    let svg = a.curve.clone().unwrap_or_else(|| a.out.with_extension("svg"));
+    fit::loss_svg(
+        &curve,
+        &format!("{} loss, {} scenes", a.loss, tr.len()),
+        &svg,
+    )?;
+    let csv = svg.with_extension("csv");
+    let mut text = String::from("epoch,train,heldout\n");
+    for e in &curve {
+        text.push_str(&format!("{},{:.6},{:.6}\n", e.epoch, e.train, e.heldout));
+    }
+    std::fs::write(&csv, text)?;
+    for (n, (t0, t1)) in table::names().iter().zip(theta0.iter().zip(&theta)) {
+        if t0 != t1 {
+            eprintln!("  {n:<28} {t0:>10.4} -> {t1:>10.4}");
+        }
+    }
+    eprintln!(
+        "wrote {}, {} and {} in {:.1} s",
+        a.out.display(),
+        svg.display(),
+        csv.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn run_eval(a: EvalArgs) -> Result<()> {
+    pool(&a.c)?;
+    let w = load_weights(&a.weights)?;
+    let base = table::materialise(&w, &ModelParams::default());
+    let data = fit::load(&a.data, a.c.every, a.c.ignore_k, &base, !a.c.quiet && !a.json)?;
+    let pbs: Vec<&Problem> = data.iter().map(|p| &p.1).collect();
+    let r = eval::evaluate(&pbs, &table::read(&base), &bp_cfg(&a.c));
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!("scenes {}  actors {}", r.scenes, r.actors);
+        println!("nll_marginal     {:.4}", r.nll_marginal);
+        println!("nll_conditional  {:.4}", r.nll_conditional);
+        println!("min_ade_1 / min_fde_1  {:.3} / {:.3} m", r.min_ade_1, r.min_fde_1);
+        println!("min_ade_3 / min_fde_3  {:.3} / {:.3} m", r.min_ade_3, r.min_fde_3);
+        println!("plan_fde_1       {:.3} m", r.plan_fde_1);
+        println!("actor_collision_rate {:.4}", r.actor_collision_rate);
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().cmd {
+        Cmd::Fit(a) => run_fit(a),
+        Cmd::Eval(a) => run_eval(a),
+    }
+}
