@@ -188,7 +188,7 @@ pub struct FitOptions {
 pub struct EpochLoss {
     /// Epoch (0 = before training).
     pub epoch: usize,
-    /// Mean training loss (at the epoch's end).
+    /// Mean training loss over the epoch's steps (epoch 0: at θ₀).
     pub train: f64,
     /// Mean held-out loss.
     pub heldout: f64,
@@ -250,10 +250,12 @@ pub fn fit(
         }
         let n_batches = order.len().div_ceil(o.batch.max(1));
         let bar = Progress::new(&format!("epoch {epoch}/{}", o.epochs), n_batches, o.progress);
+        let mut running = 0.0;
         for chunk in order.chunks(o.batch.max(1)) {
             let pbs: Vec<&Problem> = chunk.iter().map(|&i| train[i]).collect();
             let theta = theta_of(&phi);
-            let (_, g) = batch_loss(&pbs, &theta, &o.loss, true);
+            let (l, g) = batch_loss(&pbs, &theta, &o.loss, true);
+            running += l * pbs.len() as f64;
             step += 1;
             for p in 0..phi.len() {
                 if frozen[p] || o.lr == 0.0 {
@@ -269,9 +271,11 @@ pub fn fit(
             bar.inc();
         }
         let theta = theta_of(&phi);
+        // The training loss is the mean over the epoch's steps (each
+        // batch at the θ it was evaluated at), which saves a full pass.
         let e = EpochLoss {
             epoch,
-            train: eval(&theta, train),
+            train: running / train.len().max(1) as f64,
             heldout: eval(&theta, heldout),
         };
         if o.progress {
