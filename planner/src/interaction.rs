@@ -177,3 +177,108 @@ pub fn add_extra_energy(
     }
     any
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::energy::pair_energy;
+    use crate::params::ModelParams;
+    use crate::sampler::{sample_node, AgentInit, Samples};
+
+    fn init(x: f32, y: f32, heading: f32, speed: f32) -> AgentInit {
+        AgentInit {
+            x,
+            y,
+            heading,
+            speed,
+            length: 4.6,
+            width: 1.9,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn split_features_sum_to_the_symmetric_energy() {
+        let p = ModelParams::default();
+        let (k, t) = (16, 30);
+        let mut s = Samples::with_capacity(2, k, t);
+        s.reshape(2, k, t);
+        // Crossing paths (a left turn across oncoming traffic) and a
+        // follower closing in on a leader.
+        for (ia, ib) in [
+            (init(0.0, 0.0, 0.0, 8.0), init(30.0, 1.0, 3.1, 8.0)),
+            (init(0.0, 0.0, 0.0, 12.0), init(12.0, 0.3, 0.0, 6.0)),
+        ] {
+            sample_node(&ia, &p, k, t, 11, s.block_mut(0));
+            sample_node(&ib, &p, k, t, 12, s.block_mut(1));
+            let (ni, nj) = (s.node(0), s.node(1));
+            let g = PairGeom::new(&ia, &ib, p.d_safe);
+            let (mut hits, mut behind) = (0, 0);
+            for a in 0..k {
+                for b in 0..k {
+                    let f = pair_features(&ni, a, &nj, b, &g, p.d_safe, p.dt);
+                    let e = p.gamma * f.collision + p.w_s * f.safety;
+                    let r = pair_energy(&ni, a, &nj, b, &g, &p);
+                    assert!((e - r).abs() <= 1e-4 * r.abs().max(1.0), "{a},{b}: {e} vs {r}");
+                    // Each split is a part of its term (both can hold at
+                    // once: two cars that have passed head-on).
+                    assert!(f.safety_behind.max(f.safety_ahead) <= f.safety);
+                    assert!(f.collision_behind.max(f.collision_ahead) <= f.collision);
+                    if f.collision == 0.0 && f.safety == 0.0 {
+                        assert_eq!(f, PairFeatures::default());
+                    }
+                    hits += f.collision as u32;
+                    behind += (f.collision_behind > 0.0) as u32;
+                    assert!((0.0..=1.0).contains(&f.conflict_time));
+                    assert!(f.closing_speed >= 0.0);
+                }
+            }
+            assert!(hits > 0, "the cases must contain collisions");
+            let _ = behind;
+        }
+    }
+
+    #[test]
+    fn behind_means_the_rear_quarter() {
+        let q = Vec2::ZERO;
+        assert!(is_behind(Vec2::new(-5.0, 1.0), q, 1.0, 0.0));
+        assert!(!is_behind(Vec2::new(5.0, 0.0), q, 1.0, 0.0));
+        assert!(!is_behind(Vec2::new(-1.0, 3.0), q, 1.0, 0.0));
+        // Heading +y: behind is -y.
+        assert!(is_behind(Vec2::new(0.5, -4.0), q, 0.0, 1.0));
+    }
+
+    #[test]
+    fn extra_energy_is_linear_and_symmetric_off_the_ego() {
+        let f = PairFeatures {
+            collision: 1.0,
+            safety: 2.0,
+            collision_behind: 1.0,
+            collision_ahead: 0.0,
+            safety_behind: 1.5,
+            safety_ahead: 0.5,
+            conflict_time: 0.5,
+            closing_speed: 4.0,
+        };
+        let w = InteractionWeights {
+            collision_behind: 10.0,
+            collision_ahead: 2.0,
+            safety_behind: 1.0,
+            safety_ahead: 3.0,
+            conflict_time: 4.0,
+            closing_speed: 0.5,
+            ..Default::default()
+        };
+        assert_eq!(f.extra_energy(&w, true), 10.0 + 1.5 + 1.5 + 2.0 + 2.0);
+        // Off the ego: mean weights, so swapping the roles changes nothing.
+        let swapped = PairFeatures {
+            collision_behind: 0.0,
+            collision_ahead: 1.0,
+            safety_behind: 0.5,
+            safety_ahead: 1.5,
+            ..f
+        };
+        assert_eq!(f.extra_energy(&w, false), swapped.extra_energy(&w, false));
+        assert_eq!(f.extra_energy(&InteractionWeights::default(), true), 0.0);
+    }
+}

@@ -1,0 +1,69 @@
+//! Weights file version 2: old versions are refused with a clear error,
+//! the interaction section's defaults reproduce the symmetric model bit for
+//! bit, and a non-zero "who reacts to whom" weight changes the energies.
+
+mod common;
+
+use rp_planner::{Engine, EngineConfig, InteractionWeights, Weights};
+
+#[test]
+fn versions_other_than_2_are_refused() {
+    let mut v: serde_json::Value = serde_json::to_value(Weights::default()).unwrap();
+    v["version"] = 1.into();
+    let e = Weights::from_json(&v.to_string()).unwrap_err();
+    assert_eq!(e.field, "version");
+    assert!(e.problem.contains("version 1 is not 2"), "{e}");
+    v["version"] = 3.into();
+    v["new_section"] = 1.into();
+    let e = Weights::from_json(&v.to_string()).unwrap_err();
+    assert_eq!(e.field, "version", "a newer file gets the version error first: {e}");
+    v = serde_json::to_value(Weights::default()).unwrap();
+    v["interaction"]["collision_behind"] = (-1.0).into();
+    assert_eq!(Weights::from_json(&v.to_string()).unwrap_err().field, "interaction");
+    let handset = include_str!("../../weights/handset.json");
+    let w = Weights::from_json(handset).expect("shipped hand-set file loads");
+    assert_eq!(w.ego, Weights::default().ego);
+    assert_eq!(w.vehicle, Weights::default().vehicle);
+    Weights::from_json(include_str!("../../weights/learned.json")).expect("learned file loads");
+}
+
+fn plan_with(w: Weights) -> (rp_proto::Plan, rp_planner::Explanation) {
+    let mut e = Engine::new(EngineConfig {
+        weights: w,
+        ..EngineConfig::default()
+    })
+    .unwrap();
+    e.explain(&common::example("lane_merge.json")).unwrap()
+}
+
+#[test]
+fn defaults_are_bit_identical_and_features_act() {
+    let base = plan_with(Weights::default());
+    let explicit = plan_with(Weights {
+        interaction: InteractionWeights {
+            gamma: Some(rp_planner::ModelParams::default().gamma),
+            w_s: Some(rp_planner::ModelParams::default().w_s),
+            ..Default::default()
+        },
+        ..Weights::default()
+    });
+    assert_eq!(base.0.waypoints, explicit.0.waypoints);
+    assert_eq!(
+        serde_json::to_string(&base.1).unwrap(),
+        serde_json::to_string(&explicit.1).unwrap()
+    );
+    let on = plan_with(Weights {
+        interaction: InteractionWeights {
+            safety_behind: 0.5,
+            safety_ahead: 0.5,
+            closing_speed: 2.0,
+            ..Default::default()
+        },
+        ..Weights::default()
+    });
+    assert_ne!(
+        serde_json::to_string(&base.1).unwrap(),
+        serde_json::to_string(&on.1).unwrap(),
+        "non-zero feature weights must change the model"
+    );
+}
