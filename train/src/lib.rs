@@ -10,9 +10,12 @@
 //! * [`bp`]: unrolled log-domain LBP, the loss, reverse mode.
 //! * [`fit`]: loading, batches, Adam, the loss curve.
 //! * [`eval`]: held-out prediction metrics.
+//! * [`join`]: futures for a recorded snapshot stream from its later
+//!   snapshots.
 
 pub mod bp;
 pub mod eval;
 pub mod fit;
+pub mod join;
 pub mod problem;
 pub mod table;

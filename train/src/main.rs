@@ -29,6 +29,28 @@ enum Cmd {
     Fit(FitArgs),
     /// Prediction metrics of a weights file on held-out recordings.
     Eval(EvalArgs),
+    /// Build futures for recorded snapshot streams from their later snapshots.
+    Join(JoinArgs),
+}
+
+#[derive(Args)]
+struct JoinArgs {
+    /// Snapshot stream(s): a *.rprec file or a directory of them.
+    #[arg(long)]
+    input: PathBuf,
+    /// Output directory (one file per input, with futures).
+    #[arg(long)]
+    out: PathBuf,
+    /// Future steps per agent.
+    #[arg(long, default_value_t = 30)]
+    horizon: usize,
+    /// Step of the futures, ms.
+    #[arg(long, default_value_t = 100)]
+    dt_ms: u64,
+    /// Largest gap between two observations of a track that is
+    /// interpolated, ms.
+    #[arg(long, default_value_t = 250)]
+    max_gap_ms: u64,
 }
 
 #[derive(Args, Clone)]
@@ -232,9 +254,35 @@ fn run_eval(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_join(a: JoinArgs) -> Result<()> {
+    use rp_proto::record::{recording_files, RecordReader, RecordWriter, KIND_FUTURES};
+    std::fs::create_dir_all(&a.out)?;
+    let (mut n_in, mut n_out) = (0, 0);
+    for f in recording_files(&a.input)? {
+        let frames = RecordReader::open(&f)?.read_all()?;
+        let joined = rp_train::join::join(
+            &frames,
+            a.horizon,
+            a.dt_ms * 1_000_000,
+            a.max_gap_ms * 1_000_000,
+        );
+        let path = a.out.join(f.file_name().unwrap_or_default());
+        let mut w = RecordWriter::create(&path, KIND_FUTURES)?;
+        for fr in &joined {
+            w.write(fr)?;
+        }
+        w.finish()?;
+        n_in += frames.len();
+        n_out += joined.len();
+    }
+    println!("{n_in} snapshots in, {n_out} frames with complete futures out, in {}", a.out.display());
+    Ok(())
+}
+
 fn main() -> Result<()> {
     match Cli::parse().cmd {
         Cmd::Fit(a) => run_fit(a),
         Cmd::Eval(a) => run_eval(a),
+        Cmd::Join(a) => run_join(a),
     }
 }
