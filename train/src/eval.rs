@@ -30,6 +30,15 @@ pub struct EvalReport {
     pub plan_fde_1: f64,
     /// Fraction of actor pairs whose top-1 samples collide.
     pub actor_collision_rate: f64,
+    /// Calibration of the reactions the reactive objective relies on: over
+    /// actors with an ego edge, the mean probability the model gives to
+    /// the actor's response colliding with the ego's sample a*
+    /// (`Σ_b p(b | a*)·1[collide(a*, b)]`).
+    pub cond_collision_prob: f64,
+    /// The same actors: fraction whose true future collides with a*.
+    pub true_collision_rate: f64,
+    /// Actors with an ego edge (the denominators of the two above).
+    pub ego_edge_actors: usize,
     /// Scenes.
     pub scenes: usize,
     /// Actors (summed over scenes).
@@ -48,6 +57,9 @@ struct Sums {
     coll: f64,
     pairs: f64,
     actors: f64,
+    cond_coll: f64,
+    true_coll: f64,
+    ego_edges: f64,
 }
 
 fn top3(lb: &[f64]) -> Vec<usize> {
@@ -72,7 +84,21 @@ fn scene(pb: &Problem, theta: &[f64], cfg: &BpConfig) -> Sums {
         let lb = tape.logb[n * k + gt];
         s.nll_m -= lb;
         s.nll_c -= match pb.edges.iter().position(|&e| e == (0, n)) {
-            Some(e) => bp::conditional(&g, &u, &en, &tape, e, a0)[gt],
+            Some(e) => {
+                let c = bp::conditional(&g, &u, &en, &tape, e, a0);
+                s.ego_edges += 1.0;
+                for q in pb.pstart[e]..pb.pstart[e + 1] {
+                    let (a, b) = (pb.pidx[q] as usize / k, pb.pidx[q] as usize % k);
+                    // Slot 0 of the interaction features is the collision indicator.
+                    if a == a0 && pb.pval[q][0] > 0.0 {
+                        s.cond_coll += c[b].exp();
+                        if b == gt {
+                            s.true_coll += 1.0;
+                        }
+                    }
+                }
+                c[gt]
+            }
             None => lb,
         };
     }
@@ -128,6 +154,9 @@ pub fn evaluate(pbs: &[&Problem], theta: &[f64], cfg: &BpConfig) -> EvalReport {
         t.coll += p.coll;
         t.pairs += p.pairs;
         t.actors += p.actors;
+        t.cond_coll += p.cond_coll;
+        t.true_coll += p.true_coll;
+        t.ego_edges += p.ego_edges;
     }
     let na = t.actors.max(1.0);
     EvalReport {
@@ -139,6 +168,9 @@ pub fn evaluate(pbs: &[&Problem], theta: &[f64], cfg: &BpConfig) -> EvalReport {
         min_fde_3: t.fde3 / na,
         plan_fde_1: t.plan_fde / parts.len().max(1) as f64,
         actor_collision_rate: t.coll / t.pairs.max(1.0),
+        cond_collision_prob: t.cond_coll / t.ego_edges.max(1.0),
+        true_collision_rate: t.true_coll / t.ego_edges.max(1.0),
+        ego_edge_actors: t.ego_edges as usize,
         scenes: parts.len(),
         actors: t.actors as usize,
     }
