@@ -219,7 +219,10 @@ mod tests {
                     let f = pair_features(&ni, a, &nj, b, &g, p.d_safe, p.dt);
                     let e = p.gamma * f.collision + p.w_s * f.safety;
                     let r = pair_energy(&ni, a, &nj, b, &g, &p);
-                    assert!((e - r).abs() <= 1e-4 * r.abs().max(1.0), "{a},{b}: {e} vs {r}");
+                    assert!(
+                        (e - r).abs() <= 1e-4 * r.abs().max(1.0),
+                        "{a},{b}: {e} vs {r}"
+                    );
                     // Each split is a part of its term (both can hold at
                     // once: two cars that have passed head-on).
                     assert!(f.safety_behind.max(f.safety_ahead) <= f.safety);

@@ -16,10 +16,16 @@ fn versions_other_than_2_are_refused() {
     v["version"] = 3.into();
     v["new_section"] = 1.into();
     let e = Weights::from_json(&v.to_string()).unwrap_err();
-    assert_eq!(e.field, "version", "a newer file gets the version error first: {e}");
+    assert_eq!(
+        e.field, "version",
+        "a newer file gets the version error first: {e}"
+    );
     v = serde_json::to_value(Weights::default()).unwrap();
     v["interaction"]["collision_behind"] = (-1.0).into();
-    assert_eq!(Weights::from_json(&v.to_string()).unwrap_err().field, "interaction");
+    assert_eq!(
+        Weights::from_json(&v.to_string()).unwrap_err().field,
+        "interaction"
+    );
     let handset = include_str!("../../weights/handset.json");
     let w = Weights::from_json(handset).expect("shipped hand-set file loads");
     assert_eq!(w.ego, Weights::default().ego);

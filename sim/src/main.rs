@@ -566,7 +566,9 @@ fn record_cmd(a: RecordArgs) -> Result<()> {
                         &sc, variant, backend, &opts, horizon, a.stride, seed,
                     )
                     .map_err(|e| anyhow!("{}: {e}", sc.label()))?;
-                    let path = a.out.join(format!("ep-{seed:07}.{}", rp_proto::record::EXTENSION));
+                    let path = a
+                        .out
+                        .join(format!("ep-{seed:07}.{}", rp_proto::record::EXTENSION));
                     let mut w = RecordWriter::create(&path, KIND_FUTURES)?;
                     for fr in &frames {
                         w.write(fr)?;

@@ -36,7 +36,9 @@ pub fn ego_mix(seed: u64, base: &SimOptions) -> (Variant, SimOptions) {
     };
     let f_goal = (r.range(0.4f64.ln(), 2.5f64.ln())).exp() as f32;
     let f_b = (r.range(0.4f64.ln(), 2.5f64.ln())).exp() as f32;
-    let w_goal = base.w_goal.unwrap_or(rp_planner::ModelParams::default().w_goal);
+    let w_goal = base
+        .w_goal
+        .unwrap_or(rp_planner::ModelParams::default().w_goal);
     let opts = SimOptions {
         w_goal: Some(w_goal * f_goal),
         lambda_b: base.lambda_b * f_b,
@@ -110,7 +112,14 @@ pub fn record_episode(
         for a in &scene.actors {
             let idx = a.id as usize - 1;
             let poses: Option<Vec<PoseSpec>> = (1..=horizon)
-                .map(|k| log[s + k].actors.get(idx).copied().flatten().map(|p| spec(&p, fut(k))))
+                .map(|k| {
+                    log[s + k]
+                        .actors
+                        .get(idx)
+                        .copied()
+                        .flatten()
+                        .map(|p| spec(&p, fut(k)))
+                })
                 .collect();
             match poses {
                 Some(poses) => futures.push(AgentFuture { id: a.id, poses }),

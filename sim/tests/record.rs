@@ -27,7 +27,8 @@ fn futures_match_the_simulated_trajectories() {
         } else {
             (Some(&mut b1), Some(&mut b2))
         };
-        let (res, frames) = record_episode(&sc, variant, backend1, &opts, horizon, 1, seed).unwrap();
+        let (res, frames) =
+            record_episode(&sc, variant, backend1, &opts, horizon, 1, seed).unwrap();
         // The same episode again, with the renderer's per-step boxes.
         let mut boxes = Vec::new();
         let res2 = run_episode(&sc, variant, backend2, &opts, Some(&mut boxes)).unwrap();
@@ -45,10 +46,16 @@ fn futures_match_the_simulated_trajectories() {
             assert_eq!(fr.ego_future.len(), horizon);
             assert_eq!(fr.futures.len(), fr.scene.actors.len());
             let now = fr.scene.ego.history.last().unwrap();
-            assert_eq!((now.x, now.y), (boxes[s].ego.center.x as f32, boxes[s].ego.center.y as f32));
+            assert_eq!(
+                (now.x, now.y),
+                (boxes[s].ego.center.x as f32, boxes[s].ego.center.y as f32)
+            );
             for (k, p) in fr.ego_future.iter().enumerate() {
                 let b = &boxes[s + k + 1].ego;
-                assert_eq!((p.x, p.y, p.heading), (b.center.x as f32, b.center.y as f32, b.heading as f32));
+                assert_eq!(
+                    (p.x, p.y, p.heading),
+                    (b.center.x as f32, b.center.y as f32, b.heading as f32)
+                );
                 assert!((p.t - 0.1 * (k + 1) as f64).abs() < 1e-12);
             }
             for f in &fr.futures {
@@ -58,7 +65,10 @@ fn futures_match_the_simulated_trajectories() {
                         .iter()
                         .find(|(i, _)| *i + 1 == f.id as usize)
                         .expect("actor still active");
-                    assert_eq!((p.x, p.y, p.heading), (b.center.x as f32, b.center.y as f32, b.heading as f32));
+                    assert_eq!(
+                        (p.x, p.y, p.heading),
+                        (b.center.x as f32, b.center.y as f32, b.heading as f32)
+                    );
                 }
             }
         }
@@ -71,7 +81,10 @@ fn futures_match_the_simulated_trajectories() {
             w.write(f).unwrap();
         }
         w.finish().unwrap();
-        assert_eq!(RecordReader::open(&path).unwrap().read_all().unwrap(), frames);
+        assert_eq!(
+            RecordReader::open(&path).unwrap().read_all().unwrap(),
+            frames
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
@@ -81,9 +94,12 @@ fn ego_mix_is_seeded_and_mixed() {
     let base = SimOptions::default();
     let a = ego_mix(10_000, &base);
     assert_eq!(a, ego_mix(10_000, &base));
-    let names: std::collections::BTreeSet<String> =
-        (10_000..10_100).map(|s| ego_mix(s, &base).0.name()).collect();
+    let names: std::collections::BTreeSet<String> = (10_000..10_100)
+        .map(|s| ego_mix(s, &base).0.name())
+        .collect();
     assert_eq!(names.len(), 4, "{names:?}");
-    let goals: Vec<f32> = (10_000..10_100).map(|s| ego_mix(s, &base).1.w_goal.unwrap()).collect();
+    let goals: Vec<f32> = (10_000..10_100)
+        .map(|s| ego_mix(s, &base).1.w_goal.unwrap())
+        .collect();
     assert!(goals.iter().any(|&g| g < 2.0) && goals.iter().any(|&g| g > 5.0));
 }

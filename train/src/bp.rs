@@ -431,7 +431,14 @@ fn cavity_back(g: &BpGraph, d: usize, dh: &[f64], du: &mut [f64], gm: &mut [f64]
 
 /// Ego-conditioned marginal of the actor on ego edge `e` (edge (0, j)):
 /// `p(y_j = b | y_0 = a) ∝ exp(h_{j→0}(b) − E_0j(a, b))`, as log-probabilities.
-pub fn conditional(g: &BpGraph, u: &[f64], en: &[f64], tape: &Tape, e: usize, a: usize) -> Vec<f64> {
+pub fn conditional(
+    g: &BpGraph,
+    u: &[f64],
+    en: &[f64],
+    tape: &Tape,
+    e: usize,
+    a: usize,
+) -> Vec<f64> {
     let k = g.k;
     let msgs = 2 * g.edges.len();
     let last = &tape.logm[tape.iters * msgs * k..(tape.iters + 1) * msgs * k];

@@ -117,8 +117,14 @@ fn scene(pb: &Problem, theta: &[f64], cfg: &BpConfig) -> Sums {
         let t = &tops[n];
         s.ade1 += q.ade[n * k + t[0]] as f64;
         s.fde1 += q.fde[n * k + t[0]] as f64;
-        s.ade3 += t.iter().map(|&a| q.ade[n * k + a]).fold(f32::INFINITY, f32::min) as f64;
-        s.fde3 += t.iter().map(|&a| q.fde[n * k + a]).fold(f32::INFINITY, f32::min) as f64;
+        s.ade3 += t
+            .iter()
+            .map(|&a| q.ade[n * k + a])
+            .fold(f32::INFINITY, f32::min) as f64;
+        s.fde3 += t
+            .iter()
+            .map(|&a| q.fde[n * k + a])
+            .fold(f32::INFINITY, f32::min) as f64;
     }
     let na = q.nodes - 1;
     s.pairs = (na * na.saturating_sub(1) / 2) as f64;

@@ -141,12 +141,7 @@ pub fn scene_loss(pb: &Problem, theta: &[f64], o: &LossOptions, grad: bool) -> (
 
 /// Mean loss over problems and (when `grad`) the mean gradient; summed in
 /// problem order.
-pub fn batch_loss(
-    pbs: &[&Problem],
-    theta: &[f64],
-    o: &LossOptions,
-    grad: bool,
-) -> (f64, Vec<f64>) {
+pub fn batch_loss(pbs: &[&Problem], theta: &[f64], o: &LossOptions, grad: bool) -> (f64, Vec<f64>) {
     let parts: Vec<(f64, Vec<f64>)> = pbs
         .par_iter()
         .with_max_len(1)
@@ -213,11 +208,16 @@ pub fn fit(
     let names = table::names();
     let frozen: Vec<bool> = names
         .iter()
-        .map(|n| o.freeze.iter().any(|f| !f.is_empty() && n.starts_with(f.as_str())))
+        .map(|n| {
+            o.freeze
+                .iter()
+                .any(|f| !f.is_empty() && n.starts_with(f.as_str()))
+        })
         .collect();
     let scale = table::scales(theta0);
     let mut phi: Vec<f64> = theta0.iter().zip(&scale).map(|(t, s)| t / s).collect();
-    let theta_of = |phi: &[f64]| -> Vec<f64> { phi.iter().zip(&scale).map(|(p, s)| p * s).collect() };
+    let theta_of =
+        |phi: &[f64]| -> Vec<f64> { phi.iter().zip(&scale).map(|(p, s)| p * s).collect() };
     let (mut m, mut v) = (vec![0.0; phi.len()], vec![0.0; phi.len()]);
     let (b1, b2, eps) = (0.9f64, 0.999f64, 1e-8);
     let mut step = 0i32;
@@ -249,7 +249,11 @@ pub fn fit(
             order.swap(i, j);
         }
         let n_batches = order.len().div_ceil(o.batch.max(1));
-        let bar = Progress::new(&format!("epoch {epoch}/{}", o.epochs), n_batches, o.progress);
+        let bar = Progress::new(
+            &format!("epoch {epoch}/{}", o.epochs),
+            n_batches,
+            o.progress,
+        );
         let mut running = 0.0;
         for chunk in order.chunks(o.batch.max(1)) {
             let pbs: Vec<&Problem> = chunk.iter().map(|&i| train[i]).collect();
@@ -312,7 +316,9 @@ pub fn loss_svg(curve: &[EpochLoss], title: &str, path: &Path) -> anyhow::Result
         .collect();
     let (lo, hi) = vals
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
     let pad = ((hi - lo) * 0.1).max(1e-3);
     let xmax = curve.last().map_or(1, |e| e.epoch.max(1));
     let mut chart = ChartBuilder::on(&root)

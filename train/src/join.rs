@@ -37,7 +37,10 @@ fn pose_at(track: &[Obs], at: u64, max_gap_ns: u64, t_rel: f64) -> Option<PoseSp
     let i = track.partition_point(|o| o.stamp < at);
     let hi = track.get(i)?;
     if hi.stamp == at {
-        return Some(PoseSpec { t: t_rel, ..hi.pose });
+        return Some(PoseSpec {
+            t: t_rel,
+            ..hi.pose
+        });
     }
     let lo = track.get(i.checked_sub(1)?)?;
     if hi.stamp - lo.stamp > max_gap_ns {
@@ -57,7 +60,12 @@ fn pose_at(track: &[Obs], at: u64, max_gap_ns: u64, t_rel: f64) -> Option<PoseSp
 /// Joins futures of `horizon` steps of `dt_ns` into a snapshot stream
 /// (frames in any order; stamps must be distinct per track). Returns the
 /// frames that could be completed, in stamp order.
-pub fn join(frames: &[RecordFrame], horizon: usize, dt_ns: u64, max_gap_ns: u64) -> Vec<RecordFrame> {
+pub fn join(
+    frames: &[RecordFrame],
+    horizon: usize,
+    dt_ns: u64,
+    max_gap_ns: u64,
+) -> Vec<RecordFrame> {
     let mut ego: Vec<Obs> = Vec::new();
     let mut tracks: BTreeMap<u32, Vec<Obs>> = BTreeMap::new();
     for f in frames {

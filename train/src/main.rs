@@ -17,7 +17,10 @@ use rp_train::{eval, problem::Problem, table};
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "planner-train", about = "Learn the reactive planner's joint model from recordings")]
+#[command(
+    name = "planner-train",
+    about = "Learn the reactive planner's joint model from recordings"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -206,7 +209,10 @@ fn run_fit(a: FitArgs) -> Result<()> {
     }
     std::fs::write(&a.out, serde_json::to_string_pretty(&w)? + "\n")
         .with_context(|| a.out.display().to_string())?;
-    let svg = a.curve.clone().unwrap_or_else(|| a.out.with_extension("svg"));
+    let svg = a
+        .curve
+        .clone()
+        .unwrap_or_else(|| a.out.with_extension("svg"));
     fit::loss_svg(
         &curve,
         &format!("{} loss, {} scenes", a.loss, tr.len()),
@@ -237,7 +243,13 @@ fn run_eval(a: EvalArgs) -> Result<()> {
     pool(&a.c)?;
     let w = load_weights(&a.weights)?;
     let base = table::materialise(&w, &ModelParams::default());
-    let data = fit::load(&a.data, a.c.every, a.c.ignore_k, &base, !a.c.quiet && !a.json)?;
+    let data = fit::load(
+        &a.data,
+        a.c.every,
+        a.c.ignore_k,
+        &base,
+        !a.c.quiet && !a.json,
+    )?;
     let pbs: Vec<&Problem> = data.iter().map(|p| &p.1).collect();
     let r = eval::evaluate(&pbs, &table::read(&base), &bp_cfg(&a.c));
     if a.json {
@@ -246,8 +258,14 @@ fn run_eval(a: EvalArgs) -> Result<()> {
         println!("scenes {}  actors {}", r.scenes, r.actors);
         println!("nll_marginal     {:.4}", r.nll_marginal);
         println!("nll_conditional  {:.4}", r.nll_conditional);
-        println!("min_ade_1 / min_fde_1  {:.3} / {:.3} m", r.min_ade_1, r.min_fde_1);
-        println!("min_ade_3 / min_fde_3  {:.3} / {:.3} m", r.min_ade_3, r.min_fde_3);
+        println!(
+            "min_ade_1 / min_fde_1  {:.3} / {:.3} m",
+            r.min_ade_1, r.min_fde_1
+        );
+        println!(
+            "min_ade_3 / min_fde_3  {:.3} / {:.3} m",
+            r.min_ade_3, r.min_fde_3
+        );
         println!("plan_fde_1       {:.3} m", r.plan_fde_1);
         println!("actor_collision_rate {:.4}", r.actor_collision_rate);
         println!(
@@ -279,7 +297,10 @@ fn run_join(a: JoinArgs) -> Result<()> {
         n_in += frames.len();
         n_out += joined.len();
     }
-    println!("{n_in} snapshots in, {n_out} frames with complete futures out, in {}", a.out.display());
+    println!(
+        "{n_in} snapshots in, {n_out} frames with complete futures out, in {}",
+        a.out.display()
+    );
     Ok(())
 }
 

@@ -90,9 +90,17 @@ impl Problem {
             pstart,
             pidx,
             pval,
-            ignore: self.ignore.iter().map(|&a| map(a as usize) as u16).collect(),
+            ignore: self
+                .ignore
+                .iter()
+                .map(|&a| map(a as usize) as u16)
+                .collect(),
             ignore_k: self.ignore_k,
-            nearest: self.nearest.iter().map(|&a| map(a as usize) as u16).collect(),
+            nearest: self
+                .nearest
+                .iter()
+                .map(|&a| map(a as usize) as u16)
+                .collect(),
             ade,
             fde,
         }

@@ -27,14 +27,62 @@ pub struct UnaryEntry {
 /// Every learnable unary weight (`obstacle_clearance` is a distance inside
 /// a feature, not a weight, and stays fixed).
 pub const UNARY: &[UnaryEntry] = &[
-    UnaryEntry { name: "deviation", get: |w| w.deviation, set: |w, v| w.deviation = v, feature: |f| f.deviation, floor: 0.01 },
-    UnaryEntry { name: "accel", get: |w| w.accel, set: |w, v| w.accel = v, feature: |f| f.accel, floor: 0.01 },
-    UnaryEntry { name: "jerk", get: |w| w.jerk, set: |w, v| w.jerk = v, feature: |f| f.jerk, floor: 0.001 },
-    UnaryEntry { name: "lat_accel", get: |w| w.lat_accel, set: |w, v| w.lat_accel = v, feature: |f| f.lat_accel, floor: 0.01 },
-    UnaryEntry { name: "overspeed", get: |w| w.overspeed, set: |w, v| w.overspeed = v, feature: |f| f.overspeed, floor: 0.01 },
-    UnaryEntry { name: "underspeed", get: |w| w.underspeed, set: |w, v| w.underspeed = v, feature: |f| f.underspeed, floor: 0.01 },
-    UnaryEntry { name: "lane_offset", get: |w| w.lane_offset, set: |w, v| w.lane_offset = v, feature: |f| f.lane_offset, floor: 0.01 },
-    UnaryEntry { name: "obstacle", get: |w| w.obstacle, set: |w, v| w.obstacle = v, feature: |f| f.obstacle, floor: 0.1 },
+    UnaryEntry {
+        name: "deviation",
+        get: |w| w.deviation,
+        set: |w, v| w.deviation = v,
+        feature: |f| f.deviation,
+        floor: 0.01,
+    },
+    UnaryEntry {
+        name: "accel",
+        get: |w| w.accel,
+        set: |w, v| w.accel = v,
+        feature: |f| f.accel,
+        floor: 0.01,
+    },
+    UnaryEntry {
+        name: "jerk",
+        get: |w| w.jerk,
+        set: |w, v| w.jerk = v,
+        feature: |f| f.jerk,
+        floor: 0.001,
+    },
+    UnaryEntry {
+        name: "lat_accel",
+        get: |w| w.lat_accel,
+        set: |w, v| w.lat_accel = v,
+        feature: |f| f.lat_accel,
+        floor: 0.01,
+    },
+    UnaryEntry {
+        name: "overspeed",
+        get: |w| w.overspeed,
+        set: |w, v| w.overspeed = v,
+        feature: |f| f.overspeed,
+        floor: 0.01,
+    },
+    UnaryEntry {
+        name: "underspeed",
+        get: |w| w.underspeed,
+        set: |w, v| w.underspeed = v,
+        feature: |f| f.underspeed,
+        floor: 0.01,
+    },
+    UnaryEntry {
+        name: "lane_offset",
+        get: |w| w.lane_offset,
+        set: |w, v| w.lane_offset = v,
+        feature: |f| f.lane_offset,
+        floor: 0.01,
+    },
+    UnaryEntry {
+        name: "obstacle",
+        get: |w| w.obstacle,
+        set: |w, v| w.obstacle = v,
+        feature: |f| f.obstacle,
+        floor: 0.1,
+    },
 ];
 
 /// A class's weights in the file: name, read, write.
@@ -90,14 +138,62 @@ fn mean_or(ego: bool, own: f32, other: f32) -> f32 {
 /// Every learnable interaction weight. On actor–actor edges the
 /// behind/ahead pairs enter with their mean ([`rp_planner::interaction`]).
 pub const PAIR: &[PairEntry] = &[
-    PairEntry { name: "gamma", get: |w| w.interaction.gamma.unwrap_or(0.0), set: |w, v| w.interaction.gamma = Some(v), feature: |f, _| f.collision, floor: 1.0 },
-    PairEntry { name: "w_s", get: |w| w.interaction.w_s.unwrap_or(0.0), set: |w, v| w.interaction.w_s = Some(v), feature: |f, _| f.safety, floor: 0.01 },
-    PairEntry { name: "collision_behind", get: |w| w.interaction.collision_behind, set: |w, v| w.interaction.collision_behind = v, feature: |f, e| mean_or(e, f.collision_behind, f.collision_ahead), floor: 1.0 },
-    PairEntry { name: "collision_ahead", get: |w| w.interaction.collision_ahead, set: |w, v| w.interaction.collision_ahead = v, feature: |f, e| mean_or(e, f.collision_ahead, f.collision_behind), floor: 1.0 },
-    PairEntry { name: "safety_behind", get: |w| w.interaction.safety_behind, set: |w, v| w.interaction.safety_behind = v, feature: |f, e| mean_or(e, f.safety_behind, f.safety_ahead), floor: 0.01 },
-    PairEntry { name: "safety_ahead", get: |w| w.interaction.safety_ahead, set: |w, v| w.interaction.safety_ahead = v, feature: |f, e| mean_or(e, f.safety_ahead, f.safety_behind), floor: 0.01 },
-    PairEntry { name: "conflict_time", get: |w| w.interaction.conflict_time, set: |w, v| w.interaction.conflict_time = v, feature: |f, _| f.conflict_time, floor: 1.0 },
-    PairEntry { name: "closing_speed", get: |w| w.interaction.closing_speed, set: |w, v| w.interaction.closing_speed = v, feature: |f, _| f.closing_speed, floor: 0.1 },
+    PairEntry {
+        name: "gamma",
+        get: |w| w.interaction.gamma.unwrap_or(0.0),
+        set: |w, v| w.interaction.gamma = Some(v),
+        feature: |f, _| f.collision,
+        floor: 1.0,
+    },
+    PairEntry {
+        name: "w_s",
+        get: |w| w.interaction.w_s.unwrap_or(0.0),
+        set: |w, v| w.interaction.w_s = Some(v),
+        feature: |f, _| f.safety,
+        floor: 0.01,
+    },
+    PairEntry {
+        name: "collision_behind",
+        get: |w| w.interaction.collision_behind,
+        set: |w, v| w.interaction.collision_behind = v,
+        feature: |f, e| mean_or(e, f.collision_behind, f.collision_ahead),
+        floor: 1.0,
+    },
+    PairEntry {
+        name: "collision_ahead",
+        get: |w| w.interaction.collision_ahead,
+        set: |w, v| w.interaction.collision_ahead = v,
+        feature: |f, e| mean_or(e, f.collision_ahead, f.collision_behind),
+        floor: 1.0,
+    },
+    PairEntry {
+        name: "safety_behind",
+        get: |w| w.interaction.safety_behind,
+        set: |w, v| w.interaction.safety_behind = v,
+        feature: |f, e| mean_or(e, f.safety_behind, f.safety_ahead),
+        floor: 0.01,
+    },
+    PairEntry {
+        name: "safety_ahead",
+        get: |w| w.interaction.safety_ahead,
+        set: |w, v| w.interaction.safety_ahead = v,
+        feature: |f, e| mean_or(e, f.safety_ahead, f.safety_behind),
+        floor: 0.01,
+    },
+    PairEntry {
+        name: "conflict_time",
+        get: |w| w.interaction.conflict_time,
+        set: |w, v| w.interaction.conflict_time = v,
+        feature: |f, _| f.conflict_time,
+        floor: 1.0,
+    },
+    PairEntry {
+        name: "closing_speed",
+        get: |w| w.interaction.closing_speed,
+        set: |w, v| w.interaction.closing_speed = v,
+        feature: |f, _| f.closing_speed,
+        floor: 0.1,
+    },
 ];
 
 /// The unary features that share an interaction weight: the obstacle hit
@@ -126,7 +222,11 @@ pub fn pair_index(p: usize) -> usize {
 
 /// Index in θ of the interaction weight named `name`.
 pub fn pair_index_of(name: &str) -> usize {
-    pair_index(PAIR.iter().position(|e| e.name == name).expect("known weight"))
+    pair_index(
+        PAIR.iter()
+            .position(|e| e.name == name)
+            .expect("known weight"),
+    )
 }
 
 /// The weights with `gamma` / `w_s` set from `params` where the file

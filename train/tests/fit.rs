@@ -18,9 +18,18 @@ fn recordings() -> std::path::PathBuf {
     let tpl = builtin_templates();
     for seed in [10_001u64, 10_004] {
         let sc = scenario_for_seed(&tpl, seed);
-        let (_, frames) =
-            record_episode(&sc, Variant::Baseline, None, &SimOptions::default(), 30, 10, seed).unwrap();
-        let mut w = RecordWriter::create(&dir.join(format!("ep-{seed}.rprec")), KIND_FUTURES).unwrap();
+        let (_, frames) = record_episode(
+            &sc,
+            Variant::Baseline,
+            None,
+            &SimOptions::default(),
+            30,
+            10,
+            seed,
+        )
+        .unwrap();
+        let mut w =
+            RecordWriter::create(&dir.join(format!("ep-{seed}.rprec")), KIND_FUTURES).unwrap();
         for f in &frames {
             w.write(f).unwrap();
         }
@@ -69,8 +78,10 @@ fn fit_on_recordings() {
     assert_ne!(t1, theta0);
     assert!(curve[2].train < curve[0].train, "{curve:?}");
     assert!(t1.iter().all(|&x| x >= 0.0));
-    Weights::from_json(&serde_json::to_string(&fit::weights_for(&Weights::default(), &params, &t1)).unwrap())
-        .expect("learned weights load");
+    Weights::from_json(
+        &serde_json::to_string(&fit::weights_for(&Weights::default(), &params, &t1)).unwrap(),
+    )
+    .expect("learned weights load");
 
     // Deterministic for a seed on one or two threads.
     let run = |n: usize| {

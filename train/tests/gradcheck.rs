@@ -10,7 +10,10 @@ use rp_train::table;
 struct Lcg(u64);
 impl Lcg {
     fn unit(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 }
@@ -20,7 +23,9 @@ impl Lcg {
 fn random_problem(seed: u64, nodes: usize, k: usize, edges: &[(usize, usize)]) -> Problem {
     let mut r = Lcg(seed);
     let s = table::unary_slots();
-    let ux = (0..nodes * k * s).map(|_| (3.0 * r.unit()) as f32).collect();
+    let ux = (0..nodes * k * s)
+        .map(|_| (3.0 * r.unit()) as f32)
+        .collect();
     let (mut pstart, mut pidx, mut pval) = (vec![0], Vec::new(), Vec::new());
     for _ in edges {
         for q in 0..k * k {
@@ -56,7 +61,9 @@ fn random_problem(seed: u64, nodes: usize, k: usize, edges: &[(usize, usize)]) -
 
 fn random_theta(seed: u64) -> Vec<f64> {
     let mut r = Lcg(seed ^ 0xABCD);
-    (0..table::num_params()).map(|_| 0.2 + 0.8 * r.unit()).collect()
+    (0..table::num_params())
+        .map(|_| 0.2 + 0.8 * r.unit())
+        .collect()
 }
 
 fn check(pb: &Problem, theta: &[f64], o: &LossOptions) -> f64 {
@@ -70,7 +77,11 @@ fn check(pb: &Problem, theta: &[f64], o: &LossOptions) -> f64 {
         let fd = (scene_loss(pb, &tp, o, false).0 - scene_loss(pb, &tm, o, false).0) / (2.0 * h);
         let err = (g[p] - fd).abs() / g[p].abs().max(fd.abs()).max(1e-6);
         // Entries whose gradient is ~0 in both are compared absolutely.
-        let err = if g[p].abs().max(fd.abs()) < 1e-7 { 0.0 } else { err };
+        let err = if g[p].abs().max(fd.abs()) < 1e-7 {
+            0.0
+        } else {
+            err
+        };
         assert!(
             err <= 1e-3,
             "param {} ({}): analytic {} vs finite difference {fd} (rel {err:e})",
@@ -132,7 +143,15 @@ fn tree_beliefs_are_exact() {
     pb.unary_energies(&theta, &mut u);
     pb.pair_energies(&theta, &mut en);
     let g = rp_train::bp::BpGraph::new(3, 4, &edges);
-    let tape = rp_train::bp::forward(&g, &u, &en, &BpConfig { iters: 5, damping: 0.5 });
+    let tape = rp_train::bp::forward(
+        &g,
+        &u,
+        &en,
+        &BpConfig {
+            iters: 5,
+            damping: 0.5,
+        },
+    );
     let k = 3;
     let mut marg = vec![0.0f64; 4 * k];
     let mut z = 0.0;
@@ -150,6 +169,12 @@ fn tree_beliefs_are_exact() {
     }
     for (i, m) in marg.iter().enumerate() {
         let b = tape.logb[i].exp();
-        assert!((b - m / z).abs() < 1e-9, "node {} state {}: {b} vs {}", i / k, i % k, m / z);
+        assert!(
+            (b - m / z).abs() < 1e-9,
+            "node {} state {}: {b} vs {}",
+            i / k,
+            i % k,
+            m / z
+        );
     }
 }

@@ -26,23 +26,52 @@ fn join_rebuilds_futures() {
     let tpl = builtin_templates();
     let sc = scenario_for_seed(&tpl, 10_002);
     // Horizon 0: every step of the episode, the last ones included.
-    let (_, all) = record_episode(&sc, Variant::Baseline, None, &SimOptions::default(), 0, 1, 1).unwrap();
-    let (_, truth) = record_episode(&sc, Variant::Baseline, None, &SimOptions::default(), 30, 1, 1).unwrap();
+    let (_, all) = record_episode(
+        &sc,
+        Variant::Baseline,
+        None,
+        &SimOptions::default(),
+        0,
+        1,
+        1,
+    )
+    .unwrap();
+    let (_, truth) = record_episode(
+        &sc,
+        Variant::Baseline,
+        None,
+        &SimOptions::default(),
+        30,
+        1,
+        1,
+    )
+    .unwrap();
     let snaps = stream(&all);
     let joined = join(&snaps, 30, 100_000_000, 250_000_000);
     // Frames whose actors later leave the sensed set cannot be completed
     // from the stream (the simulator knows those futures, a stack does not).
-    assert!(joined.len() * 4 >= truth.len(), "{} of {}", joined.len(), truth.len());
+    assert!(
+        joined.len() * 4 >= truth.len(),
+        "{} of {}",
+        joined.len(),
+        truth.len()
+    );
     assert!(joined.len() <= truth.len());
     let by_step = |s: u64| truth.iter().find(|f| f.step == s);
     let mut compared = 0;
     for j in &joined {
         let t = by_step(j.step).expect("a joined frame has a true future");
         let key = |p: &rp_proto::PoseSpec| (p.x, p.y, p.heading, p.speed);
-        assert_eq!(j.ego_future.iter().map(key).collect::<Vec<_>>(), t.ego_future.iter().map(key).collect::<Vec<_>>());
+        assert_eq!(
+            j.ego_future.iter().map(key).collect::<Vec<_>>(),
+            t.ego_future.iter().map(key).collect::<Vec<_>>()
+        );
         for (a, b) in j.futures.iter().zip(&t.futures) {
             assert_eq!(a.id, b.id);
-            assert_eq!(a.poses.iter().map(key).collect::<Vec<_>>(), b.poses.iter().map(key).collect::<Vec<_>>());
+            assert_eq!(
+                a.poses.iter().map(key).collect::<Vec<_>>(),
+                b.poses.iter().map(key).collect::<Vec<_>>()
+            );
             for (p, q) in a.poses.iter().zip(&b.poses) {
                 assert!((p.t - q.t).abs() < 1e-9);
             }
@@ -57,7 +86,11 @@ fn join_rebuilds_futures() {
     for j in &joined {
         let t = by_step(j.step).unwrap();
         for (p, q) in j.ego_future.iter().zip(&t.ego_future) {
-            assert!((p.x - q.x).hypot(p.y - q.y) < 0.1, "step {}: {p:?} vs {q:?}", j.step);
+            assert!(
+                (p.x - q.x).hypot(p.y - q.y) < 0.1,
+                "step {}: {p:?} vs {q:?}",
+                j.step
+            );
         }
     }
     // A gap wider than allowed is not bridged.
