@@ -6,7 +6,7 @@
 //!   [`Rejection`]s with a reason code, a field code and an index.
 //! * [`scene`]: owned serde twins ([`Scene`], [`Plan`]) for files and
 //!   in-process use.
-//! * [`record`]: recordings of scenes with the agents' true futures
+//! * [`record`], recordings of scenes with the agents' true futures
 //!   (versioned bincode-2 frames) and their reader.
 //! * [`testscene`]: the seeded highway bench scene (one generator for the
 //!   benches, the load client and tests).

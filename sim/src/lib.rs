@@ -10,8 +10,8 @@
 //!   process or over IPC).
 //! * [`episode`]: one closed-loop run and its metrics.
 //! * [`eval`]: many episodes on both cores, tables, CSV and JSON.
-//! * [`record`]: recordings (scene + every agent's true future per step)
-//!   for training the joint model.
+//! * [`record`], recordings for training the joint model: per step the
+//!   scene and every agent's true future.
 //! * [`render`]: SVG strips and sweep plots.
 
 pub mod backend;

@@ -100,7 +100,7 @@ pub fn record_episode(
     let mut frames = Vec::new();
     for (s, scene) in scenes.iter().enumerate() {
         let Some(scene) = scene else { continue };
-        if s as u64 % stride.max(1) != 0 || s + horizon >= log.len() {
+        if !(s as u64).is_multiple_of(stride.max(1)) || s + horizon >= log.len() {
             continue;
         }
         let fut = |k: usize| (k as f64) * DT;

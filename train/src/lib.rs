@@ -13,6 +13,9 @@
 //! * [`join`]: futures for a recorded snapshot stream from its later
 //!   snapshots.
 
+// The message kernels index several parallel arrays with one state counter.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bp;
 pub mod eval;
 pub mod fit;

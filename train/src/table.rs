@@ -196,9 +196,12 @@ pub const PAIR: &[PairEntry] = &[
     },
 ];
 
+/// A unary feature charged with an interaction weight: its name and the feature.
+pub type SharedEntry = (&'static str, fn(&UnaryFeatures) -> f32);
+
 /// The unary features that share an interaction weight: the obstacle hit
 /// costs γ (as in [`UnaryFeatures::energy`]).
-pub const UNARY_SHARED: &[(&str, fn(&UnaryFeatures) -> f32)] = &[("gamma", |f| f.obstacle_hit)];
+pub const UNARY_SHARED: &[SharedEntry] = &[("gamma", |f| f.obstacle_hit)];
 
 /// Number of unary feature slots per sample ([`UNARY`] then [`UNARY_SHARED`]).
 pub fn unary_slots() -> usize {
