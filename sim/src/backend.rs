@@ -47,6 +47,11 @@ impl InProcess {
 
     /// An engine with the given unary weights and model parameters.
     pub fn tuned(weights: Weights, tuning: Tuning) -> Result<InProcess, String> {
+        let mut weights = weights;
+        if tuning.gamma.is_some() {
+            // An explicit γ wins over the one a weights file carries.
+            weights.interaction.gamma = None;
+        }
         let mut config = EngineConfig {
             weights,
             threads: 1,

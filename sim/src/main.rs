@@ -130,7 +130,8 @@ struct SimArgs {
     /// leader making way.
     #[arg(long)]
     rear_blind: bool,
-    /// Unary weights file (JSON, rp-planner format).
+    /// Model weights file (JSON, rp-planner format version 2, e.g.
+    /// weights/learned.json); --gamma overrides the γ it carries.
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Worker threads (default: all cores).
