@@ -376,8 +376,10 @@ pub fn unary_node(
     });
 }
 
-/// The features of every sample of a node (what [`unary_node`] weighs),
-/// for dumps and training.
+/// Computes the [`UnaryFeatures`] of every sample of a node (the ones
+/// [`unary_node`] weighs) and hands each to `visit(sample, features)`, for
+/// dumps and training. `w` selects the map lists (clearances, which terms
+/// are on); `prev_at` as for [`unary_node`].
 #[allow(clippy::too_many_arguments)]
 pub fn unary_node_features(
     ns: &NodeSamples<'_>,
@@ -387,11 +389,11 @@ pub fn unary_node_features(
     p: &ModelParams,
     prev_at: &[Option<Vec2>],
     scratch: &mut MapScratch,
-    out: &mut [UnaryFeatures],
+    mut visit: impl FnMut(usize, &UnaryFeatures),
 ) {
     with_node_map(ns, init, w, map, p, prev_at, scratch, |nm| {
-        for (a, o) in out.iter_mut().enumerate().take(ns.k) {
-            *o = unary_features(ns, a, init, nm, w, p);
+        for a in 0..ns.k {
+            visit(a, &unary_features(ns, a, init, nm, w, p));
         }
     });
 }

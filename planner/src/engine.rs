@@ -272,6 +272,11 @@ fn now_ns() -> u64 {
 impl Engine {
     /// Builds an engine (and its worker pool) from a configuration.
     pub fn new(config: EngineConfig) -> Result<Engine, ParamsError> {
+        let mut config = config;
+        // A weights file that sets γ / w_s carries them as part of the model.
+        let iw = config.weights.interaction;
+        config.params.gamma = iw.gamma.unwrap_or(config.params.gamma);
+        config.params.w_s = iw.w_s.unwrap_or(config.params.w_s);
         config.params.check()?;
         let threads = config.threads.max(1);
         let pool = if threads > 1 {
@@ -420,8 +425,10 @@ impl Engine {
         let units1 = (self.ws.nodes * k * t) as f64;
         let est1 = ESTIMATE_SAFETY
             * (self.costs.stage1_per_unit.at(t0_end) * units1 + self.costs.finish_ns.at(t0_end));
+        let mut skipped = (degrade_reason::NONE, 0.0f64);
         if (t0_end as f64 + est1) >= deadline as f64 {
             self.costs.stage1_skips += 1;
+            skipped = (degrade_reason::STAGE1_SKIPPED, est1);
         } else {
             let s1 = now_ns();
             self.stage1(out);
@@ -440,6 +447,7 @@ impl Engine {
                 * (self.costs.pair_per_unit.at(now) * pair_units + self.costs.finish_ns.at(now));
             if (now as f64 + est_pairs) >= deadline as f64 {
                 self.costs.stage2_skips += 1;
+                skipped = (degrade_reason::STAGE2_SKIPPED, est_pairs);
             } else {
                 let p0 = now_ns();
                 self.actor_edges();
@@ -467,6 +475,14 @@ impl Engine {
         }
         let o0 = now_ns();
         write_answer(&self.ws, &ans, out);
+        out.degrade_reason = skipped.0;
+        out.skipped_estimate_ns = skipped.1.clamp(0.0, u64::MAX as f64) as u64;
+        if skipped.0 == degrade_reason::NONE && out.stop_reason == stop_reason::DEADLINE {
+            out.degrade_reason = degrade_reason::LBP_DEADLINE;
+        } else if skipped.0 == degrade_reason::NONE && ans.stage < 2 {
+            // Stage 2 ran but no LBP iteration completed before the deadline.
+            out.degrade_reason = degrade_reason::LBP_DEADLINE;
+        }
         let end = now_ns();
         out.stage_ns[timing::OUTPUT] = end - o0;
         out.stage_ns[timing::TOTAL] = end - t_start;
@@ -559,6 +575,7 @@ impl Engine {
         }
         let n_ego = ws.cands.len();
         compute_pairs(ws, self.pool.as_ref(), 0, n_ego);
+        add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), 0, n_ego);
         out.stage_ns[timing::EGO_EDGES] = now_ns() - a2;
     }
 
@@ -578,6 +595,7 @@ impl Engine {
         }
         let end = ws.cands.len();
         compute_pairs(ws, self.pool.as_ref(), start, end);
+        add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), start, end);
         build_graph(ws, true);
     }
 
@@ -1092,6 +1110,54 @@ fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: us
     }
 }
 
+/// Adds the "who reacts to whom" feature energies
+/// ([`crate::interaction`]) to the kept candidates `start..end`, after
+/// their symmetric matrices are built; nothing when every feature weight is
+/// 0 (the default).
+fn add_interaction_features(
+    ws: &mut Workspace,
+    weights: &crate::params::Weights,
+    pool: Option<&rayon::ThreadPool>,
+    start: usize,
+    end: usize,
+) {
+    let iw = &weights.interaction;
+    if iw.features_off() {
+        return;
+    }
+    let p = ws.params;
+    let kk = (p.num_samples as usize).pow(2);
+    let samples = &ws.samples;
+    let inits = &ws.inits;
+    let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
+        let (i, j, keep) = *c;
+        if keep {
+            let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+            c.2 = crate::interaction::add_extra_energy(
+                &samples.node(i),
+                &samples.node(j),
+                &g,
+                p.d_safe,
+                p.dt,
+                iw,
+                i == 0,
+                out,
+            );
+        }
+    };
+    let cands = &mut ws.cands[start..end];
+    let arena = &mut ws.energy[start * kk..end * kk];
+    match pool {
+        Some(pool) if end - start > 1 => pool.install(|| {
+            cands
+                .par_iter_mut()
+                .zip(arena.par_chunks_mut(kk))
+                .for_each(f)
+        }),
+        _ => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
+    }
+}
+
 /// Compacts kept candidates (non-zero energy) into edges; ego edges first.
 /// With `with_actors` false only ego candidates are considered (stage 1).
 fn build_graph(ws: &mut Workspace, with_actors: bool) {
@@ -1230,6 +1296,36 @@ fn plan_ok(ego: &sampler::NodeSamples<'_>, a: usize, p: &ModelParams) -> bool {
             && ego.accel[i] <= p.ego_accel[1].max(sampler::MAX_SAMPLE_ACCEL) + 1e-3
             && ego.curv[i].abs() <= p.kappa_max + 1e-5
     })
+}
+
+/// A validated scene in the planning frame, as the engine sets it up
+/// before sampling (used to build training problems from recordings).
+pub struct SceneInputs<'a> {
+    /// The ego frame (world ↔ planning).
+    pub frame: Frame,
+    /// Per node (ego first): the sampler's start state.
+    pub inits: &'a [AgentInit],
+    /// Lanes, obstacles and goal in the planning frame.
+    pub map: &'a MapContext,
+    /// The effective model parameters (defaults with the scene's overrides).
+    pub params: ModelParams,
+}
+
+impl Engine {
+    /// Validates `scene` and sets it up exactly as a plan would (frame,
+    /// agent states, map, effective parameters) without planning it.
+    pub fn scene_inputs(&mut self, scene: &Scene) -> Result<SceneInputs<'_>, Rejection> {
+        let snap = scene.to_snapshot(FILE_STAMP_NS, u64::MAX / 2)?;
+        validate(&snap)?;
+        self.ws.params = self.config.params.with_overrides(&snap.params);
+        setup_scene(&mut self.ws, &snap);
+        Ok(SceneInputs {
+            frame: self.ws.frame,
+            inits: &self.ws.inits,
+            map: &self.ws.map,
+            params: self.ws.params,
+        })
+    }
 }
 
 #[cfg(test)]

@@ -301,7 +301,7 @@ pub(crate) fn build_from(
         p,
         &v.map.prev_at,
         &mut scratch,
-        &mut feats,
+        |a, f| feats[a] = *f,
     );
     let candidates = (0..k)
         .map(|a| {

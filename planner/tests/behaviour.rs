@@ -203,6 +203,16 @@ fn short_budget_degrades_to_a_lower_stage() {
         "stage {}",
         out.stage
     );
+    // The answer says why it is degraded; a skipped stage carries the
+    // estimate that did not fit the 1 ms budget.
+    assert_ne!(out.degrade_reason, degrade_reason::NONE);
+    if matches!(
+        out.degrade_reason,
+        degrade_reason::STAGE1_SKIPPED | degrade_reason::STAGE2_SKIPPED
+    ) {
+        assert!(out.skipped_estimate_ns > 0);
+    }
+    assert_eq!(full.rejection, None);
     assert_eq!(out.num_waypoints, 30);
 }
 

@@ -292,9 +292,9 @@ fn the_previous_plan_breaks_a_near_tie() {
 
 /// An oncoming car on its own lane, the ego's samples drifting into that
 /// lane by up to 1.5 m (a side-swipe course): under the default weights
-/// the car's most likely reaction under p(y_i | y_0) stays in its lane
-/// (it does not move aside to make room); without the out-of-lane term it
-/// does. (Deeper, head-on intrusions still predict an evasive swerve, as
+/// the car's most likely reaction under p(y_i | y_0) stays within its lane
+/// plus the out-of-lane term's 0.5 m of free slack (it does not move into
+/// the other lane to make room); without the term it does. (Deeper, head-on intrusions still predict an evasive swerve, as
 /// it is cheaper than a certain collision; the objective then charges the
 /// ego λ_c times that swerve's energy.)
 #[test]
@@ -335,8 +335,11 @@ fn predicted_reactions_stay_in_their_lane() {
         }
         (worst, drifting)
     };
-    // The lane's edge with half the box width, plus 0.3 m of slack.
-    let allowed = 0.5 * DEFAULT_LANE_WIDTH_M - 0.5 * s.actors[0].width + 0.3;
+    // The lane's edge with half the box width, plus the energy's free
+    // slack past the edge, plus 0.3 m.
+    let allowed = 0.5 * DEFAULT_LANE_WIDTH_M - 0.5 * s.actors[0].width
+        + rp_planner::energy::LANE_EDGE_SLACK_M
+        + 0.3;
     let (with_term, drifting) = worst_reaction(EngineConfig::default());
     assert!(
         drifting >= 3,

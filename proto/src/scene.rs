@@ -952,6 +952,13 @@ pub struct Plan {
     pub rejection: Option<RejectInfo>,
     /// Stage reached.
     pub stage: u8,
+    /// Why the plan is degraded (`none`, `stage1_skipped_for_time`,
+    /// `stage2_skipped_for_time`, `lbp_cut_by_deadline`).
+    #[serde(default)]
+    pub degrade_reason: String,
+    /// With a skipped stage: its estimate that did not fit, ns.
+    #[serde(default)]
+    pub skipped_estimate_ns: u64,
     /// Effective mode name.
     pub mode: String,
     /// Chosen ego sample.
@@ -980,13 +987,15 @@ impl Serialize for Plan {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
         let text = s.is_human_readable();
-        let mut st = s.serialize_struct("Plan", 16)?;
+        let mut st = s.serialize_struct("Plan", 18)?;
         st.serialize_field("seq", &self.seq)?;
         st.serialize_field("client_id", &self.client_id)?;
         st.serialize_field("status", &self.status)?;
         let r = &self.rejection;
         field_or_skip(&mut st, text, "rejection", r, r.is_none())?;
         st.serialize_field("stage", &self.stage)?;
+        st.serialize_field("degrade_reason", &self.degrade_reason)?;
+        st.serialize_field("skipped_estimate_ns", &self.skipped_estimate_ns)?;
         st.serialize_field("mode", &self.mode)?;
         st.serialize_field("chosen_index", &self.chosen_index)?;
         st.serialize_field("num_samples", &self.num_samples)?;
@@ -1018,6 +1027,8 @@ impl Plan {
             status: status::name(r.status).to_string(),
             rejection,
             stage: r.stage,
+            degrade_reason: degrade_reason::name(r.degrade_reason).to_string(),
+            skipped_estimate_ns: r.skipped_estimate_ns,
             mode: mode::name(r.mode).unwrap_or("unknown").to_string(),
             chosen_index: r.chosen_index,
             num_samples: r.num_samples,

@@ -14,6 +14,8 @@
 //!   route, previous plan) and the metrics (success, collisions, offroad,
 //!   overspeed, plan flips, jerk).
 //! * [`eval`]: many episodes on both cores, tables, CSV and JSON.
+//! * [`record`], recordings for training the joint model: per step the
+//!   scene and every agent's true future.
 //! * [`render`]: SVG strips and sweep plots.
 
 pub mod backend;
@@ -22,6 +24,7 @@ pub mod episode;
 pub mod eval;
 pub mod geom;
 pub mod progress;
+pub mod record;
 pub mod render;
 pub mod rng;
 pub mod scenario;

@@ -42,5 +42,8 @@ fn docs_table_names_real_functions() {
             checked += 1;
         }
     }
-    assert!(checked >= 20, "only {checked} functions checked: table not parsed");
+    assert!(
+        checked >= 20,
+        "only {checked} functions checked: table not parsed"
+    );
 }
