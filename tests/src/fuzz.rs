@@ -6,7 +6,8 @@
 //! The bytes are a `SceneSnapshot` (shorter input: the rest is zero; longer:
 //! ignored). Times are rebased so an input stamped at [`FILE_STAMP_NS`]
 //! (the example scenes) lands at the current clock: every stamp in the
-//! input (header, deadline, pose stamps) is shifted by the same amount, so
+//! input (header, deadline, pose stamps, the previous plan's) is shifted by
+//! the same amount, so
 //! the fuzzer controls all relative times.
 
 use rp_planner::Engine;
@@ -116,6 +117,7 @@ impl Harness {
                     p.stamp_ns = p.stamp_ns.wrapping_add(shift);
                 }
             }
+            s.prev_plan.stamp_ns = s.prev_plan.stamp_ns.wrapping_add(shift);
             let p = &mut s.params;
             if (FUZZ_MAX_SAMPLES + 1..=MAX_SAMPLES as u16).contains(&p.num_samples) {
                 p.num_samples = FUZZ_MAX_SAMPLES;
