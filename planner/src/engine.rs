@@ -120,8 +120,14 @@ struct CostModel {
 impl Default for CostModel {
     fn default() -> Self {
         CostModel {
-            stage1_per_unit: Estimate::new(8.0),
-            pair_per_unit: Estimate::new(1.0),
+            // Start at what a plan costs on this 2-core machine with the map
+            // terms and lane samples (`plannerd plan` on the example scenes:
+            // stage 1 215–250 ns per node·K·T, actor pairs ≈ 15 ns per
+            // pair·K²): estimates fall at once to a faster measurement but
+            // rise slowly, so a low start would let the first short-deadline
+            // requests start stages that overrun them.
+            stage1_per_unit: Estimate::new(250.0),
+            pair_per_unit: Estimate::new(16.0),
             finish_ns: Estimate::new(300_000.0),
             stage1_skips: 0,
             stage2_skips: 0,
