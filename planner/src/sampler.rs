@@ -281,6 +281,19 @@ fn rotate_small(c: f32, s: f32, a: f32) -> (f32, f32) {
     (c * ca - s * sa, s * ca + c * sa)
 }
 
+/// A node's block split into its [`CHANNELS`] per-step channels (x, y,
+/// cos, sin, speed, heading, acceleration, curvature), `m = K·T` each.
+fn channels_mut(block: &mut [f32], m: usize) -> [&mut [f32]; CHANNELS] {
+    let (x, rest) = block.split_at_mut(m);
+    let (y, rest) = rest.split_at_mut(m);
+    let (cc, rest) = rest.split_at_mut(m);
+    let (ss, rest) = rest.split_at_mut(m);
+    let (vv, rest) = rest.split_at_mut(m);
+    let (hh, rest) = rest.split_at_mut(m);
+    let (aa, rest) = rest.split_at_mut(m);
+    [x, y, cc, ss, vv, hh, aa, &mut rest[..m]]
+}
+
 /// Fills one node's block with its K samples over T steps. `seed` should
 /// already be mixed with the node index.
 pub fn sample_node(
@@ -291,14 +304,7 @@ pub fn sample_node(
     seed: u64,
     block: &mut [f32],
 ) {
-    let m = k * t;
-    let (x, rest) = block.split_at_mut(m);
-    let (y, rest) = rest.split_at_mut(m);
-    let (cc, rest) = rest.split_at_mut(m);
-    let (ss, rest) = rest.split_at_mut(m);
-    let (vv, rest) = rest.split_at_mut(m);
-    let (hh, rest) = rest.split_at_mut(m);
-    let (aa, kap) = rest.split_at_mut(m);
+    let [x, y, cc, ss, vv, hh, aa, kap] = channels_mut(block, k * t);
     let dt = p.dt;
     let (s0, c0) = init.heading.sin_cos();
     for n in 0..k {
@@ -387,14 +393,7 @@ pub fn lane_follow_samples(
     if n == 0 || nb == 0 {
         return;
     }
-    let m = k * t;
-    let (x, rest) = block.split_at_mut(m);
-    let (y, rest) = rest.split_at_mut(m);
-    let (cc, rest) = rest.split_at_mut(m);
-    let (ss, rest) = rest.split_at_mut(m);
-    let (vv, rest) = rest.split_at_mut(m);
-    let (hh, rest) = rest.split_at_mut(m);
-    let (aa, kap) = rest.split_at_mut(m);
+    let [x, y, cc, ss, vv, hh, aa, kap] = channels_mut(block, k * t);
     let dt = p.dt;
     let per_branch = n.div_ceil(nb);
     let (lo, hi) = if init.speed < STANDING_SPEED {

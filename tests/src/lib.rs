@@ -16,7 +16,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-/// How long a helper waits for something that should happen "soon" before
+/// How long the test kit waits for something that should happen "soon" before
 /// declaring the test failed (a watchdog against hangs, not a timing check).
 pub const WATCHDOG: Duration = Duration::from_secs(60);
 
