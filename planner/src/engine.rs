@@ -501,6 +501,7 @@ impl Engine {
     }
 
     /// Sampling, unaries, goal and ego–actor energies.
+    #[inline(never)] // a frame of its own for instruction counts per stage
     fn stage1(&mut self, out: &mut PlanResponse) {
         let ws = &mut self.ws;
         let p = ws.params;
@@ -586,6 +587,7 @@ impl Engine {
     }
 
     /// Actor–actor candidate pairs and energies; builds the kept graph.
+    #[inline(never)] // a frame of its own for instruction counts per stage
     fn actor_edges(&mut self) {
         let ws = &mut self.ws;
         let p = ws.params;
@@ -606,6 +608,7 @@ impl Engine {
     }
 
     /// Stage-1 answer: non-reactive with marginals softmax(−U_i).
+    #[inline(never)] // a frame of its own for instruction counts per stage
     fn objective_stage1(&mut self) -> Answer {
         let ws = &mut self.ws;
         build_graph(ws, false);
@@ -645,6 +648,7 @@ impl Engine {
         }
     }
 
+    #[inline(never)] // a frame of its own for instruction counts per stage
     fn run_lbp(&mut self, deadline: u64) -> LbpResult {
         let ws = &mut self.ws;
         let p = ws.params;
@@ -770,6 +774,7 @@ impl Engine {
         res
     }
 
+    #[inline(never)] // a frame of its own for instruction counts per stage
     fn objective_stage2(&mut self) -> Answer {
         let ws = &mut self.ws;
         let p = ws.params;
@@ -886,6 +891,7 @@ pub fn write_rejection(out: &mut PlanResponse, r: &Rejection) {
 }
 
 /// Converts the validated snapshot into the planning frame.
+#[inline(never)] // a frame of its own for instruction counts per stage
 fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     let stamp = snap.header.stamp_ns;
     let ego_now = &snap.ego.history[(snap.ego.history_len as usize).clamp(1, MAX_HISTORY) - 1];
@@ -1019,6 +1025,7 @@ fn legal_reach(map: &MapContext, ego: &AgentInit, p: &ModelParams) -> f32 {
 }
 
 /// Stage 0: the three fixed ego samples against each actor's extrapolation.
+#[inline(never)] // a frame of its own for instruction counts per stage
 fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
     let p = ws.params;
     let t = p.horizon as usize;
@@ -1195,6 +1202,7 @@ fn build_graph(ws: &mut Workspace, with_actors: bool) {
 
 /// Writes the chosen answer (plan waypoints in the world frame, checks,
 /// predictions) into the response.
+#[inline(never)] // a frame of its own for instruction counts per stage
 fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
     let p = &ws.params;
     let t = p.horizon as usize;
