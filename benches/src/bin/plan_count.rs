@@ -17,7 +17,12 @@ fn main() {
             std::process::exit(2)
         })
     };
-    let (n, k, mode, reps) = (parse(0, "N"), parse(1, "K"), arg(2, "MODE"), parse(3, "REPS"));
+    let (n, k, mode, reps) = (
+        parse(0, "N"),
+        parse(1, "K"),
+        arg(2, "MODE"),
+        parse(3, "REPS"),
+    );
     let mut scene = rp_bench::highway_scene(n, 1);
     scene.params.samples = Some(k as u16);
     scene.params.mode = Some(mode);
