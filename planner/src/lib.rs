@@ -24,6 +24,7 @@ pub mod math;
 pub mod objective;
 pub mod params;
 pub mod sampler;
+pub mod warm;
 
 pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;
