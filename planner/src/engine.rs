@@ -19,7 +19,6 @@ use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
 use crate::objective::{self, ObjectiveTerms};
 use crate::params::{EngineConfig, LbpSchedule, ModelParams, ParamsError};
 use crate::sampler::{self, AgentInit, Samples};
-use crate::warm::WarmStart;
 use glam::Vec2;
 use rayon::prelude::*;
 use rp_proto::*;
@@ -218,14 +217,6 @@ struct Workspace {
     /// Per ego edge: the actor's cavity distribution (as if it ignored the
     /// ego), len K each.
     cavity: Vec<f32>,
-    /// The client of the request being planned (keys the warm start).
-    client_id: u64,
-    /// The last loopy LBP run's messages (used when
-    /// [`EngineConfig::warm_start`] is set).
-    warm: WarmStart,
-    /// Directed messages the current plan's LBP started from the warm
-    /// store.
-    warm_seeded: usize,
 }
 
 impl Workspace {
@@ -268,9 +259,6 @@ impl Workspace {
             pred: Vec::with_capacity(MAX_NODES * k),
             reacts: Vec::with_capacity(MAX_ACTORS * k),
             cavity: Vec::with_capacity(MAX_ACTORS * k),
-            client_id: 0,
-            warm: WarmStart::default(),
-            warm_seeded: 0,
         }
     }
 }
@@ -428,7 +416,6 @@ impl Engine {
         let k = params.num_samples as usize;
         let t = params.horizon as usize;
         self.ws.params = params;
-        self.ws.client_id = snap.header.client_id;
         setup_scene(&mut self.ws, snap);
         out.mode = params.mode;
         out.num_samples = k as u16;
@@ -682,19 +669,6 @@ impl Engine {
         ws.logm_next.clear();
         ws.logm_next.resize(n_msgs * k, 0.0);
         lbp::init_messages(k, n_msgs, &mut ws.logm);
-        let warm = self.config.warm_start && !ws.graph.is_forest;
-        ws.warm_seeded = if warm {
-            ws.warm.seed(
-                ws.client_id,
-                k,
-                p.seed,
-                &ws.inits[..ws.nodes],
-                &ws.graph.edges,
-                &mut ws.logm,
-            )
-        } else {
-            0
-        };
         ws.lazy.reset(ws.nodes, n_msgs);
         let pb = LbpProblem {
             k,
@@ -757,16 +731,6 @@ impl Engine {
             }
             res
         };
-        if warm {
-            ws.warm.store(
-                ws.client_id,
-                k,
-                p.seed,
-                &ws.inits[..ws.nodes],
-                &ws.graph.edges,
-                &ws.logm,
-            );
-        }
         ws.beliefs.clear();
         ws.beliefs.resize(ws.nodes * k, 0.0);
         lbp::beliefs(&pb, &ws.logm, &mut ws.tmp, &mut ws.beliefs);

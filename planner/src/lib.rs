@@ -24,7 +24,6 @@ pub mod math;
 pub mod objective;
 pub mod params;
 pub mod sampler;
-pub mod warm;
 
 pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;

@@ -538,10 +538,6 @@ pub struct EngineConfig {
     pub threads: usize,
     /// Safety margin subtracted from every deadline, ns.
     pub margin_ns: u64,
-    /// Start LBP from the previous plan's messages of the same client
-    /// (same agents at the same nodes, same K); default false. The answer
-    /// is still LBP run to its tolerance (`crate::warm`).
-    pub warm_start: bool,
 }
 
 impl Default for EngineConfig {
@@ -551,7 +547,6 @@ impl Default for EngineConfig {
             weights: Weights::default(),
             threads: 1,
             margin_ns: 200_000,
-            warm_start: false,
         }
     }
 }

@@ -243,7 +243,6 @@ impl ServerConfig {
             weights,
             threads: self.threads,
             margin_ns: self.margin_us * 1000,
-            warm_start: false,
         })
     }
 }
