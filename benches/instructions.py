@@ -98,8 +98,8 @@ def inclusive_counts(out_file):
     return funcs, total
 
 
-def count(n, k, mode, reps, tmp):
-    out = os.path.join(tmp, f"cg-{n}-{k}-{mode}-{reps}.out")
+def count(n, k, mode, reps, tmp, prune):
+    out = os.path.join(tmp, f"cg-{n}-{k}-{mode}-{reps}-{prune}.out")
     r = subprocess.run(
         [
             "valgrind",
@@ -110,7 +110,8 @@ def count(n, k, mode, reps, tmp):
             str(k),
             mode,
             str(reps),
-        ],
+        ]
+        + ([str(prune)] if prune else []),
         capture_output=True,
         text=True,
         env=dict(os.environ, IOX2_LOG_LEVEL="Warn"),
@@ -122,9 +123,9 @@ def count(n, k, mode, reps, tmp):
     return funcs, total, answer
 
 
-def row(n, k, mode, tmp):
-    f1, t1, a1 = count(n, k, mode, 1, tmp)
-    f3, t3, a3 = count(n, k, mode, 3, tmp)
+def row(n, k, mode, tmp, prune=0.0):
+    f1, t1, a1 = count(n, k, mode, 1, tmp, prune)
+    f3, t3, a3 = count(n, k, mode, 3, tmp, prune)
 
     def per_plan(names):
         return sum((f3.get(x, 0) - f1.get(x, 0)) for x in names) / 2
@@ -139,6 +140,7 @@ def row(n, k, mode, tmp):
         "n": n,
         "k": k,
         "mode": mode,
+        **({"prune_mass": prune} if prune else {}),
         "instructions": round((t3 - t1) / 2),
         "stages": {s: round(stages[s]) for s in order},
         "answer": a3,
@@ -154,7 +156,9 @@ def table(rows):
     for r in rows:
         st = " | ".join(f"{r['stages'][c] / 1e6:.1f}" for c in cols)
         lines.append(
-            f"| {r['n']} | {r['k']} | {r['mode']} | {r['instructions'] / 1e6:.1f} | {st} |"
+            f"| {r['n']} | {r['k']} | {r['mode']}"
+            + (f" (prune {r['prune_mass']:g})" if "prune_mass" in r else "")
+            + f" | {r['instructions'] / 1e6:.1f} | {st} |"
         )
     return "\n".join(lines)
 
@@ -165,6 +169,12 @@ def main():
     ap.add_argument("--k", type=int, action="append", help="samples (repeatable)")
     ap.add_argument("--mode", action="append", choices=["reactive", "nonreactive"])
     ap.add_argument("--out", help="write OUT.json and OUT.md")
+    ap.add_argument(
+        "--prune",
+        type=float,
+        action="append",
+        help="also count approximate mode with this prune_mass (repeatable)",
+    )
     ap.add_argument("--no-build", action="store_true", help="use the built plan_count")
     ap.add_argument("--jobs", type=int, default=2, help="callgrind runs at once")
     a = ap.parse_args()
@@ -177,13 +187,14 @@ def main():
             check=True,
         )
     configs = [
-        (n, k, m)
+        (n, k, m, pr)
         for n in (a.n or [8, 32, 64])
         for k in (a.k or [50, 100])
         for m in (a.mode or ["reactive", "nonreactive"])
+        for pr in [0.0] + (a.prune or [])
     ]
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(a.jobs) as ex:
-        rows = list(ex.map(lambda c: row(*c, tmp), configs))
+        rows = list(ex.map(lambda c: row(c[0], c[1], c[2], tmp, c[3]), configs))
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
     ).stdout.strip()

@@ -883,6 +883,43 @@ pub fn interaction_matrix(
     scratch: &mut PairScratch,
     out: &mut [f32],
 ) -> bool {
+    interaction_matrix_of::<false>(ni, nj, bi, bj, g, p, &[], &[], scratch, out)
+}
+
+/// [`interaction_matrix`] over the kept samples only (approximate mode,
+/// [`ModelParams::prune_mass`]): `keep_i[a]` / `keep_j[b]` are 1.0 for a
+/// kept sample and 0.0 for a pruned one, whose row / column stays 0 (a
+/// pruned sample has no mass, so its energies are never used).
+#[allow(clippy::too_many_arguments)]
+pub fn interaction_matrix_kept(
+    ni: &NodeSamples<'_>,
+    nj: &NodeSamples<'_>,
+    bi: &NodeBounds,
+    bj: &NodeBounds,
+    g: &PairGeom,
+    p: &ModelParams,
+    keep_i: &[f32],
+    keep_j: &[f32],
+    scratch: &mut PairScratch,
+    out: &mut [f32],
+) -> bool {
+    interaction_matrix_of::<true>(ni, nj, bi, bj, g, p, keep_i, keep_j, scratch, out)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn interaction_matrix_of<const KEPT: bool>(
+    ni: &NodeSamples<'_>,
+    nj: &NodeSamples<'_>,
+    bi: &NodeBounds,
+    bj: &NodeBounds,
+    g: &PairGeom,
+    p: &ModelParams,
+    keep_i: &[f32],
+    keep_j: &[f32],
+    scratch: &mut PairScratch,
+    out: &mut [f32],
+) -> bool {
     let (k, t) = (ni.k, ni.t);
     debug_assert!(nj.k == k && nj.t == t);
     out[..k * k].fill(0.0);
@@ -914,6 +951,9 @@ pub fn interaction_matrix(
     scratch.d2[k..kp].fill(f32::INFINITY);
     scratch.r2[k..kp].fill(0.0);
     for a in 0..k {
+        if KEPT && keep_i[a] == 0.0 {
+            continue;
+        }
         // Collision is an indicator over time: count it once per (a, b).
         scratch.hit[..k].fill(0);
         let row = &mut out[a * k..(a + 1) * k];
@@ -957,7 +997,8 @@ pub fn interaction_matrix(
                 let (qx, qy) = (dx + tau * vx, dy + tau * vy);
                 d2s[b] = qx * qx + qy * qy;
                 let r = reach + ea + dev[b];
-                r2s[b] = r * r;
+                // A pruned b gets r² = 0, which d² never passes.
+                r2s[b] = if KEPT { r * r * keep_j[b] } else { r * r };
             }
             // Compacted eight b at a time from a comparison mask (the
             // padding past K never passes), in increasing b.

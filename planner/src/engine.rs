@@ -217,6 +217,11 @@ struct Workspace {
     /// Per ego edge: the actor's cavity distribution (as if it ignored the
     /// ego), len K each.
     cavity: Vec<f32>,
+    /// Approximate mode: per node and sample, 1.0 if kept, 0.0 if pruned
+    /// (all 1.0 when pruning is off).
+    keep: Vec<f32>,
+    /// Scratch for ranking one node's samples by unary energy.
+    prune_order: Vec<(f32, u16)>,
 }
 
 impl Workspace {
@@ -259,6 +264,8 @@ impl Workspace {
             pred: Vec::with_capacity(MAX_NODES * k),
             reacts: Vec::with_capacity(MAX_ACTORS * k),
             cavity: Vec::with_capacity(MAX_ACTORS * k),
+            keep: Vec::with_capacity(MAX_NODES * k),
+            prune_order: Vec::with_capacity(k),
         }
     }
 }
@@ -566,6 +573,7 @@ impl Engine {
                 None => ws.unary.chunks_mut(k).enumerate().for_each(fill),
             }
         }
+        prune_samples(ws);
         ws.goal.clear();
         ws.goal.resize(k, 0.0);
         let cap = legal_reach(&ws.map, &ws.inits[0], &p);
@@ -1091,21 +1099,30 @@ fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: us
     let samples = &ws.samples;
     let bounds = &ws.bounds;
     let inits = &ws.inits;
+    let keep = &ws.keep;
+    let pruned = p.prune_mass > 0.0;
     let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
         let (i, j, _) = *c;
         let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
         PAIR_SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
-            c.2 = energy::interaction_matrix(
-                &samples.node(i),
-                &samples.node(j),
-                &bounds[i],
-                &bounds[j],
-                &g,
-                &p,
-                s,
-                out,
-            );
+            let (ni, nj) = (&samples.node(i), &samples.node(j));
+            c.2 = if pruned {
+                energy::interaction_matrix_kept(
+                    ni,
+                    nj,
+                    &bounds[i],
+                    &bounds[j],
+                    &g,
+                    &p,
+                    &keep[i * k..(i + 1) * k],
+                    &keep[j * k..(j + 1) * k],
+                    s,
+                    out,
+                )
+            } else {
+                energy::interaction_matrix(ni, nj, &bounds[i], &bounds[j], &g, &p, s, out)
+            };
         });
     };
     let cands = &mut ws.cands[start..end];
@@ -1120,6 +1137,56 @@ fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: us
             });
         }
         _ => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
+    }
+}
+
+/// Unary energy above its node's minimum given to a pruned sample: its
+/// weight e^−U is then exactly 0 in every product (approximate mode).
+const PRUNED_UNARY_NATS: f32 = 1e4;
+
+/// Approximate mode ([`ModelParams::prune_mass`]): per actor, marks the
+/// samples outside the smallest set holding 1 − `prune_mass` of
+/// softmax(−U) (samples 0–2 always kept) as pruned, in `ws.keep` and by a
+/// unary energy that gives them no mass. The ego keeps every sample. Off:
+/// everything kept, unaries untouched.
+fn prune_samples(ws: &mut Workspace) {
+    let p = ws.params;
+    let k = p.num_samples as usize;
+    ws.keep.clear();
+    ws.keep.resize(ws.nodes * k, 1.0);
+    if p.prune_mass <= 0.0 {
+        return;
+    }
+    for n in 1..ws.nodes {
+        let u = &mut ws.unary[n * k..(n + 1) * k];
+        let keep = &mut ws.keep[n * k..(n + 1) * k];
+        let u_min = u.iter().copied().fold(f32::INFINITY, f32::min);
+        if !u_min.is_finite() {
+            continue;
+        }
+        let order = &mut ws.prune_order;
+        order.clear();
+        order.extend(u.iter().enumerate().map(|(b, &x)| (x, b as u16)));
+        order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let total: f32 = order.iter().map(|&(x, _)| (u_min - x).exp()).sum();
+        let need = (1.0 - p.prune_mass) * total;
+        let mut mass = 0.0;
+        keep.fill(0.0);
+        for &(x, b) in order.iter() {
+            if mass >= need {
+                break;
+            }
+            mass += (u_min - x).exp();
+            keep[b as usize] = 1.0;
+        }
+        for (b, kb) in keep.iter_mut().enumerate() {
+            if b < 3 {
+                *kb = 1.0;
+            }
+            if *kb == 0.0 {
+                u[b] = u_min + PRUNED_UNARY_NATS;
+            }
+        }
     }
 }
 

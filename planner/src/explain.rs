@@ -65,6 +65,9 @@ pub struct ExplainParams {
     /// Fraction of K that follows lane paths.
     #[serde(default)]
     pub lane_follow_fraction: f32,
+    /// Unary mass left out per actor in approximate mode (0 = exact).
+    #[serde(default)]
+    pub prune_mass: f32,
     /// The ego's weights of the map terms (offroad and speed_hard × γ).
     #[serde(default)]
     pub ego_map_weights: MapWeights,
@@ -350,6 +353,7 @@ pub(crate) fn build_from(
             speed_tolerance: p.speed_tolerance,
             consistency_cap_m: p.consistency_cap_m,
             lane_follow_fraction: p.lane_follow_fraction,
+            prune_mass: p.prune_mass,
             ego_map_weights: MapWeights {
                 offroad: ew.offroad,
                 boundary: ew.boundary,

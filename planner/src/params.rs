@@ -77,6 +77,12 @@ pub struct ModelParams {
     /// (lane and successors, several speed profiles) when it is on a
     /// lane; default 0.25. 0 gives the paper's sampler alone.
     pub lane_follow_fraction: f32,
+    /// Approximate mode: per actor, keep only the samples that hold
+    /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
+    /// samples 0–2: keep speed, soft and hard stop); the others leave the
+    /// model (no mass, no interaction energies computed). Default 0: off,
+    /// the exact model. 1e-6 is the documented speed setting.
+    pub prune_mass: f32,
 }
 
 impl Default for ModelParams {
@@ -107,6 +113,7 @@ impl Default for ModelParams {
             speed_tolerance: 0.5,
             consistency_cap_m: 4.0,
             lane_follow_fraction: 0.25,
+            prune_mass: 0.0,
         }
     }
 }
@@ -203,6 +210,9 @@ impl ModelParams {
         }
         if !(0.0..1.0).contains(&self.damping) {
             return err("damping", "must be in [0, 1)");
+        }
+        if !(self.prune_mass.is_finite() && (0.0..0.5).contains(&self.prune_mass)) {
+            return err("prune_mass", "must be in [0, 0.5)");
         }
         if !(0.0..=0.9).contains(&self.lane_follow_fraction) {
             return err("lane_follow_fraction", "must be in [0, 0.9]");

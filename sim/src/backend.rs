@@ -26,6 +26,8 @@ pub struct Tuning {
     pub gamma: Option<f32>,
     /// LBP iteration cap.
     pub lbp_cap: Option<u32>,
+    /// Approximate mode's pruned unary mass.
+    pub prune_mass: Option<f32>,
     /// Yield doubt ε of the reactive objective.
     pub yield_doubt: Option<f32>,
     /// Rear blindness of the reactive objective.
@@ -62,6 +64,9 @@ impl InProcess {
         }
         if let Some(c) = tuning.lbp_cap {
             config.params.max_iters = c;
+        }
+        if let Some(m) = tuning.prune_mass {
+            config.params.prune_mass = m;
         }
         if let Some(e) = tuning.yield_doubt {
             config.params.yield_doubt = e;

@@ -128,6 +128,10 @@ struct SimArgs {
     /// 50); the paper unrolls a fixed few iterations.
     #[arg(long)]
     lbp_cap: Option<u32>,
+    /// Approximate mode of the in-process engine: unary mass left out per
+    /// actor (default 0, the exact model; 1e-6 is the speed setting).
+    #[arg(long)]
+    prune_mass: Option<f32>,
     /// Yield doubt ε of the in-process engine's reactive objective
     /// (default 0, the paper's): the expected ego–actor interaction is taken
     /// under (1 − ε)·p(y_i | y_0) + ε·b_i(y_i).
@@ -277,17 +281,19 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
     if let Some(service) = &a.ipc {
         if a.gamma.is_some()
             || a.lbp_cap.is_some()
+            || a.prune_mass.is_some()
             || a.yield_doubt.is_some()
             || a.rear_blind
             || a.weights.is_some()
         {
-            bail!("--gamma, --lbp-cap, --yield-doubt, --rear-blind and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
+            bail!("--gamma, --lbp-cap, --prune-mass, --yield-doubt, --rear-blind and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
         }
         return ipc_factory(service.clone());
     }
     let tuning = Tuning {
         gamma: a.gamma,
         lbp_cap: a.lbp_cap,
+        prune_mass: a.prune_mass,
         yield_doubt: a.yield_doubt,
         rear_blind: a.rear_blind,
     };

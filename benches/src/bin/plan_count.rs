@@ -1,7 +1,8 @@
 //! Plans the seeded bench scene REPS times on one thread and nothing else,
 //! so that an instruction counter (valgrind's callgrind, driven by
 //! `benches/instructions.py`) sees only planning:
-//! `plan_count N K MODE REPS` (MODE: reactive | nonreactive).
+//! `plan_count N K MODE REPS [PRUNE_MASS]` (MODE: reactive | nonreactive;
+//! PRUNE_MASS > 0 plans in approximate mode, `ModelParams::prune_mass`).
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -26,22 +27,38 @@ fn main() {
     let mut scene = rp_bench::highway_scene(n, 1);
     scene.params.samples = Some(k as u16);
     scene.params.mode = Some(mode);
-    let mut engine = rp_planner::Engine::new(rp_planner::EngineConfig {
+    let mut config = rp_planner::EngineConfig {
         threads: 1,
         ..Default::default()
-    })
-    .expect("default engine config is valid");
+    };
+    if let Some(m) = a.get(4) {
+        config.params.prune_mass = m.parse().unwrap_or_else(|_| {
+            eprintln!("plan_count: PRUNE_MASS must be a number");
+            std::process::exit(2)
+        });
+    }
+    let mut engine = rp_planner::Engine::new(config).unwrap_or_else(|e| {
+        eprintln!("plan_count: {e}");
+        std::process::exit(2)
+    });
     let mut last = None;
     for _ in 0..reps {
         match engine.plan_scene(&scene, None) {
-            Ok(plan) => last = Some((plan.stage, plan.chosen_index, plan.lbp.iterations)),
+            Ok(plan) => {
+                last = Some((
+                    plan.stage,
+                    plan.chosen_index,
+                    plan.lbp.iterations,
+                    plan.cost.total,
+                ))
+            }
             Err(r) => {
                 eprintln!("plan_count: scene rejected: {r:?}");
                 std::process::exit(2)
             }
         }
     }
-    if let Some((stage, chosen, iters)) = last {
-        println!("stage {stage} chosen {chosen} lbp_iterations {iters}");
+    if let Some((stage, chosen, iters, cost)) = last {
+        println!("stage {stage} chosen {chosen} lbp_iterations {iters} cost {cost}");
     }
 }
