@@ -1,4 +1,5 @@
 //! Approximate mode (`ModelParams::prune_mass`): which samples it keeps,
+#![allow(clippy::needless_range_loop)]
 //! and that the kept part of the model is the exact model's.
 
 use rp_planner::energy::{
@@ -141,7 +142,7 @@ fn kept_matrix_matches_definition_on_kept_pairs() {
                         *state ^= *state << 13;
                         *state ^= *state >> 7;
                         *state ^= *state << 17;
-                        if *state % 3 == 0 {
+                        if (*state).is_multiple_of(3) {
                             0.0
                         } else {
                             1.0
