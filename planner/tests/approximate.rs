@@ -1,6 +1,6 @@
 //! Approximate mode (`ModelParams::prune_mass`): which samples it keeps,
-#![allow(clippy::needless_range_loop)]
 //! and that the kept part of the model is the exact model's.
+#![allow(clippy::needless_range_loop)]
 
 use rp_planner::energy::{
     interaction_matrix, interaction_matrix_kept, pair_energy, NodeBounds, PairGeom, PairScratch,
