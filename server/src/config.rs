@@ -5,14 +5,14 @@
 //! | key | unit | default | range | meaning |
 //! |---|---|---|---|---|
 //! | `service` | – | `rp/plan` | a valid iceoryx2 service name (with its suffixes) | base iceoryx2 service name |
-//! | `threads` | – | 1 | 1 ..= max(4, 2 × available cores) | engine worker threads for one plan |
+//! | `threads` | – | available cores, at most 8 | 1 ..= max(4, 2 × available cores) | engine worker threads for one plan |
 //! | `weights_file` | path | none (built-in) | a readable weights JSON | unary weights JSON |
-//! | `budget_ms` | ms | 100 | (0, 60 000] | longest a request may be planned: deadline given to the engine = min(request deadline, start of planning + budget) |
+//! | `budget_ms` | ms | 1000 | (0, 60 000] | longest a request may be planned: deadline given to the engine = min(request deadline, start of planning + budget) |
 //! | `margin_us` | µs | 200 | 0 ..= min(100 000, budget / 2) | safety margin the engine keeps before every deadline |
 //! | `max_clients` | – | 16 | 1 ..= 128 | client ports the service admits |
 //! | `max_requests_per_client` | – | 4 | 1 ..= 16, and clients × requests ≤ 512 | requests one client may have in flight |
 //! | `queue_depth` | – | 64 | 1 ..= 1024 | EDF queue slots (preallocated snapshots, 20 KB each); a full queue answers `unavailable` |
-//! | `spin` | bool | false | | busy-poll instead of sleeping on the WaitSet (costs a core) |
+//! | `spin` | bool | false | | busy-poll instead of sleeping on the request listener (costs a core) |
 //! | `echo` | bool | false | | answer every request `echo` without planning |
 //! | `status_period_ms` | ms | 500 | 10 ..= 60 000 | status topic publish period |
 //! | `summary_secs` | s | 10 | 0 ..= 86 400 | info-level summary log period (0 = never) |
@@ -50,11 +50,33 @@ pub const MAX_SUMMARY_SECS: u64 = 86_400;
 /// Largest `shutdown_grace_ms`.
 pub const MAX_SHUTDOWN_GRACE_MS: u64 = 10_000;
 
+/// The cores this process may use (`std::thread::available_parallelism`,
+/// which honours CPU affinity and cgroup quotas; 1 when unknown).
+pub fn available_cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// Largest `threads`: max(4, 2 × the cores this process may use).
 pub fn max_threads() -> usize {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    (2 * cores).max(4)
+    (2 * available_cores()).max(4)
 }
+
+/// Most threads the `threads` default takes, however many cores there are:
+/// one plan's parallel parts (sampling, edge energies, LBP blocks) stop
+/// gaining beyond a few workers, and a daemon should not claim a large
+/// machine by default.
+pub const DEFAULT_THREADS_CAP: usize = 8;
+
+/// Default `threads`: the available cores, at most [`DEFAULT_THREADS_CAP`].
+pub fn default_threads() -> usize {
+    available_cores().clamp(1, DEFAULT_THREADS_CAP)
+}
+
+/// Default `budget_ms`. Large enough that a request's own deadline decides
+/// how far planning goes for deadlines up to a second: the bench scene
+/// with N = 32 actors and K = 100 samples reaches stage 2 within a 500 ms
+/// deadline on two cores (server/README.md has the command).
+pub const DEFAULT_BUDGET_MS: f64 = 1000.0;
 
 /// Checks that `service` and every name derived from it are valid iceoryx2
 /// service names.
@@ -113,9 +135,9 @@ impl Default for ServerConfig {
     fn default() -> Self {
         ServerConfig {
             service: rp_proto::names::DEFAULT_SERVICE.to_string(),
-            threads: 1,
+            threads: default_threads(),
             weights_file: None,
-            budget_ms: 100.0,
+            budget_ms: DEFAULT_BUDGET_MS,
             margin_us: 200,
             max_clients: 16,
             max_requests_per_client: 4,
@@ -413,12 +435,14 @@ mod tests {
         .unwrap();
         ok(ServerConfig {
             margin_us: 50_000,
+            budget_ms: 100.0,
             ..d()
         })
         .unwrap();
         bad(
             ServerConfig {
                 margin_us: 50_001,
+                budget_ms: 100.0,
                 ..d()
             },
             "margin_us",

@@ -61,6 +61,12 @@ fn per_request(spin: bool, echo: bool) -> f64 {
         service: format!("rp-alloc-test/{}/{spin}-{echo}", std::process::id()),
         spin,
         echo,
+        // One engine thread: the count is of the daemon's own code. With a
+        // pool (threads > 1), every `ThreadPool::install` from the daemon
+        // thread pushes a job onto rayon's injector queue, which allocates
+        // one block per 63 jobs (0.08 allocations per request measured on
+        // this scene with `threads: 2`).
+        threads: 1,
         summary_secs: 0,
         status_period_ms: 60_000,
         ..Default::default()

@@ -232,6 +232,21 @@ impl Drop for DaemonProc {
     }
 }
 
+/// `plannerd status --json --service SERVICE`, parsed.
+pub fn plannerd_status_json(service: &str) -> serde_json::Value {
+    let out = Command::new(plannerd_bin())
+        .args(["status", "--json", "--service", service])
+        .env("IOX2_LOG_LEVEL", "Error")
+        .output()
+        .expect("plannerd status");
+    assert!(
+        out.status.success(),
+        "plannerd status: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("status JSON")
+}
+
 /// Calls `f` until it returns `Ok`, up to [`WATCHDOG`]; returns the value.
 pub fn eventually<T>(what: &str, mut f: impl FnMut() -> Result<T, PlanError>) -> T {
     let start = Instant::now();

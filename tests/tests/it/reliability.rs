@@ -18,20 +18,7 @@ fn ask(client: &PlannerClient, scene: &Scene, budget: Duration) -> rp_proto::Pla
     *loan.send().unwrap().wait_raw(WATCHDOG).unwrap()
 }
 
-/// `plannerd status --json` of the daemon, parsed.
-fn status_json(service: &str) -> serde_json::Value {
-    let out = std::process::Command::new(plannerd_bin())
-        .args(["status", "--json", "--service", service])
-        .env("IOX2_LOG_LEVEL", "Error")
-        .output()
-        .expect("plannerd status");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("status JSON")
-}
+use rp_tests::plannerd_status_json as status_json;
 
 /// F1: a daemon stopped (SIGSTOP) and continued 50 times while a stream of
 /// small scenes keeps it busy measures some stages as taking the length of
