@@ -1,29 +1,12 @@
 //! Daemon configuration: a TOML file (`--config`) overridden by flags.
 //!
-//! Keys (units and defaults):
-//!
-//! | key | unit | default | range | meaning |
-//! |---|---|---|---|---|
-//! | `service` | – | `rp/plan` | a valid iceoryx2 service name (with its suffixes) | base iceoryx2 service name |
-//! | `threads` | – | available cores, at most 8 | 1 ..= max(4, 2 × available cores) | engine worker threads for one plan |
-//! | `weights_file` | path | none (built-in) | a readable weights JSON | unary weights JSON |
-//! | `budget_ms` | ms | 1000 | (0, 60 000] | longest a request may be planned: deadline given to the engine = min(request deadline, start of planning + budget) |
-//! | `margin_us` | µs | 200 | 0 ..= min(100 000, budget / 2) | safety margin the engine keeps before every deadline |
-//! | `max_clients` | – | 16 | 1 ..= 128 | client ports the service admits |
-//! | `max_requests_per_client` | – | 4 | 1 ..= 16, and clients × requests ≤ 512 | requests one client may have in flight |
-//! | `queue_depth` | – | 64 | 1 ..= 1024 | EDF queue slots (preallocated snapshots, 20 KB each); a full queue answers `unavailable` |
-//! | `spin` | bool | false | | busy-poll instead of sleeping on the request listener (costs a core) |
-//! | `echo` | bool | false | | answer every request `echo` without planning |
-//! | `status_period_ms` | ms | 500 | 10 ..= 60 000 | status topic publish period |
-//! | `summary_secs` | s | 10 | 0 ..= 86 400 | info-level summary log period (0 = never) |
-//! | `shutdown_grace_ms` | ms | 500 | 0 ..= 10 000 | on SIGTERM/SIGINT, in-flight requests are planned with their deadline clamped to now + grace |
-//! | `[params]` | – | engine defaults | `rp_planner::ModelParams::check` | default model parameters (`rp_planner::ModelParams` keys) |
-//!
-//! The shared memory iceoryx2 preallocates grows with `max_clients ×
-//! max_requests_per_client` (about 0.6 MB per in-flight slot, so the
-//! ceiling of 512 is ≈ 330 MB); the ranges keep every accepted
-//! configuration within what one machine can honour. Any value outside its
-//! range is a configuration error (`plannerd` exits with code 2).
+//! The keys, their units, defaults and ranges are in `server/README.md`
+//! (a test compares that table with [`ServerConfig::default`] and these
+//! constants). The shared memory iceoryx2 preallocates grows with
+//! `max_clients × max_requests_per_client` (about 0.6 MB per in-flight
+//! slot, so the ceiling of 512 is ≈ 330 MB); the ranges keep every
+//! accepted configuration within what one machine can honour. Any value
+//! outside its range is a [`ConfigError`] (`plannerd` exits with code 2).
 
 use rp_planner::{EngineConfig, ModelParams, Weights};
 use serde::{Deserialize, Serialize};
@@ -89,9 +72,10 @@ pub fn check_service_name(service: &str) -> Result<(), ConfigError> {
         names::client_event(service, u128::MAX),
     ] {
         if let Err(e) = iceoryx2::prelude::ServiceName::new(&n) {
-            return Err(ConfigError(format!(
-                "service = {service:?} is not a valid iceoryx2 service name ({n:?}: {e:?})"
-            )));
+            return Err(ConfigError::ServiceName {
+                service: service.to_string(),
+                problem: format!("{n:?}: {e:?}"),
+            });
         }
     }
     Ok(())
@@ -152,13 +136,61 @@ impl Default for ServerConfig {
     }
 }
 
-/// A configuration that cannot be used.
+/// A configuration that cannot be used; every kind names the key.
 #[derive(Debug)]
-pub struct ConfigError(pub String);
+pub enum ConfigError {
+    /// The configuration file cannot be read.
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The error reading it.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, has an unknown key or a value of the wrong type.
+    Parse(toml::de::Error),
+    /// A setting is outside its range.
+    OutOfRange {
+        /// The key (or keys, for a product of two).
+        key: &'static str,
+        /// Its value and the range it must be in.
+        message: String,
+    },
+    /// `service` (or a name derived from it) is not a valid iceoryx2
+    /// service name.
+    ServiceName {
+        /// The configured base name.
+        service: String,
+        /// The derived name and iceoryx2's reason.
+        problem: String,
+    },
+    /// A `[params]` value is invalid.
+    Params(rp_planner::ParamsError),
+}
+
+impl ConfigError {
+    /// The key the error is about (`params.<field>` for model parameters).
+    pub fn key(&self) -> String {
+        match self {
+            ConfigError::Read { .. } | ConfigError::Parse(_) => "config".into(),
+            ConfigError::OutOfRange { key, .. } => (*key).into(),
+            ConfigError::ServiceName { .. } => "service".into(),
+            ConfigError::Params(e) => format!("params.{}", e.field),
+        }
+    }
+}
 
 impl std::fmt::Display for ConfigError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
+        match self {
+            ConfigError::Read { path, source } => write!(f, "{}: {source}", path.display()),
+            ConfigError::Parse(e) => write!(f, "config: {e}"),
+            ConfigError::OutOfRange { message, .. } => f.write_str(message),
+            ConfigError::ServiceName { service, problem } => write!(
+                f,
+                "service = {service:?} is not a valid iceoryx2 service name ({problem})"
+            ),
+            ConfigError::Params(e) => write!(f, "params.{e}"),
+        }
     }
 }
 
@@ -167,13 +199,15 @@ impl std::error::Error for ConfigError {}
 impl ServerConfig {
     /// Parses TOML text.
     pub fn from_toml(text: &str) -> Result<ServerConfig, ConfigError> {
-        toml::from_str(text).map_err(|e| ConfigError(format!("config: {e}")))
+        toml::from_str(text).map_err(ConfigError::Parse)
     }
 
     /// Reads and parses a TOML file.
     pub fn from_file(path: &Path) -> Result<ServerConfig, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_toml(&text)
     }
 
@@ -182,32 +216,39 @@ impl ServerConfig {
     /// [`ServerConfig::engine_config`] loads the weights.
     pub fn check(&self) -> Result<(), ConfigError> {
         fn range<T: PartialOrd + std::fmt::Display>(
-            key: &str,
+            key: &'static str,
             v: T,
             lo: T,
             hi: T,
         ) -> Result<(), ConfigError> {
             if v < lo || v > hi {
-                return Err(ConfigError(format!(
-                    "{key} = {v} is out of range: must be {lo} ..= {hi}"
-                )));
+                return Err(ConfigError::OutOfRange {
+                    key,
+                    message: format!("{key} = {v} is out of range: must be {lo} ..= {hi}"),
+                });
             }
             Ok(())
         }
         range("threads", self.threads, 1, max_threads())?;
         if !(self.budget_ms.is_finite() && self.budget_ms > 0.0 && self.budget_ms <= MAX_BUDGET_MS)
         {
-            return Err(ConfigError(format!(
-                "budget_ms = {} is out of range: must be > 0 and <= {MAX_BUDGET_MS}",
-                self.budget_ms
-            )));
+            return Err(ConfigError::OutOfRange {
+                key: "budget_ms",
+                message: format!(
+                    "budget_ms = {} is out of range: must be > 0 and <= {MAX_BUDGET_MS}",
+                    self.budget_ms
+                ),
+            });
         }
         let margin_cap = ((self.budget_ms * 500.0) as u64).min(MAX_MARGIN_US);
         if self.margin_us > margin_cap {
-            return Err(ConfigError(format!(
-                "margin_us = {} is out of range: must be <= {margin_cap} (half of budget_ms = {}, at most {MAX_MARGIN_US}); a larger margin answers every request expired",
-                self.margin_us, self.budget_ms
-            )));
+            return Err(ConfigError::OutOfRange {
+                key: "margin_us",
+                message: format!(
+                    "margin_us = {} is out of range: must be <= {margin_cap} (half of budget_ms = {}, at most {MAX_MARGIN_US}); a larger margin answers every request expired",
+                    self.margin_us, self.budget_ms
+                ),
+            });
         }
         range("max_clients", self.max_clients, 1, MAX_CLIENTS)?;
         range(
@@ -218,10 +259,13 @@ impl ServerConfig {
         )?;
         let slots = self.max_clients * self.max_requests_per_client;
         if slots > MAX_IN_FLIGHT {
-            return Err(ConfigError(format!(
-                "max_clients × max_requests_per_client = {} × {} = {slots} is out of range: must be <= {MAX_IN_FLIGHT} (each in-flight slot preallocates shared memory)",
-                self.max_clients, self.max_requests_per_client
-            )));
+            return Err(ConfigError::OutOfRange {
+                key: "max_clients × max_requests_per_client",
+                message: format!(
+                    "max_clients × max_requests_per_client = {} × {} = {slots} is out of range: must be <= {MAX_IN_FLIGHT} (each in-flight slot preallocates shared memory)",
+                    self.max_clients, self.max_requests_per_client
+                ),
+            });
         }
         range("queue_depth", self.queue_depth, 1, MAX_QUEUE_DEPTH)?;
         range(
@@ -238,9 +282,7 @@ impl ServerConfig {
             MAX_SHUTDOWN_GRACE_MS,
         )?;
         check_service_name(&self.service)?;
-        self.params
-            .check()
-            .map_err(|e| ConfigError(format!("params.{e}")))?;
+        self.params.check().map_err(ConfigError::Params)?;
         Ok(())
     }
 
@@ -250,14 +292,18 @@ impl ServerConfig {
     }
 
     /// Loads the weights file (if any) and builds the engine configuration.
-    pub fn engine_config(&self) -> Result<EngineConfig, ConfigError> {
+    /// A weights file that cannot be read or parsed is
+    /// [`ServerError::Weights`](crate::ServerError::Weights).
+    pub fn engine_config(&self) -> Result<EngineConfig, crate::ServerError> {
         let weights = match &self.weights_file {
             None => Weights::default(),
             Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .map_err(|e| ConfigError(format!("weights_file {}: {e}", p.display())))?;
-                Weights::from_json(&text)
-                    .map_err(|e| ConfigError(format!("weights_file {}: {e}", p.display())))?
+                let bad = |problem: String| crate::ServerError::Weights {
+                    path: p.clone(),
+                    problem,
+                };
+                let text = std::fs::read_to_string(p).map_err(|e| bad(e.to_string()))?;
+                Weights::from_json(&text).map_err(|e| bad(e.to_string()))?
             }
         };
         Ok(EngineConfig {
@@ -311,10 +357,11 @@ mod tests {
     /// Every value the issue found harmful, and each range's edges.
     #[test]
     fn every_setting_is_bounded() {
-        let ok = |c: ServerConfig| c.check().map(|_| ()).map_err(|e| e.0);
+        let ok = |c: ServerConfig| c.check().map(|_| ()).map_err(|e| e.to_string());
         let bad = |c: ServerConfig, key: &str| {
-            let e = c.check().expect_err(key).0;
-            assert!(e.contains(key), "{e:?} does not name {key}");
+            let e = c.check().expect_err(key);
+            assert_eq!(e.key(), key, "{e}");
+            assert!(e.to_string().contains(key), "{e} does not name {key}");
         };
         let d = ServerConfig::default;
         bad(

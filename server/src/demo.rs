@@ -2,8 +2,9 @@
 //! plan the bundled merge scene through the real Rust client, and report.
 
 use crate::config::ServerConfig;
+use crate::error::ServerError;
 use crate::service::Daemon;
-use rp_client::{PlanError, PlannerClient};
+use rp_client::PlannerClient;
 use rp_proto::{monotonic_ns, Plan, Scene};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -28,7 +29,7 @@ pub struct DemoReport {
 
 /// The merge scene: `path` if given, else the repository's
 /// `examples/scenes/lane_merge.json` if present, else the built-in one.
-pub fn load_scene(path: Option<&Path>) -> Result<(Scene, String), String> {
+pub fn load_scene(path: Option<&Path>) -> Result<(Scene, String), ServerError> {
     let candidates: Vec<PathBuf> = match path {
         Some(p) => vec![p.to_path_buf()],
         None => vec![
@@ -40,13 +41,24 @@ pub fn load_scene(path: Option<&Path>) -> Result<(Scene, String), String> {
         match Scene::read_json_file(c) {
             Ok(s) => return Ok((s, c.display().to_string())),
             Err(rp_proto::SceneFileError::Io(_)) => {}
-            Err(e) => return Err(format!("{}: {e}", c.display())),
+            Err(e) => {
+                return Err(ServerError::Scene {
+                    path: c.display().to_string(),
+                    problem: e.to_string(),
+                })
+            }
         }
     }
     if path.is_some() {
-        return Err(format!("cannot read {}", candidates[0].display()));
+        return Err(ServerError::Scene {
+            path: candidates[0].display().to_string(),
+            problem: "cannot be read".into(),
+        });
     }
-    let s = Scene::from_json(BUILTIN_SCENE).map_err(|e| format!("built-in scene: {e}"))?;
+    let s = Scene::from_json(BUILTIN_SCENE).map_err(|e| ServerError::Scene {
+        path: "built-in scene".into(),
+        problem: e.to_string(),
+    })?;
     Ok((s, "built-in merge scene".to_string()))
 }
 
@@ -56,7 +68,7 @@ pub fn run(
     mut cfg: ServerConfig,
     scene_path: Option<&Path>,
     budget: Duration,
-) -> Result<DemoReport, String> {
+) -> Result<DemoReport, ServerError> {
     let (scene, scene_source) = load_scene(scene_path)?;
     cfg.service = format!("rp/demo/{}", std::process::id());
     let service = cfg.service.clone();
@@ -64,37 +76,44 @@ pub fn run(
     let daemon = std::thread::spawn(move || match Daemon::new(cfg) {
         Ok(mut d) => {
             let _ = tx.send(Ok(d.stop_handle()));
-            d.run().map_err(|e| e.to_string())
+            d.run()
         }
         Err(e) => {
-            let msg = e.to_string();
-            let _ = tx.send(Err(msg.clone()));
-            Err(msg)
+            let _ = tx.send(Err(()));
+            Err(e)
         }
     });
-    let stop = rx
-        .recv()
-        .map_err(|_| "daemon thread ended early".to_string())??;
-    let result: Result<DemoReport, String> = (|| {
-        let client = PlannerClient::connect(&service).map_err(|e| e.to_string())?;
+    let Ok(Ok(stop)) = rx.recv() else {
+        // The daemon thread ended before serving: its error says why.
+        return Err(match daemon.join() {
+            Ok(Err(e)) => e,
+            _ => ServerError::Runtime("daemon thread ended early".into()),
+        });
+    };
+    let result: Result<DemoReport, ServerError> = (|| {
+        let client =
+            PlannerClient::connect(&service).map_err(|e| ServerError::ipc("connect", e))?;
         // The first request also opens the daemon's notifier to this client
         // and faults in the shared memory: send it once unmeasured.
         let mut reply = None;
         let mut t0 = 0;
         for _ in 0..2 {
             t0 = monotonic_ns();
-            let mut loan = client.loan().map_err(|e| e.to_string())?;
+            let mut loan = client.loan().map_err(|e| ServerError::ipc("loan", e))?;
             let now = monotonic_ns();
             scene
                 .write_snapshot(now, now + budget.as_nanos() as u64, &mut loan)
-                .map_err(|e| PlanError::InvalidScene(e).to_string())?;
+                .map_err(|e| ServerError::Scene {
+                    path: scene_source.clone(),
+                    problem: e.to_string(),
+                })?;
             reply = Some(
                 loan.send()
                     .and_then(|p| p.wait(budget + Duration::from_secs(2)))
-                    .map_err(|e| e.to_string())?,
+                    .map_err(|e| ServerError::ipc("plan request", e))?,
             );
         }
-        let reply = reply.ok_or("no reply")?;
+        let reply = reply.ok_or_else(|| ServerError::Runtime("no reply".into()))?;
         let round_trip_ns = monotonic_ns() - t0;
         let plan = reply.to_plan();
         Ok(DemoReport {
@@ -107,7 +126,7 @@ pub fn run(
     stop.stop();
     let joined = daemon
         .join()
-        .map_err(|_| "daemon thread panicked".to_string())?;
+        .map_err(|_| ServerError::Runtime("daemon thread panicked".into()))?;
     let report = result?;
     joined?;
     Ok(report)

@@ -6,13 +6,16 @@
 //! * [`service`]: the daemon itself ([`Daemon`]) on iceoryx2.
 //! * [`status`]: the status topic ([`DaemonStatus`]) and its reader.
 //! * [`demo`]: `plannerd demo`, daemon and real client in one process.
+//! * [`error`]: [`ServerError`], one kind per failure, and its exit code.
 
 pub mod config;
 pub mod demo;
+pub mod error;
 pub mod queue;
 pub mod service;
 pub mod status;
 
 pub use config::ServerConfig;
-pub use service::{Daemon, ServeError, ServeErrorKind, StopHandle};
+pub use error::ServerError;
+pub use service::{Daemon, StopHandle};
 pub use status::DaemonStatus;

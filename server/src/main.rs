@@ -3,12 +3,11 @@
 //! Exit codes: 0 success, 1 runtime failure, 2 bad usage or configuration,
 //! 3 no daemon found (`status`).
 
-use anyhow::Context;
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use rp_planner::Engine;
 use rp_proto::Scene;
-use rp_server::{status, Daemon, ServeError, ServeErrorKind, ServerConfig};
-use std::path::PathBuf;
+use rp_server::{status, Daemon, ServerConfig, ServerError};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -59,7 +58,7 @@ enum Cmd {
         #[arg(long)]
         scene: PathBuf,
         #[command(flatten)]
-        serve: ServeArgs,
+        engine: EngineArgs,
     },
     /// Plan a scene in-process, print the plan and dump every term as JSON.
     Explain {
@@ -70,166 +69,234 @@ enum Cmd {
         #[arg(long)]
         dump: PathBuf,
         #[command(flatten)]
-        serve: ServeArgs,
+        engine: EngineArgs,
     },
 }
 
-/// Configuration flags; each overrides the TOML file's key of the same name.
+/// The engine's settings (all that `plan` and `explain` use); each flag
+/// overrides the TOML file's key of the same name.
 #[derive(Args, Default)]
-struct ServeArgs {
-    /// TOML configuration file.
+struct EngineArgs {
+    /// TOML configuration file (`plan` / `explain` use its `threads`,
+    /// `weights_file` and `[params]`).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Base service name [default: rp/plan].
-    #[arg(long)]
-    service: Option<String>,
-    /// Engine worker threads [default: 1].
+    /// Engine worker threads.
     #[arg(long)]
     threads: Option<usize>,
-    /// Unary weights JSON file [default: built-in].
+    /// Unary weights JSON file (`weights_file`; built-in weights when unset).
     #[arg(long)]
     weights: Option<PathBuf>,
-    /// Cap on planning time per request (from the start of planning), ms [default: 100].
+}
+
+/// Configuration flags of the daemon; each overrides the TOML file's key of
+/// the same name. Shown defaults are `ServerConfig::default()`'s.
+#[derive(Args, Default)]
+struct ServeArgs {
+    #[command(flatten)]
+    engine: EngineArgs,
+    /// Base service name.
+    #[arg(long)]
+    service: Option<String>,
+    /// Cap on planning time per request (from the start of planning), ms.
     #[arg(long)]
     budget_ms: Option<f64>,
-    /// Deadline safety margin, µs [default: 200].
+    /// Deadline safety margin, µs.
     #[arg(long)]
     margin_us: Option<u64>,
-    /// Maximum client ports [default: 16].
+    /// Maximum client ports.
     #[arg(long)]
     max_clients: Option<usize>,
-    /// Maximum in-flight requests per client [default: 4].
+    /// Maximum in-flight requests per client.
     #[arg(long)]
     max_requests_per_client: Option<usize>,
-    /// EDF queue slots [default: 64].
+    /// EDF queue slots.
     #[arg(long)]
     queue_depth: Option<usize>,
     /// Busy-poll instead of sleeping (lowest latency, costs a core).
-    #[arg(long)]
+    #[arg(long, overrides_with = "no_spin")]
     spin: bool,
+    /// Sleep on the request listener (overrides `spin = true` in the file).
+    #[arg(long, overrides_with = "spin")]
+    no_spin: bool,
     /// Answer every request as echo, without planning.
-    #[arg(long)]
+    #[arg(long, overrides_with = "no_echo")]
     echo: bool,
-    /// Status publish period, ms [default: 500].
+    /// Plan requests (overrides `echo = true` in the file).
+    #[arg(long, overrides_with = "echo")]
+    no_echo: bool,
+    /// Status publish period, ms.
     #[arg(long)]
     status_period_ms: Option<u64>,
-    /// Summary log period, s; 0 = off [default: 10].
+    /// Summary log period, s; 0 = off.
     #[arg(long)]
     summary_secs: Option<u64>,
+    /// On SIGTERM/SIGINT, in-flight requests are planned with deadline <= now + grace, ms.
+    #[arg(long)]
+    shutdown_grace_ms: Option<u64>,
 }
 
-impl ServeArgs {
-    fn config(&self) -> anyhow::Result<ServerConfig> {
+/// `Some(true)` for `--flag`, `Some(false)` for `--no-flag`, else `None`
+/// (the last of the two given wins: clap's `overrides_with`).
+fn flag(on: bool, off: bool) -> Option<bool> {
+    match (on, off) {
+        (true, _) => Some(true),
+        (_, true) => Some(false),
+        _ => None,
+    }
+}
+
+impl EngineArgs {
+    /// The file (or the defaults) with these flags applied, unchecked.
+    fn apply(&self) -> Result<ServerConfig, ServerError> {
         let mut c = match &self.config {
             Some(p) => ServerConfig::from_file(p)?,
             None => ServerConfig::default(),
         };
-        macro_rules! set {
-            ($($f:ident => $k:ident),*) => {$( if let Some(v) = &self.$f { c.$k = v.clone(); } )*};
+        if let Some(t) = self.threads {
+            c.threads = t;
         }
-        set!(service => service, threads => threads, budget_ms => budget_ms,
-             margin_us => margin_us, max_clients => max_clients,
-             max_requests_per_client => max_requests_per_client, queue_depth => queue_depth,
-             status_period_ms => status_period_ms, summary_secs => summary_secs);
         if let Some(w) = &self.weights {
             c.weights_file = Some(w.clone());
         }
-        c.spin |= self.spin;
-        c.echo |= self.echo;
+        Ok(c)
+    }
+
+    /// The engine built from the file and these flags.
+    fn engine(&self) -> Result<Engine, ServerError> {
+        let c = self.apply()?;
+        c.check()?;
+        Engine::new(c.engine_config()?).map_err(ServerError::Engine)
+    }
+}
+
+impl ServeArgs {
+    fn config(&self) -> Result<ServerConfig, ServerError> {
+        let mut c = self.engine.apply()?;
+        macro_rules! set {
+            ($($f:ident),*) => {$( if let Some(v) = &self.$f { c.$f = v.clone(); } )*};
+        }
+        set!(
+            service,
+            budget_ms,
+            margin_us,
+            max_clients,
+            max_requests_per_client,
+            queue_depth,
+            status_period_ms,
+            summary_secs,
+            shutdown_grace_ms
+        );
+        if let Some(v) = flag(self.spin, self.no_spin) {
+            c.spin = v;
+        }
+        if let Some(v) = flag(self.echo, self.no_echo) {
+            c.echo = v;
+        }
         c.check()?;
         Ok(c)
     }
 }
 
-/// A failure with its exit code.
-struct Failure(u8, anyhow::Error);
-
-fn usage(e: anyhow::Error) -> Failure {
-    Failure(2, e)
+/// The command line with every configuration flag's help ending in
+/// `[default: V]`, V taken from `ServerConfig::default()` (the one source
+/// of the defaults; `--weights` is the key `weights_file`).
+fn command() -> clap::Command {
+    let defaults = toml::Table::try_from(ServerConfig::default()).expect("defaults serialise");
+    let mut cmd = Cli::command();
+    for sub in ["serve", "demo", "plan", "explain"] {
+        cmd = cmd.mut_subcommand(sub, |mut c| {
+            let ids: Vec<String> = c.get_arguments().map(|a| a.get_id().to_string()).collect();
+            for id in ids {
+                let key = if id == "weights" { "weights_file" } else { &id };
+                let shown = match defaults.get(key) {
+                    Some(toml::Value::String(s)) => s.clone(),
+                    Some(toml::Value::Float(f)) => f.to_string(),
+                    Some(toml::Value::Table(_)) | None => continue,
+                    Some(v) => v.to_string(),
+                };
+                c = c.mut_arg(&id, |a| {
+                    let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
+                    a.help(format!("{help} [default: {shown}]"))
+                });
+            }
+            c
+        });
+    }
+    cmd
 }
 
-fn runtime(e: anyhow::Error) -> Failure {
-    Failure(1, e)
+fn serve(args: &ServeArgs) -> Result<(), ServerError> {
+    let mut d = Daemon::new(args.config()?)?;
+    d.run()
 }
 
-fn serve(args: &ServeArgs) -> Result<(), Failure> {
-    let cfg = args.config().map_err(usage)?;
-    let mut d = Daemon::new(cfg).map_err(serve_failure)?;
-    d.run().map_err(serve_failure)
-}
-
-/// Exit code by kind: configuration and service conflicts 2, a signal
-/// during start-up 0, anything else 1.
-fn serve_failure(e: ServeError) -> Failure {
-    let code = match e.kind {
-        ServeErrorKind::Config | ServeErrorKind::Conflict => 2,
-        ServeErrorKind::Interrupted => 0,
-        ServeErrorKind::Runtime => 1,
-    };
-    Failure(code, e.into())
-}
-
-fn status_cmd(service: &str, json: bool, timeout_ms: u64) -> Result<(), Failure> {
+fn status_cmd(service: &str, json: bool, timeout_ms: u64) -> Result<(), ServerError> {
     match status::read_status(service, Duration::from_millis(timeout_ms)) {
-        Ok(s) if json => out(&serde_json::to_string_pretty(&s).map_err(|e| runtime(e.into()))?),
+        Ok(s) if json => out(&serde_json::to_string_pretty(&s).expect("status serialises")),
         Ok(s) => out(&status::render(&s)),
         Err(e @ (status::StatusError::NoDaemon | status::StatusError::NoSample)) => {
-            Err(Failure(3, anyhow::anyhow!("{service}: {e}")))
+            Err(ServerError::NoDaemon {
+                service: service.to_string(),
+                problem: e,
+            })
         }
-        Err(e) => Err(runtime(e.into())),
+        Err(e) => Err(ServerError::ipc("status subscriber", e)),
     }
 }
 
-fn demo(scene: Option<&PathBuf>, budget_ms: f64, args: &ServeArgs) -> Result<(), Failure> {
-    let cfg = args.config().map_err(usage)?;
-    if !(budget_ms.is_finite() && budget_ms > 0.0) {
-        return Err(usage(anyhow::anyhow!("--deadline-ms must be > 0")));
+fn demo(scene: Option<&PathBuf>, deadline_ms: f64, args: &ServeArgs) -> Result<(), ServerError> {
+    let cfg = args.config()?;
+    if !(deadline_ms.is_finite() && deadline_ms > 0.0) {
+        return Err(ServerError::Usage(format!(
+            "--deadline-ms {deadline_ms} is out of range: must be > 0"
+        )));
     }
-    let budget = Duration::from_secs_f64(budget_ms / 1e3);
-    let r = rp_server::demo::run(cfg, scene.map(|p| p.as_path()), budget)
-        .map_err(|e| runtime(anyhow::anyhow!(e)))?;
+    let deadline = Duration::from_secs_f64(deadline_ms / 1e3);
+    let r = rp_server::demo::run(cfg, scene.map(|p| p.as_path()), deadline)?;
     out(rp_server::demo::render(&r).trim_end())
 }
 
-fn engine_and_scene(scene: &std::path::Path, args: &ServeArgs) -> Result<(Engine, Scene), Failure> {
-    let cfg = args.config().map_err(usage)?;
-    let ecfg = cfg.engine_config().map_err(|e| usage(e.into()))?;
-    let engine = Engine::new(ecfg).map_err(|e| usage(e.into()))?;
-    let s = Scene::read_json_file(scene)
-        .with_context(|| scene.display().to_string())
-        .map_err(usage)?;
-    Ok((engine, s))
+fn read_scene(scene: &Path) -> Result<Scene, ServerError> {
+    Scene::read_json_file(scene).map_err(|e| ServerError::Scene {
+        path: scene.display().to_string(),
+        problem: e.to_string(),
+    })
 }
 
-fn plan(scene: &std::path::Path, args: &ServeArgs) -> Result<(), Failure> {
-    let (mut engine, s) = engine_and_scene(scene, args)?;
+fn plan(scene: &Path, args: &EngineArgs) -> Result<(), ServerError> {
+    let mut engine = args.engine()?;
+    let s = read_scene(scene)?;
     let p = engine
         .plan_scene(&s, None)
-        .map_err(|e| usage(anyhow::anyhow!("scene rejected: {e}")))?;
-    out(&serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?)
+        .map_err(ServerError::SceneRejected)?;
+    out(&serde_json::to_string_pretty(&p).expect("plans serialise"))
 }
 
-fn explain(scene: &std::path::Path, dump: &PathBuf, args: &ServeArgs) -> Result<(), Failure> {
-    let (mut engine, s) = engine_and_scene(scene, args)?;
-    let (p, x) = engine
-        .explain(&s)
-        .map_err(|e| usage(anyhow::anyhow!("scene rejected: {e}")))?;
-    let text = serde_json::to_string_pretty(&x).map_err(|e| runtime(e.into()))?;
-    std::fs::write(dump, text)
-        .with_context(|| dump.display().to_string())
-        .map_err(runtime)?;
-    out(&serde_json::to_string_pretty(&p).map_err(|e| runtime(e.into()))?)
+fn explain(scene: &Path, dump: &Path, args: &EngineArgs) -> Result<(), ServerError> {
+    let mut engine = args.engine()?;
+    let s = read_scene(scene)?;
+    let (p, x) = engine.explain(&s).map_err(ServerError::SceneRejected)?;
+    let text = serde_json::to_string_pretty(&x).expect("explanations serialise");
+    std::fs::write(dump, text).map_err(|source| ServerError::Output {
+        path: dump.display().to_string(),
+        source,
+    })?;
+    out(&serde_json::to_string_pretty(&p).expect("plans serialise"))
 }
 
 /// Prints `text` and a newline to stdout; a closed pipe (`plannerd plan |
 /// head`) ends the command quietly instead of panicking.
-fn out(text: &str) -> Result<(), Failure> {
+fn out(text: &str) -> Result<(), ServerError> {
     use std::io::Write;
     let mut o = std::io::stdout().lock();
     match writeln!(o, "{text}").and_then(|_| o.flush()) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        Err(e) => Err(runtime(e.into())),
+        Err(source) => Err(ServerError::Output {
+            path: "-".into(),
+            source,
+        }),
     }
 }
 
@@ -247,7 +314,7 @@ fn init_logging(filter: Option<&str>) {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = Cli::from_arg_matches(&command().get_matches()).unwrap_or_else(|e| e.exit());
     init_logging(cli.log.as_deref());
     let r = match &cli.cmd {
         Cmd::Serve(a) => serve(a),
@@ -261,13 +328,20 @@ fn main() -> ExitCode {
             deadline_ms,
             serve,
         } => demo(scene.as_ref(), *deadline_ms, serve),
-        Cmd::Plan { scene, serve } => plan(scene, serve),
-        Cmd::Explain { scene, dump, serve } => explain(scene, dump, serve),
+        Cmd::Plan { scene, engine } => plan(scene, engine),
+        Cmd::Explain {
+            scene,
+            dump,
+            engine,
+        } => explain(scene, dump, engine),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
-        Err(Failure(code, e)) => {
-            eprintln!("plannerd: {e:#}");
+        Err(e) => {
+            let code = e.exit_code();
+            if code != 0 {
+                eprintln!("plannerd: {e}");
+            }
             ExitCode::from(code)
         }
     }
@@ -276,16 +350,27 @@ fn main() -> ExitCode {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::CommandFactory;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        let m = command().try_get_matches_from(args)?;
+        Cli::from_arg_matches(&m)
+    }
+
+    fn serve_config(args: &[&str]) -> ServerConfig {
+        let Cmd::Serve(a) = parse(args).unwrap().cmd else {
+            panic!("not serve")
+        };
+        a.config().unwrap()
+    }
 
     #[test]
     fn cli_is_consistent() {
-        Cli::command().debug_assert();
+        command().debug_assert();
     }
 
     #[test]
     fn flags_override_the_file() {
-        let cli = Cli::try_parse_from([
+        let c = serve_config(&[
             "plannerd",
             "serve",
             "--service",
@@ -293,13 +378,82 @@ mod tests {
             "--queue-depth",
             "7",
             "--spin",
-        ])
-        .unwrap();
-        let Cmd::Serve(a) = cli.cmd else { panic!() };
-        let c = a.config().unwrap();
+        ]);
         assert_eq!(
             (c.service.as_str(), c.queue_depth, c.spin),
             ("a/b", 7, true)
         );
+    }
+
+    #[test]
+    fn negation_flags_override_the_file_and_each_other() {
+        let dir = std::env::temp_dir().join(format!("plannerd-cli-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("on.toml");
+        std::fs::write(&file, "spin = true\necho = true\n").unwrap();
+        let f = file.to_str().unwrap();
+        let c = serve_config(&["plannerd", "serve", "--config", f]);
+        assert!(c.spin && c.echo);
+        let c = serve_config(&["plannerd", "serve", "--config", f, "--no-spin", "--no-echo"]);
+        assert!(!c.spin && !c.echo);
+        // The last of --spin / --no-spin wins.
+        let c = serve_config(&["plannerd", "serve", "--no-spin", "--spin"]);
+        assert!(c.spin);
+        let c = serve_config(&["plannerd", "serve", "--config", f, "--spin", "--no-spin"]);
+        assert!(!c.spin);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn unset_flags_leave_the_defaults() {
+        assert_eq!(
+            serve_config(&["plannerd", "serve"]),
+            ServerConfig::default()
+        );
+    }
+
+    #[test]
+    fn help_shows_the_defaults_of_server_config() {
+        let d = ServerConfig::default();
+        let mut cmd = command();
+        let serve = cmd.find_subcommand_mut("serve").unwrap();
+        let help = serve.render_help().to_string();
+        for shown in [
+            format!("[default: {}]", d.budget_ms),
+            format!("[default: {}]", d.threads),
+            format!("[default: {}]", d.queue_depth),
+            format!("[default: {}]", d.service),
+            format!("[default: {}]", d.shutdown_grace_ms),
+        ] {
+            assert!(help.contains(&shown), "{shown} missing in:\n{help}");
+        }
+    }
+
+    #[test]
+    fn plan_and_explain_take_only_engine_options() {
+        for sub in ["plan", "explain"] {
+            let mut args = vec!["plannerd", sub, "--scene", "x.json"];
+            if sub == "explain" {
+                args.extend(["--dump", "y.json"]);
+            }
+            let mut ok = args.clone();
+            ok.extend([
+                "--threads",
+                "2",
+                "--weights",
+                "w.json",
+                "--config",
+                "c.toml",
+            ]);
+            assert!(parse(&ok).is_ok(), "{sub}");
+            for flag in ["--queue-depth", "--budget-ms", "--service", "--max-clients"] {
+                let mut bad = args.clone();
+                bad.extend([flag, "3"]);
+                assert!(parse(&bad).is_err(), "{sub} accepts {flag}");
+            }
+            let mut bad = args.clone();
+            bad.push("--spin");
+            assert!(parse(&bad).is_err(), "{sub} accepts --spin");
+        }
     }
 }

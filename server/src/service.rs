@@ -16,7 +16,8 @@
 //!    sent, and the client's listener is notified;
 //! 4. back to 2 before sleeping, so arrivals during a plan join the queue.
 
-use crate::config::ServerConfig;
+use crate::config::{ConfigError, ServerConfig};
+use crate::error::{IpcFailure, ServerError};
 use crate::queue::EdfQueue;
 use crate::status::{DaemonStatus, Stats};
 use iceoryx2::active_request::ActiveRequest;
@@ -52,95 +53,48 @@ type RrServer = Server<ipc::Service, SceneSnapshot, (), PlanResponse, ()>;
 /// so stop requests and status periods are seen within ~30 µs).
 const SPIN_HOUSEKEEPING: u32 = 256;
 
-/// What kind of failure a [`ServeError`] is (decides `plannerd`'s exit code).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ServeErrorKind {
-    /// The configuration cannot be used (exit code 2).
-    Config,
-    /// The service already exists with limits or types that this
-    /// configuration cannot open (a peer or another daemon created it);
-    /// serve another service name or stop the other process (exit code 2).
-    Conflict,
-    /// SIGINT/SIGTERM arrived during start-up; nothing was served (exit 0).
-    Interrupted,
-    /// Any other failure (iceoryx2, resources; exit code 1).
-    Runtime,
+fn err<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> ServerError {
+    move |e| ServerError::ipc(what, IpcFailure::of(e))
 }
 
-/// Why the daemon could not start or had to stop.
-#[derive(Debug)]
-pub struct ServeError {
-    /// The kind of failure.
-    pub kind: ServeErrorKind,
-    /// What went wrong, for people.
-    pub message: String,
-}
-
-impl ServeError {
-    fn new(kind: ServeErrorKind, message: impl Into<String>) -> ServeError {
-        ServeError {
-            kind,
-            message: message.into(),
-        }
-    }
-}
-
-impl std::fmt::Display for ServeError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.message)
-    }
-}
-
-impl std::error::Error for ServeError {}
-
-fn err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> ServeError + '_ {
-    move |e| ServeError::new(ServeErrorKind::Runtime, format!("{what}: {e:?}"))
-}
-
-fn sname(s: &str) -> Result<ServiceName, ServeError> {
+fn sname(s: &str) -> Result<ServiceName, ServerError> {
     ServiceName::new(s).map_err(|e| {
-        ServeError::new(
-            ServeErrorKind::Config,
-            format!("invalid service name {s:?}: {e:?}"),
-        )
+        ServerError::Config(ConfigError::ServiceName {
+            service: s.to_string(),
+            problem: format!("{e:?}"),
+        })
     })
 }
 
-fn interrupted() -> Result<(), ServeError> {
+fn interrupted() -> Result<(), ServerError> {
     if SignalHandler::termination_requested() {
-        return Err(ServeError::new(
-            ServeErrorKind::Interrupted,
-            "stopped by a signal during start-up",
-        ));
+        return Err(ServerError::Interrupted);
     }
     Ok(())
 }
 
 /// Maps a failure to open an existing service whose limits or types differ
-/// from ours to a [`ServeErrorKind::Conflict`] naming both.
+/// from ours to a [`ServerError::Conflict`] naming both.
 fn conflict(
-    what: &str,
+    what: &'static str,
     service: &str,
     error: &dyn std::fmt::Debug,
     existing: Option<String>,
     ours: String,
-) -> ServeError {
+) -> ServerError {
     let name = format!("{error:?}");
     if !(name.starts_with("DoesNotSupport") || name.starts_with("Incompatible")) {
-        return ServeError::new(
-            ServeErrorKind::Runtime,
-            format!("cannot open the {what} service {service:?}: {name}"),
+        return ServerError::ipc(
+            what,
+            IpcFailure(format!("cannot open the service {service:?}: {name}")),
         );
     }
-    ServeError::new(
-        ServeErrorKind::Conflict,
-        format!(
+    ServerError::Conflict(format!(
             "the {what} service {service:?} already exists with settings this daemon cannot use ({error:?}); \
              it has {} but this configuration needs {ours}. Another process created it \
              (a peer, or a plannerd with other limits): stop it, or serve another --service name",
-            existing.unwrap_or_else(|| "unknown settings".into())
-        ),
-    )
+        existing.unwrap_or_else(|| "unknown settings".into())
+    ))
 }
 
 /// How long start-up waits for a dead daemon's resources to be removed
@@ -157,7 +111,7 @@ fn create_server(
     node: &Node<ipc::Service>,
     rr: &request_response::PortFactory<ipc::Service, SceneSnapshot, (), PlanResponse, ()>,
     service: &str,
-) -> Result<RrServer, ServeError> {
+) -> Result<RrServer, ServerError> {
     let start = std::time::Instant::now();
     loop {
         match rr
@@ -174,11 +128,9 @@ fn create_server(
                 std::thread::sleep(Duration::from_millis(10));
             }
             Err(e) => {
-                return Err(ServeError::new(
-                    ServeErrorKind::Runtime,
-                    format!(
-                "cannot create the server port ({e:?}); is another plannerd serving {service:?}?"
-            ),
+                return Err(ServerError::ipc(
+                    "server port",
+                    IpcFailure(format!("{e:?}; is another plannerd serving {service:?}?")),
                 ))
             }
         }
@@ -360,16 +312,11 @@ enum Quick {
 impl Daemon {
     /// Cleans up resources of dead nodes, creates (or reopens) the services
     /// and ports, and builds the engine.
-    pub fn new(cfg: ServerConfig) -> Result<Daemon, ServeError> {
+    pub fn new(cfg: ServerConfig) -> Result<Daemon, ServerError> {
         // Register iceoryx2's SIGINT/SIGTERM handler before anything can block.
         let _ = SignalHandler::termination_requested();
-        cfg.check()
-            .map_err(|e| ServeError::new(ServeErrorKind::Config, e.to_string()))?;
-        let engine_cfg = cfg
-            .engine_config()
-            .map_err(|e| ServeError::new(ServeErrorKind::Config, e.to_string()))?;
-        let engine = Engine::new(engine_cfg)
-            .map_err(|e| ServeError::new(ServeErrorKind::Config, format!("engine: {e}")))?;
+        cfg.check()?;
+        let engine = Engine::new(cfg.engine_config()?).map_err(ServerError::Engine)?;
         interrupted()?;
 
         let node = NodeBuilder::new()
@@ -538,12 +485,12 @@ impl Daemon {
 
     /// Serves until SIGINT/SIGTERM (or [`StopHandle::stop`]), then answers
     /// what is in flight and returns.
-    pub fn run(&mut self) -> Result<(), ServeError> {
+    pub fn run(&mut self) -> Result<(), ServerError> {
         let period = Duration::from_millis(self.cfg.status_period_ms);
         let listener = self
             .listener
             .take()
-            .ok_or_else(|| ServeError::new(ServeErrorKind::Runtime, "daemon already ran"))?;
+            .ok_or_else(|| ServerError::Runtime("daemon already ran".into()))?;
         info!(
             service = %self.cfg.service,
             spin = self.cfg.spin,

@@ -167,3 +167,29 @@ fn scene_file_problems_are_named() {
     assert!(!err.contains("after the snapshot stamp"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn missing_weights_file_exits_2_naming_it() {
+    let out = plannerd()
+        .args([
+            "serve",
+            "--weights",
+            "missing.json",
+            "--service",
+            "rp-cli-test/weights",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("weights_file missing.json"), "{err}");
+}
+
+#[test]
+fn unreadable_scene_exits_2() {
+    let out = plannerd()
+        .args(["plan", "--scene", "no-such-scene.json"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}

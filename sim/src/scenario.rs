@@ -530,25 +530,32 @@ pub struct Scenario {
 
 impl Template {
     /// Parses a TOML template and checks its references.
-    pub fn from_toml(text: &str) -> Result<Template, String> {
-        let t: Template = toml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn from_toml(text: &str) -> Result<Template, ScenarioError> {
+        let t: Template = toml::from_str(text).map_err(ScenarioError::Toml)?;
         t.check()?;
         Ok(t)
     }
 
     /// Checks that lanes build and every reference names a lane.
-    pub fn check(&self) -> Result<(), String> {
-        check_layout(&self.lanes, &self.boundaries, &self.ego, &self.goal)?;
+    pub fn check(&self) -> Result<(), ScenarioError> {
+        check_layout(&self.lanes, &self.boundaries, &self.ego, &self.goal)
+            .map_err(ScenarioError::Invalid)?;
         for s in &self.traffic {
             if !self.lanes.iter().any(|l| l.name == s.lane) {
-                return Err(format!("traffic lane {} does not exist", s.lane));
+                return Err(ScenarioError::Invalid(format!(
+                    "traffic lane {} does not exist",
+                    s.lane
+                )));
             }
             if s.count > 200 {
-                return Err(format!("stream on {}: at most 200 actors", s.lane));
+                return Err(ScenarioError::Invalid(format!(
+                    "traffic stream on {}: count must be at most 200",
+                    s.lane
+                )));
             }
         }
         if !(self.timer_s > 0.0 && self.timer_s <= 600.0) {
-            return Err("timer_s must be in (0, 600]".into());
+            return Err(ScenarioError::Invalid("timer_s must be in (0, 600]".into()));
         }
         Ok(())
     }
@@ -667,12 +674,15 @@ fn check_layout(
 
 impl Scenario {
     /// Parses a concrete scenario (TOML) and checks its references.
-    pub fn from_toml(text: &str) -> Result<Scenario, String> {
-        let s: Scenario = toml::from_str(text).map_err(|e| e.to_string())?;
-        check_layout(&s.lanes, &s.boundaries, &s.ego, &s.goal)?;
+    pub fn from_toml(text: &str) -> Result<Scenario, ScenarioError> {
+        let s: Scenario = toml::from_str(text).map_err(ScenarioError::Toml)?;
+        check_layout(&s.lanes, &s.boundaries, &s.ego, &s.goal).map_err(ScenarioError::Invalid)?;
         for a in &s.actors {
             if !s.lanes.iter().any(|l| l.name == a.lane) {
-                return Err(format!("actor lane {} does not exist", a.lane));
+                return Err(ScenarioError::Invalid(format!(
+                    "actor lane {} does not exist",
+                    a.lane
+                )));
             }
         }
         Ok(s)
@@ -684,8 +694,8 @@ impl Scenario {
     }
 
     /// Parses a scenario from JSON.
-    pub fn from_json(text: &str) -> Result<Scenario, String> {
-        serde_json::from_str(text).map_err(|e| e.to_string())
+    pub fn from_json(text: &str) -> Result<Scenario, ScenarioError> {
+        serde_json::from_str(text).map_err(ScenarioError::Json)
     }
 
     /// A label `template#seed`.
@@ -805,22 +815,85 @@ pub fn builtin_templates() -> Vec<Template> {
 }
 
 /// Loads every `*.toml` template in a directory, sorted by file name.
-pub fn load_templates(dir: &std::path::Path) -> Result<Vec<Template>, String> {
+pub fn load_templates(dir: &std::path::Path) -> Result<Vec<Template>, ScenarioError> {
+    fn read(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> ScenarioError {
+        let path = path.to_path_buf();
+        move |source| ScenarioError::Read { path, source }
+    }
     let mut files: Vec<_> = std::fs::read_dir(dir)
-        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .map_err(read(dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
         .collect();
     files.sort();
     let mut out = Vec::new();
     for f in files {
-        let text = std::fs::read_to_string(&f).map_err(|e| format!("{}: {e}", f.display()))?;
-        out.push(Template::from_toml(&text).map_err(|e| format!("{}: {e}", f.display()))?);
+        let text = std::fs::read_to_string(&f).map_err(read(&f))?;
+        out.push(
+            Template::from_toml(&text).map_err(|e| ScenarioError::InFile {
+                path: f.clone(),
+                source: Box::new(e),
+            })?,
+        );
     }
     if out.is_empty() {
-        return Err(format!("{}: no *.toml templates", dir.display()));
+        return Err(ScenarioError::NoTemplates(dir.to_path_buf()));
     }
     Ok(out)
+}
+
+/// Why a template or scenario cannot be loaded.
+#[derive(Debug)]
+pub enum ScenarioError {
+    /// A file or directory cannot be read.
+    Read {
+        /// The file or directory.
+        path: std::path::PathBuf,
+        /// The error reading it.
+        source: std::io::Error,
+    },
+    /// Malformed TOML, an unknown key or a value of the wrong type (the
+    /// message names the key and line).
+    Toml(toml::de::Error),
+    /// Malformed scenario JSON (the message names the field and line).
+    Json(serde_json::Error),
+    /// A value or reference is invalid; the message names the field
+    /// (lane, boundary, ego route, goal, traffic stream, timer).
+    Invalid(String),
+    /// One file of a template directory is not a valid template.
+    InFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        source: Box<ScenarioError>,
+    },
+    /// A template directory has no `*.toml` file.
+    NoTemplates(std::path::PathBuf),
+}
+
+impl std::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ScenarioError::Read { path, source } => write!(f, "{}: {source}", path.display()),
+            ScenarioError::Toml(e) => write!(f, "{e}"),
+            ScenarioError::Json(e) => write!(f, "{e}"),
+            ScenarioError::Invalid(m) => f.write_str(m),
+            ScenarioError::InFile { path, source } => write!(f, "{}: {source}", path.display()),
+            ScenarioError::NoTemplates(d) => write!(f, "{}: no *.toml templates", d.display()),
+        }
+    }
+}
+
+impl std::error::Error for ScenarioError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ScenarioError::Read { source, .. } => Some(source),
+            ScenarioError::Toml(e) => Some(e),
+            ScenarioError::Json(e) => Some(e),
+            ScenarioError::InFile { source, .. } => Some(source.as_ref()),
+            _ => None,
+        }
+    }
 }
 
 /// Number of scenarios in the validation split.
@@ -920,6 +993,7 @@ mod tests {
         assert!(t
             .check()
             .unwrap_err()
+            .to_string()
             .contains("boundaries[0]: give exactly one"));
         let mut t = base.clone();
         t.boundaries[1] = BoundaryDef {
@@ -936,23 +1010,25 @@ mod tests {
             }),
             circle: None,
         };
-        assert!(t.check().unwrap_err().contains("lane nowhere"));
+        assert!(t.check().unwrap_err().to_string().contains("lane nowhere"));
         let mut t = base.clone();
         t.boundaries[2].points = vec![[1.0, 1.0]];
         assert!(t
             .check()
             .unwrap_err()
+            .to_string()
             .contains("boundaries[2]: needs at least 2"));
         let mut t = base.clone();
         t.ego.route.push("main-right".into());
-        assert!(t.check().unwrap_err().contains("traffic_only"));
+        assert!(t.check().unwrap_err().to_string().contains("traffic_only"));
         let e = Template::from_toml(
             &toml::to_string(&base)
                 .unwrap()
                 .replace("kind = \"lane_end\"", "kind = \"cliff\""),
         )
         .unwrap_err();
-        assert!(e.contains("cliff"), "{e}");
+        assert!(matches!(e, ScenarioError::Toml(_)), "{e}");
+        assert!(e.to_string().contains("cliff"), "{e}");
     }
 
     #[test]
@@ -1004,7 +1080,7 @@ mod tests {
             tolerance_m: 1.0,
             heading_tol_deg: 15.0,
         };
-        assert!(t.check().unwrap_err().contains("nowhere"));
+        assert!(t.check().unwrap_err().to_string().contains("nowhere"));
         let mut t = builtin_templates()[0].clone();
         t.lanes[0].arc = Some(ArcDef {
             center: [0.0, 0.0],
@@ -1012,6 +1088,6 @@ mod tests {
             start_deg: 0.0,
             sweep_deg: 90.0,
         });
-        assert!(t.check().unwrap_err().contains("exactly one"));
+        assert!(t.check().unwrap_err().to_string().contains("exactly one"));
     }
 }
