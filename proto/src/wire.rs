@@ -681,8 +681,22 @@ pub struct PlanResponse {
     pub predictions: [ActorPrediction; MAX_ACTORS],
 }
 
+/// Types whose all-zero bit pattern is a valid value (plain numbers and
+/// arrays of them), so [`boxed_zeroed`] may allocate them zero-filled.
+///
+/// # Safety
+///
+/// Implement only for types for which every byte being zero is a valid
+/// value: no references, `NonZero*`, `bool`-like enums without a zero
+/// variant, or other niches.
+pub unsafe trait Zeroable: Sized {}
+
 macro_rules! zeroed_impl {
     ($($t:ty),*) => {$(
+        // SAFETY: the type is repr(C) made only of integers, floats and
+        // arrays of them; the all-zero bit pattern is a valid value.
+        unsafe impl Zeroable for $t {}
+
         impl $t {
             /// All-zero value (every field is plain data, so this is valid).
             pub fn zeroed() -> Self {
@@ -703,6 +717,9 @@ zeroed_impl!(
     ActorPrediction,
     PlanResponse
 );
+
+// SAFETY: `()` has no bytes.
+unsafe impl Zeroable for () {}
 
 impl SceneSnapshot {
     /// A zeroed snapshot with magic and version set, allocated on the heap
@@ -788,10 +805,19 @@ impl PlanResponse {
 }
 
 /// Allocates a zeroed `T` directly on the heap (no large stack temporary).
-pub fn boxed_zeroed<T: ZeroCopySend>() -> Box<T> {
+/// Zero-sized types allocate nothing (a dangling, aligned pointer, as
+/// `Box::new` does for them).
+pub fn boxed_zeroed<T: Zeroable>() -> Box<T> {
     let layout = std::alloc::Layout::new::<T>();
-    // SAFETY: T is a non-zero-sized plain-data wire type (ZeroCopySend, repr(C)
-    // of numbers), so all-zero memory is a valid T; the pointer comes from the
+    if layout.size() == 0 {
+        // SAFETY: for a zero-sized T, a non-null aligned dangling pointer
+        // is a valid Box (Box never deallocates zero-sized values), and the
+        // value has no bytes, so it is the all-zero value `Zeroable`
+        // promises is valid.
+        return unsafe { Box::from_raw(std::ptr::NonNull::<T>::dangling().as_ptr()) };
+    }
+    // SAFETY: layout has a non-zero size, as alloc_zeroed requires. T is
+    // Zeroable, so all-zero memory is a valid T; the pointer comes from the
     // global allocator with T's layout, as Box::from_raw requires.
     unsafe {
         let p = std::alloc::alloc_zeroed(layout) as *mut T;
@@ -911,5 +937,58 @@ impl PlanResponse {
         let nw = (self.num_waypoints as usize).min(MAX_WAYPOINTS);
         let np = (self.num_predictions as usize).min(MAX_ACTORS);
         zero(&self.waypoints[nw..]) && zero(&self.predictions[np..])
+    }
+}
+
+#[cfg(test)]
+mod boxed_zeroed_tests {
+    use super::*;
+
+    /// A zero-sized plain type.
+    #[derive(Debug, PartialEq)]
+    struct Empty;
+    // SAFETY: no bytes, so the all-zero value is the value.
+    unsafe impl Zeroable for Empty {}
+
+    /// A zero-sized type with a large alignment.
+    #[repr(align(4096))]
+    struct AlignedEmpty;
+    // SAFETY: as above.
+    unsafe impl Zeroable for AlignedEmpty {}
+
+    /// A small plain type.
+    #[repr(C)]
+    struct Small {
+        a: u64,
+        b: [f32; 3],
+    }
+    // SAFETY: integers and floats only.
+    unsafe impl Zeroable for Small {}
+
+    #[test]
+    fn zero_sized_types_allocate_nothing_and_drop() {
+        let b = boxed_zeroed::<Empty>();
+        assert_eq!(*b, Empty);
+        let many: Vec<Box<Empty>> = (0..1000).map(|_| boxed_zeroed()).collect();
+        drop(many);
+        let a = boxed_zeroed::<AlignedEmpty>();
+        assert_eq!((&*a as *const AlignedEmpty as usize) % 4096, 0);
+        drop(a);
+        assert_eq!(std::mem::size_of_val(&*boxed_zeroed::<()>()), 0);
+    }
+
+    #[test]
+    fn sized_types_come_zeroed() {
+        let s = boxed_zeroed::<Small>();
+        assert_eq!((s.a, s.b), (0, [0.0; 3]));
+        let r = boxed_zeroed::<PlanResponse>();
+        // SAFETY: PlanResponse is plain data; reading it as bytes is valid.
+        let bytes = unsafe {
+            std::slice::from_raw_parts(
+                &*r as *const PlanResponse as *const u8,
+                std::mem::size_of::<PlanResponse>(),
+            )
+        };
+        assert!(bytes.iter().all(|&b| b == 0));
     }
 }
