@@ -1,7 +1,7 @@
 //! Criterion: `rp_proto::validate` against the detailed checks alone
 //! (`rp_proto::validate_detailed`, what validation cost before its fast
 //! path; same run) on the dense highway scene
-//! (`rp_proto::testscene::dense_scene`: 10-pose histories, 4 × 32-point
+//! (`rp_testkit::scene::dense_scene`: 10-pose histories, 4 × 32-point
 //! lanes, 32-point goal lane, 4 obstacles, 30-waypoint previous plan) at
 //! N ∈ {0, 8, 32, 64}, plus two rejected N = 64 snapshots (NaN in the
 //! first and in the last actor pose).
@@ -11,8 +11,8 @@
 #![allow(missing_docs)]
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
-use rp_proto::testscene::dense_scene;
 use rp_proto::*;
+use rp_testkit::scene::dense_scene;
 use std::time::Duration;
 
 type Validator = fn(&SceneSnapshot) -> Result<(), Rejection>;

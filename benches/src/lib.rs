@@ -1,16 +1,16 @@
 //! Shared pieces of the benchmarks: the seeded scene generator (re-exported
-//! from [`rp_proto::testscene`], the one copy), the two baselines the
+//! from [`rp_testkit::scene`], the one copy), the two baselines the
 //! daemon is measured against — a raw iceoryx2 request-response round trip
 //! with the same payload types ([`raw`]) and a Unix-domain-socket server
-//! with serde + bincode framing ([`uds`]) — process helpers ([`procs`]) and
-//! the latency report writer ([`report`]).
+//! with serde + bincode framing ([`uds`]) — process helpers ([`procs`],
+//! from the test kit) and the latency report writer ([`report`]).
 
-pub mod procs;
+pub use rp_testkit::procs;
 pub mod raw;
 pub mod report;
 pub mod uds;
 
-pub use rp_proto::testscene::{highway_scene, with_mode, Rng, LANE_WIDTH};
+pub use rp_testkit::scene::{highway_scene, with_mode, Rng, LANE_WIDTH};
 
 /// The latency harness's scenes (label, actors N, samples K): an empty
 /// scene, N = 8 / K = 50, N = 32 / K = 100, N = 64 / K = 100.

@@ -63,7 +63,7 @@ impl Template {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rp_proto::testscene::highway_scene;
+    use rp_testkit::scene::highway_scene;
 
     #[test]
     fn fill_equals_write_snapshot() {

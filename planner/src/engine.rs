@@ -1337,7 +1337,7 @@ impl Engine {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rp_proto::testscene::highway_scene;
+    use rp_testkit::scene::highway_scene;
 
     const MS: u64 = 1_000_000;
 

@@ -3,31 +3,10 @@
 
 use rp_planner::{Engine, EngineConfig};
 use rp_proto::*;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
+use rp_testkit::alloc::{CountingAllocator, Scope};
 
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: CountingAllocator = CountingAllocator::new();
 
 #[test]
 fn no_allocation_per_request_after_warm_up() {
@@ -50,16 +29,15 @@ fn no_allocation_per_request_after_warm_up() {
     e.plan(&snap, &mut out);
     e.plan(&other, &mut out);
     assert_eq!(out.status, status::OK);
-    let before = ALLOCS.load(Ordering::Relaxed);
+    ALLOC.start(Scope::AllThreads);
     for _ in 0..3 {
         e.plan(&snap, &mut out);
         e.plan(&other, &mut out);
     }
-    let after = ALLOCS.load(Ordering::Relaxed);
+    let allocations = ALLOC.stop();
     assert_eq!(out.stage, 2);
     assert_eq!(
-        after - before,
-        0,
+        allocations, 0,
         "allocations on the request path after warm-up"
     );
 }

@@ -317,11 +317,8 @@ fn lane_offset_is_direction_aware() {
 #[test]
 fn lbp_converges_on_the_dense_bench_scene() {
     for n in [32, 64] {
-        let scene = rp_proto::testscene::with_mode(
-            rp_proto::testscene::highway_scene(n, 1),
-            "reactive",
-            100,
-        );
+        let scene =
+            rp_testkit::scene::with_mode(rp_testkit::scene::highway_scene(n, 1), "reactive", 100);
         let mut e = engine(2);
         let plan = e.plan_scene(&scene, None).unwrap();
         assert_eq!(plan.stage, 2);

@@ -8,14 +8,20 @@
 //!   in-process use.
 //! * [`record`], recordings of scenes with the agents' true futures
 //!   (versioned bincode-2 frames) and their reader.
-//! * [`testscene`]: the seeded highway bench scene (one generator for the
-//!   benches, the load client and tests).
 //! * [`monotonic_ns`]: the shared clock of all processes on a host.
 
 pub mod names;
 pub mod record;
 pub mod scene;
-pub mod testscene;
+// The seeded bench scenes of `rp-testkit` (which depends on this crate, so
+// it cannot be a dev-dependency of these unit tests): the same file,
+// compiled in. It names the crate `rp_proto`.
+#[cfg(test)]
+extern crate self as rp_proto;
+#[cfg(test)]
+#[allow(dead_code)]
+#[path = "../../testkit/src/scene.rs"]
+mod testscene;
 pub mod validate;
 pub mod wire;
 

@@ -3,8 +3,8 @@
 //! bincode 2 and through JSON, and the JSON keeps its short form (absent
 //! options and an empty previous plan left out, the goal's kind as a tag).
 
-use rp_proto::testscene::{dense_scene, highway_scene};
 use rp_proto::*;
+use rp_testkit::scene::{dense_scene, highway_scene};
 use std::path::PathBuf;
 
 fn bincode_round_trip<T>(v: &T) -> T

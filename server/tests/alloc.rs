@@ -12,45 +12,12 @@
 use rp_client::PlannerClient;
 use rp_proto::{monotonic_ns, Scene};
 use rp_server::{Daemon, ServerConfig};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use rp_testkit::alloc::{mark_this_thread, CountingAllocator, Scope};
 use std::time::Duration;
 
-struct Counting;
-
-static ARMED: AtomicBool = AtomicBool::new(false);
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static COUNT_HERE: Cell<bool> = const { Cell::new(false) };
-}
-
-fn note() {
-    if ARMED.load(Ordering::Relaxed) && COUNT_HERE.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        note();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        note();
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
+/// Counts on the daemon's thread only (it marks itself).
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static ALLOC: CountingAllocator = CountingAllocator::new();
 
 /// Allocations iceoryx2 0.10 makes per request in `Server::receive`.
 const ICEORYX2_ALLOCS_PER_REQUEST: f64 = 2.0;
@@ -76,7 +43,7 @@ fn per_request(spin: bool, echo: bool) -> f64 {
     let t = std::thread::spawn(move || {
         let mut d = Daemon::new(cfg).unwrap();
         tx.send(d.stop_handle()).unwrap();
-        COUNT_HERE.with(|c| c.set(true));
+        mark_this_thread(true);
         d.run().unwrap();
     });
     let stop = rx.recv().unwrap();
@@ -94,12 +61,10 @@ fn per_request(spin: bool, echo: bool) -> f64 {
         }
     };
     run(50);
-    ALLOCS.store(0, Ordering::SeqCst);
-    ARMED.store(true, Ordering::SeqCst);
+    ALLOC.start(Scope::MarkedThreads);
     let n = 200;
     run(n);
-    ARMED.store(false, Ordering::SeqCst);
-    let per = ALLOCS.load(Ordering::SeqCst) as f64 / n as f64;
+    let per = ALLOC.stop() as f64 / n as f64;
     stop.stop();
     t.join().unwrap();
     eprintln!("spin={spin} echo={echo}: {per:.2} allocations per request on the daemon thread");

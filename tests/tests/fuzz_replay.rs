@@ -31,7 +31,7 @@ fn seeds() -> Vec<(String, Vec<u8>)> {
         }
     }
     for n in [0, 1, 8, 32, 64] {
-        let s = rp_proto::testscene::highway_scene(n, 7);
+        let s = rp_testkit::scene::highway_scene(n, 7);
         out.push((format!("highway_{n}"), seed_from_scene(&s).unwrap()));
     }
     out

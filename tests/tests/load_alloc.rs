@@ -11,37 +11,14 @@
 
 use rp_client::{ClientOptions, PlannerClient};
 use rp_load::{ping_pong, Limits, RunConfig, Template};
-use rp_proto::testscene::highway_scene;
+use rp_testkit::alloc::{mark_this_thread, CountingAllocator, Scope};
+use rp_testkit::scene::highway_scene;
 use rp_tests::{init, unique_service, DaemonProc};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-struct Counting;
-
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-// SAFETY: forwards to the system allocator unchanged; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(p, l) }
-    }
-}
-
+/// Counts on the thread running the loop only (it marks itself).
 #[global_allocator]
-static A: Counting = Counting;
+static ALLOC: CountingAllocator = CountingAllocator::new();
 
 fn allocations_of(client: &PlannerClient, t: &Template, count: u64) -> (u64, u64) {
     let cfg = RunConfig {
@@ -52,11 +29,11 @@ fn allocations_of(client: &PlannerClient, t: &Template, count: u64) -> (u64, u64
         daemon_pid: None,
         progress: false,
     };
-    ALLOCS.store(0, Ordering::Relaxed);
-    ARMED.with(|a| a.set(true));
+    ALLOC.start(Scope::MarkedThreads);
+    mark_this_thread(true);
     let st = ping_pong(client, t, &cfg);
-    ARMED.with(|a| a.set(false));
-    let n = ALLOCS.load(Ordering::Relaxed);
+    mark_this_thread(false);
+    let n = ALLOC.stop();
     assert_eq!((st.sent, st.echoed, st.lost), (count, count, 0));
     (n, st.sent)
 }

@@ -9,8 +9,8 @@
 use clap::{Args, Parser, Subcommand};
 use rp_client::{ClientOptions, ConnectError, PlannerClient};
 use rp_load::{self as load, Limits, Report, RunConfig, Template};
-use rp_proto::testscene::{highway_scene, with_mode};
 use rp_proto::{Scene, MAX_ACTORS, MAX_SAMPLES};
+use rp_testkit::scene::{highway_scene, with_mode};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;

@@ -1,12 +1,12 @@
 //! Seeded test scenes: the highway bench scene used to measure the engine.
 //!
 //! One generator shared by the benchmarks (`rp-bench`), the load client
-//! (`planner-load` in `rp-load`) and tests, so that "N = 32, K = 100"
-//! means the same scene everywhere. Lives here because every one of those
-//! crates already depends on `rp-proto` and none should depend on the
-//! others for a scene.
+//! (`planner-load` in `rp-load`) and the tests, so that "N = 32, K = 100"
+//! means the same scene everywhere. `rp-proto`'s own unit tests compile
+//! this same file (`#[path]`), which is why it names the crate
+//! `rp_proto` (inside `rp-proto`, `extern crate self as rp_proto`).
 
-use crate::*;
+use rp_proto::*;
 
 /// Deterministic xorshift stream for scene generation.
 pub struct Rng(u64);

@@ -1,7 +1,9 @@
-//! Locating sibling binaries, pinning to cores, and stopping children.
+//! Locating sibling binaries, pinning to cores, and stopping children:
+//! every child a test or bench starts is held by a [`ChildGuard`], which
+//! always reaps it.
 
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
 
 /// The directory of the running executable (`target/<profile>`; for test
@@ -153,6 +155,11 @@ impl ChildGuard {
         ChildGuard { child: Some(child) }
     }
 
+    /// A guard holding no process yet.
+    pub fn empty() -> Self {
+        ChildGuard { child: None }
+    }
+
     /// Its pid.
     pub fn pid(&self) -> u32 {
         self.child.as_ref().map(|c| c.id()).unwrap_or(0)
@@ -163,24 +170,51 @@ impl ChildGuard {
         matches!(self.child.as_mut().map(|c| c.try_wait()), Some(Ok(None)))
     }
 
-    /// SIGTERM, wait up to 5 s, then SIGKILL; always reaps.
-    pub fn stop(&mut self) {
-        let Some(mut c) = self.child.take() else {
-            return;
+    /// True once the guard holds no process (stopped, killed or reaped).
+    pub fn is_empty(&self) -> bool {
+        self.child.is_none()
+    }
+
+    /// Sends signal `sig` to the process (if any); false when it failed.
+    pub fn signal(&self, sig: i32) -> bool {
+        let Some(c) = &self.child else {
+            return false;
         };
         // SAFETY: kill(2) on our own child's pid.
-        unsafe {
-            libc::kill(c.id() as i32, libc::SIGTERM);
-        }
+        unsafe { libc::kill(c.id() as i32, sig) == 0 }
+    }
+
+    /// Waits up to `timeout` for the process to exit and reaps it; `None`
+    /// (and the process still guarded) if it is still running then.
+    pub fn wait_exit(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let c = self.child.as_mut()?;
         let start = Instant::now();
-        while start.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = c.try_wait() {
-                return;
+        loop {
+            if let Ok(Some(st)) = c.try_wait() {
+                self.child = None;
+                return Some(st);
+            }
+            if start.elapsed() > timeout {
+                return None;
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        let _ = c.kill();
-        let _ = c.wait();
+    }
+
+    /// SIGKILL at once and reap.
+    pub fn kill(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// SIGTERM, wait up to 5 s, then SIGKILL; always reaps.
+    pub fn stop(&mut self) {
+        if self.signal(libc::SIGTERM) && self.wait_exit(Duration::from_secs(5)).is_some() {
+            return;
+        }
+        self.kill();
     }
 }
 
