@@ -338,11 +338,10 @@ fn main() -> ExitCode {
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let code = e.exit_code();
-            if code != 0 {
-                eprintln!("plannerd: {e}");
-            }
-            ExitCode::from(code)
+            // Also for a signal during start-up (exit 0): say why nothing
+            // was served.
+            eprintln!("plannerd: {e}");
+            ExitCode::from(e.exit_code())
         }
     }
 }
