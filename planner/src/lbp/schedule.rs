@@ -1,0 +1,284 @@
+//! The schedules: exact two-pass on forests, flooding, and block
+//! Gauss–Seidel sweeps that skip messages which stopped moving.
+
+use super::*;
+use rayon::prelude::*;
+
+/// Sets every message to uniform.
+pub fn init_messages(k: usize, n_msgs: usize, logm: &mut [f32]) {
+    let u = -(k as f32).ln();
+    logm[..n_msgs * k].fill(u);
+}
+
+/// Solves a forest exactly: one upward and one downward pass, undamped.
+pub fn run_forest(
+    pb: &LbpProblem<'_>,
+    logm: &mut [f32],
+    sc: &mut MsgScratch,
+    tmp: &mut [f32],
+) -> LbpResult {
+    let k = pb.k;
+    for &d in &pb.graph.schedule {
+        compute_message(pb, &MsgView::whole(logm, k), d, 0.0, sc, &mut tmp[..k]);
+        logm[d * k..(d + 1) * k].copy_from_slice(&tmp[..k]);
+    }
+    LbpResult {
+        iterations: 1,
+        residual: 0.0,
+        stop_reason: rp_proto::stop_reason::EXACT_TREE,
+    }
+}
+
+/// One flooding iteration: every message from the previous ones, written
+/// into `next`; returns the max residual. Parallel over messages when a
+/// pool is given (results are identical either way).
+pub fn flood_iteration(
+    pb: &LbpProblem<'_>,
+    logm: &[f32],
+    next: &mut [f32],
+    alpha: f32,
+    pool: Option<&rayon::ThreadPool>,
+    scratch: &mut [MsgScratch],
+) -> f32 {
+    let k = pb.k;
+    let n_msgs = 2 * pb.graph.edges.len();
+    let next = &mut next[..n_msgs * k];
+    let view = MsgView::whole(&logm[..n_msgs * k], k);
+    match pool {
+        Some(pool) if n_msgs >= 8 => {
+            let threads = scratch.len().max(1);
+            // Whole edges per chunk: both messages of an edge in one pass.
+            let per = 2 * (n_msgs / 2).div_ceil(threads);
+            pool.install(|| {
+                next.par_chunks_mut(per * k)
+                    .zip(scratch.par_iter_mut())
+                    .enumerate()
+                    .map(|(ci, (chunk, sc))| flood_edges(pb, &view, ci * per / 2, chunk, alpha, sc))
+                    .reduce(|| 0.0f32, f32::max)
+            })
+        }
+        _ => flood_edges(pb, &view, 0, next, alpha, &mut scratch[0]),
+    }
+}
+
+/// Both messages of the edges from `e0` on into `chunk` (two messages per
+/// edge); returns their max residual.
+pub(super) fn flood_edges(
+    pb: &LbpProblem<'_>,
+    view: &MsgView<'_>,
+    e0: usize,
+    chunk: &mut [f32],
+    alpha: f32,
+    sc: &mut MsgScratch,
+) -> f32 {
+    let k = pb.k;
+    let mut r: f32 = 0.0;
+    for (off, pair) in chunk.chunks_mut(2 * k).enumerate() {
+        let (o0, o1) = pair.split_at_mut(k);
+        let (r0, r1) = compute_pair(pb, view, e0 + off, alpha, sc, o0, o1);
+        r = r.max(r0).max(r1);
+    }
+    r
+}
+
+/// Residual bookkeeping of the lazy sweep: a message is recomputed only
+/// while it or its inputs still move. Per directed message: its residual
+/// when last computed and the input change accumulated since; per node and
+/// sweep: the largest (and, for excluding the reverse message, second
+/// largest) residual of a message into it.
+#[derive(Debug, Default, Clone)]
+pub struct LazySweep {
+    pub(super) res: Vec<f32>,
+    pub(super) acc: Vec<f32>,
+    /// Node changes of the previous sweep: (largest, its source, second).
+    pub(super) prev: Vec<(f32, u32, f32)>,
+    /// Node changes of this sweep, per block (merged after the sweep).
+    pub(super) next: [Vec<(f32, u32, f32)>; SWEEP_BLOCKS],
+}
+
+impl LazySweep {
+    /// Storage for up to `nodes` nodes and `edges` edges.
+    pub fn with_capacity(nodes: usize, edges: usize) -> LazySweep {
+        LazySweep {
+            res: Vec::with_capacity(2 * edges),
+            acc: Vec::with_capacity(2 * edges),
+            prev: Vec::with_capacity(nodes),
+            next: std::array::from_fn(|_| Vec::with_capacity(nodes)),
+        }
+    }
+
+    /// Marks every message as moving (before the first sweep).
+    pub fn reset(&mut self, nodes: usize, n_msgs: usize) {
+        self.res.clear();
+        self.res.resize(n_msgs, f32::INFINITY);
+        self.acc.clear();
+        self.acc.resize(n_msgs, 0.0);
+        self.prev.clear();
+        self.prev
+            .resize(nodes, (f32::INFINITY, u32::MAX, f32::INFINITY));
+        for n in &mut self.next {
+            n.clear();
+            n.resize(nodes, (0.0, u32::MAX, 0.0));
+        }
+    }
+}
+
+/// Records residual `r` of a message from `from` into node change `slot`.
+#[inline]
+pub(super) fn note_change(slot: &mut (f32, u32, f32), r: f32, from: usize) {
+    if r > slot.0 {
+        *slot = (r, from as u32, slot.0);
+    } else if r > slot.2 {
+        slot.2 = r;
+    }
+}
+
+/// Messages of block `lo..hi` updated in place in id order, each from the
+/// newest messages of its own block and the iteration-start `snap` of the
+/// others; a message whose own last residual and accumulated input change
+/// are both below `still` is left as it is. Returns the block's max
+/// residual over the messages computed.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn sweep_block(
+    pb: &LbpProblem<'_>,
+    region: &mut [f32],
+    lo: usize,
+    hi: usize,
+    snap: &[f32],
+    alpha: f32,
+    still: f32,
+    res: &mut [f32],
+    acc: &mut [f32],
+    prev: &[(f32, u32, f32)],
+    next: &mut [(f32, u32, f32)],
+    sc: &mut MsgScratch,
+) -> f32 {
+    let k = pb.k;
+    let edges = &pb.graph.edges;
+    let mut out = std::mem::take(&mut sc.out);
+    let mut out2 = std::mem::take(&mut sc.out2);
+    let mut r: f32 = 0.0;
+    // Whether message d must be recomputed (accumulates its input change).
+    let needed = |d: usize, res: &[f32], acc: &mut [f32]| {
+        let (u, v) = (msg_from(edges, d), msg_to(edges, d));
+        let pc = prev[u];
+        let input = if pc.1 as usize == v { pc.2 } else { pc.0 };
+        let i = d - lo;
+        acc[i] += input;
+        !(res[i] < still && acc[i] < still)
+    };
+    let mut d = lo;
+    while d < hi {
+        // Both messages of an edge are consecutive ids and neither reads
+        // the other, so when both move they are computed in one pass over
+        // the factor, with the same result as one after the other.
+        let pair = d & 1 == 0 && d + 1 < hi;
+        let n0 = needed(d, res, acc);
+        let n1 = pair && needed(d + 1, res, acc);
+        let view = MsgView {
+            own: region,
+            own_lo: lo,
+            own_hi: hi,
+            rest: snap,
+            k,
+        };
+        let (r0, r1) = match (n0, n1) {
+            (true, true) => {
+                let (a, b) = compute_pair(pb, &view, d / 2, alpha, sc, &mut out, &mut out2);
+                (Some(a), Some(b))
+            }
+            (true, false) => (
+                Some(compute_message(pb, &view, d, alpha, sc, &mut out)),
+                None,
+            ),
+            (false, true) => {
+                let b = compute_message(pb, &view, d + 1, alpha, sc, &mut out2);
+                (None, Some(b))
+            }
+            (false, false) => (None, None),
+        };
+        for (dd, rd, o) in [(d, r0, &out), (d + 1, r1, &out2)] {
+            let Some(rd) = rd else { continue };
+            let i = dd - lo;
+            region[i * k..(i + 1) * k].copy_from_slice(&o[..k]);
+            res[i] = rd;
+            acc[i] = 0.0;
+            let (u, v) = (msg_from(edges, dd), msg_to(edges, dd));
+            note_change(&mut next[v], rd, u);
+            r = r.max(rd);
+        }
+        d += if pair { 2 } else { 1 };
+    }
+    sc.out = out;
+    sc.out2 = out2;
+    r
+}
+
+/// One block Gauss–Seidel sweep: the messages are split into
+/// [`SWEEP_BLOCKS`] fixed blocks by id; within a block they are updated in
+/// place from the newest values (so information crosses the graph within
+/// one sweep and the damped iteration converges where flooding
+/// oscillates), across blocks from the values at the start of the sweep
+/// (kept in `snap`), so blocks run in parallel and the result does not
+/// depend on the thread count. Messages that have stopped moving (own
+/// residual and the change of their inputs since they were last computed
+/// both below `still`, in probability) are not recomputed: on dense scenes
+/// most of the graph settles within a few sweeps while a few strong
+/// factors keep oscillating. Returns the max residual of the messages
+/// computed.
+#[allow(clippy::too_many_arguments)]
+pub fn sweep_iteration(
+    pb: &LbpProblem<'_>,
+    logm: &mut [f32],
+    snap: &mut [f32],
+    alpha: f32,
+    still: f32,
+    lazy: &mut LazySweep,
+    pool: Option<&rayon::ThreadPool>,
+    scratch: &mut [MsgScratch],
+) -> f32 {
+    let k = pb.k;
+    let n_msgs = 2 * pb.graph.edges.len();
+    let (logm, snap) = (&mut logm[..n_msgs * k], &mut snap[..n_msgs * k]);
+    snap.copy_from_slice(logm);
+    let snap = &*snap;
+    let mid = n_msgs.div_ceil(SWEEP_BLOCKS);
+    let (r0, r1) = logm.split_at_mut(mid * k);
+    let (res0, res1) = lazy.res[..n_msgs].split_at_mut(mid);
+    let (acc0, acc1) = lazy.acc[..n_msgs].split_at_mut(mid);
+    let prev = &lazy.prev[..];
+    let [n0, n1] = &mut lazy.next;
+    for n in [&mut *n0, &mut *n1] {
+        n.fill((0.0, u32::MAX, 0.0));
+    }
+    let (a, b) = match (pool, scratch) {
+        (Some(pool), [s0, s1, ..]) if n_msgs >= 8 => pool.join(
+            || sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
+            || {
+                sweep_block(
+                    pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s1,
+                )
+            },
+        ),
+        (_, [s0, ..]) => (
+            sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
+            sweep_block(
+                pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s0,
+            ),
+        ),
+        (_, []) => (0.0, 0.0),
+    };
+    // This sweep's node changes become the next sweep's inputs.
+    // (Messages into a node come from distinct sources, so the merged
+    // second largest is the larger of the winner's second and the other's
+    // largest.)
+    for (p, (&x, &y)) in lazy.prev.iter_mut().zip(n0.iter().zip(n1.iter())) {
+        let (hi, lo) = if x.0 >= y.0 { (x, y) } else { (y, x) };
+        *p = (hi.0, hi.1, hi.2.max(lo.0));
+    }
+    a.max(b)
+}
+
+/// Fixed number of blocks of [`sweep_iteration`] (not the thread count,
+/// so that plans are identical for any number of threads).
+pub const SWEEP_BLOCKS: usize = 2;
