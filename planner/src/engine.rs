@@ -1,8 +1,10 @@
 //! The engine: anytime stages against a deadline over a preallocated
 //! workspace (DESIGN §5).
 //!
-//! * Stage 0 (always): keep-speed / comfortable stop / hard stop scored
-//!   against each actor's CV/CTRV extrapolation.
+//! * Stage 0 (always): the rule-based planner ([`crate::rule`]): IDM
+//!   proposals along the lane path and the keep-speed / comfortable stop /
+//!   hard stop samples, scored against constant-velocity forecasts. Mode
+//!   `rule` answers with it alone.
 //! * Stage 1: samples, unaries, ego–actor energies, non-reactive objective
 //!   with marginals `softmax(−U_i)`; started only if its estimate fits.
 //! * Stage 2: actor–actor energies, LBP (deadline checked before every
@@ -18,6 +20,7 @@ use crate::geometry::{Frame, Obb};
 use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
 use crate::objective::{self, ObjectiveTerms};
 use crate::params::{EngineConfig, LbpSchedule, ModelParams, ParamsError};
+use crate::rule::RulePlanner;
 use crate::sampler::{self, AgentInit, Samples};
 use glam::Vec2;
 use rayon::prelude::*;
@@ -183,7 +186,10 @@ struct Workspace {
     inits: Vec<AgentInit>,
     map: MapContext,
     samples: Samples,
+    /// Stage 0's chosen plan over the horizon (one sample, for its model
+    /// cost).
     stage0: Samples,
+    rule: RulePlanner,
     bounds: Vec<NodeBounds>,
     unary: Vec<f32>,
     unary0: Vec<f32>,
@@ -230,12 +236,13 @@ impl Workspace {
             inits: Vec::with_capacity(MAX_NODES),
             map: MapContext::with_capacity(MAX_NODES),
             samples: Samples::with_capacity(MAX_NODES, 100, 30),
-            stage0: Samples::with_capacity(MAX_NODES, 3, t),
+            stage0: Samples::with_capacity(1, 1, t),
+            rule: RulePlanner::new(),
             bounds: (0..MAX_NODES)
                 .map(|_| NodeBounds::with_capacity(k, t))
                 .collect(),
             unary: Vec::with_capacity(MAX_NODES * k),
-            unary0: Vec::with_capacity(3),
+            unary0: Vec::with_capacity(1),
             goal: Vec::with_capacity(k),
             cands: Vec::with_capacity(MAX_NODES * MAX_ACTORS / 2),
             energy: Vec::new(),
@@ -371,8 +378,17 @@ impl Engine {
 
     /// Plans `scene` with no deadline and returns the plan and every term of
     /// the problem (DESIGN §4, `plannerd explain`).
+    /// Mode `rule` builds no joint model: rejected (`params.mode`).
     pub fn explain(&mut self, scene: &Scene) -> Result<(Plan, Explanation), Rejection> {
         let plan = self.plan_scene(scene, None)?;
+        if plan.mode == "rule" {
+            return Err(Rejection::new(
+                reason::UNSUPPORTED,
+                field::PARAMS_MODE,
+                0,
+                "explain dumps the joint model, which mode rule does not build",
+            ));
+        }
         let ex = explain::build(self, &plan);
         Ok((plan, ex))
     }
@@ -427,12 +443,14 @@ impl Engine {
         let t0_end = now_ns();
         out.stage_ns[timing::STAGE0] = t0_end - t_start;
 
-        // Stage 1, if its estimate fits.
+        // Stage 1, if its estimate fits (never in mode `rule`).
         let units1 = (self.ws.nodes * k * t) as f64;
         let est1 = ESTIMATE_SAFETY
             * (self.costs.stage1_per_unit.at(t0_end) * units1 + self.costs.finish_ns.at(t0_end));
         let mut skipped = (degrade_reason::NONE, 0.0f64);
-        if (t0_end as f64 + est1) >= deadline as f64 {
+        if params.mode == mode::RULE {
+            out.num_samples = self.ws.rule.kinds().len() as u16;
+        } else if (t0_end as f64 + est1) >= deadline as f64 {
             self.costs.stage1_skips += 1;
             skipped = (degrade_reason::STAGE1_SKIPPED, est1);
         } else {
@@ -485,7 +503,7 @@ impl Engine {
         out.skipped_estimate_ns = skipped.1.clamp(0.0, u64::MAX as f64) as u64;
         if skipped.0 == degrade_reason::NONE && out.stop_reason == stop_reason::DEADLINE {
             out.degrade_reason = degrade_reason::LBP_DEADLINE;
-        } else if skipped.0 == degrade_reason::NONE && ans.stage < 2 {
+        } else if skipped.0 == degrade_reason::NONE && ans.stage < 2 && params.mode != mode::RULE {
             // Stage 2 ran but no LBP iteration completed before the deadline.
             out.degrade_reason = degrade_reason::LBP_DEADLINE;
         }
@@ -1018,18 +1036,38 @@ fn legal_reach(map: &MapContext, ego: &AgentInit, p: &ModelParams) -> f32 {
     d
 }
 
-/// Stage 0: the three fixed ego samples against each actor's extrapolation.
+/// Stage 0: the rule-based planner's choice, with the model's cost of it
+/// (unary, goal and interaction energies against the actors' forecasts)
+/// in the response's cost fields.
 fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
     let p = ws.params;
     let t = p.horizon as usize;
     let nodes = ws.nodes;
-    ws.stage0.reshape(nodes, 3, t);
-    for n in 0..nodes {
-        sampler::sample_node(&ws.inits[n], &p, 3, t, 0, ws.stage0.block_mut(n));
+    let chosen = ws.rule.plan(&ws.inits[..nodes], &ws.map, &p);
+    // The chosen rollout's first T steps as a one-sample node.
+    let props = ws.rule.proposals_view();
+    ws.stage0.reshape(1, 1, t);
+    {
+        let block = ws.stage0.block_mut(0);
+        let chans = [
+            props.x,
+            props.y,
+            props.c,
+            props.s,
+            props.v,
+            props.heading,
+            props.accel,
+            props.curv,
+        ];
+        for (ch, src) in chans.iter().enumerate() {
+            for step in 0..t.min(props.t) {
+                block[ch * t + step] = src[step * props.k + chosen];
+            }
+        }
     }
     let ego = ws.stage0.node(0);
     ws.unary0.clear();
-    ws.unary0.resize(3, 0.0);
+    ws.unary0.resize(1, 0.0);
     MAP_SCRATCH.with(|s| {
         let ms = &mut *s.borrow_mut();
         energy::unary_node(
@@ -1043,32 +1081,36 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
             &mut ws.unary0,
         );
     });
-    let mut goal = [0.0f32; 3];
+    let mut goal = [0.0f32; 1];
     let cap = legal_reach(&ws.map, &ws.inits[0], &p);
     energy::goal_energy(&ego, &ws.map, cap, &mut goal);
-    let mut best = (f32::INFINITY, 0usize, CostBreakdown::default());
-    for a in 0..3 {
-        let mut inter = 0.0;
-        for j in 1..nodes {
-            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
-            inter += energy::pair_energy(&ego, a, &ws.stage0.node(j), 0, &g, &p);
+    let fc = ws.rule.forecasts_view();
+    let mut inter = 0.0;
+    for j in 1..nodes {
+        let (f0, n) = ws.rule.forecasts_of(j);
+        if n == 0 {
+            continue;
         }
-        let c = CostBreakdown {
-            unary: ws.unary0[a],
-            goal: p.w_goal * goal[a],
+        let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+        // Expected over the actor's forecasts (equally likely).
+        let mut e = 0.0;
+        for f in f0..f0 + n {
+            e += energy::pair_energy(&ego, 0, &fc, f, &g, &p);
+        }
+        inter += e / n as f32;
+    }
+    let total = ws.unary0[0] + p.w_goal * goal[0] + p.lambda_b * inter;
+    Answer {
+        stage: 0,
+        chosen,
+        cost: CostBreakdown {
+            unary: ws.unary0[0],
+            goal: p.w_goal * goal[0],
             interaction: p.lambda_b * inter,
             actor: 0.0,
             actor_actor: 0.0,
-            total: ws.unary0[a] + p.w_goal * goal[a] + p.lambda_b * inter,
-        };
-        if c.total < best.0 {
-            best = (c.total, a, c);
-        }
-    }
-    Answer {
-        stage: 0,
-        chosen: best.1,
-        cost: best.2,
+            total,
+        },
         lbp: LbpResult::default(),
     }
 }
@@ -1199,7 +1241,8 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
     let p = &ws.params;
     let t = p.horizon as usize;
     let (ego, k) = if ans.stage == 0 {
-        (ws.stage0.node(0), 3)
+        let v = ws.rule.proposals_view();
+        (v, v.k)
     } else {
         (ws.samples.node(0), p.num_samples as usize)
     };
@@ -1240,10 +1283,13 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
         pr._pad = 0;
         pr._pad2 = 0;
         let (ns, top): (_, [(usize, f32); TOP_PREDICTIONS]) = if ans.stage == 0 {
-            (
-                ws.stage0.node(node),
-                [(0, 1.0), (usize::MAX, 0.0), (usize::MAX, 0.0)],
-            )
+            // The actor's forecasts, equally likely.
+            let (f0, n) = ws.rule.forecasts_of(node);
+            let mut top = [(usize::MAX, 0.0); TOP_PREDICTIONS];
+            for (j, slot) in top.iter_mut().enumerate().take(n.min(TOP_PREDICTIONS)) {
+                *slot = (f0 + j, 1.0 / n as f32);
+            }
+            (ws.rule.forecasts_view(), top)
         } else {
             (
                 ws.samples.node(node),

@@ -7,7 +7,8 @@
 //! loopy belief propagation for marginals and ego-conditioned marginals
 //! ([`lbp`]), evaluate the reactive / non-reactive / interpolated objective
 //! ([`objective`]) and answer with the argmin, predictions and timings,
-//! honouring the request deadline with anytime stages ([`engine`]).
+//! honouring the request deadline with anytime stages ([`engine`]), the
+//! first of which is a rule-based planner ([`rule`]).
 
 // Numeric kernels take many scalar arguments on purpose (no struct packing
 // in the inner loops) and index several parallel arrays with one counter.
@@ -23,6 +24,7 @@ pub mod map;
 pub mod math;
 pub mod objective;
 pub mod params;
+pub mod rule;
 pub mod sampler;
 
 pub use engine::{CostEstimates, Engine};
@@ -30,3 +32,4 @@ pub use explain::Explanation;
 pub use params::{
     EngineConfig, InteractionWeights, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights,
 };
+pub use rule::RuleParams;

@@ -175,6 +175,8 @@ pub struct MapContext {
     pub path_pts: Vec<Vec2>,
     /// Cumulative arc length of `path_pts` (per branch from 0).
     pub path_cum: Vec<f32>,
+    /// Speed limit of the lane each point of `path_pts` belongs to, m/s.
+    pub path_pt_limit: Vec<f32>,
     /// Per node: its branches (empty ranges when it is on no lane).
     pub paths: Vec<[PathRange; MAX_BRANCHES]>,
     /// Per node and branch: signed lateral offset from the branch's path
@@ -208,6 +210,7 @@ impl MapContext {
             prev_at: Vec::with_capacity(MAX_WAYPOINTS),
             path_pts: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
             path_cum: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
+            path_pt_limit: Vec::with_capacity(nodes * MAX_BRANCHES * MAX_PATH_POINTS),
             paths: Vec::with_capacity(nodes),
             path_offset: Vec::with_capacity(nodes),
             path_merge_s: Vec::with_capacity(nodes),
@@ -231,6 +234,7 @@ impl MapContext {
         self.prev_at.clear();
         self.path_pts.clear();
         self.path_cum.clear();
+        self.path_pt_limit.clear();
         self.paths.clear();
         self.path_offset.clear();
         self.path_merge_s.clear();
@@ -329,6 +333,7 @@ impl MapContext {
                 }
                 self.path_pts.push(q);
                 self.path_cum.push(total);
+                self.path_pt_limit.push(l.limit);
             }
             hops += 1;
             if total >= length || self.path_pts.len() >= cap || hops > MAX_LANES {
@@ -390,6 +395,7 @@ impl MapContext {
                 // No fork: drop the duplicate.
                 self.path_pts.truncate(ranges[1].start);
                 self.path_cum.truncate(ranges[1].start);
+                self.path_pt_limit.truncate(ranges[1].start);
                 ranges[1] = PathRange::default();
                 if is_ego {
                     if let Some((nl, nseg, nside)) = self.change_target(pos, dir, lane, route) {

@@ -77,6 +77,9 @@ pub struct ModelParams {
     /// (lane and successors, several speed profiles) when it is on a
     /// lane; default 0.25. 0 gives the paper's sampler alone.
     pub lane_follow_fraction: f32,
+    /// The rule-based planner (stage 0 and mode `rule`); defaults and
+    /// reasons in [`crate::rule::RuleParams`].
+    pub rule: crate::rule::RuleParams,
 }
 
 impl Default for ModelParams {
@@ -107,6 +110,7 @@ impl Default for ModelParams {
             speed_tolerance: 0.5,
             consistency_cap_m: 4.0,
             lane_follow_fraction: 0.25,
+            rule: crate::rule::RuleParams::default(),
         }
     }
 }
@@ -163,9 +167,12 @@ impl ModelParams {
         };
         if !matches!(
             self.mode,
-            mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED
+            mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED | mode::RULE
         ) {
-            return err("mode", "must be reactive, nonreactive or interpolated");
+            return err(
+                "mode",
+                "must be reactive, nonreactive, interpolated or rule",
+            );
         }
         if !(3..=MAX_SAMPLES).contains(&(self.num_samples as usize)) {
             return err("num_samples", "must be in [3, 128]");
@@ -213,7 +220,7 @@ impl ModelParams {
         if !(self.ego_accel[0] < 0.0 && self.ego_accel[1] > 0.0) {
             return err("ego_accel", "must be [negative, positive] m/s²");
         }
-        Ok(())
+        self.rule.check()
     }
 
     /// These parameters with a request's overrides applied: a field whose

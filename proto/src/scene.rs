@@ -320,7 +320,8 @@ pub struct ObstacleSpec {
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParamOverrides {
-    /// `reactive`, `nonreactive` or `interpolated`.
+    /// `reactive`, `nonreactive`, `interpolated` or `rule` (the rule-based
+    /// planner alone).
     #[serde(default)]
     pub mode: Option<String>,
     /// Conditioning-set size k (interpolated mode).
@@ -1072,8 +1073,10 @@ impl Plan {
     }
 
     /// True when the plan came from a degraded stage (< 2) or LBP was cut
-    /// by the deadline.
+    /// by the deadline (a `rule` plan is stage 0 by request, not degraded).
     pub fn degraded(&self) -> bool {
-        self.status == "ok" && (self.stage < 2 || self.lbp.stop_reason == "deadline")
+        self.status == "ok"
+            && self.mode != "rule"
+            && (self.stage < 2 || self.lbp.stop_reason == "deadline")
     }
 }

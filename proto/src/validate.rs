@@ -552,7 +552,7 @@ pub fn validate_params(p: &PlanParams) -> Check {
         ));
     }
     match p.mode {
-        mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED => {}
+        mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED | mode::RULE => {}
         mode::EXACT => {
             return Err(Rejection::new(
                 reason::UNSUPPORTED,
@@ -566,7 +566,7 @@ pub fn validate_params(p: &PlanParams) -> Check {
                 reason::UNKNOWN_CODE,
                 field::PARAMS_MODE,
                 0,
-                "mode must be 0 (reactive), 1 (nonreactive) or 2 (interpolated)",
+                "mode must be 0 (reactive), 1 (nonreactive), 2 (interpolated) or 4 (rule)",
             ))
         }
     }

@@ -94,6 +94,9 @@ pub mod mode {
     pub const INTERPOLATED: u8 = 2;
     /// Reserved: exact-conditional refinement (stage 3).
     pub const EXACT: u8 = 3;
+    /// The rule-based planner alone (stage 0: IDM proposals along the
+    /// lane path scored against constant-velocity forecasts).
+    pub const RULE: u8 = 4;
 
     /// Text name of a mode code, `None` for unknown codes.
     pub fn name(code: u8) -> Option<&'static str> {
@@ -102,6 +105,7 @@ pub mod mode {
             NONREACTIVE => Some("nonreactive"),
             INTERPOLATED => Some("interpolated"),
             EXACT => Some("exact"),
+            RULE => Some("rule"),
             _ => None,
         }
     }
@@ -113,6 +117,7 @@ pub mod mode {
             "nonreactive" => Some(NONREACTIVE),
             "interpolated" => Some(INTERPOLATED),
             "exact" => Some(EXACT),
+            "rule" => Some(RULE),
             _ => None,
         }
     }

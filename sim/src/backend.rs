@@ -13,9 +13,10 @@ pub trait PlannerBackend {
 }
 
 /// The engine in this process, one per worker thread, `threads: 1`, no
-/// deadline (plans are then bit-identical run to run).
+/// deadline by default (plans are then bit-identical run to run).
 pub struct InProcess {
     engine: Engine,
+    budget_ns: Option<u64>,
 }
 
 /// Model parameters of the in-process engine that the simulator may set
@@ -69,14 +70,23 @@ impl InProcess {
         config.params.rear_blind = tuning.rear_blind;
         Ok(InProcess {
             engine: Engine::new(config).map_err(|e| e.to_string())?,
+            budget_ns: None,
         })
+    }
+
+    /// Plans every scene with this budget (request deadline = now +
+    /// budget; the engine answers by the deadline less its 0.2 ms margin,
+    /// with the stages that fit). `None`: no deadline.
+    pub fn with_budget(mut self, budget_ns: Option<u64>) -> InProcess {
+        self.budget_ns = budget_ns;
+        self
     }
 }
 
 impl PlannerBackend for InProcess {
     fn plan(&mut self, scene: &Scene) -> Result<Plan, String> {
         self.engine
-            .plan_scene(scene, None)
+            .plan_scene(scene, self.budget_ns)
             .map_err(|r| format!("rejected: {r:?}"))
     }
 }
@@ -97,6 +107,7 @@ impl<F: FnMut(&Scene) -> Plan> PlannerBackend for Scripted<F> {
 /// every plan at stage 2, so metrics match the in-process engine.
 pub struct Ipc {
     client: rp_client::PlannerClient,
+    budget: std::time::Duration,
 }
 
 /// Budget of each IPC plan: far above any plan time, so nothing degrades.
@@ -106,15 +117,24 @@ impl Ipc {
     /// Connects to the daemon on `service`.
     pub fn connect(service: &str) -> Result<Ipc, String> {
         rp_client::PlannerClient::connect(service)
-            .map(|client| Ipc { client })
+            .map(|client| Ipc {
+                client,
+                budget: IPC_BUDGET,
+            })
             .map_err(|e| e.to_string())
+    }
+
+    /// Plans every scene with this budget instead of [`IPC_BUDGET`].
+    pub fn with_budget(mut self, budget: std::time::Duration) -> Ipc {
+        self.budget = budget;
+        self
     }
 }
 
 impl PlannerBackend for Ipc {
     fn plan(&mut self, scene: &Scene) -> Result<Plan, String> {
         self.client
-            .plan(scene, IPC_BUDGET)
+            .plan(scene, self.budget)
             .map_err(|e| e.to_string())
     }
 }

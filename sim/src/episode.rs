@@ -24,8 +24,12 @@ pub enum Variant {
     NonReactive,
     /// Interpolated objective with conditioning set k = fraction·K.
     Interpolated(f32),
-    /// Rule-based ego (IDM + gap acceptance), no planner.
+    /// The engine's rule-based planner alone (mode `rule`: IDM proposals
+    /// scored against constant-velocity forecasts, the engine's stage 0).
     Baseline,
+    /// The simulator's own rule-based ego (IDM along the route + gap
+    /// acceptance), no planner: the `baseline` of earlier measurements.
+    BaselineIdm,
 }
 
 impl Variant {
@@ -39,16 +43,25 @@ impl Variant {
             Variant::Interpolated(0.6),
             Variant::Interpolated(0.8),
             Variant::Baseline,
+            Variant::BaselineIdm,
         ]
     }
 
-    /// Report name: `reactive`, `nonreactive`, `interp-0.2`, …, `baseline`.
+    /// True for the variants planned by the engine (all but
+    /// [`Variant::BaselineIdm`]).
+    pub fn needs_planner(&self) -> bool {
+        *self != Variant::BaselineIdm
+    }
+
+    /// Report name: `reactive`, `nonreactive`, `interp-0.2`, …, `baseline`,
+    /// `baseline-idm`.
     pub fn name(&self) -> String {
         match self {
             Variant::Reactive => "reactive".into(),
             Variant::NonReactive => "nonreactive".into(),
             Variant::Interpolated(f) => format!("interp-{f:.1}"),
             Variant::Baseline => "baseline".into(),
+            Variant::BaselineIdm => "baseline-idm".into(),
         }
     }
 
@@ -58,13 +71,14 @@ impl Variant {
             "reactive" => Ok(Variant::Reactive),
             "nonreactive" => Ok(Variant::NonReactive),
             "baseline" => Ok(Variant::Baseline),
+            "baseline-idm" => Ok(Variant::BaselineIdm),
             _ => s
                 .strip_prefix("interp-")
                 .and_then(|f| f.parse::<f32>().ok())
                 .filter(|f| *f > 0.0 && *f <= 1.0)
                 .map(Variant::Interpolated)
                 .ok_or_else(|| {
-                    format!("unknown variant {s} (reactive, nonreactive, interp-F, baseline)")
+                    format!("unknown variant {s} (reactive, nonreactive, interp-F, baseline, baseline-idm)")
                 }),
         }
     }
@@ -547,7 +561,8 @@ pub fn overrides(
     step: u64,
 ) -> ParamOverrides {
     let (mode, k) = match variant {
-        Variant::Reactive | Variant::Baseline => ("reactive", None),
+        Variant::Reactive | Variant::BaselineIdm => ("reactive", None),
+        Variant::Baseline => ("rule", None),
         Variant::NonReactive => ("nonreactive", None),
         Variant::Interpolated(f) => (
             "interpolated",
@@ -628,7 +643,7 @@ fn world_route_last(world: &World) -> Option<&str> {
 }
 
 /// Runs one episode. `backend` is required for every variant except
-/// [`Variant::Baseline`]; `frames` (if given) receives every step.
+/// [`Variant::BaselineIdm`]; `frames` (if given) receives every step.
 pub fn run_episode(
     sc: &Scenario,
     variant: Variant,
@@ -640,7 +655,7 @@ pub fn run_episode(
 }
 
 /// Sees every step of an episode: the world before anyone moves and the
-/// scene the ego's planner gets (for the baseline, the scene a reactive
+/// scene the ego's planner gets (for the IDM baseline, the scene a reactive
 /// planner would get); after the last step once more with no scene.
 pub type Observer<'o> = &'o mut dyn FnMut(&World, Option<&Scene>);
 
@@ -654,7 +669,7 @@ pub fn run_episode_observed(
     mut observer: Option<Observer<'_>>,
 ) -> Result<EpisodeResult, String> {
     let mut world = World::new(sc)?;
-    let mut baseline = if variant == Variant::Baseline {
+    let mut baseline = if variant == Variant::BaselineIdm {
         let route = route_polyline(&world.lanes, &sc.ego.route)?;
         Some(Baseline::new(
             &world.lanes,

@@ -39,7 +39,7 @@ pub fn run_all(
             .map_init(
                 || None::<Box<dyn PlannerBackend>>,
                 |slot, &(sc, v)| {
-                    let r = if v == Variant::Baseline {
+                    let r = if !v.needs_planner() {
                         run_episode(sc, v, None, opts, None)
                     } else {
                         if slot.is_none() {
@@ -76,7 +76,7 @@ pub struct Summary {
     pub collision: f64,
     /// Mean actor brake events (decelerations > 3 m/s²) per episode.
     pub brakes: f64,
-    /// Mean engine time per plan, ms (0 for the baseline).
+    /// Mean engine time per plan, ms (0 for the IDM baseline).
     pub plan_ms: f64,
     /// Plans that failed, over all episodes.
     pub plan_failures: u64,
@@ -91,7 +91,7 @@ pub struct Summary {
     /// limit + 1 m/s.
     pub overspeed: f64,
     /// Fraction of plans (pooled) more than 1 m from the previous plan at
-    /// t = 1 s (0 without plans: the baseline).
+    /// t = 1 s (0 without plans: the IDM baseline).
     pub plan_flips: f64,
     /// Mean over episodes of the ego's largest |jerk|, m/s³.
     pub max_jerk: f64,

@@ -7,7 +7,8 @@
 //! * [`world`]: lanes and their graph, boxes, boundaries, IDM actors with
 //!   hazard detection, 10 Hz step.
 //! * [`ego`]: plan tracking (perfect or kinematic bicycle) and the
-//!   rule-based baseline ego (IDM + gap acceptance).
+//!   simulator's own rule-based ego (`baseline-idm`: IDM + gap
+//!   acceptance; `baseline` is the engine's rule planner).
 //! * [`backend`]: where plans come from ([`backend::PlannerBackend`]: in
 //!   process or over IPC).
 //! * [`episode`]: one closed-loop run, the scene the ego sends (v2 map,

@@ -149,6 +149,12 @@ struct SimArgs {
     /// Plan through a running plannerd on this service instead of in process.
     #[arg(long)]
     ipc: Option<String>,
+    /// Request budget per plan, µs (deadline = now + budget; the engine
+    /// answers by the deadline less its 0.2 ms margin with the stages that
+    /// fit, at least stage 0, the rule planner). Default: no deadline in
+    /// process, 20 s over IPC. 300 leaves room for stage 0 only.
+    #[arg(long)]
+    plan_budget_us: Option<u64>,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -164,7 +170,7 @@ struct EvalArgs {
     /// Instead of a split, the scenarios of seeds A..B (half-open).
     #[arg(long)]
     seeds: Option<String>,
-    /// Comma-separated variants (default: all seven).
+    /// Comma-separated variants (default: all eight).
     #[arg(long)]
     variants: Option<String>,
     /// Print one JSON object instead of the tables.
@@ -283,7 +289,7 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         {
             bail!("--gamma, --lbp-cap, --yield-doubt, --rear-blind and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
         }
-        return ipc_factory(service.clone());
+        return ipc_factory(service.clone(), a.plan_budget_us);
     }
     let tuning = Tuning {
         gamma: a.gamma,
@@ -293,16 +299,23 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
     };
     // Fail early on a bad configuration rather than inside a worker.
     InProcess::tuned(weights, tuning).map_err(|e| anyhow!(e))?;
+    let budget_ns = a.plan_budget_us.map(|us| us.saturating_mul(1000));
     Ok(Box::new(move || {
-        InProcess::tuned(weights, tuning).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+        InProcess::tuned(weights, tuning)
+            .map(|b| Box::new(b.with_budget(budget_ns)) as Box<dyn PlannerBackend>)
     }))
 }
 
-fn ipc_factory(service: String) -> Result<Box<BackendFactory>> {
+fn ipc_factory(service: String, budget_us: Option<u64>) -> Result<Box<BackendFactory>> {
     // Fail early when no daemon answers on the service.
     rp_sim::backend::Ipc::connect(&service).map_err(|e| anyhow!("--ipc {service}: {e}"))?;
+    let budget = budget_us.map_or(
+        rp_sim::backend::IPC_BUDGET,
+        std::time::Duration::from_micros,
+    );
     Ok(Box::new(move || {
-        rp_sim::backend::Ipc::connect(&service).map(|b| Box::new(b) as Box<dyn PlannerBackend>)
+        rp_sim::backend::Ipc::connect(&service)
+            .map(|b| Box::new(b.with_budget(budget)) as Box<dyn PlannerBackend>)
     }))
 }
 
@@ -499,7 +512,7 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     };
     let variant = Variant::parse(&a.variant).map_err(|e| anyhow!(e))?;
     let opts = options(&a.sim);
-    let mut backend = if variant == Variant::Baseline {
+    let mut backend = if !variant.needs_planner() {
         None
     } else {
         Some(factory(&a.sim)?().map_err(|e| anyhow!(e))?)
@@ -566,7 +579,7 @@ fn record_cmd(a: RecordArgs) -> Result<()> {
                 |slot, &seed| -> Result<(String, String, usize)> {
                     let sc = scenario_for_seed(&tpl, seed);
                     let (variant, opts) = rp_sim::record::ego_mix(seed, &base);
-                    let backend: Option<&mut dyn PlannerBackend> = if variant == Variant::Baseline {
+                    let backend: Option<&mut dyn PlannerBackend> = if !variant.needs_planner() {
                         None
                     } else {
                         if slot.is_none() {

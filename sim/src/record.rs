@@ -3,8 +3,8 @@
 //! future of every agent in it (the ego included) over the horizon, as
 //! [`rp_proto::record`] frames.
 //!
-//! The ego is driven by a mix of planner variants and the rule-based
-//! baseline, with perturbed goal weight and interaction weight (assertive
+//! The ego is driven by a mix of planner variants and the simulator's
+//! IDM baseline, with perturbed goal weight and interaction weight (assertive
 //! and timid egos), chosen from the scenario seed ([`ego_mix`]).
 
 use crate::backend::PlannerBackend;
@@ -20,7 +20,7 @@ pub const TRAIN_SEEDS_START: u64 = 10_000;
 
 /// The ego driver of a recorded episode and its perturbation, from the seed:
 /// reactive 35 %, non-reactive 25 %, interpolated (k = 0.4·K) 15 %,
-/// baseline 25 %; the planner variants' goal weight and λ_b scaled by
+/// IDM baseline (`baseline-idm`) 25 %; the planner variants' goal weight and λ_b scaled by
 /// log-uniform factors in [0.4, 2.5] (timid to assertive).
 pub fn ego_mix(seed: u64, base: &SimOptions) -> (Variant, SimOptions) {
     let mut r = Rng::new(mix(seed ^ 0x7EC0_4D00));
@@ -32,7 +32,7 @@ pub fn ego_mix(seed: u64, base: &SimOptions) -> (Variant, SimOptions) {
     } else if u < 0.75 {
         Variant::Interpolated(0.4)
     } else {
-        Variant::Baseline
+        Variant::BaselineIdm
     };
     let f_goal = (r.range(0.4f64.ln(), 2.5f64.ln())).exp() as f32;
     let f_b = (r.range(0.4f64.ln(), 2.5f64.ln())).exp() as f32;

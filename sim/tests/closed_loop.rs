@@ -214,6 +214,6 @@ fn same_scenario_seed_and_variant_give_identical_metrics() {
     assert_eq!(strip(a.clone()), strip(b));
     assert_eq!(a.plans, 10);
     // The baseline is deterministic too.
-    let base = || run_episode(&sc, Variant::Baseline, None, &opts, None).unwrap();
+    let base = || run_episode(&sc, Variant::BaselineIdm, None, &opts, None).unwrap();
     assert_eq!(base(), base());
 }

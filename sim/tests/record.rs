@@ -15,14 +15,17 @@ fn futures_match_the_simulated_trajectories() {
         ..SimOptions::default()
     };
     let horizon = 30;
-    for (seed, variant) in [(10_003u64, Variant::Baseline), (10_006, Variant::Reactive)] {
+    for (seed, variant) in [
+        (10_003u64, Variant::BaselineIdm),
+        (10_006, Variant::Reactive),
+    ] {
         let sc = scenario_for_seed(&tpl, seed);
         let mut b1 = InProcess::new(rp_planner::Weights::default(), None).unwrap();
         let mut b2 = InProcess::new(rp_planner::Weights::default(), None).unwrap();
         let (backend1, backend2): (
             Option<&mut dyn rp_sim::backend::PlannerBackend>,
             Option<&mut dyn rp_sim::backend::PlannerBackend>,
-        ) = if variant == Variant::Baseline {
+        ) = if variant == Variant::BaselineIdm {
             (None, None)
         } else {
             (Some(&mut b1), Some(&mut b2))
