@@ -87,6 +87,19 @@ fn main() {
             t0.elapsed().as_secs_f64() * 1e6 / n as f64
         );
     }
+    if std::env::var("RULE_FORECASTS").is_ok() {
+        let f = rule.forecasts_view();
+        for j in 0..f.k {
+            let at = |st: usize| (f.x[st * f.k + j], f.y[st * f.k + j]);
+            println!(
+                "forecast {j}: {:?} {:?} {:?} {:?}",
+                at(0),
+                at(8),
+                at(16),
+                at(f.t - 1)
+            );
+        }
+    }
     if std::env::var("RULE_CONTACTS").is_ok() {
         contacts(&rule, chosen, inputs.inits[0].length, inputs.inits[0].width);
         for (n, i) in inputs.inits.iter().enumerate() {

@@ -66,9 +66,9 @@ pub struct RuleParams {
     /// entries winning ties; default 0, −1, +1 (PDM-Closed's ±1 m: room to
     /// pass something that pokes into the lane, or to keep off an edge).
     pub lateral_offsets_m: [f32; N_OFFSETS],
-    /// Also propose the speeds along the ego's second lane path (a fork's
-    /// other branch, or the lane change towards the route); default true
-    /// (without it a lane change is never proposed).
+    /// Also propose the speeds along the ego's second lane path (the lane
+    /// change towards the route or goal, or without a route a fork's other
+    /// branch); default true (without it a lane change is never proposed).
     pub second_path: bool,
     /// Rollout and scoring horizon, s (the plan's waypoints are its first
     /// T steps); default 4 (PDM-Closed's: a crossing car 3 s away matters).
@@ -124,6 +124,27 @@ pub struct RuleParams {
     /// Wrong-way travel, m, up to which the driving-direction multiplier
     /// is 1 and (second entry) 0.5; default [2, 6] (nuPlan's).
     pub wrong_way_m: [f32; 2],
+    /// Within this distance of the ego, m, the drivable area is also the
+    /// lanes: a proposal whose centre is farther than half a lane width +
+    /// 0.5 m from every lane there scores 0 (scenes without boundaries
+    /// still have a road); default 40 (inside the 60 m a sensor-windowed
+    /// map covers, so lane ends beyond it are not taken for road ends).
+    pub lane_check_m: f32,
+    /// Progress counts fully while the final position is within this
+    /// distance of the route, m, and fades to 0 at twice it (a candidate
+    /// driving straight off a turning route makes no progress along it);
+    /// default 2 (a lane's half width and a bit).
+    pub route_corridor_m: f32,
+    /// Deceleration a car closing in from behind (running the ego's way,
+    /// within 30°) is taken to manage after [`Self::follower_reaction_s`],
+    /// m/s²: its contact from behind is not the ego's fault when its
+    /// closing speed then is no more than this braking would have shed (and
+    /// it does not count against TTC); default 2 (drivers let a car in
+    /// ahead of them; the simulator's actors brake for a car ahead). 0:
+    /// every contact but a same-lane follower's is the ego's fault.
+    pub follower_brake: f32,
+    /// Reaction time of such a car, s; default 1.
+    pub follower_reaction_s: f32,
     /// Forecast actors on a lane along their lane path; default true.
     pub lane_forecasts: bool,
     /// Off a lane, keep the actor's estimated turn rate (CTRV) rather than
@@ -159,6 +180,10 @@ impl Default for RuleParams {
             comfort_jerk: 4.13,
             comfort_lat_accel: 4.0,
             wrong_way_m: [2.0, 6.0],
+            follower_brake: 2.0,
+            follower_reaction_s: 1.0,
+            lane_check_m: 40.0,
+            route_corridor_m: 2.0,
             lane_forecasts: true,
             forecast_turn_rate: false,
         }
@@ -202,6 +227,7 @@ impl RuleParams {
             ("rule.overspeed_full_m_s", self.overspeed_full_m_s),
             ("rule.comfort_jerk", self.comfort_jerk),
             ("rule.comfort_lat_accel", self.comfort_lat_accel),
+            ("rule.route_corridor_m", self.route_corridor_m),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -219,6 +245,9 @@ impl RuleParams {
             ("rule.w_speed", self.w_speed),
             ("rule.w_comfort", self.w_comfort),
             ("rule.min_progress_m", self.min_progress_m),
+            ("rule.lane_check_m", self.lane_check_m),
+            ("rule.follower_brake", self.follower_brake),
+            ("rule.follower_reaction_s", self.follower_reaction_s),
         ];
         for (name, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
@@ -264,6 +293,8 @@ pub struct ProposalScore {
     pub at_fault_collision: bool,
     /// Touches a drivable-area boundary.
     pub offroad: bool,
+    /// Leaves every lane within [`RuleParams::lane_check_m`] of the ego.
+    pub off_lanes: bool,
     /// Distance driven against the traffic, m.
     pub wrong_way_m: f32,
     /// Exceeds the limit + tolerance without slowing down.
@@ -348,7 +379,7 @@ pub struct RulePlanner {
     /// Per path: where a boundary first crosses it ahead, m (∞ if none).
     stop_s: [f32; 2],
     n_paths: usize,
-    straight: ([Vec2; 2], [f32; 2], [f32; 2]),
+    refs: PathRefs,
     tr: usize,
     chosen: usize,
 }
@@ -359,18 +390,93 @@ impl Default for RulePlanner {
     }
 }
 
-fn path_of<'m>(
-    map: &'m MapContext,
-    straight: &'m ([Vec2; 2], [f32; 2], [f32; 2]),
-    b: usize,
-) -> (&'m [Vec2], &'m [f32], &'m [f32]) {
-    if let Some(r) = map.paths.first().map(|r| r[b]) {
-        if !r.is_empty() && r.end <= map.path_pt_limit.len() {
-            let (p, c) = map.path(r);
-            return (p, c, &map.path_pt_limit[r.start..r.end]);
+/// The ego's reference paths: path 0 is the route's centreline (the
+/// route's lanes joined, arc length 0 at the ego) when there is a route,
+/// else its lane path; path 1 its second lane path; a straight line along
+/// its heading when it has neither.
+#[derive(Debug)]
+struct PathRefs {
+    straight: ([Vec2; 2], [f32; 2], [f32; 2]),
+    route_pts: Vec<Vec2>,
+    route_cum: Vec<f32>,
+    route_lim: Vec<f32>,
+    use_route: bool,
+    /// Per path: the ego's signed lateral offset from it (left positive)
+    /// and the time over which it fades, s.
+    e0: [f32; 2],
+    settle: [f32; 2],
+}
+
+impl PathRefs {
+    fn new() -> PathRefs {
+        let n = rp_proto::MAX_ROUTE_LANES * rp_proto::MAX_LANE_POINTS;
+        PathRefs {
+            straight: (
+                [Vec2::ZERO, Vec2::new(2000.0, 0.0)],
+                [0.0, 2000.0],
+                [f32::INFINITY; 2],
+            ),
+            route_pts: Vec::with_capacity(n),
+            route_cum: Vec::with_capacity(n),
+            route_lim: Vec::with_capacity(n),
+            use_route: false,
+            e0: [0.0; 2],
+            settle: [1.0; 2],
         }
     }
-    (&straight.0, &straight.1, &straight.2)
+
+    fn lane_path(map: &MapContext, b: usize) -> Option<(&[Vec2], &[f32], &[f32])> {
+        let r = map.paths.first()?[b];
+        if r.is_empty() || r.end > map.path_pt_limit.len() {
+            return None;
+        }
+        let (p, c) = map.path(r);
+        Some((p, c, &map.path_pt_limit[r.start..r.end]))
+    }
+
+    fn build(&mut self, map: &MapContext, rp: &RuleParams) {
+        self.route_pts.clear();
+        self.route_cum.clear();
+        self.route_lim.clear();
+        self.use_route = map.has_route();
+        if self.use_route {
+            self.route_pts.extend_from_slice(&map.route_pts);
+            self.route_cum
+                .extend(map.route_cum.iter().map(|c| c - map.route_s0));
+            self.route_lim.extend_from_slice(&map.route_limit);
+            self.e0[0] = project_signed(
+                &self.route_pts,
+                &self.route_cum,
+                Vec2::ZERO,
+                f32::NEG_INFINITY,
+                f32::INFINITY,
+            )
+            .map_or(0.0, |(_, d, _)| d);
+            self.settle[0] = rp.settle_s;
+        } else {
+            let on = Self::lane_path(map, 0).is_some();
+            self.e0[0] = if on { map.path_offset[0][0] } else { 0.0 };
+            self.settle[0] = rp.settle_s;
+        }
+        let on1 = Self::lane_path(map, 1).is_some();
+        self.e0[1] = if on1 { map.path_offset[0][1] } else { 0.0 };
+        self.settle[1] = if on1 {
+            map.path_merge_s[0][1]
+        } else {
+            rp.settle_s
+        };
+        for s in &mut self.settle {
+            *s = s.max(0.1);
+        }
+    }
+
+    /// Points, arc lengths (0 at the ego) and speed limits of path `b`.
+    fn get<'m>(&'m self, map: &'m MapContext, b: usize) -> (&'m [Vec2], &'m [f32], &'m [f32]) {
+        if b == 0 && self.use_route {
+            return (&self.route_pts, &self.route_cum, &self.route_lim);
+        }
+        Self::lane_path(map, b).unwrap_or((&self.straight.0, &self.straight.1, &self.straight.2))
+    }
 }
 
 /// Index of the path segment holding arc length `s` (clamped).
@@ -549,11 +655,7 @@ impl RulePlanner {
             union_lane_off: [0; MAX_CHUNKS + 1],
             stop_s: [f32::INFINITY; 2],
             n_paths: 0,
-            straight: (
-                [Vec2::ZERO, Vec2::new(2000.0, 0.0)],
-                [0.0, 2000.0],
-                [f32::INFINITY; 2],
-            ),
+            refs: PathRefs::new(),
             tr: 0,
             chosen: 0,
         }
@@ -583,7 +685,7 @@ impl RulePlanner {
         self.proposals(ego, map, p, tr);
         self.gather_map(ego, map, p, tr);
         self.project_forecasts(ego, map, p, tr);
-        self.compact_leaders(ego, map, p, tr);
+        self.compact_leaders(ego, p, tr);
         self.rollout(ego, map, p, tr);
         self.score(ego, map, p, tr);
         self.chosen
@@ -728,19 +830,74 @@ impl RulePlanner {
                         }
                     }
                     None => {
-                        // Constant speed, and turn rate if asked.
-                        let kappa = if v > 0.5 && rp.forecast_turn_rate {
-                            (init.yaw_rate / v).clamp(-p.kappa_max, p.kappa_max)
+                        let pos = Vec2::new(init.x, init.y);
+                        let u0 = Vec2::new(init.heading.cos(), init.heading.sin());
+                        let entry = (rp.lane_forecasts && Self::lane_forecast_ok(init))
+                            .then(|| lane_entry(map, pos, u0, v * dt * tr as f32))
+                            .flatten();
+                        if let Some(li) = entry {
+                            // Straight to the lane's first point, then along
+                            // the lane (a sensor-windowed map starts the
+                            // lanes of oncoming traffic ahead of the ego).
+                            let lane = map.lane(li);
+                            let (mut seg, mut at, mut cur) = (0usize, 0.0f32, pos);
+                            let mut target = lane[0];
+                            let mut h = init.heading;
+                            for step in 0..tr {
+                                let mut ds = v * dt;
+                                let start = cur;
+                                while ds > 0.0 {
+                                    let d = target - cur;
+                                    let l = d.length();
+                                    if l > ds {
+                                        cur += d * (ds / l);
+                                        at += ds;
+                                        ds = 0.0;
+                                    } else {
+                                        cur = target;
+                                        at += l;
+                                        ds -= l;
+                                        if seg + 1 < lane.len() {
+                                            seg += 1;
+                                            target = lane[seg];
+                                        } else {
+                                            // Past the lane's end: straight on.
+                                            let dir = if lane.len() >= 2 {
+                                                (lane[lane.len() - 1] - lane[lane.len() - 2])
+                                                    .normalize_or_zero()
+                                            } else {
+                                                u0
+                                            };
+                                            cur += dir * ds;
+                                            target = cur + dir * 1e3;
+                                            ds = 0.0;
+                                        }
+                                    }
+                                }
+                                let _ = at;
+                                let d = cur - start;
+                                let un = d.normalize_or(Vec2::new(h.cos(), h.sin()));
+                                let h_new = un.y.atan2(un.x);
+                                let kappa =
+                                    crate::math::wrap_angle(h_new - h) / d.length().max(1e-3);
+                                h = h + crate::math::wrap_angle(h_new - h);
+                                put(f, step, cur, h, un, v, kappa);
+                            }
                         } else {
-                            0.0
-                        };
-                        let (mut q, mut h) = (Vec2::new(init.x, init.y), init.heading);
-                        for step in 0..tr {
-                            let ds = v * dt;
-                            let hm = h + 0.5 * kappa * ds;
-                            q += Vec2::new(hm.cos(), hm.sin()) * ds;
-                            h += kappa * ds;
-                            put(f, step, q, h, Vec2::new(h.cos(), h.sin()), v, kappa);
+                            // Constant speed, and turn rate if asked.
+                            let kappa = if v > 0.5 && rp.forecast_turn_rate {
+                                (init.yaw_rate / v).clamp(-p.kappa_max, p.kappa_max)
+                            } else {
+                                0.0
+                            };
+                            let (mut q, mut h) = (pos, init.heading);
+                            for step in 0..tr {
+                                let ds = v * dt;
+                                let hm = h + 0.5 * kappa * ds;
+                                q += Vec2::new(hm.cos(), hm.sin()) * ds;
+                                h += kappa * ds;
+                                put(f, step, q, h, Vec2::new(h.cos(), h.sin()), v, kappa);
+                            }
                         }
                     }
                 }
@@ -784,12 +941,17 @@ impl RulePlanner {
         for _ in 0..N_FIXED {
             self.kinds.push(Proposal::default());
         }
+        self.refs.build(map, rp);
         let has = |b: usize| map.paths.first().is_some_and(|r| !r[b].is_empty());
-        self.n_paths = if rp.second_path && has(0) && has(1) {
-            2
-        } else {
-            1
-        };
+        // The second path is proposed when it is a lane change (towards the
+        // route or goal), or a fork's other branch without a route to say
+        // which branch to take; with a route, a fork's other branch leaves it.
+        let lane_change = map
+            .path_merge_s
+            .first()
+            .is_some_and(|m| m[1] == sampler::LANE_CHANGE_S);
+        let second = (has(0) || map.has_route()) && has(1) && (lane_change || !map.has_route());
+        self.n_paths = if rp.second_path && second { 2 } else { 1 };
         for &o in &rp.lateral_offsets_m {
             for &f in &rp.speed_fractions {
                 self.kinds.push(Proposal {
@@ -883,7 +1045,7 @@ impl RulePlanner {
             if b >= self.n_paths {
                 continue;
             }
-            let (pts, cum, _) = path_of(map, &self.straight, b);
+            let (pts, cum, _) = self.refs.get(map, b);
             for i in 0..pts.len().saturating_sub(1) {
                 if cum[i + 1] < 0.0 {
                     continue;
@@ -950,7 +1112,7 @@ impl RulePlanner {
         self.proj
             .resize(self.n_paths * (tr + 1) * nn, Proj::default());
         for b in 0..self.n_paths {
-            let (pts, cum, _) = path_of(map, &self.straight, b);
+            let (pts, cum, _) = self.refs.get(map, b);
             for (ni, &f) in self.near.iter().enumerate() {
                 let m = self.fc_meta[f];
                 let mut s_prev = f32::NAN;
@@ -986,7 +1148,7 @@ impl RulePlanner {
     }
 
     /// Compacts the projections into the per-(path, time) leader lists.
-    fn compact_leaders(&mut self, ego: &AgentInit, map: &MapContext, p: &ModelParams, tr: usize) {
+    fn compact_leaders(&mut self, ego: &AgentInit, p: &ModelParams, tr: usize) {
         let rp = &p.rule;
         let nn = self.near.len();
         let hw_e = 0.5 * ego.width;
@@ -994,11 +1156,7 @@ impl RulePlanner {
         self.lead_off.clear();
         for b in 0..self.n_paths {
             // The lateral offsets a proposal on this path passes through.
-            let e0 = map
-                .paths
-                .first()
-                .filter(|r| !r[b].is_empty())
-                .map_or(0.0, |_| map.path_offset[0][b]);
+            let e0 = self.refs.e0[b];
             let (mut e_lo, mut e_hi) = (e0.min(0.0), e0.max(0.0));
             if b == 0 {
                 for &o in &rp.lateral_offsets_m {
@@ -1031,15 +1189,8 @@ impl RulePlanner {
         for a in N_FIXED..k {
             let kind = self.kinds[a];
             let b = kind.path.unwrap_or(0) as usize;
-            let (pts, cum, lims) = path_of(map, &self.straight, b);
-            let (e0, settle) = match map.paths.first() {
-                Some(r) if !r[b].is_empty() => {
-                    let merge = map.path_merge_s[0][b];
-                    let settle = if b == 0 { rp.settle_s } else { merge };
-                    (map.path_offset[0][b], settle.max(0.1))
-                }
-                _ => (0.0, rp.settle_s.max(0.1)),
-            };
+            let (pts, cum, lims) = self.refs.get(map, b);
+            let (e0, settle) = (self.refs.e0[b], self.refs.settle[b]);
             let stop_s = self.stop_s[b.min(1)];
             let (mut s, mut v) = (0.0f32, ego.speed.max(0.0));
             let mut prev = Vec2::ZERO;
@@ -1183,7 +1334,7 @@ impl RulePlanner {
             let mut ttc_ok = true;
             let mut over_sum = 0.0f32;
             let (mut lim_probe, mut wrong, mut last_pos) = (f32::INFINITY, 0.0f32, Vec2::ZERO);
-            let path_lims = kind.path.map(|b| path_of(map, &self.straight, b as usize));
+            let path_lims = kind.path.map(|b| self.refs.get(map, b as usize));
             let (mut s_along, mut seg_along) = (0.0f32, 0usize);
             let (mut comfort_ok, mut a_prev_mean) = (true, f32::NAN);
             let violate = |sc: &mut ProposalScore, step: usize| {
@@ -1259,15 +1410,29 @@ impl RulePlanner {
                                 hw: fm.hw,
                             };
                             if obb_overlap(&eo, &fo) {
-                                // From behind by a follower: not the ego's fault.
-                                let behind = (qf - q).dot(Vec2::new(cs, sn)) < 0.0;
-                                if !(fm.follower && behind) {
+                                // From behind by a follower: not the ego's
+                                // fault; nor from behind by a car running
+                                // its way that had time to brake for it.
+                                let u = Vec2::new(cs, sn);
+                                let uf = Vec2::new(fcv.c[j], fcv.s[j]);
+                                let behind = (qf - q).dot(u) < 0.0;
+                                let closing = (fcv.v[j] * uf.dot(u) - v).max(0.0);
+                                let t_c = dt * (st + 1) as f32;
+                                let braked = uf.dot(u) > 0.87
+                                    && closing
+                                        <= rp.follower_brake
+                                            * (t_c - rp.follower_reaction_s).max(0.0);
+                                if !(behind && (fm.follower || braked)) {
                                     sc.at_fault_collision = true;
                                     violate(&mut sc, st);
                                 }
                             }
                         }
-                        if ttc_ok && !fm.follower && st + 1 < tr {
+                        let rear = fm.follower
+                            || (rp.follower_brake > 0.0
+                                && (qf - q).dot(Vec2::new(cs, sn)) < 0.0
+                                && fcv.c[j] * cs + fcv.s[j] * sn > 0.87);
+                        if ttc_ok && !rear && st + 1 < tr {
                             for &tau in &ttc_probe {
                                 let ahead = ((tau / dt).round() as usize).clamp(1, ttc_steps);
                                 let sf = (st + ahead).min(tr - 1);
@@ -1321,11 +1486,21 @@ impl RulePlanner {
                         let dir = Vec2::new(cs, sn);
                         let travelled = (q - last_pos).length();
                         last_pos = q;
-                        if Self::wrong_way_at(&self.lane_segs, &self.chunk_lanes, q, dir) {
+                        let (on, against) =
+                            Self::lane_status(&self.lane_segs, &self.chunk_lanes, q, dir);
+                        if against {
                             wrong += travelled;
                             if wrong > rp.wrong_way_m[0] {
                                 violate(&mut sc, st);
                             }
+                        }
+                        if !on
+                            && !sc.off_lanes
+                            && !self.lane_segs.is_empty()
+                            && q.length() <= rp.lane_check_m
+                        {
+                            sc.off_lanes = true;
+                            violate(&mut sc, st);
                         }
                     }
                     // Comfort.
@@ -1356,7 +1531,7 @@ impl RulePlanner {
             } else {
                 0.0
             };
-            sc.multiplier = if sc.at_fault_collision || sc.offroad || sc.speeding {
+            sc.multiplier = if sc.at_fault_collision || sc.offroad || sc.off_lanes || sc.speeding {
                 0.0
             } else {
                 dir_mult
@@ -1365,7 +1540,11 @@ impl RulePlanner {
             sc.comfort = comfort_ok as u8 as f32;
             sc.speed = 1.0 - (over_sum / tr as f32 / rp.overspeed_full_m_s).min(1.0);
             let last = (tr - 1) * k + a;
-            sc.progress_m = self.progress(map, Vec2::new(props.x[last], props.y[last]));
+            sc.progress_m = self.progress(
+                map,
+                rp.route_corridor_m,
+                Vec2::new(props.x[last], props.y[last]),
+            );
             self.scores.push(sc);
         }
         // Progress relative to the best proposal that is allowed at all.
@@ -1417,9 +1596,10 @@ impl RulePlanner {
         best.1
     }
 
-    /// True when `q` is on a lane running against `dir` and on none
-    /// running its way (within the lane's half width + 0.5 m).
-    fn wrong_way_at(segs: &[LaneSeg], near: &[usize], q: Vec2, dir: Vec2) -> bool {
+    /// Whether `q` is on some lane (within its half width + 0.5 m), and
+    /// whether it is on a lane running against `dir` and on none running
+    /// its way.
+    fn lane_status(segs: &[LaneSeg], near: &[usize], q: Vec2, dir: Vec2) -> (bool, bool) {
         let (mut with, mut against) = (false, false);
         for l in near.iter().map(|&i| &segs[i]) {
             let r = l.half_width + 0.5;
@@ -1437,19 +1617,21 @@ impl RulePlanner {
             }
             against = true;
         }
-        against && !with
+        (with || against, against && !with)
     }
 
-    /// Progress of a final position: along the route, else towards a point
-    /// goal, else along the ego's lane path, else along its heading.
-    fn progress(&self, map: &MapContext, q: Vec2) -> f32 {
+    /// Progress of a final position: along the route (fading out beyond
+    /// `corridor` from it), else towards a point goal, else along the ego's
+    /// lane path, else along its heading.
+    fn progress(&self, map: &MapContext, corridor: f32, q: Vec2) -> f32 {
         if map.has_route() {
             let reach = q.length() + 20.0;
             let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
-            if let Some((s, _, _)) =
+            if let Some((s, d, _)) =
                 project_signed(pts, cum, q, map.route_s0 - 2.0, map.route_s0 + reach)
             {
-                return s - map.route_s0;
+                let along = (2.0 - d.abs() / corridor.max(1e-3)).clamp(0.0, 1.0);
+                return (s - map.route_s0) * along;
             }
         }
         if map.goal_kind == rp_proto::goal_kind::POINT {
@@ -1457,12 +1639,42 @@ impl RulePlanner {
                 return g.length() - (q - *g).length();
             }
         }
-        let (pts, cum, _) = path_of(map, &self.straight, 0);
+        let (pts, cum, _) = self.refs.get(map, 0);
         match project_signed(pts, cum, q, f32::NEG_INFINITY, f32::INFINITY) {
             Some((s, _, _)) => s,
             None => q.x,
         }
     }
+}
+
+/// The lane an actor off every lane is about to enter: its first point lies
+/// ahead of the actor (within 20° of its heading and 2 m + a fifth of the
+/// distance of its heading line, within
+/// `reach` m), its first segment runs the actor's way (within 45°); the
+/// nearest such lane.
+fn lane_entry(map: &MapContext, pos: Vec2, u: Vec2, reach: f32) -> Option<usize> {
+    let mut best: Option<(usize, f32)> = None;
+    for li in 0..map.lanes.len() {
+        let pts = map.lane(li);
+        if pts.len() < 2 {
+            continue;
+        }
+        let d = pts[0] - pos;
+        let l = d.length();
+        if !(0.5..=reach).contains(&l) {
+            continue;
+        }
+        let along = d.dot(u);
+        let across = (d.x * u.y - d.y * u.x).abs();
+        let seg = (pts[1] - pts[0]).normalize_or_zero();
+        if along < l * 0.94 || across > 2.0 + 0.2 * l || seg.dot(u) < 0.7 {
+            continue;
+        }
+        if best.is_none_or(|b| l < b.1) {
+            best = Some((li, l));
+        }
+    }
+    best.map(|b| b.0)
 }
 
 /// Where segment a–b crosses segment c–d: the fraction along a–b.
