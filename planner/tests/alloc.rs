@@ -45,13 +45,22 @@ fn no_allocation_per_request_after_warm_up() {
         s.to_snapshot(monotonic_ns(), monotonic_ns() + 10_000_000_000)
             .unwrap()
     };
+    let rule = {
+        let mut s = scene.clone();
+        s.params.mode = Some("rule".into());
+        s.to_snapshot(monotonic_ns(), monotonic_ns() + 10_000_000_000)
+            .unwrap()
+    };
     let mut out = PlanResponse::new_boxed();
     let mut e = Engine::new(EngineConfig::default()).unwrap();
+    e.plan(&rule, &mut out);
+    assert_eq!((out.status, out.stage), (status::OK, 0));
     e.plan(&snap, &mut out);
     e.plan(&other, &mut out);
     assert_eq!(out.status, status::OK);
     let before = ALLOCS.load(Ordering::Relaxed);
     for _ in 0..3 {
+        e.plan(&rule, &mut out);
         e.plan(&snap, &mut out);
         e.plan(&other, &mut out);
     }

@@ -36,8 +36,8 @@ use iceoryx2_bb_posix::signal::SignalHandler;
 use rp_planner::Engine;
 use rp_proto::names;
 use rp_proto::{
-    copy_validated, flags, monotonic_ns, status, stop_reason, timing, PlanResponse, SceneHeader,
-    SceneSnapshot,
+    copy_validated, flags, mode, monotonic_ns, status, stop_reason, timing, PlanResponse,
+    SceneHeader, SceneSnapshot,
 };
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -806,7 +806,7 @@ impl Daemon {
         let slot = self.queue.slot(i);
         let engine = &mut self.engine;
         let validated_ns = slot.validated_ns;
-        let mut result = (status::OK, 0u8, stop_reason::NOT_RUN);
+        let mut result = (status::OK, 0u8, stop_reason::NOT_RUN, mode::REACTIVE);
         let sent = respond_with(&self.node, &mut self.notifiers, &active, |out| {
             engine.plan_validated(&slot.snap, out);
             if clamped && out.status == status::EXPIRED {
@@ -818,14 +818,15 @@ impl Daemon {
             out.dequeue_ns = dequeue_ns;
             out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);
             out.stage_ns[timing::QUEUE] = dequeue_ns.saturating_sub(validated_ns);
-            result = (out.status, out.stage, out.stop_reason);
+            result = (out.status, out.stage, out.stop_reason, out.mode);
         });
         self.queue.release(i);
         let st = &mut self.stats.status;
         match result.0 {
             status::OK => {
                 st.served += 1;
-                if result.1 < 2 || result.2 == stop_reason::DEADLINE {
+                // Mode `rule` answers with stage 0 by request.
+                if (result.1 < 2 && result.3 != mode::RULE) || result.2 == stop_reason::DEADLINE {
                     st.degraded += 1;
                 }
             }

@@ -775,6 +775,8 @@ pub mod consts {
     pub const MODE_NONREACTIVE: u8 = 1;
     /// Objective mode: interpolated (k nearest ego samples).
     pub const MODE_INTERPOLATED: u8 = 2;
+    /// Mode: the rule-based planner alone (the engine's stage 0).
+    pub const MODE_RULE: u8 = 4;
     /// Agent class: vehicle.
     pub const CLASS_VEHICLE: u8 = 0;
     /// Agent class: cyclist.
@@ -874,6 +876,7 @@ pub mod consts {
         assert!(MODE_REACTIVE == rp_proto::mode::REACTIVE);
         assert!(MODE_NONREACTIVE == rp_proto::mode::NONREACTIVE);
         assert!(MODE_INTERPOLATED == rp_proto::mode::INTERPOLATED);
+        assert!(MODE_RULE == rp_proto::mode::RULE);
         assert!(CLASS_VEHICLE == rp_proto::class::VEHICLE);
         assert!(CLASS_CYCLIST == rp_proto::class::CYCLIST);
         assert!(CLASS_PEDESTRIAN == rp_proto::class::PEDESTRIAN);

@@ -54,7 +54,9 @@ STATUS_NAMES = {0: "ok", 1: "rejected", 2: "expired", 3: "echo", 4: "unavailable
 
 CLASS_CODES = {"vehicle": 0, "cyclist": 1, "pedestrian": 2}
 GOAL_NONE, GOAL_POINT, GOAL_LANE, GOAL_ROUTE = 0, 1, 2, 3
-MODE_NAMES = {0: "reactive", 1: "nonreactive", 2: "interpolated", 3: "exact"}
+MODE_REACTIVE, MODE_NONREACTIVE, MODE_INTERPOLATED = 0, 1, 2
+MODE_RULE = 4  # the rule-based planner alone (the engine's stage 0)
+MODE_NAMES = {0: "reactive", 1: "nonreactive", 2: "interpolated", 3: "exact", 4: "rule"}
 STOP_REASON_NAMES = {0: "not_run", 1: "converged", 2: "cap", 3: "deadline", 4: "exact_tree"}
 BOUNDARY_KIND_CODES = {"road_edge": 0, "kerb": 1, "lane_end": 2, "island": 3}
 DEGRADE_NONE, DEGRADE_STAGE1_SKIPPED, DEGRADE_STAGE2_SKIPPED, DEGRADE_LBP_DEADLINE = 0, 1, 2, 3
