@@ -88,6 +88,9 @@
 // Objective mode: interpolated (k nearest ego samples).
 #define rp_MODE_INTERPOLATED 2
 
+// Mode: the rule-based planner alone (the engine's stage 0).
+#define rp_MODE_RULE 4
+
 // Agent class: vehicle.
 #define rp_CLASS_VEHICLE 0
 
@@ -242,6 +245,10 @@
 
 // Slots of [`PlanResponse::stage_ns`].
 #define rp_NUM_TIMING_SLOTS 12
+
+// The rule-based planner alone (stage 0: IDM proposals along the
+// lane path scored against constant-velocity forecasts).
+#define rp_RULE 4
 
 // Result code of every fallible `rp_*` function.
 enum rp_Error
