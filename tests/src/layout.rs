@@ -85,7 +85,7 @@ pub fn layout() -> Value {
 /// Constants: capacities, magic words, type names, status and goal codes,
 /// validation ranges.
 fn constants() -> Value {
-    json!({
+    let mut v = json!({
         "SCENE_MAGIC": SCENE_MAGIC,
         "PLAN_MAGIC": PLAN_MAGIC,
         "WIRE_VERSION": WIRE_VERSION,
@@ -114,10 +114,6 @@ fn constants() -> Value {
         "GOAL_POINT": goal_kind::POINT,
         "GOAL_LANE": goal_kind::LANE,
         "GOAL_ROUTE": goal_kind::ROUTE,
-        "MODE_REACTIVE": mode::REACTIVE,
-        "MODE_NONREACTIVE": mode::NONREACTIVE,
-        "MODE_INTERPOLATED": mode::INTERPOLATED,
-        "MODE_RULE": mode::RULE,
         "MAX_SAMPLES": MAX_SAMPLES,
         "MIN_SAMPLES": validate::MIN_SAMPLES,
         "MAX_COORD_M": validate::MAX_COORD_M,
@@ -130,7 +126,17 @@ fn constants() -> Value {
         "MAX_WEIGHT": validate::MAX_WEIGHT,
         "MAX_PREV_PLAN_AGE_NS": validate::MAX_PREV_PLAN_AGE_NS,
         "DEFAULT_LANE_WIDTH_M": DEFAULT_LANE_WIDTH_M,
-    })
+    });
+    // Mode codes (outside the macro: its recursion limit).
+    for (name, code) in [
+        ("MODE_REACTIVE", mode::REACTIVE),
+        ("MODE_NONREACTIVE", mode::NONREACTIVE),
+        ("MODE_INTERPOLATED", mode::INTERPOLATED),
+        ("MODE_RULE", mode::RULE),
+    ] {
+        v[name] = code.into();
+    }
+    v
 }
 
 /// [`layout`] as pretty JSON text.
