@@ -1,31 +1,34 @@
 //! The rule-based planner (PDM-Closed in spirit: Dauner et al., "Parting
 //! with Misconceptions about Learning-based Vehicle Motion Planning"): the
-//! engine's stage 0 and the `rule` request mode.
+//! engine's stage 0 and the `rule` request mode (docs/rule-planner.md).
 //!
 //! 1. **Forecasts.** Every actor keeps its speed: along its lane path when
-//!    it is on a lane (both branches at a fork), else along its heading
-//!    (CV). Static obstacles stand still.
+//!    it is on a lane (both branches at a fork), straight to the first
+//!    point of a lane it is heading for and then along it, else along its
+//!    heading (CV). Static obstacles stand still.
 //! 2. **Proposals.** The keep-speed, comfortable-stop and hard-stop
 //!    samples of the sampler (indices 0, 1, 2), and IDM longitudinal
 //!    profiles with target speeds at fractions of the speed limit along
-//!    the ego's lane path (the route's lanes where they are successors)
-//!    at a few lateral offsets, plus the same speeds along its second
-//!    path (a fork's other branch, or the lane change towards the route).
-//!    IDM reacts, step by step, to the nearest forecast agent or obstacle
-//!    in the proposal's corridor and to a boundary crossing the path.
+//!    the route's centreline (without a route the ego's lane path, without
+//!    lanes a straight line) at a few lateral offsets, plus the same
+//!    speeds along the ego's lane change towards the route or goal (or,
+//!    without a route, a fork's other branch). IDM reacts, step by step,
+//!    to the nearest forecast agent or obstacle in the proposal's corridor
+//!    and to a boundary crossing the path.
 //! 3. **Rollout.** Each proposal is simulated over [`RuleParams::horizon_s`]
 //!    with a kinematic path-following model: arc length from the IDM
 //!    speed, the start's lateral offset blending into the proposal's,
 //!    heading from the motion, curvature clamped to κ_max.
 //! 4. **Scoring** (multiplicative, then weighted, as PDM-Closed): no
 //!    at-fault collision with a forecast agent or obstacle (being
-//!    rear-ended by a follower is not at fault), no boundary contact, no
-//!    driving against the traffic (1 below 2 m of wrong-way travel, 0.5
-//!    below 6 m, else 0), no speeding that is not being corrected; then
-//!    weighted progress along the route (relative to the best valid
-//!    proposal), time-to-collision above 1 s, speed-limit compliance and
-//!    comfort. When every proposal has a zero multiplier the one whose
-//!    first violation comes latest (then slowest) wins.
+//!    rear-ended by a follower, or by a car running the ego's way that had
+//!    time to brake, is not at fault), no boundary contact, no leaving
+//!    every lane near the ego, no driving against the traffic (1 below 2 m
+//!    of wrong-way travel, 0.5 below 6 m, else 0), no speeding that is not
+//!    being corrected; then weighted progress along the route (relative to
+//!    the best valid proposal), time-to-collision above 1 s, speed-limit
+//!    compliance and comfort. When every proposal has a zero multiplier
+//!    the one whose first violation comes latest (then slowest) wins.
 //!
 //! Everything lives in buffers sized for the wire capacities at
 //! construction: a plan allocates nothing, and any validated scene plans.
