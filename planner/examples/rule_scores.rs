@@ -1,5 +1,10 @@
 //! Prints the rule planner's proposals and their scores for one scene:
 //! `cargo run --release -p rp-planner --example rule_scores -- SCENE.json`
+//!
+//! Environment: `RULE_DUMP=A` prints proposal A's rollout, `RULE_PATHS=1`
+//! the ego's lane paths, `RULE_FORECASTS=1` the forecasts at a few steps,
+//! `RULE_CONTACTS=1` where the chosen proposal meets each forecast,
+//! `RULE_REPEAT=N` plans N more times (for instruction counts).
 
 use rp_planner::rule::RulePlanner;
 use rp_planner::{Engine, EngineConfig};
