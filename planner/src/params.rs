@@ -83,6 +83,9 @@ pub struct ModelParams {
     /// model (no mass, no interaction energies computed). Default 0: off,
     /// the exact model. 1e-6 is the documented speed setting.
     pub prune_mass: f32,
+    /// The rule-based planner (stage 0 and mode `rule`); defaults and
+    /// reasons in [`crate::rule::RuleParams`].
+    pub rule: crate::rule::RuleParams,
 }
 
 impl Default for ModelParams {
@@ -114,6 +117,7 @@ impl Default for ModelParams {
             consistency_cap_m: 4.0,
             lane_follow_fraction: 0.25,
             prune_mass: 0.0,
+            rule: crate::rule::RuleParams::default(),
         }
     }
 }
@@ -170,9 +174,12 @@ impl ModelParams {
         };
         if !matches!(
             self.mode,
-            mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED
+            mode::REACTIVE | mode::NONREACTIVE | mode::INTERPOLATED | mode::RULE
         ) {
-            return err("mode", "must be reactive, nonreactive or interpolated");
+            return err(
+                "mode",
+                "must be reactive, nonreactive, interpolated or rule",
+            );
         }
         if !(3..=MAX_SAMPLES).contains(&(self.num_samples as usize)) {
             return err("num_samples", "must be in [3, 128]");
@@ -223,7 +230,7 @@ impl ModelParams {
         if !(self.ego_accel[0] < 0.0 && self.ego_accel[1] > 0.0) {
             return err("ego_accel", "must be [negative, positive] m/s²");
         }
-        Ok(())
+        self.rule.check()
     }
 
     /// These parameters with a request's overrides applied: a field whose
