@@ -152,6 +152,13 @@ impl RecordWriter {
         self.frames
     }
 
+    /// Writes buffered frames to the file (it stays open).
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.out
+            .flush()
+            .map_err(|e| err(&self.path, None, e.to_string()))
+    }
+
     /// Flushes and closes the file.
     pub fn finish(mut self) -> Result<(), RecordError> {
         self.out

@@ -17,6 +17,7 @@
 //! | `status_period_ms` | ms | 500 | 10 ..= 60 000 | status topic publish period |
 //! | `summary_secs` | s | 10 | 0 ..= 86 400 | info-level summary log period (0 = never) |
 //! | `shutdown_grace_ms` | ms | 500 | 0 ..= 10 000 | on SIGTERM/SIGINT, in-flight requests are planned with their deadline clamped to now + grace |
+//! | `record_dir` | path | none (off) | a writable directory (created if missing) | record every accepted snapshot there as a snapshot stream (`plannerd serve --record DIR`, see `recorder`) |
 //! | `[params]` | – | engine defaults | `rp_planner::ModelParams::check` | default model parameters (`rp_planner::ModelParams` keys) |
 //!
 //! The shared memory iceoryx2 preallocates grows with `max_clients ×
@@ -105,6 +106,8 @@ pub struct ServerConfig {
     pub summary_secs: u64,
     /// Shutdown grace, ms.
     pub shutdown_grace_ms: u64,
+    /// Directory to record accepted snapshots in; `None` = no recording.
+    pub record_dir: Option<PathBuf>,
     /// Default model parameters.
     pub params: ModelParams,
 }
@@ -125,6 +128,7 @@ impl Default for ServerConfig {
             status_period_ms: 500,
             summary_secs: 10,
             shutdown_grace_ms: 500,
+            record_dir: None,
             params: ModelParams::default(),
         }
     }

@@ -5,11 +5,13 @@
 //! * [`queue`]: the earliest-deadline-first queue over preallocated slots.
 //! * [`service`]: the daemon itself ([`Daemon`]) on iceoryx2.
 //! * [`status`]: the status topic ([`DaemonStatus`]) and its reader.
+//! * [`recorder`]: `--record DIR`, accepted snapshots to snapshot streams.
 //! * [`demo`]: `plannerd demo`, daemon and real client in one process.
 
 pub mod config;
 pub mod demo;
 pub mod queue;
+pub mod recorder;
 pub mod service;
 pub mod status;
 

@@ -116,6 +116,9 @@ struct ServeArgs {
     /// Summary log period, s; 0 = off [default: 10].
     #[arg(long)]
     summary_secs: Option<u64>,
+    /// Record every accepted snapshot in this directory (snapshot streams for `planner-train join`) [default: off].
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 impl ServeArgs {
@@ -133,6 +136,9 @@ impl ServeArgs {
              status_period_ms => status_period_ms, summary_secs => summary_secs);
         if let Some(w) = &self.weights {
             c.weights_file = Some(w.clone());
+        }
+        if let Some(d) = &self.record {
+            c.record_dir = Some(d.clone());
         }
         c.spin |= self.spin;
         c.echo |= self.echo;

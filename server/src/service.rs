@@ -18,6 +18,7 @@
 
 use crate::config::ServerConfig;
 use crate::queue::EdfQueue;
+use crate::recorder::Recorder;
 use crate::status::{DaemonStatus, Stats};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::identifiers::UniqueClientId;
@@ -335,6 +336,7 @@ pub struct Daemon {
     stats: Stats,
     notifiers: ClientNotifiers,
     shares: ProcessShare,
+    recorder: Option<Recorder>,
     // Ports before their services, services before the node.
     status_pub: Publisher<ipc::Service, DaemonStatus, ()>,
     server: RrServer,
@@ -370,6 +372,12 @@ impl Daemon {
             .map_err(|e| ServeError::new(ServeErrorKind::Config, e.to_string()))?;
         let engine = Engine::new(engine_cfg)
             .map_err(|e| ServeError::new(ServeErrorKind::Config, format!("engine: {e}")))?;
+        let recorder = match &cfg.record_dir {
+            Some(dir) => {
+                Some(Recorder::start(dir).map_err(|e| ServeError::new(ServeErrorKind::Config, e))?)
+            }
+            None => None,
+        };
         interrupted()?;
 
         let node = NodeBuilder::new()
@@ -502,6 +510,7 @@ impl Daemon {
                 queued: HashMap::with_capacity(clients * 2 + 1),
                 cap: clients * 4,
             },
+            recorder,
             status_pub,
             server,
             listener: Some(listener),
@@ -651,6 +660,15 @@ impl Daemon {
         }
         self.publish_status();
         self.log_summary();
+        if let Some(r) = &mut self.recorder {
+            r.finish();
+            info!(
+                written = r.written(),
+                dropped = r.dropped(),
+                write_errors = r.write_errors(),
+                "recording closed"
+            );
+        }
         // Leave no resources of clients that died while we served.
         self.node.try_cleanup_dead_nodes();
     }
@@ -694,8 +712,14 @@ impl Daemon {
                 Ok(()) => match rp_proto::check_stamp_near(header.stamp_ns, validated_ns) {
                     Err(r) => Some(Quick::Rejected(r)),
                     Ok(()) if self.cfg.echo || header.flags & flags::ECHO != 0 => Some(Quick::Echo),
-                    Ok(()) if header.deadline_ns <= validated_ns => Some(Quick::Expired),
-                    Ok(()) => None,
+                    Ok(()) => {
+                        // Accepted traffic (also when it expired in
+                        // flight): a copy goes to the recorder, if any.
+                        if let Some(r) = &mut self.recorder {
+                            r.offer(&slot.snap);
+                        }
+                        (header.deadline_ns <= validated_ns).then_some(Quick::Expired)
+                    }
                 },
             };
             match quick {
@@ -887,6 +911,14 @@ impl Daemon {
             p99_us = s.p99_ns / 1000,
             "summary"
         );
+        if let Some(r) = &self.recorder {
+            info!(
+                written = r.written(),
+                dropped = r.dropped(),
+                write_errors = r.write_errors(),
+                "recording"
+            );
+        }
     }
 }
 

@@ -55,12 +55,17 @@ static GLOBAL: Counting = Counting;
 /// Allocations iceoryx2 0.10 makes per request in `Server::receive`.
 const ICEORYX2_ALLOCS_PER_REQUEST: f64 = 2.0;
 
-fn per_request(spin: bool, echo: bool) -> f64 {
+fn per_request(spin: bool, echo: bool, record: bool) -> f64 {
     iceoryx2_log_quiet();
+    let record_dir = std::env::temp_dir().join(format!("rp-alloc-record-{}", std::process::id()));
     let cfg = ServerConfig {
-        service: format!("rp-alloc-test/{}/{spin}-{echo}", std::process::id()),
+        service: format!(
+            "rp-alloc-test/{}/{spin}-{echo}-{record}",
+            std::process::id()
+        ),
         spin,
         echo,
+        record_dir: record.then(|| record_dir.clone()),
         summary_secs: 0,
         status_period_ms: 60_000,
         ..Default::default()
@@ -96,7 +101,26 @@ fn per_request(spin: bool, echo: bool) -> f64 {
     let per = ALLOCS.load(Ordering::SeqCst) as f64 / n as f64;
     stop.stop();
     t.join().unwrap();
-    eprintln!("spin={spin} echo={echo}: {per:.2} allocations per request on the daemon thread");
+    if record {
+        // Every request was handed to the recorder (none dropped at this
+        // pace) and written.
+        let files = rp_proto::record::recording_files(&record_dir).unwrap();
+        let frames: usize = files
+            .iter()
+            .map(|f| {
+                rp_proto::record::RecordReader::open(f)
+                    .unwrap()
+                    .read_all()
+                    .unwrap()
+                    .len()
+            })
+            .sum();
+        assert_eq!(frames, 50 + n);
+        std::fs::remove_dir_all(&record_dir).unwrap();
+    }
+    eprintln!(
+        "spin={spin} echo={echo} record={record}: {per:.2} allocations per request on the daemon thread"
+    );
     per
 }
 
@@ -106,11 +130,16 @@ fn iceoryx2_log_quiet() {
 
 #[test]
 fn hot_path_allocations_stay_within_iceoryx2s_own() {
-    for (spin, echo) in [(false, true), (false, false), (true, false)] {
-        let per = per_request(spin, echo);
+    for (spin, echo, record) in [
+        (false, true, false),
+        (false, false, false),
+        (true, false, false),
+        (false, false, true),
+    ] {
+        let per = per_request(spin, echo, record);
         assert!(
             per <= ICEORYX2_ALLOCS_PER_REQUEST,
-            "spin={spin} echo={echo}: {per} allocations per request"
+            "spin={spin} echo={echo} record={record}: {per} allocations per request"
         );
     }
 }

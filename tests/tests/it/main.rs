@@ -9,6 +9,7 @@ mod lifecycle;
 mod load;
 mod parallel;
 mod python;
+mod record;
 mod reliability;
 mod roundtrip;
 mod sim_ipc;
