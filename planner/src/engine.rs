@@ -191,6 +191,9 @@ struct Workspace {
     /// Candidate pairs (i, j) and whether their energy is non-zero.
     cands: Vec<(usize, usize, bool)>,
     energy: Vec<f32>,
+    /// Ego-edge costs of the objective when the planning γ differs from
+    /// the model's ([`fill_plan_energy`]).
+    plan_energy: Vec<f32>,
     psi: Vec<f32>,
     factors: lbp::SparseFactors,
     graph: Graph,
@@ -239,6 +242,7 @@ impl Workspace {
             goal: Vec::with_capacity(k),
             cands: Vec::with_capacity(MAX_NODES * MAX_ACTORS / 2),
             energy: Vec::new(),
+            plan_energy: Vec::new(),
             psi: Vec::new(),
             factors: lbp::SparseFactors::default(),
             graph: Graph::with_capacity(MAX_NODES, MAX_NODES * MAX_ACTORS / 2),
@@ -512,17 +516,8 @@ impl Engine {
             let inits = &ws.inits;
             let map = &ws.map;
             let bounds = &mut ws.bounds[..nodes];
-            let n_lane = sampler::lane_follow_count(&p, k);
             let fill = |(n, (block, b)): (usize, (&mut [f32], &mut NodeBounds))| {
-                sampler::sample_node(&inits[n], &p, k, t, sampler::node_seed(p.seed, n), block);
-                if let Some(ranges) = map.paths.get(n) {
-                    let br = [map.path(ranges[0]), map.path(ranges[1])];
-                    let (off, ms) = (&map.path_offset[n], &map.path_merge_s[n]);
-                    let lim = map.path_limit[n];
-                    sampler::lane_follow_samples(
-                        &inits[n], &p, &br, off, ms, lim, k, t, n_lane, block,
-                    );
-                }
+                sampler::engine_node_samples(&inits[n], n, &p, map, k, t, block);
                 let view = sampler::Samples::view_of(block, k, t);
                 b.compute(&view);
             };
@@ -550,12 +545,15 @@ impl Engine {
             let samples = &ws.samples;
             let inits = &ws.inits;
             let map = &ws.map;
+            // The ego's hard terms cost the planning γ.
+            let pp = plan_params(&p, weights);
             let fill = |(n, u): (usize, &mut [f32])| {
                 let w = weights.for_class(if n == 0 { None } else { Some(inits[n].class) });
                 let prev: &[Option<Vec2>] = if n == 0 { &map.prev_at } else { &[] };
+                let pn = if n == 0 { &pp } else { &p };
                 MAP_SCRATCH.with(|s| {
                     let ms = &mut *s.borrow_mut();
-                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, prev, ms, u);
+                    energy::unary_node(&samples.node(n), &inits[n], w, map, pn, prev, ms, u);
                 });
             };
             match &self.pool {
@@ -625,11 +623,13 @@ impl Engine {
             crate::math::softmax_into(neg, b);
         }
         ws.terms.reset(&ws.unary[..k], &ws.goal, p.w_goal);
+        let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
+            let costs = if planned { &ws.plan_energy } else { &ws.energy };
             ws.terms.add_nonreactive(
                 &ws.beliefs[j * k..(j + 1) * k],
-                &ws.energy[e * k * k..(e + 1) * k * k],
+                &costs[e * k * k..(e + 1) * k * k],
                 p.lambda_b,
             );
         }
@@ -802,9 +802,11 @@ impl Engine {
                 objective::reacts_to_ego(&ego, &actor, reach, &mut ws.reacts[e * k..(e + 1) * k]);
             }
         }
+        let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
-            let en = &ws.energy[e * k * k..(e + 1) * k * k];
+            let costs = if planned { &ws.plan_energy } else { &ws.energy };
+            let en = &costs[e * k * k..(e + 1) * k * k];
             let cond = &ws.cond[e * k * k..(e + 1) * k * k];
             let uj = &ws.unary[j * k..(j + 1) * k];
             match p.mode {
@@ -1020,7 +1022,8 @@ fn legal_reach(map: &MapContext, ego: &AgentInit, p: &ModelParams) -> f32 {
 
 /// Stage 0: the three fixed ego samples against each actor's extrapolation.
 fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
-    let p = ws.params;
+    // A planning-only stage: every collision costs the planning γ.
+    let p = plan_params(&ws.params, &cfg.weights);
     let t = p.horizon as usize;
     let nodes = ws.nodes;
     ws.stage0.reshape(nodes, 3, t);
@@ -1071,6 +1074,69 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
         cost: best.2,
         lbp: LbpResult::default(),
     }
+}
+
+/// The parameters the planner's own costs use: `p` with γ replaced by the
+/// weights' planning γ when they set one.
+fn plan_params(p: &ModelParams, weights: &crate::params::Weights) -> ModelParams {
+    let mut pp = *p;
+    pp.gamma = weights.interaction.plan_gamma.unwrap_or(p.gamma);
+    pp
+}
+
+/// When the planning γ differs from the model's, writes the objective's
+/// cost of every kept ego edge into `plan_energy`: the model energy plus
+/// (γ_plan − γ) on the sample pairs in contact. Returns whether it did
+/// (otherwise the objective uses the model energies, bit for bit).
+fn fill_plan_energy(
+    ws: &mut Workspace,
+    weights: &crate::params::Weights,
+    pool: Option<&rayon::ThreadPool>,
+) -> bool {
+    let p = ws.params;
+    let gp = plan_params(&p, weights).gamma;
+    if gp == p.gamma {
+        return false;
+    }
+    let kk = (p.num_samples as usize).pow(2);
+    let n_ego = ws.n_ego_edges;
+    if ws.plan_energy.len() < n_ego * kk {
+        ws.plan_energy.resize(n_ego * kk, 0.0);
+    }
+    // Only the contact term, scaled by the difference.
+    let mut pd = p;
+    pd.gamma = gp - p.gamma;
+    pd.w_s = 0.0;
+    let (samples, bounds, inits) = (&ws.samples, &ws.bounds, &ws.inits);
+    let (edges, model) = (&ws.graph.edges, &ws.energy);
+    let f = |(e, out): (usize, &mut [f32])| {
+        let j = edges[e].j;
+        let g = PairGeom::new(&inits[0], &inits[j], p.d_safe);
+        PAIR_SCRATCH.with(|s| {
+            let s = &mut *s.borrow_mut();
+            energy::interaction_matrix(
+                &samples.node(0),
+                &samples.node(j),
+                &bounds[0],
+                &bounds[j],
+                &g,
+                &pd,
+                s,
+                out,
+            );
+        });
+        for (o, &m) in out.iter_mut().zip(&model[e * kk..(e + 1) * kk]) {
+            *o += m;
+        }
+    };
+    let arena = &mut ws.plan_energy[..n_ego * kk];
+    match pool {
+        Some(pool) if n_ego > 1 => {
+            pool.install(|| arena.par_chunks_mut(kk).enumerate().for_each(f))
+        }
+        _ => arena.chunks_mut(kk).enumerate().for_each(f),
+    }
+    true
 }
 
 /// Computes the energies of candidates `start..end` into their arena slots.
@@ -1412,5 +1478,71 @@ mod tests {
         assert_eq!(engine.plan_scene(&scene, budget).unwrap().stage, 2);
         let c = engine.cost_estimates();
         assert!(c.stage1_unit_ns < 1e3 && c.finish_ns < 1e8, "{c:?}");
+    }
+
+    fn engine_with(gamma: Option<f32>, plan_gamma: Option<f32>) -> Engine {
+        let mut cfg = EngineConfig::default();
+        cfg.weights.interaction.gamma = gamma;
+        cfg.weights.interaction.plan_gamma = plan_gamma;
+        Engine::new(cfg).unwrap()
+    }
+
+    #[test]
+    fn planning_gamma_equal_to_the_models_changes_nothing() {
+        let scene = highway_scene(8, 3);
+        let a = engine_with(None, None).plan_scene(&scene, None).unwrap();
+        let b = engine_with(None, Some(ModelParams::default().gamma))
+            .plan_scene(&scene, None)
+            .unwrap();
+        assert_eq!(a.waypoints, b.waypoints);
+        assert_eq!(a.cost, b.cost);
+        assert_eq!(a.predictions, b.predictions);
+    }
+
+    #[test]
+    fn planning_gamma_charges_contacts_its_own_cost() {
+        // Model γ 20, planning γ 100: the objective's ego-edge costs equal
+        // the energies computed from scratch with γ = 100, the model's
+        // stay those with γ = 20, and predictions follow the model.
+        let scene = highway_scene(10, 5);
+        let mut e = engine_with(Some(20.0), Some(100.0));
+        let planned = e.plan_scene(&scene, None).unwrap();
+        let ws = &e.ws;
+        let p = ws.params;
+        assert_eq!(p.gamma, 20.0);
+        let k = p.num_samples as usize;
+        let kk = k * k;
+        assert!(ws.n_ego_edges > 0);
+        let mut contacts = 0;
+        let mut scratch = PairScratch::with_capacity(MAX_SAMPLES);
+        for ed in 0..ws.n_ego_edges {
+            let j = ws.graph.edges[ed].j;
+            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+            let mut at = |gamma: f32| {
+                let mut q = p;
+                q.gamma = gamma;
+                let mut out = vec![0.0f32; kk];
+                energy::interaction_matrix(
+                    &ws.samples.node(0),
+                    &ws.samples.node(j),
+                    &ws.bounds[0],
+                    &ws.bounds[j],
+                    &g,
+                    &q,
+                    &mut scratch,
+                    &mut out,
+                );
+                out
+            };
+            let (model, plan) = (at(20.0), at(100.0));
+            for q in 0..kk {
+                assert!((ws.energy[ed * kk + q] - model[q]).abs() <= 1e-4 * model[q].max(1.0));
+                let got = ws.plan_energy[ed * kk + q];
+                assert!((got - plan[q]).abs() <= 1e-4 * plan[q].max(1.0), "{got} vs {}", plan[q]);
+                contacts += (plan[q] - model[q] > 1.0) as usize;
+            }
+        }
+        assert!(contacts > 0, "the scene has contacts to charge");
+        assert!(planned.cost.total.is_finite());
     }
 }

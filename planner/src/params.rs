@@ -341,6 +341,15 @@ pub struct InteractionWeights {
     /// Safety-distance weight w_s, nats/(m²·m) (None: [`ModelParams::w_s`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub w_s: Option<f32>,
+    /// The planner's own collision cost, nats (None: the model's γ). The
+    /// model's γ shapes the predictions (the LBP marginals and
+    /// `p(y_i | y_0)`); the objective charges the ego's candidate this γ
+    /// instead for every contact with an actor's response, and the ego's
+    /// own hard unary terms (obstacle hit, boundary contact, hard speed
+    /// limit) cost this γ times their weights. So γ can be fitted for
+    /// calibrated reactions without the planner accepting collisions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan_gamma: Option<f32>,
     /// Extra collision energy when, at the first contact, the first agent
     /// of the pair (the ego on ego edges) is behind the other in the
     /// other's frame (it runs into a leader), nats.
@@ -500,6 +509,7 @@ impl Weights {
         let vals = [
             i.gamma.unwrap_or(0.0),
             i.w_s.unwrap_or(0.0),
+            i.plan_gamma.unwrap_or(0.0),
             i.collision_behind,
             i.collision_ahead,
             i.safety_behind,

@@ -368,6 +368,30 @@ pub fn toward(v: f32, target: f32, dt: f32) -> f32 {
     }
 }
 
+/// Node `n`'s K samples exactly as the engine draws them: the paper's
+/// sampler ([`sample_node`], seed [`node_seed`]`(p.seed, n)`), then, when
+/// the map gives the node lane paths, the last [`lane_follow_count`]
+/// samples along them ([`lane_follow_samples`]). The planner and the
+/// trainer both sample through this.
+pub fn engine_node_samples(
+    init: &AgentInit,
+    n: usize,
+    p: &ModelParams,
+    map: &crate::map::MapContext,
+    k: usize,
+    t: usize,
+    block: &mut [f32],
+) {
+    sample_node(init, p, k, t, node_seed(p.seed, n), block);
+    if let Some(ranges) = map.paths.get(n) {
+        let br = [map.path(ranges[0]), map.path(ranges[1])];
+        let (off, ms) = (&map.path_offset[n], &map.path_merge_s[n]);
+        let lim = map.path_limit[n];
+        let n_lane = lane_follow_count(p, k);
+        lane_follow_samples(init, p, &br, off, ms, lim, k, t, n_lane, block);
+    }
+}
+
 /// Overwrites samples `k − n .. k` of a node's block (n from
 /// [`lane_follow_count`]) with trajectories along its lane paths: each
 /// branch in turn; per branch, half the profiles hold constant

@@ -210,6 +210,7 @@ fn write_one(
         scene,
         ego_future: Vec::new(),
         futures: Vec::new(),
+        after_end: 0,
     };
     w.write(&frame).map_err(|e| e.to_string())
 }

@@ -636,7 +636,7 @@ pub fn run_episode(
     opts: &SimOptions,
     frames: Option<&mut Vec<Frame>>,
 ) -> Result<EpisodeResult, String> {
-    run_episode_observed(sc, variant, backend, opts, frames, None)
+    run_episode_observed(sc, variant, backend, opts, frames, None, 0)
 }
 
 /// Sees every step of an episode: the world before anyone moves and the
@@ -644,7 +644,10 @@ pub fn run_episode(
 /// planner would get); after the last step once more with no scene.
 pub type Observer<'o> = &'o mut dyn FnMut(&World, Option<&Scene>);
 
-/// [`run_episode`] with an [`Observer`] (the recorder's hook).
+/// [`run_episode`] with an [`Observer`] (the recorder's hook). With
+/// `past_end_steps` > 0 the world runs on that many steps after the
+/// episode ended (the actors as always, the ego braking at 3 m/s²), each
+/// seen with no scene; the result is the episode's, unchanged.
 pub fn run_episode_observed(
     sc: &Scenario,
     variant: Variant,
@@ -652,6 +655,7 @@ pub fn run_episode_observed(
     opts: &SimOptions,
     mut frames: Option<&mut Vec<Frame>>,
     mut observer: Option<Observer<'_>>,
+    past_end_steps: usize,
 ) -> Result<EpisodeResult, String> {
     let mut world = World::new(sc)?;
     let mut baseline = if variant == Variant::Baseline {
@@ -785,13 +789,20 @@ pub fn run_episode_observed(
     if let Some(f) = frames {
         f.push(frame(&world, world.step, None));
     }
-    if let Some(obs) = observer {
-        obs(&world, None);
-    }
     res.brakes = world.brake_events();
     res.steps = meter.steps;
     res.overspeed_steps = meter.overspeed_steps;
     res.max_jerk = meter.max_jerk;
+    if let Some(obs) = observer {
+        obs(&world, None);
+        // Past the end (recording only): the actors keep driving and
+        // reacting, the ego brakes at 3 m/s² where it is.
+        for _ in 0..past_end_steps {
+            world.step_actors();
+            world.ego.set_pose(stop_step(world.ego.pose, 3.0));
+            obs(&world, None);
+        }
+    }
     Ok(res)
 }
 

@@ -67,7 +67,10 @@ struct Snap {
 
 /// Runs one episode and returns its result and the frames of every
 /// `stride`-th step whose agents all have a complete future of `horizon`
-/// steps (the last `horizon` steps of an episode have none).
+/// steps. The world runs on `horizon` steps past the episode's end (the
+/// actors as always, the ego braking at 3 m/s²), so the last steps before
+/// a collision get complete futures too; such a frame says how many of its
+/// future steps lie after the end ([`RecordFrame::after_end`]).
 pub fn record_episode(
     sc: &Scenario,
     variant: Variant,
@@ -90,7 +93,9 @@ pub fn record_episode(
         });
         scenes.push(scene.cloned());
     };
-    let res = run_episode_observed(sc, variant, backend, opts, None, Some(&mut obs))?;
+    let res = run_episode_observed(sc, variant, backend, opts, None, Some(&mut obs), horizon)?;
+    // Steps the episode ran (the world after the last one is log[end]).
+    let end = scenes.iter().filter(|s| s.is_some()).count();
     let source = format!(
         "sim template={} seed={} ego={}",
         sc.template,
@@ -140,6 +145,7 @@ pub fn record_episode(
             scene: scene.clone(),
             ego_future,
             futures,
+            after_end: (s + horizon).saturating_sub(end) as u32,
         });
     }
     Ok((res, frames))

@@ -38,11 +38,29 @@ fn futures_match_the_simulated_trajectories() {
             "recording must not change the episode"
         );
         assert!(frames.len() > 10, "{} frames", frames.len());
-        let steps = boxes.len();
-        // Every step with a complete future (actors leaving the map cut some).
-        assert!(frames.len() <= steps - horizon);
+        // The world after the last step is boxes[end].
+        let end = boxes.len() - 1;
+        // Every step of the episode at most (actors leaving the map cut
+        // some); the last ones' futures run past the end.
+        assert!(frames.len() <= end);
+        assert!(
+            frames.iter().any(|f| f.after_end > 0),
+            "no frame records past the end"
+        );
+        let mut past_end_checked = 0;
         for fr in &frames {
             let s = fr.step as usize;
+            assert_eq!(fr.after_end as usize, (s + horizon).saturating_sub(end));
+            let inside = horizon - fr.after_end as usize;
+            // Past the end the ego brakes at 3 m/s² along its heading.
+            // (s < end, so at least the first future step is inside.)
+            let mut prev = fr.ego_future[inside - 1];
+            for p in &fr.ego_future[inside..] {
+                assert!(p.speed <= prev.speed && prev.speed - p.speed <= 0.3 + 1e-4);
+                assert_eq!(p.heading, prev.heading);
+                prev = *p;
+                past_end_checked += 1;
+            }
             assert_eq!(fr.ego_future.len(), horizon);
             assert_eq!(fr.futures.len(), fr.scene.actors.len());
             let now = fr.scene.ego.history.last().unwrap();
@@ -50,7 +68,7 @@ fn futures_match_the_simulated_trajectories() {
                 (now.x, now.y),
                 (boxes[s].ego.center.x as f32, boxes[s].ego.center.y as f32)
             );
-            for (k, p) in fr.ego_future.iter().enumerate() {
+            for (k, p) in fr.ego_future.iter().enumerate().take(inside) {
                 let b = &boxes[s + k + 1].ego;
                 assert_eq!(
                     (p.x, p.y, p.heading),
@@ -59,7 +77,8 @@ fn futures_match_the_simulated_trajectories() {
                 assert!((p.t - 0.1 * (k + 1) as f64).abs() < 1e-12);
             }
             for f in &fr.futures {
-                for (k, p) in f.poses.iter().enumerate() {
+                assert_eq!(f.poses.len(), horizon);
+                for (k, p) in f.poses.iter().enumerate().take(inside) {
                     let (_, b) = boxes[s + k + 1]
                         .actors
                         .iter()
@@ -72,6 +91,7 @@ fn futures_match_the_simulated_trajectories() {
                 }
             }
         }
+        assert!(past_end_checked > 0);
         // Through the file format and back.
         let dir = std::env::temp_dir().join(format!("rp-sim-record-{}-{seed}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

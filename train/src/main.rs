@@ -115,6 +115,11 @@ struct FitArgs {
     /// Comma-separated name prefixes of weights to hold fixed (e.g. `ego.`).
     #[arg(long, default_value = "")]
     freeze: String,
+    /// The planner's own collision cost written into the file
+    /// (`interaction.plan_gamma`), so a fitted γ shapes the predictions
+    /// only (default: the starting weights' own, none in the built-in ones).
+    #[arg(long)]
+    plan_gamma: Option<f32>,
     /// Loss-curve SVG (default: OUT with .svg).
     #[arg(long)]
     curve: Option<PathBuf>,
@@ -169,7 +174,13 @@ fn run_fit(a: FitArgs) -> Result<()> {
         o => bail!("--loss {o}: use ignore or plain"),
     };
     let start = std::time::Instant::now();
-    let init = load_weights(&a.init)?;
+    let mut init = load_weights(&a.init)?;
+    if let Some(g) = a.plan_gamma {
+        if !(g.is_finite() && g >= 0.0) {
+            bail!("--plan-gamma {g}: must be finite and >= 0");
+        }
+        init.interaction.plan_gamma = Some(g);
+    }
     let params = ModelParams::default();
     let base = table::materialise(&init, &params);
     let train = fit::load(&a.data, a.c.every, a.c.ignore_k, &base, !a.c.quiet)?;

@@ -29,6 +29,10 @@ pub struct Problem {
     pub group: Vec<usize>,
     /// Unary feature slots, `(n·k + a)·unary_slots() + f`.
     pub ux: Vec<f32>,
+    /// Per node and sample, the part of the unary energy that no learned
+    /// weight scales (the ego's hard terms at the planning γ when the
+    /// weights set one; empty when there is none).
+    pub uconst: Vec<f32>,
     /// Kept edges (i < j).
     pub edges: Vec<(usize, usize)>,
     /// Per edge, the start of its entries in `pidx` (len edges + 1).
@@ -62,9 +66,13 @@ impl Problem {
         let map = |a: usize| if a > g { a - 1 } else { a };
         let mut ux = Vec::with_capacity(self.nodes * k2 * s);
         let (mut ade, mut fde) = (Vec::new(), Vec::new());
+        let mut uconst = Vec::new();
         for n in 0..self.nodes {
             for a in (0..k).filter(|&a| keep(a)) {
                 ux.extend_from_slice(&self.ux[(n * k + a) * s..(n * k + a + 1) * s]);
+                if !self.uconst.is_empty() {
+                    uconst.push(self.uconst[n * k + a]);
+                }
                 ade.push(self.ade[n * k + a]);
                 fde.push(self.fde[n * k + a]);
             }
@@ -86,6 +94,7 @@ impl Problem {
             nodes: self.nodes,
             group: self.group.clone(),
             ux,
+            uconst,
             edges: self.edges.clone(),
             pstart,
             pidx,
@@ -124,6 +133,9 @@ impl Problem {
                 }
                 for (j, &p) in shared.iter().enumerate() {
                     e += theta[p] * x[UNARY.len() + j] as f64;
+                }
+                if let Some(&c) = self.uconst.get(n * self.k + a) {
+                    e += c as f64;
                 }
                 u.push(e);
             }
@@ -272,14 +284,9 @@ pub fn build(
     samples.reshape(1, k, t);
     let mut blocks: Vec<Vec<f32>> = Vec::with_capacity(nodes);
     for (n, init) in inputs.inits.iter().enumerate() {
-        sampler::sample_node(
-            init,
-            &p,
-            k,
-            t,
-            sampler::node_seed(p.seed, n),
-            samples.block_mut(0),
-        );
+        // The planner's own samples: the paper's sampler and the
+        // lane-following ones along the node's lane paths.
+        sampler::engine_node_samples(init, n, &p, inputs.map, k, t, samples.block_mut(0));
         let mut b = Vec::new();
         with_truth(samples.block_mut(0), k, t, init, &truths[n], p.dt, &mut b);
         blocks.push(b);
@@ -294,17 +301,25 @@ pub fn build(
         rp_proto::MAX_OBSTACLES,
         rp_proto::MAX_BOUNDARIES * rp_proto::MAX_BOUNDARY_POINTS,
     );
+    // With a planning γ the ego's γ-charged terms cost it, not the model's γ.
+    let plan_gamma = weights.interaction.plan_gamma;
+    let mut uconst = if plan_gamma.is_some() {
+        vec![0.0f32; nodes * k1]
+    } else {
+        Vec::new()
+    };
     for (n, init) in inputs.inits.iter().enumerate() {
         let c = table::class_group(n, init.class);
         group.push(c);
         let class_weights = *(CLASSES[c].1)(&weights);
+        let prev: &[Option<Vec2>] = if n == 0 { &inputs.map.prev_at } else { &[] };
         energy::unary_node_features(
             &view(n),
             init,
             &class_weights,
             inputs.map,
             &p,
-            &[],
+            prev,
             &mut scratch,
             |a, f| {
                 let x = &mut ux[(n * k1 + a) * slots..(n * k1 + a + 1) * slots];
@@ -312,7 +327,11 @@ pub fn build(
                     x[s] = (u.feature)(f);
                 }
                 for (s, (_, feat)) in UNARY_SHARED.iter().enumerate() {
-                    x[UNARY.len() + s] = feat(f);
+                    let v = feat(f, &class_weights);
+                    match plan_gamma {
+                        Some(gp) if n == 0 => uconst[a] += gp * v,
+                        _ => x[UNARY.len() + s] = v,
+                    }
                 }
             },
         );
@@ -384,6 +403,7 @@ pub fn build(
         nodes,
         group,
         ux,
+        uconst,
         edges,
         pstart,
         pidx,

@@ -24,8 +24,10 @@ pub struct UnaryEntry {
     pub floor: f32,
 }
 
-/// Every learnable unary weight (`obstacle_clearance` is a distance inside
-/// a feature, not a weight, and stays fixed).
+/// Every learnable unary weight (`obstacle_clearance` and
+/// `boundary_clearance` are distances inside features, not weights, and
+/// stay fixed; `offroad` and `speed_hard` scale γ-charged hard terms and
+/// stay fixed too, see [`UNARY_SHARED`]).
 pub const UNARY: &[UnaryEntry] = &[
     UnaryEntry {
         name: "deviation",
@@ -82,6 +84,27 @@ pub const UNARY: &[UnaryEntry] = &[
         set: |w, v| w.obstacle = v,
         feature: |f| f.obstacle,
         floor: 0.1,
+    },
+    UnaryEntry {
+        name: "boundary",
+        get: |w| w.boundary,
+        set: |w, v| w.boundary = v,
+        feature: |f| f.boundary,
+        floor: 0.1,
+    },
+    UnaryEntry {
+        name: "out_of_lane",
+        get: |w| w.out_of_lane,
+        set: |w, v| w.out_of_lane = v,
+        feature: |f| f.out_of_lane,
+        floor: 0.1,
+    },
+    UnaryEntry {
+        name: "consistency",
+        get: |w| w.consistency,
+        set: |w, v| w.consistency = v,
+        feature: |f| f.consistency,
+        floor: 0.01,
     },
 ];
 
@@ -196,12 +219,16 @@ pub const PAIR: &[PairEntry] = &[
     },
 ];
 
-/// A unary feature charged with an interaction weight: its name and the feature.
-pub type SharedEntry = (&'static str, fn(&UnaryFeatures) -> f32);
+/// A unary feature charged with an interaction weight: its name and the
+/// feature (given the node's own class weights).
+pub type SharedEntry = (&'static str, fn(&UnaryFeatures, &UnaryWeights) -> f32);
 
-/// The unary features that share an interaction weight: the obstacle hit
-/// costs γ (as in [`UnaryFeatures::energy`]).
-pub const UNARY_SHARED: &[SharedEntry] = &[("gamma", |f| f.obstacle_hit)];
+/// The unary features that share an interaction weight: the obstacle hit,
+/// the boundary contact and the hard speed limit cost γ, the latter two
+/// times their (fixed) weights, as in [`UnaryFeatures::energy`].
+pub const UNARY_SHARED: &[SharedEntry] = &[("gamma", |f, w| {
+    f.obstacle_hit + w.offroad * f.offroad + w.speed_hard * f.speed_hard
+})];
 
 /// Number of unary feature slots per sample ([`UNARY`] then [`UNARY_SHARED`]).
 pub fn unary_slots() -> usize {

@@ -1,6 +1,8 @@
 //! Gradients through the unrolled LBP equal central finite differences on
 //! small random problems (trees and loopy graphs, both losses, pairwise
-//! terms on and off).
+//! terms on and off), over every weight of the table: the map terms
+//! (boundary, out-of-lane, consistency) and the γ-charged hard terms
+//! included, with a fixed energy part on the ego.
 
 use rp_train::bp::{BpConfig, LossKind};
 use rp_train::fit::{scene_loss, LossOptions};
@@ -26,6 +28,10 @@ fn random_problem(seed: u64, nodes: usize, k: usize, edges: &[(usize, usize)]) -
     let ux = (0..nodes * k * s)
         .map(|_| (3.0 * r.unit()) as f32)
         .collect();
+    // The fixed part (the ego's hard terms at a planning γ).
+    let uconst = (0..nodes * k)
+        .map(|i| if i < k { (2.0 * r.unit()) as f32 } else { 0.0 })
+        .collect();
     let (mut pstart, mut pidx, mut pval) = (vec![0], Vec::new(), Vec::new());
     for _ in edges {
         for q in 0..k * k {
@@ -47,6 +53,7 @@ fn random_problem(seed: u64, nodes: usize, k: usize, edges: &[(usize, usize)]) -
         nodes,
         group: (0..nodes).map(|n| table::class_group(n, 0)).collect(),
         ux,
+        uconst,
         edges: edges.to_vec(),
         pstart,
         pidx,
