@@ -1538,7 +1538,11 @@ mod tests {
             for q in 0..kk {
                 assert!((ws.energy[ed * kk + q] - model[q]).abs() <= 1e-4 * model[q].max(1.0));
                 let got = ws.plan_energy[ed * kk + q];
-                assert!((got - plan[q]).abs() <= 1e-4 * plan[q].max(1.0), "{got} vs {}", plan[q]);
+                assert!(
+                    (got - plan[q]).abs() <= 1e-4 * plan[q].max(1.0),
+                    "{got} vs {}",
+                    plan[q]
+                );
                 contacts += (plan[q] - model[q] > 1.0) as usize;
             }
         }
