@@ -194,6 +194,8 @@ struct Workspace {
     /// Ego-edge costs of the objective when the planning γ differs from
     /// the model's ([`fill_plan_energy`]).
     plan_energy: Vec<f32>,
+    /// Whether the last objective used `plan_energy`.
+    plan_energy_on: bool,
     psi: Vec<f32>,
     factors: lbp::SparseFactors,
     graph: Graph,
@@ -243,6 +245,7 @@ impl Workspace {
             cands: Vec::with_capacity(MAX_NODES * MAX_ACTORS / 2),
             energy: Vec::new(),
             plan_energy: Vec::new(),
+            plan_energy_on: false,
             psi: Vec::new(),
             factors: lbp::SparseFactors::default(),
             graph: Graph::with_capacity(MAX_NODES, MAX_NODES * MAX_ACTORS / 2),
@@ -394,6 +397,8 @@ impl Engine {
             goal: &ws.goal,
             graph: &ws.graph,
             energy: &ws.energy,
+            plan_energy: ws.plan_energy_on.then_some(&ws.plan_energy[..]),
+            plan_gamma: plan_params(&ws.params, &self.config.weights).gamma,
             beliefs: &ws.beliefs,
             cond: &ws.cond,
             reacts: &ws.reacts,
@@ -1095,7 +1100,8 @@ fn fill_plan_energy(
 ) -> bool {
     let p = ws.params;
     let gp = plan_params(&p, weights).gamma;
-    if gp == p.gamma {
+    ws.plan_energy_on = gp != p.gamma;
+    if !ws.plan_energy_on {
         return false;
     }
     let kk = (p.num_samples as usize).pow(2);

@@ -26,6 +26,9 @@ pub struct ExplainParams {
     pub lambda_d: f32,
     /// γ.
     pub gamma: f32,
+    /// The planner's own collision cost (the weights' `plan_gamma`, else γ).
+    #[serde(default)]
+    pub plan_gamma: f32,
     /// w_s.
     pub w_s: f32,
     /// d_safe, m.
@@ -130,6 +133,11 @@ pub struct ExplainEdge {
     pub j: usize,
     /// E_ij as K×K, row = sample of i.
     pub energy: Vec<Vec<f32>>,
+    /// Ego edges, when the weights' planning γ differs from the model's:
+    /// the objective's cost K×K (E_0j with contacts at the planning γ);
+    /// otherwise the objective uses `energy`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plan_energy: Option<Vec<Vec<f32>>>,
 }
 
 /// p(y_i | y_0 = a) of one ego edge.
@@ -213,6 +221,8 @@ pub(crate) struct View<'a> {
     pub goal: &'a [f32],
     pub graph: &'a Graph,
     pub energy: &'a [f32],
+    pub plan_energy: Option<&'a [f32]>,
+    pub plan_gamma: f32,
     pub beliefs: &'a [f32],
     pub cond: &'a [f32],
     pub reacts: &'a [bool],
@@ -269,6 +279,10 @@ pub(crate) fn build_from(
             i: ed.i,
             j: ed.j,
             energy: rows(&v.energy[e * k * k..(e + 1) * k * k], k),
+            plan_energy: v
+                .plan_energy
+                .filter(|_| e < v.n_ego_edges)
+                .map(|pe| rows(&pe[e * k * k..(e + 1) * k * k], k)),
         })
         .collect();
     let conditional = (0..v.n_ego_edges)
@@ -313,9 +327,9 @@ pub(crate) fn build_from(
                 actor: tr.actor[a],
                 total: tr.total[a],
                 map: ExplainMapTerms {
-                    offroad: p.gamma * ew.offroad * f.offroad,
+                    offroad: v.plan_gamma * ew.offroad * f.offroad,
                     boundary: ew.boundary * f.boundary,
-                    speed_hard: p.gamma * ew.speed_hard * f.speed_hard,
+                    speed_hard: v.plan_gamma * ew.speed_hard * f.speed_hard,
                     out_of_lane: ew.out_of_lane * f.out_of_lane,
                     consistency: ew.consistency * f.consistency,
                 },
@@ -334,6 +348,7 @@ pub(crate) fn build_from(
             lambda_c: p.lambda_c,
             lambda_d: p.lambda_d,
             gamma: p.gamma,
+            plan_gamma: v.plan_gamma,
             w_s: p.w_s,
             d_safe: p.d_safe,
             w_goal: p.w_goal,

@@ -194,6 +194,8 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 + p.w_goal as f64 * ex.nodes[0].goal.as_ref().unwrap()[a] as f64;
             for c in &ex.conditional {
                 let e = ex.edges.iter().find(|e| e.i == 0 && e.j == c.i).unwrap();
+                // The objective's cost: contacts at the planning γ.
+                let cost = e.plan_energy.as_ref().unwrap_or(&e.energy);
                 // Rear blindness: rows the actor does not react to use its
                 // cavity distribution.
                 let row = match (&c.reacts, &c.cavity) {
@@ -202,7 +204,7 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 };
                 for b in 0..k {
                     let pb = row[b] as f64;
-                    f += p.lambda_b as f64 * pb * e.energy[a][b] as f64;
+                    f += p.lambda_b as f64 * pb * cost[a][b] as f64;
                     f += p.lambda_c as f64 * pb * ex.nodes[c.i].unary[b] as f64;
                 }
             }

@@ -52,9 +52,11 @@ fn versions_other_than_1_and_2_are_refused() {
     );
     let handset = include_str!("../../weights/handset.json");
     let w = Weights::from_json(handset).expect("shipped hand-set file loads");
-    assert_eq!(w.ego, Weights::default().ego);
-    assert_eq!(w.vehicle, Weights::default().vehicle);
-    Weights::from_json(include_str!("../../weights/learned.json")).expect("learned file loads");
+    assert_eq!(w, Weights::default());
+    let learned =
+        Weights::from_json(include_str!("../../weights/learned.json")).expect("learned file loads");
+    // Its fitted γ shapes the predictions; the planner keeps γ = 100.
+    assert_eq!(learned.interaction.plan_gamma, Some(100.0));
 }
 
 fn plan_with(w: Weights) -> (rp_proto::Plan, rp_planner::Explanation) {
@@ -68,11 +70,14 @@ fn plan_with(w: Weights) -> (rp_proto::Plan, rp_planner::Explanation) {
 
 #[test]
 fn defaults_are_bit_identical_and_features_act() {
+    // γ / w_s given explicitly at the configuration's values, and a
+    // planning γ equal to the model's, change nothing.
     let base = plan_with(Weights::default());
     let explicit = plan_with(Weights {
         interaction: InteractionWeights {
             gamma: Some(rp_planner::ModelParams::default().gamma),
             w_s: Some(rp_planner::ModelParams::default().w_s),
+            plan_gamma: Some(rp_planner::ModelParams::default().gamma),
             ..Default::default()
         },
         ..Weights::default()

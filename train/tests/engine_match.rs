@@ -89,6 +89,9 @@ fn check(weights: Weights) {
 #[test]
 fn trainer_energies_equal_the_engines_on_map_scenes() {
     check(Weights::default());
+    // The fitted model, with its planning γ.
+    let learned = include_str!("../../weights/learned.json");
+    check(Weights::from_json(learned).unwrap());
 }
 
 #[test]
