@@ -111,6 +111,8 @@ pub struct ServerConfig {
     pub summary_secs: u64,
     /// Shutdown grace, ms.
     pub shutdown_grace_ms: u64,
+    /// Directory to record accepted snapshots in; `None` = no recording.
+    pub record_dir: Option<PathBuf>,
     /// Default model parameters.
     pub params: ModelParams,
 }
@@ -131,6 +133,7 @@ impl Default for ServerConfig {
             status_period_ms: 500,
             summary_secs: 10,
             shutdown_grace_ms: 500,
+            record_dir: None,
             params: ModelParams::default(),
         }
     }

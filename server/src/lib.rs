@@ -5,6 +5,7 @@
 //! * [`queue`]: the earliest-deadline-first queue over preallocated slots.
 //! * [`service`]: the daemon itself ([`Daemon`]) on iceoryx2.
 //! * [`status`]: the status topic ([`DaemonStatus`]) and its reader.
+//! * [`recorder`]: `--record DIR`, accepted snapshots to snapshot streams.
 //! * [`demo`]: `plannerd demo`, daemon and real client in one process.
 //! * [`error`]: [`ServerError`], one kind per failure, and its exit code.
 
@@ -12,6 +13,7 @@ pub mod config;
 pub mod demo;
 pub mod error;
 pub mod queue;
+pub mod recorder;
 pub mod service;
 pub mod status;
 

@@ -134,6 +134,9 @@ struct ServeArgs {
     /// On SIGTERM/SIGINT, in-flight requests are planned with deadline <= now + grace, ms.
     #[arg(long)]
     shutdown_grace_ms: Option<u64>,
+    /// Record every accepted snapshot in this directory (snapshot streams for `planner-train join`) [default: off].
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 /// `Some(true)` for `--flag`, `Some(false)` for `--no-flag`, else `None`
@@ -192,6 +195,9 @@ impl ServeArgs {
         }
         if let Some(v) = flag(self.echo, self.no_echo) {
             c.echo = v;
+        }
+        if let Some(d) = &self.record {
+            c.record_dir = Some(d.clone());
         }
         c.check()?;
         Ok(c)

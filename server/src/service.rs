@@ -19,6 +19,7 @@
 use crate::config::{ConfigError, ServerConfig};
 use crate::error::{IpcFailure, ServerError};
 use crate::queue::EdfQueue;
+use crate::recorder::Recorder;
 use crate::status::{DaemonStatus, Stats};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::identifiers::UniqueClientId;
@@ -287,6 +288,7 @@ pub struct Daemon {
     stats: Stats,
     notifiers: ClientNotifiers,
     shares: ProcessShare,
+    recorder: Option<Recorder>,
     // Ports before their services, services before the node.
     status_pub: Publisher<ipc::Service, DaemonStatus, ()>,
     server: RrServer,
@@ -317,6 +319,15 @@ impl Daemon {
         let _ = SignalHandler::termination_requested();
         cfg.check()?;
         let engine = Engine::new(cfg.engine_config()?).map_err(ServerError::Engine)?;
+        let recorder = match &cfg.record_dir {
+            Some(dir) => Some(Recorder::start(dir).map_err(|message| {
+                ServerError::Config(crate::config::ConfigError::OutOfRange {
+                    key: "record_dir",
+                    message,
+                })
+            })?),
+            None => None,
+        };
         interrupted()?;
 
         let node = NodeBuilder::new()
@@ -449,6 +460,7 @@ impl Daemon {
                 queued: HashMap::with_capacity(clients * 2 + 1),
                 cap: clients * 4,
             },
+            recorder,
             status_pub,
             server,
             listener: Some(listener),
@@ -598,6 +610,15 @@ impl Daemon {
         }
         self.publish_status();
         self.log_summary();
+        if let Some(r) = &mut self.recorder {
+            r.finish();
+            info!(
+                written = r.written(),
+                dropped = r.dropped(),
+                write_errors = r.write_errors(),
+                "recording closed"
+            );
+        }
         // Leave no resources of clients that died while we served.
         self.node.try_cleanup_dead_nodes();
     }
@@ -641,8 +662,14 @@ impl Daemon {
                 Ok(()) => match rp_proto::check_stamp_near(header.stamp_ns, validated_ns) {
                     Err(r) => Some(Quick::Rejected(r)),
                     Ok(()) if self.cfg.echo || header.flags & flags::ECHO != 0 => Some(Quick::Echo),
-                    Ok(()) if header.deadline_ns <= validated_ns => Some(Quick::Expired),
-                    Ok(()) => None,
+                    Ok(()) => {
+                        // Accepted traffic (also when it expired in
+                        // flight): a copy goes to the recorder, if any.
+                        if let Some(r) = &mut self.recorder {
+                            r.offer(&slot.snap);
+                        }
+                        (header.deadline_ns <= validated_ns).then_some(Quick::Expired)
+                    }
                 },
             };
             match quick {
@@ -835,6 +862,14 @@ impl Daemon {
             p99_us = s.p99_ns / 1000,
             "summary"
         );
+        if let Some(r) = &self.recorder {
+            info!(
+                written = r.written(),
+                dropped = r.dropped(),
+                write_errors = r.write_errors(),
+                "recording"
+            );
+        }
     }
 }
 

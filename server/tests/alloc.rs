@@ -22,10 +22,14 @@ static ALLOC: CountingAllocator = CountingAllocator::new();
 /// Allocations iceoryx2 0.10 makes per request in `Server::receive`.
 const ICEORYX2_ALLOCS_PER_REQUEST: f64 = 2.0;
 
-fn per_request(spin: bool, echo: bool) -> f64 {
+fn per_request(spin: bool, echo: bool, record: bool) -> f64 {
     iceoryx2_log_quiet();
+    let record_dir = std::env::temp_dir().join(format!("rp-alloc-record-{}", std::process::id()));
     let cfg = ServerConfig {
-        service: format!("rp-alloc-test/{}/{spin}-{echo}", std::process::id()),
+        service: format!(
+            "rp-alloc-test/{}/{spin}-{echo}-{record}",
+            std::process::id()
+        ),
         spin,
         echo,
         // One engine thread: the count is of the daemon's own code. With a
@@ -34,6 +38,7 @@ fn per_request(spin: bool, echo: bool) -> f64 {
         // one block per 63 jobs (0.08 allocations per request measured on
         // this scene with `threads: 2`).
         threads: 1,
+        record_dir: record.then(|| record_dir.clone()),
         summary_secs: 0,
         status_period_ms: 60_000,
         ..Default::default()
@@ -67,7 +72,26 @@ fn per_request(spin: bool, echo: bool) -> f64 {
     let per = ALLOC.stop() as f64 / n as f64;
     stop.stop();
     t.join().unwrap();
-    eprintln!("spin={spin} echo={echo}: {per:.2} allocations per request on the daemon thread");
+    if record {
+        // Every request was handed to the recorder (none dropped at this
+        // pace) and written.
+        let files = rp_proto::record::recording_files(&record_dir).unwrap();
+        let frames: usize = files
+            .iter()
+            .map(|f| {
+                rp_proto::record::RecordReader::open(f)
+                    .unwrap()
+                    .read_all()
+                    .unwrap()
+                    .len()
+            })
+            .sum();
+        assert_eq!(frames, 50 + n);
+        std::fs::remove_dir_all(&record_dir).unwrap();
+    }
+    eprintln!(
+        "spin={spin} echo={echo} record={record}: {per:.2} allocations per request on the daemon thread"
+    );
     per
 }
 
@@ -77,11 +101,16 @@ fn iceoryx2_log_quiet() {
 
 #[test]
 fn hot_path_allocations_stay_within_iceoryx2s_own() {
-    for (spin, echo) in [(false, true), (false, false), (true, false)] {
-        let per = per_request(spin, echo);
+    for (spin, echo, record) in [
+        (false, true, false),
+        (false, false, false),
+        (true, false, false),
+        (false, false, true),
+    ] {
+        let per = per_request(spin, echo, record);
         assert!(
             per <= ICEORYX2_ALLOCS_PER_REQUEST,
-            "spin={spin} echo={echo}: {per} allocations per request"
+            "spin={spin} echo={echo} record={record}: {per} allocations per request"
         );
     }
 }
