@@ -51,6 +51,9 @@ fn readme_defaults_are_server_config_default() {
     if d.weights_file.is_none() {
         keys.push("weights_file".into());
     }
+    if d.record_dir.is_none() {
+        keys.push("record_dir".into());
+    }
     for k in &keys {
         let row = if k == "params" {
             "[params]"
@@ -82,6 +85,10 @@ fn readme_defaults_are_server_config_default() {
             "weights_file" => {
                 assert_eq!(d.weights_file, None);
                 assert_eq!(default, "built-in");
+            }
+            "record_dir" => {
+                assert_eq!(d.record_dir, None);
+                assert_eq!(default, "off");
             }
             "params" => {
                 assert_eq!(d.params, rp_planner::ModelParams::default());
