@@ -51,11 +51,11 @@ impl Recorder {
     /// Creates `dir` if needed, preallocates the buffers and starts the
     /// writer thread.
     pub fn start(dir: &Path) -> Result<Recorder, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("record {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(|e| format!("record_dir {}: {e}", dir.display()))?;
         let probe = dir.join(".plannerd-record-probe");
         std::fs::write(&probe, b"")
             .and_then(|_| std::fs::remove_file(&probe))
-            .map_err(|e| format!("record {}: not writable: {e}", dir.display()))?;
+            .map_err(|e| format!("record_dir {}: not writable: {e}", dir.display()))?;
         let (free_tx, free) = sync_channel(RECORD_SLOTS);
         let (full, full_rx) = sync_channel(RECORD_SLOTS);
         for _ in 0..RECORD_SLOTS {

@@ -113,6 +113,7 @@ fn every_configuration_error_exits_2() {
         ),
         (&["--budget-ms", "1e12"], "budget_ms"),
         (&["--weights", "/nonexistent/weights.json"], "weights_file"),
+        (&["--record", "/proc/rp-record-test"], "record_dir"),
         (&["--service", ""], "service"),
         (&["--service", &"x".repeat(300)], "service"),
     ];
