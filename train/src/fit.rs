@@ -299,9 +299,19 @@ pub fn fit(
     (best.1, curve)
 }
 
-/// The weights file for θ over `base` (materialised with `params`).
+/// The weights file for θ over `base` (materialised with `params`). A γ or
+/// w_s that `base` left to the configuration and θ kept at the
+/// configuration's value stays unset.
 pub fn weights_for(base: &Weights, params: &ModelParams, theta: &[f64]) -> Weights {
-    table::write(&table::materialise(base, params), theta)
+    let mut w = table::write(&table::materialise(base, params), theta);
+    let i = &mut w.interaction;
+    if base.interaction.gamma.is_none() && i.gamma == Some(params.gamma) {
+        i.gamma = None;
+    }
+    if base.interaction.w_s.is_none() && i.w_s == Some(params.w_s) {
+        i.w_s = None;
+    }
+    w
 }
 
 /// Writes the loss curve as an SVG line chart (train and held-out).

@@ -68,9 +68,14 @@ fn fit_on_recordings() {
     // Learning rate 0: the file is the defaults.
     let (t0, curve0) = fit::fit(train, held, &theta0, &opts(0.0));
     let w0 = fit::weights_for(&Weights::default(), &params, &t0);
-    assert_eq!(w0, base);
+    assert_eq!(w0, Weights::default());
     let json = serde_json::to_string_pretty(&w0).unwrap();
-    assert_eq!(Weights::from_json(&json).unwrap(), base);
+    assert_eq!(Weights::from_json(&json).unwrap(), Weights::default());
+    assert_eq!(
+        json + "\n",
+        include_str!("../../weights/handset.json"),
+        "the file of an unchanged model is the shipped hand-set file"
+    );
     assert_eq!(curve0.len(), 3);
 
     // A few steps lower the training loss.
