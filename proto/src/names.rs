@@ -12,8 +12,8 @@ pub fn request_response(service: &str) -> String {
     service.to_string()
 }
 
-/// Event service clients notify after sending a request (the daemon's
-/// WaitSet sleeps on its listener).
+/// Event service clients notify after sending a request (the daemon
+/// sleeps on its listener unless it spins).
 pub fn request_event(service: &str) -> String {
     format!("{service}/request")
 }
