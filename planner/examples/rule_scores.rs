@@ -6,7 +6,7 @@
 //! `RULE_CONTACTS=1` where the chosen proposal meets each forecast,
 //! `RULE_REPEAT=N` plans N more times (for instruction counts).
 
-use rp_planner::rule::RulePlanner;
+use rp_planner::details::rule::RulePlanner;
 use rp_planner::{Engine, EngineConfig};
 use rp_proto::Scene;
 
@@ -123,7 +123,7 @@ fn main() {
 /// First contact of proposal `a` with each forecast (debug aid).
 #[allow(dead_code)]
 pub fn contacts(rule: &RulePlanner, a: usize, ego_l: f32, ego_w: f32) {
-    use rp_planner::geometry::{obb_overlap, Obb};
+    use rp_planner::details::geometry::{obb_overlap, Obb};
     let v = rule.proposals_view();
     let f = rule.forecasts_view();
     for j in 0..f.k {

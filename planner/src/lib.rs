@@ -2,30 +2,36 @@
 //! Planning", Liu et al.), pure computation with no IPC.
 //!
 //! One [`Engine`] owns a preallocated workspace and plans one snapshot at a
-//! time: sample K trajectories per agent ([`sampler`]), score them with
-//! actor-specific and interaction energies ([`energy`], [`geometry`]), run
-//! loopy belief propagation for marginals and ego-conditioned marginals
-//! ([`lbp`]), evaluate the reactive / non-reactive / interpolated objective
-//! ([`objective`]) and answer with the argmin, predictions and timings,
-//! honouring the request deadline with anytime stages ([`engine`]), the
-//! first of which is a rule-based planner ([`rule`]).
+//! time: sample K trajectories per agent, score them with actor-specific
+//! and interaction energies, run loopy belief propagation for marginals and
+//! ego-conditioned marginals, evaluate the reactive / non-reactive /
+//! interpolated objective and answer with the argmin, predictions and
+//! timings, honouring the request deadline with anytime stages, the first
+//! of which is a rule-based planner.
+//!
+//! What a user calls is at the root: [`Engine`], [`EngineConfig`],
+//! [`ModelParams`], [`Weights`] and [`Explanation`] (the dump of one
+//! problem, in [`explain`]). The building blocks (sampler, energies,
+//! geometry, the rule planner) are reachable under [`details`] for the
+//! trainer, the benches and tests that check them against their
+//! definitions; they are not a stable interface.
 
 // Numeric kernels take many scalar arguments on purpose (no struct packing
 // in the inner loops) and index several parallel arrays with one counter.
 #![allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 
-pub mod energy;
-pub mod engine;
+mod energy;
+mod engine;
 pub mod explain;
-pub mod geometry;
-pub mod interaction;
-pub mod lbp;
-pub mod map;
-pub mod math;
-pub mod objective;
-pub mod params;
-pub mod rule;
-pub mod sampler;
+mod geometry;
+mod interaction;
+mod lbp;
+mod map;
+mod math;
+mod objective;
+mod params;
+mod rule;
+mod sampler;
 
 pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;
@@ -33,3 +39,34 @@ pub use params::{
     EngineConfig, InteractionWeights, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights,
 };
 pub use rule::RuleParams;
+
+/// The engine's building blocks, for the trainer (`rp-train`), benches and
+/// tests that check them against their definitions. Not a stable
+/// interface: what a planner user needs is at the crate root.
+pub mod details {
+    /// Per-sample energies: unaries and their features, the interaction
+    /// matrix and its reference definition, sample bounds.
+    pub mod energy {
+        pub use crate::energy::*;
+    }
+    /// The trajectory sampler and agent start states.
+    pub mod sampler {
+        pub use crate::sampler::*;
+    }
+    /// The "who reacts to whom" interaction features.
+    pub mod interaction {
+        pub use crate::interaction::*;
+    }
+    /// Boxes, the separating-axis test, frames.
+    pub mod geometry {
+        pub use crate::geometry::*;
+    }
+    /// The rule-based planner (stage 0 and mode `rule`).
+    pub mod rule {
+        pub use crate::rule::*;
+    }
+    /// A scene set up as the engine plans it ([`crate::Engine::scene_inputs`]).
+    pub mod engine {
+        pub use crate::engine::SceneInputs;
+    }
+}

@@ -2,10 +2,10 @@
 //! and that the kept part of the model is the exact model's.
 #![allow(clippy::needless_range_loop)]
 
-use rp_planner::energy::{
+use rp_planner::details::energy::{
     interaction_matrix, interaction_matrix_kept, pair_energy, NodeBounds, PairGeom, PairScratch,
 };
-use rp_planner::sampler::{node_seed, sample_node, AgentInit, Samples};
+use rp_planner::details::sampler::{node_seed, sample_node, AgentInit, Samples};
 use rp_planner::{Engine, EngineConfig, Explanation, ModelParams};
 use rp_proto::Scene;
 

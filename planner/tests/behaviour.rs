@@ -299,8 +299,9 @@ fn lane_offset_is_direction_aware() {
     // (out of lane).
     let w = rp_planner::Weights::default().vehicle;
     let hw = 0.5 * scene(agent(0, 0.0, 0.0, 0.0, 1.0), vec![]).ego.width;
-    let excess =
-        3.5 - (0.5 * rp_proto::DEFAULT_LANE_WIDTH_M - hw) - rp_planner::energy::LANE_EDGE_SLACK_M;
+    let excess = 3.5
+        - (0.5 * rp_proto::DEFAULT_LANE_WIDTH_M - hw)
+        - rp_planner::details::energy::LANE_EDGE_SLACK_M;
     let expected = w.lane_offset * 3.5 * 3.5 + w.out_of_lane * excess * excess;
     assert!(
         close(wrong_way - with_traffic, expected, 1e-2),

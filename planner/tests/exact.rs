@@ -296,7 +296,7 @@ fn interpolated_limits() {
 
 #[test]
 fn interaction_matrix_matches_definition() {
-    use rp_planner::sampler::AgentInit;
+    use rp_planner::details::sampler::AgentInit;
     let p = rp_planner::ModelParams::default();
     let (k, t) = (40usize, p.horizon as usize);
     let inits = [
@@ -340,14 +340,16 @@ fn interaction_matrix_matches_definition() {
 /// Every pair's interaction matrix against `pair_energy` (the definition,
 /// no culling); returns (non-zero pairs, entries with a collision).
 fn check_against_definition(
-    inits: &[rp_planner::sampler::AgentInit],
+    inits: &[rp_planner::details::sampler::AgentInit],
     k: usize,
     t: usize,
     seed: u64,
     p: &rp_planner::ModelParams,
 ) -> (usize, usize) {
-    use rp_planner::energy::{interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch};
-    use rp_planner::sampler::{node_seed, sample_node, Samples};
+    use rp_planner::details::energy::{
+        interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch,
+    };
+    use rp_planner::details::sampler::{node_seed, sample_node, Samples};
     let n = inits.len();
     let mut s = Samples::with_capacity(n, k, t);
     s.reshape(n, k, t);
@@ -397,7 +399,7 @@ fn check_against_definition(
 /// eight steps: the culled matrices equal the definition everywhere.
 #[test]
 fn interaction_matrix_matches_definition_in_dense_traffic() {
-    use rp_planner::sampler::AgentInit;
+    use rp_planner::details::sampler::AgentInit;
     let p = rp_planner::ModelParams::default();
     let mut inits = Vec::new();
     for i in 0..9 {

@@ -338,7 +338,7 @@ fn predicted_reactions_stay_in_their_lane() {
     // The lane's edge with half the box width, plus the energy's free
     // slack past the edge, plus 0.3 m.
     let allowed = 0.5 * DEFAULT_LANE_WIDTH_M - 0.5 * s.actors[0].width
-        + rp_planner::energy::LANE_EDGE_SLACK_M
+        + rp_planner::details::energy::LANE_EDGE_SLACK_M
         + 0.3;
     let (with_term, drifting) = worst_reaction(EngineConfig::default());
     assert!(

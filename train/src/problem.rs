@@ -6,9 +6,9 @@
 
 use crate::table::{self, CLASSES, PAIR, UNARY, UNARY_SHARED};
 use glam::Vec2;
-use rp_planner::energy::{self, MapScratch, NodeBounds, PairGeom};
-use rp_planner::interaction::pair_features;
-use rp_planner::sampler::{self, Samples};
+use rp_planner::details::energy::{self, MapScratch, NodeBounds, PairGeom};
+use rp_planner::details::interaction::pair_features;
+use rp_planner::details::sampler::{self, Samples};
 use rp_planner::Engine;
 use rp_proto::record::RecordFrame;
 use rp_proto::PoseSpec;

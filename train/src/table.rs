@@ -5,8 +5,8 @@
 //! Adding a weight is one line: a unary weight in [`UNARY`] (it is learned
 //! for every class of [`CLASSES`]), an interaction weight in [`PAIR`].
 
-use rp_planner::energy::UnaryFeatures;
-use rp_planner::interaction::PairFeatures;
+use rp_planner::details::energy::UnaryFeatures;
+use rp_planner::details::interaction::PairFeatures;
 use rp_planner::{ModelParams, UnaryWeights, Weights};
 
 /// One unary weight: name, read, write, the feature it multiplies and the
@@ -159,7 +159,7 @@ fn mean_or(ego: bool, own: f32, other: f32) -> f32 {
 }
 
 /// Every learnable interaction weight. On actor–actor edges the
-/// behind/ahead pairs enter with their mean ([`rp_planner::interaction`]).
+/// behind/ahead pairs enter with their mean ([`rp_planner::details::interaction`]).
 pub const PAIR: &[PairEntry] = &[
     PairEntry {
         name: "gamma",
