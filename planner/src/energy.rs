@@ -500,9 +500,16 @@ pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, reach_cap: f32, out: 
     }
 }
 
+/// A waypoint farther than this from the route gains no route progress,
+/// m (half a 4 m lane): a path that leaves the route (through a junction
+/// instead of turning) is not paid for the arc length its projection
+/// sweeps.
+pub const ROUTE_CORRIDOR_M: f32 = 2.0;
+
 /// Route goal of sample `a`: `cap − min(progress, cap)` plus the mean
 /// distance of the waypoints from the route, where progress is the arc
-/// length gained along the route (projections searched only ahead of the
+/// length gained along the route by waypoints within
+/// [`ROUTE_CORRIDOR_M`] of it (projections searched only ahead of the
 /// previous step's, so a route that turns or loops is followed, not cut).
 pub fn route_goal(ns: &NodeSamples<'_>, a: usize, map: &MapContext, reach_cap: f32) -> f32 {
     let (k, t) = (ns.k, ns.t);
@@ -515,7 +522,9 @@ pub fn route_goal(ns: &NodeSamples<'_>, a: usize, map: &MapContext, reach_cap: f
         let step_reach = 2.0 * ns.v[i].max(1.0) * 0.5 + 5.0;
         match project(pts, cum, p, s_prev - 1.0, s_prev + step_reach) {
             Some((s, d)) => {
-                s_prev = s_prev.max(s);
+                if d <= ROUTE_CORRIDOR_M {
+                    s_prev = s_prev.max(s);
+                }
                 lateral += d;
             }
             None => lateral += crate::energy::LANE_OFFSET_CAP_M,

@@ -20,12 +20,14 @@ pub struct ModelParams {
     pub lambda_d: f32,
     /// Weight of the goal energy, nats/m; default 3.
     pub w_goal: f32,
-    /// Yield doubt ε of the reactive objective, in [0, 1]; default 0 (the
-    /// paper's objective). The expected ego–actor interaction is taken
-    /// under `(1 − ε)·p(y_i | y_0) + ε·b_i(y_i)`: with probability ε the
-    /// actor does not react to the plan. Under a strong collision energy
-    /// the conditional gives a colliding response almost no mass, so the
-    /// pure reactive objective trusts every yield; ε prices the doubt.
+    /// Yield doubt ε of the reactive objective, in [0, 1]; default 0.1 (0
+    /// is the paper's objective). The expected ego–actor interaction is
+    /// taken under `(1 − ε)·p(y_i | y_0) + ε·b_i(y_i)`: with probability ε
+    /// the actor does not react to the plan. Under a strong collision
+    /// energy the conditional gives a colliding response almost no mass,
+    /// so the pure reactive objective trusts every yield, and every leader
+    /// that the ego closes in on to make way; ε prices the doubt. 0.1 was
+    /// chosen in closed loop on the simulator's `val` splits (docs/driving.md).
     pub yield_doubt: f32,
     /// Rear blindness of the reactive objective; default false (the
     /// paper's). When set, an actor is taken not to react to an ego
@@ -88,7 +90,7 @@ impl Default for ModelParams {
             lambda_c: 1.0,
             lambda_d: 0.0,
             w_goal: 3.0,
-            yield_doubt: 0.0,
+            yield_doubt: 0.1,
             rear_blind: false,
             gamma: 100.0,
             w_s: 0.1,

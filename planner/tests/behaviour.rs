@@ -216,9 +216,12 @@ fn short_budget_degrades_to_a_lower_stage() {
     assert_eq!(out.num_waypoints, 30);
 }
 
+/// The paper's objective (yield doubt ε = 0) on its Fig. 1 situation.
 #[test]
 fn reactive_merges_where_nonreactive_waits() {
-    let mut e = engine(1);
+    let mut config = EngineConfig::default();
+    config.params.yield_doubt = 0.0;
+    let mut e = Engine::new(config).unwrap();
     let s = example("lane_merge.json");
     let mut r = s.clone();
     r.params.mode = Some("reactive".into());

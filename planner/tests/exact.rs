@@ -196,13 +196,17 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 let e = ex.edges.iter().find(|e| e.i == 0 && e.j == c.i).unwrap();
                 // Rear blindness: rows the actor does not react to use its
                 // cavity distribution.
-                let row = match (&c.reacts, &c.cavity) {
-                    (Some(r), Some(cav)) if !r[a] => cav,
-                    _ => &c.p[a],
+                let (row, doubt) = match (&c.reacts, &c.cavity) {
+                    (Some(r), Some(cav)) if !r[a] => (cav, 0.0),
+                    _ => (&c.p[a], p.yield_doubt as f64),
                 };
+                // Yield doubt: the interaction is expected under
+                // (1 − ε)·p(b|a) + ε·b_i(b), the actor term under p(b|a).
+                let belief = &ex.beliefs[c.i];
                 for b in 0..k {
                     let pb = row[b] as f64;
-                    f += p.lambda_b as f64 * pb * e.energy[a][b] as f64;
+                    let q = (1.0 - doubt) * pb + doubt * belief[b] as f64;
+                    f += p.lambda_b as f64 * q * e.energy[a][b] as f64;
                     f += p.lambda_c as f64 * pb * ex.nodes[c.i].unary[b] as f64;
                 }
             }
@@ -214,9 +218,12 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
 #[test]
 fn reactive_cost_recomputed_from_dump() {
     for rear_blind in [false, true] {
-        let mut cfg = EngineConfig::default();
-        cfg.params.rear_blind = rear_blind;
-        check_reactive_dump(cfg);
+        for yield_doubt in [0.0, 0.1, 0.5] {
+            let mut cfg = EngineConfig::default();
+            cfg.params.rear_blind = rear_blind;
+            cfg.params.yield_doubt = yield_doubt;
+            check_reactive_dump(cfg);
+        }
     }
 }
 
@@ -231,6 +238,7 @@ fn check_reactive_dump(cfg: EngineConfig) {
         let (plan, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
         assert_eq!(ex.params.mode, "reactive");
         assert_eq!(ex.params.rear_blind, cfg.params.rear_blind);
+        assert_eq!(ex.params.yield_doubt, cfg.params.yield_doubt);
         if cfg.params.rear_blind && mixed {
             // Both kinds of row are exercised.
             let r: Vec<bool> = ex
@@ -258,8 +266,11 @@ fn check_reactive_dump(cfg: EngineConfig) {
 
 #[test]
 fn interpolated_limits() {
+    // The limits hold for the paper's reactive objective (no yield doubt).
+    let mut config = EngineConfig::default();
+    config.params.yield_doubt = 0.0;
     for base in [example("lane_merge.json"), small(star_scene(), 10)] {
-        let mut e = Engine::new(EngineConfig::default()).unwrap();
+        let mut e = Engine::new(config).unwrap();
         let k = e
             .config()
             .params

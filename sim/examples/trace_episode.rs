@@ -1,7 +1,8 @@
 //! Prints an episode step by step (ego pose, plan end, nearby actors and
 //! their predicted reactions) to see why a planner did what it did:
 //! `cargo run --release -p rp-sim --example trace_episode -- TEMPLATE SEED VARIANT [GAMMA]`
-//! (`REAR_BLIND=1` and `YIELD_DOUBT=ε` set those model parameters).
+//! (`REAR_BLIND=1` and `YIELD_DOUBT=ε` set those model parameters;
+//! `SET=map` takes the template from the map set).
 
 use rp_proto::{Plan, Scene};
 use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
@@ -19,12 +20,13 @@ impl PlannerBackend for Recording {
     }
 }
 use rp_sim::episode::{run_episode, SimOptions, Variant};
-use rp_sim::scenario::{builtin_templates, scenario_for_seed};
+use rp_sim::scenario::{builtin_set, scenario_for_seed};
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
     let (name, seed, variant) = (&a[0], a[1].parse::<u64>().unwrap(), &a[2]);
-    let templates = builtin_templates();
+    let set = std::env::var("SET").unwrap_or_else(|_| "classic".into());
+    let templates = builtin_set(&set).expect("SET is classic or map");
     let sc = scenario_for_seed(&templates, seed);
     assert_eq!(&sc.template, name, "seed {seed} generates {}", sc.template);
     let variant = Variant::parse(variant).unwrap();

@@ -2,7 +2,7 @@
 //! Every model parameter the simulator varies travels in `Scene.params`,
 //! so both backends see the same problem.
 
-use rp_planner::{Engine, EngineConfig, Weights};
+use rp_planner::{Engine, EngineConfig, ModelParams, Weights};
 use rp_proto::{Plan, Scene};
 
 /// A source of plans for owned scenes.
@@ -28,8 +28,12 @@ pub struct Tuning {
     pub lbp_cap: Option<u32>,
     /// Yield doubt ε of the reactive objective.
     pub yield_doubt: Option<f32>,
-    /// Rear blindness of the reactive objective.
+    /// Rear blindness of the reactive objective (`true` turns it on;
+    /// `false` keeps the default or `params`' value).
     pub rear_blind: bool,
+    /// Model parameters replacing the engine's defaults (the fields above
+    /// then apply on top).
+    pub params: Option<ModelParams>,
 }
 
 impl InProcess {
@@ -57,6 +61,9 @@ impl InProcess {
             threads: 1,
             ..EngineConfig::default()
         };
+        if let Some(p) = tuning.params {
+            config.params = p;
+        }
         if let Some(g) = tuning.gamma {
             config.params.gamma = g;
         }
@@ -66,7 +73,9 @@ impl InProcess {
         if let Some(e) = tuning.yield_doubt {
             config.params.yield_doubt = e;
         }
-        config.params.rear_blind = tuning.rear_blind;
+        if tuning.rear_blind {
+            config.params.rear_blind = true;
+        }
         Ok(InProcess {
             engine: Engine::new(config).map_err(|e| e.to_string())?,
         })

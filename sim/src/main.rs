@@ -12,7 +12,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
-use rp_planner::Weights;
+use rp_planner::{ModelParams, Weights};
 use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 use rp_sim::ego::Controller;
 use rp_sim::episode::{run_episode, SimOptions, Variant};
@@ -129,8 +129,9 @@ struct SimArgs {
     #[arg(long)]
     lbp_cap: Option<u32>,
     /// Yield doubt ε of the in-process engine's reactive objective
-    /// (default 0, the paper's): the expected ego–actor interaction is taken
-    /// under (1 − ε)·p(y_i | y_0) + ε·b_i(y_i).
+    /// (default: the engine's, 0.1; 0 is the paper's): the expected
+    /// ego–actor interaction is taken under (1 − ε)·p(y_i | y_0) +
+    /// ε·b_i(y_i).
     #[arg(long)]
     yield_doubt: Option<f32>,
     /// Rear blindness of the in-process engine's reactive objective (off
@@ -143,6 +144,13 @@ struct SimArgs {
     /// weights/learned.json); --gamma overrides the γ it carries.
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// Model parameters file of the in-process engine (JSON object with
+    /// fields of rp-planner's ModelParams, e.g. {"lane_follow_fraction":
+    /// 0}; absent fields keep the engine's defaults). The flags above
+    /// apply on top; the request overrides the simulator sends (K, T,
+    /// λ_b, λ_c, w_goal, mode) still win.
+    #[arg(long)]
+    params: Option<PathBuf>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -274,14 +282,27 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         }
         None => Weights::default(),
     };
+    let params = match &a.params {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
+            let params: ModelParams =
+                serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            params
+                .check()
+                .map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            Some(params)
+        }
+        None => None,
+    };
     if let Some(service) = &a.ipc {
         if a.gamma.is_some()
             || a.lbp_cap.is_some()
             || a.yield_doubt.is_some()
             || a.rear_blind
             || a.weights.is_some()
+            || a.params.is_some()
         {
-            bail!("--gamma, --lbp-cap, --yield-doubt, --rear-blind and --weights configure the in-process engine; with --ipc set them in plannerd's configuration");
+            bail!("--gamma, --lbp-cap, --yield-doubt, --rear-blind, --weights and --params configure the in-process engine; with --ipc set them in plannerd's configuration");
         }
         return ipc_factory(service.clone());
     }
@@ -290,6 +311,7 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         lbp_cap: a.lbp_cap,
         yield_doubt: a.yield_doubt,
         rear_blind: a.rear_blind,
+        params,
     };
     // Fail early on a bad configuration rather than inside a worker.
     InProcess::tuned(weights, tuning).map_err(|e| anyhow!(e))?;
