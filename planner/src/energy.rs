@@ -1045,3 +1045,93 @@ pub fn pair_energy(
     }
     p.gamma * collide as u8 as f32 + p.w_s * p.dt * pen
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A route north to the origin, a quarter turn left (radius 6 m, centre
+    /// (−6, 0)) and west; polyline with 1° steps on the arc.
+    fn turning_route() -> MapContext {
+        let mut m = MapContext::with_capacity(1);
+        let mut pts = vec![Vec2::new(0.0, -20.0)];
+        for i in 0..=90 {
+            let a = (i as f32).to_radians();
+            pts.push(Vec2::new(-6.0 + 6.0 * a.cos(), 6.0 * a.sin()));
+        }
+        pts.push(Vec2::new(-40.0, 6.0));
+        let mut cum = vec![0.0];
+        for w in pts.windows(2) {
+            cum.push(cum.last().unwrap() + (w[1] - w[0]).length());
+        }
+        m.route_pts = pts;
+        m.route_cum = cum;
+        m.route_s0 = 10.0; // the ego at (0, −10)
+        m
+    }
+
+    /// Distance of `p` from the route and the arc length there, by dense
+    /// sampling of the route (independent of `map::project`).
+    fn brute_projection(m: &MapContext, p: Vec2) -> (f32, f32) {
+        let mut best = (f32::INFINITY, 0.0);
+        for (w, c) in m.route_pts.windows(2).zip(&m.route_cum) {
+            for i in 0..=200 {
+                let u = i as f32 / 200.0;
+                let q = w[0] + (w[1] - w[0]) * u;
+                let d = (p - q).length();
+                if d < best.0 {
+                    best = (d, c + u * (w[1] - w[0]).length());
+                }
+            }
+        }
+        best
+    }
+
+    /// A path that runs straight north through the junction instead of
+    /// turning earns the route's arc length only while it is within
+    /// [`ROUTE_CORRIDOR_M`] of the route; the lateral term counts every
+    /// waypoint. Checked against a brute-force projection.
+    #[test]
+    fn route_progress_stops_where_a_path_leaves_the_route() {
+        let m = turning_route();
+        let t = 30;
+        // One sample: (0, −10) north at 10 m/s, ending at (0, 20).
+        let mut cols = vec![vec![0.0f32; t]; 8];
+        for step in 0..t {
+            cols[1][step] = -10.0 + (step + 1) as f32;
+            cols[3][step] = 1.0;
+            cols[4][step] = 10.0;
+            cols[5][step] = std::f32::consts::FRAC_PI_2;
+        }
+        let ns = NodeSamples {
+            k: 1,
+            t,
+            x: &cols[0],
+            y: &cols[1],
+            c: &cols[2],
+            s: &cols[3],
+            v: &cols[4],
+            heading: &cols[5],
+            accel: &cols[6],
+            curv: &cols[7],
+        };
+        let got = route_goal(&ns, 0, &m, f32::INFINITY);
+        let mut progress = 0.0f32;
+        let mut lateral = 0.0;
+        for step in 0..t {
+            let (d, s) = brute_projection(&m, Vec2::new(0.0, cols[1][step]));
+            if d <= ROUTE_CORRIDOR_M {
+                progress = progress.max(s - m.route_s0);
+            }
+            lateral += d;
+        }
+        let cap = m.route_cum.last().unwrap() - m.route_s0;
+        let want = cap - progress + lateral / t as f32;
+        assert!((got - want).abs() < 0.05, "{got} vs {want}");
+        // It leaves the corridor at y ≈ 5.3 (√(36 + y²) = 8): its last
+        // waypoint inside, y = 5, is 6·atan(5/6) ≈ 4.2 m into the turn; the
+        // end (0, 20) would project 6·atan(20/6) ≈ 7.7 m into it.
+        let inside = 10.0 + 6.0 * (5.0f32 / 6.0).atan();
+        assert!((progress - inside).abs() < 0.05, "{progress} vs {inside}");
+    }
+}
