@@ -1,11 +1,11 @@
 //! `plannerd demo`: start the daemon on a private service in this process,
 //! plan the bundled merge scene through the real Rust client, and report.
 
-use crate::config::ServerConfig;
-use crate::error::ServerError;
-use crate::service::Daemon;
 use rp_client::PlannerClient;
 use rp_proto::{monotonic_ns, Plan, Scene};
+use rp_server::config::ServerConfig;
+use rp_server::error::ServerError;
+use rp_server::service::Daemon;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 

@@ -6,11 +6,12 @@
 //! * [`service`]: the daemon itself ([`Daemon`]) on iceoryx2.
 //! * [`status`]: the status topic ([`DaemonStatus`]) and its reader.
 //! * [`recorder`]: `--record DIR`, accepted snapshots to snapshot streams.
-//! * [`demo`]: `plannerd demo`, daemon and real client in one process.
 //! * [`error`]: [`ServerError`], one kind per failure, and its exit code.
+//!
+//! `plannerd demo` (the daemon and a real client in one process) lives in
+//! the binary: the library does not use the client.
 
 pub mod config;
-pub mod demo;
 pub mod error;
 pub mod queue;
 pub mod recorder;

@@ -6,6 +6,8 @@
 use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use rp_planner::Engine;
 use rp_proto::Scene;
+mod demo;
+
 use rp_server::{status, Daemon, ServerConfig, ServerError};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -259,8 +261,8 @@ fn demo(scene: Option<&PathBuf>, deadline_ms: f64, args: &ServeArgs) -> Result<(
         )));
     }
     let deadline = Duration::from_secs_f64(deadline_ms / 1e3);
-    let r = rp_server::demo::run(cfg, scene.map(|p| p.as_path()), deadline)?;
-    out(rp_server::demo::render(&r).trim_end())
+    let r = demo::run(cfg, scene.map(|p| p.as_path()), deadline)?;
+    out(demo::render(&r).trim_end())
 }
 
 fn read_scene(scene: &Path) -> Result<Scene, ServerError> {
