@@ -24,7 +24,7 @@ fn check(weights: Weights) {
         let sc = scenario_for_seed(&tpl, seed);
         let (_, frames) = record_episode(
             &sc,
-            Variant::Baseline,
+            Variant::BaselineIdm,
             None,
             &SimOptions::default(),
             30,

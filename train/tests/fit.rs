@@ -20,7 +20,7 @@ fn recordings() -> std::path::PathBuf {
         let sc = scenario_for_seed(&tpl, seed);
         let (_, frames) = record_episode(
             &sc,
-            Variant::Baseline,
+            Variant::BaselineIdm,
             None,
             &SimOptions::default(),
             30,

@@ -28,7 +28,7 @@ fn join_rebuilds_futures() {
     // Horizon 0: every step of the episode, the last ones included.
     let (_, all) = record_episode(
         &sc,
-        Variant::Baseline,
+        Variant::BaselineIdm,
         None,
         &SimOptions::default(),
         0,
@@ -38,7 +38,7 @@ fn join_rebuilds_futures() {
     .unwrap();
     let (_, truth) = record_episode(
         &sc,
-        Variant::Baseline,
+        Variant::BaselineIdm,
         None,
         &SimOptions::default(),
         30,
