@@ -130,6 +130,20 @@ pub fn wrap_angle(a: f32) -> f32 {
     x - std::f32::consts::PI
 }
 
+/// Heading and curvature of a path stepping by (dx, dy) from heading `h`:
+/// the step's direction (unwrapped next to `h`) and the heading change per
+/// metre, clamped to ±`kappa_max`; a step under 1 mm keeps `h` and 0.
+#[inline(always)]
+pub fn step_heading(h: f32, dx: f32, dy: f32, kappa_max: f32) -> (f32, f32) {
+    let ds = (dx * dx + dy * dy).sqrt();
+    if ds > 1e-3 {
+        let h_new = h + wrap_angle(dy.atan2(dx) - h);
+        (h_new, ((h_new - h) / ds).clamp(-kappa_max, kappa_max))
+    } else {
+        (h, 0.0)
+    }
+}
+
 /// Bit `l` set where `a[l] < b[l]` (one compare and a move-mask with
 /// AVX; the scalar loop elsewhere): compacting the lanes that pass a test
 /// from the mask's set bits costs per passing lane, not per lane.

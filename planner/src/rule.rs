@@ -1243,17 +1243,7 @@ impl RulePlanner {
                 let (c0, dir) = point_at_cursor(pts, cum, s, &mut seg);
                 let q = c0 + Vec2::new(-dir.y, dir.x) * e;
                 let d = q - prev;
-                let ds = d.length();
-                let h_new = if ds > 1e-3 {
-                    h + crate::math::wrap_angle(d.y.atan2(d.x) - h)
-                } else {
-                    h
-                };
-                let kappa = if ds > 1e-3 {
-                    ((h_new - h) / ds).clamp(-p.kappa_max, p.kappa_max)
-                } else {
-                    0.0
-                };
+                let (h_new, kappa) = crate::math::step_heading(h, d.x, d.y, p.kappa_max);
                 h = h_new;
                 prev = q;
                 let i = step * k + a;

@@ -468,18 +468,7 @@ pub fn lane_follow_samples(
             let e = offset0 * (1.0 - u * u * (3.0 - 2.0 * u));
             let (c, dir) = crate::map::point_at(pts, cum, s);
             let q = c + glam::Vec2::new(-dir.y, dir.x) * e;
-            let (dx, dy) = (q.x - px, q.y - py);
-            let ds = (dx * dx + dy * dy).sqrt();
-            let h_new = if ds > 1e-3 {
-                h + crate::math::wrap_angle(dy.atan2(dx) - h)
-            } else {
-                h
-            };
-            let kappa = if ds > 1e-3 {
-                ((h_new - h) / ds).clamp(-p.kappa_max, p.kappa_max)
-            } else {
-                0.0
-            };
+            let (h_new, kappa) = crate::math::step_heading(h, q.x - px, q.y - py, p.kappa_max);
             h = h_new;
             (px, py) = (q.x, q.y);
             let i = step * k + sample;
