@@ -546,7 +546,9 @@ pub struct NodeBounds {
     pub step_aabb: Vec<[f32; 4]>,
     /// Per chunk: AABB over the chunk's steps.
     pub chunk_aabb: Vec<[f32; 4]>,
-    /// Per chunk, per sample (index `chunk * K + a`): chord start x.
+    /// Per chunk, per sample (index `chunk * K8 + a`, K8 = K rounded up to
+    /// a multiple of [`LANES`]; the padding samples start at x = y = ∞, so
+    /// no chord test passes them): chord start x.
     pub x0: Vec<f32>,
     /// Chord start y.
     pub y0: Vec<f32>,
@@ -613,11 +615,11 @@ impl NodeBounds {
         NodeBounds {
             step_aabb: Vec::with_capacity(t),
             chunk_aabb: Vec::with_capacity(c),
-            x0: Vec::with_capacity(c * k),
-            y0: Vec::with_capacity(c * k),
-            ux: Vec::with_capacity(c * k),
-            uy: Vec::with_capacity(c * k),
-            dev: Vec::with_capacity(c * k),
+            x0: Vec::with_capacity(c * k.next_multiple_of(LANES)),
+            y0: Vec::with_capacity(c * k.next_multiple_of(LANES)),
+            ux: Vec::with_capacity(c * k.next_multiple_of(LANES)),
+            uy: Vec::with_capacity(c * k.next_multiple_of(LANES)),
+            dev: Vec::with_capacity(c * k.next_multiple_of(LANES)),
             lanes: Vec::with_capacity(c * k),
         }
     }
@@ -647,15 +649,16 @@ impl NodeBounds {
             );
             self.chunk_aabb.push(bb);
         }
-        for v in [
-            &mut self.x0,
-            &mut self.y0,
-            &mut self.ux,
-            &mut self.uy,
-            &mut self.dev,
+        let kp = k.next_multiple_of(LANES);
+        for (v, pad) in [
+            (&mut self.x0, f32::INFINITY),
+            (&mut self.y0, f32::INFINITY),
+            (&mut self.ux, 0.0),
+            (&mut self.uy, 0.0),
+            (&mut self.dev, 0.0),
         ] {
             v.clear();
-            v.resize(nc * k, 0.0);
+            v.resize(nc * kp, pad);
         }
         self.lanes.clear();
         self.lanes.resize(nc * k, ChunkLanes::default());
@@ -683,7 +686,7 @@ impl NodeBounds {
                     let dy = ns.y[i] - (y0 + n as f32 * uy);
                     d2 = d2.max(dx * dx + dy * dy);
                 }
-                let q = c * k + a;
+                let q = c * kp + a;
                 self.x0[q] = x0;
                 self.y0[q] = y0;
                 self.ux[q] = ux;
@@ -748,7 +751,6 @@ pub struct PairScratch {
     d2: Vec<f32>,
     r2: Vec<f32>,
     cand: Vec<u16>,
-    hit: Vec<u8>,
 }
 
 impl PairScratch {
@@ -758,7 +760,6 @@ impl PairScratch {
             d2: vec![0.0; k.next_multiple_of(LANES)],
             r2: vec![0.0; k.next_multiple_of(LANES)],
             cand: vec![0; k.max(1)],
-            hit: vec![0; k],
         }
     }
 }
@@ -808,41 +809,25 @@ fn any_lane(v: &[bool; LANES]) -> bool {
 /// Exact energy terms of one (a, b) pair over one chunk, all steps as
 /// lanes: the safety sum over the `valid` steps and whether the boxes
 /// overlapped at one of them (tested only when `want_hit`). Branch-free
-/// per lane so it vectorises.
+/// per lane so it vectorises. A lane whose centres are `reach` or more
+/// apart adds exactly 0 (the penalty needs a centre within `d_safe` of the
+/// other box, and `reach` exceeds `d_safe` plus either half diagonal), so
+/// no lane is gated for the penalty; the box test runs only when some
+/// valid lane has its centres within the sum of the half diagonals
+/// (`touch2[l]` is that bound squared on valid lanes, −1 on padding).
 #[inline(always)]
 fn chunk_terms(
     a: &ChunkLanes,
     b: &ChunkLanes,
     valid: &[f32; LANES],
+    touch2: &[f32; LANES],
     g: &PairGeom,
     d_safe: f32,
     want_hit: bool,
 ) -> (f32, bool) {
     let (hl_i, hw_i, hl_j, hw_j) = (g.hl_i, g.hw_i, g.hl_j, g.hw_j);
-    // Boxes can only overlap within the sum of their half diagonals
-    // (inflated against rounding); this only gates the exact test.
-    let touch = g.touch * 1.0001 + 1e-3;
-    let touch2 = touch * touch;
-    // Centres beyond `reach` at every step: exactly zero (the chord test
-    // is a bound over the continuous chunk, so this still happens).
-    let reach2 = g.reach * g.reach;
-    let mut near = [false; LANES];
-    for l in 0..LANES {
-        let dx = b.x[l] - a.x[l];
-        let dy = b.y[l] - a.y[l];
-        near[l] = (dx * dx + dy * dy < reach2) & (valid[l] > 0.0);
-    }
-    if !any_lane(&near) {
-        return (0.0, false);
-    }
-    // One pass per lane: the four centre projections serve both the
-    // penalty and the separating-axis test (the same closed-set formulas
-    // as `geometry::obb_overlap`, using |a_x · b_x| = |a_y · b_y| and
-    // |a_x · b_y| = |a_y · b_x|, which hold exactly in floating point:
-    // the products and sums are the same up to commutation and sign).
     let mut pen = [0.0f32; LANES];
-    let mut close = [false; LANES];
-    let mut hit = [false; LANES];
+    let mut d2 = [0.0f32; LANES];
     for l in 0..LANES {
         let dx = b.x[l] - a.x[l];
         let dy = b.y[l] - a.y[l];
@@ -860,8 +845,26 @@ fn chunk_terms(
         let ha = (d_safe - dab).max(0.0);
         let hb = (d_safe - dba).max(0.0);
         pen[l] = valid[l] * (a.v[l] * ha * ha + b.v[l] * hb * hb);
-        let d2 = dx * dx + dy * dy;
-        close[l] = (d2 < touch2) & (valid[l] > 0.0);
+        d2[l] = dx * dx + dy * dy;
+    }
+    let sum = hsum(&pen);
+    // Boxes can only overlap within the sum of their half diagonals.
+    if !want_hit || lt_mask(&d2, touch2) == 0 {
+        return (sum, false);
+    }
+    // The separating-axis test (the same closed-set formulas as
+    // `geometry::obb_overlap`, using |a_x · b_x| = |a_y · b_y| and
+    // |a_x · b_y| = |a_y · b_x|, which hold exactly in floating point: the
+    // products and sums are the same up to commutation and sign).
+    let mut hit = [false; LANES];
+    for l in 0..LANES {
+        let dx = b.x[l] - a.x[l];
+        let dy = b.y[l] - a.y[l];
+        let (ca, sa, cb, sb) = (a.c[l], a.s[l], b.c[l], b.s[l]);
+        let pb1 = (dx * cb + dy * sb).abs();
+        let pb2 = (-dx * sb + dy * cb).abs();
+        let pa1 = (dx * ca + dy * sa).abs();
+        let pa2 = (-dx * sa + dy * ca).abs();
         // |axis_a · axis_b| terms.
         let cc = (ca * cb + sa * sb).abs();
         let cs = (-ca * sb + sa * cb).abs();
@@ -871,8 +874,7 @@ fn chunk_terms(
         let s4 = pb2 <= hw_j + (hl_i * cs + hw_i * cc);
         hit[l] = s1 & s2 & s3 & s4 & (valid[l] > 0.0);
     }
-    let sum = hsum(&pen);
-    (sum, want_hit & any_lane(&close) & any_lane(&hit))
+    (sum, any_lane(&hit))
 }
 
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
@@ -931,7 +933,6 @@ fn interaction_matrix_of<const KEPT: bool>(
 ) -> bool {
     let (k, t) = (ni.k, ni.t);
     debug_assert!(nj.k == k && nj.t == t);
-    out[..k * k].fill(0.0);
     let ws_dt = p.w_s * p.dt;
     let (gamma, d_safe) = (p.gamma, p.d_safe);
     let mut any = false;
@@ -943,6 +944,7 @@ fn interaction_matrix_of<const KEPT: bool>(
         any_active |= *act;
     }
     if !any_active {
+        out[..k * k].fill(0.0);
         return false;
     }
     // Per chunk: which of its lanes are real steps (the last chunk of a
@@ -953,23 +955,34 @@ fn interaction_matrix_of<const KEPT: bool>(
             *x = if c * LANES + l < t { 1.0 } else { 0.0 };
         }
     }
+    // Per chunk: the squared centre distance below which boxes may touch
+    // (the sum of the half diagonals, inflated against rounding) on real
+    // steps, and −1 (never passed) on padding.
+    let touch = g.touch * 1.0001 + 1e-3;
+    let mut touch2 = [[-1.0f32; LANES]; rp_proto::MAX_WAYPOINTS.div_ceil(LANES)];
+    for (t2, v) in touch2.iter_mut().zip(&valid).take(nc) {
+        for (x, &vl) in t2.iter_mut().zip(v) {
+            if vl > 0.0 {
+                *x = touch * touch;
+            }
+        }
+    }
     let reach = g.reach;
     // Candidate tests run over whole blocks of eight b: the padding past K
-    // never passes (d² = ∞ against r² = 0).
+    // never passes (its chords start at infinity, see [`NodeBounds`]).
     let kp = k.next_multiple_of(LANES);
-    scratch.d2[k..kp].fill(f32::INFINITY);
-    scratch.r2[k..kp].fill(0.0);
     for a in 0..k {
+        let row = &mut out[a * k..(a + 1) * k];
+        row.fill(0.0);
         if KEPT && keep_i[a] == 0.0 {
             continue;
         }
-        // Collision is an indicator over time: count it once per (a, b).
-        scratch.hit[..k].fill(0);
-        let row = &mut out[a * k..(a + 1) * k];
+        // Which b have collided with a so far.
+        let mut hits = [0u8; rp_proto::MAX_SAMPLES];
         for c in (0..nc).filter(|&c| active[c]) {
             let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
             let span = (t1 - t0 - 1) as f32;
-            let q = c * k + a;
+            let q = c * kp + a;
             let (xa, ya, uxa, uya, ea) = (bi.x0[q], bi.y0[q], bi.ux[q], bi.uy[q], bi.dev[q]);
             // a's chord box (plus deviation) against j's chunk AABB.
             let jb = &bj.chunk_aabb[c];
@@ -985,16 +998,16 @@ fn interaction_matrix_of<const KEPT: bool>(
             }
             // Closest approach of the two chords over the chunk, for every b
             // (vectorised), then the candidates compacted.
-            let o = c * k;
+            let o = c * kp;
             let (x0, y0, ux, uy, dev) = (
-                &bj.x0[o..o + k],
-                &bj.y0[o..o + k],
-                &bj.ux[o..o + k],
-                &bj.uy[o..o + k],
-                &bj.dev[o..o + k],
+                &bj.x0[o..o + kp],
+                &bj.y0[o..o + kp],
+                &bj.ux[o..o + kp],
+                &bj.uy[o..o + kp],
+                &bj.dev[o..o + kp],
             );
-            let (d2s, r2s) = (&mut scratch.d2[..k], &mut scratch.r2[..k]);
-            for b in 0..k {
+            let (d2s, r2s) = (&mut scratch.d2[..kp], &mut scratch.r2[..kp]);
+            for b in 0..kp {
                 let (dx, dy) = (xa - x0[b], ya - y0[b]);
                 let (vx, vy) = (span * (uxa - ux[b]), span * (uya - uy[b]));
                 let vv = vx * vx + vy * vy;
@@ -1006,8 +1019,13 @@ fn interaction_matrix_of<const KEPT: bool>(
                 let (qx, qy) = (dx + tau * vx, dy + tau * vy);
                 d2s[b] = qx * qx + qy * qy;
                 let r = reach + ea + dev[b];
+                r2s[b] = r * r;
+            }
+            if KEPT {
                 // A pruned b gets r² = 0, which d² never passes.
-                r2s[b] = if KEPT { r * r * keep_j[b] } else { r * r };
+                for (r2, &kj) in r2s.iter_mut().zip(keep_j) {
+                    *r2 *= kj;
+                }
             }
             // Compacted eight b at a time from a comparison mask (the
             // padding past K never passes), in increasing b.
@@ -1033,17 +1051,21 @@ fn interaction_matrix_of<const KEPT: bool>(
             for &b in &scratch.cand[..n_cand] {
                 let b = b as usize;
                 let lb = &bj.lanes[b * nc + c];
-                let want_hit = scratch.hit[b] == 0;
-                let (pen, hit) = chunk_terms(la, lb, &valid[c], g, d_safe, want_hit);
+                // Collision is an indicator over time: counted at the first
+                // chunk with an overlap only.
+                let want_hit = hits[b] == 0;
+                let (pen, hit) = chunk_terms(la, lb, &valid[c], &touch2[c], g, d_safe, want_hit);
+                hits[b] |= hit as u8;
                 // Branch-free: adding 0.0 leaves a non-negative entry as
                 // it is, so this is the sum of before.
-                scratch.hit[b] |= hit as u8;
                 row[b] = (row[b] + ws_dt * pen) + gamma * (hit as u8 as f32);
-                any |= (pen > 0.0) | hit;
+                // Entries only grow from 0, so one positive after an update
+                // stays positive: `any` is "some entry of `out` is > 0".
+                any |= row[b] > 0.0;
             }
         }
     }
-    any && out[..k * k].iter().any(|&e| e > 0.0)
+    any
 }
 
 /// Reference implementation of E_ij(a, b) straight from the definition
