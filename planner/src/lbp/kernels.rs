@@ -237,13 +237,18 @@ pub(super) fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1
         m0.fill(0.0);
         let live1 = &d1.live[..d1.n_live];
         let gather = live1.len() * 2 <= k;
-        for (a, ma) in m1.iter_mut().enumerate() {
-            let row = &psi[a * k..(a + 1) * k];
-            *ma = row_dot(row, w1, live1, gather);
+        for (a, (ma, row)) in m1.iter_mut().zip(psi.chunks_exact(k)).enumerate() {
             // `live` of d0 is exactly the samples with w0 > W_SKIP, in order.
-            if w0[a] > W_SKIP {
-                axpy(w0[a], row, m0);
-            }
+            let wa = w0[a];
+            *ma = if gather || wa <= W_SKIP {
+                let d = row_dot(row, w1, live1, gather);
+                if wa > W_SKIP {
+                    axpy(wa, row, m0);
+                }
+                d
+            } else {
+                dot_axpy(row, w1, wa, m0)
+            };
         }
     }
 }
@@ -379,6 +384,57 @@ pub(super) fn compute_pair(
         finish_message(logm, 2 * e, alpha, d0, &mut out0[..k]),
         finish_message(logm, 2 * e + 1, alpha, d1, &mut out1[..k]),
     )
+}
+
+/// `dot(row, w)` and `axpy(wa, row, m)` in one pass over `row`, with
+/// exactly their operations in their order (so bit for bit the same).
+#[inline(always)]
+pub(super) fn dot_axpy(row: &[f32], w: &[f32], wa: f32, m: &mut [f32]) -> f32 {
+    let n = row.len().min(w.len()).min(m.len());
+    let (row, w, m) = (&row[..n], &w[..n], &mut m[..n]);
+    let full = n - n % 8;
+    let mut acc = [0.0f32; 8];
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX is enabled at compile time; every load and store
+        // covers elements i..i + 8 with i + 8 <= full <= n, inside the three
+        // slices (all of length n), and the last store writes the eight f32
+        // of `acc`.
+        unsafe {
+            let va = _mm256_set1_ps(wa);
+            let mut v = _mm256_setzero_ps();
+            let mut i = 0;
+            while i < full {
+                let r = _mm256_loadu_ps(row.as_ptr().add(i));
+                v = _mm256_add_ps(v, _mm256_mul_ps(r, _mm256_loadu_ps(w.as_ptr().add(i))));
+                let y = _mm256_loadu_ps(m.as_ptr().add(i));
+                _mm256_storeu_ps(
+                    m.as_mut_ptr().add(i),
+                    _mm256_add_ps(y, _mm256_mul_ps(va, r)),
+                );
+                i += 8;
+            }
+            _mm256_storeu_ps(acc.as_mut_ptr(), v);
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx")))]
+    for ((x, y), mb) in row[..full]
+        .chunks_exact(8)
+        .zip(w[..full].chunks_exact(8))
+        .zip(m[..full].chunks_exact_mut(8))
+    {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+            mb[l] += wa * x[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for ((&x, &y), mb) in row[full..].iter().zip(&w[full..]).zip(&mut m[full..]) {
+        s += x * y;
+        *mb += wa * x;
+    }
+    s
 }
 
 /// Dot product with eight independent accumulators (lane l sums the
