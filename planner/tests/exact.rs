@@ -461,3 +461,101 @@ fn interaction_matrix_matches_definition_in_dense_traffic() {
         }
     }
 }
+
+/// The engine's own samples of a scene (lane-following ones included), its
+/// start states and effective parameters, with `k` samples per node.
+fn engine_samples(
+    scene: &Scene,
+    k: u16,
+) -> (
+    rp_planner::details::sampler::Samples,
+    Vec<rp_planner::details::sampler::AgentInit>,
+    rp_planner::ModelParams,
+) {
+    use rp_planner::details::sampler::{engine_node_samples, Samples};
+    let mut s = scene.clone();
+    s.params.samples = Some(k);
+    let mut engine = Engine::new(EngineConfig::default()).unwrap();
+    let inp = engine.scene_inputs(&s).expect("valid scene");
+    let (p, n) = (inp.params, inp.inits.len());
+    let (k, t) = (p.num_samples as usize, p.horizon as usize);
+    let mut samples = Samples::with_capacity(n, k, t);
+    samples.reshape(n, k, t);
+    for (i, init) in inp.inits.iter().enumerate() {
+        engine_node_samples(init, i, &p, inp.map, k, t, samples.block_mut(i));
+    }
+    (samples, inp.inits.to_vec(), p)
+}
+
+/// Every pair's interaction matrix on the engine's samples of the bench
+/// scenes (`highway_scene(N, 1)`, N = 8 and 32, K = 100) and of every example
+/// scene against `pair_energy`, the definition (every step, no culling):
+/// the culls, the lane kernel and its skipped box tests change nothing.
+#[test]
+fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
+    use rp_planner::details::energy::{
+        interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch,
+    };
+    let mut scenes: Vec<(String, Scene)> = [8usize, 32]
+        .iter()
+        .map(|&n| (format!("bench {n}"), rp_testkit::scene::highway_scene(n, 1)))
+        .collect();
+    let dir = format!("{}/../examples/scenes", env!("CARGO_MANIFEST_DIR"));
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".json"))
+        .collect();
+    names.sort();
+    for name in names {
+        scenes.push((name.clone(), example(&name)));
+    }
+    let (mut pairs, mut collisions) = (0, 0);
+    for (name, scene) in &scenes {
+        let (s, inits, p) = engine_samples(scene, 100);
+        let (n, k) = (inits.len(), p.num_samples as usize);
+        let t = p.horizon as usize;
+        let bounds: Vec<NodeBounds> = (0..n)
+            .map(|i| {
+                let mut b = NodeBounds::with_capacity(k, t);
+                b.compute(&s.node(i));
+                b
+            })
+            .collect();
+        let mut scratch = PairScratch::with_capacity(k);
+        let mut out = vec![0.0; k * k];
+        for i in 0..n {
+            for j in i + 1..n {
+                let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+                let (ni, nj) = (s.node(i), s.node(j));
+                let any = interaction_matrix(
+                    &ni,
+                    &nj,
+                    &bounds[i],
+                    &bounds[j],
+                    &g,
+                    &p,
+                    &mut scratch,
+                    &mut out,
+                );
+                let mut ref_any = false;
+                for a in 0..k {
+                    for b in 0..k {
+                        let want = pair_energy(&ni, a, &nj, b, &g, &p);
+                        ref_any |= want > 0.0;
+                        collisions += (want >= p.gamma) as usize;
+                        let got = out[a * k + b];
+                        assert!(
+                            (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                            "{name} ({i},{j}) a={a} b={b}: {got} vs {want}"
+                        );
+                    }
+                }
+                assert_eq!(any, ref_any, "{name} ({i},{j})");
+                pairs += any as usize;
+            }
+        }
+    }
+    assert!(pairs > 100, "{pairs} interacting pairs");
+    assert!(collisions > 1000, "{collisions} colliding sample pairs");
+}

@@ -478,3 +478,35 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fused row kernel against its definition, `dot` then `axpy`:
+    /// bit for bit, for lengths with and without a tail of fewer than eight.
+    #[test]
+    fn dot_axpy_is_dot_then_axpy_bit_for_bit() {
+        let mut state = 0x1234_5678_9abc_def0u64;
+        let mut next = || {
+            state = crate::math::splitmix64(state);
+            // Spread over many binades so rounding differences would show.
+            let u = (state >> 40) as f32 / (1u64 << 24) as f32;
+            u * u * u * 10.0
+        };
+        for n in [1usize, 7, 8, 50, 100, 101, 128] {
+            let row: Vec<f32> = (0..n).map(|_| next()).collect();
+            let w: Vec<f32> = (0..n).map(|_| next()).collect();
+            let m0: Vec<f32> = (0..n).map(|_| next()).collect();
+            let wa = next();
+            let (mut m_ref, mut m) = (m0.clone(), m0);
+            let want = dot(&row, &w);
+            axpy(wa, &row, &mut m_ref);
+            let got = dot_axpy(&row, &w, wa, &mut m);
+            assert_eq!(got.to_bits(), want.to_bits(), "n = {n}");
+            for (x, y) in m.iter().zip(&m_ref) {
+                assert_eq!(x.to_bits(), y.to_bits(), "n = {n}");
+            }
+        }
+    }
+}
