@@ -812,22 +812,27 @@ fn any_lane(v: &[bool; LANES]) -> bool {
 /// per lane so it vectorises. A lane whose centres are `reach` or more
 /// apart adds exactly 0 (the penalty needs a centre within `d_safe` of the
 /// other box, and `reach` exceeds `d_safe` plus either half diagonal), so
-/// no lane is gated for the penalty; the box test runs only when some
-/// valid lane has its centres within the sum of the half diagonals
-/// (`touch2[l]` is that bound squared on valid lanes, −1 on padding).
+/// no lane is gated for the penalty. The box test runs only when at some
+/// valid lane each centre is within its own half diagonal `reach_i` /
+/// `reach_j` (inflated against rounding) of the other box, which holds
+/// wherever the boxes overlap (a common point is within i's half diagonal
+/// of i's centre and inside j's box); `open[l]` is 0 on valid lanes and −∞
+/// on padding.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn chunk_terms(
     a: &ChunkLanes,
     b: &ChunkLanes,
     valid: &[f32; LANES],
-    touch2: &[f32; LANES],
+    open: &[f32; LANES],
+    (reach_i, reach_j): (f32, f32),
     g: &PairGeom,
     d_safe: f32,
     want_hit: bool,
 ) -> (f32, bool) {
     let (hl_i, hw_i, hl_j, hw_j) = (g.hl_i, g.hw_i, g.hl_j, g.hw_j);
     let mut pen = [0.0f32; LANES];
-    let mut d2 = [0.0f32; LANES];
+    let mut gate = [0.0f32; LANES];
     for l in 0..LANES {
         let dx = b.x[l] - a.x[l];
         let dy = b.y[l] - a.y[l];
@@ -845,11 +850,12 @@ fn chunk_terms(
         let ha = (d_safe - dab).max(0.0);
         let hb = (d_safe - dba).max(0.0);
         pen[l] = valid[l] * (a.v[l] * ha * ha + b.v[l] * hb * hb);
-        d2[l] = dx * dx + dy * dy;
+        // < 0 where both centres are within reach of the other box.
+        let (gi, gj) = (dab - reach_i, dba - reach_j);
+        gate[l] = if gi > gj { gi } else { gj };
     }
     let sum = hsum(&pen);
-    // Boxes can only overlap within the sum of their half diagonals.
-    if !want_hit || lt_mask(&d2, touch2) == 0 {
+    if !want_hit || lt_mask(&gate, open) == 0 {
         return (sum, false);
     }
     // The separating-axis test (the same closed-set formulas as
@@ -955,18 +961,18 @@ fn interaction_matrix_of<const KEPT: bool>(
             *x = if c * LANES + l < t { 1.0 } else { 0.0 };
         }
     }
-    // Per chunk: the squared centre distance below which boxes may touch
-    // (the sum of the half diagonals, inflated against rounding) on real
-    // steps, and −1 (never passed) on padding.
-    let touch = g.touch * 1.0001 + 1e-3;
-    let mut touch2 = [[-1.0f32; LANES]; rp_proto::MAX_WAYPOINTS.div_ceil(LANES)];
-    for (t2, v) in touch2.iter_mut().zip(&valid).take(nc) {
-        for (x, &vl) in t2.iter_mut().zip(v) {
+    // Per chunk: 0 on real steps, −∞ (never passed) on padding; and the
+    // half diagonals, inflated against rounding (see `chunk_terms`).
+    let mut open = [[f32::NEG_INFINITY; LANES]; rp_proto::MAX_WAYPOINTS.div_ceil(LANES)];
+    for (o, v) in open.iter_mut().zip(&valid).take(nc) {
+        for (x, &vl) in o.iter_mut().zip(v) {
             if vl > 0.0 {
-                *x = touch * touch;
+                *x = 0.0;
             }
         }
     }
+    let half_diag = |hl: f32, hw: f32| (hl * hl + hw * hw).sqrt() * 1.0001 + 1e-3;
+    let reaches = (half_diag(g.hl_i, g.hw_i), half_diag(g.hl_j, g.hw_j));
     let reach = g.reach;
     // Candidate tests run over whole blocks of eight b: the padding past K
     // never passes (its chords start at infinity, see [`NodeBounds`]).
@@ -1054,7 +1060,7 @@ fn interaction_matrix_of<const KEPT: bool>(
                 // Collision is an indicator over time: counted at the first
                 // chunk with an overlap only.
                 let want_hit = hits[b] == 0;
-                let (pen, hit) = chunk_terms(la, lb, &valid[c], &touch2[c], g, d_safe, want_hit);
+                let (pen, hit) = chunk_terms(la, lb, &valid[c], &open[c], reaches, g, d_safe, want_hit);
                 hits[b] |= hit as u8;
                 // Branch-free: adding 0.0 leaves a non-negative entry as
                 // it is, so this is the sum of before.
