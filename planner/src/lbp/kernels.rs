@@ -52,13 +52,15 @@ impl MsgScratch {
 }
 
 /// Where the current messages are read from: messages `own_lo..own_hi`
-/// from `own` (a block updated in place), all others from `rest`.
+/// from `own` (a block updated in place), all others from `rest`, which
+/// holds messages from `rest_lo` on.
 #[derive(Clone, Copy)]
 pub struct MsgView<'a> {
     pub(super) own: &'a [f32],
     pub(super) own_lo: usize,
     pub(super) own_hi: usize,
     pub(super) rest: &'a [f32],
+    pub(super) rest_lo: usize,
     pub(super) k: usize,
 }
 
@@ -70,6 +72,7 @@ impl<'a> MsgView<'a> {
             own_lo: 0,
             own_hi: logm.len() / k.max(1),
             rest: logm,
+            rest_lo: 0,
             k,
         }
     }
@@ -82,7 +85,8 @@ impl<'a> MsgView<'a> {
             let o = (d - self.own_lo) * k;
             &self.own[o..o + k]
         } else {
-            &self.rest[d * k..(d + 1) * k]
+            let o = (d - self.rest_lo) * k;
+            &self.rest[o..o + k]
         }
     }
 }

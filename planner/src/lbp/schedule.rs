@@ -134,8 +134,8 @@ pub(super) fn note_change(slot: &mut (f32, u32, f32), r: f32, from: usize) {
 }
 
 /// Messages of block `lo..hi` updated in place in id order, each from the
-/// newest messages of its own block and the iteration-start `snap` of the
-/// others; a message whose own last residual and accumulated input change
+/// newest messages of its own block and the iteration-start values of the
+/// others, `snap` (holding messages from `snap_lo` on); a message whose own last residual and accumulated input change
 /// are both below `still` is left as it is. Returns the block's max
 /// residual over the messages computed.
 #[allow(clippy::too_many_arguments)]
@@ -144,7 +144,7 @@ pub(super) fn sweep_block(
     region: &mut [f32],
     lo: usize,
     hi: usize,
-    snap: &[f32],
+    (snap, snap_lo): (&[f32], usize),
     alpha: f32,
     still: f32,
     res: &mut [f32],
@@ -180,6 +180,7 @@ pub(super) fn sweep_block(
             own_lo: lo,
             own_hi: hi,
             rest: snap,
+            rest_lo: snap_lo,
             k,
         };
         let (r0, r1) = match (n0, n1) {
@@ -240,9 +241,17 @@ pub fn sweep_iteration(
     let k = pb.k;
     let n_msgs = 2 * pb.graph.edges.len();
     let (logm, snap) = (&mut logm[..n_msgs * k], &mut snap[..n_msgs * k]);
-    snap.copy_from_slice(logm);
-    let snap = &*snap;
     let mid = n_msgs.div_ceil(SWEEP_BLOCKS);
+    let parallel = pool.is_some() && scratch.len() >= 2 && n_msgs >= 8;
+    // In parallel both blocks read the other's start values from a copy;
+    // one after the other, the first block reads the second's in place
+    // (they change only after it) and only the first block is copied.
+    if parallel {
+        snap.copy_from_slice(logm);
+    } else {
+        snap[..mid * k].copy_from_slice(&logm[..mid * k]);
+    }
+    let snap = &*snap;
     let (r0, r1) = logm.split_at_mut(mid * k);
     let (res0, res1) = lazy.res[..n_msgs].split_at_mut(mid);
     let (acc0, acc1) = lazy.acc[..n_msgs].split_at_mut(mid);
@@ -251,21 +260,25 @@ pub fn sweep_iteration(
     for n in [&mut *n0, &mut *n1] {
         n.fill((0.0, u32::MAX, 0.0));
     }
+    let whole = (snap, 0);
     let (a, b) = match (pool, scratch) {
-        (Some(pool), [s0, s1, ..]) if n_msgs >= 8 => pool.join(
-            || sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
+        (Some(pool), [s0, s1, ..]) if parallel => pool.join(
+            || sweep_block(pb, r0, 0, mid, whole, alpha, still, res0, acc0, prev, n0, s0),
             || {
                 sweep_block(
-                    pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s1,
+                    pb, r1, mid, n_msgs, whole, alpha, still, res1, acc1, prev, n1, s1,
                 )
             },
         ),
-        (_, [s0, ..]) => (
-            sweep_block(pb, r0, 0, mid, snap, alpha, still, res0, acc0, prev, n0, s0),
-            sweep_block(
-                pb, r1, mid, n_msgs, snap, alpha, still, res1, acc1, prev, n1, s0,
-            ),
-        ),
+        (_, [s0, ..]) => {
+            let a = sweep_block(
+                pb, r0, 0, mid, (&*r1, mid), alpha, still, res0, acc0, prev, n0, s0,
+            );
+            let b = sweep_block(
+                pb, r1, mid, n_msgs, whole, alpha, still, res1, acc1, prev, n1, s0,
+            );
+            (a, b)
+        }
         (_, []) => (0.0, 0.0),
     };
     // This sweep's node changes become the next sweep's inputs.
