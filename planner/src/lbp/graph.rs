@@ -221,14 +221,29 @@ impl SparseFactors {
             if *sp {
                 let base = e * cap;
                 let mut n = 0;
-                for a in 0..k {
+                let mut push = |n: &mut usize, b: usize, x: f32| {
+                    col[*n] = b as u16;
+                    let v = fast_exp(-x);
+                    val[*n] = if v < PSI_FLOOR { 0.0 } else { v };
+                    *n += 1;
+                };
+                for (a, row) in en.chunks_exact(k).enumerate() {
                     rp[a] = (base + n) as u32;
-                    for (b, &x) in en[a * k..(a + 1) * k].iter().enumerate() {
+                    // The positive entries in increasing b, found eight at a
+                    // time from a comparison mask.
+                    let blocks = row.chunks_exact(8);
+                    let rest = blocks.remainder();
+                    for (blk, c) in blocks.enumerate() {
+                        let mut m = crate::math::lt_mask(&[0.0; 8], c.try_into().unwrap());
+                        while m != 0 {
+                            let b = blk * 8 + m.trailing_zeros() as usize;
+                            push(&mut n, b, row[b]);
+                            m &= m - 1;
+                        }
+                    }
+                    for (i, &x) in rest.iter().enumerate() {
                         if x > 0.0 {
-                            col[n] = b as u16;
-                            let v = fast_exp(-x);
-                            val[n] = if v < PSI_FLOOR { 0.0 } else { v };
-                            n += 1;
+                            push(&mut n, k - rest.len() + i, x);
                         }
                     }
                 }
