@@ -1060,7 +1060,8 @@ fn interaction_matrix_of<const KEPT: bool>(
                 // Collision is an indicator over time: counted at the first
                 // chunk with an overlap only.
                 let want_hit = hits[b] == 0;
-                let (pen, hit) = chunk_terms(la, lb, &valid[c], &open[c], reaches, g, d_safe, want_hit);
+                let (pen, hit) =
+                    chunk_terms(la, lb, &valid[c], &open[c], reaches, g, d_safe, want_hit);
                 hits[b] |= hit as u8;
                 // Branch-free: adding 0.0 leaves a non-negative entry as
                 // it is, so this is the sum of before.

@@ -263,7 +263,11 @@ pub fn sweep_iteration(
     let whole = (snap, 0);
     let (a, b) = match (pool, scratch) {
         (Some(pool), [s0, s1, ..]) if parallel => pool.join(
-            || sweep_block(pb, r0, 0, mid, whole, alpha, still, res0, acc0, prev, n0, s0),
+            || {
+                sweep_block(
+                    pb, r0, 0, mid, whole, alpha, still, res0, acc0, prev, n0, s0,
+                )
+            },
             || {
                 sweep_block(
                     pb, r1, mid, n_msgs, whole, alpha, still, res1, acc1, prev, n1, s1,
@@ -272,7 +276,18 @@ pub fn sweep_iteration(
         ),
         (_, [s0, ..]) => {
             let a = sweep_block(
-                pb, r0, 0, mid, (&*r1, mid), alpha, still, res0, acc0, prev, n0, s0,
+                pb,
+                r0,
+                0,
+                mid,
+                (&*r1, mid),
+                alpha,
+                still,
+                res0,
+                acc0,
+                prev,
+                n0,
+                s0,
             );
             let b = sweep_block(
                 pb, r1, mid, n_msgs, whole, alpha, still, res1, acc1, prev, n1, s0,
