@@ -695,10 +695,14 @@ impl Engine {
         }
         ws.factors
             .build(&ws.energy, n_edges, k, &mut ws.psi, self.pool.as_ref());
-        ws.logm.clear();
-        ws.logm.resize(n_msgs * k, 0.0);
-        ws.logm_next.clear();
-        ws.logm_next.resize(n_msgs * k, 0.0);
+        // Grow only: the messages are initialised below, and the second
+        // buffer is written before it is read (the sweep's start values,
+        // flooding's next messages).
+        for v in [&mut ws.logm, &mut ws.logm_next] {
+            if v.len() < n_msgs * k {
+                v.resize(n_msgs * k, 0.0);
+            }
+        }
         lbp::init_messages(k, n_msgs, &mut ws.logm);
         ws.lazy.reset(ws.nodes, n_msgs);
         let pb = LbpProblem {
@@ -770,10 +774,14 @@ impl Engine {
         // chunks (identical results for any thread count).
         let kk = k * k;
         let n_ego = ws.n_ego_edges;
-        ws.cond.clear();
-        ws.cond.resize(n_ego * kk, 0.0);
-        ws.cavity.clear();
-        ws.cavity.resize(n_ego * k, 0.0);
+        // Grow only: `conditional` writes every entry of its edge's slots.
+        if ws.cond.len() < n_ego * kk {
+            ws.cond.resize(n_ego * kk, 0.0);
+        }
+        if ws.cavity.len() < n_ego * k {
+            ws.cavity.resize(n_ego * k, 0.0);
+        }
+        let (cond, cavity) = (&mut ws.cond[..n_ego * kk], &mut ws.cavity[..n_ego * k]);
         let logm = &ws.logm;
         let energy = &ws.energy[..n_ego * kk];
         let per = n_ego.div_ceil(ws.cond_lq.len() / MAX_SAMPLES).max(1);
@@ -787,17 +795,15 @@ impl Engine {
         };
         match self.pool.as_ref() {
             Some(pool) if n_ego > 1 => pool.install(|| {
-                ws.cond
-                    .par_chunks_mut(per * kk)
-                    .zip(ws.cavity.par_chunks_mut(per * k))
+                cond.par_chunks_mut(per * kk)
+                    .zip(cavity.par_chunks_mut(per * k))
                     .zip(ws.cond_lq.par_chunks_mut(MAX_SAMPLES))
                     .enumerate()
                     .for_each(chunk)
             }),
-            _ => ws
-                .cond
+            _ => cond
                 .chunks_mut(per * kk)
-                .zip(ws.cavity.chunks_mut(per * k))
+                .zip(cavity.chunks_mut(per * k))
                 .zip(ws.cond_lq.chunks_mut(MAX_SAMPLES))
                 .enumerate()
                 .for_each(chunk),

@@ -72,7 +72,9 @@ pub fn max_of(v: &[f32]) -> f32 {
     acc.iter().fold(m, |m, &x| m.max(x))
 }
 
-/// log Σ exp(v), stable.
+/// log Σ exp(v), stable (the definition that the LBP's blockwise
+/// `log_sum_exp_padded` is tested against).
+#[cfg(test)]
 pub fn log_sum_exp(v: &[f32]) -> f32 {
     let m = max_of(v);
     if !m.is_finite() {

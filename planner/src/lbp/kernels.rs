@@ -5,13 +5,17 @@
 use super::*;
 use crate::math::{fast_exp, fast_ln, max_of};
 
-/// Scratch of one direction of a message computation (len K each): the
-/// source weights, their live list and the raw message.
+/// Scratch of one direction of a message computation: the source weights,
+/// their live list and the raw message (len K), and K rounded up to whole
+/// blocks of eight for the element-wise passes (`lw`, `w`, `m`, `old`, `o`:
+/// the padding lanes are computed and never read).
 #[derive(Debug, Clone, Default)]
 pub(super) struct DirScratch {
     pub(super) lw: Vec<f32>,
     pub(super) w: Vec<f32>,
     pub(super) m: Vec<f32>,
+    pub(super) old: Vec<f32>,
+    pub(super) o: Vec<f32>,
     pub(super) m64: Vec<f64>,
     /// The samples with weight above [`W_SKIP`], increasing: `live[..n_live]`.
     pub(super) live: Vec<u16>,
@@ -20,10 +24,13 @@ pub(super) struct DirScratch {
 
 impl DirScratch {
     fn new(k: usize) -> DirScratch {
+        let kp = k.next_multiple_of(8);
         DirScratch {
-            lw: vec![0.0; k],
-            w: vec![0.0; k],
-            m: vec![0.0; k],
+            lw: vec![0.0; kp],
+            w: vec![0.0; kp],
+            m: vec![0.0; kp],
+            old: vec![0.0; kp],
+            o: vec![0.0; kp],
             m64: vec![0.0; k],
             live: vec![0; k],
             n_live: 0,
@@ -117,8 +124,11 @@ pub(super) fn source_weights(
         }
     }
     let mx = max_of(lw);
-    let w = &mut ds.w[..k];
-    for (wv, &l) in w.iter_mut().zip(lw.iter()) {
+    // Whole blocks of eight: the padding gets weight e^−∞ → 0.
+    let kp = k.next_multiple_of(8);
+    ds.lw[k..kp].fill(f32::NEG_INFINITY);
+    let w = &mut ds.w[..kp];
+    for (wv, &l) in w.iter_mut().zip(ds.lw[..kp].iter()) {
         // Weights below W_SKIP are dropped everywhere (and would make
         // subnormal products in the dense kernels).
         let v = fast_exp(l - mx);
@@ -127,6 +137,7 @@ pub(super) fn source_weights(
     // Weights below W_SKIP (relative to the largest, which is 1) change the
     // message by less than K·W_SKIP relative: skip them.
     // Compacted eight at a time from a comparison mask.
+    let w = &ds.w[..k];
     let live = &mut ds.live[..k];
     let mut n = 0;
     let chunks = w.chunks_exact(8);
@@ -316,6 +327,7 @@ pub(super) fn finish_message(
     out: &mut [f32],
 ) -> f32 {
     let k = out.len();
+    let kp = k.next_multiple_of(8);
     let m = &mut ds.m[..k];
     let mut s: f32 = m.iter().sum();
     if !(s > 0.0 && s.is_finite()) {
@@ -324,29 +336,62 @@ pub(super) fn finish_message(
         s = k as f32;
     }
     let inv = 1.0 / s;
-    let old = logm.get(d);
+    // Element-wise passes over whole blocks of eight (padding: 0, finite
+    // throughout, never read back), so none has a scalar remainder.
+    ds.m[k..kp].fill(0.0);
+    ds.old[..k].copy_from_slice(logm.get(d));
+    ds.old[k..kp].fill(0.0);
+    let (m, old) = (&mut ds.m[..kp], &ds.old[..kp]);
     // Separate branch-free loops so each vectorises: normalise, residual
     // against the old message, log, damping.
-    let lw = &mut ds.lw[..k];
+    let lw = &mut ds.lw[..kp];
     for ((mv, &ol), r) in m.iter_mut().zip(old).zip(lw.iter_mut()) {
         *mv *= inv;
         *r = (*mv - fast_exp(ol)).abs();
     }
-    let residual = max_of(lw);
-    for (o, &p) in out.iter_mut().zip(m.iter()) {
+    let residual = max_of(&lw[..k]);
+    let o = &mut ds.o[..kp];
+    for (o, &p) in o.iter_mut().zip(m.iter()) {
         *o = fast_ln(p.max(MSG_FLOOR));
     }
     if alpha > 0.0 {
-        for (o, &ol) in out.iter_mut().zip(old) {
+        for (o, &ol) in o.iter_mut().zip(old) {
             *o = (1.0 - alpha) * *o + alpha * ol;
         }
         // Renormalise the geometric mixture.
-        let lse = crate::math::log_sum_exp(out);
-        for o in out.iter_mut() {
-            *o -= lse;
+        let lse = log_sum_exp_padded(o, k);
+        for (dst, &x) in out.iter_mut().zip(o.iter()) {
+            *dst = x - lse;
         }
+    } else {
+        out.copy_from_slice(&o[..k]);
     }
     residual
+}
+
+/// `log_sum_exp(&v[..k])` (stable log Σ exp, `crate::math`) bit for bit, with the exponentials
+/// of the last partial block computed as one block of eight (`v` holds `k`
+/// rounded up to a multiple of eight; the padding must be finite).
+pub(super) fn log_sum_exp_padded(v: &[f32], k: usize) -> f32 {
+    let m = max_of(&v[..k]);
+    if !m.is_finite() {
+        return m;
+    }
+    let full = k - k % 8;
+    let mut acc = [0.0f32; 8];
+    for c in v[..full].chunks_exact(8) {
+        for l in 0..8 {
+            acc[l] += fast_exp(c[l] - m);
+        }
+    }
+    let mut tail = [0.0f32; 8];
+    if full < k {
+        for (t, &x) in tail.iter_mut().zip(&v[full..full + 8]) {
+            *t = fast_exp(x - m);
+        }
+    }
+    let s = tail[..k - full].iter().sum::<f32>() + acc.iter().sum::<f32>();
+    m + fast_ln(s)
 }
 
 /// Computes directed message `d` from the current messages `logm` into
@@ -512,5 +557,28 @@ mod tests {
                 assert_eq!(x.to_bits(), y.to_bits(), "n = {n}");
             }
         }
+    }
+
+    /// The blockwise log Σ exp against the definition over the first k
+    /// entries, bit for bit, whatever the (finite) padding holds.
+    #[test]
+    fn log_sum_exp_padded_is_log_sum_exp_bit_for_bit() {
+        let mut state = 0x0fed_cba9_8765_4321u64;
+        let mut next = || {
+            state = crate::math::splitmix64(state);
+            ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 60.0
+        };
+        for k in [1usize, 3, 8, 9, 50, 100, 127, 128] {
+            let kp = k.next_multiple_of(8);
+            let v: Vec<f32> = (0..kp).map(|_| next()).collect();
+            let want = crate::math::log_sum_exp(&v[..k]);
+            assert_eq!(
+                log_sum_exp_padded(&v, k).to_bits(),
+                want.to_bits(),
+                "k = {k}"
+            );
+        }
+        let ninf = [f32::NEG_INFINITY; 8];
+        assert_eq!(log_sum_exp_padded(&ninf, 5), f32::NEG_INFINITY);
     }
 }
