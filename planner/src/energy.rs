@@ -888,7 +888,8 @@ fn chunk_terms(
 /// [`LANES`] steps, a sample a is skipped when its chord cannot reach j's
 /// chunk AABB, and a pair (a, b) when the closest approach of their chords
 /// (less both deviations) stays beyond `reach`; the rest is evaluated at
-/// every step, eight steps at a time.
+/// every step, eight steps at a time. K ≤ [`rp_proto::MAX_SAMPLES`] and
+/// T ≤ [`rp_proto::MAX_WAYPOINTS`] (what the wire accepts).
 #[allow(clippy::too_many_arguments)]
 pub fn interaction_matrix(
     ni: &NodeSamples<'_>,
