@@ -225,6 +225,9 @@ struct Workspace {
     /// Per ego edge, per ego candidate: whether the actor reacts to it
     /// (rear blindness; all true when off).
     reacts: Vec<bool>,
+    /// Per ego edge, per actor sample: the speed-up doubt δ(b)
+    /// (`objective::speedup_doubt`); empty when it is off.
+    doubted: Vec<f32>,
     /// Per ego edge: the actor's cavity distribution (as if it ignored the
     /// ego), len K each.
     cavity: Vec<f32>,
@@ -277,6 +280,7 @@ impl Workspace {
             tmp: vec![0.0; k],
             pred: Vec::with_capacity(MAX_NODES * k),
             reacts: Vec::with_capacity(MAX_ACTORS * k),
+            doubted: Vec::with_capacity(MAX_ACTORS * k),
             cavity: Vec::with_capacity(MAX_ACTORS * k),
             keep: Vec::with_capacity(MAX_NODES * k),
             prune_order: Vec::with_capacity(k),
@@ -426,6 +430,7 @@ impl Engine {
             cond: &ws.cond,
             reacts: &ws.reacts,
             cavity: &ws.cavity,
+            doubted: &ws.doubted,
             n_ego_edges: ws.n_ego_edges,
             terms: &ws.terms,
             map: &ws.map,
@@ -838,6 +843,15 @@ impl Engine {
                 objective::reacts_to_ego(&ego, &actor, reach, &mut ws.reacts[e * k..(e + 1) * k]);
             }
         }
+        ws.doubted.clear();
+        if p.yield_speedup_mps > 0.0 && p.mode == mode::REACTIVE {
+            for e in 0..ws.n_ego_edges {
+                let j = ws.graph.edges[e].j;
+                let actor = ws.samples.node(j);
+                let cav = &ws.cavity[e * k..(e + 1) * k];
+                objective::speedup_doubt(&actor, cav, p.yield_speedup_mps, &mut ws.doubted);
+            }
+        }
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
@@ -865,6 +879,12 @@ impl Engine {
                         )
                     }),
                     p.yield_doubt,
+                    (!ws.doubted.is_empty()).then(|| {
+                        (
+                            &ws.doubted[e * k..(e + 1) * k],
+                            &ws.cavity[e * k..(e + 1) * k],
+                        )
+                    }),
                     p.lambda_b,
                     p.lambda_c,
                 ),

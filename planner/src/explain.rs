@@ -41,6 +41,10 @@ pub struct ExplainParams {
     /// Rear blindness of the reactive objective (false = the paper's).
     #[serde(default)]
     pub rear_blind: bool,
+    /// Speed-up slack s of the reactive objective's speed-up doubt, m/s
+    /// (0 = off, the paper's).
+    #[serde(default)]
+    pub yield_speedup_mps: f32,
     /// Samples per node K.
     #[serde(rename = "K")]
     pub num_samples: u16,
@@ -154,10 +158,15 @@ pub struct ExplainConditional {
     /// to it (else the objective uses `cavity` for that row).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reacts: Option<Vec<bool>>,
-    /// With `rear_blind` only: the actor's cavity distribution [K] (as if
-    /// it ignored the ego).
+    /// With `rear_blind` or the speed-up doubt only: the actor's cavity
+    /// distribution [K] (as if it ignored the ego).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cavity: Option<Vec<f32>>,
+    /// With the speed-up doubt only: per actor sample b, the share δ(b)
+    /// of p(b | a) the objective moves to `cavity` (recomputable from the
+    /// samples' speeds and `cavity`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub doubted: Option<Vec<f32>>,
 }
 
 /// Objective terms of one ego candidate.
@@ -230,6 +239,7 @@ pub(crate) struct View<'a> {
     pub cond: &'a [f32],
     pub reacts: &'a [bool],
     pub cavity: &'a [f32],
+    pub doubted: &'a [f32],
     pub n_ego_edges: usize,
     pub terms: &'a ObjectiveTerms,
     pub map: &'a crate::map::MapContext,
@@ -296,10 +306,9 @@ pub(crate) fn build_from(
                 .params
                 .rear_blind
                 .then(|| v.reacts[e * k..(e + 1) * k].to_vec()),
-            cavity: v
-                .params
-                .rear_blind
+            cavity: (v.params.rear_blind || !v.doubted.is_empty())
                 .then(|| v.cavity[e * k..(e + 1) * k].to_vec()),
+            doubted: (!v.doubted.is_empty()).then(|| v.doubted[e * k..(e + 1) * k].to_vec()),
         })
         .collect();
     let tr = v.terms;
@@ -357,6 +366,7 @@ pub(crate) fn build_from(
             w_goal: p.w_goal,
             yield_doubt: p.yield_doubt,
             rear_blind: p.rear_blind,
+            yield_speedup_mps: p.yield_speedup_mps,
             num_samples: p.num_samples,
             horizon: p.horizon,
             dt: p.dt,

@@ -48,6 +48,11 @@ impl ObjectiveTerms {
     /// row a), `energy` is E_0i (row a), `unary_i` is U_i. With yield
     /// doubt `doubt` = ε > 0 the interaction is expected under
     /// `(1 − ε)·p(b|a) + ε·belief_i(b)` (see `ModelParams::yield_doubt`).
+    /// With `speedup = (δ, cavity)` (see [`speedup_doubt`]), the share
+    /// δ(b) of p(b|a) on each response b is moved to the actor's cavity
+    /// distribution before that mixing: the interaction is expected under
+    /// `(1 − ε)·[p(b|a)(1 − δ(b)) + m_a·cavity(b)] + ε·belief_i(b)` with
+    /// `m_a = Σ_b p(b|a) δ(b)`.
     /// With rear blindness, `blind = (reacts, cavity)`: where `reacts[a]`
     /// is false (see [`reacts_to_ego`]) both terms are expected under the
     /// actor's cavity distribution instead (its distribution as if it
@@ -61,6 +66,7 @@ impl ObjectiveTerms {
         belief_i: &[f32],
         blind: Option<(&[bool], &[f32])>,
         doubt: f32,
+        speedup: Option<(&[f32], &[f32])>,
         lambda_b: f32,
         lambda_c: f32,
     ) {
@@ -84,6 +90,17 @@ impl ObjectiveTerms {
             for b in 0..k {
                 ie += p[b] * e[b];
                 iu += p[b] * unary_i[b];
+            }
+            if let Some((delta, cav)) = speedup {
+                let mut moved = 0.0;
+                let mut mass = 0.0;
+                let mut ce = 0.0;
+                for b in 0..k {
+                    moved += p[b] * delta[b] * e[b];
+                    mass += p[b] * delta[b];
+                    ce += cav[b] * e[b];
+                }
+                ie += mass * ce - moved;
             }
             if doubt > 0.0 {
                 let ne: f32 = belief_i.iter().zip(e).map(|(q, x)| q * x).sum();
@@ -155,6 +172,28 @@ impl ObjectiveTerms {
             }
         }
         best
+    }
+}
+
+/// Speed-up doubt of one actor: appends, per sample b, the share δ(b) =
+/// clamp((v̄_b − v̄_cav) / s, 0, 1) of a response that the reactive
+/// objective takes as the actor not reacting, where v̄_b is the sample's
+/// mean speed over the horizon, v̄_cav the mean speed expected under the
+/// actor's cavity distribution `cavity` (as if it ignored the ego) and s
+/// = `slack` > 0, m/s. Drivers respond to another car by slowing down,
+/// not by speeding up: the pairwise energy is symmetric, so without this
+/// the conditional lets an ego that closes in on an actor push it forward.
+pub fn speedup_doubt(
+    actor: &crate::sampler::NodeSamples<'_>,
+    cavity: &[f32],
+    slack: f32,
+    out: &mut Vec<f32>,
+) {
+    let (k, t) = (actor.k, actor.t);
+    let mean_v = |b: usize| (0..t).map(|s| actor.v[s * k + b]).sum::<f32>() / t.max(1) as f32;
+    let v_cav: f32 = (0..k).map(|b| cavity[b] * mean_v(b)).sum();
+    for b in 0..k {
+        out.push(((mean_v(b) - v_cav) / slack).clamp(0.0, 1.0));
     }
 }
 
@@ -277,7 +316,9 @@ mod tests {
         let run = |doubt: f32| {
             let mut t = ObjectiveTerms::with_capacity(k);
             t.reset(&zero, &zero, 0.0);
-            t.add_reactive(&cond, &energy, &unary_i, &belief, None, doubt, 2.0, 1.0);
+            t.add_reactive(
+                &cond, &energy, &unary_i, &belief, None, doubt, None, 2.0, 1.0,
+            );
             t
         };
         let mut nr = ObjectiveTerms::with_capacity(k);
@@ -295,6 +336,58 @@ mod tests {
         }
     }
 
+    /// Speed-up doubt moves the share δ(b) of each row's conditional mass
+    /// to the cavity before the yield-doubt mixing; the actor term keeps
+    /// the conditional.
+    #[test]
+    fn speedup_doubt_moves_mass_to_the_cavity() {
+        let k = 3;
+        let (cond, energy, unary_i, belief) = fixture();
+        let delta = [0.0, 0.5, 1.0];
+        let cavity = [0.6, 0.3, 0.1];
+        let zero = [0.0; 3];
+        for doubt in [0.0, 0.2] {
+            let mut t = ObjectiveTerms::with_capacity(k);
+            t.reset(&zero, &zero, 0.0);
+            let sp = Some((&delta[..], &cavity[..]));
+            t.add_reactive(&cond, &energy, &unary_i, &belief, None, doubt, sp, 2.0, 1.0);
+            for a in 0..k {
+                let p = &cond[a * k..(a + 1) * k];
+                let m: f32 = (0..k).map(|b| p[b] * delta[b]).sum();
+                let q: Vec<f32> = (0..k)
+                    .map(|b| {
+                        (1.0 - doubt) * (p[b] * (1.0 - delta[b]) + m * cavity[b])
+                            + doubt * belief[b]
+                    })
+                    .collect();
+                assert!((q.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+                let ie: f32 = (0..k).map(|b| q[b] * energy[a * k + b]).sum();
+                let iu: f32 = (0..k).map(|b| p[b] * unary_i[b]).sum();
+                assert!((t.interaction[a] - 2.0 * ie).abs() < 1e-4, "a = {a}");
+                assert!((t.actor[a] - iu).abs() < 1e-5, "a = {a}");
+            }
+        }
+    }
+
+    /// δ(b) rises from 0 at the cavity's mean speed to 1 at `slack` above
+    /// it; slower responses (yields) are not doubted.
+    #[test]
+    fn speedup_doubt_of_faster_responses() {
+        let t = 30;
+        let actor = straight(&[0.0; 4], &[0.0; 4], &[8.0, 10.0, 11.0, 14.0], t);
+        let cavity = [0.0, 1.0, 0.0, 0.0];
+        let mut out = Vec::new();
+        speedup_doubt(&view(&actor, 4, t), &cavity, 2.0, &mut out);
+        let want = [0.0, 0.0, 0.5, 1.0];
+        for (d, w) in out.iter().zip(want) {
+            assert!((d - w).abs() < 1e-5, "{out:?}");
+        }
+        // The cavity's expectation, not its mode: half on 8, half on 10.
+        out.clear();
+        speedup_doubt(&view(&actor, 4, t), &[0.5, 0.5, 0.0, 0.0], 2.0, &mut out);
+        assert!((out[1] - 0.5).abs() < 1e-5 && out[0] == 0.0, "{out:?}");
+    }
+
     /// Rear blindness: a candidate the actor does not react to gets both
     /// terms under the cavity distribution; the others keep the
     /// conditional.
@@ -308,7 +401,9 @@ mod tests {
         let mut t = ObjectiveTerms::with_capacity(k);
         t.reset(&zero, &zero, 0.0);
         let blind = Some((&reacts[..], &cavity[..]));
-        t.add_reactive(&cond, &energy, &unary_i, &belief, blind, 0.0, 2.0, 1.0);
+        t.add_reactive(
+            &cond, &energy, &unary_i, &belief, blind, 0.0, None, 2.0, 1.0,
+        );
         for a in 0..k {
             let q = if reacts[a] {
                 &cond[a * k..(a + 1) * k]

@@ -29,6 +29,18 @@ pub struct ModelParams {
     /// that the ego closes in on to make way; ε prices the doubt. 0.1 was
     /// chosen in closed loop on the simulator's `val` splits (docs/driving.md).
     pub yield_doubt: f32,
+    /// Speed-up doubt of the reactive objective: slack s, m/s; default 8
+    /// (0 = off, the paper's objective; 8 chosen in closed loop,
+    /// docs/driving.md). Drivers respond to another car by
+    /// slowing down, not by speeding up, but the pairwise energy is
+    /// symmetric, so the conditional p(y_i | y_0) lets an ego that closes
+    /// in on an actor push it forward. With s > 0 the share δ(b) =
+    /// clamp((v̄_b − v̄_cav) / s, 0, 1) of the conditional mass on each
+    /// response b (v̄_b its mean speed, v̄_cav the mean speed under the
+    /// actor's cavity distribution, as if it ignored the ego) is expected
+    /// under the cavity instead (see
+    /// [`crate::objective::ObjectiveTerms::add_reactive`]).
+    pub yield_speedup_mps: f32,
     /// Rear blindness of the reactive objective; default false (the
     /// paper's). When set, an actor is taken not to react to an ego
     /// candidate that passes behind it (see
@@ -100,6 +112,7 @@ impl Default for ModelParams {
             lambda_d: 0.0,
             w_goal: 3.0,
             yield_doubt: 0.1,
+            yield_speedup_mps: 8.0,
             rear_blind: false,
             gamma: 100.0,
             w_s: 0.1,
@@ -205,6 +218,7 @@ impl ModelParams {
             ("a_lat_max", self.a_lat_max),
             ("speed_tolerance", self.speed_tolerance),
             ("consistency_cap_m", self.consistency_cap_m),
+            ("yield_speedup_mps", self.yield_speedup_mps),
         ];
         for (name, v) in finite_nonneg {
             if !v.is_finite() || v < 0.0 {

@@ -216,11 +216,13 @@ fn short_budget_degrades_to_a_lower_stage() {
     assert_eq!(out.num_waypoints, 30);
 }
 
-/// The paper's objective (yield doubt ε = 0) on its Fig. 1 situation.
+/// The paper's objective (yield doubt ε = 0, no speed-up doubt) on its
+/// Fig. 1 situation.
 #[test]
 fn reactive_merges_where_nonreactive_waits() {
     let mut config = EngineConfig::default();
     config.params.yield_doubt = 0.0;
+    config.params.yield_speedup_mps = 0.0;
     let mut e = Engine::new(config).unwrap();
     let s = example("lane_merge.json");
     let mut r = s.clone();

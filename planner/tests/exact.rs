@@ -198,16 +198,30 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 let cost = e.plan_energy.as_ref().unwrap_or(&e.energy);
                 // Rear blindness: rows the actor does not react to use its
                 // cavity distribution.
-                let (row, doubt) = match (&c.reacts, &c.cavity) {
-                    (Some(r), Some(cav)) if !r[a] => (cav, 0.0),
+                let blind = matches!(&c.reacts, Some(r) if !r[a]);
+                let (row, doubt) = match &c.cavity {
+                    Some(cav) if blind => (cav, 0.0),
                     _ => (&c.p[a], p.yield_doubt as f64),
                 };
+                // Speed-up doubt: the share δ(b) of p(b|a) moves to the
+                // cavity; δ from the samples' mean speeds against the
+                // cavity's expectation.
+                let delta = speedup_delta(ex, c, p.yield_speedup_mps as f64);
+                let mass: f64 = if blind {
+                    0.0
+                } else {
+                    (0..k).map(|b| row[b] as f64 * delta[b]).sum()
+                };
                 // Yield doubt: the interaction is expected under
-                // (1 − ε)·p(b|a) + ε·b_i(b), the actor term under p(b|a).
+                // (1 − ε)·r(b) + ε·b_i(b), r the row after the speed-up
+                // doubt; the actor term under p(b|a).
                 let belief = &ex.beliefs[c.i];
                 for b in 0..k {
                     let pb = row[b] as f64;
-                    let q = (1.0 - doubt) * pb + doubt * belief[b] as f64;
+                    let kept = if blind { pb } else { pb * (1.0 - delta[b]) };
+                    let cav = c.cavity.as_ref().map_or(0.0, |v| v[b] as f64);
+                    let r = kept + mass * cav;
+                    let q = (1.0 - doubt) * r + doubt * belief[b] as f64;
                     f += p.lambda_b as f64 * q * cost[a][b] as f64;
                     f += p.lambda_c as f64 * pb * ex.nodes[c.i].unary[b] as f64;
                 }
@@ -217,14 +231,50 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
         .collect()
 }
 
+/// δ(b) of the speed-up doubt from the dump (0 when it is off), checked
+/// against the dumped `doubted`.
+fn speedup_delta(
+    ex: &Explanation,
+    c: &rp_planner::explain::ExplainConditional,
+    slack: f64,
+) -> Vec<f64> {
+    let k = ex.params.num_samples as usize;
+    if slack <= 0.0 {
+        assert!(c.doubted.is_none());
+        return vec![0.0; k];
+    }
+    let samples = &ex.nodes[c.i].samples;
+    let mean_v: Vec<f64> = samples
+        .iter()
+        .map(|s| s.iter().map(|w| w[3] as f64).sum::<f64>() / s.len() as f64)
+        .collect();
+    let cav = c
+        .cavity
+        .as_ref()
+        .expect("cavity dumped with the speed-up doubt");
+    let v_cav: f64 = (0..k).map(|b| cav[b] as f64 * mean_v[b]).sum();
+    let delta: Vec<f64> = mean_v
+        .iter()
+        .map(|v| ((v - v_cav) / slack).clamp(0.0, 1.0))
+        .collect();
+    let dumped = c.doubted.as_ref().expect("doubted dumped");
+    for b in 0..k {
+        assert!((delta[b] - dumped[b] as f64).abs() < 1e-3, "δ({b})");
+    }
+    delta
+}
+
 #[test]
 fn reactive_cost_recomputed_from_dump() {
     for rear_blind in [false, true] {
         for yield_doubt in [0.0, 0.1, 0.5] {
-            let mut cfg = EngineConfig::default();
-            cfg.params.rear_blind = rear_blind;
-            cfg.params.yield_doubt = yield_doubt;
-            check_reactive_dump(cfg);
+            for speedup in [0.0, 1.0] {
+                let mut cfg = EngineConfig::default();
+                cfg.params.rear_blind = rear_blind;
+                cfg.params.yield_doubt = yield_doubt;
+                cfg.params.yield_speedup_mps = speedup;
+                check_reactive_dump(cfg);
+            }
         }
     }
 }
@@ -241,6 +291,16 @@ fn check_reactive_dump(cfg: EngineConfig) {
         assert_eq!(ex.params.mode, "reactive");
         assert_eq!(ex.params.rear_blind, cfg.params.rear_blind);
         assert_eq!(ex.params.yield_doubt, cfg.params.yield_doubt);
+        assert_eq!(ex.params.yield_speedup_mps, cfg.params.yield_speedup_mps);
+        if cfg.params.yield_speedup_mps > 0.0 {
+            // The doubt acts: some response of some actor is doubted.
+            assert!(ex.conditional.iter().any(|c| c
+                .doubted
+                .as_ref()
+                .unwrap()
+                .iter()
+                .any(|&d| d > 0.0)));
+        }
         if cfg.params.rear_blind && mixed {
             // Both kinds of row are exercised.
             let r: Vec<bool> = ex
@@ -268,9 +328,10 @@ fn check_reactive_dump(cfg: EngineConfig) {
 
 #[test]
 fn interpolated_limits() {
-    // The limits hold for the paper's reactive objective (no yield doubt).
+    // The limits hold for the paper's reactive objective (no yield or speed-up doubt).
     let mut config = EngineConfig::default();
     config.params.yield_doubt = 0.0;
+    config.params.yield_speedup_mps = 0.0;
     for base in [example("lane_merge.json"), small(star_scene(), 10)] {
         let mut e = Engine::new(config).unwrap();
         let k = e

@@ -1,7 +1,8 @@
 //! Prints an episode step by step (ego pose, plan end, nearby actors and
 //! their predicted reactions) to see why a planner did what it did:
 //! `cargo run --release -p rp-sim --example trace_episode -- TEMPLATE SEED VARIANT [GAMMA]`
-//! (`REAR_BLIND=1` and `YIELD_DOUBT=ε` set those model parameters;
+//! (`REAR_BLIND=1` and `YIELD_DOUBT=ε` set those model parameters,
+//! `PARAMS=FILE` model parameters from a JSON object as `eval --params`;
 //! `SET=map` takes the template from the map set).
 
 use rp_proto::{Plan, Scene};
@@ -41,6 +42,9 @@ fn main() {
                     .ok()
                     .map(|e| e.parse().unwrap()),
                 rear_blind: std::env::var("REAR_BLIND").is_ok(),
+                params: std::env::var("PARAMS")
+                    .ok()
+                    .map(|f| serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap()),
                 ..Tuning::default()
             },
         )
