@@ -46,8 +46,11 @@ pub struct UnaryFeatures {
     pub speed_hard: f32,
     /// Mean squared distance beyond the lane's own edge (centreline offset
     /// minus half the lane width plus half the box width, less
-    /// [`LANE_EDGE_SLACK_M`]), at the 3 probes, m²; 0 without a lane of the
-    /// sample's direction within reach.
+    /// [`LANE_EDGE_SLACK_M`]), at the 3 probes, m², the offset capped at
+    /// [`LANE_OFFSET_CAP_M`]; a probe charges 0 without a lane of the
+    /// sample's direction within reach, or when the nearest one is a lane
+    /// continued past its first or last point ([`beyond_lane_end`]: the
+    /// scene does not say where that lane runs there).
     pub out_of_lane: f32,
     /// Mean squared deviation from the previous plan over the steps it
     /// covers, each capped at `consistency_cap_m`², m².
@@ -95,6 +98,27 @@ pub const LIMIT_BRAKE: f32 = 2.5;
 /// How far past its lane's edge a box may reach before the out-of-lane
 /// term starts, m (ordinary weaving within the lane costs nothing).
 pub const LANE_EDGE_SLACK_M: f32 = 0.5;
+
+/// When `p` lies before the first point of `sg`'s lane or past its last
+/// one (projected on `sg`: a lane window's clipped end, or a lane that
+/// stops), the squared distance from `p` to the segment's line, that is to
+/// the lane continued straight; `None` otherwise. Where that continuation
+/// is the nearest lane of the sample's way, the scene does not say where
+/// the lane runs, and the out-of-lane term charges nothing.
+pub fn beyond_lane_end(p: Vec2, sg: &LaneSeg) -> Option<f32> {
+    if !(sg.first || sg.last) {
+        return None;
+    }
+    let d = sg.b - sg.a;
+    let l2 = d.length_squared();
+    let r = p - sg.a;
+    let u = r.dot(d);
+    if l2 <= 0.0 || !((sg.first && u < 0.0) || (sg.last && u > l2)) {
+        return None;
+    }
+    let cross = d.perp_dot(r);
+    Some(cross * cross / l2)
+}
 
 /// The steps at which the lane offset is probed (a third, two thirds and
 /// the end of the horizon).
@@ -234,6 +258,10 @@ pub fn unary_features(
             // oncoming lane (or swerving onto it) is not "on a lane".
             let (mut same, mut any) = (f32::INFINITY, f32::INFINITY);
             let mut same_seg = LaneSeg::default();
+            // The out-of-lane distance: as `same`, but past a lane's first
+            // or last point the distance to its (straight) continuation,
+            // and then unknown.
+            let (mut ool, mut ool_hw, mut ool_known) = (f32::INFINITY, 0.0f32, false);
             let c2 = LANE_DIRECTION_COS * LANE_DIRECTION_COS;
             for sg in segs {
                 let d2 = point_segment_distance_sq(p, sg.a, sg.b);
@@ -241,9 +269,18 @@ pub fn unary_features(
                 // cos(angle) ≥ LANE_DIRECTION_COS without a square root.
                 let seg = sg.b - sg.a;
                 let dot = seg.dot(f_dir);
-                if dot >= 0.0 && dot * dot >= c2 * seg.length_squared() && d2 < same {
-                    same = d2;
-                    same_seg = *sg;
+                if dot >= 0.0 && dot * dot >= c2 * seg.length_squared() {
+                    if d2 < same {
+                        same = d2;
+                        same_seg = *sg;
+                    }
+                    let (e2, known) = match beyond_lane_end(p, sg) {
+                        Some(l2) => (l2, false),
+                        None => (d2, true),
+                    };
+                    if e2 < ool {
+                        (ool, ool_hw, ool_known) = (e2, sg.half_width, known);
+                    }
                 }
             }
             let d_same = same.sqrt();
@@ -251,11 +288,11 @@ pub fn unary_features(
             f.lane_offset += d * d;
             if same.is_finite() {
                 limits[pi] = same_seg.limit;
-                if same_seg.half_width > 0.0 {
-                    let edge = (same_seg.half_width - hw).max(0.0) + LANE_EDGE_SLACK_M;
-                    let excess = (d_same - edge).max(0.0);
-                    f.out_of_lane += excess * excess;
-                }
+            }
+            if ool_known && ool_hw > 0.0 {
+                let edge = (ool_hw - hw).max(0.0) + LANE_EDGE_SLACK_M;
+                let excess = (ool.sqrt().min(LANE_OFFSET_CAP_M) - edge).max(0.0);
+                f.out_of_lane += excess * excess;
             }
         }
         f.lane_offset /= 3.0;
@@ -311,13 +348,17 @@ pub fn nearby_map(
     let p = Vec2::new(init.x, init.y);
     let reach = (init.speed + 3.0 * horizon_s) * horizon_s + init.radius() + 10.0;
     for (i, l) in map.lanes.iter().enumerate() {
-        for w in map.lane(i).windows(2) {
+        let pts = map.lane(i);
+        let last = pts.len().saturating_sub(2);
+        for (j, w) in pts.windows(2).enumerate() {
             if point_segment_distance_sq(p, w[0], w[1]) <= reach * reach {
                 segs.push(LaneSeg {
                     a: w[0],
                     b: w[1],
                     half_width: l.half_width,
                     limit: l.limit,
+                    first: j == 0,
+                    last: j == last,
                 });
             }
         }
@@ -1174,5 +1215,79 @@ mod tests {
         // end (0, 20) would project 6·atan(20/6) ≈ 7.7 m into it.
         let inside = 10.0 + 6.0 * (5.0f32 / 6.0).atan();
         assert!((progress - inside).abs() < 0.05, "{progress} vs {inside}");
+    }
+
+    /// Out of lane against a lane that stops at x = 20 (as a scene's lane
+    /// window is clipped): three samples along y = 0, 3 and 12 m from
+    /// x = 0 at 10 m/s, probed at x = 11, 21 and 30. Past the lane's end
+    /// nothing is charged (the straight continuation is the nearest lane
+    /// of their way); on the known part the excess beyond the edge,
+    /// the distance capped at [`LANE_OFFSET_CAP_M`]. Expected values from
+    /// the definition by hand.
+    #[test]
+    fn out_of_lane_ignores_what_lies_past_a_lane_end_and_saturates() {
+        let mut m = MapContext::with_capacity(1);
+        m.lane_points = vec![
+            Vec2::new(-50.0, 0.0),
+            Vec2::new(0.0, 0.0),
+            Vec2::new(20.0, 0.0),
+        ];
+        m.lanes = vec![crate::map::LaneInfo {
+            start: 0,
+            end: 3,
+            limit: 15.0,
+            half_width: 1.75,
+            ..Default::default()
+        }];
+        let (k, t) = (3, 30);
+        let ys = [0.0f32, 3.0, 12.0];
+        let mut cols = vec![vec![0.0f32; k * t]; 8];
+        for step in 0..t {
+            for (a, &y) in ys.iter().enumerate() {
+                let i = step * k + a;
+                cols[0][i] = (step + 1) as f32;
+                cols[1][i] = y;
+                cols[2][i] = 1.0;
+                cols[4][i] = 10.0;
+            }
+        }
+        let ns = NodeSamples {
+            k,
+            t,
+            x: &cols[0],
+            y: &cols[1],
+            c: &cols[2],
+            s: &cols[3],
+            v: &cols[4],
+            heading: &cols[5],
+            accel: &cols[6],
+            curv: &cols[7],
+        };
+        let init = AgentInit {
+            speed: 10.0,
+            length: 4.5,
+            width: 1.9,
+            ..Default::default()
+        };
+        let w = crate::params::Weights::default().vehicle;
+        let p = ModelParams::default();
+        let mut scratch = MapScratch::default();
+        let mut got = [0.0f32; 3];
+        unary_node_features(&ns, &init, &w, &m, &p, &[], &mut scratch, |a, f| {
+            got[a] = f.out_of_lane
+        });
+        assert_eq!(lane_probes(t), [10, 20, 29]);
+        let edge = 1.75 - 0.95 + LANE_EDGE_SLACK_M;
+        let want = [
+            0.0,
+            (3.0 - edge) * (3.0 - edge) / 3.0,
+            (LANE_OFFSET_CAP_M - edge) * (LANE_OFFSET_CAP_M - edge) / 3.0,
+        ];
+        for a in 0..3 {
+            assert!(
+                (got[a] - want[a]).abs() < 1e-4,
+                "sample {a}: {got:?} vs {want:?}"
+            );
+        }
     }
 }

@@ -48,6 +48,7 @@ pub mod details {
     /// matrix and its reference definition, sample bounds.
     pub mod energy {
         pub use crate::energy::*;
+        pub use crate::map::LaneSeg;
     }
     /// The trajectory sampler and agent start states.
     pub mod sampler {

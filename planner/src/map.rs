@@ -47,6 +47,10 @@ pub struct LaneSeg {
     pub half_width: f32,
     /// Speed limit of its lane, m/s.
     pub limit: f32,
+    /// The first segment of its lane (the lane is not known before `a`).
+    pub first: bool,
+    /// The last segment of its lane (the lane is not known past `b`).
+    pub last: bool,
 }
 
 /// A polyline with cumulative arc lengths.

@@ -1031,6 +1031,7 @@ impl RulePlanner {
                         b: w[1],
                         half_width: l.half_width,
                         limit: l.limit,
+                        ..LaneSeg::default()
                     });
                     let r = l.half_width + 0.5;
                     self.lane_box.push([

@@ -84,7 +84,9 @@ fn clipping_a_kerb_corner_costs_a_collision() {
     closed.push(island[0]);
     s.params.samples = Some(100);
     let (plan, ex) = engine().explain(&s).unwrap();
-    let gamma = ex.params.gamma;
+    // The ego's contacts cost the planner's γ (the model's γ when the
+    // weights set no planning γ of their own).
+    let gamma = ex.params.plan_gamma;
     let ego = &ex.nodes[0];
     let (mut hits, mut clear) = (0, 0);
     for (a, traj) in ego.samples.iter().enumerate() {
