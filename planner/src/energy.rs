@@ -120,6 +120,10 @@ pub fn beyond_lane_end(p: Vec2, sg: &LaneSeg) -> Option<f32> {
     Some(cross * cross / l2)
 }
 
+/// How far past a lane's first and last points the per-probe segment lists
+/// look for its continuation, m (beyond a horizon's travel).
+pub const LANE_END_REACH_M: f32 = 100.0;
+
 /// The steps at which the lane offset is probed (a third, two thirds and
 /// the end of the horizon).
 pub fn lane_probes(t: usize) -> [usize; 3] {
@@ -464,13 +468,26 @@ fn with_node_map(
     nearby_map(init, map, horizon_s, near, obs, bnear);
     let limit = map.speed_limit_near(Vec2::new(init.x, init.y));
     // Per probe step, the segments that can be within the cap of a sample
-    // (segment AABB against the samples' AABB: a lower bound of distance).
+    // (segment AABB against the samples' AABB: a lower bound of distance);
+    // a lane's first and last segments with their straight continuation
+    // ([`LANE_END_REACH_M`]), which the out-of-lane term measures past
+    // the lane's ends.
     probe.clear();
     let mut ends = [0usize; 3];
     for (pi, &step) in lane_probes(ns.t).iter().enumerate() {
         let bb = step_aabb(ns, step);
         for sg in near.iter() {
-            if seg_aabb_gap2(sg.a, sg.b, bb) <= LANE_OFFSET_CAP_M * LANE_OFFSET_CAP_M {
+            let (mut a, mut b) = (sg.a, sg.b);
+            if sg.first || sg.last {
+                let dir = (b - a).normalize_or_zero() * LANE_END_REACH_M;
+                if sg.first {
+                    a -= dir;
+                }
+                if sg.last {
+                    b += dir;
+                }
+            }
+            if seg_aabb_gap2(a, b, bb) <= LANE_OFFSET_CAP_M * LANE_OFFSET_CAP_M {
                 probe.push(*sg);
             }
         }
