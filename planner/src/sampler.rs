@@ -388,8 +388,61 @@ pub fn engine_node_samples(
         let (off, ms) = (&map.path_offset[n], &map.path_merge_s[n]);
         let lim = map.path_limit[n];
         let n_lane = lane_follow_count(p, k);
-        lane_follow_samples(init, p, &br, off, ms, lim, k, t, n_lane, block);
+        let fade = if n == 0 {
+            Fade::Continue
+        } else {
+            Fade::Restart
+        };
+        lane_follow_samples(init, p, &br, off, ms, lim, k, t, n_lane, fade, block);
     }
+}
+
+/// How the lane-following samples' lateral offset fades out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fade {
+    /// A smoothstep over the whole fade time, from zero lateral rate (the
+    /// actors' samples).
+    Restart,
+    /// The same smoothstep entered at the phase that the agent's lateral
+    /// offset and its lateral rate towards the path imply
+    /// ([`fade_phase`]; the ego's samples): an executed step of a fade
+    /// is continued at the next replanning instead of restarted, so the
+    /// offset is gone within the fade time in closed loop.
+    Continue,
+}
+
+/// Smoothstep 3u² − 2u³.
+#[inline]
+fn smoothstep(u: f32) -> f32 {
+    u * u * (3.0 - 2.0 * u)
+}
+
+/// Latest phase [`fade_phase`] enters a fade at: at least a quarter of
+/// the fade time is left.
+pub const FADE_MAX_PHASE: f32 = 0.75;
+
+/// The point (amplitude A, phase u₀) of the fade e(τ) = A·(1 − S(u₀ +
+/// τ/T)), S the smoothstep, T = `merge` s, at which the offset is
+/// `offset` m and its rate is `rate` m/s: u₀ solves
+/// S'(u)/(1 − S(u)) = 6u/((1 − u)(1 + 2u)) = −rate·T/offset, clamped to
+/// [0, [`FADE_MAX_PHASE`]]; rates away from the path give u₀ = 0. The
+/// fade never overshoots: e goes monotonically from `offset` to 0.
+pub fn fade_phase(offset: f32, rate: f32, merge: f32) -> (f32, f32) {
+    let rho = if offset.abs() > 1e-4 && merge > 0.0 {
+        -rate * merge / offset
+    } else {
+        0.0
+    };
+    let u0 = if rho.is_finite() && rho > 1e-6 {
+        // 2ρu² + (6 − ρ)u − ρ = 0, the positive root.
+        let b = 6.0 - rho;
+        let disc = (b * b + 8.0 * rho * rho).sqrt();
+        // Stable form of (−b + disc)/(4ρ).
+        (2.0 * rho / (b + disc)).clamp(0.0, FADE_MAX_PHASE)
+    } else {
+        0.0
+    };
+    (offset / (1.0 - smoothstep(u0)), u0)
 }
 
 /// Overwrites samples `k − n .. k` of a node's block (n from
@@ -398,8 +451,9 @@ pub fn engine_node_samples(
 /// accelerations stratified over [`LANE_ACCEL`] (≥ 0 when standing) and
 /// half approach a fraction of `limit` ([`LANE_TARGETS`], the limit itself
 /// first) and hold it; the start's lateral offset fades out over
-/// [`LANE_MERGE_S`]. Heading and curvature follow the positions;
-/// curvature is clamped to κ_max.
+/// [`LANE_MERGE_S`] (a lane change's over [`LANE_CHANGE_S`]) as `fade`
+/// says. Heading and curvature follow the positions; curvature is clamped
+/// to κ_max.
 #[allow(clippy::too_many_arguments)]
 pub fn lane_follow_samples(
     init: &AgentInit,
@@ -411,6 +465,7 @@ pub fn lane_follow_samples(
     k: usize,
     t: usize,
     n: usize,
+    fade: Fade,
     block: &mut [f32],
 ) {
     let nb = branches.iter().filter(|b| b.0.len() >= 2).count();
@@ -434,6 +489,16 @@ pub fn lane_follow_samples(
             bi += 1;
             if b.0.len() >= 2 {
                 break (b.0, b.1, offsets[at], merge_s[at]);
+            }
+        };
+        let (amp, u0) = match fade {
+            Fade::Restart => (offset0, 0.0),
+            Fade::Continue => {
+                let (_, dir) = crate::map::point_at(pts, cum, 0.0);
+                let (sn, cs) = init.heading.sin_cos();
+                // Lateral rate along the path's left normal.
+                let rate = init.speed.max(0.0) * (dir.x * sn - dir.y * cs);
+                fade_phase(offset0, rate, merge)
             }
         };
         let q = j / nb;
@@ -464,8 +529,8 @@ pub fn lane_follow_samples(
             s += 0.5 * (v + v1) * dt;
             v = v1;
             let time = dt * (step + 1) as f32;
-            let u = (time / merge).min(1.0);
-            let e = offset0 * (1.0 - u * u * (3.0 - 2.0 * u));
+            let u = (u0 + time / merge).min(1.0);
+            let e = amp * (1.0 - smoothstep(u));
             let (c, dir) = crate::map::point_at(pts, cum, s);
             let q = c + glam::Vec2::new(-dir.y, dir.x) * e;
             let (h_new, kappa) = crate::math::step_heading(h, q.x - px, q.y - py, p.kappa_max);
@@ -560,5 +625,81 @@ mod tests {
         let (a, _) = run(init, 60);
         let (b, _) = run(init, 60);
         assert_eq!(a.node(0).x, b.node(0).x);
+    }
+
+    #[test]
+    fn fade_phase_inverts_the_smoothstep() {
+        // A point on the fade A(1 − S(u)) with its rate −A·S'(u)/T, S'(u)
+        // by a central difference: the phase and amplitude come back.
+        let (a, t) = (-3.0f32, 2.5f32);
+        for i in 0..=14 {
+            let u = i as f32 * 0.05;
+            let h = 1e-3;
+            let ds = (smoothstep(u + h) - smoothstep(u - h)) / (2.0 * h);
+            let (e, rate) = (a * (1.0 - smoothstep(u)), -a * ds / t);
+            let (amp, u0) = fade_phase(e, rate, t);
+            assert!((u0 - u).abs() < 2e-3, "u {u}: {u0}");
+            assert!((amp - a).abs() < 1e-2, "u {u}: {amp}");
+        }
+        // Rates away from the path, or none, start the fade afresh; fast
+        // rates towards it enter no later than FADE_MAX_PHASE.
+        assert_eq!(fade_phase(1.0, 0.5, 2.0), (1.0, 0.0));
+        assert_eq!(fade_phase(1.0, 0.0, 2.0), (1.0, 0.0));
+        assert_eq!(fade_phase(1.0, -100.0, 2.0).1, FADE_MAX_PHASE);
+        assert_eq!(fade_phase(0.0, -1.0, 2.0), (0.0, 0.0));
+    }
+
+    /// Closed loop on a straight lane along +x: the agent starts 2 m left
+    /// of it, samples, executes the first step of its last lane-following
+    /// sample, samples again from there. Returns its offset after `steps`.
+    fn offset_after(fade: Fade, steps: usize) -> f32 {
+        let p = ModelParams::default();
+        let (k, t) = (8usize, p.horizon as usize);
+        let mut block = vec![0.0f32; CHANNELS * k * t];
+        let mut init = AgentInit {
+            y: 2.0,
+            speed: 10.0,
+            length: 4.5,
+            width: 2.0,
+            ..Default::default()
+        };
+        for _ in 0..steps {
+            let pts = [
+                glam::Vec2::new(init.x, 0.0),
+                glam::Vec2::new(init.x + 200.0, 0.0),
+            ];
+            let cum = [0.0, 200.0];
+            let br = [(&pts[..], &cum[..])];
+            lane_follow_samples(
+                &init,
+                &p,
+                &br,
+                &[init.y],
+                &[LANE_MERGE_S],
+                10.0,
+                k,
+                t,
+                1,
+                fade,
+                &mut block,
+            );
+            let v = view(&block, k, t);
+            let j = k - 1;
+            (init.x, init.y, init.heading, init.speed) = (v.x[j], v.y[j], v.heading[j], v.v[j]);
+        }
+        init.y
+    }
+
+    #[test]
+    fn continued_fade_completes_in_closed_loop() {
+        let steps = (LANE_MERGE_S / ModelParams::default().dt) as usize + 5;
+        // Each replanning restarts the smoothstep at zero slope: the offset
+        // barely shrinks.
+        let restart = offset_after(Fade::Restart, steps);
+        assert!(restart > 1.5, "{restart}");
+        // Continued from the executed phase, it is gone within the fade
+        // time (plus the half-step lag of the heading-derived rate).
+        let cont = offset_after(Fade::Continue, steps);
+        assert!(cont.abs() < 0.1, "{cont}");
     }
 }
