@@ -17,9 +17,11 @@ pub(super) struct DirScratch {
     pub(super) old: Vec<f32>,
     pub(super) o: Vec<f32>,
     pub(super) m64: Vec<f64>,
-    /// The samples with weight above [`W_SKIP`], increasing: `live[..n_live]`.
+    /// The samples with weight above [`W_SKIP`], increasing: `live[..n_live]`
+    /// once `live_built` (see [`ensure_live`]); `n_live` is always set.
     pub(super) live: Vec<u16>,
     pub(super) n_live: usize,
+    pub(super) live_built: bool,
 }
 
 impl DirScratch {
@@ -34,6 +36,7 @@ impl DirScratch {
             m64: vec![0.0; k],
             live: vec![0; k],
             n_live: 0,
+            live_built: false,
         }
     }
 }
@@ -135,8 +138,28 @@ pub(super) fn source_weights(
         *wv = if v > W_SKIP { v } else { 0.0 };
     }
     // Weights below W_SKIP (relative to the largest, which is 1) change the
-    // message by less than K·W_SKIP relative: skip them.
-    // Compacted eight at a time from a comparison mask.
+    // message by less than K·W_SKIP relative: skip them. Only counted here
+    // (eight at a time from a comparison mask); the list itself is built by
+    // [`ensure_live`] for the kernels that read it (the dense pair kernel
+    // reads only the weights unless the reverse direction gathers).
+    let w = &ds.w[..k];
+    let chunks = w.chunks_exact(8);
+    let rest = chunks.remainder();
+    let mut n = 0;
+    for c in chunks {
+        n += crate::math::lt_mask(&[W_SKIP; 8], c.try_into().unwrap()).count_ones() as usize;
+    }
+    n += rest.iter().filter(|&&wv| wv > W_SKIP).count();
+    ds.n_live = n;
+    ds.live_built = false;
+}
+
+/// Builds `ds.live` (the samples with weight above [`W_SKIP`], increasing)
+/// from the weights of [`source_weights`], if not built yet.
+pub(super) fn ensure_live(ds: &mut DirScratch, k: usize) {
+    if ds.live_built {
+        return;
+    }
     let w = &ds.w[..k];
     let live = &mut ds.live[..k];
     let mut n = 0;
@@ -154,12 +177,14 @@ pub(super) fn source_weights(
         live[n] = (k - rest.len() + i) as u16;
         n += (wv > W_SKIP) as usize;
     }
-    ds.n_live = n;
+    debug_assert_eq!(n, ds.n_live);
+    ds.live_built = true;
 }
 
 /// `Σ w` over the live samples in f64 (the exact part of a sparse factor's
 /// message, which cancels against the sparse part).
 pub(super) fn live_sum(ds: &DirScratch) -> f64 {
+    debug_assert!(ds.live_built);
     ds.live[..ds.n_live]
         .iter()
         .map(|&a| ds.w[a as usize] as f64)
@@ -170,6 +195,11 @@ pub(super) fn live_sum(ds: &DirScratch) -> f64 {
 pub(super) fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch) {
     let k = pb.k;
     let e = d / 2;
+    // Every branch below reads the live list except the dense j → i one
+    // without gathering.
+    if pb.sparse[e].is_some() || d & 1 == 0 || ds.n_live * 2 <= k {
+        ensure_live(ds, k);
+    }
     let w = &ds.w[..k];
     let m = &mut ds.m[..k];
     if let Some(base) = pb.sparse[e] {
@@ -224,6 +254,15 @@ pub(super) fn message_kernel(pb: &LbpProblem<'_>, d: usize, ds: &mut DirScratch)
 /// operations, in the same order, of [`message_kernel`].
 pub(super) fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1: &mut DirScratch) {
     let k = pb.k;
+    // The live lists are read by the sparse kernel and by the dense one
+    // when j → i gathers.
+    let gather = d1.n_live * 2 <= k;
+    if pb.sparse[e].is_some() {
+        ensure_live(d0, k);
+        ensure_live(d1, k);
+    } else if gather {
+        ensure_live(d1, k);
+    }
     let (w0, w1) = (&d0.w[..k], &d1.w[..k]);
     if let Some(base) = pb.sparse[e] {
         let rp = &pb.sp_rowptr[base..base + k + 1];
@@ -250,8 +289,7 @@ pub(super) fn pair_kernel(pb: &LbpProblem<'_>, e: usize, d0: &mut DirScratch, d1
         let psi = &pb.psi[e * k * k..(e + 1) * k * k];
         let (m0, m1) = (&mut d0.m[..k], &mut d1.m[..k]);
         m0.fill(0.0);
-        let live1 = &d1.live[..d1.n_live];
-        let gather = live1.len() * 2 <= k;
+        let live1 = &d1.live[..if gather { d1.n_live } else { 0 }];
         for (a, (ma, row)) in m1.iter_mut().zip(psi.chunks_exact(k)).enumerate() {
             // `live` of d0 is exactly the samples with w0 > W_SKIP, in order.
             let wa = w0[a];
