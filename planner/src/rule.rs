@@ -754,13 +754,7 @@ impl RulePlanner {
         let k = nf_total;
         let block = self.fc.block_mut(0);
         let m = k * tr;
-        let (x, rest) = block.split_at_mut(m);
-        let (y, rest) = rest.split_at_mut(m);
-        let (cc, rest) = rest.split_at_mut(m);
-        let (ss, rest) = rest.split_at_mut(m);
-        let (vv, rest) = rest.split_at_mut(m);
-        let (hh, rest) = rest.split_at_mut(m);
-        let (aa, kap) = rest.split_at_mut(m);
+        let [x, y, cc, ss, vv, hh, aa, kap] = crate::sampler::channels_mut(block, m);
         // (cos, sin) of the heading `h` are passed in (`u`).
         let mut put = |f: usize, step: usize, q: Vec2, h: f32, u: Vec2, v: f32, kappa: f32| {
             let i = step * k + f;

@@ -283,7 +283,7 @@ fn rotate_small(c: f32, s: f32, a: f32) -> (f32, f32) {
 
 /// A node's block split into its [`CHANNELS`] per-step channels (x, y,
 /// cos, sin, speed, heading, acceleration, curvature), `m = K·T` each.
-fn channels_mut(block: &mut [f32], m: usize) -> [&mut [f32]; CHANNELS] {
+pub(crate) fn channels_mut(block: &mut [f32], m: usize) -> [&mut [f32]; CHANNELS] {
     let (x, rest) = block.split_at_mut(m);
     let (y, rest) = rest.split_at_mut(m);
     let (cc, rest) = rest.split_at_mut(m);
