@@ -12,6 +12,12 @@ Per stage it reads the inclusive counts of the engine's stage functions.
     python3 benches/instructions.py                 # full table (12 rows)
     python3 benches/instructions.py --n 32 --k 100 --mode reactive
     python3 benches/instructions.py --out benches/results/instructions
+    python3 benches/instructions.py --k 100 --mode reactive --prune 1e-6 --settled
+
+`--prune M` adds rows in approximate mode (`prune_mass` M), `--settled` a
+row with the settled LBP stop (`lbp_stop`) for every configuration; in
+settled rows the objective checks run inside LBP, so the `lbp` and
+`objective` stages both count them and `other` is negative by as much.
 
 Without valgrind it tries `apt-get install -y valgrind` (as root) and
 otherwise prints why it is skipped and exits 0.
@@ -98,8 +104,8 @@ def inclusive_counts(out_file):
     return funcs, total
 
 
-def count(n, k, mode, reps, tmp, prune):
-    out = os.path.join(tmp, f"cg-{n}-{k}-{mode}-{reps}-{prune}.out")
+def count(n, k, mode, reps, tmp, prune, settled):
+    out = os.path.join(tmp, f"cg-{n}-{k}-{mode}-{reps}-{prune}-{settled}.out")
     r = subprocess.run(
         [
             "valgrind",
@@ -111,7 +117,8 @@ def count(n, k, mode, reps, tmp, prune):
             mode,
             str(reps),
         ]
-        + ([str(prune)] if prune else []),
+        + ([str(prune)] if prune or settled else [])
+        + (["settled"] if settled else []),
         capture_output=True,
         text=True,
         env=dict(os.environ, IOX2_LOG_LEVEL="Warn"),
@@ -123,9 +130,9 @@ def count(n, k, mode, reps, tmp, prune):
     return funcs, total, answer
 
 
-def row(n, k, mode, tmp, prune=0.0):
-    f1, t1, a1 = count(n, k, mode, 1, tmp, prune)
-    f3, t3, a3 = count(n, k, mode, 3, tmp, prune)
+def row(n, k, mode, tmp, prune=0.0, settled=False):
+    f1, t1, a1 = count(n, k, mode, 1, tmp, prune, settled)
+    f3, t3, a3 = count(n, k, mode, 3, tmp, prune, settled)
 
     def per_plan(names):
         return sum((f3.get(x, 0) - f1.get(x, 0)) for x in names) / 2
@@ -141,6 +148,7 @@ def row(n, k, mode, tmp, prune=0.0):
         "k": k,
         "mode": mode,
         **({"prune_mass": prune} if prune else {}),
+        **({"lbp_stop": "settled"} if settled else {}),
         "instructions": round((t3 - t1) / 2),
         "stages": {s: round(stages[s]) for s in order},
         "answer": a3,
@@ -158,6 +166,7 @@ def table(rows):
         lines.append(
             f"| {r['n']} | {r['k']} | {r['mode']}"
             + (f" (prune {r['prune_mass']:g})" if "prune_mass" in r else "")
+            + (" (settled)" if "lbp_stop" in r else "")
             + f" | {r['instructions'] / 1e6:.1f} | {st} |"
         )
     return "\n".join(lines)
@@ -175,6 +184,11 @@ def main():
         action="append",
         help="also count approximate mode with this prune_mass (repeatable)",
     )
+    ap.add_argument(
+        "--settled",
+        action="store_true",
+        help="also count every configuration with the settled LBP stop (lbp_stop)",
+    )
     ap.add_argument("--no-build", action="store_true", help="use the built plan_count")
     ap.add_argument("--jobs", type=int, default=2, help="callgrind runs at once")
     a = ap.parse_args()
@@ -187,14 +201,15 @@ def main():
             check=True,
         )
     configs = [
-        (n, k, m, pr)
+        (n, k, m, pr, st)
         for n in (a.n or [8, 32, 64])
         for k in (a.k or [50, 100])
         for m in (a.mode or ["reactive", "nonreactive"])
         for pr in [0.0] + (a.prune or [])
+        for st in [False] + ([True] if a.settled else [])
     ]
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(a.jobs) as ex:
-        rows = list(ex.map(lambda c: row(c[0], c[1], c[2], tmp, c[3]), configs))
+        rows = list(ex.map(lambda c: row(c[0], c[1], c[2], tmp, c[3], c[4]), configs))
     commit = subprocess.run(
         ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
     ).stdout.strip()

@@ -19,7 +19,7 @@ use crate::explain::{self, Explanation};
 use crate::geometry::{Frame, Obb};
 use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
 use crate::objective::{self, ObjectiveTerms};
-use crate::params::{EngineConfig, LbpSchedule, ModelParams, ParamsError};
+use crate::params::{EngineConfig, LbpSchedule, LbpStop, ModelParams, ParamsError};
 use crate::rule::RulePlanner;
 use crate::sampler::{self, AgentInit, Samples};
 use glam::Vec2;
@@ -169,6 +169,46 @@ impl CostModel {
 /// the deadline (estimates are running means; the tail is what matters).
 const ESTIMATE_SAFETY: f64 = 1.5;
 
+/// The LBP inputs of a workspace (field borrows, so the messages stay
+/// mutable next to it).
+macro_rules! lbp_problem {
+    ($ws:expr, $k:expr) => {
+        LbpProblem {
+            k: $k,
+            graph: &$ws.graph,
+            unary: &$ws.unary,
+            psi: &$ws.psi,
+            sparse: &$ws.factors.index,
+            sp_rowptr: &$ws.factors.rowptr,
+            sp_col: &$ws.factors.col,
+            sp_val: &$ws.factors.val,
+        }
+    };
+}
+
+/// The settled stop's test after an objective check ([`LbpStop::Settled`]):
+/// true when a previous check exists (`checked`) and chose the same plan,
+/// and every other candidate's cost gap to the chosen one moved since by
+/// less than `nats` or less than its gap / `ratio`; then stores this
+/// check's costs for the next one.
+fn settle_check(ws: &mut Workspace, chosen: usize, checked: bool, nats: f32, ratio: f32) -> bool {
+    let total = &ws.terms.total;
+    let prev = &mut ws.settle_prev;
+    let mut settled = checked && chosen == ws.settle_chosen && prev.len() == total.len();
+    if settled {
+        let (c_now, c_prev) = (total[chosen], prev[chosen]);
+        settled = total.iter().zip(prev.iter()).all(|(&now, &before)| {
+            let gap = now - c_now;
+            let moved = (gap - (before - c_prev)).abs();
+            moved < nats.max(gap / ratio)
+        });
+    }
+    prev.clear();
+    prev.extend_from_slice(total);
+    ws.settle_chosen = chosen;
+    settled
+}
+
 /// What the chosen answer is made of (written to the response once).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Answer {
@@ -236,6 +276,10 @@ struct Workspace {
     keep: Vec<f32>,
     /// Scratch for ranking one node's samples by unary energy.
     prune_order: Vec<(f32, u16)>,
+    /// Settled LBP stop: the previous check's total cost per candidate.
+    settle_prev: Vec<f32>,
+    /// Settled LBP stop: the previous check's chosen candidate.
+    settle_chosen: usize,
 }
 
 impl Workspace {
@@ -284,6 +328,8 @@ impl Workspace {
             cavity: Vec::with_capacity(MAX_ACTORS * k),
             keep: Vec::with_capacity(MAX_NODES * k),
             prune_order: Vec::with_capacity(k),
+            settle_prev: Vec::with_capacity(k),
+            settle_chosen: 0,
         }
     }
 }
@@ -503,11 +549,15 @@ impl Engine {
                         .pair_per_unit
                         .observe((p1 - p0) as f64 / pair_units, p1);
                 }
-                let res = self.run_lbp(deadline);
+                let (res, settled) = self.run_lbp(deadline);
                 let p2 = now_ns();
                 out.stage_ns[timing::LBP] = p2 - p1;
                 if res.iterations > 0 {
-                    let mut a2 = self.objective_stage2();
+                    // The settled stop's last check is the answer.
+                    let mut a2 = match settled {
+                        Some(a) => a,
+                        None => self.objective_stage2(),
+                    };
                     a2.lbp = res;
                     a2.stage = 2;
                     ans = a2;
@@ -685,7 +735,75 @@ impl Engine {
     }
 
     #[inline(never)] // a frame of its own for instruction counts per stage
-    fn run_lbp(&mut self, deadline: u64) -> LbpResult {
+    fn run_lbp(&mut self, deadline: u64) -> (LbpResult, Option<Answer>) {
+        self.lbp_setup();
+        if self.ws.graph.is_forest {
+            let ws = &mut self.ws;
+            let pb = lbp_problem!(ws, ws.params.num_samples as usize);
+            let res = lbp::run_forest(&pb, &mut ws.logm, &mut ws.msg_scratch[0], &mut ws.tmp);
+            self.lbp_outputs();
+            return (res, None);
+        }
+        let p = self.ws.params;
+        let (k, n_msgs) = (p.num_samples as usize, 2 * self.ws.graph.edges.len());
+        let mut res = LbpResult {
+            iterations: 0,
+            residual: f32::INFINITY,
+            stop_reason: rp_proto::stop_reason::CAP,
+        };
+        let settle = p.lbp_stop == LbpStop::Settled;
+        let mut checked = false;
+        let mut settled = None;
+        let est_iter = (n_msgs * k * k) as f64 * 0.5;
+        let mut last_iter = est_iter;
+        for _ in 0..p.max_iters {
+            let now = now_ns() as f64;
+            let finish = self.costs.finish_ns.at(now as u64);
+            if now + ESTIMATE_SAFETY * (last_iter + finish) > deadline as f64 {
+                res.stop_reason = rp_proto::stop_reason::DEADLINE;
+                break;
+            }
+            let r = self.lbp_iteration();
+            let after = now_ns() as f64;
+            last_iter = after - now;
+            res.iterations += 1;
+            res.residual = r;
+            if r < p.tolerance {
+                res.stop_reason = rp_proto::stop_reason::CONVERGED;
+                break;
+            }
+            let n = res.iterations;
+            let due = settle
+                && n >= p.settle_first
+                && (n - p.settle_first).is_multiple_of(p.settle_every)
+                && n < p.max_iters;
+            // A check costs about one finish (marginals and objective):
+            // only when another one and a sweep still fit.
+            if due && after + ESTIMATE_SAFETY * (last_iter + 2.0 * finish) <= deadline as f64 {
+                self.lbp_outputs();
+                let a = self.objective_stage2();
+                if settle_check(
+                    &mut self.ws,
+                    a.chosen,
+                    checked,
+                    p.settle_nats,
+                    p.settle_ratio,
+                ) {
+                    res.stop_reason = rp_proto::stop_reason::SETTLED;
+                    settled = Some(a);
+                    break;
+                }
+                checked = true;
+            }
+        }
+        if settled.is_none() {
+            self.lbp_outputs();
+        }
+        (res, settled)
+    }
+
+    /// Factors and initial messages of the kept graph.
+    fn lbp_setup(&mut self) {
         let ws = &mut self.ws;
         let p = ws.params;
         let k = p.num_samples as usize;
@@ -710,67 +828,44 @@ impl Engine {
         }
         lbp::init_messages(k, n_msgs, &mut ws.logm);
         ws.lazy.reset(ws.nodes, n_msgs);
-        let pb = LbpProblem {
-            k,
-            graph: &ws.graph,
-            unary: &ws.unary,
-            psi: &ws.psi,
-            sparse: &ws.factors.index,
-            sp_rowptr: &ws.factors.rowptr,
-            sp_col: &ws.factors.col,
-            sp_val: &ws.factors.val,
-        };
-        let res = if ws.graph.is_forest {
-            lbp::run_forest(&pb, &mut ws.logm, &mut ws.msg_scratch[0], &mut ws.tmp)
-        } else {
-            let mut res = LbpResult {
-                iterations: 0,
-                residual: f32::INFINITY,
-                stop_reason: rp_proto::stop_reason::CAP,
-            };
-            let est_iter = (n_msgs * k * k) as f64 * 0.5;
-            let mut last_iter = est_iter;
-            for _ in 0..p.max_iters {
-                let now = now_ns() as f64;
-                let finish = self.costs.finish_ns.at(now as u64);
-                if now + ESTIMATE_SAFETY * (last_iter + finish) > deadline as f64 {
-                    res.stop_reason = rp_proto::stop_reason::DEADLINE;
-                    break;
-                }
-                let r = match p.schedule {
-                    LbpSchedule::Sweep => lbp::sweep_iteration(
-                        &pb,
-                        &mut ws.logm,
-                        &mut ws.logm_next,
-                        p.damping,
-                        p.tolerance,
-                        &mut ws.lazy,
-                        self.pool.as_ref(),
-                        &mut ws.msg_scratch,
-                    ),
-                    LbpSchedule::Flood => {
-                        let r = lbp::flood_iteration(
-                            &pb,
-                            &ws.logm,
-                            &mut ws.logm_next,
-                            p.damping,
-                            self.pool.as_ref(),
-                            &mut ws.msg_scratch,
-                        );
-                        std::mem::swap(&mut ws.logm, &mut ws.logm_next);
-                        r
-                    }
-                };
-                last_iter = now_ns() as f64 - now;
-                res.iterations += 1;
-                res.residual = r;
-                if r < p.tolerance {
-                    res.stop_reason = rp_proto::stop_reason::CONVERGED;
-                    break;
-                }
+    }
+
+    /// One loopy iteration of the configured schedule; its residual.
+    fn lbp_iteration(&mut self) -> f32 {
+        let ws = &mut self.ws;
+        let p = ws.params;
+        let pb = lbp_problem!(ws, p.num_samples as usize);
+        match p.schedule {
+            LbpSchedule::Sweep => lbp::sweep_iteration(
+                &pb,
+                &mut ws.logm,
+                &mut ws.logm_next,
+                p.damping,
+                p.tolerance,
+                &mut ws.lazy,
+                self.pool.as_ref(),
+                &mut ws.msg_scratch,
+            ),
+            LbpSchedule::Flood => {
+                let r = lbp::flood_iteration(
+                    &pb,
+                    &ws.logm,
+                    &mut ws.logm_next,
+                    p.damping,
+                    self.pool.as_ref(),
+                    &mut ws.msg_scratch,
+                );
+                std::mem::swap(&mut ws.logm, &mut ws.logm_next);
+                r
             }
-            res
-        };
+        }
+    }
+
+    /// Beliefs and the ego-conditioned marginals from the current messages.
+    fn lbp_outputs(&mut self) {
+        let ws = &mut self.ws;
+        let k = ws.params.num_samples as usize;
+        let pb = lbp_problem!(ws, k);
         ws.beliefs.clear();
         ws.beliefs.resize(ws.nodes * k, 0.0);
         lbp::beliefs(&pb, &ws.logm, &mut ws.tmp, &mut ws.beliefs);
@@ -813,7 +908,6 @@ impl Engine {
                 .enumerate()
                 .for_each(chunk),
         }
-        res
     }
 
     #[inline(never)] // a frame of its own for instruction counts per stage
@@ -1559,6 +1653,31 @@ mod tests {
     use rp_testkit::scene::highway_scene;
 
     const MS: u64 = 1_000_000;
+
+    /// Hand values: same plan, every gap moved by less than 0.05 nats or a
+    /// quarter of itself → settled; a small gap that moved by 0.3 nats, a
+    /// changed plan or no previous check → not.
+    #[test]
+    fn settle_check_compares_gap_movements() {
+        let mut ws = Workspace::new(1);
+        let mut check = |total: &[f32], chosen: usize, checked: bool| {
+            ws.terms.total.clear();
+            ws.terms.total.extend_from_slice(total);
+            settle_check(&mut ws, chosen, checked, 0.05, 4.0)
+        };
+        // Gaps 0 / 1 / 100.
+        assert!(!check(&[10.0, 11.0, 110.0], 0, false));
+        // Gaps 0 / 1.04 / 81: moved 0.04 (< 0.05) and 19 (< 81 / 4).
+        assert!(check(&[10.5, 11.54, 91.5], 0, true));
+        // Gap 1.04 → 1.54: 0.5 ≥ max(0.05, 1.54 / 4).
+        assert!(!check(&[10.5, 12.04, 91.5], 0, true));
+        // Common shift of every cost: gaps unchanged.
+        assert!(check(&[13.0, 14.54, 94.0], 0, true));
+        // A gap moving 81 → 108, by exactly a quarter of itself: not settled.
+        assert!(!check(&[13.0, 14.54, 121.0], 0, true));
+        // Another plan chosen.
+        assert!(!check(&[14.6, 14.54, 121.0], 1, true));
+    }
 
     #[test]
     fn one_stall_is_bounded_and_relaxes() {

@@ -75,6 +75,9 @@ pub struct ExplainParams {
     /// Unary mass left out per actor in approximate mode (0 = exact).
     #[serde(default)]
     pub prune_mass: f32,
+    /// LBP stop rule (`converged`, or the approximate `settled`).
+    #[serde(default)]
+    pub lbp_stop: String,
     /// The ego's weights of the map terms (offroad and speed_hard × γ).
     #[serde(default)]
     pub ego_map_weights: MapWeights,
@@ -379,6 +382,9 @@ pub(crate) fn build_from(
             consistency_cap_m: p.consistency_cap_m,
             lane_follow_fraction: p.lane_follow_fraction,
             prune_mass: p.prune_mass,
+            lbp_stop: rp_proto::lbp_stop::name(p.lbp_stop.code())
+                .unwrap_or("converged")
+                .to_string(),
             ego_map_weights: MapWeights {
                 offroad: ew.offroad,
                 boundary: ew.boundary,
@@ -410,6 +416,7 @@ pub(crate) fn build(engine: &Engine, plan: &rp_proto::Plan) -> Explanation {
         "cap" => rp_proto::stop_reason::CAP,
         "deadline" => rp_proto::stop_reason::DEADLINE,
         "exact_tree" => rp_proto::stop_reason::EXACT_TREE,
+        "settled" => rp_proto::stop_reason::SETTLED,
         _ => rp_proto::stop_reason::NOT_RUN,
     };
     build_from(

@@ -36,7 +36,8 @@ mod sampler;
 pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;
 pub use params::{
-    EngineConfig, InteractionWeights, LbpSchedule, ModelParams, ParamsError, UnaryWeights, Weights,
+    EngineConfig, InteractionWeights, LbpSchedule, LbpStop, ModelParams, ParamsError, UnaryWeights,
+    Weights,
 };
 pub use rule::RuleParams;
 

@@ -97,6 +97,26 @@ pub struct ModelParams {
     /// model (no mass, no interaction energies computed). Default 0: off,
     /// the exact model. 1e-6 is the documented speed setting.
     pub prune_mass: f32,
+    /// LBP stop rule; default `converged` (the exact fixed point).
+    /// `settled` is approximate: see [`LbpStop::Settled`].
+    pub lbp_stop: LbpStop,
+    /// Settled stop: the first objective check after this many sweeps;
+    /// default 12. A check (beliefs, ego-conditioned marginals, objective)
+    /// costs about three sweeps on the N = 32 / K = 100 bench scene, so
+    /// early checks do not pay; graphs that converge within 12 sweeps are
+    /// never checked (docs/engine.md, "Settled LBP stop").
+    pub settle_first: u32,
+    /// Settled stop: sweeps between two objective checks; default 4.
+    pub settle_every: u32,
+    /// Settled stop: a candidate's cost gap to the chosen plan counts as
+    /// settled when it moved by less than this between two checks, nats;
+    /// default 0.05 (movements below it cannot reorder candidates that
+    /// the closed loop tells apart).
+    pub settle_nats: f32,
+    /// Settled stop: ... or by less than its gap divided by this; default
+    /// 4 (at the last change's size, four more changes in the same
+    /// direction before that candidate could overtake the chosen one).
+    pub settle_ratio: f32,
     /// The rule-based planner (stage 0 and mode `rule`); defaults and
     /// reasons in [`crate::rule::RuleParams`].
     pub rule: crate::rule::RuleParams,
@@ -132,6 +152,11 @@ impl Default for ModelParams {
             consistency_cap_m: 4.0,
             lane_follow_fraction: 0.25,
             prune_mass: 0.0,
+            lbp_stop: LbpStop::Converged,
+            settle_first: 12,
+            settle_every: 4,
+            settle_nats: 0.05,
+            settle_ratio: 4.0,
             rule: crate::rule::RuleParams::default(),
         }
     }
@@ -157,6 +182,42 @@ impl LbpSchedule {
         match self {
             LbpSchedule::Sweep => "sweep",
             LbpSchedule::Flood => "flood",
+        }
+    }
+}
+
+/// When loopy LBP stops sweeping.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LbpStop {
+    /// When the residual is below the tolerance (or at the cap): the
+    /// fixed point the objective is defined on.
+    Converged,
+    /// Approximate: also after a check of the objective (beliefs,
+    /// ego-conditioned marginals, the requested objective) at sweep
+    /// `settle_first` and every `settle_every` sweeps after it, when the
+    /// chosen plan is the previous check's and every other candidate's
+    /// cost gap to it moved by less than `settle_nats` or than its gap /
+    /// `settle_ratio` since: the decision has stopped moving before the
+    /// messages have.
+    Settled,
+}
+
+impl LbpStop {
+    /// The wire code ([`rp_proto::lbp_stop`]).
+    pub fn code(self) -> u8 {
+        match self {
+            LbpStop::Converged => rp_proto::lbp_stop::CONVERGED,
+            LbpStop::Settled => rp_proto::lbp_stop::SETTLED,
+        }
+    }
+
+    /// The stop rule of a validated wire code.
+    pub fn from_code(code: u8) -> LbpStop {
+        if code == rp_proto::lbp_stop::SETTLED {
+            LbpStop::Settled
+        } else {
+            LbpStop::Converged
         }
     }
 }
@@ -219,6 +280,8 @@ impl ModelParams {
             ("speed_tolerance", self.speed_tolerance),
             ("consistency_cap_m", self.consistency_cap_m),
             ("yield_speedup_mps", self.yield_speedup_mps),
+            ("settle_nats", self.settle_nats),
+            ("settle_ratio", self.settle_ratio),
         ];
         for (name, v) in finite_nonneg {
             if !v.is_finite() || v < 0.0 {
@@ -239,6 +302,9 @@ impl ModelParams {
         }
         if !(0.0..=0.9).contains(&self.lane_follow_fraction) {
             return err("lane_follow_fraction", "must be in [0, 0.9]");
+        }
+        if self.settle_first == 0 || self.settle_every == 0 {
+            return err("settle_first", "settle_first and settle_every must be >= 1");
         }
         if self.max_iters == 0 {
             return err("max_iters", "must be >= 1");
@@ -282,6 +348,12 @@ impl ModelParams {
         }
         if m & overrides::SEED != 0 || p.seed != 0 {
             out.seed = p.seed;
+        }
+        if m & overrides::PRUNE_MASS != 0 || p.prune_mass != 0.0 {
+            out.prune_mass = p.prune_mass;
+        }
+        if m & overrides::LBP_STOP != 0 || p.lbp_stop != 0 {
+            out.lbp_stop = LbpStop::from_code(p.lbp_stop);
         }
         out
     }

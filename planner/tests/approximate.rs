@@ -205,3 +205,79 @@ fn prune_mass_outside_its_range_is_a_configuration_error() {
         assert_eq!(err.field, "prune_mass", "{m}");
     }
 }
+
+fn plan(config: EngineConfig, scene: &Scene) -> rp_proto::Plan {
+    let mut engine = Engine::new(config).expect("valid config");
+    engine.plan_scene(scene, None).expect("scene accepted")
+}
+
+fn answer(p: &rp_proto::Plan) -> (u8, u16, u32, f32, String) {
+    (
+        p.stage,
+        p.chosen_index,
+        p.lbp.iterations,
+        p.cost.total,
+        p.lbp.stop_reason.clone(),
+    )
+}
+
+/// The scene's `params.prune_mass` plans exactly as the daemon's
+/// configured one, and an explicit 0 in the scene restores the exact
+/// model on an engine configured approximate.
+#[test]
+fn prune_mass_per_request_equals_the_configured_one() {
+    let base = rp_testkit::scene::highway_scene(32, 1);
+    let mut approx = base.clone();
+    approx.params.prune_mass = Some(1e-6);
+    let mut configured = EngineConfig::default();
+    configured.params.prune_mass = 1e-6;
+    let by_scene = plan(EngineConfig::default(), &approx);
+    let by_config = plan(configured, &base);
+    assert_eq!(answer(&by_scene), answer(&by_config));
+    let exact = plan(EngineConfig::default(), &base);
+    assert!(
+        by_scene.lbp.iterations < exact.lbp.iterations,
+        "pruned {} exact {}",
+        by_scene.lbp.iterations,
+        exact.lbp.iterations
+    );
+    let mut exact_again = base.clone();
+    exact_again.params.prune_mass = Some(0.0);
+    assert_eq!(answer(&plan(configured, &exact_again)), answer(&exact));
+}
+
+/// The settled stop ends LBP before the residual reaches the tolerance on
+/// the bench scenes, keeps the exact model's chosen plan there, and the
+/// scene's `lbp_stop` selects it per request like the configuration does.
+#[test]
+fn settled_stop_keeps_the_chosen_plan_in_fewer_sweeps() {
+    for n in [32, 64] {
+        let base = rp_testkit::scene::highway_scene(n, 1);
+        let exact = plan(EngineConfig::default(), &base);
+        assert_eq!(exact.lbp.stop_reason, "converged", "N = {n}");
+        let mut settled = base.clone();
+        settled.params.lbp_stop = Some("settled".into());
+        let by_scene = plan(EngineConfig::default(), &settled);
+        assert_eq!(by_scene.lbp.stop_reason, "settled", "N = {n}");
+        assert!(by_scene.lbp.iterations < exact.lbp.iterations, "N = {n}");
+        assert!(
+            by_scene.lbp.residual >= 1e-3,
+            "N = {n}: stopped before the tolerance"
+        );
+        assert_eq!(by_scene.chosen_index, exact.chosen_index, "N = {n}");
+        let mut configured = EngineConfig::default();
+        configured.params.lbp_stop = rp_planner::LbpStop::Settled;
+        assert_eq!(
+            answer(&plan(configured, &base)),
+            answer(&by_scene),
+            "N = {n}"
+        );
+        let mut converged = base.clone();
+        converged.params.lbp_stop = Some("converged".into());
+        assert_eq!(
+            answer(&plan(configured, &converged)),
+            answer(&exact),
+            "N = {n}"
+        );
+    }
+}

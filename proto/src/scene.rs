@@ -348,19 +348,30 @@ pub struct ParamOverrides {
     /// Sampler seed.
     #[serde(default)]
     pub seed: Option<u64>,
+    /// Approximate mode: unary mass pruned per actor, `[0, 0.5)` (0 = the
+    /// exact model; 1e-6 the documented speed setting).
+    #[serde(default)]
+    pub prune_mass: Option<f32>,
+    /// LBP stop rule: `converged` (the exact fixed point) or `settled`
+    /// (approximate: stop once the decision stops moving).
+    #[serde(default)]
+    pub lbp_stop: Option<String>,
 }
 
 impl Serialize for ParamOverrides {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
         let text = s.is_human_readable();
-        let mut st = s.serialize_struct("ParamOverrides", 9)?;
+        let mut st = s.serialize_struct("ParamOverrides", 11)?;
         macro_rules! optional {
             ($($f:ident),*) => {
                 $(field_or_skip(&mut st, text, stringify!($f), &self.$f, self.$f.is_none())?;)*
             };
         }
-        optional!(mode, k, lambda_b, lambda_c, lambda_d, w_goal, samples, horizon, seed);
+        optional!(
+            mode, k, lambda_b, lambda_c, lambda_d, w_goal, samples, horizon, seed, prune_mass,
+            lbp_stop
+        );
         st.end()
     }
 }
@@ -372,6 +383,10 @@ impl ParamOverrides {
         if let Some(m) = &self.mode {
             p.mode = mode::from_name(m).unwrap_or(u8::MAX);
             p.override_mask |= overrides::MODE;
+        }
+        if let Some(m) = &self.lbp_stop {
+            p.lbp_stop = lbp_stop::from_name(m).unwrap_or(u8::MAX);
+            p.override_mask |= overrides::LBP_STOP;
         }
         macro_rules! set {
             ($opt:expr, $field:ident, $bit:expr) => {
@@ -389,6 +404,7 @@ impl ParamOverrides {
         set!(self.samples, num_samples, overrides::NUM_SAMPLES);
         set!(self.horizon, horizon, overrides::HORIZON);
         set!(self.seed, seed, overrides::SEED);
+        set!(self.prune_mass, prune_mass, overrides::PRUNE_MASS);
         p
     }
 
@@ -407,6 +423,9 @@ impl ParamOverrides {
             samples: has(overrides::NUM_SAMPLES, p.num_samples != 0).then_some(p.num_samples),
             horizon: has(overrides::HORIZON, p.horizon != 0).then_some(p.horizon),
             seed: has(overrides::SEED, p.seed != 0).then_some(p.seed),
+            prune_mass: has(overrides::PRUNE_MASS, p.prune_mass != 0.0).then_some(p.prune_mass),
+            lbp_stop: has(overrides::LBP_STOP, p.lbp_stop != 0)
+                .then(|| lbp_stop::name(p.lbp_stop).unwrap_or("unknown").to_string()),
         }
     }
 }

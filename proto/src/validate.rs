@@ -123,6 +123,10 @@ pub mod field {
     pub const PARAMS_LAMBDA_D: u16 = 15;
     /// `params.w_goal`.
     pub const PARAMS_W_GOAL: u16 = 16;
+    /// `params.prune_mass`.
+    pub const PARAMS_PRUNE_MASS: u16 = 18;
+    /// `params.lbp_stop`.
+    pub const PARAMS_LBP_STOP: u16 = 19;
     /// `ego.class`.
     pub const EGO_CLASS: u16 = 20;
     /// `ego.history_len`.
@@ -223,6 +227,8 @@ pub mod field {
             PARAMS_LAMBDA_C => "params.lambda_c",
             PARAMS_LAMBDA_D => "params.lambda_d",
             PARAMS_W_GOAL => "params.w_goal",
+            PARAMS_PRUNE_MASS => "params.prune_mass",
+            PARAMS_LBP_STOP => "params.lbp_stop",
             EGO_CLASS => "ego.class",
             EGO_HISTORY_LEN => "ego.history_len",
             EGO_LENGTH => "ego.length",
@@ -612,6 +618,24 @@ pub fn validate_params(p: &PlanParams) -> Check {
     weight_ok(p.lambda_c, field::PARAMS_LAMBDA_C)?;
     weight_ok(p.lambda_d, field::PARAMS_LAMBDA_D)?;
     weight_ok(p.w_goal, field::PARAMS_W_GOAL)?;
+    const PRUNE: &str = "prune_mass must be in [0, 0.5)";
+    finite_in(p.prune_mass, 0.0, 0.5, field::PARAMS_PRUNE_MASS, 0, PRUNE)?;
+    if p.prune_mass >= 0.5 {
+        return Err(Rejection::new(
+            reason::OUT_OF_RANGE,
+            field::PARAMS_PRUNE_MASS,
+            0,
+            PRUNE,
+        ));
+    }
+    if lbp_stop::name(p.lbp_stop).is_none() {
+        return Err(Rejection::new(
+            reason::UNKNOWN_CODE,
+            field::PARAMS_LBP_STOP,
+            0,
+            "lbp_stop must be 0 (converged) or 1 (settled)",
+        ));
+    }
     Ok(())
 }
 

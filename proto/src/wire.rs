@@ -80,8 +80,12 @@ pub mod overrides {
     pub const LAMBDA_D: u32 = 1 << 7;
     /// [`super::PlanParams::w_goal`].
     pub const W_GOAL: u32 = 1 << 8;
+    /// [`super::PlanParams::prune_mass`].
+    pub const PRUNE_MASS: u32 = 1 << 9;
+    /// [`super::PlanParams::lbp_stop`].
+    pub const LBP_STOP: u32 = 1 << 10;
     /// Every defined bit; others are rejected.
-    pub const ALL: u32 = (1 << 9) - 1;
+    pub const ALL: u32 = (1 << 11) - 1;
 }
 
 /// Objective mode codes ([`PlanParams::mode`]).
@@ -118,6 +122,35 @@ pub mod mode {
             "interpolated" => Some(INTERPOLATED),
             "exact" => Some(EXACT),
             "rule" => Some(RULE),
+            _ => None,
+        }
+    }
+}
+
+/// LBP stop rule codes ([`PlanParams::lbp_stop`]).
+pub mod lbp_stop {
+    /// Sweep until the residual is below the tolerance (or the cap): the
+    /// exact fixed point.
+    pub const CONVERGED: u8 = 0;
+    /// Approximate: also stop once the chosen plan is the same and the cost
+    /// gaps of the best candidates moved by less than a settle tolerance
+    /// between two checks of the objective.
+    pub const SETTLED: u8 = 1;
+
+    /// Text name of a stop rule.
+    pub fn name(code: u8) -> Option<&'static str> {
+        match code {
+            CONVERGED => Some("converged"),
+            SETTLED => Some("settled"),
+            _ => None,
+        }
+    }
+
+    /// Stop rule code of a text name.
+    pub fn from_name(name: &str) -> Option<u8> {
+        match name {
+            "converged" => Some(CONVERGED),
+            "settled" => Some(SETTLED),
             _ => None,
         }
     }
@@ -250,6 +283,10 @@ pub mod stop_reason {
     pub const DEADLINE: u8 = 3;
     /// Tree-structured graph solved exactly by a two-pass schedule.
     pub const EXACT_TREE: u8 = 4;
+    /// Approximate stop ([`super::lbp_stop::SETTLED`]): the chosen plan and
+    /// the cost gaps of the best candidates stopped moving before the
+    /// residual reached the tolerance.
+    pub const SETTLED: u8 = 5;
 
     /// Text name of a stop reason.
     pub fn name(code: u8) -> &'static str {
@@ -259,6 +296,7 @@ pub mod stop_reason {
             CAP => "cap",
             DEADLINE => "deadline",
             EXACT_TREE => "exact_tree",
+            SETTLED => "settled",
             _ => "unknown",
         }
     }
@@ -451,8 +489,8 @@ pub struct PlanParams {
     pub override_mask: u32,
     /// Objective mode code ([`mode`]).
     pub mode: u8,
-    /// Explicit padding.
-    pub _pad: u8,
+    /// LBP stop rule code ([`lbp_stop`]); was padding (0 = daemon default).
+    pub lbp_stop: u8,
     /// Conditioning-set size k of the interpolated objective (1..=K).
     pub k_cond: u16,
     /// Samples per agent K (1..=MAX_SAMPLES; ≥ 3).
@@ -467,8 +505,9 @@ pub struct PlanParams {
     pub lambda_d: f32,
     /// Weight of the goal energy.
     pub w_goal: f32,
-    /// Explicit padding.
-    pub _pad2: u32,
+    /// Approximate mode: per actor, the unary mass outside the kept samples
+    /// (`[0, 0.5)`; 0 = exact). Was padding (0 = daemon default).
+    pub prune_mass: f32,
     /// Sampler seed.
     pub seed: u64,
 }

@@ -46,6 +46,8 @@ fn scenes() -> Vec<Scene> {
         samples: Some(32),
         horizon: Some(20),
         seed: Some(7),
+        prune_mass: Some(1e-6),
+        lbp_stop: Some("settled".into()),
     };
     none.prev_plan = (0..5)
         .map(|k| Waypoint {

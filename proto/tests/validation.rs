@@ -225,6 +225,72 @@ fn overrides_keep_explicit_zero() {
     assert_eq!(back.params.lambda_c, None);
 }
 
+#[test]
+fn approximate_overrides_reach_the_wire_and_back() {
+    let mut s = scene();
+    s.params.prune_mass = Some(1e-6);
+    s.params.lbp_stop = Some("settled".into());
+    let snap = snap_of(&s);
+    assert_eq!(snap.params.prune_mass, 1e-6);
+    assert_eq!(snap.params.lbp_stop, lbp_stop::SETTLED);
+    assert_ne!(snap.params.override_mask & overrides::PRUNE_MASS, 0);
+    assert_ne!(snap.params.override_mask & overrides::LBP_STOP, 0);
+    let back = Scene::from_snapshot(&snap).unwrap();
+    assert_eq!(back.params.prune_mass, Some(1e-6));
+    assert_eq!(back.params.lbp_stop.as_deref(), Some("settled"));
+    // Explicit exact settings keep their bits (they override a daemon
+    // configured approximate).
+    s.params.prune_mass = Some(0.0);
+    s.params.lbp_stop = Some("converged".into());
+    let snap = snap_of(&s);
+    assert_eq!((snap.params.prune_mass, snap.params.lbp_stop), (0.0, 0));
+    assert_ne!(snap.params.override_mask & overrides::PRUNE_MASS, 0);
+    assert_ne!(snap.params.override_mask & overrides::LBP_STOP, 0);
+    // Left out: the former padding stays 0 and no bit is set.
+    let snap = snap_of(&scene());
+    assert_eq!((snap.params.prune_mass, snap.params.lbp_stop), (0.0, 0));
+    assert_eq!(
+        snap.params.override_mask & (overrides::PRUNE_MASS | overrides::LBP_STOP),
+        0
+    );
+    let back = Scene::from_snapshot(&snap).unwrap();
+    assert_eq!((back.params.prune_mass, back.params.lbp_stop), (None, None));
+}
+
+#[test]
+fn approximate_overrides_out_of_range_are_rejected() {
+    for (m, why) in [
+        (0.5, reason::OUT_OF_RANGE),
+        (-1e-9, reason::OUT_OF_RANGE),
+        (f32::NAN, reason::NON_FINITE),
+        (f32::INFINITY, reason::NON_FINITE),
+    ] {
+        let mut snap = snap_of(&scene());
+        snap.params.prune_mass = m;
+        let r = reject(&snap);
+        assert_eq!((r.reason, r.field), (why, field::PARAMS_PRUNE_MASS), "{m}");
+    }
+    let mut snap = snap_of(&scene());
+    snap.params.prune_mass = 0.499;
+    assert!(validate(&snap).is_ok());
+    let mut snap = snap_of(&scene());
+    snap.params.lbp_stop = 2;
+    let r = reject(&snap);
+    assert_eq!(
+        (r.reason, r.field),
+        (reason::UNKNOWN_CODE, field::PARAMS_LBP_STOP)
+    );
+    let mut s = scene();
+    s.params.lbp_stop = Some("soon".into());
+    let mut out = SceneSnapshot::new_boxed();
+    assert_eq!(
+        s.write_snapshot(STAMP, STAMP + 1, &mut out)
+            .unwrap_err()
+            .field,
+        field::PARAMS_LBP_STOP
+    );
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(400))]
     #[test]

@@ -583,6 +583,9 @@ pub fn overrides(
         samples: Some(opts.samples),
         horizon: Some(opts.horizon),
         seed: Some(mix(scenario_seed.wrapping_mul(0x1_0000_0001) ^ step) | 1),
+        // The engine's configuration decides (`--prune-mass`, `--params`).
+        prune_mass: None,
+        lbp_stop: None,
     }
 }
 

@@ -1,8 +1,11 @@
 //! Plans the seeded bench scene REPS times on one thread and nothing else,
 //! so that an instruction counter (valgrind's callgrind, driven by
 //! `benches/instructions.py`) sees only planning:
-//! `plan_count N K MODE REPS [PRUNE_MASS]` (MODE: reactive | nonreactive;
-//! PRUNE_MASS > 0 plans in approximate mode, `ModelParams::prune_mass`).
+//! `plan_count N K MODE REPS [PRUNE_MASS [settled[:FIRST:EVERY]]]` (MODE:
+//! reactive | nonreactive; PRUNE_MASS > 0 plans in approximate mode,
+//! `ModelParams::prune_mass`; `settled` stops LBP once the decision has
+//! settled, `ModelParams::lbp_stop`, with optional `settle_first` and
+//! `settle_every`, and prints the stop reason).
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -37,6 +40,15 @@ fn main() {
             std::process::exit(2)
         });
     }
+    // `settled` or `settled:FIRST:EVERY` (`settle_first`, `settle_every`).
+    let stop: Vec<&str> = a.get(5).map_or(vec![], |s| s.split(':').collect());
+    let settled = stop.first() == Some(&"settled");
+    if settled {
+        config.params.lbp_stop = rp_planner::LbpStop::Settled;
+        let num = |i: usize, d: u32| stop.get(i).and_then(|v| v.parse().ok()).unwrap_or(d);
+        config.params.settle_first = num(1, config.params.settle_first);
+        config.params.settle_every = num(2, config.params.settle_every);
+    }
     let mut engine = rp_planner::Engine::new(config).unwrap_or_else(|e| {
         eprintln!("plan_count: {e}");
         std::process::exit(2)
@@ -50,6 +62,7 @@ fn main() {
                     plan.chosen_index,
                     plan.lbp.iterations,
                     plan.cost.total,
+                    plan.lbp.stop_reason,
                 ))
             }
             Err(r) => {
@@ -58,7 +71,11 @@ fn main() {
             }
         }
     }
-    if let Some((stage, chosen, iters, cost)) = last {
-        println!("stage {stage} chosen {chosen} lbp_iterations {iters} cost {cost}");
+    if let Some((stage, chosen, iters, cost, stop)) = last {
+        print!("stage {stage} chosen {chosen} lbp_iterations {iters} cost {cost}");
+        if settled {
+            print!(" stop {stop}");
+        }
+        println!();
     }
 }

@@ -79,6 +79,18 @@
 // Override bit: `params.w_goal`.
 #define rp_OVERRIDE_W_GOAL 256
 
+// Override bit: `params.prune_mass`.
+#define rp_OVERRIDE_PRUNE_MASS 512
+
+// Override bit: `params.lbp_stop`.
+#define rp_OVERRIDE_LBP_STOP 1024
+
+// LBP stop rule (`params.lbp_stop`): sweep to the tolerance (exact).
+#define rp_LBP_STOP_CONVERGED 0
+
+// LBP stop rule: approximate, stop once the decision has settled.
+#define rp_LBP_STOP_SETTLED 1
+
 // Objective mode: reactive (the paper's).
 #define rp_MODE_REACTIVE 0
 
@@ -165,6 +177,9 @@
 
 // LBP stop reason: tree solved exactly.
 #define rp_STOP_EXACT_TREE 4
+
+// LBP stop reason: the decision settled (`LBP_STOP_SETTLED`).
+#define rp_STOP_SETTLED 5
 
 // `stage_ns` slot: copy and validation.
 #define rp_TIMING_VALIDATE 0
@@ -364,8 +379,8 @@ typedef struct rp_PlanParams {
   uint32_t override_mask;
   // Objective mode code ([`mode`]).
   uint8_t mode;
-  // Explicit padding.
-  uint8_t _pad;
+  // LBP stop rule code ([`lbp_stop`]); was padding (0 = daemon default).
+  uint8_t lbp_stop;
   // Conditioning-set size k of the interpolated objective (1..=K).
   uint16_t k_cond;
   // Samples per agent K (1..=MAX_SAMPLES; ≥ 3).
@@ -380,8 +395,9 @@ typedef struct rp_PlanParams {
   float lambda_d;
   // Weight of the goal energy.
   float w_goal;
-  // Explicit padding.
-  uint32_t _pad2;
+  // Approximate mode: per actor, the unary mass outside the kept samples
+  // (`[0, 0.5)`; 0 = exact). Was padding (0 = daemon default).
+  float prune_mass;
   // Sampler seed.
   uint64_t seed;
 } rp_PlanParams;

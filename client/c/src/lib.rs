@@ -769,6 +769,14 @@ pub mod consts {
     pub const OVERRIDE_LAMBDA_D: u32 = 128;
     /// Override bit: `params.w_goal`.
     pub const OVERRIDE_W_GOAL: u32 = 256;
+    /// Override bit: `params.prune_mass`.
+    pub const OVERRIDE_PRUNE_MASS: u32 = 512;
+    /// Override bit: `params.lbp_stop`.
+    pub const OVERRIDE_LBP_STOP: u32 = 1024;
+    /// LBP stop rule (`params.lbp_stop`): sweep to the tolerance (exact).
+    pub const LBP_STOP_CONVERGED: u8 = 0;
+    /// LBP stop rule: approximate, stop once the decision has settled.
+    pub const LBP_STOP_SETTLED: u8 = 1;
     /// Objective mode: reactive (the paper's).
     pub const MODE_REACTIVE: u8 = 0;
     /// Objective mode: non-reactive baseline.
@@ -827,6 +835,8 @@ pub mod consts {
     pub const STOP_DEADLINE: u8 = 3;
     /// LBP stop reason: tree solved exactly.
     pub const STOP_EXACT_TREE: u8 = 4;
+    /// LBP stop reason: the decision settled (`LBP_STOP_SETTLED`).
+    pub const STOP_SETTLED: u8 = 5;
     /// `stage_ns` slot: copy and validation.
     pub const TIMING_VALIDATE: usize = 0;
     /// `stage_ns` slot: stage 0.
@@ -873,6 +883,10 @@ pub mod consts {
         assert!(OVERRIDE_SEED == rp_proto::overrides::SEED);
         assert!(OVERRIDE_LAMBDA_D == rp_proto::overrides::LAMBDA_D);
         assert!(OVERRIDE_W_GOAL == rp_proto::overrides::W_GOAL);
+        assert!(OVERRIDE_PRUNE_MASS == rp_proto::overrides::PRUNE_MASS);
+        assert!(OVERRIDE_LBP_STOP == rp_proto::overrides::LBP_STOP);
+        assert!(LBP_STOP_CONVERGED == rp_proto::lbp_stop::CONVERGED);
+        assert!(LBP_STOP_SETTLED == rp_proto::lbp_stop::SETTLED);
         assert!(MODE_REACTIVE == rp_proto::mode::REACTIVE);
         assert!(MODE_NONREACTIVE == rp_proto::mode::NONREACTIVE);
         assert!(MODE_INTERPOLATED == rp_proto::mode::INTERPOLATED);
@@ -902,6 +916,7 @@ pub mod consts {
         assert!(STOP_CAP == rp_proto::stop_reason::CAP);
         assert!(STOP_DEADLINE == rp_proto::stop_reason::DEADLINE);
         assert!(STOP_EXACT_TREE == rp_proto::stop_reason::EXACT_TREE);
+        assert!(STOP_SETTLED == rp_proto::stop_reason::SETTLED);
         assert!(TIMING_VALIDATE == rp_proto::timing::VALIDATE);
         assert!(TIMING_STAGE0 == rp_proto::timing::STAGE0);
         assert!(TIMING_SAMPLE == rp_proto::timing::SAMPLE);

@@ -72,6 +72,8 @@ class Field(enum.IntEnum):
     PARAMS_LAMBDA_D = 15
     PARAMS_W_GOAL = 16
     HEADER_STAMP = 17
+    PARAMS_PRUNE_MASS = 18
+    PARAMS_LBP_STOP = 19
     EGO_CLASS = 20
     EGO_HISTORY_LEN = 21
     EGO_LENGTH = 22
@@ -134,6 +136,8 @@ FIELD_NAMES: Dict[int, str] = {
     Field.PARAMS_LAMBDA_C: "params.lambda_c",
     Field.PARAMS_LAMBDA_D: "params.lambda_d",
     Field.PARAMS_W_GOAL: "params.w_goal",
+    Field.PARAMS_PRUNE_MASS: "params.prune_mass",
+    Field.PARAMS_LBP_STOP: "params.lbp_stop",
     Field.EGO_CLASS: "ego.class",
     Field.EGO_HISTORY_LEN: "ego.history_len",
     Field.EGO_LENGTH: "ego.length",

@@ -21,8 +21,10 @@ _OVERRIDES = [
     ("seed", "seed", 1 << 6),
     ("lambda_d", "lambda_d", 1 << 7),
     ("w_goal", "w_goal", 1 << 8),
+    ("prune_mass", "prune_mass", 1 << 9),
 ]
 _MODES = {v: k for k, v in wire.MODE_NAMES.items()}
+_LBP_STOPS = {v: k for k, v in wire.LBP_STOP_NAMES.items()}
 
 
 class SceneError(ValueError):
@@ -110,6 +112,9 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
     if "mode" in params:
         out.params.mode = _MODES.get(params["mode"], 255)
         out.params.override_mask |= 1 << 0
+    if "lbp_stop" in params:
+        out.params.lbp_stop = _LBP_STOPS.get(params["lbp_stop"], 255)
+        out.params.override_mask |= 1 << 10
     for key, fld, bit in _OVERRIDES:
         if key in params:
             setattr(out.params, fld, params[key])

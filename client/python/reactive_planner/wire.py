@@ -57,7 +57,11 @@ GOAL_NONE, GOAL_POINT, GOAL_LANE, GOAL_ROUTE = 0, 1, 2, 3
 MODE_REACTIVE, MODE_NONREACTIVE, MODE_INTERPOLATED = 0, 1, 2
 MODE_RULE = 4  # the rule-based planner alone (the engine's stage 0)
 MODE_NAMES = {0: "reactive", 1: "nonreactive", 2: "interpolated", 3: "exact", 4: "rule"}
-STOP_REASON_NAMES = {0: "not_run", 1: "converged", 2: "cap", 3: "deadline", 4: "exact_tree"}
+STOP_REASON_NAMES = {
+    0: "not_run", 1: "converged", 2: "cap", 3: "deadline", 4: "exact_tree", 5: "settled",
+}
+LBP_STOP_CONVERGED, LBP_STOP_SETTLED = 0, 1  # PlanParams.lbp_stop
+LBP_STOP_NAMES = {0: "converged", 1: "settled"}
 BOUNDARY_KIND_CODES = {"road_edge": 0, "kerb": 1, "lane_end": 2, "island": 3}
 DEGRADE_NONE, DEGRADE_STAGE1_SKIPPED, DEGRADE_STAGE2_SKIPPED, DEGRADE_LBP_DEADLINE = 0, 1, 2, 3
 DEGRADE_REASON_NAMES = {
@@ -156,7 +160,7 @@ class PlanParams(ctypes.Structure):
     _fields_ = [
         ("override_mask", u32),
         ("mode", u8),
-        ("_pad", u8),
+        ("lbp_stop", u8),
         ("k_cond", u16),
         ("num_samples", u16),
         ("horizon", u16),
@@ -164,7 +168,7 @@ class PlanParams(ctypes.Structure):
         ("lambda_c", f32),
         ("lambda_d", f32),
         ("w_goal", f32),
-        ("_pad2", u32),
+        ("prune_mass", f32),
         ("seed", u64),
     ]
 

@@ -46,6 +46,7 @@ def check(layout: dict) -> list:
         "statuses": wire.STATUS_NAMES,
         "modes": wire.MODE_NAMES,
         "stop_reasons": wire.STOP_REASON_NAMES,
+        "lbp_stops": wire.LBP_STOP_NAMES,
         "degrade_reasons": wire.DEGRADE_REASON_NAMES,
         "boundary_kinds": {c: n for n, c in wire.BOUNDARY_KIND_CODES.items()},
         "classes": {c: n for n, c in wire.CLASS_CODES.items()},
