@@ -416,8 +416,27 @@ impl InteractionWeights {
     }
 }
 
+/// The built-in weights: `weights/learned.json`, fitted to recorded
+/// traffic by `planner-train fit` (train/README.md; measured against the
+/// hand-set weights in docs/learning.md).
+const LEARNED_JSON: &str = include_str!("../../weights/learned.json");
+
 impl Default for Weights {
+    /// The learned weights (`weights/learned.json`, built in); the
+    /// hand-set model is [`Weights::handset`].
     fn default() -> Self {
+        static LEARNED: std::sync::OnceLock<Weights> = std::sync::OnceLock::new();
+        // Built in at compile time, not input (tests/weights_v2.rs loads it).
+        *LEARNED.get_or_init(|| {
+            Weights::from_json(LEARNED_JSON).expect("weights/learned.json is a valid weights file")
+        })
+    }
+}
+
+impl Weights {
+    /// The hand-set model (`weights/handset.json`): the defaults before
+    /// the fitted weights, each value with its reason below.
+    pub fn handset() -> Self {
         let vehicle = UnaryWeights {
             deviation: 0.08,
             accel: 0.12,
@@ -483,9 +502,7 @@ impl Default for Weights {
             interaction: InteractionWeights::default(),
         }
     }
-}
 
-impl Weights {
     /// Loads and checks a weights file (JSON).
     pub fn from_json(text: &str) -> Result<Weights, ParamsError> {
         let bad = |e: serde_json::Error| ParamsError {

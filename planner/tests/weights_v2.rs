@@ -52,9 +52,12 @@ fn versions_other_than_1_and_2_are_refused() {
     );
     let handset = include_str!("../../weights/handset.json");
     let w = Weights::from_json(handset).expect("shipped hand-set file loads");
-    assert_eq!(w, Weights::default());
+    assert_eq!(w, Weights::handset());
     let learned =
         Weights::from_json(include_str!("../../weights/learned.json")).expect("learned file loads");
+    // The built-in default is the learned file, not the hand-set model.
+    assert_eq!(learned, Weights::default());
+    assert_ne!(learned, Weights::handset());
     // Its fitted γ shapes the predictions; the planner keeps γ = 100.
     assert_eq!(learned.interaction.plan_gamma, Some(100.0));
 }
@@ -72,7 +75,7 @@ fn plan_with(w: Weights) -> (rp_proto::Plan, rp_planner::Explanation) {
 fn defaults_are_bit_identical_and_features_act() {
     // γ / w_s given explicitly at the configuration's values, and a
     // planning γ equal to the model's, change nothing.
-    let base = plan_with(Weights::default());
+    let base = plan_with(Weights::handset());
     let explicit = plan_with(Weights {
         interaction: InteractionWeights {
             gamma: Some(rp_planner::ModelParams::default().gamma),
@@ -80,7 +83,7 @@ fn defaults_are_bit_identical_and_features_act() {
             plan_gamma: Some(rp_planner::ModelParams::default().gamma),
             ..Default::default()
         },
-        ..Weights::default()
+        ..Weights::handset()
     });
     assert_eq!(base.0.waypoints, explicit.0.waypoints);
     assert_eq!(
@@ -94,7 +97,7 @@ fn defaults_are_bit_identical_and_features_act() {
             closing_speed: 2.0,
             ..Default::default()
         },
-        ..Weights::default()
+        ..Weights::handset()
     });
     assert_ne!(
         serde_json::to_string(&base.1).unwrap(),

@@ -94,7 +94,8 @@ pub struct SimOptions {
     pub horizon: u16,
     /// λ_b, weight of the expected ego–actor interaction (default 1).
     pub lambda_b: f32,
-    /// λ_c, weight of the expected actor energies (default 1).
+    /// λ_c, weight of the expected actor energies (default 12, the
+    /// `--lambda-c` default: chosen for the built-in learned weights).
     pub lambda_c: f32,
     /// λ_b of the non-reactive variant, tuned separately as in the paper
     /// (None = `lambda_b`).
@@ -115,7 +116,7 @@ impl Default for SimOptions {
             samples: 32,
             horizon: 30,
             lambda_b: 1.0,
-            lambda_c: 16.0,
+            lambda_c: 12.0,
             nonreactive_lambda_b: None,
             w_goal: None,
             controller: Controller::Perfect,

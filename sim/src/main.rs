@@ -101,10 +101,12 @@ struct SimArgs {
     #[arg(long, default_value_t = 1.0)]
     lambda_b: f32,
     /// λ_c: weight of the expected actor energies (reactive terms). The
-    /// default 16 was chosen on `val` (λ_b ∈ {1, 4, 16} × λ_c ∈ {4, 16},
-    /// γ = 100): lower values let the reactive planner force actors into
-    /// hard braking for a few metres of progress.
-    #[arg(long, default_value_t = 16.0)]
+    /// default 12 was chosen on `val` and map 1000..1200 for the built-in
+    /// learned weights (λ_c ∈ {4, 8, 12, 16}, docs/learning.md): their
+    /// actor energies are larger than the hand-set ones (accel ×8), and
+    /// lower values let the reactive planner force actors into hard braking
+    /// for a few metres of progress. The hand-set weights were tuned at 16.
+    #[arg(long, default_value_t = 12.0)]
     lambda_c: f32,
     /// λ_b of the non-reactive variant (default: --lambda-b); the paper
     /// tunes it separately on the validation split.
@@ -145,7 +147,8 @@ struct SimArgs {
     #[arg(long)]
     rear_blind: bool,
     /// Model weights file (JSON, rp-planner format version 2, e.g.
-    /// weights/learned.json); --gamma overrides the γ it carries.
+    /// weights/handset.json; default: the built-in weights/learned.json);
+    /// --gamma overrides the γ it carries.
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Model parameters file of the in-process engine (JSON object with

@@ -91,7 +91,8 @@ struct FitArgs {
     /// Output weights file (JSON, version 2).
     #[arg(long)]
     out: PathBuf,
-    /// Starting weights (default: the built-in hand-set ones).
+    /// Starting weights (default: the hand-set ones, `Weights::handset`,
+    /// as in weights/handset.json).
     #[arg(long)]
     init: Option<PathBuf>,
     /// Loss: ignore (the paper's, ignore set Δ) or plain (cross-entropy).
@@ -117,7 +118,7 @@ struct FitArgs {
     freeze: String,
     /// The planner's own collision cost written into the file
     /// (`interaction.plan_gamma`), so a fitted γ shapes the predictions
-    /// only (default: the starting weights' own, none in the built-in ones).
+    /// only (default: the starting weights' own, none in the hand-set ones).
     #[arg(long)]
     plan_gamma: Option<f32>,
     /// Loss-curve SVG (default: OUT with .svg).
@@ -132,7 +133,7 @@ struct EvalArgs {
     /// Held-out recordings.
     #[arg(long)]
     data: PathBuf,
-    /// Weights file (default: the built-in hand-set ones).
+    /// Weights file (default: the built-in ones, weights/learned.json).
     #[arg(long)]
     weights: Option<PathBuf>,
     /// One JSON object instead of a table.
@@ -140,13 +141,14 @@ struct EvalArgs {
     json: bool,
 }
 
-fn load_weights(p: &Option<PathBuf>) -> Result<Weights> {
+/// The weights file at `p`, or `none` without one.
+fn load_weights(p: &Option<PathBuf>, none: Weights) -> Result<Weights> {
     match p {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
             Weights::from_json(&text).map_err(|e| anyhow!("{}: {e}", p.display()))
         }
-        None => Ok(Weights::default()),
+        None => Ok(none),
     }
 }
 
@@ -174,7 +176,7 @@ fn run_fit(a: FitArgs) -> Result<()> {
         o => bail!("--loss {o}: use ignore or plain"),
     };
     let start = std::time::Instant::now();
-    let mut init = load_weights(&a.init)?;
+    let mut init = load_weights(&a.init, Weights::handset())?;
     if let Some(g) = a.plan_gamma {
         if !(g.is_finite() && g >= 0.0) {
             bail!("--plan-gamma {g}: must be finite and >= 0");
@@ -252,7 +254,7 @@ fn run_fit(a: FitArgs) -> Result<()> {
 
 fn run_eval(a: EvalArgs) -> Result<()> {
     pool(&a.c)?;
-    let w = load_weights(&a.weights)?;
+    let w = load_weights(&a.weights, Weights::default())?;
     let base = table::materialise(&w, &ModelParams::default());
     let data = fit::load(
         &a.data,

@@ -330,7 +330,7 @@ mod tests {
 
     #[test]
     fn read_write_round_trip() {
-        let w = materialise(&Weights::default(), &ModelParams::default());
+        let w = materialise(&Weights::handset(), &ModelParams::default());
         let t = read(&w);
         assert_eq!(t.len(), num_params());
         assert_eq!(names().len(), num_params());

@@ -88,15 +88,14 @@ fn check(weights: Weights) {
 
 #[test]
 fn trainer_energies_equal_the_engines_on_map_scenes() {
+    check(Weights::handset());
+    // The built-in fitted model (weights/learned.json), with its planning γ.
     check(Weights::default());
-    // The fitted model, with its planning γ.
-    let learned = include_str!("../../weights/learned.json");
-    check(Weights::from_json(learned).unwrap());
 }
 
 #[test]
 fn trainer_energies_follow_a_separate_planning_gamma() {
-    let mut w = Weights::default();
+    let mut w = Weights::handset();
     w.interaction.gamma = Some(30.0);
     w.interaction.plan_gamma = Some(ModelParams::default().gamma);
     check(w);

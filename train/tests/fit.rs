@@ -58,7 +58,7 @@ fn opts(lr: f64) -> FitOptions {
 fn fit_on_recordings() {
     let dir = recordings();
     let params = ModelParams::default();
-    let base = table::materialise(&Weights::default(), &params);
+    let base = table::materialise(&Weights::handset(), &params);
     let data = fit::load(&dir, 1, 3, &base, false).unwrap();
     assert!(data.len() >= 8, "{} problems", data.len());
     let pbs: Vec<&Problem> = data.iter().map(|p| &p.1).collect();
@@ -67,10 +67,10 @@ fn fit_on_recordings() {
 
     // Learning rate 0: the file is the defaults.
     let (t0, curve0) = fit::fit(train, held, &theta0, &opts(0.0));
-    let w0 = fit::weights_for(&Weights::default(), &params, &t0);
-    assert_eq!(w0, Weights::default());
+    let w0 = fit::weights_for(&Weights::handset(), &params, &t0);
+    assert_eq!(w0, Weights::handset());
     let json = serde_json::to_string_pretty(&w0).unwrap();
-    assert_eq!(Weights::from_json(&json).unwrap(), Weights::default());
+    assert_eq!(Weights::from_json(&json).unwrap(), Weights::handset());
     assert_eq!(
         json + "\n",
         include_str!("../../weights/handset.json"),
@@ -84,7 +84,7 @@ fn fit_on_recordings() {
     assert!(curve[2].train < curve[0].train, "{curve:?}");
     assert!(t1.iter().all(|&x| x >= 0.0));
     Weights::from_json(
-        &serde_json::to_string(&fit::weights_for(&Weights::default(), &params, &t1)).unwrap(),
+        &serde_json::to_string(&fit::weights_for(&Weights::handset(), &params, &t1)).unwrap(),
     )
     .expect("learned weights load");
 
