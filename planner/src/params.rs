@@ -14,10 +14,9 @@ pub struct ModelParams {
     pub k_cond: u16,
     /// Weight λ_b of the expected ego–actor interaction; default 1.
     pub lambda_b: f32,
-    /// Weight λ_c of the expected actor energies; default 12, chosen in
-    /// closed loop (`planner-sim`, classic and map `val`, map 1000..1200)
-    /// for the built-in learned weights (docs/learning.md); the hand-set
-    /// weights were tuned at 16.
+    /// Weight λ_c of the expected actor energies; default 1 (`planner-sim`
+    /// sends 12, chosen in closed loop for the built-in learned weights,
+    /// docs/learning.md).
     pub lambda_c: f32,
     /// Weight λ_d of the actor–actor term (exact mode, later); default 0.
     pub lambda_d: f32,
@@ -111,7 +110,7 @@ impl Default for ModelParams {
             mode: mode::REACTIVE,
             k_cond: 20,
             lambda_b: 1.0,
-            lambda_c: 12.0,
+            lambda_c: 1.0,
             lambda_d: 0.0,
             w_goal: 3.0,
             yield_doubt: 0.1,
