@@ -540,9 +540,14 @@ pub fn goal_energy(ns: &NodeSamples<'_>, map: &MapContext, reach_cap: f32, out: 
         *o = match map.goal_kind {
             rp_proto::goal_kind::POINT => {
                 let i = (t - 1) * k + a;
-                (Vec2::new(ns.x[i], ns.y[i]) - map.goal_points[0])
+                let d = (Vec2::new(ns.x[i], ns.y[i]) - map.goal_points[0])
                     .length()
-                    .max(point_floor)
+                    .max(point_floor);
+                if map.point_goal_route > 0.0 && map.has_route() {
+                    d + map.point_goal_route * route_distance(ns, a, map)
+                } else {
+                    d
+                }
             }
             rp_proto::goal_kind::LANE => {
                 let mut s = 0.0;
@@ -591,6 +596,30 @@ pub fn route_goal(ns: &NodeSamples<'_>, a: usize, map: &MapContext, reach_cap: f
     let progress = s_prev - map.route_s0;
     let cap = reach_cap.min(cum[cum.len() - 1] - map.route_s0).max(0.0);
     (cap - progress.min(cap)) + lateral / t as f32
+}
+
+/// Mean distance of sample `a`'s waypoints from the route (projections
+/// searched ahead of the previous step's as in [`route_goal`]), m.
+pub fn route_distance(ns: &NodeSamples<'_>, a: usize, map: &MapContext) -> f32 {
+    let (k, t) = (ns.k, ns.t);
+    let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
+    let mut s_prev = map.route_s0;
+    let mut lateral = 0.0;
+    for step in 0..t {
+        let i = step * k + a;
+        let p = Vec2::new(ns.x[i], ns.y[i]);
+        let step_reach = 2.0 * ns.v[i].max(1.0) * 0.5 + 5.0;
+        match project(pts, cum, p, s_prev - 1.0, s_prev + step_reach) {
+            Some((s, d)) => {
+                if d <= ROUTE_CORRIDOR_M {
+                    s_prev = s_prev.max(s);
+                }
+                lateral += d.min(LANE_OFFSET_CAP_M);
+            }
+            None => lateral += LANE_OFFSET_CAP_M,
+        }
+    }
+    lateral / t as f32
 }
 
 /// Per-node culling data and a sample-major copy of the poses: per-step
@@ -1214,6 +1243,59 @@ mod tests {
             }
         }
         best
+    }
+
+    /// A point goal 70 m ahead of two samples 4 m apart (the route's lane
+    /// and the neighbouring one): by distance alone they differ by
+    /// √(70² + 4²) − 70 ≈ 0.11 m; with the route term the neighbour pays
+    /// its 4 m from the route (`point_goal_route` = 1), and a sample 10 m
+    /// off pays the cap [`LANE_OFFSET_CAP_M`].
+    #[test]
+    fn point_goal_with_a_route_prefers_the_route_lane() {
+        let mut m = MapContext::with_capacity(1);
+        m.route_pts = vec![Vec2::new(-20.0, 0.0), Vec2::new(200.0, 0.0)];
+        m.route_cum = vec![0.0, 220.0];
+        m.route_s0 = 20.0; // the ego at the origin
+        m.goal_kind = rp_proto::goal_kind::POINT;
+        m.goal_points = vec![Vec2::new(100.0, 0.0)];
+        assert!(m.has_route());
+        let (k, t) = (3, 30);
+        let mut cols = vec![vec![0.0f32; k * t]; 8];
+        for step in 0..t {
+            for (a, y) in [0.0f32, 4.0, 10.0].into_iter().enumerate() {
+                let i = step * k + a;
+                cols[0][i] = (step + 1) as f32; // 10 m/s east, ends at x = 30
+                cols[1][i] = y;
+                cols[2][i] = 1.0;
+                cols[4][i] = 10.0;
+            }
+        }
+        let ns = NodeSamples {
+            k,
+            t,
+            x: &cols[0],
+            y: &cols[1],
+            c: &cols[2],
+            s: &cols[3],
+            v: &cols[4],
+            heading: &cols[5],
+            accel: &cols[6],
+            curv: &cols[7],
+        };
+        let mut g = [0.0f32; 3];
+        m.point_goal_route = 0.0;
+        goal_energy(&ns, &m, f32::INFINITY, &mut g);
+        let near = (70.0f32 * 70.0 + 16.0).sqrt();
+        assert!(
+            (g[0] - 70.0).abs() < 1e-3 && (g[1] - near).abs() < 1e-3,
+            "{g:?}"
+        );
+        m.point_goal_route = 1.0;
+        goal_energy(&ns, &m, f32::INFINITY, &mut g);
+        assert!((g[0] - 70.0).abs() < 1e-3, "{g:?}");
+        assert!((g[1] - (near + 4.0)).abs() < 1e-3, "{g:?}");
+        let far = (70.0f32 * 70.0 + 100.0).sqrt();
+        assert!((g[2] - (far + LANE_OFFSET_CAP_M)).abs() < 1e-3, "{g:?}");
     }
 
     /// A path that runs straight north through the junction instead of

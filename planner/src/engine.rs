@@ -1026,6 +1026,7 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     let path_len =
         |v: f32| v * horizon_s + 0.5 * sampler::LANE_ACCEL[1] * horizon_s * horizon_s + 10.0;
     let route = snap.route_lanes();
+    map.point_goal_route = p.point_goal_route;
     for (n, init) in ws.inits.iter().enumerate() {
         let r = if n == 0 { Some(route) } else { None };
         map.build_paths(

@@ -45,6 +45,10 @@ pub struct ExplainParams {
     /// (0 = off, the paper's).
     #[serde(default)]
     pub yield_speedup_mps: f32,
+    /// Weight of the route distance in a point goal's energy (0 = the
+    /// point distance alone).
+    #[serde(default)]
+    pub point_goal_route: f32,
     /// Samples per node K.
     #[serde(rename = "K")]
     pub num_samples: u16,
@@ -367,6 +371,7 @@ pub(crate) fn build_from(
             yield_doubt: p.yield_doubt,
             rear_blind: p.rear_blind,
             yield_speedup_mps: p.yield_speedup_mps,
+            point_goal_route: p.point_goal_route,
             num_samples: p.num_samples,
             horizon: p.horizon,
             dt: p.dt,

@@ -192,6 +192,9 @@ pub struct MapContext {
     /// Per node: the lowest speed limit of the lanes on its first path
     /// (∞ without a path), m/s.
     pub path_limit: Vec<f32>,
+    /// Weight of the route distance in a point goal's energy, m/m (the
+    /// engine copies [`crate::ModelParams::point_goal_route`]).
+    pub point_goal_route: f32,
 }
 
 impl MapContext {
@@ -219,6 +222,7 @@ impl MapContext {
             path_offset: Vec::with_capacity(nodes),
             path_merge_s: Vec::with_capacity(nodes),
             path_limit: Vec::with_capacity(nodes),
+            point_goal_route: 0.0,
         }
     }
 

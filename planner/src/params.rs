@@ -91,6 +91,15 @@ pub struct ModelParams {
     /// (lane and successors, several speed profiles) when it is on a
     /// lane; default 0.25. 0 gives the paper's sampler alone.
     pub lane_follow_fraction: f32,
+    /// Weight of the route in a point goal's energy, m per m; default 1
+    /// (0 = the point distance alone). With a point goal and a route the
+    /// goal energy adds this times the mean distance of the waypoints from
+    /// the route ([`crate::energy::route_distance`]): a goal point 100 m
+    /// ahead tells lanes 4 m apart by 0.08 m of distance, so an ego that
+    /// had left its route lane for the neighbouring one was not drawn back
+    /// (`map-merge-edges` timeouts beside the goal); chosen in closed loop
+    /// (docs/driving.md).
+    pub point_goal_route: f32,
     /// Approximate mode: per actor, keep only the samples that hold
     /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
     /// samples 0–2: keep speed, soft and hard stop); the others leave the
@@ -131,6 +140,7 @@ impl Default for ModelParams {
             speed_tolerance: 0.5,
             consistency_cap_m: 4.0,
             lane_follow_fraction: 0.25,
+            point_goal_route: 1.0,
             prune_mass: 0.0,
             rule: crate::rule::RuleParams::default(),
         }
@@ -219,6 +229,7 @@ impl ModelParams {
             ("speed_tolerance", self.speed_tolerance),
             ("consistency_cap_m", self.consistency_cap_m),
             ("yield_speedup_mps", self.yield_speedup_mps),
+            ("point_goal_route", self.point_goal_route),
         ];
         for (name, v) in finite_nonneg {
             if !v.is_finite() || v < 0.0 {
