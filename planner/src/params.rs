@@ -84,8 +84,10 @@ pub struct ModelParams {
     /// default 0.5 (the simulator counts overspeed from +1 m/s).
     pub speed_tolerance: f32,
     /// Cap of one step's deviation from the previous plan in the
-    /// consistency term, m; default 4 (beyond it a plan is simply another
-    /// plan, so a changed world is not priced without bound).
+    /// consistency term, m; default 8 (beyond it a plan is simply another
+    /// plan, so a changed world is not priced without bound; 8 rather than
+    /// 4 lowered the reactive plan flips on the validation sets at equal
+    /// reactive success, docs/driving.md).
     pub consistency_cap_m: f32,
     /// Fraction of every agent's K samples that follow its lane path
     /// (lane and successors, several speed profiles) when it is on a
@@ -138,7 +140,7 @@ impl Default for ModelParams {
             a_lat_max: 4.0,
             ego_accel: [-6.0, 3.0],
             speed_tolerance: 0.5,
-            consistency_cap_m: 4.0,
+            consistency_cap_m: 8.0,
             lane_follow_fraction: 0.25,
             point_goal_route: 1.0,
             prune_mass: 0.0,

@@ -413,3 +413,32 @@ fn explain_dumps_the_map_terms() {
     assert_eq!(with.params.ego_map_weights.consistency, w.consistency);
     assert_eq!(with.params.speed_tolerance, 0.5);
 }
+
+/// A previous plan 40 m to the side of every candidate: each step's
+/// deviation is capped at `consistency_cap_m` (default 8 m), so every
+/// candidate pays the ego's consistency weight × 8² = 0.2 × 64 = 12.8.
+#[test]
+fn consistency_is_capped_per_step() {
+    let mut s = scene(agent(0, 0.0, 0.0, 0.0, 12.0), vec![]);
+    s.lanes = vec![straight_lane(12.0, 0.0)];
+    s.prev_plan = (0..31)
+        .map(|k| Waypoint {
+            t: 0.1 * k as f32,
+            x: 12.0 * 0.1 * k as f32,
+            y: 40.0,
+            speed: 12.0,
+            ..Default::default()
+        })
+        .collect();
+    let (_, ex) = engine().explain(&s).unwrap();
+    assert_eq!(ex.params.consistency_cap_m, 8.0);
+    let w = rp_planner::Weights::default().ego.consistency;
+    for (a, c) in ex.candidates.iter().enumerate() {
+        let want = w * 64.0;
+        assert!(
+            (c.map.consistency - want).abs() < 1e-3,
+            "sample {a}: {} vs {want}",
+            c.map.consistency
+        );
+    }
+}
