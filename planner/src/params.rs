@@ -93,8 +93,9 @@ pub struct ModelParams {
     /// (lane and successors, several speed profiles) when it is on a
     /// lane; default 0.25. 0 gives the paper's sampler alone.
     pub lane_follow_fraction: f32,
-    /// Weight of the route in a point goal's energy, m per m; default 1
-    /// (0 = the point distance alone). With a point goal and a route the
+    /// Weight of the route in a point goal's energy, m per m; default 2
+    /// (0 = the point distance alone; 2 finished more merges and turns
+    /// than 1 on the validation sets). With a point goal and a route the
     /// goal energy adds this times the mean distance of the waypoints from
     /// the route ([`crate::energy::route_distance`]): a goal point 100 m
     /// ahead tells lanes 4 m apart by 0.08 m of distance, so an ego that
@@ -142,7 +143,7 @@ impl Default for ModelParams {
             speed_tolerance: 0.5,
             consistency_cap_m: 8.0,
             lane_follow_fraction: 0.25,
-            point_goal_route: 1.0,
+            point_goal_route: 2.0,
             prune_mass: 0.0,
             rule: crate::rule::RuleParams::default(),
         }
