@@ -86,13 +86,25 @@ pub struct ModelParams {
     /// default 0.5 (the simulator counts overspeed from +1 m/s).
     pub speed_tolerance: f32,
     /// Cap of one step's deviation from the previous plan in the
-    /// consistency term, m; default 4 (beyond it a plan is simply another
-    /// plan, so a changed world is not priced without bound).
+    /// consistency term, m; default 8 (beyond it a plan is simply another
+    /// plan, so a changed world is not priced without bound; 8 rather than
+    /// 4 lowered the reactive plan flips on the validation sets at equal
+    /// reactive success, docs/driving.md).
     pub consistency_cap_m: f32,
     /// Fraction of every agent's K samples that follow its lane path
     /// (lane and successors, several speed profiles) when it is on a
     /// lane; default 0.25. 0 gives the paper's sampler alone.
     pub lane_follow_fraction: f32,
+    /// Weight of the route in a point goal's energy, m per m; default 2
+    /// (0 = the point distance alone; 2 finished more merges and turns
+    /// than 1 on the validation sets). With a point goal and a route the
+    /// goal energy adds this times the mean distance of the waypoints from
+    /// the route ([`crate::energy::route_distance`]): a goal point 100 m
+    /// ahead tells lanes 4 m apart by 0.08 m of distance, so an ego that
+    /// had left its route lane for the neighbouring one was not drawn back
+    /// (`map-merge-edges` timeouts beside the goal); chosen in closed loop
+    /// (docs/driving.md).
+    pub point_goal_route: f32,
     /// Approximate mode: per actor, keep only the samples that hold
     /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
     /// samples 0–2: keep speed, soft and hard stop); the others leave the
@@ -151,8 +163,9 @@ impl Default for ModelParams {
             a_lat_max: 4.0,
             ego_accel: [-6.0, 3.0],
             speed_tolerance: 0.5,
-            consistency_cap_m: 4.0,
+            consistency_cap_m: 8.0,
             lane_follow_fraction: 0.25,
+            point_goal_route: 2.0,
             prune_mass: 0.0,
             lbp_stop: LbpStop::Converged,
             settle_first: 12,
@@ -284,6 +297,7 @@ impl ModelParams {
             ("yield_speedup_mps", self.yield_speedup_mps),
             ("settle_nats", self.settle_nats),
             ("settle_ratio", self.settle_ratio),
+            ("point_goal_route", self.point_goal_route),
         ];
         for (name, v) in finite_nonneg {
             if !v.is_finite() || v < 0.0 {
