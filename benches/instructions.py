@@ -35,6 +35,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "plan_count")
+# Set from --weights: the weights file plan_count plans with.
+WEIGHTS_ENV = {}
 
 # Stage rows: name -> the engine functions whose inclusive counts add up to it
 # (each function is `#[inline(never)]`, so it has a frame of its own).
@@ -121,7 +123,7 @@ def count(n, k, mode, reps, tmp, prune, settled):
         + (["settled"] if settled else []),
         capture_output=True,
         text=True,
-        env=dict(os.environ, IOX2_LOG_LEVEL="Warn"),
+        env=dict(os.environ, IOX2_LOG_LEVEL="Warn", **WEIGHTS_ENV),
     )
     if r.returncode != 0:
         raise RuntimeError(f"plan_count {n} {k} {mode} {reps} failed:\n{r.stderr}")
@@ -189,9 +191,18 @@ def main():
         action="store_true",
         help="also count every configuration with the settled LBP stop (lbp_stop)",
     )
+    ap.add_argument(
+        "--weights",
+        default="weights/handset.json",
+        help="weights file to plan with (default weights/handset.json, the terms the "
+        "dd73d62 comparison is made on); 'builtin' plans with the engine's built-in "
+        "weights (weights/learned.json)",
+    )
     ap.add_argument("--no-build", action="store_true", help="use the built plan_count")
     ap.add_argument("--jobs", type=int, default=2, help="callgrind runs at once")
     a = ap.parse_args()
+    if a.weights != "builtin":
+        WEIGHTS_ENV["PLAN_COUNT_WEIGHTS"] = os.path.join(ROOT, a.weights)
     if not ensure_valgrind():
         return 0
     if not a.no_build:
@@ -217,6 +228,7 @@ def main():
         "command": "python3 benches/instructions.py",
         "commit": commit,
         "scene": "highway_scene(N, 1), T = 30, 1 thread",
+        "weights": a.weights,
         "rows": rows,
     }
     md = table(rows)
@@ -231,7 +243,7 @@ def main():
         with open(a.out + ".md", "w") as f:
             f.write(
                 f"Instructions per plan (millions; callgrind, commit {commit}, "
-                f"`{doc['command']}`; {doc['scene']}):\n\n{md}\n"
+                f"`{doc['command']}`; {doc['scene']}; weights {a.weights}):\n\n{md}\n"
             )
     return 0
 

@@ -5,7 +5,9 @@
 //! reactive | nonreactive; PRUNE_MASS > 0 plans in approximate mode,
 //! `ModelParams::prune_mass`; `settled` stops LBP once the decision has
 //! settled, `ModelParams::lbp_stop`, with optional `settle_first` and
-//! `settle_every`, and prints the stop reason).
+//! `settle_every`, and prints the stop reason). The environment variable
+//! `PLAN_COUNT_WEIGHTS` names a weights file (JSON) to plan with instead of
+//! the built-in weights.
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -34,6 +36,16 @@ fn main() {
         threads: 1,
         ..Default::default()
     };
+    if let Ok(path) = std::env::var("PLAN_COUNT_WEIGHTS") {
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+            eprintln!("plan_count: PLAN_COUNT_WEIGHTS {path}: {e}");
+            std::process::exit(2)
+        });
+        config.weights = rp_planner::Weights::from_json(&text).unwrap_or_else(|e| {
+            eprintln!("plan_count: PLAN_COUNT_WEIGHTS {path}: {e}");
+            std::process::exit(2)
+        });
+    }
     if let Some(m) = a.get(4) {
         config.params.prune_mass = m.parse().unwrap_or_else(|_| {
             eprintln!("plan_count: PRUNE_MASS must be a number");
