@@ -15,7 +15,7 @@ use clap::{Args, Parser, Subcommand};
 use rp_planner::{ModelParams, Weights};
 use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 use rp_sim::ego::Controller;
-use rp_sim::episode::{run_episode, SimOptions, Variant};
+use rp_sim::episode::{run_episode_observed, Observer, SimOptions, Variant};
 use rp_sim::eval::{run_all, BackendFactory, Report};
 use rp_sim::progress::Progress;
 use rp_sim::render;
@@ -242,6 +242,11 @@ struct RenderArgs {
     /// Output SVG (default: render-<scenario>-<seed>-<variant>.svg).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Also write the scene the ego's planner got at every step to
+    /// DIR/scene-NNN.json (NNN = step), to replay one step with
+    /// `plannerd explain --scene`.
+    #[arg(long)]
+    scenes: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -548,12 +553,42 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
     } else {
         Some(factory(&a.sim)?().map_err(|e| anyhow!(e))?)
     };
+    if let Some(dir) = &a.scenes {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+    }
     let mut frames = Vec::new();
+    let mut step = 0usize;
+    let mut write_error: Option<anyhow::Error> = None;
+    let mut write_scene = |_: &World, scene: Option<&rp_proto::Scene>| {
+        let (Some(dir), Some(scene)) = (&a.scenes, scene) else {
+            return;
+        };
+        let path = dir.join(format!("scene-{step:03}.json"));
+        step += 1;
+        let written = serde_json::to_string_pretty(scene)
+            .map_err(anyhow::Error::from)
+            .and_then(|text| std::fs::write(&path, text).map_err(anyhow::Error::from));
+        if let Err(e) = written {
+            write_error.get_or_insert(e.context(path.display().to_string()));
+        }
+    };
+    let observer: Option<Observer<'_>> = Some(&mut write_scene);
     let res = match backend.as_mut() {
-        Some(b) => run_episode(&sc, variant, Some(&mut **b), &opts, Some(&mut frames)),
-        None => run_episode(&sc, variant, None, &opts, Some(&mut frames)),
+        Some(b) => run_episode_observed(
+            &sc,
+            variant,
+            Some(&mut **b),
+            &opts,
+            Some(&mut frames),
+            observer,
+            0,
+        ),
+        None => run_episode_observed(&sc, variant, None, &opts, Some(&mut frames), observer, 0),
     }
     .map_err(|e| anyhow!(e))?;
+    if let Some(e) = write_error {
+        return Err(e);
+    }
     let world = World::new(&sc).map_err(|e| anyhow!(e))?;
     let times: Vec<f64> = parse_list(&a.times)?.iter().map(|t| *t as f64).collect();
     let title = format!(
