@@ -575,6 +575,20 @@ pub const ROUTE_CORRIDOR_M: f32 = 2.0;
 /// [`ROUTE_CORRIDOR_M`] of it (projections searched only ahead of the
 /// previous step's, so a route that turns or loops is followed, not cut).
 pub fn route_goal(ns: &NodeSamples<'_>, a: usize, map: &MapContext, reach_cap: f32) -> f32 {
+    let (s_end, lateral) = follow_route(ns, a, map, f32::INFINITY);
+    let progress = s_end - map.route_s0;
+    let cum = &map.route_cum[..];
+    let cap = reach_cap.min(cum[cum.len() - 1] - map.route_s0).max(0.0);
+    (cap - progress.min(cap)) + lateral / ns.t as f32
+}
+
+/// Follows sample `a` along the route: each waypoint is projected only
+/// ahead of the previous step's projection (advanced by waypoints within
+/// [`ROUTE_CORRIDOR_M`]), so a route that turns or loops is followed, not
+/// cut. Returns the last projection's arc length and the sum over steps
+/// of the distance from the route, each capped at `lateral_cap` (a
+/// waypoint with no projection counts [`LANE_OFFSET_CAP_M`]).
+fn follow_route(ns: &NodeSamples<'_>, a: usize, map: &MapContext, lateral_cap: f32) -> (f32, f32) {
     let (k, t) = (ns.k, ns.t);
     let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
     let mut s_prev = map.route_s0;
@@ -588,38 +602,18 @@ pub fn route_goal(ns: &NodeSamples<'_>, a: usize, map: &MapContext, reach_cap: f
                 if d <= ROUTE_CORRIDOR_M {
                     s_prev = s_prev.max(s);
                 }
-                lateral += d;
+                lateral += d.min(lateral_cap);
             }
-            None => lateral += crate::energy::LANE_OFFSET_CAP_M,
+            None => lateral += LANE_OFFSET_CAP_M,
         }
     }
-    let progress = s_prev - map.route_s0;
-    let cap = reach_cap.min(cum[cum.len() - 1] - map.route_s0).max(0.0);
-    (cap - progress.min(cap)) + lateral / t as f32
+    (s_prev, lateral)
 }
 
 /// Mean distance of sample `a`'s waypoints from the route (projections
 /// searched ahead of the previous step's as in [`route_goal`]), m.
 pub fn route_distance(ns: &NodeSamples<'_>, a: usize, map: &MapContext) -> f32 {
-    let (k, t) = (ns.k, ns.t);
-    let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
-    let mut s_prev = map.route_s0;
-    let mut lateral = 0.0;
-    for step in 0..t {
-        let i = step * k + a;
-        let p = Vec2::new(ns.x[i], ns.y[i]);
-        let step_reach = 2.0 * ns.v[i].max(1.0) * 0.5 + 5.0;
-        match project(pts, cum, p, s_prev - 1.0, s_prev + step_reach) {
-            Some((s, d)) => {
-                if d <= ROUTE_CORRIDOR_M {
-                    s_prev = s_prev.max(s);
-                }
-                lateral += d.min(LANE_OFFSET_CAP_M);
-            }
-            None => lateral += LANE_OFFSET_CAP_M,
-        }
-    }
-    lateral / t as f32
+    follow_route(ns, a, map, LANE_OFFSET_CAP_M).1 / ns.t as f32
 }
 
 /// Per-node culling data and a sample-major copy of the poses: per-step
