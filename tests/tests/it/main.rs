@@ -4,6 +4,7 @@ mod c_client;
 mod common;
 mod crates;
 mod deadline;
+mod explain_replay;
 mod hostile;
 mod lifecycle;
 mod load;
