@@ -350,10 +350,9 @@ impl Engine {
     /// Builds an engine (and its worker pool) from a configuration.
     pub fn new(config: EngineConfig) -> Result<Engine, ParamsError> {
         let mut config = config;
-        // A weights file that sets γ / w_s carries them as part of the model.
-        let iw = config.weights.interaction;
-        config.params.gamma = iw.gamma.unwrap_or(config.params.gamma);
-        config.params.w_s = iw.w_s.unwrap_or(config.params.w_s);
+        // A weights file that sets γ / w_s / λ_c carries them as part of
+        // the model.
+        config.params = config.weights.apply_to(&config.params);
         config.params.check()?;
         let threads = config.threads.max(1);
         let pool = if threads > 1 {

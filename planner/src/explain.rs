@@ -20,7 +20,8 @@ pub struct ExplainParams {
     pub k: u16,
     /// λ_b.
     pub lambda_b: f32,
-    /// λ_c.
+    /// λ_c the plan used: the request's, else the weights file's
+    /// `lambda_c`, else the configuration's.
     pub lambda_c: f32,
     /// λ_d.
     pub lambda_d: f32,

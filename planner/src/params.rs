@@ -14,9 +14,11 @@ pub struct ModelParams {
     pub k_cond: u16,
     /// Weight λ_b of the expected ego–actor interaction; default 1.
     pub lambda_b: f32,
-    /// Weight λ_c of the expected actor energies; default 1 (`planner-sim`
-    /// sends 12, chosen in closed loop for the built-in learned weights,
-    /// docs/learning.md).
+    /// Weight λ_c of the expected actor energies; default 1, the value
+    /// for weights that do not carry their own: an engine built with a
+    /// weights file that sets [`Weights::lambda_c`] (the built-in learned
+    /// weights: 12, chosen in closed loop, docs/learning.md) plans with
+    /// that instead, and a request's `params.lambda_c` overrides both.
     pub lambda_c: f32,
     /// Weight λ_d of the actor–actor term (exact mode, later); default 0.
     pub lambda_d: f32,
@@ -440,12 +442,24 @@ pub struct Weights {
     /// today's symmetric collision / safety energy).
     #[serde(default)]
     pub interaction: InteractionWeights,
+    /// The planning λ_c that goes with these weights (None: the
+    /// configuration's [`ModelParams::lambda_c`]). λ_c weighs the actors'
+    /// expected unary energies in the reactive objective, so its scale
+    /// follows the unary weights: fitted weights come with the λ_c chosen
+    /// for them in closed loop. When set it replaces the configuration's
+    /// λ_c in the engine built with these weights; a request's
+    /// `params.lambda_c` still overrides it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lambda_c: Option<f32>,
 }
 
 /// Current weights-file version (2: adds `interaction` and the map terms
 /// offroad, boundary, speed_hard, out_of_lane, consistency). Version-1
 /// files still load: their map terms and interaction features are 0,
-/// which is the version-1 model exactly.
+/// which is the version-1 model exactly. Optional fields added since
+/// (`interaction.plan_gamma`, the top-level `lambda_c`) keep the version:
+/// a file without them loads as before, and a build that predates them
+/// rejects a file that has them by naming the unknown field.
 pub const WEIGHTS_VERSION: u32 = 2;
 
 /// Weights of the interaction energy E_ij: the collision and safety terms
@@ -588,6 +602,10 @@ impl Weights {
                 ..vehicle
             },
             interaction: InteractionWeights::default(),
+            // Chosen on `val` for these weights (docs/closed-loop.md):
+            // at 1 the reactive planner bought a few metres with another
+            // car's hard brake.
+            lambda_c: Some(16.0),
         }
     }
 
@@ -661,7 +679,26 @@ impl Weights {
                 problem: "every weight must be finite and >= 0".into(),
             });
         }
+        if let Some(l) = w.lambda_c {
+            if !l.is_finite() || l < 0.0 {
+                return Err(ParamsError {
+                    field: "lambda_c",
+                    problem: "must be finite and >= 0".into(),
+                });
+            }
+        }
         Ok(w)
+    }
+
+    /// The configuration `params` with what these weights carry as part of
+    /// the model (γ, w_s, λ_c) put in: the defaults an engine built with
+    /// them plans with (requests may still override λ_c).
+    pub fn apply_to(&self, params: &ModelParams) -> ModelParams {
+        let mut p = *params;
+        p.gamma = self.interaction.gamma.unwrap_or(p.gamma);
+        p.w_s = self.interaction.w_s.unwrap_or(p.w_s);
+        p.lambda_c = self.lambda_c.unwrap_or(p.lambda_c);
+        p
     }
 
     /// The weights of an agent class (`None` = the ego).

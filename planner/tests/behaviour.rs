@@ -4,7 +4,7 @@
 mod common;
 use common::*;
 use proptest::prelude::*;
-use rp_planner::{Engine, EngineConfig};
+use rp_planner::{Engine, EngineConfig, Weights};
 use rp_proto::*;
 
 fn engine(threads: usize) -> Engine {
@@ -217,33 +217,52 @@ fn short_budget_degrades_to_a_lower_stage() {
 }
 
 /// The paper's objective (yield doubt ε = 0, no speed-up doubt) on its
-/// Fig. 1 situation.
+/// Fig. 1 situation, with the actors' energies weighed as the ego's own
+/// (λ_c = 1). A mechanism test, so it pins λ_c: the merge is a trade that
+/// λ_c decides. With the built-in weights the merge expects the
+/// neighbour's yield to cost it 4.68 nats (the best lane-keeping plan:
+/// 2.80) and costs the ego 12.5 nats of own, goal and interaction energy
+/// (lane keeping: 19.8), so the reactive plan merges for λ_c below ≈ 3.9
+/// and keeps its lane above (hand-set weights: 3.66 against 2.38–2.81,
+/// between λ_c 4 and 8).
 #[test]
 fn reactive_merges_where_nonreactive_waits() {
-    let mut config = EngineConfig::default();
-    config.params.yield_doubt = 0.0;
-    config.params.yield_speedup_mps = 0.0;
-    let mut e = Engine::new(config).unwrap();
-    let s = example("lane_merge.json");
-    let mut r = s.clone();
-    r.params.mode = Some("reactive".into());
-    let mut n = s.clone();
-    n.params.mode = Some("nonreactive".into());
-    let pr = e.plan_scene(&r, None).unwrap();
-    let pn = e.plan_scene(&n, None).unwrap();
-    let yr = pr.waypoints.last().unwrap().y;
-    let yn = pn.waypoints.last().unwrap().y;
-    assert!(
-        yr > 2.5,
-        "reactive should end in the target lane (y = 3.5): {yr}"
-    );
-    assert!(
-        yn < 1.5,
-        "non-reactive should stay out of the target lane: {yn}"
-    );
-    // The neighbour is predicted to yield under the reactive plan.
-    let neighbour = &pr.predictions[0];
-    assert_eq!(neighbour.id, 1);
+    for weights in [Weights::default(), Weights::handset()] {
+        let mut config = EngineConfig {
+            weights,
+            ..EngineConfig::default()
+        };
+        config.params.yield_doubt = 0.0;
+        config.params.yield_speedup_mps = 0.0;
+        let mut e = Engine::new(config).unwrap();
+        let mut s = example("lane_merge.json");
+        s.params.lambda_c = Some(1.0);
+        let mut r = s.clone();
+        r.params.mode = Some("reactive".into());
+        let mut n = s.clone();
+        n.params.mode = Some("nonreactive".into());
+        let pr = e.plan_scene(&r, None).unwrap();
+        let pn = e.plan_scene(&n, None).unwrap();
+        let yr = pr.waypoints.last().unwrap().y;
+        let yn = pn.waypoints.last().unwrap().y;
+        assert!(
+            yr > 2.5,
+            "reactive should end in the target lane (y = 3.5): {yr}"
+        );
+        assert!(
+            yn < 1.5,
+            "non-reactive should stay out of the target lane: {yn}"
+        );
+        // The neighbour is predicted to yield under the reactive plan.
+        let neighbour = &pr.predictions[0];
+        assert_eq!(neighbour.id, 1);
+        // At the weights' own λ_c (12 and 16) the neighbour's yield costs
+        // more than the merge gains: the reactive plan keeps its lane too.
+        r.params.lambda_c = None;
+        let courteous = e.plan_scene(&r, None).unwrap();
+        let yc = courteous.waypoints.last().unwrap().y;
+        assert!(yc < 1.5, "at the default λ_c the plan keeps its lane: {yc}");
+    }
 }
 
 proptest! {

@@ -105,3 +105,62 @@ fn defaults_are_bit_identical_and_features_act() {
         "non-zero feature weights must change the model"
     );
 }
+
+/// The planning λ_c a weights file carries is the engine's default λ_c:
+/// the built-in learned weights plan at the file's value, the hand-set
+/// ones at theirs, weights without one at the configuration's, and a
+/// request's λ_c wins over all of them.
+#[test]
+fn the_default_lambda_c_is_the_weights() {
+    let v: serde_json::Value =
+        serde_json::from_str(include_str!("../../weights/learned.json")).unwrap();
+    let file_lc = v["lambda_c"]
+        .as_f64()
+        .expect("learned.json carries lambda_c") as f32;
+    assert_eq!(file_lc, 12.0);
+    let engine = |w: Weights| {
+        Engine::new(EngineConfig {
+            weights: w,
+            ..EngineConfig::default()
+        })
+        .unwrap()
+    };
+    let lc = |w: Weights| engine(w).config().params.lambda_c;
+    assert_eq!(
+        Engine::new(EngineConfig::default())
+            .unwrap()
+            .config()
+            .params
+            .lambda_c,
+        file_lc
+    );
+    assert_eq!(lc(Weights::handset()), 16.0);
+    let mut without = Weights::default();
+    without.lambda_c = None;
+    assert_eq!(lc(without), rp_planner::ModelParams::default().lambda_c);
+    assert_ne!(lc(without), file_lc);
+    // What the plans use (the explain dump's effective parameters), and
+    // the objective's actor term: the default plans as an explicit 12.
+    let mut e = engine(Weights::default());
+    let s = common::example("lane_merge.json");
+    let with = |lc: Option<f32>| {
+        let mut r = s.clone();
+        r.params.lambda_c = lc;
+        r
+    };
+    let (p_default, x_default) = e.explain(&with(None)).unwrap();
+    assert_eq!(x_default.params.lambda_c, file_lc);
+    let (p_12, _) = e.explain(&with(Some(12.0))).unwrap();
+    assert_eq!(p_default.cost, p_12.cost);
+    assert_eq!(p_default.chosen_index, p_12.chosen_index);
+    let (p_1, x_1) = e.explain(&with(Some(1.0))).unwrap();
+    assert_eq!(x_1.params.lambda_c, 1.0);
+    assert_ne!(p_default.cost.actor, p_1.cost.actor);
+    // A bad value in a file is refused by name.
+    let mut bad: serde_json::Value = serde_json::to_value(Weights::default()).unwrap();
+    bad["lambda_c"] = (-1.0).into();
+    assert_eq!(
+        Weights::from_json(&bad.to_string()).unwrap_err().field,
+        "lambda_c"
+    );
+}

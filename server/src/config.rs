@@ -113,8 +113,16 @@ pub struct ServerConfig {
     pub shutdown_grace_ms: u64,
     /// Directory to record accepted snapshots in; `None` = no recording.
     pub record_dir: Option<PathBuf>,
-    /// Default model parameters.
+    /// Default model parameters. γ, w_s and λ_c that the weights file
+    /// carries replace these (they are part of that model), except a
+    /// `lambda_c` the TOML file's `[params]` sets, which wins over the
+    /// weights' (see [`ServerConfig::params_lambda_c_given`]).
     pub params: ModelParams,
+    /// Whether the parsed TOML set `[params] lambda_c` itself: then that
+    /// λ_c is the daemon's default even when the weights carry their own.
+    /// Not a key (filled by [`ServerConfig::from_toml`]).
+    #[serde(skip)]
+    pub params_lambda_c_given: bool,
 }
 
 impl Default for ServerConfig {
@@ -135,6 +143,7 @@ impl Default for ServerConfig {
             shutdown_grace_ms: 500,
             record_dir: None,
             params: ModelParams::default(),
+            params_lambda_c_given: false,
         }
     }
 }
@@ -202,7 +211,13 @@ impl std::error::Error for ConfigError {}
 impl ServerConfig {
     /// Parses TOML text.
     pub fn from_toml(text: &str) -> Result<ServerConfig, ConfigError> {
-        toml::from_str(text).map_err(ConfigError::Parse)
+        let mut c: ServerConfig = toml::from_str(text).map_err(ConfigError::Parse)?;
+        let table: toml::Table = toml::from_str(text).map_err(ConfigError::Parse)?;
+        c.params_lambda_c_given = table
+            .get("params")
+            .and_then(|p| p.as_table())
+            .is_some_and(|p| p.contains_key("lambda_c"));
+        Ok(c)
     }
 
     /// Reads and parses a TOML file.
@@ -309,6 +324,11 @@ impl ServerConfig {
                 Weights::from_json(&text).map_err(|e| bad(e.to_string()))?
             }
         };
+        let mut weights = weights;
+        if self.params_lambda_c_given {
+            // The configuration's explicit λ_c wins over the weights'.
+            weights.lambda_c = None;
+        }
         Ok(EngineConfig {
             params: self.params,
             weights,
@@ -327,7 +347,39 @@ mod tests {
         let c = ServerConfig::default();
         c.check().unwrap();
         let text = toml::to_string(&c).unwrap();
-        assert_eq!(ServerConfig::from_toml(&text).unwrap(), c);
+        // The text spells out every key, `[params] lambda_c` included, so
+        // read back it pins λ_c over the weights'.
+        let back = ServerConfig::from_toml(&text).unwrap();
+        assert!(back.params_lambda_c_given);
+        assert_eq!(
+            back,
+            ServerConfig {
+                params_lambda_c_given: true,
+                ..c
+            }
+        );
+    }
+
+    /// The daemon plans with the weights' λ_c unless `[params]` sets one.
+    #[test]
+    fn lambda_c_follows_the_weights_unless_the_file_sets_it() {
+        let weights = rp_planner::Weights::default();
+        let carried = weights.lambda_c.expect("the built-in weights carry λ_c");
+        assert_ne!(carried, ModelParams::default().lambda_c);
+        let engine_lambda_c = |c: &ServerConfig| {
+            let e = rp_planner::Engine::new(c.engine_config().unwrap()).unwrap();
+            e.config().params.lambda_c
+        };
+        let c = ServerConfig::from_toml("[params]\nnum_samples = 50\n").unwrap();
+        assert!(!c.params_lambda_c_given);
+        assert_eq!(engine_lambda_c(&c), carried);
+        assert_eq!(engine_lambda_c(&ServerConfig::default()), carried);
+        let c = ServerConfig::from_toml("[params]\nlambda_c = 3.5\n").unwrap();
+        assert!(c.params_lambda_c_given);
+        assert_eq!(engine_lambda_c(&c), 3.5);
+        // Given at the engine's own default value it still wins.
+        let c = ServerConfig::from_toml("[params]\nlambda_c = 1.0\n").unwrap();
+        assert_eq!(engine_lambda_c(&c), 1.0);
     }
 
     #[test]

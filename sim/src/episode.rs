@@ -94,9 +94,11 @@ pub struct SimOptions {
     pub horizon: u16,
     /// λ_b, weight of the expected ego–actor interaction (default 1).
     pub lambda_b: f32,
-    /// λ_c, weight of the expected actor energies (default 12, the
-    /// `--lambda-c` default: chosen for the built-in learned weights).
-    pub lambda_c: f32,
+    /// λ_c, weight of the expected actor energies, sent with every request
+    /// when set. None (the default): not sent, so the planner uses its own
+    /// default, the λ_c its weights carry (12 for the built-in learned
+    /// weights, 16 for weights/handset.json).
+    pub lambda_c: Option<f32>,
     /// λ_b of the non-reactive variant, tuned separately as in the paper
     /// (None = `lambda_b`).
     pub nonreactive_lambda_b: Option<f32>,
@@ -116,7 +118,7 @@ impl Default for SimOptions {
             samples: 32,
             horizon: 30,
             lambda_b: 1.0,
-            lambda_c: 12.0,
+            lambda_c: None,
             nonreactive_lambda_b: None,
             w_goal: None,
             controller: Controller::Perfect,
@@ -578,7 +580,7 @@ pub fn overrides(
         mode: Some(mode.into()),
         k,
         lambda_b: Some(lambda_b),
-        lambda_c: Some(opts.lambda_c),
+        lambda_c: opts.lambda_c,
         lambda_d: None,
         w_goal: opts.w_goal,
         samples: Some(opts.samples),

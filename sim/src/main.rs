@@ -100,14 +100,15 @@ struct SimArgs {
     /// λ_b: weight of the expected ego–actor interaction energy.
     #[arg(long, default_value_t = 1.0)]
     lambda_b: f32,
-    /// λ_c: weight of the expected actor energies (reactive terms). The
-    /// default 12 was chosen on `val` and map 1000..1200 for the built-in
-    /// learned weights (λ_c ∈ {4, 8, 12, 16}, docs/learning.md): their
-    /// actor energies are larger than the hand-set ones (accel ×8), and
-    /// lower values let the reactive planner force actors into hard braking
-    /// for a few metres of progress. The hand-set weights were tuned at 16.
-    #[arg(long, default_value_t = 12.0)]
-    lambda_c: f32,
+    /// λ_c: weight of the expected actor energies (reactive terms), sent
+    /// with every request. Default: not sent, so the planner uses the λ_c
+    /// its weights carry: 12 for the built-in learned weights (chosen on
+    /// `val` and map 1000..1200 among {4, 8, 12, 16}, docs/learning.md:
+    /// lower values let the reactive planner force actors into hard
+    /// braking for a few metres of progress), 16 for
+    /// weights/handset.json (tuned on `val`).
+    #[arg(long)]
+    lambda_c: Option<f32>,
     /// λ_b of the non-reactive variant (default: --lambda-b); the paper
     /// tunes it separately on the validation split.
     #[arg(long)]
@@ -292,7 +293,26 @@ fn options(a: &SimArgs) -> SimOptions {
     }
 }
 
-fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
+/// The λ_c the planner uses under these flags: `--lambda-c`, else (in
+/// process) the one the weights carry over `--params`' and the engine's
+/// default; with `--ipc` and no `--lambda-c`, the daemon's (shown as such).
+fn lambda_c_shown(a: &SimArgs, opts: &SimOptions) -> Result<String> {
+    if let Some(l) = opts.lambda_c {
+        return Ok(l.to_string());
+    }
+    if a.ipc.is_some() {
+        return Ok("the daemon's".into());
+    }
+    let (weights, params) = in_process_model(a)?;
+    Ok(weights
+        .apply_to(&params.unwrap_or_default())
+        .lambda_c
+        .to_string())
+}
+
+/// The in-process engine's weights (`--weights`, else the built-in ones)
+/// and model parameters (`--params`, if given).
+fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>)> {
     let weights = match &a.weights {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
@@ -312,6 +332,11 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         }
         None => None,
     };
+    Ok((weights, params))
+}
+
+fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
+    let (weights, params) = in_process_model(a)?;
     if let Some(service) = &a.ipc {
         if a.gamma.is_some()
             || a.lbp_cap.is_some()
@@ -431,7 +456,7 @@ fn eval(a: EvalArgs) -> Result<()> {
             opts.samples,
             opts.lambda_b,
             opts.nonreactive_lambda_b.unwrap_or(opts.lambda_b),
-            opts.lambda_c,
+            lambda_c_shown(&a.sim, &opts)?,
             a.out.display()
         );
     }
@@ -468,7 +493,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
             "lambda_c",
             v,
             SimOptions {
-                lambda_c: v,
+                lambda_c: Some(v),
                 ..base.clone()
             },
         ));
@@ -486,6 +511,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
         ("λ_c sweep".into(), Vec::new()),
     ];
     for (which, value, opts) in &settings {
+        let lambda_c = lambda_c_shown(&a.sim, opts)?;
         let eps = run_all(&scs, &variants, opts, &*f, threads(&a.sim), &progress)
             .map_err(|e| anyhow!(e))?;
         let r = Report::new(&label, &scs, &variants, eps);
@@ -494,7 +520,7 @@ fn sweep(a: SweepArgs) -> Result<()> {
             let s = r.overall[v];
             csv.push_str(&format!(
                 "{which},{value},{},{},{v},{:.4},{:.3},{:.3},{:.4},{:.3}\n",
-                opts.lambda_b, opts.lambda_c, s.success, s.ttc_s, s.goal_m, s.collision, s.brakes
+                opts.lambda_b, lambda_c, s.success, s.ttc_s, s.goal_m, s.collision, s.brakes
             ));
             let series = &mut panels[panel].1;
             let idx = match series.iter().position(|(n, _)| n == v) {

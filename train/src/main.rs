@@ -121,6 +121,12 @@ struct FitArgs {
     /// only (default: the starting weights' own, none in the hand-set ones).
     #[arg(long)]
     plan_gamma: Option<f32>,
+    /// The planning λ_c written into the file (`lambda_c`, the default
+    /// of an engine built with it; the fit does not use it): choose it in
+    /// closed loop for the fitted weights (default: the starting weights'
+    /// own, 16 in the hand-set ones).
+    #[arg(long)]
+    lambda_c: Option<f32>,
     /// Loss-curve SVG (default: OUT with .svg).
     #[arg(long)]
     curve: Option<PathBuf>,
@@ -182,6 +188,12 @@ fn run_fit(a: FitArgs) -> Result<()> {
             bail!("--plan-gamma {g}: must be finite and >= 0");
         }
         init.interaction.plan_gamma = Some(g);
+    }
+    if let Some(l) = a.lambda_c {
+        if !(l.is_finite() && l >= 0.0) {
+            bail!("--lambda-c {l}: must be finite and >= 0");
+        }
+        init.lambda_c = Some(l);
     }
     let params = ModelParams::default();
     let base = table::materialise(&init, &params);

@@ -52,6 +52,9 @@ pub struct Problem {
     pub ade: Vec<f32>,
     /// Per node and sample: final displacement, m.
     pub fde: Vec<f32>,
+    /// Per node and sample: mean speed over the horizon, m/s (the
+    /// ground truth's included).
+    pub mean_speed: Vec<f32>,
 }
 
 impl Problem {
@@ -66,6 +69,7 @@ impl Problem {
         let map = |a: usize| if a > g { a - 1 } else { a };
         let mut ux = Vec::with_capacity(self.nodes * k2 * s);
         let (mut ade, mut fde) = (Vec::new(), Vec::new());
+        let mut mean_speed = Vec::new();
         let mut uconst = Vec::new();
         for n in 0..self.nodes {
             for a in (0..k).filter(|&a| keep(a)) {
@@ -75,6 +79,7 @@ impl Problem {
                 }
                 ade.push(self.ade[n * k + a]);
                 fde.push(self.fde[n * k + a]);
+                mean_speed.push(self.mean_speed[n * k + a]);
             }
         }
         let (mut pstart, mut pidx, mut pval) = (vec![0], Vec::new(), Vec::new());
@@ -112,6 +117,7 @@ impl Problem {
                 .collect(),
             ade,
             fde,
+            mean_speed,
         }
     }
 
@@ -374,6 +380,7 @@ pub fn build(
     // Distances to the truth, ignore sets, nearest samples.
     let ignore_k = ignore_k.min(k.saturating_sub(1));
     let (mut ade, mut fde) = (vec![0.0f32; nodes * k1], vec![0.0f32; nodes * k1]);
+    let mut mean_speed = vec![0.0f32; nodes * k1];
     let (mut ignore, mut nearest) = (Vec::with_capacity(nodes * ignore_k), Vec::new());
     for n in 0..nodes {
         let v = view(n);
@@ -391,6 +398,7 @@ pub fn build(
             }
             d2[a] = s2;
             ade[n * k1 + a] = s1 / t as f32;
+            mean_speed[n * k1 + a] = (0..t).map(|step| v.v[step * k1 + a]).sum::<f32>() / t as f32;
         }
         let mut order: Vec<usize> = (0..k).collect();
         order.sort_by(|&a, &b| d2[a].total_cmp(&d2[b]).then(a.cmp(&b)));
@@ -413,5 +421,6 @@ pub fn build(
         nearest,
         ade,
         fde,
+        mean_speed,
     }))
 }

@@ -63,6 +63,7 @@ fn random_problem(seed: u64, nodes: usize, k: usize, edges: &[(usize, usize)]) -
         nearest: vec![0; nodes],
         ade: vec![0.0; nodes * k],
         fde: vec![0.0; nodes * k],
+        mean_speed: vec![0.0; nodes * k],
     }
 }
 
