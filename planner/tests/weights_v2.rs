@@ -135,8 +135,10 @@ fn the_default_lambda_c_is_the_weights() {
         file_lc
     );
     assert_eq!(lc(Weights::handset()), 16.0);
-    let mut without = Weights::default();
-    without.lambda_c = None;
+    let without = Weights {
+        lambda_c: None,
+        ..Weights::default()
+    };
     assert_eq!(lc(without), rp_planner::ModelParams::default().lambda_c);
     assert_ne!(lc(without), file_lc);
     // What the plans use (the explain dump's effective parameters), and
