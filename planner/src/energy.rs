@@ -12,7 +12,7 @@ use crate::sampler::{AgentInit, NodeSamples};
 use glam::Vec2;
 
 pub use crate::map::MapContext;
-use crate::map::{box_touches_segment, project, LaneSeg};
+use crate::map::{box_segment_distance, box_touches_segment, project, LaneSeg};
 
 /// Feature vector of one sample (each a horizon average unless noted).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -38,8 +38,11 @@ pub struct UnaryFeatures {
     pub obstacle_hit: f32,
     /// 1 if the box touches a drivable-area boundary at some step.
     pub offroad: f32,
-    /// Mean squared violation of the boundary clearance (centre distance
-    /// minus half width), m².
+    /// Mean squared violation of the boundary clearance, m²: of the box's
+    /// distance to each boundary segment for the ego
+    /// ([`box_segment_distance`]: its corners count), of the centre's
+    /// distance less the half width for actors (the feature their weights
+    /// were fitted with).
     pub boundary: f32,
     /// 1 if at some step the speed exceeds the lane's limit plus the
     /// tolerance while not braking towards it at 2.5 m/s² or more.
@@ -175,6 +178,9 @@ pub struct NodeMap<'a> {
     pub prev_at: &'a [Option<Vec2>],
     /// Whether any lane segment is near.
     pub has_lanes: bool,
+    /// Whether the boundary clearance is measured on the box (the ego's)
+    /// rather than from the centre less the half width (actors').
+    pub box_clearance: bool,
 }
 
 /// Features of sample `a` of a node.
@@ -236,6 +242,15 @@ pub fn unary_features(
             let c = Vec2::new(ns.x[i], ns.y[i]);
             let bc = w.boundary_clearance;
             for &(s0, s1) in &m.bseg[m.bends[step]..m.bends[step + 1]] {
+                if m.box_clearance {
+                    let d = box_segment_distance(c, ns.c[i], ns.s[i], hl, hw, s0, s1);
+                    if d == 0.0 {
+                        f.offroad = 1.0;
+                    }
+                    let viol = (bc - d).max(0.0);
+                    f.boundary += viol * viol;
+                    continue;
+                }
                 if f.offroad == 0.0 && box_touches_segment(c, ns.c[i], ns.s[i], hl, hw, s0, s1) {
                     f.offroad = 1.0;
                 }
@@ -403,6 +418,10 @@ fn seg_aabb_gap2(a: Vec2, b: Vec2, bb: (f32, f32, f32, f32)) -> f32 {
 
 /// Writes the unary energy of every sample of a node into `out` (len K).
 /// `prev_at` is the previous plan per step (the ego's; empty for actors).
+/// `ego`: the ego's pass, which measures its boundary clearance on the
+/// box ([`NodeMap::box_clearance`]) and writes per sample whether it
+/// touches a boundary into the slice (len K; see
+/// [`crate::objective::ObjectiveTerms::reset`]); `None` for actors.
 #[allow(clippy::too_many_arguments)]
 pub fn unary_node(
     ns: &NodeSamples<'_>,
@@ -413,10 +432,16 @@ pub fn unary_node(
     prev_at: &[Option<Vec2>],
     scratch: &mut MapScratch,
     out: &mut [f32],
+    mut ego: Option<&mut [bool]>,
 ) {
-    with_node_map(ns, init, w, map, p, prev_at, scratch, |nm| {
+    let is_ego = ego.is_some();
+    with_node_map(ns, init, w, map, p, prev_at, is_ego, scratch, |nm| {
         for (a, o) in out.iter_mut().enumerate().take(ns.k) {
-            *o = unary_features(ns, a, init, nm, w, p).energy(w, p.gamma);
+            let f = unary_features(ns, a, init, nm, w, p);
+            if let Some(off) = ego.as_deref_mut() {
+                off[a] = f.offroad > 0.0;
+            }
+            *o = f.energy(w, p.gamma);
         }
     });
 }
@@ -424,7 +449,8 @@ pub fn unary_node(
 /// Computes the [`UnaryFeatures`] of every sample of a node (the ones
 /// [`unary_node`] weighs) and hands each to `visit(sample, features)`, for
 /// dumps and training. `w` selects the map lists (clearances, which terms
-/// are on); `prev_at` as for [`unary_node`].
+/// are on); `prev_at` as for [`unary_node`]; `ego` whether this is the
+/// ego's node (boundary clearance on the box, [`NodeMap::box_clearance`]).
 #[allow(clippy::too_many_arguments)]
 pub fn unary_node_features(
     ns: &NodeSamples<'_>,
@@ -433,10 +459,11 @@ pub fn unary_node_features(
     map: &MapContext,
     p: &ModelParams,
     prev_at: &[Option<Vec2>],
+    ego: bool,
     scratch: &mut MapScratch,
     mut visit: impl FnMut(usize, &UnaryFeatures),
 ) {
-    with_node_map(ns, init, w, map, p, prev_at, scratch, |nm| {
+    with_node_map(ns, init, w, map, p, prev_at, ego, scratch, |nm| {
         for a in 0..ns.k {
             visit(a, &unary_features(ns, a, init, nm, w, p));
         }
@@ -453,6 +480,7 @@ fn with_node_map(
     map: &MapContext,
     p: &ModelParams,
     prev_at: &[Option<Vec2>],
+    box_clearance: bool,
     scratch: &mut MapScratch,
     f: impl FnOnce(&NodeMap<'_>),
 ) {
@@ -522,6 +550,7 @@ fn with_node_map(
         bends,
         prev_at,
         has_lanes: !near.is_empty(),
+        box_clearance,
     };
     f(&nm);
 }
@@ -1396,7 +1425,7 @@ mod tests {
         let p = ModelParams::default();
         let mut scratch = MapScratch::default();
         let mut got = [0.0f32; 3];
-        unary_node_features(&ns, &init, &w, &m, &p, &[], &mut scratch, |a, f| {
+        unary_node_features(&ns, &init, &w, &m, &p, &[], false, &mut scratch, |a, f| {
             got[a] = f.out_of_lane
         });
         assert_eq!(lane_probes(t), [10, 20, 29]);
@@ -1412,5 +1441,101 @@ mod tests {
                 "sample {a}: {got:?} vs {want:?}"
             );
         }
+    }
+
+    /// The ego's boundary clearance is measured on its box: a lane-end line
+    /// 3 cm ahead of the front and a kerb end 0.11 m off the front corner
+    /// are seen, though the centre is 2.43 m from the line (1.48 m less
+    /// the half width, clear of the 0.4 m clearance); a front 3 cm over
+    /// the line is off the road. Actors keep the centre's measure.
+    #[test]
+    fn ego_boundary_clearance_sees_the_box_corners() {
+        let (k, t) = (3, 10);
+        // Sample 0 stands with its front at x = 32.4, sample 1 at 32.46,
+        // sample 2 far back (front at 22.4).
+        let xs = [30.0f32, 30.06, 20.0];
+        let mut cols = vec![vec![0.0f32; k * t]; 8];
+        for step in 0..t {
+            for (a, &x) in xs.iter().enumerate() {
+                let i = step * k + a;
+                cols[0][i] = x;
+                cols[2][i] = 1.0;
+            }
+        }
+        let ns = NodeSamples {
+            k,
+            t,
+            x: &cols[0],
+            y: &cols[1],
+            c: &cols[2],
+            s: &cols[3],
+            v: &cols[4],
+            heading: &cols[5],
+            accel: &cols[6],
+            curv: &cols[7],
+        };
+        let init = AgentInit {
+            x: 25.0,
+            length: 4.8,
+            width: 1.9,
+            ..Default::default()
+        };
+        let mut w = crate::params::Weights::default().ego;
+        w.offroad = 1.0;
+        w.boundary = 2.0;
+        w.boundary_clearance = 0.4;
+        let p = ModelParams::default();
+        let mut scratch = MapScratch::default();
+        let run = |m: &MapContext, ego: bool, scratch: &mut MapScratch| {
+            let mut got = [(0.0f32, 0.0f32); 3];
+            unary_node_features(&ns, &init, &w, m, &p, &[], ego, scratch, |a, f| {
+                got[a] = (f.boundary, f.offroad)
+            });
+            got
+        };
+        // A lane-end line across the lane at x = 32.43.
+        let mut line = MapContext::with_capacity(1);
+        line.boundary_segs = vec![(Vec2::new(32.43, -2.0), Vec2::new(32.43, 2.0))];
+        let ego = run(&line, true, &mut scratch);
+        let v = 0.4f32 - 0.03;
+        assert!(
+            (ego[0].0 - v * v).abs() < 1e-4 && ego[0].1 == 0.0,
+            "{ego:?}"
+        );
+        assert!(
+            (ego[1].0 - 0.16).abs() < 1e-5 && ego[1].1 == 1.0,
+            "over the line: off road, all the clearance violated"
+        );
+        assert_eq!(ego[2], (0.0, 0.0));
+        let actor = run(&line, false, &mut scratch);
+        assert_eq!(actor[0], (0.0, 0.0), "the centre's measure misses it");
+        assert_eq!(actor[1].1, 1.0);
+        // A kerb ending 0.1 m ahead of and 0.05 m beside sample 0's front
+        // left corner (32.4, 0.95).
+        let mut kerb = MapContext::with_capacity(1);
+        kerb.boundary_segs = vec![(Vec2::new(32.5, 1.0), Vec2::new(35.0, 3.0))];
+        let ego = run(&kerb, true, &mut scratch);
+        let v = 0.4f32 - 0.0125f32.sqrt();
+        assert!(
+            (ego[0].0 - v * v).abs() < 1e-4 && ego[0].1 == 0.0,
+            "{ego:?}"
+        );
+        assert_eq!(run(&kerb, false, &mut scratch)[0].0, 0.0);
+        // The ego's unary pass flags the sample over the line.
+        let mut u = [0.0f32; 3];
+        let mut off = [false; 3];
+        unary_node(
+            &ns,
+            &init,
+            &w,
+            &line,
+            &p,
+            &[],
+            &mut scratch,
+            &mut u,
+            Some(&mut off),
+        );
+        assert_eq!(off, [false, true, false]);
+        assert!(u[1] - u[0] > 0.99 * p.gamma, "{u:?}");
     }
 }

@@ -256,6 +256,9 @@ struct Workspace {
     set_w: Vec<f32>,
     set_scratch: Vec<(f32, u16)>,
     terms: ObjectiveTerms,
+    /// Per ego candidate: whether its box touches a boundary (the road
+    /// veto's flags; empty when the veto is off).
+    ego_off_road: Vec<bool>,
     msg_scratch: Vec<MsgScratch>,
     /// Per worker: scratch of the ego-conditioned marginals (K each).
     cond_lq: Vec<f32>,
@@ -319,6 +322,7 @@ impl Workspace {
             set_w: Vec::with_capacity(k * k),
             set_scratch: Vec::with_capacity(k),
             terms: ObjectiveTerms::with_capacity(k),
+            ego_off_road: Vec::with_capacity(k),
             msg_scratch: (0..threads.max(1)).map(|_| MsgScratch::new(k)).collect(),
             cond_lq: vec![0.0; threads.max(1) * k],
             tmp: vec![0.0; k],
@@ -633,20 +637,39 @@ impl Engine {
             let map = &ws.map;
             // The ego's hard terms cost the planning γ.
             let pp = plan_params(&p, weights);
+            // The ego first: its pass also flags the candidates that touch
+            // a boundary (the road veto's).
+            let (u0, rest) = ws.unary.split_at_mut(k);
+            ws.ego_off_road.clear();
+            ws.ego_off_road.resize(k, false);
+            MAP_SCRATCH.with(|s| {
+                let ms = &mut *s.borrow_mut();
+                energy::unary_node(
+                    &samples.node(0),
+                    &inits[0],
+                    &weights.ego,
+                    map,
+                    &pp,
+                    &map.prev_at,
+                    ms,
+                    u0,
+                    Some(&mut ws.ego_off_road),
+                );
+            });
+            if !(p.road_veto && weights.ego.offroad > 0.0) {
+                ws.ego_off_road.clear();
+            }
             let fill = |(n, u): (usize, &mut [f32])| {
-                let w = weights.for_class(if n == 0 { None } else { Some(inits[n].class) });
-                let prev: &[Option<Vec2>] = if n == 0 { &map.prev_at } else { &[] };
-                let pn = if n == 0 { &pp } else { &p };
+                let n = n + 1;
+                let w = weights.for_class(Some(inits[n].class));
                 MAP_SCRATCH.with(|s| {
                     let ms = &mut *s.borrow_mut();
-                    energy::unary_node(&samples.node(n), &inits[n], w, map, pn, prev, ms, u);
+                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, &[], ms, u, None);
                 });
             };
             match &self.pool {
-                Some(pool) => {
-                    pool.install(|| ws.unary.par_chunks_mut(k).enumerate().for_each(fill))
-                }
-                None => ws.unary.chunks_mut(k).enumerate().for_each(fill),
+                Some(pool) => pool.install(|| rest.par_chunks_mut(k).enumerate().for_each(fill)),
+                None => rest.chunks_mut(k).enumerate().for_each(fill),
             }
         }
         prune_samples(ws);
@@ -711,7 +734,8 @@ impl Engine {
             }
             crate::math::softmax_into(neg, b);
         }
-        ws.terms.reset(&ws.unary[..k], &ws.goal, p.w_goal);
+        ws.terms
+            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_off_road);
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
@@ -916,7 +940,8 @@ impl Engine {
         let p = ws.params;
         let k = p.num_samples as usize;
         let t = p.horizon as usize;
-        ws.terms.reset(&ws.unary[..k], &ws.goal, p.w_goal);
+        ws.terms
+            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_off_road);
         let kc = (p.k_cond as usize).clamp(1, k);
         if p.mode == mode::INTERPOLATED {
             ws.sets.clear();
@@ -1223,6 +1248,7 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
             &ws.map.prev_at,
             ms,
             &mut ws.unary0,
+            Some(&mut [false]),
         );
     });
     let mut goal = [0.0f32; 1];

@@ -85,6 +85,10 @@ pub struct ExplainParams {
     /// The ego's weights of the map terms (offroad and speed_hard × γ).
     #[serde(default)]
     pub ego_map_weights: MapWeights,
+    /// Road veto (see `ModelParams::road_veto`); on only where the ego's
+    /// offroad weight is positive.
+    #[serde(default)]
+    pub road_veto: bool,
 }
 
 /// The weights of the map terms of an energy.
@@ -192,6 +196,11 @@ pub struct ExplainCandidate {
     /// The map terms inside `unary`.
     #[serde(default)]
     pub map: ExplainMapTerms,
+    /// Whether the road veto holds this candidate back (its box touches a
+    /// boundary; false when the veto is off): the chosen candidate is the
+    /// cheapest `total` among those not flagged, if any, else among all.
+    #[serde(default)]
+    pub off_road: bool,
 }
 
 /// LBP summary.
@@ -333,6 +342,7 @@ pub(crate) fn build_from(
         v.map,
         p,
         &v.map.prev_at,
+        true,
         &mut scratch,
         |a, f| feats[a] = *f,
     );
@@ -352,6 +362,7 @@ pub(crate) fn build_from(
                     out_of_lane: ew.out_of_lane * f.out_of_lane,
                     consistency: ew.consistency * f.consistency,
                 },
+                off_road: tr.off_road[a],
             }
         })
         .collect();
@@ -398,6 +409,7 @@ pub(crate) fn build_from(
                 out_of_lane: ew.out_of_lane,
                 consistency: ew.consistency,
             },
+            road_veto: p.road_veto,
         },
         nodes,
         edges,

@@ -147,6 +147,39 @@ pub fn box_touches_segment(c: Vec2, cs: f32, sn: f32, hl: f32, hw: f32, a: Vec2,
     n.dot(pa).abs() <= r
 }
 
+/// Distance between the closed box (as for [`box_touches_segment`]) and
+/// the segment `a`–`b`, m: 0 when they touch, else the least distance of
+/// the segment's end points to the box and of the box's four corners to
+/// the segment (two disjoint convex sets are closest at a vertex of one
+/// of them). Unlike the centre's distance less the half width, this sees
+/// a line ahead of the box's front and a kerb corner by its corner.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+pub fn box_segment_distance(c: Vec2, cs: f32, sn: f32, hl: f32, hw: f32, a: Vec2, b: Vec2) -> f32 {
+    if box_touches_segment(c, cs, sn, hl, hw, a, b) {
+        return 0.0;
+    }
+    let local = |p: Vec2| {
+        let d = p - c;
+        Vec2::new(d.x * cs + d.y * sn, -d.x * sn + d.y * cs)
+    };
+    let (la, lb) = (local(a), local(b));
+    let to_box = |p: Vec2| {
+        let ox = (p.x.abs() - hl).max(0.0);
+        let oy = (p.y.abs() - hw).max(0.0);
+        ox * ox + oy * oy
+    };
+    let mut d2 = to_box(la).min(to_box(lb));
+    for (x, y) in [(hl, hw), (hl, -hw), (-hl, hw), (-hl, -hw)] {
+        d2 = d2.min(crate::geometry::point_segment_distance_sq(
+            Vec2::new(x, y),
+            la,
+            lb,
+        ));
+    }
+    d2.sqrt()
+}
+
 /// The map of one request, in the planning frame.
 #[derive(Debug, Default, Clone)]
 pub struct MapContext {
@@ -611,6 +644,77 @@ mod tests {
             checked += 1;
         }
         assert_eq!(checked, 5000);
+    }
+
+    #[test]
+    fn box_segment_distance_agrees_with_dense_point_sampling() {
+        // Brute force: the least point-to-box distance over points densely
+        // spaced along the segment (≤ 3 mm apart).
+        let mut st = 0x0fed_cba9_8765_4321u64;
+        let mut rnd = move || {
+            st ^= st << 13;
+            st ^= st >> 7;
+            st ^= st << 17;
+            (st >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for _ in 0..2000 {
+            let h = rnd() * 6.3;
+            let (sn, cs) = h.sin_cos();
+            let (hl, hw) = (1.0 + 2.0 * rnd(), 0.5 + rnd());
+            let c = Vec2::new(rnd() - 0.5, rnd() - 0.5);
+            let a = Vec2::new(8.0 * rnd() - 4.0, 8.0 * rnd() - 4.0);
+            let b = Vec2::new(8.0 * rnd() - 4.0, 8.0 * rnd() - 4.0);
+            let brute = (0..=4000)
+                .map(|i| {
+                    let q = a + (b - a) * (i as f32 / 4000.0);
+                    crate::geometry::point_box_distance(q.x, q.y, c.x, c.y, cs, sn, hl, hw)
+                })
+                .fold(f32::INFINITY, f32::min);
+            let got = box_segment_distance(c, cs, sn, hl, hw, a, b);
+            assert!(
+                got <= brute + 1e-4 && got >= brute - 3e-3,
+                "{a} {b}: {got} vs {brute}"
+            );
+        }
+    }
+
+    #[test]
+    fn box_segment_distance_hand_values() {
+        // 4.8 × 1.9 box at the origin heading +x: front at x = 2.4, sides
+        // at y = ±0.95.
+        let (c, cs, sn, hl, hw) = (Vec2::ZERO, 1.0, 0.0, 2.4, 0.95);
+        let d = |a: [f32; 2], b: [f32; 2]| {
+            box_segment_distance(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
+        };
+        // A lane-end line 3 cm ahead of the front: the centre is 2.43 m
+        // away (2.43 − 0.95 = 1.48 m by centre distance less half width).
+        assert!((d([2.43, -2.0], [2.43, 2.0]) - 0.03).abs() < 1e-5);
+        // 3 cm into the box: touching.
+        assert_eq!(d([2.37, -2.0], [2.37, 2.0]), 0.0);
+        // Beside the box: the side's gap, 0.5 m.
+        assert!((d([-5.0, 1.45], [5.0, 1.45]) - 0.5).abs() < 1e-5);
+        // A kerb whose end point sits off the front-left corner (2.4, 0.95)
+        // by (0.1, 0.05): √(0.01 + 0.0025).
+        assert!((d([2.5, 1.0], [5.0, 3.0]) - 0.0125f32.sqrt()).abs() < 1e-5);
+        // A diagonal kerb x + y = 3.45 + 0.2·√2, closest to the corner:
+        // 0.2 m.
+        let o = 3.35 + 0.2 * std::f32::consts::SQRT_2;
+        assert!((d([o - 3.0, 3.0], [o + 3.0, -3.0]) - 0.2).abs() < 1e-4);
+        // Rotated by 90° (heading +y), the same line now lies beside the
+        // box: 2.43 − 0.95.
+        assert!(
+            (box_segment_distance(
+                c,
+                0.0,
+                1.0,
+                hl,
+                hw,
+                Vec2::new(2.43, -2.0),
+                Vec2::new(2.43, 2.0)
+            ) - 1.48)
+                .abs()
+                < 1e-5
+        );
     }
 
     #[test]

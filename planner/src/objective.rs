@@ -15,6 +15,9 @@ pub struct ObjectiveTerms {
     pub actor: Vec<f32>,
     /// Sum.
     pub total: Vec<f32>,
+    /// Whether the candidate's box touches a drivable-area boundary at
+    /// some step (set only with the road veto; else all false).
+    pub off_road: Vec<bool>,
 }
 
 impl ObjectiveTerms {
@@ -26,11 +29,14 @@ impl ObjectiveTerms {
             interaction: Vec::with_capacity(k),
             actor: Vec::with_capacity(k),
             total: Vec::with_capacity(k),
+            off_road: Vec::with_capacity(k),
         }
     }
 
-    /// Starts a new evaluation with the ego's own terms.
-    pub fn reset(&mut self, unary: &[f32], goal: &[f32], w_goal: f32) {
+    /// Starts a new evaluation with the ego's own terms. `off_road`: per
+    /// candidate, whether its box touches a boundary (the road veto of
+    /// [`ObjectiveTerms::finish`]); empty for no veto.
+    pub fn reset(&mut self, unary: &[f32], goal: &[f32], w_goal: f32, off_road: &[bool]) {
         self.unary.clear();
         self.unary.extend_from_slice(unary);
         self.goal.clear();
@@ -42,6 +48,11 @@ impl ObjectiveTerms {
         self.actor.resize(k, 0.0);
         self.total.clear();
         self.total.resize(k, 0.0);
+        self.off_road.clear();
+        self.off_road.resize(k, false);
+        if off_road.len() == k {
+            self.off_road.copy_from_slice(off_road);
+        }
     }
 
     /// Adds the reactive terms of one ego edge: `cond` is p(b|a) (K×K,
@@ -162,12 +173,17 @@ impl ObjectiveTerms {
         }
     }
 
-    /// Sums the terms and returns the argmin (ties to the lower index).
+    /// Sums the terms and returns the argmin (ties to the lower index)
+    /// under the road veto: the argmin over the candidates not flagged
+    /// `off_road` when there is one, else over all.
     pub fn finish(&mut self) -> usize {
         let mut best = 0;
         for a in 0..self.unary.len() {
             self.total[a] = self.unary[a] + self.goal[a] + self.interaction[a] + self.actor[a];
-            if self.total[a] < self.total[best] {
+            // (off road, total) in lexicographic order.
+            let key = |x: usize| (self.off_road[x], self.total[x]);
+            let (ka, kb) = (key(a), key(best));
+            if ka.0 < kb.0 || (ka.0 == kb.0 && ka.1 < kb.1) {
                 best = a;
             }
         }
@@ -315,14 +331,14 @@ mod tests {
         let zero = [0.0; 3];
         let run = |doubt: f32| {
             let mut t = ObjectiveTerms::with_capacity(k);
-            t.reset(&zero, &zero, 0.0);
+            t.reset(&zero, &zero, 0.0, &[]);
             t.add_reactive(
                 &cond, &energy, &unary_i, &belief, None, doubt, None, 2.0, 1.0,
             );
             t
         };
         let mut nr = ObjectiveTerms::with_capacity(k);
-        nr.reset(&zero, &zero, 0.0);
+        nr.reset(&zero, &zero, 0.0, &[]);
         nr.add_nonreactive(&belief, &energy, 2.0);
         let (r0, r1, rq) = (run(0.0), run(1.0), run(0.25));
         for a in 0..k {
@@ -348,7 +364,7 @@ mod tests {
         let zero = [0.0; 3];
         for doubt in [0.0, 0.2] {
             let mut t = ObjectiveTerms::with_capacity(k);
-            t.reset(&zero, &zero, 0.0);
+            t.reset(&zero, &zero, 0.0, &[]);
             let sp = Some((&delta[..], &cavity[..]));
             t.add_reactive(&cond, &energy, &unary_i, &belief, None, doubt, sp, 2.0, 1.0);
             for a in 0..k {
@@ -399,7 +415,7 @@ mod tests {
         let reacts = [true, false, true];
         let zero = [0.0; 3];
         let mut t = ObjectiveTerms::with_capacity(k);
-        t.reset(&zero, &zero, 0.0);
+        t.reset(&zero, &zero, 0.0, &[]);
         let blind = Some((&reacts[..], &cavity[..]));
         t.add_reactive(
             &cond, &energy, &unary_i, &belief, blind, 0.0, None, 2.0, 1.0,
@@ -471,5 +487,28 @@ mod tests {
         let mut out = [false; 4];
         reacts_to_ego(&view(&ego, 4, t), &view(&actor, 1, t), 6.0, &mut out);
         assert_eq!(out, [false, true, false, true]);
+    }
+
+    /// The road veto: a candidate off the road is not chosen while one on
+    /// it exists, however much cheaper; with all off the road (or no
+    /// flags) the cheapest is.
+    #[test]
+    fn road_veto_prefers_any_clean_candidate() {
+        let unary = [5.0, 100.0, 1000.0];
+        let goal = [0.0, 0.0, 0.0];
+        let mut t = ObjectiveTerms::with_capacity(3);
+        // Candidate 0 is cheapest but touches a boundary; 1 is clean.
+        t.reset(&unary, &goal, 1.0, &[true, false, false]);
+        t.actor.copy_from_slice(&[0.0, 950.0, 0.0]);
+        assert_eq!(t.finish(), 2, "1050 vs 1000 among the clean ones");
+        assert_eq!(t.total, vec![5.0, 1050.0, 1000.0]);
+        t.reset(&unary, &goal, 1.0, &[true, false, false]);
+        assert_eq!(t.finish(), 1);
+        t.reset(&unary, &goal, 1.0, &[true, true, true]);
+        assert_eq!(t.finish(), 0, "all off the road: the cheapest");
+        t.reset(&unary, &goal, 1.0, &[]);
+        assert_eq!(t.finish(), 0, "no veto");
+        t.reset(&[7.0, 7.0, 3.0], &goal, 1.0, &[false, false, true]);
+        assert_eq!(t.finish(), 0, "ties to the lower index");
     }
 }

@@ -105,6 +105,15 @@ pub struct ModelParams {
     /// (`map-merge-edges` timeouts beside the goal); chosen in closed loop
     /// (docs/driving.md).
     pub point_goal_route: f32,
+    /// Road veto of the objectives; default true (false: a boundary
+    /// contact is only the ego's `offroad` term, γ × its weight). When set
+    /// and the ego's `offroad` weight is positive, an ego candidate whose
+    /// box touches a drivable-area boundary at some step is never chosen
+    /// while a candidate that touches none exists (lexicographic: no
+    /// actor or goal term can buy a way off the road); among candidates
+    /// that all touch, the objective decides as before (see
+    /// [`crate::objective::ObjectiveTerms::finish`]).
+    pub road_veto: bool,
     /// Approximate mode: per actor, keep only the samples that hold
     /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
     /// samples 0–2: keep speed, soft and hard stop); the others leave the
@@ -166,6 +175,7 @@ impl Default for ModelParams {
             consistency_cap_m: 8.0,
             lane_follow_fraction: 0.25,
             point_goal_route: 2.0,
+            road_veto: true,
             prune_mass: 0.0,
             lbp_stop: LbpStop::Converged,
             settle_first: 12,

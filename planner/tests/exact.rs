@@ -319,7 +319,21 @@ fn check_reactive_dump(cfg: EngineConfig) {
                 c.total
             );
         }
-        let best = (0..f.len()).min_by(|&x, &y| f[x].total_cmp(&f[y])).unwrap();
+        // The road veto: the cheapest among the candidates on the road,
+        // if any.
+        let on_road: Vec<usize> = (0..f.len())
+            .filter(|&a| !ex.candidates[a].off_road)
+            .collect();
+        let pool = if on_road.is_empty() {
+            (0..f.len()).collect()
+        } else {
+            on_road
+        };
+        let best = pool
+            .into_iter()
+            .min_by(|&x, &y| f[x].total_cmp(&f[y]))
+            .unwrap();
+        assert!(!ex.candidates[ex.chosen].off_road || ex.candidates.iter().all(|c| c.off_road));
         assert!(f[ex.chosen] - f[best] < 1e-3 * (1.0 + f[best].abs()));
         assert_eq!(plan.chosen_index as usize, ex.chosen);
         assert!((plan.cost.total - ex.candidates[ex.chosen].total).abs() < 1e-5);

@@ -130,6 +130,76 @@ fn clipping_a_kerb_corner_costs_a_collision() {
     }
 }
 
+/// The road veto: with the ego's boundary contact made nearly free, a goal
+/// beyond a road edge draws the cheapest plan across it; with the veto on
+/// the plan is the cheapest of the candidates that touch no boundary. The
+/// dump's `off_road` flags agree with an independent box–polyline test of
+/// the dumped samples.
+#[test]
+fn the_road_veto_keeps_the_plan_on_the_road() {
+    let mut s = scene(agent(0, 0.0, 0.0, 0.0, 10.0), vec![]);
+    s.lanes = vec![straight_lane(15.0, 0.0)];
+    let edge = vec![[-50.0, 2.6], [100.0, 2.6]];
+    s.boundaries = vec![BoundarySpec {
+        kind: BoundaryKind::RoadEdge,
+        closed: false,
+        points: edge.clone(),
+    }];
+    s.goal = GoalSpec::Point { x: 30.0, y: 12.0 };
+    s.params.samples = Some(64);
+    let run = |veto: bool| {
+        let mut cfg = EngineConfig::default();
+        cfg.weights.ego.offroad = 1e-3;
+        cfg.params.road_veto = veto;
+        Engine::new(cfg).unwrap().explain(&s).unwrap()
+    };
+    let (_, free) = run(false);
+    let (plan, ex) = run(true);
+    assert!(ex.params.road_veto && !free.params.road_veto);
+    assert!(
+        free.candidates.iter().all(|c| !c.off_road),
+        "no flags without the veto"
+    );
+    let ego = &ex.nodes[0];
+    let touches: Vec<Option<bool>> = ego
+        .samples
+        .iter()
+        .map(|traj| {
+            let mut t = Some(false);
+            for st in traj {
+                let b = corners(st[0], st[1], st[2], ego.length, ego.width);
+                match box_hits_polyline(&b, &edge) {
+                    Some(true) => return Some(true),
+                    None => t = None,
+                    _ => {}
+                }
+            }
+            t
+        })
+        .collect();
+    for (a, c) in ex.candidates.iter().enumerate() {
+        if let Some(t) = touches[a] {
+            assert_eq!(c.off_road, t, "sample {a}");
+        }
+    }
+    // Without the veto the cheapest plan crosses the edge.
+    let crossed = touches[free.chosen];
+    assert_eq!(
+        crossed,
+        Some(true),
+        "the goal draws the free plan off the road"
+    );
+    // With it the plan is the cheapest on the road.
+    let chosen = plan.chosen_index as usize;
+    assert!(!ex.candidates[chosen].off_road);
+    let best_clean = (0..ex.candidates.len())
+        .filter(|&a| !ex.candidates[a].off_road)
+        .min_by(|&x, &y| ex.candidates[x].total.total_cmp(&ex.candidates[y].total))
+        .unwrap();
+    assert_eq!(chosen, best_clean);
+    assert!(ex.candidates[free.chosen].total < ex.candidates[chosen].total);
+}
+
 /// A lane end (a boundary across the lane) with a point goal beyond it:
 /// the plan stops short of it instead of driving through.
 #[test]

@@ -320,6 +320,7 @@ pub fn build(
             inputs.map,
             &p,
             prev,
+            n == 0,
             &mut scratch,
             |a, f| {
                 let x = &mut ux[(n * k1 + a) * slots..(n * k1 + a + 1) * slots];
