@@ -271,6 +271,9 @@ struct Workspace {
     /// Per ego edge, per actor sample: the speed-up doubt δ(b)
     /// (`objective::speedup_doubt`); empty when it is off.
     doubted: Vec<f32>,
+    /// Per ego edge: the speed-up doubt's slack (`objective::speedup_slack`;
+    /// 0: none); empty when the doubt is off.
+    speedup_slack: Vec<f32>,
     /// Per ego edge: the actor's cavity distribution (as if it ignored the
     /// ego), len K each.
     cavity: Vec<f32>,
@@ -329,6 +332,7 @@ impl Workspace {
             pred: Vec::with_capacity(MAX_NODES * k),
             reacts: Vec::with_capacity(MAX_ACTORS * k),
             doubted: Vec::with_capacity(MAX_ACTORS * k),
+            speedup_slack: Vec::with_capacity(MAX_ACTORS),
             cavity: Vec::with_capacity(MAX_ACTORS * k),
             keep: Vec::with_capacity(MAX_NODES * k),
             prune_order: Vec::with_capacity(k),
@@ -481,6 +485,7 @@ impl Engine {
             reacts: &ws.reacts,
             cavity: &ws.cavity,
             doubted: &ws.doubted,
+            speedup_slack: &ws.speedup_slack,
             n_ego_edges: ws.n_ego_edges,
             terms: &ws.terms,
             map: &ws.map,
@@ -969,12 +974,26 @@ impl Engine {
             }
         }
         ws.doubted.clear();
-        if p.yield_speedup_mps > 0.0 && p.mode == mode::REACTIVE {
+        ws.speedup_slack.clear();
+        if (p.yield_speedup_mps > 0.0 || p.yield_speedup_cross_mps > 0.0)
+            && p.mode == mode::REACTIVE
+        {
             for e in 0..ws.n_ego_edges {
                 let j = ws.graph.edges[e].j;
                 let actor = ws.samples.node(j);
                 let cav = &ws.cavity[e * k..(e + 1) * k];
-                objective::speedup_doubt(&actor, cav, p.yield_speedup_mps, &mut ws.doubted);
+                let slack = objective::speedup_slack(
+                    p.yield_speedup_mps,
+                    p.yield_speedup_cross_mps,
+                    ws.inits[0].heading,
+                    ws.inits[j].heading,
+                );
+                ws.speedup_slack.push(slack);
+                if slack > 0.0 {
+                    objective::speedup_doubt(&actor, cav, slack, &mut ws.doubted);
+                } else {
+                    ws.doubted.resize(ws.doubted.len() + k, 0.0);
+                }
             }
         }
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());

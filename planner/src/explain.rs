@@ -45,6 +45,10 @@ pub struct ExplainParams {
     /// (0 = off, the paper's).
     #[serde(default)]
     pub yield_speedup_mps: f32,
+    /// Speed-up slack for actors heading more than 60° from the ego, m/s
+    /// (0 = they use `yield_speedup_mps`).
+    #[serde(default)]
+    pub yield_speedup_cross_mps: f32,
     /// Weight of the route distance in a point goal's energy (0 = the
     /// point distance alone).
     #[serde(default)]
@@ -178,6 +182,10 @@ pub struct ExplainConditional {
     /// samples' speeds and `cavity`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub doubted: Option<Vec<f32>>,
+    /// With the speed-up doubt only: this actor's slack s, m/s
+    /// (`objective::speedup_slack`; 0 = not doubted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speedup_slack: Option<f32>,
 }
 
 /// Objective terms of one ego candidate.
@@ -256,6 +264,7 @@ pub(crate) struct View<'a> {
     pub reacts: &'a [bool],
     pub cavity: &'a [f32],
     pub doubted: &'a [f32],
+    pub speedup_slack: &'a [f32],
     pub n_ego_edges: usize,
     pub terms: &'a ObjectiveTerms,
     pub map: &'a crate::map::MapContext,
@@ -325,6 +334,7 @@ pub(crate) fn build_from(
             cavity: (v.params.rear_blind || !v.doubted.is_empty())
                 .then(|| v.cavity[e * k..(e + 1) * k].to_vec()),
             doubted: (!v.doubted.is_empty()).then(|| v.doubted[e * k..(e + 1) * k].to_vec()),
+            speedup_slack: v.speedup_slack.get(e).copied(),
         })
         .collect();
     let tr = v.terms;
@@ -385,6 +395,7 @@ pub(crate) fn build_from(
             yield_doubt: p.yield_doubt,
             rear_blind: p.rear_blind,
             yield_speedup_mps: p.yield_speedup_mps,
+            yield_speedup_cross_mps: p.yield_speedup_cross_mps,
             point_goal_route: p.point_goal_route,
             num_samples: p.num_samples,
             horizon: p.horizon,

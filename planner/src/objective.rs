@@ -181,9 +181,12 @@ impl ObjectiveTerms {
         for a in 0..self.unary.len() {
             self.total[a] = self.unary[a] + self.goal[a] + self.interaction[a] + self.actor[a];
             // (off road, total) in lexicographic order.
-            let key = |x: usize| (self.off_road[x], self.total[x]);
-            let (ka, kb) = (key(a), key(best));
-            if ka.0 < kb.0 || (ka.0 == kb.0 && ka.1 < kb.1) {
+            let better = match (self.off_road[a], self.off_road[best]) {
+                (false, true) => true,
+                (true, false) => false,
+                _ => self.total[a] < self.total[best],
+            };
+            if better {
                 best = a;
             }
         }
@@ -210,6 +213,20 @@ pub fn speedup_doubt(
     let v_cav: f32 = (0..k).map(|b| cavity[b] * mean_v(b)).sum();
     for b in 0..k {
         out.push(((mean_v(b) - v_cav) / slack).clamp(0.0, 1.0));
+    }
+}
+
+/// The speed-up doubt's slack for one actor, m/s (0: no doubt): `cross` =
+/// `ModelParams::yield_speedup_cross_mps` when it is positive and the
+/// actor's heading is more than 60° from the ego's (cos below
+/// [`crate::energy::LANE_DIRECTION_COS`]: oncoming or crossing traffic,
+/// whose speeding up means passing through the ego's path first), else
+/// `slack` = `ModelParams::yield_speedup_mps`.
+pub fn speedup_slack(slack: f32, cross: f32, ego_heading: f32, actor_heading: f32) -> f32 {
+    if cross > 0.0 && (ego_heading - actor_heading).cos() < crate::energy::LANE_DIRECTION_COS {
+        cross
+    } else {
+        slack
     }
 }
 
@@ -510,5 +527,19 @@ mod tests {
         assert_eq!(t.finish(), 0, "no veto");
         t.reset(&[7.0, 7.0, 3.0], &goal, 1.0, &[false, false, true]);
         assert_eq!(t.finish(), 0, "ties to the lower index");
+    }
+
+    /// The crossing slack applies to actors heading more than 60° from
+    /// the ego (oncoming at 180°, crossing at 90°), not to one at 45° or
+    /// to same-direction traffic; off (0) everyone gets the common slack.
+    #[test]
+    fn speedup_slack_by_heading() {
+        use std::f32::consts::PI;
+        assert_eq!(speedup_slack(8.0, 2.0, 0.0, PI), 2.0);
+        assert_eq!(speedup_slack(8.0, 2.0, 0.3, 0.3 - 0.5 * PI), 2.0);
+        assert_eq!(speedup_slack(8.0, 2.0, 0.0, 0.25 * PI), 8.0);
+        assert_eq!(speedup_slack(8.0, 2.0, 1.0, 1.0 + 2.0 * PI), 8.0);
+        assert_eq!(speedup_slack(8.0, 0.0, 0.0, PI), 8.0);
+        assert_eq!(speedup_slack(0.0, 2.0, 0.0, 0.0), 0.0);
     }
 }

@@ -43,6 +43,14 @@ pub struct ModelParams {
     /// under the cavity instead (see
     /// [`crate::objective::ObjectiveTerms::add_reactive`]).
     pub yield_speedup_mps: f32,
+    /// Speed-up doubt slack for actors not travelling the ego's way (their
+    /// heading more than 60° from the ego's: oncoming or crossing), m/s;
+    /// default 0 (off: they use `yield_speedup_mps`). Such an actor
+    /// speeding up in response to the ego means it crosses or meets the
+    /// ego's path first, which a driver does not count on; a smaller slack
+    /// doubts that response more than a leader's (see
+    /// [`crate::objective::speedup_slack`]).
+    pub yield_speedup_cross_mps: f32,
     /// Rear blindness of the reactive objective; default false (the
     /// paper's). When set, an actor is taken not to react to an ego
     /// candidate that passes behind it (see
@@ -156,6 +164,7 @@ impl Default for ModelParams {
             w_goal: 3.0,
             yield_doubt: 0.1,
             yield_speedup_mps: 8.0,
+            yield_speedup_cross_mps: 0.0,
             rear_blind: false,
             gamma: 100.0,
             w_s: 0.1,
@@ -305,6 +314,7 @@ impl ModelParams {
             ("speed_tolerance", self.speed_tolerance),
             ("consistency_cap_m", self.consistency_cap_m),
             ("yield_speedup_mps", self.yield_speedup_mps),
+            ("yield_speedup_cross_mps", self.yield_speedup_cross_mps),
             ("settle_nats", self.settle_nats),
             ("settle_ratio", self.settle_ratio),
             ("point_goal_route", self.point_goal_route),

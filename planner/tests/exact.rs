@@ -206,7 +206,8 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 // Speed-up doubt: the share δ(b) of p(b|a) moves to the
                 // cavity; δ from the samples' mean speeds against the
                 // cavity's expectation.
-                let delta = speedup_delta(ex, c, p.yield_speedup_mps as f64);
+                let slack = c.speedup_slack.unwrap_or(p.yield_speedup_mps);
+                let delta = speedup_delta(ex, c, slack as f64);
                 let mass: f64 = if blind {
                     0.0
                 } else {
@@ -240,7 +241,9 @@ fn speedup_delta(
 ) -> Vec<f64> {
     let k = ex.params.num_samples as usize;
     if slack <= 0.0 {
-        assert!(c.doubted.is_none());
+        if let Some(d) = &c.doubted {
+            assert!(d.iter().all(|&x| x == 0.0));
+        }
         return vec![0.0; k];
     }
     let samples = &ex.nodes[c.i].samples;
@@ -268,11 +271,12 @@ fn speedup_delta(
 fn reactive_cost_recomputed_from_dump() {
     for rear_blind in [false, true] {
         for yield_doubt in [0.0, 0.1, 0.5] {
-            for speedup in [0.0, 1.0] {
+            for (speedup, cross) in [(0.0, 0.0), (1.0, 0.0), (8.0, 1.0), (0.0, 1.0)] {
                 let mut cfg = EngineConfig::default();
                 cfg.params.rear_blind = rear_blind;
                 cfg.params.yield_doubt = yield_doubt;
                 cfg.params.yield_speedup_mps = speedup;
+                cfg.params.yield_speedup_cross_mps = cross;
                 check_reactive_dump(cfg);
             }
         }
