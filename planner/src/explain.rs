@@ -46,6 +46,10 @@ pub struct ExplainParams {
     /// (0 = off, the paper's).
     #[serde(default)]
     pub yield_speedup_mps: f32,
+    /// Speed-up slack for actors heading more than 60° from the ego, m/s
+    /// (0 = they use `yield_speedup_mps`).
+    #[serde(default)]
+    pub yield_speedup_cross_mps: f32,
     /// Weight of the route distance in a point goal's energy (0 = the
     /// point distance alone).
     #[serde(default)]
@@ -86,6 +90,10 @@ pub struct ExplainParams {
     /// The ego's weights of the map terms (offroad and speed_hard × γ).
     #[serde(default)]
     pub ego_map_weights: MapWeights,
+    /// Road veto (see `ModelParams::road_veto`); on only where the ego's
+    /// offroad weight is positive.
+    #[serde(default)]
+    pub road_veto: bool,
 }
 
 /// The weights of the map terms of an energy.
@@ -175,6 +183,10 @@ pub struct ExplainConditional {
     /// samples' speeds and `cavity`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub doubted: Option<Vec<f32>>,
+    /// With the speed-up doubt only: this actor's slack s, m/s
+    /// (`objective::speedup_slack`; 0 = not doubted).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speedup_slack: Option<f32>,
 }
 
 /// Objective terms of one ego candidate.
@@ -193,6 +205,11 @@ pub struct ExplainCandidate {
     /// The map terms inside `unary`.
     #[serde(default)]
     pub map: ExplainMapTerms,
+    /// Whether the road veto holds this candidate back (its box touches a
+    /// boundary; false when the veto is off): the chosen candidate is the
+    /// cheapest `total` among those not flagged, if any, else among all.
+    #[serde(default)]
+    pub off_road: bool,
 }
 
 /// LBP summary.
@@ -248,6 +265,7 @@ pub(crate) struct View<'a> {
     pub reacts: &'a [bool],
     pub cavity: &'a [f32],
     pub doubted: &'a [f32],
+    pub speedup_slack: &'a [f32],
     pub n_ego_edges: usize,
     pub terms: &'a ObjectiveTerms,
     pub map: &'a crate::map::MapContext,
@@ -317,6 +335,7 @@ pub(crate) fn build_from(
             cavity: (v.params.rear_blind || !v.doubted.is_empty())
                 .then(|| v.cavity[e * k..(e + 1) * k].to_vec()),
             doubted: (!v.doubted.is_empty()).then(|| v.doubted[e * k..(e + 1) * k].to_vec()),
+            speedup_slack: v.speedup_slack.get(e).copied(),
         })
         .collect();
     let tr = v.terms;
@@ -334,6 +353,7 @@ pub(crate) fn build_from(
         v.map,
         p,
         &v.map.prev_at,
+        true,
         &mut scratch,
         |a, f| feats[a] = *f,
     );
@@ -353,6 +373,7 @@ pub(crate) fn build_from(
                     out_of_lane: ew.out_of_lane * f.out_of_lane,
                     consistency: ew.consistency * f.consistency,
                 },
+                off_road: tr.off_road[a],
             }
         })
         .collect();
@@ -375,6 +396,7 @@ pub(crate) fn build_from(
             yield_doubt: p.yield_doubt,
             rear_blind: p.rear_blind,
             yield_speedup_mps: p.yield_speedup_mps,
+            yield_speedup_cross_mps: p.yield_speedup_cross_mps,
             point_goal_route: p.point_goal_route,
             num_samples: p.num_samples,
             horizon: p.horizon,
@@ -399,6 +421,7 @@ pub(crate) fn build_from(
                 out_of_lane: ew.out_of_lane,
                 consistency: ew.consistency,
             },
+            road_veto: p.road_veto,
         },
         nodes,
         edges,

@@ -45,6 +45,14 @@ pub struct ModelParams {
     /// under the cavity instead (see
     /// [`crate::objective::ObjectiveTerms::add_reactive`]).
     pub yield_speedup_mps: f32,
+    /// Speed-up doubt slack for actors not travelling the ego's way (their
+    /// heading more than 60° from the ego's: oncoming or crossing), m/s;
+    /// default 0 (off: they use `yield_speedup_mps`). Such an actor
+    /// speeding up in response to the ego means it crosses or meets the
+    /// ego's path first, which a driver does not count on; a smaller slack
+    /// doubts that response more than a leader's (see
+    /// [`crate::objective::speedup_slack`]).
+    pub yield_speedup_cross_mps: f32,
     /// Rear blindness of the reactive objective; default false (the
     /// paper's). When set, an actor is taken not to react to an ego
     /// candidate that passes behind it (see
@@ -107,6 +115,15 @@ pub struct ModelParams {
     /// (`map-merge-edges` timeouts beside the goal); chosen in closed loop
     /// (docs/driving.md).
     pub point_goal_route: f32,
+    /// Road veto of the objectives; default true (false: a boundary
+    /// contact is only the ego's `offroad` term, γ × its weight). When set
+    /// and the ego's `offroad` weight is positive, an ego candidate whose
+    /// box touches a drivable-area boundary at some step is never chosen
+    /// while a candidate that touches none exists (lexicographic: no
+    /// actor or goal term can buy a way off the road); among candidates
+    /// that all touch, the objective decides as before (see
+    /// [`crate::objective::ObjectiveTerms::finish`]).
+    pub road_veto: bool,
     /// Approximate mode: per actor, keep only the samples that hold
     /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
     /// samples 0–2: keep speed, soft and hard stop); the others leave the
@@ -149,6 +166,7 @@ impl Default for ModelParams {
             w_goal: 3.0,
             yield_doubt: 0.1,
             yield_speedup_mps: 8.0,
+            yield_speedup_cross_mps: 0.0,
             rear_blind: false,
             gamma: 100.0,
             w_s: 0.1,
@@ -168,6 +186,7 @@ impl Default for ModelParams {
             consistency_cap_m: 8.0,
             lane_follow_fraction: 0.25,
             point_goal_route: 2.0,
+            road_veto: true,
             prune_mass: 0.0,
             lbp_stop: LbpStop::Converged,
             settle_first: 12,
@@ -297,6 +316,7 @@ impl ModelParams {
             ("speed_tolerance", self.speed_tolerance),
             ("consistency_cap_m", self.consistency_cap_m),
             ("yield_speedup_mps", self.yield_speedup_mps),
+            ("yield_speedup_cross_mps", self.yield_speedup_cross_mps),
             ("settle_nats", self.settle_nats),
             ("settle_ratio", self.settle_ratio),
             ("point_goal_route", self.point_goal_route),
