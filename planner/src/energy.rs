@@ -829,8 +829,6 @@ pub fn may_interact(bi: &NodeBounds, bj: &NodeBounds, reach: f32) -> bool {
 /// Scratch for one interaction matrix computation.
 #[derive(Debug, Default, Clone)]
 pub struct PairScratch {
-    d2: Vec<f32>,
-    r2: Vec<f32>,
     cand: Vec<u16>,
 }
 
@@ -838,8 +836,6 @@ impl PairScratch {
     /// Storage for K samples.
     pub fn with_capacity(k: usize) -> PairScratch {
         PairScratch {
-            d2: vec![0.0; k.next_multiple_of(LANES)],
-            r2: vec![0.0; k.next_multiple_of(LANES)],
             cand: vec![0; k.max(1)],
         }
     }
@@ -1066,7 +1062,11 @@ fn interaction_matrix_of<const KEPT: bool>(
             continue;
         }
         // Which b have collided with a so far.
-        let mut hits = [0u8; rp_proto::MAX_SAMPLES];
+        let mut hits_all = [0u8; rp_proto::MAX_SAMPLES];
+        let hits = &mut hits_all[..k];
+        let lanes_j = &bj.lanes[..k * nc];
+        // Some candidate of this row was evaluated.
+        let mut touched = false;
         for c in (0..nc).filter(|&c| active[c]) {
             let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
             let span = (t1 - t0 - 1) as f32;
@@ -1084,48 +1084,47 @@ fn interaction_matrix_of<const KEPT: bool>(
             if aabb_gap(&abox, jb) >= reach {
                 continue;
             }
-            // Closest approach of the two chords over the chunk, for every b
-            // (vectorised), then the candidates compacted.
-            let o = c * kp;
-            let (x0, y0, ux, uy, dev) = (
-                &bj.x0[o..o + kp],
-                &bj.y0[o..o + kp],
-                &bj.ux[o..o + kp],
-                &bj.uy[o..o + kp],
-                &bj.dev[o..o + kp],
-            );
-            let (d2s, r2s) = (&mut scratch.d2[..kp], &mut scratch.r2[..kp]);
-            for b in 0..kp {
-                let (dx, dy) = (xa - x0[b], ya - y0[b]);
-                let (vx, vy) = (span * (uxa - ux[b]), span * (uya - uy[b]));
-                let vv = vx * vx + vy * vy;
-                let tau = if vv > 0.0 {
-                    (-(dx * vx + dy * vy) / vv).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let (qx, qy) = (dx + tau * vx, dy + tau * vy);
-                d2s[b] = qx * qx + qy * qy;
-                let r = reach + ea + dev[b];
-                r2s[b] = r * r;
-            }
-            if KEPT {
-                // A pruned b gets r² = 0, which d² never passes.
-                for (r2, &kj) in r2s.iter_mut().zip(keep_j) {
-                    *r2 *= kj;
-                }
-            }
-            // Compacted eight b at a time from a comparison mask (the
-            // padding past K never passes), in increasing b.
-            let (d2s, r2s) = (&scratch.d2[..kp], &scratch.r2[..kp]);
+            // Closest approach of the two chords over the chunk, eight b at a
+            // time, and the candidates compacted from the comparison mask
+            // (the padding past K never passes), in increasing b.
             let cand = &mut scratch.cand;
             let mut n_cand = 0usize;
-            for (blk, (d2, r2)) in d2s
+            let o = c * kp;
+            let chords = bj.x0[o..o + kp]
                 .chunks_exact(LANES)
-                .zip(r2s.chunks_exact(LANES))
-                .enumerate()
-            {
-                let mut m = lt_mask(d2.try_into().unwrap(), r2.try_into().unwrap());
+                .zip(bj.y0[o..o + kp].chunks_exact(LANES))
+                .zip(
+                    bj.ux[o..o + kp]
+                        .chunks_exact(LANES)
+                        .zip(bj.uy[o..o + kp].chunks_exact(LANES)),
+                )
+                .zip(bj.dev[o..o + kp].chunks_exact(LANES));
+            for (blk, (((x0, y0), (ux, uy)), dev)) in chords.enumerate() {
+                let mut d2 = [0.0f32; LANES];
+                let mut r2 = [0.0f32; LANES];
+                for l in 0..LANES {
+                    let (dx, dy) = (xa - x0[l], ya - y0[l]);
+                    let (vx, vy) = (span * (uxa - ux[l]), span * (uya - uy[l]));
+                    let vv = vx * vx + vy * vy;
+                    let tau = if vv > 0.0 {
+                        (-(dx * vx + dy * vy) / vv).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    let (qx, qy) = (dx + tau * vx, dy + tau * vy);
+                    d2[l] = qx * qx + qy * qy;
+                    let r = reach + ea + dev[l];
+                    r2[l] = r * r;
+                }
+                if KEPT {
+                    // A pruned b gets r² = 0, which d² never passes.
+                    for (l, r) in r2.iter_mut().enumerate() {
+                        if let Some(&kj) = keep_j.get(blk * LANES + l) {
+                            *r *= kj;
+                        }
+                    }
+                }
+                let mut m = lt_mask(&d2, &r2);
                 while m != 0 {
                     cand[n_cand] = (blk * LANES + m.trailing_zeros() as usize) as u16;
                     n_cand += 1;
@@ -1138,7 +1137,12 @@ fn interaction_matrix_of<const KEPT: bool>(
             let la = &bi.lanes[a * nc + c];
             for &b in &scratch.cand[..n_cand] {
                 let b = b as usize;
-                let lb = &bj.lanes[b * nc + c];
+                // One bounds check for the row, the flags and the lanes
+                // (the candidates are below K).
+                if b >= k {
+                    break;
+                }
+                let lb = &lanes_j[b * nc + c];
                 // Collision is an indicator over time: counted at the first
                 // chunk with an overlap only.
                 let want_hit = hits[b] == 0;
@@ -1147,14 +1151,30 @@ fn interaction_matrix_of<const KEPT: bool>(
                 hits[b] |= hit as u8;
                 // Branch-free: adding 0.0 leaves a non-negative entry as
                 // it is, so this is the sum of before.
-                row[b] = (row[b] + ws_dt * pen) + gamma * (hit as u8 as f32);
-                // Entries only grow from 0, so one positive after an update
-                // stays positive: `any` is "some entry of `out` is > 0".
-                any |= row[b] > 0.0;
+                row[b] = (row[b] + ws_dt * pen) + if hit { gamma } else { 0.0 };
             }
+            touched = true;
+        }
+        // Entries only grow from 0, so the row has a positive entry when
+        // its largest is > 0 (eight lanes at a time, padded with 0).
+        if touched && !any {
+            any = row_has_positive(row);
         }
     }
     any
+}
+
+/// True when some entry of `row` is > 0 (a comparison mask over blocks of
+/// eight, the tail padded with 0).
+#[inline(always)]
+fn row_has_positive(row: &[f32]) -> bool {
+    let blocks = row.chunks_exact(LANES);
+    let mut tail = [0.0f32; LANES];
+    tail[..blocks.remainder().len()].copy_from_slice(blocks.remainder());
+    blocks
+        .map(|blk| -> &[f32; LANES] { blk.try_into().unwrap() })
+        .chain(std::iter::once(&tail))
+        .any(|blk| lt_mask(&[0.0; LANES], blk) != 0)
 }
 
 /// Reference implementation of E_ij(a, b) straight from the definition

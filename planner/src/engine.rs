@@ -665,7 +665,7 @@ impl Engine {
             }
         }
         let n_ego = ws.cands.len();
-        compute_pairs(ws, self.pool.as_ref(), 0, n_ego);
+        let n_ego = compute_pairs(ws, self.pool.as_ref(), 0, n_ego);
         add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), 0, n_ego);
         out.stage_ns[timing::EGO_EDGES] = now_ns() - a2;
     }
@@ -686,7 +686,7 @@ impl Engine {
             }
         }
         let end = ws.cands.len();
-        compute_pairs(ws, self.pool.as_ref(), start, end);
+        let end = compute_pairs(ws, self.pool.as_ref(), start, end);
         add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), start, end);
         build_graph(ws, true);
     }
@@ -1323,8 +1323,17 @@ fn fill_plan_energy(
     true
 }
 
-/// Computes the energies of candidates `start..end` into their arena slots.
-fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: usize, end: usize) {
+/// Computes the energies of candidates `start..end` (the last of the list)
+/// into their arena slots and returns the new end of the list: on a pool
+/// every candidate keeps its slot (`end`); on one thread the zero ones are
+/// dropped as they are found (the kept ones compacted from `start`).
+fn compute_pairs(
+    ws: &mut Workspace,
+    pool: Option<&rayon::ThreadPool>,
+    start: usize,
+    end: usize,
+) -> usize {
+    debug_assert_eq!(end, ws.cands.len());
     let p = ws.params;
     let k = p.num_samples as usize;
     let kk = k * k;
@@ -1362,7 +1371,7 @@ fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: us
     };
     let cands = &mut ws.cands[start..end];
     let arena = &mut ws.energy[start * kk..end * kk];
-    match pool {
+    let kept_end = match pool {
         Some(pool) if end - start > 1 => {
             pool.install(|| {
                 cands
@@ -1370,9 +1379,25 @@ fn compute_pairs(ws: &mut Workspace, pool: Option<&rayon::ThreadPool>, start: us
                     .zip(arena.par_chunks_mut(kk))
                     .for_each(f)
             });
+            end
         }
-        _ => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
-    }
+        _ => {
+            // In order on one thread: each matrix is written into the next
+            // free slot and a zero one's slot is reused, so the arena and
+            // the list come out as `build_graph`'s compaction would leave
+            // them, without moving the matrices.
+            let mut w = 0;
+            for ci in 0..cands.len() {
+                let mut c = cands[ci];
+                f((&mut c, &mut arena[w * kk..(w + 1) * kk]));
+                cands[w] = c;
+                w += c.2 as usize;
+            }
+            start + w
+        }
+    };
+    ws.cands.truncate(kept_end);
+    kept_end
 }
 
 /// Unary energy above its node's minimum given to a pruned sample: its
