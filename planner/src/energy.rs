@@ -640,8 +640,9 @@ pub struct NodeBounds {
     /// Largest distance of a pose of the chunk from its chord point,
     /// inflated against rounding.
     pub dev: Vec<f32>,
-    /// Per sample, per chunk (index `a * chunks + chunk`): x, y, cos, sin,
-    /// speed of the chunk's steps as lanes (steps past T repeat the last).
+    /// Per chunk, per sample (index `chunk * K + a`, so a chunk's samples
+    /// are one slice): x, y, cos, sin, speed of the chunk's steps as lanes
+    /// (steps past T repeat the last).
     pub lanes: Vec<ChunkLanes>,
 }
 
@@ -746,7 +747,7 @@ impl NodeBounds {
         for a in 0..k {
             for c in 0..nc {
                 let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
-                let lane = &mut self.lanes[a * nc + c];
+                let lane = &mut self.lanes[c * k + a];
                 for l in 0..LANES {
                     let i = (t0 + l).min(t1 - 1) * k + a;
                     lane.x[l] = ns.x[i];
@@ -1064,7 +1065,6 @@ fn interaction_matrix_of<const KEPT: bool>(
         // Which b have collided with a so far.
         let mut hits_all = [0u8; rp_proto::MAX_SAMPLES];
         let hits = &mut hits_all[..k];
-        let lanes_j = &bj.lanes[..k * nc];
         // Some candidate of this row was evaluated.
         let mut touched = false;
         for c in (0..nc).filter(|&c| active[c]) {
@@ -1134,7 +1134,8 @@ fn interaction_matrix_of<const KEPT: bool>(
             if n_cand == 0 {
                 continue;
             }
-            let la = &bi.lanes[a * nc + c];
+            let la = &bi.lanes[c * k + a];
+            let lanes_j = &bj.lanes[c * k..(c + 1) * k];
             for &b in &scratch.cand[..n_cand] {
                 let b = b as usize;
                 // One bounds check for the row, the flags and the lanes
@@ -1142,7 +1143,7 @@ fn interaction_matrix_of<const KEPT: bool>(
                 if b >= k {
                     break;
                 }
-                let lb = &lanes_j[b * nc + c];
+                let lb = &lanes_j[b];
                 // Collision is an indicator over time: counted at the first
                 // chunk with an overlap only.
                 let want_hit = hits[b] == 0;
