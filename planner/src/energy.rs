@@ -874,16 +874,6 @@ fn hsum(v: &[f32; LANES]) -> f32 {
     ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]))
 }
 
-/// True when any lane is set (a mask reduction, no branches).
-#[inline(always)]
-fn any_lane(v: &[bool; LANES]) -> bool {
-    let mut m = 0u8;
-    for (l, &x) in v.iter().enumerate() {
-        m |= (x as u8) << l;
-    }
-    m != 0
-}
-
 /// Exact energy terms of one (a, b) pair over one chunk, all steps as
 /// lanes: the safety sum over the `valid` steps and whether the boxes
 /// overlapped at one of them (tested only when `want_hit`). Branch-free
@@ -940,7 +930,9 @@ fn chunk_terms(
     // `geometry::obb_overlap`, using |a_x · b_x| = |a_y · b_y| and
     // |a_x · b_y| = |a_y · b_x|, which hold exactly in floating point: the
     // products and sums are the same up to commutation and sign).
-    let mut hit = [false; LANES];
+    // 1.0 on the lanes whose boxes overlap, else 0.0: reduced by one
+    // comparison mask (a bool array costs a byte-packing shuffle chain).
+    let mut hit = [0.0f32; LANES];
     for l in 0..LANES {
         let dx = b.x[l] - a.x[l];
         let dy = b.y[l] - a.y[l];
@@ -956,9 +948,13 @@ fn chunk_terms(
         let s2 = pa2 <= hw_i + (hl_j * cs + hw_j * cc);
         let s3 = pb1 <= hl_j + (hl_i * cc + hw_i * cs);
         let s4 = pb2 <= hw_j + (hl_i * cs + hw_i * cc);
-        hit[l] = s1 & s2 & s3 & s4 & (valid[l] > 0.0);
+        hit[l] = if s1 & s2 & s3 & s4 & (valid[l] > 0.0) {
+            1.0
+        } else {
+            0.0
+        };
     }
-    (sum, any_lane(&hit))
+    (sum, lt_mask(&[0.0; LANES], &hit) != 0)
 }
 
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
