@@ -1248,6 +1248,23 @@ pub fn pair_energy(
 mod tests {
     use super::*;
 
+    /// The sample columns `cols` (x, y, c, s, v, heading, accel, curv;
+    /// `k × t` each) as one node's samples.
+    fn columns_view(cols: &[Vec<f32>], k: usize, t: usize) -> NodeSamples<'_> {
+        NodeSamples {
+            k,
+            t,
+            x: &cols[0],
+            y: &cols[1],
+            c: &cols[2],
+            s: &cols[3],
+            v: &cols[4],
+            heading: &cols[5],
+            accel: &cols[6],
+            curv: &cols[7],
+        }
+    }
+
     /// A route north to the origin, a quarter turn left (radius 6 m, centre
     /// (−6, 0)) and west; polyline with 1° steps on the arc.
     fn turning_route() -> MapContext {
@@ -1310,18 +1327,7 @@ mod tests {
                 cols[4][i] = 10.0;
             }
         }
-        let ns = NodeSamples {
-            k,
-            t,
-            x: &cols[0],
-            y: &cols[1],
-            c: &cols[2],
-            s: &cols[3],
-            v: &cols[4],
-            heading: &cols[5],
-            accel: &cols[6],
-            curv: &cols[7],
-        };
+        let ns = columns_view(&cols, k, t);
         let mut g = [0.0f32; 3];
         m.point_goal_route = 0.0;
         goal_energy(&ns, &m, f32::INFINITY, &mut g);
@@ -1354,18 +1360,7 @@ mod tests {
             cols[4][step] = 10.0;
             cols[5][step] = std::f32::consts::FRAC_PI_2;
         }
-        let ns = NodeSamples {
-            k: 1,
-            t,
-            x: &cols[0],
-            y: &cols[1],
-            c: &cols[2],
-            s: &cols[3],
-            v: &cols[4],
-            heading: &cols[5],
-            accel: &cols[6],
-            curv: &cols[7],
-        };
+        let ns = columns_view(&cols, 1, t);
         let got = route_goal(&ns, 0, &m, f32::INFINITY);
         let mut progress = 0.0f32;
         let mut lateral = 0.0;
@@ -1420,18 +1415,7 @@ mod tests {
                 cols[4][i] = 10.0;
             }
         }
-        let ns = NodeSamples {
-            k,
-            t,
-            x: &cols[0],
-            y: &cols[1],
-            c: &cols[2],
-            s: &cols[3],
-            v: &cols[4],
-            heading: &cols[5],
-            accel: &cols[6],
-            curv: &cols[7],
-        };
+        let ns = columns_view(&cols, k, t);
         let init = AgentInit {
             speed: 10.0,
             length: 4.5,
@@ -1479,18 +1463,7 @@ mod tests {
                 cols[2][i] = 1.0;
             }
         }
-        let ns = NodeSamples {
-            k,
-            t,
-            x: &cols[0],
-            y: &cols[1],
-            c: &cols[2],
-            s: &cols[3],
-            v: &cols[4],
-            heading: &cols[5],
-            accel: &cols[6],
-            curv: &cols[7],
-        };
+        let ns = columns_view(&cols, k, t);
         let init = AgentInit {
             x: 25.0,
             length: 4.8,

@@ -443,15 +443,7 @@ fn explain_dumps_the_map_terms() {
         points: vec![[0.0, 2.6], [60.0, 2.6]],
     }];
     s.goal = GoalSpec::Point { x: 200.0, y: 0.0 };
-    s.prev_plan = (0..31)
-        .map(|k| Waypoint {
-            t: 0.1 * k as f32,
-            x: 12.0 * 0.1 * k as f32,
-            y: 0.5,
-            speed: 12.0,
-            ..Default::default()
-        })
-        .collect();
+    s.prev_plan = eastbound_plan_at_12(0.5);
     let (_, with) = engine().explain(&s).unwrap();
     let mut cfg = EngineConfig::default();
     let e = &mut cfg.weights.ego;
@@ -491,15 +483,7 @@ fn explain_dumps_the_map_terms() {
 fn consistency_is_capped_per_step() {
     let mut s = scene(agent(0, 0.0, 0.0, 0.0, 12.0), vec![]);
     s.lanes = vec![straight_lane(12.0, 0.0)];
-    s.prev_plan = (0..31)
-        .map(|k| Waypoint {
-            t: 0.1 * k as f32,
-            x: 12.0 * 0.1 * k as f32,
-            y: 40.0,
-            speed: 12.0,
-            ..Default::default()
-        })
-        .collect();
+    s.prev_plan = eastbound_plan_at_12(40.0);
     let (_, ex) = engine().explain(&s).unwrap();
     assert_eq!(ex.params.consistency_cap_m, 8.0);
     let w = rp_planner::Weights::default().ego.consistency;
@@ -511,4 +495,18 @@ fn consistency_is_capped_per_step() {
             c.map.consistency
         );
     }
+}
+
+/// A previous plan driving east at 12 m/s along `y`, stamped now (31
+/// waypoints, t = 0 … 3 s).
+fn eastbound_plan_at_12(y: f32) -> Vec<Waypoint> {
+    (0..31)
+        .map(|k| Waypoint {
+            t: 0.1 * k as f32,
+            x: 12.0 * 0.1 * k as f32,
+            y,
+            speed: 12.0,
+            ..Default::default()
+        })
+        .collect()
 }
