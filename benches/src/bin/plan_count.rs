@@ -7,7 +7,8 @@
 //! settled, `ModelParams::lbp_stop`, with optional `settle_first` and
 //! `settle_every`, and prints the stop reason). The environment variable
 //! `PLAN_COUNT_WEIGHTS` names a weights file (JSON) to plan with instead of
-//! the built-in weights.
+//! the built-in weights. Every plan is made at λ_c = 1 (the weights
+//! file's own λ_c would change the objective the tables compare).
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -32,6 +33,9 @@ fn main() {
     let mut scene = rp_bench::highway_scene(n, 1);
     scene.params.samples = Some(k as u16);
     scene.params.mode = Some(mode);
+    // λ_c = 1 whatever the weights file carries: the objective the dd73d62
+    // comparison and the committed tables were counted with.
+    scene.params.lambda_c = Some(1.0);
     let mut config = rp_planner::EngineConfig {
         threads: 1,
         ..Default::default()
