@@ -225,7 +225,7 @@ def main():
         ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True
     ).stdout.strip()
     doc = {
-        "command": "python3 benches/instructions.py",
+        "command": " ".join(["python3", "benches/instructions.py"] + sys.argv[1:]),
         "commit": commit,
         "scene": "highway_scene(N, 1), T = 30, 1 thread",
         "weights": a.weights,
