@@ -720,6 +720,13 @@ fn record_cmd(a: RecordArgs) -> Result<()> {
 }
 
 fn main() -> Result<()> {
+    // A closed stdout (`planner-sim list | head`) ends the process quietly,
+    // as for other command-line tools, instead of a panic in `println!`.
+    // SAFETY: restoring a signal's default disposition at start-up, before
+    // any other thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     match Cli::parse().cmd {
         Cmd::Eval(a) => eval(a),
         Cmd::Sweep(a) => sweep(a),
