@@ -1248,23 +1248,6 @@ pub fn pair_energy(
 mod tests {
     use super::*;
 
-    /// The sample columns `cols` (x, y, c, s, v, heading, accel, curv;
-    /// `k × t` each) as one node's samples.
-    fn columns_view(cols: &[Vec<f32>], k: usize, t: usize) -> NodeSamples<'_> {
-        NodeSamples {
-            k,
-            t,
-            x: &cols[0],
-            y: &cols[1],
-            c: &cols[2],
-            s: &cols[3],
-            v: &cols[4],
-            heading: &cols[5],
-            accel: &cols[6],
-            curv: &cols[7],
-        }
-    }
-
     /// A route north to the origin, a quarter turn left (radius 6 m, centre
     /// (−6, 0)) and west; polyline with 1° steps on the arc.
     fn turning_route() -> MapContext {
@@ -1327,7 +1310,7 @@ mod tests {
                 cols[4][i] = 10.0;
             }
         }
-        let ns = columns_view(&cols, k, t);
+        let ns = NodeSamples::from_columns(&cols, k, t);
         let mut g = [0.0f32; 3];
         m.point_goal_route = 0.0;
         goal_energy(&ns, &m, f32::INFINITY, &mut g);
@@ -1360,7 +1343,7 @@ mod tests {
             cols[4][step] = 10.0;
             cols[5][step] = std::f32::consts::FRAC_PI_2;
         }
-        let ns = columns_view(&cols, 1, t);
+        let ns = NodeSamples::from_columns(&cols, 1, t);
         let got = route_goal(&ns, 0, &m, f32::INFINITY);
         let mut progress = 0.0f32;
         let mut lateral = 0.0;
@@ -1415,7 +1398,7 @@ mod tests {
                 cols[4][i] = 10.0;
             }
         }
-        let ns = columns_view(&cols, k, t);
+        let ns = NodeSamples::from_columns(&cols, k, t);
         let init = AgentInit {
             speed: 10.0,
             length: 4.5,
@@ -1463,7 +1446,7 @@ mod tests {
                 cols[2][i] = 1.0;
             }
         }
-        let ns = columns_view(&cols, k, t);
+        let ns = NodeSamples::from_columns(&cols, k, t);
         let init = AgentInit {
             x: 25.0,
             length: 4.8,

@@ -609,17 +609,21 @@ mod tests {
         assert!(!r([2.2, -5.0], [2.2, 5.0]));
     }
 
-    #[test]
-    fn box_segment_agrees_with_dense_point_sampling() {
-        // Brute force: sample the segment densely, test points in the box
-        // (with a tolerance band around the decision boundary).
-        let mut st = 0x1234_5678_9abc_def0u64;
-        let mut rnd = move || {
+    /// A xorshift stream of uniform numbers in [0, 1) for random test cases.
+    fn uniform_stream(mut st: u64) -> impl FnMut() -> f32 {
+        move || {
             st ^= st << 13;
             st ^= st >> 7;
             st ^= st << 17;
             (st >> 40) as f32 / (1u64 << 24) as f32
-        };
+        }
+    }
+
+    #[test]
+    fn box_segment_agrees_with_dense_point_sampling() {
+        // Brute force: sample the segment densely, test points in the box
+        // (with a tolerance band around the decision boundary).
+        let mut rnd = uniform_stream(0x1234_5678_9abc_def0u64);
         let mut checked = 0;
         for _ in 0..5000 {
             let h = rnd() * 6.3;
@@ -650,13 +654,7 @@ mod tests {
     fn box_segment_distance_agrees_with_dense_point_sampling() {
         // Brute force: the least point-to-box distance over points densely
         // spaced along the segment (≤ 3 mm apart).
-        let mut st = 0x0fed_cba9_8765_4321u64;
-        let mut rnd = move || {
-            st ^= st << 13;
-            st ^= st >> 7;
-            st ^= st << 17;
-            (st >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rnd = uniform_stream(0x0fed_cba9_8765_4321u64);
         for _ in 0..2000 {
             let h = rnd() * 6.3;
             let (sn, cs) = h.sin_cos();

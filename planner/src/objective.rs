@@ -327,6 +327,7 @@ pub fn set_weights(log_b0: &[f32], sets: &[u16], k: usize, kc: usize, out: &mut 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sampler::NodeSamples;
 
     /// A 3-candidate, 3-sample edge: p(b|a), E_0i, U_i and the marginal.
     #[allow(clippy::type_complexity)]
@@ -410,14 +411,24 @@ mod tests {
         let actor = straight(&[0.0; 4], &[0.0; 4], &[8.0, 10.0, 11.0, 14.0], t);
         let cavity = [0.0, 1.0, 0.0, 0.0];
         let mut out = Vec::new();
-        speedup_doubt(&view(&actor, 4, t), &cavity, 2.0, &mut out);
+        speedup_doubt(
+            &NodeSamples::from_columns(&actor, 4, t),
+            &cavity,
+            2.0,
+            &mut out,
+        );
         let want = [0.0, 0.0, 0.5, 1.0];
         for (d, w) in out.iter().zip(want) {
             assert!((d - w).abs() < 1e-5, "{out:?}");
         }
         // The cavity's expectation, not its mode: half on 8, half on 10.
         out.clear();
-        speedup_doubt(&view(&actor, 4, t), &[0.5, 0.5, 0.0, 0.0], 2.0, &mut out);
+        speedup_doubt(
+            &NodeSamples::from_columns(&actor, 4, t),
+            &[0.5, 0.5, 0.0, 0.0],
+            2.0,
+            &mut out,
+        );
         assert!((out[1] - 0.5).abs() < 1e-5 && out[0] == 0.0, "{out:?}");
     }
 
@@ -467,21 +478,6 @@ mod tests {
         cols
     }
 
-    fn view(c: &[Vec<f32>], k: usize, t: usize) -> crate::sampler::NodeSamples<'_> {
-        crate::sampler::NodeSamples {
-            k,
-            t,
-            x: &c[0],
-            y: &c[1],
-            c: &c[2],
-            s: &c[3],
-            v: &c[4],
-            heading: &c[5],
-            accel: &c[6],
-            curv: &c[7],
-        }
-    }
-
     /// An actor reacts to an ego candidate that first comes near it from
     /// ahead (cutting in, crossing in front) and not to one that closes in
     /// from behind; a candidate that never comes near is judged at the
@@ -502,7 +498,12 @@ mod tests {
             t,
         );
         let mut out = [false; 4];
-        reacts_to_ego(&view(&ego, 4, t), &view(&actor, 1, t), 6.0, &mut out);
+        reacts_to_ego(
+            &NodeSamples::from_columns(&ego, 4, t),
+            &NodeSamples::from_columns(&actor, 1, t),
+            6.0,
+            &mut out,
+        );
         assert_eq!(out, [false, true, false, true]);
     }
 

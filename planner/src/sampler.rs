@@ -122,6 +122,26 @@ pub struct NodeSamples<'a> {
     pub curv: &'a [f32],
 }
 
+#[cfg(test)]
+impl<'a> NodeSamples<'a> {
+    /// Test scenes: the columns `cols` (x, y, c, s, v, heading, accel,
+    /// curv; `k × t` each) as one node's samples.
+    pub(crate) fn from_columns(cols: &'a [Vec<f32>], k: usize, t: usize) -> Self {
+        NodeSamples {
+            k,
+            t,
+            x: &cols[0],
+            y: &cols[1],
+            c: &cols[2],
+            s: &cols[3],
+            v: &cols[4],
+            heading: &cols[5],
+            accel: &cols[6],
+            curv: &cols[7],
+        }
+    }
+}
+
 /// Every node's K samples over T steps, one contiguous block per node.
 #[derive(Debug, Default)]
 pub struct Samples {
