@@ -359,8 +359,8 @@ impl Engine {
     pub fn new(config: EngineConfig) -> Result<Engine, ParamsError> {
         let mut config = config;
         // A weights file that sets γ / w_s / λ_c carries them as part of
-        // the model.
-        config.params = config.weights.apply_to(&config.params);
+        // the model, unless the configuration set them itself.
+        config.params = config.weights.apply_to(&config.params, config.explicit);
         config.params.check()?;
         let threads = config.threads.max(1);
         let pool = if threads > 1 {

@@ -36,8 +36,8 @@ mod sampler;
 pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;
 pub use params::{
-    EngineConfig, InteractionWeights, LbpSchedule, LbpStop, ModelParams, ParamsError, UnaryWeights,
-    Weights,
+    EngineConfig, ExplicitParams, InteractionWeights, LbpSchedule, LbpStop, ModelParams,
+    ParamsError, UnaryWeights, Weights,
 };
 pub use rule::RuleParams;
 

@@ -711,13 +711,22 @@ impl Weights {
     }
 
     /// The configuration `params` with what these weights carry as part of
-    /// the model (γ, w_s, λ_c) put in: the defaults an engine built with
-    /// them plans with (requests may still override λ_c).
-    pub fn apply_to(&self, params: &ModelParams) -> ModelParams {
+    /// the model (γ, w_s, λ_c) put in where the configuration did not set
+    /// them itself (`explicit`): the defaults an engine built with them
+    /// plans with (requests may still override λ_c). One rule for every
+    /// front end: a value the user wrote wins over the weights', which win
+    /// over the built-in defaults.
+    pub fn apply_to(&self, params: &ModelParams, explicit: ExplicitParams) -> ModelParams {
         let mut p = *params;
-        p.gamma = self.interaction.gamma.unwrap_or(p.gamma);
-        p.w_s = self.interaction.w_s.unwrap_or(p.w_s);
-        p.lambda_c = self.lambda_c.unwrap_or(p.lambda_c);
+        if !explicit.gamma {
+            p.gamma = self.interaction.gamma.unwrap_or(p.gamma);
+        }
+        if !explicit.w_s {
+            p.w_s = self.interaction.w_s.unwrap_or(p.w_s);
+        }
+        if !explicit.lambda_c {
+            p.lambda_c = self.lambda_c.unwrap_or(p.lambda_c);
+        }
         p
     }
 
@@ -732,11 +741,47 @@ impl Weights {
     }
 }
 
+/// Which of the parameters a weights file can carry (γ, w_s, λ_c) the
+/// configuration set itself, so that they keep the configuration's value
+/// instead of the weights' ([`Weights::apply_to`]). Front ends fill it
+/// from the keys their params file spells out
+/// ([`ExplicitParams::from_keys`]) and from their own flags.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ExplicitParams {
+    /// `gamma` was set: the weights' `interaction.gamma` does not replace it.
+    pub gamma: bool,
+    /// `w_s` was set: the weights' `interaction.w_s` does not replace it.
+    pub w_s: bool,
+    /// `lambda_c` was set: the weights' `lambda_c` does not replace it.
+    pub lambda_c: bool,
+}
+
+impl ExplicitParams {
+    /// The parameters among `keys` (the keys of a params table, as
+    /// [`ModelParams`] spells them) that a weights file could replace.
+    pub fn from_keys<'a>(keys: impl IntoIterator<Item = &'a str>) -> ExplicitParams {
+        let mut e = ExplicitParams::default();
+        for k in keys {
+            match k {
+                "gamma" => e.gamma = true,
+                "w_s" => e.w_s = true,
+                "lambda_c" => e.lambda_c = true,
+                _ => {}
+            }
+        }
+        e
+    }
+}
+
 /// Everything an [`crate::Engine`] is built from.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EngineConfig {
     /// Default model parameters (requests may override some).
     pub params: ModelParams,
+    /// Which of `params` the configuration set itself: those keep their
+    /// value over the weights' (default: none, every value the weights
+    /// carry is used).
+    pub explicit: ExplicitParams,
     /// Unary weights.
     pub weights: Weights,
     /// Worker threads for one plan (1 = run on the caller's thread).
@@ -749,6 +794,7 @@ impl Default for EngineConfig {
     fn default() -> Self {
         EngineConfig {
             params: ModelParams::default(),
+            explicit: ExplicitParams::default(),
             weights: Weights::default(),
             threads: 1,
             margin_ns: 200_000,

@@ -8,7 +8,7 @@
 //! accepted configuration within what one machine can honour. Any value
 //! outside its range is a [`ConfigError`] (`plannerd` exits with code 2).
 
-use rp_planner::{EngineConfig, ModelParams, Weights};
+use rp_planner::{EngineConfig, ExplicitParams, ModelParams, Weights};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -114,15 +114,15 @@ pub struct ServerConfig {
     /// Directory to record accepted snapshots in; `None` = no recording.
     pub record_dir: Option<PathBuf>,
     /// Default model parameters. γ, w_s and λ_c that the weights file
-    /// carries replace these (they are part of that model), except a
-    /// `lambda_c` the TOML file's `[params]` sets, which wins over the
-    /// weights' (see [`ServerConfig::params_lambda_c_given`]).
+    /// carries replace these (they are part of that model), except those
+    /// the TOML file's `[params]` sets, which win over the weights' (see
+    /// [`ServerConfig::params_explicit`]).
     pub params: ModelParams,
-    /// Whether the parsed TOML set `[params] lambda_c` itself: then that
-    /// λ_c is the daemon's default even when the weights carry their own.
-    /// Not a key (filled by [`ServerConfig::from_toml`]).
+    /// Which of γ, w_s and λ_c the parsed TOML's `[params]` set itself:
+    /// those are the daemon's defaults even when the weights carry their
+    /// own. Not a key (filled by [`ServerConfig::from_toml`]).
     #[serde(skip)]
-    pub params_lambda_c_given: bool,
+    pub params_explicit: ExplicitParams,
 }
 
 impl Default for ServerConfig {
@@ -143,7 +143,7 @@ impl Default for ServerConfig {
             shutdown_grace_ms: 500,
             record_dir: None,
             params: ModelParams::default(),
-            params_lambda_c_given: false,
+            params_explicit: ExplicitParams::default(),
         }
     }
 }
@@ -213,10 +213,9 @@ impl ServerConfig {
     pub fn from_toml(text: &str) -> Result<ServerConfig, ConfigError> {
         let mut c: ServerConfig = toml::from_str(text).map_err(ConfigError::Parse)?;
         let table: toml::Table = toml::from_str(text).map_err(ConfigError::Parse)?;
-        c.params_lambda_c_given = table
-            .get("params")
-            .and_then(|p| p.as_table())
-            .is_some_and(|p| p.contains_key("lambda_c"));
+        if let Some(p) = table.get("params").and_then(|p| p.as_table()) {
+            c.params_explicit = ExplicitParams::from_keys(p.keys().map(String::as_str));
+        }
         Ok(c)
     }
 
@@ -324,13 +323,9 @@ impl ServerConfig {
                 Weights::from_json(&text).map_err(|e| bad(e.to_string()))?
             }
         };
-        let mut weights = weights;
-        if self.params_lambda_c_given {
-            // The configuration's explicit λ_c wins over the weights'.
-            weights.lambda_c = None;
-        }
         Ok(EngineConfig {
             params: self.params,
+            explicit: self.params_explicit,
             weights,
             threads: self.threads,
             margin_ns: self.margin_us * 1000,
@@ -347,14 +342,19 @@ mod tests {
         let c = ServerConfig::default();
         c.check().unwrap();
         let text = toml::to_string(&c).unwrap();
-        // The text spells out every key, `[params] lambda_c` included, so
-        // read back it pins λ_c over the weights'.
+        // The text spells out every key, `[params] gamma`, `w_s` and
+        // `lambda_c` included, so read back it pins them over the weights'.
         let back = ServerConfig::from_toml(&text).unwrap();
-        assert!(back.params_lambda_c_given);
+        let all = ExplicitParams {
+            gamma: true,
+            w_s: true,
+            lambda_c: true,
+        };
+        assert_eq!(back.params_explicit, all);
         assert_eq!(
             back,
             ServerConfig {
-                params_lambda_c_given: true,
+                params_explicit: all,
                 ..c
             }
         );
@@ -371,15 +371,35 @@ mod tests {
             e.config().params.lambda_c
         };
         let c = ServerConfig::from_toml("[params]\nnum_samples = 50\n").unwrap();
-        assert!(!c.params_lambda_c_given);
+        assert_eq!(c.params_explicit, ExplicitParams::default());
         assert_eq!(engine_lambda_c(&c), carried);
         assert_eq!(engine_lambda_c(&ServerConfig::default()), carried);
         let c = ServerConfig::from_toml("[params]\nlambda_c = 3.5\n").unwrap();
-        assert!(c.params_lambda_c_given);
+        assert!(c.params_explicit.lambda_c);
         assert_eq!(engine_lambda_c(&c), 3.5);
         // Given at the engine's own default value it still wins.
         let c = ServerConfig::from_toml("[params]\nlambda_c = 1.0\n").unwrap();
         assert_eq!(engine_lambda_c(&c), 1.0);
+    }
+
+    /// The same rule for γ: the learned weights carry their fitted γ, and a
+    /// `[params] gamma` the file writes is the one the daemon plans with.
+    #[test]
+    fn gamma_follows_the_weights_unless_the_file_sets_it() {
+        let carried = rp_planner::Weights::default()
+            .interaction
+            .gamma
+            .expect("the built-in weights carry γ");
+        let engine_gamma = |c: &ServerConfig| {
+            let e = rp_planner::Engine::new(c.engine_config().unwrap()).unwrap();
+            e.config().params.gamma
+        };
+        assert_eq!(engine_gamma(&ServerConfig::default()), carried);
+        let c = ServerConfig::from_toml("[params]\nlambda_c = 2.0\n").unwrap();
+        assert_eq!(engine_gamma(&c), carried);
+        let c = ServerConfig::from_toml("[params]\ngamma = 50.0\n").unwrap();
+        assert_eq!(engine_gamma(&c), 50.0);
+        assert_ne!(carried, 50.0);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! Every model parameter the simulator varies travels in `Scene.params`,
 //! so both backends see the same problem.
 
-use rp_planner::{Engine, EngineConfig, ModelParams, Weights};
+use rp_planner::{Engine, EngineConfig, ExplicitParams, ModelParams, Weights};
 use rp_proto::{Plan, Scene};
 
 /// A source of plans for owned scenes.
@@ -37,6 +37,9 @@ pub struct Tuning {
     /// Model parameters replacing the engine's defaults (the fields above
     /// then apply on top).
     pub params: Option<ModelParams>,
+    /// Which of `params`' γ, w_s and λ_c the params file set itself (they
+    /// win over the weights'; [`ExplicitParams::from_keys`]).
+    pub params_explicit: ExplicitParams,
 }
 
 impl InProcess {
@@ -54,13 +57,13 @@ impl InProcess {
 
     /// An engine with the given unary weights and model parameters.
     pub fn tuned(weights: Weights, tuning: Tuning) -> Result<InProcess, String> {
-        let mut weights = weights;
-        if tuning.gamma.is_some() {
-            // An explicit γ wins over the one a weights file carries.
-            weights.interaction.gamma = None;
-        }
         let mut config = EngineConfig {
             weights,
+            // An explicit γ wins over the one a weights file carries.
+            explicit: ExplicitParams {
+                gamma: tuning.params_explicit.gamma || tuning.gamma.is_some(),
+                ..tuning.params_explicit
+            },
             threads: 1,
             ..EngineConfig::default()
         };

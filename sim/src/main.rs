@@ -12,7 +12,7 @@
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
-use rp_planner::{ModelParams, Weights};
+use rp_planner::{ExplicitParams, ModelParams, Weights};
 use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 use rp_sim::ego::Controller;
 use rp_sim::episode::{run_episode_observed, Observer, SimOptions, Variant};
@@ -149,14 +149,15 @@ struct SimArgs {
     rear_blind: bool,
     /// Model weights file (JSON, rp-planner format version 2, e.g.
     /// weights/handset.json; default: the built-in weights/learned.json);
-    /// --gamma overrides the γ it carries.
+    /// --gamma, and a γ, w_s or λ_c that --params sets, override the values
+    /// it carries.
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Model parameters file of the in-process engine (JSON object with
     /// fields of rp-planner's ModelParams, e.g. {"lane_follow_fraction":
-    /// 0}; absent fields keep the engine's defaults). The flags above
-    /// apply on top; the request overrides the simulator sends (K, T,
-    /// λ_b, λ_c, w_goal, mode) still win.
+    /// 0}; absent fields keep the engine's defaults, or the weights' for
+    /// γ, w_s and λ_c). The flags above apply on top; the request overrides
+    /// the simulator sends (K, T, λ_b, --lambda-c, w_goal, mode) still win.
     #[arg(long)]
     params: Option<PathBuf>,
     /// Worker threads (default: all cores).
@@ -303,16 +304,17 @@ fn lambda_c_shown(a: &SimArgs, opts: &SimOptions) -> Result<String> {
     if a.ipc.is_some() {
         return Ok("the daemon's".into());
     }
-    let (weights, params) = in_process_model(a)?;
+    let (weights, params, explicit) = in_process_model(a)?;
     Ok(weights
-        .apply_to(&params.unwrap_or_default())
+        .apply_to(&params.unwrap_or_default(), explicit)
         .lambda_c
         .to_string())
 }
 
-/// The in-process engine's weights (`--weights`, else the built-in ones)
-/// and model parameters (`--params`, if given).
-fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>)> {
+/// The in-process engine's weights (`--weights`, else the built-in ones),
+/// model parameters (`--params`, if given) and which of γ, w_s and λ_c
+/// that file set itself (those win over the weights').
+fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>, ExplicitParams)> {
     let weights = match &a.weights {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
@@ -320,7 +322,7 @@ fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>)> {
         }
         None => Weights::default(),
     };
-    let params = match &a.params {
+    let (params, explicit) = match &a.params {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
             let params: ModelParams =
@@ -328,15 +330,22 @@ fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>)> {
             params
                 .check()
                 .map_err(|e| anyhow!("{}: {e}", p.display()))?;
-            Some(params)
+            // The object's keys say what the file set (the parse above
+            // already rejected anything but an object of known keys).
+            let keys: serde_json::Map<String, serde_json::Value> =
+                serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            (
+                Some(params),
+                ExplicitParams::from_keys(keys.keys().map(String::as_str)),
+            )
         }
-        None => None,
+        None => (None, ExplicitParams::default()),
     };
-    Ok((weights, params))
+    Ok((weights, params, explicit))
 }
 
 fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
-    let (weights, params) = in_process_model(a)?;
+    let (weights, params, params_explicit) = in_process_model(a)?;
     if let Some(service) = &a.ipc {
         if a.gamma.is_some()
             || a.lbp_cap.is_some()
@@ -357,6 +366,7 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         yield_doubt: a.yield_doubt,
         rear_blind: a.rear_blind,
         params,
+        params_explicit,
     };
     // Fail early on a bad configuration rather than inside a worker.
     InProcess::tuned(weights, tuning).map_err(|e| anyhow!(e))?;

@@ -24,3 +24,46 @@ fn a_closed_stdout_is_no_panic() {
     use std::os::unix::process::ExitStatusExt;
     assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
 }
+
+/// The λ_c `eval` reports for the in-process engine: the built-in weights'
+/// 12 by default, and the one a `--params` file sets over it.
+#[test]
+fn a_params_file_lambda_c_wins_over_the_weights() {
+    let run = |params: Option<&str>| {
+        let dir = std::env::temp_dir().join(format!(
+            "rp-sim-cli-params-{}-{}",
+            std::process::id(),
+            params.is_some()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_planner-sim"));
+        cmd.args([
+            "eval",
+            "--set",
+            "map",
+            "--seeds",
+            "0..1",
+            "--variants",
+            "reactive",
+        ])
+        .args(["--samples", "8", "--threads", "1", "--quiet", "--out"])
+        .arg(dir.join("out"));
+        if let Some(text) = params {
+            let p = dir.join("params.json");
+            std::fs::write(&p, text).unwrap();
+            cmd.arg("--params").arg(p);
+        }
+        let out = cmd.output().expect("planner-sim");
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    assert!(run(None).contains("λ_c = 12)"));
+    assert!(run(Some(r#"{"lambda_c": 3.5}"#)).contains("λ_c = 3.5)"));
+    // A file that sets other keys leaves the weights' λ_c.
+    assert!(run(Some(r#"{"yield_doubt": 0.1}"#)).contains("λ_c = 12)"));
+}
