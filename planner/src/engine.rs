@@ -271,6 +271,12 @@ struct Workspace {
     /// Per ego edge, per actor sample: the speed-up doubt δ(b)
     /// (`objective::speedup_doubt`); empty when it is off.
     doubted: Vec<f32>,
+    /// Per ego edge, per actor sample: its mean speed over the horizon
+    /// (the yield shift cap's v̄; empty when the cap is off).
+    mean_speed: Vec<f32>,
+    /// Per ego edge: the share of the interaction expected under the
+    /// cavity (`ModelParams::yield_doubt_cross`); empty when it is off.
+    cavity_share: Vec<f32>,
     /// Per ego edge: the speed-up doubt's slack (`objective::speedup_slack`;
     /// 0: none); empty when the doubt is off.
     speedup_slack: Vec<f32>,
@@ -332,7 +338,9 @@ impl Workspace {
             pred: Vec::with_capacity(MAX_NODES * k),
             reacts: Vec::with_capacity(MAX_ACTORS * k),
             doubted: Vec::with_capacity(MAX_ACTORS * k),
+            mean_speed: Vec::with_capacity(MAX_ACTORS * k),
             speedup_slack: Vec::with_capacity(MAX_ACTORS),
+            cavity_share: Vec::with_capacity(MAX_ACTORS),
             cavity: Vec::with_capacity(MAX_ACTORS * k),
             keep: Vec::with_capacity(MAX_NODES * k),
             prune_order: Vec::with_capacity(k),
@@ -485,6 +493,7 @@ impl Engine {
             cavity: &ws.cavity,
             doubted: &ws.doubted,
             speedup_slack: &ws.speedup_slack,
+            cavity_share: &ws.cavity_share,
             n_ego_edges: ws.n_ego_edges,
             terms: &ws.terms,
             map: &ws.map,
@@ -995,7 +1004,28 @@ impl Engine {
                 }
             }
         }
+        ws.mean_speed.clear();
+        if p.yield_shift_cap_mps > 0.0 && p.mode == mode::REACTIVE {
+            for e in 0..ws.n_ego_edges {
+                let actor = ws.samples.node(ws.graph.edges[e].j);
+                objective::mean_speeds(&actor, &mut ws.mean_speed);
+            }
+        }
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());
+        ws.cavity_share.clear();
+        if p.yield_doubt_cross > 0.0 && p.mode == mode::REACTIVE {
+            for e in 0..ws.n_ego_edges {
+                let j = ws.graph.edges[e].j;
+                // The speed-up slack's heading test: the cross value for
+                // actors heading more than 60° from the ego, else 0.
+                ws.cavity_share.push(objective::speedup_slack(
+                    0.0,
+                    p.yield_doubt_cross,
+                    ws.inits[0].heading,
+                    ws.inits[j].heading,
+                ));
+            }
+        }
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
             let costs = if planned { &ws.plan_energy } else { &ws.energy };
@@ -1027,6 +1057,14 @@ impl Engine {
                             &ws.doubted[e * k..(e + 1) * k],
                             &ws.cavity[e * k..(e + 1) * k],
                         )
+                    }),
+                    (!ws.cavity_share.is_empty() || p.yield_shift_cap_mps > 0.0).then(|| {
+                        objective::CavityDoubt {
+                            cavity: &ws.cavity[e * k..(e + 1) * k],
+                            share: ws.cavity_share.get(e).copied().unwrap_or(0.0),
+                            mean_speed: ws.mean_speed.get(e * k..(e + 1) * k).unwrap_or(&[]),
+                            shift_cap: p.yield_shift_cap_mps,
+                        }
                     }),
                     p.lambda_b,
                     p.lambda_c,

@@ -50,6 +50,13 @@ pub struct ExplainParams {
     /// (0 = they use `yield_speedup_mps`).
     #[serde(default)]
     pub yield_speedup_cross_mps: f32,
+    /// Yield shift cap of the reactive objective, m/s (0 = off): the
+    /// expected slow-down under candidate a is at most this much.
+    #[serde(default)]
+    pub yield_shift_cap_mps: f32,
+    /// Cavity doubt of actors heading more than 60° from the ego (0 = off).
+    #[serde(default)]
+    pub yield_doubt_cross: f32,
     /// Weight of the route distance in a point goal's energy (0 = the
     /// point distance alone).
     #[serde(default)]
@@ -187,6 +194,12 @@ pub struct ExplainConditional {
     /// (`objective::speedup_slack`; 0 = not doubted).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speedup_slack: Option<f32>,
+    /// With the crossing actors' cavity doubt only: this actor's share η
+    /// of the interaction expected under `cavity` for every candidate
+    /// (`ModelParams::yield_doubt_cross` if it heads more than 60° from
+    /// the ego, else 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cavity_share: Option<f32>,
 }
 
 /// Objective terms of one ego candidate.
@@ -266,6 +279,7 @@ pub(crate) struct View<'a> {
     pub cavity: &'a [f32],
     pub doubted: &'a [f32],
     pub speedup_slack: &'a [f32],
+    pub cavity_share: &'a [f32],
     pub n_ego_edges: usize,
     pub terms: &'a ObjectiveTerms,
     pub map: &'a crate::map::MapContext,
@@ -332,10 +346,14 @@ pub(crate) fn build_from(
                 .params
                 .rear_blind
                 .then(|| v.reacts[e * k..(e + 1) * k].to_vec()),
-            cavity: (v.params.rear_blind || !v.doubted.is_empty())
+            cavity: (v.params.rear_blind
+                || !v.doubted.is_empty()
+                || !v.cavity_share.is_empty()
+                || v.params.yield_shift_cap_mps > 0.0)
                 .then(|| v.cavity[e * k..(e + 1) * k].to_vec()),
             doubted: (!v.doubted.is_empty()).then(|| v.doubted[e * k..(e + 1) * k].to_vec()),
             speedup_slack: v.speedup_slack.get(e).copied(),
+            cavity_share: v.cavity_share.get(e).copied(),
         })
         .collect();
     let tr = v.terms;
@@ -397,6 +415,8 @@ pub(crate) fn build_from(
             rear_blind: p.rear_blind,
             yield_speedup_mps: p.yield_speedup_mps,
             yield_speedup_cross_mps: p.yield_speedup_cross_mps,
+            yield_shift_cap_mps: p.yield_shift_cap_mps,
+            yield_doubt_cross: p.yield_doubt_cross,
             point_goal_route: p.point_goal_route,
             num_samples: p.num_samples,
             horizon: p.horizon,

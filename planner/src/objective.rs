@@ -64,6 +64,10 @@ impl ObjectiveTerms {
     /// distribution before that mixing: the interaction is expected under
     /// `(1 − ε)·[p(b|a)(1 − δ(b)) + m_a·cavity(b)] + ε·belief_i(b)` with
     /// `m_a = Σ_b p(b|a) δ(b)`.
+    /// With `cavity_doubt` (see [`CavityDoubt`]) the share η_a of the
+    /// expected interaction (after the speed-up doubt, before the ε mixing)
+    /// is taken under the actor's cavity distribution instead: with
+    /// probability η_a the actor ignores candidate a.
     /// With rear blindness, `blind = (reacts, cavity)`: where `reacts[a]`
     /// is false (see [`reacts_to_ego`]) both terms are expected under the
     /// actor's cavity distribution instead (its distribution as if it
@@ -78,10 +82,15 @@ impl ObjectiveTerms {
         blind: Option<(&[bool], &[f32])>,
         doubt: f32,
         speedup: Option<(&[f32], &[f32])>,
+        cavity_doubt: Option<CavityDoubt<'_>>,
         lambda_b: f32,
         lambda_c: f32,
     ) {
         let k = self.unary.len();
+        // E_cavity[v̄]: the mean speed of the actor ignoring the ego.
+        let v_cav: f32 = cavity_doubt.filter(|d| d.shift_cap > 0.0).map_or(0.0, |d| {
+            d.cavity.iter().zip(d.mean_speed).map(|(q, x)| q * x).sum()
+        });
         for a in 0..k {
             let e = &energy[a * k..(a + 1) * k];
             if let Some((_, cav)) = blind.filter(|(r, _)| !r[a]) {
@@ -112,6 +121,13 @@ impl ObjectiveTerms {
                     ce += cav[b] * e[b];
                 }
                 ie += mass * ce - moved;
+            }
+            if let Some(d) = cavity_doubt {
+                let eta = d.share_for(p, v_cav);
+                if eta > 0.0 {
+                    let ce: f32 = d.cavity.iter().zip(e).map(|(q, x)| q * x).sum();
+                    ie = (1.0 - eta) * ie + eta * ce;
+                }
             }
             if doubt > 0.0 {
                 let ne: f32 = belief_i.iter().zip(e).map(|(q, x)| q * x).sum();
@@ -194,6 +210,41 @@ impl ObjectiveTerms {
     }
 }
 
+/// Doubt of one actor's response, expected under its cavity distribution
+/// (the actor ignoring the ego) by [`ObjectiveTerms::add_reactive`].
+#[derive(Debug, Clone, Copy)]
+pub struct CavityDoubt<'a> {
+    /// The actor's cavity distribution, len K.
+    pub cavity: &'a [f32],
+    /// Share η taken under the cavity for every candidate, in [0, 1]
+    /// (`ModelParams::yield_doubt_cross` for crossing actors, else 0).
+    pub share: f32,
+    /// Per actor sample, its mean speed over the horizon, m/s (used only
+    /// with `shift_cap` > 0).
+    pub mean_speed: &'a [f32],
+    /// Yield shift cap c, m/s (0: none; `ModelParams::yield_shift_cap_mps`):
+    /// where candidate a's conditional `p` expects a mean speed
+    /// Δ_a = v̄_cav − Σ_b p(b) v̄_b > c below the cavity's `v_cav`, the
+    /// share is at least 1 − c / Δ_a, so at most a slow-down of c is
+    /// counted on.
+    pub shift_cap: f32,
+}
+
+impl CavityDoubt<'_> {
+    /// The share η_a for the conditional row `p` of candidate a.
+    pub fn share_for(&self, p: &[f32], v_cav: f32) -> f32 {
+        let mut eta = self.share;
+        if self.shift_cap > 0.0 {
+            let v_cond: f32 = p.iter().zip(self.mean_speed).map(|(q, x)| q * x).sum();
+            let slow = v_cav - v_cond;
+            if slow > self.shift_cap {
+                eta = eta.max(1.0 - self.shift_cap / slow);
+            }
+        }
+        eta
+    }
+}
+
 /// Speed-up doubt of one actor: appends, per sample b, the share δ(b) =
 /// clamp((v̄_b − v̄_cav) / s, 0, 1) of a response that the reactive
 /// objective takes as the actor not reacting, where v̄_b is the sample's
@@ -213,6 +264,16 @@ pub fn speedup_doubt(
     let v_cav: f32 = (0..k).map(|b| cavity[b] * mean_v(b)).sum();
     for b in 0..k {
         out.push(((mean_v(b) - v_cav) / slack).clamp(0.0, 1.0));
+    }
+}
+
+/// Appends, per sample b of `actor`, its mean speed over the horizon, m/s
+/// (the v̄_b of [`speedup_doubt`] and of the yield shift cap of
+/// [`ObjectiveTerms::add_reactive`]).
+pub fn mean_speeds(actor: &crate::sampler::NodeSamples<'_>, out: &mut Vec<f32>) {
+    let (k, t) = (actor.k, actor.t);
+    for b in 0..k {
+        out.push((0..t).map(|s| actor.v[s * k + b]).sum::<f32>() / t.max(1) as f32);
     }
 }
 
@@ -351,7 +412,7 @@ mod tests {
             let mut t = ObjectiveTerms::with_capacity(k);
             t.reset(&zero, &zero, 0.0, &[]);
             t.add_reactive(
-                &cond, &energy, &unary_i, &belief, None, doubt, None, 2.0, 1.0,
+                &cond, &energy, &unary_i, &belief, None, doubt, None, None, 2.0, 1.0,
             );
             t
         };
@@ -384,7 +445,9 @@ mod tests {
             let mut t = ObjectiveTerms::with_capacity(k);
             t.reset(&zero, &zero, 0.0, &[]);
             let sp = Some((&delta[..], &cavity[..]));
-            t.add_reactive(&cond, &energy, &unary_i, &belief, None, doubt, sp, 2.0, 1.0);
+            t.add_reactive(
+                &cond, &energy, &unary_i, &belief, None, doubt, sp, None, 2.0, 1.0,
+            );
             for a in 0..k {
                 let p = &cond[a * k..(a + 1) * k];
                 let m: f32 = (0..k).map(|b| p[b] * delta[b]).sum();
@@ -399,6 +462,66 @@ mod tests {
                 let iu: f32 = (0..k).map(|b| p[b] * unary_i[b]).sum();
                 assert!((t.interaction[a] - 2.0 * ie).abs() < 1e-4, "a = {a}");
                 assert!((t.actor[a] - iu).abs() < 1e-5, "a = {a}");
+            }
+        }
+    }
+
+    /// The cavity doubt moves the share η of each row to the cavity before
+    /// the yield-doubt mixing; the actor term keeps the conditional. With
+    /// the shift cap, hand values: mean speeds (10, 8, 2) m/s and the
+    /// cavity (0.6, 0.3, 0.1) give v̄_cav = 8.6; the rows' expected speeds
+    /// are 8.8, 7.6 and 6.2, so with c = 1.2 only row 2 (slow-down 2.4)
+    /// is doubted, by 1 − 1.2 / 2.4 = 0.5.
+    #[test]
+    fn cavity_doubt_moves_a_share_to_the_cavity() {
+        let k = 3;
+        let (cond, energy, unary_i, belief) = fixture();
+        let cavity = [0.6, 0.3, 0.1];
+        let speeds = [10.0, 8.0, 2.0];
+        let zero = [0.0; 3];
+        for (share, cap, etas) in [
+            (0.5, 0.0, [0.5, 0.5, 0.5]),
+            (1.0, 0.0, [1.0, 1.0, 1.0]),
+            (0.0, 1.2, [0.0, 0.0, 0.5]),
+            (0.25, 1.2, [0.25, 0.25, 0.5]),
+        ] {
+            for doubt in [0.0, 0.2] {
+                let mut t = ObjectiveTerms::with_capacity(k);
+                t.reset(&zero, &zero, 0.0, &[]);
+                let d = CavityDoubt {
+                    cavity: &cavity,
+                    share,
+                    mean_speed: &speeds,
+                    shift_cap: cap,
+                };
+                t.add_reactive(
+                    &cond,
+                    &energy,
+                    &unary_i,
+                    &belief,
+                    None,
+                    doubt,
+                    None,
+                    Some(d),
+                    2.0,
+                    1.0,
+                );
+                for a in 0..k {
+                    let p = &cond[a * k..(a + 1) * k];
+                    let eta: f32 = etas[a];
+                    let ie: f32 = (0..k)
+                        .map(|b| {
+                            let r = (1.0 - eta) * p[b] + eta * cavity[b];
+                            ((1.0 - doubt) * r + doubt * belief[b]) * energy[a * k + b]
+                        })
+                        .sum();
+                    let iu: f32 = (0..k).map(|b| p[b] * unary_i[b]).sum();
+                    assert!(
+                        (t.interaction[a] - 2.0 * ie).abs() < 1e-4,
+                        "share {share} cap {cap} a = {a}"
+                    );
+                    assert!((t.actor[a] - iu).abs() < 1e-5, "a = {a}");
+                }
             }
         }
     }
@@ -446,7 +569,7 @@ mod tests {
         t.reset(&zero, &zero, 0.0, &[]);
         let blind = Some((&reacts[..], &cavity[..]));
         t.add_reactive(
-            &cond, &energy, &unary_i, &belief, blind, 0.0, None, 2.0, 1.0,
+            &cond, &energy, &unary_i, &belief, blind, 0.0, None, None, 2.0, 1.0,
         );
         for a in 0..k {
             let q = if reacts[a] {

@@ -53,6 +53,28 @@ pub struct ModelParams {
     /// doubts that response more than a leader's (see
     /// [`crate::objective::speedup_slack`]).
     pub yield_speedup_cross_mps: f32,
+    /// Yield shift cap of the reactive objective, m/s; default 0 (off).
+    /// Where the conditional p(y_i | y_0 = a) expects actor i to slow
+    /// its mean speed over the horizon by Δ_a > c below its cavity's (the
+    /// actor ignoring the ego), the share 1 − c / Δ_a of the expected
+    /// interaction is taken under the cavity, so the objective counts on
+    /// a slow-down of at most c. On never-trained recordings predicted
+    /// slow-downs beyond 2 m/s (mean 2.98) were realised by 1.53 m/s on
+    /// average, moderate ones (0.5–1 m/s) in full (docs/learning.md,
+    /// calibration; see [`crate::objective::ObjectiveTerms::add_reactive`]).
+    pub yield_shift_cap_mps: f32,
+    /// Cavity doubt of crossing actors, in [0, 1]; default 1 (0 = the
+    /// paper's objective). For an actor heading more than 60° from the
+    /// ego (oncoming or crossing traffic) this share of the expected
+    /// ego–actor interaction is taken under its cavity distribution, as
+    /// if it ignored the plan (the actor term λ_c stays under the
+    /// conditional: forcing it to yield still costs). A crossing actor
+    /// that does not yield meets the ego in its path, and on
+    /// never-trained recordings 56 % of the yields the ego's plan induces
+    /// happened against 85 % predicted (map set: 41 %; docs/learning.md,
+    /// calibration). 1 was chosen in closed loop on the validation sets
+    /// among {0, 0.3, 0.5, 1} (docs/driving.md).
+    pub yield_doubt_cross: f32,
     /// Rear blindness of the reactive objective; default false (the
     /// paper's). When set, an actor is taken not to react to an ego
     /// candidate that passes behind it (see
@@ -167,6 +189,8 @@ impl Default for ModelParams {
             yield_doubt: 0.1,
             yield_speedup_mps: 8.0,
             yield_speedup_cross_mps: 0.0,
+            yield_shift_cap_mps: 0.0,
+            yield_doubt_cross: 1.0,
             rear_blind: false,
             gamma: 100.0,
             w_s: 0.1,
@@ -317,6 +341,7 @@ impl ModelParams {
             ("consistency_cap_m", self.consistency_cap_m),
             ("yield_speedup_mps", self.yield_speedup_mps),
             ("yield_speedup_cross_mps", self.yield_speedup_cross_mps),
+            ("yield_shift_cap_mps", self.yield_shift_cap_mps),
             ("settle_nats", self.settle_nats),
             ("settle_ratio", self.settle_ratio),
             ("point_goal_route", self.point_goal_route),
@@ -331,6 +356,9 @@ impl ModelParams {
         }
         if !(0.0..=1.0).contains(&self.yield_doubt) {
             return err("yield_doubt", "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.yield_doubt_cross) {
+            return err("yield_doubt_cross", "must be in [0, 1]");
         }
         if !(0.0..1.0).contains(&self.damping) {
             return err("damping", "must be in [0, 1)");

@@ -351,3 +351,47 @@ fn lbp_converges_on_the_dense_bench_scene() {
         assert!(plan.lbp.residual < 1e-3, "n {n}: {:?}", plan.lbp);
     }
 }
+
+/// The crossing actors' cavity doubt (`yield_doubt_cross`) acts on the
+/// actors heading more than 60° from the ego and on no other, with the
+/// share it is given, and only in the reactive objective: a hand-made
+/// scene with one actor each at 0°, 50°, 70° and 180° from the ego.
+#[test]
+fn cavity_doubt_applies_to_crossing_actors_only() {
+    let deg = std::f32::consts::PI / 180.0;
+    let s = scene(
+        agent(0, 0.0, 0.0, 0.0, 8.0),
+        vec![
+            agent(1, 12.0, 0.0, 0.0, 6.0),
+            agent(2, 14.0, -8.0, 50.0 * deg, 6.0),
+            agent(3, 16.0, -10.0, 70.0 * deg, 6.0),
+            agent(4, 30.0, 3.5, 180.0 * deg, 8.0),
+        ],
+    );
+    let want = |share: f32, id: u32| if id >= 3 { share } else { 0.0 };
+    for share in [0.5f32, 1.0] {
+        let mut cfg = EngineConfig::default();
+        cfg.params.yield_doubt_cross = share;
+        let (_, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
+        assert_eq!(ex.params.yield_doubt_cross, share);
+        assert_eq!(ex.conditional.len(), 4, "every actor has an ego edge");
+        for c in &ex.conditional {
+            let id = ex.nodes[c.i].id;
+            assert_eq!(c.cavity_share, Some(want(share, id)), "actor {id}");
+            assert!(c.cavity.is_some());
+        }
+    }
+    // Off, or in the non-reactive objective: nothing doubted, nothing dumped.
+    let mut cfg = EngineConfig::default();
+    cfg.params.yield_doubt_cross = 0.0;
+    let (_, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
+    assert!(ex.conditional.iter().all(|c| c.cavity_share.is_none()));
+    let mut nr = s.clone();
+    nr.params.mode = Some("nonreactive".into());
+    let (_, ex) = Engine::new(EngineConfig::default())
+        .unwrap()
+        .explain(&nr)
+        .unwrap();
+    assert_eq!(ex.params.mode, "nonreactive");
+    assert!(ex.conditional.iter().all(|c| c.cavity_share.is_none()));
+}

@@ -213,15 +213,19 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
                 } else {
                     (0..k).map(|b| row[b] as f64 * delta[b]).sum()
                 };
+                // Crossing actors' cavity doubt: the share η of the row
+                // moves to the cavity, η from the actor's heading against
+                // the ego's (first future step of the keep-speed samples).
+                let eta = if blind { 0.0 } else { cavity_share(ex, c) };
                 // Yield doubt: the interaction is expected under
                 // (1 − ε)·r(b) + ε·b_i(b), r the row after the speed-up
-                // doubt; the actor term under p(b|a).
+                // and cavity doubts; the actor term under p(b|a).
                 let belief = &ex.beliefs[c.i];
                 for b in 0..k {
                     let pb = row[b] as f64;
                     let kept = if blind { pb } else { pb * (1.0 - delta[b]) };
                     let cav = c.cavity.as_ref().map_or(0.0, |v| v[b] as f64);
-                    let r = kept + mass * cav;
+                    let r = (1.0 - eta) * (kept + mass * cav) + eta * cav;
                     let q = (1.0 - doubt) * r + doubt * belief[b] as f64;
                     f += p.lambda_b as f64 * q * cost[a][b] as f64;
                     f += p.lambda_c as f64 * pb * ex.nodes[c.i].unary[b] as f64;
@@ -230,6 +234,28 @@ fn reactive_from_dump(ex: &Explanation) -> Vec<f64> {
             f
         })
         .collect()
+}
+
+/// η of the crossing actors' cavity doubt from the dump: the parameter
+/// where the actor's heading is more than 60° from the ego's, else 0
+/// (headings read off the first step of sample 0, the keep-speed one),
+/// checked against the dumped `cavity_share`.
+fn cavity_share(ex: &Explanation, c: &rp_planner::explain::ExplainConditional) -> f64 {
+    let cross = ex.params.yield_doubt_cross as f64;
+    if cross <= 0.0 {
+        assert!(c.cavity_share.is_none());
+        return 0.0;
+    }
+    let heading = |n: usize| ex.nodes[n].samples[0][0][2] as f64;
+    let cos = (heading(0) - heading(c.i)).cos();
+    // Away from the 60° boundary the first step's heading decides as the
+    // initial one does.
+    let eta = if cos < 0.5 { cross } else { 0.0 };
+    let dumped = c.cavity_share.expect("cavity_share dumped") as f64;
+    if (cos - 0.5).abs() > 0.05 {
+        assert_eq!(eta, dumped, "actor {}: cos {cos}", c.i);
+    }
+    dumped
 }
 
 /// δ(b) of the speed-up doubt from the dump (0 when it is off), checked
@@ -272,12 +298,15 @@ fn reactive_cost_recomputed_from_dump() {
     for rear_blind in [false, true] {
         for yield_doubt in [0.0, 0.1, 0.5] {
             for (speedup, cross) in [(0.0, 0.0), (1.0, 0.0), (8.0, 1.0), (0.0, 1.0)] {
-                let mut cfg = EngineConfig::default();
-                cfg.params.rear_blind = rear_blind;
-                cfg.params.yield_doubt = yield_doubt;
-                cfg.params.yield_speedup_mps = speedup;
-                cfg.params.yield_speedup_cross_mps = cross;
-                check_reactive_dump(cfg);
+                for doubt_cross in [0.0, 0.5, 1.0] {
+                    let mut cfg = EngineConfig::default();
+                    cfg.params.rear_blind = rear_blind;
+                    cfg.params.yield_doubt = yield_doubt;
+                    cfg.params.yield_speedup_mps = speedup;
+                    cfg.params.yield_speedup_cross_mps = cross;
+                    cfg.params.yield_doubt_cross = doubt_cross;
+                    check_reactive_dump(cfg);
+                }
             }
         }
     }
@@ -288,6 +317,7 @@ fn check_reactive_dump(cfg: EngineConfig) {
     // candidates: in the star every candidate passes behind the actors).
     for (s, mixed) in [
         (example("lane_merge.json"), true),
+        (small(example("unprotected_left.json"), 16), false),
         (small(star_scene(), 8), false),
         (loopy_scene(), true),
     ] {
@@ -296,6 +326,7 @@ fn check_reactive_dump(cfg: EngineConfig) {
         assert_eq!(ex.params.rear_blind, cfg.params.rear_blind);
         assert_eq!(ex.params.yield_doubt, cfg.params.yield_doubt);
         assert_eq!(ex.params.yield_speedup_mps, cfg.params.yield_speedup_mps);
+        assert_eq!(ex.params.yield_doubt_cross, cfg.params.yield_doubt_cross);
         if cfg.params.yield_speedup_mps > 0.0 {
             // The doubt acts: some response of some actor is doubted.
             assert!(ex.conditional.iter().any(|c| c
