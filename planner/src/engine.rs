@@ -868,7 +868,7 @@ impl Engine {
                 &pb,
                 &mut ws.logm,
                 &mut ws.logm_next,
-                p.damping,
+                (p.damping, p.damping_steady),
                 p.tolerance,
                 &mut ws.lazy,
                 self.pool.as_ref(),

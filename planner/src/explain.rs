@@ -62,8 +62,11 @@ pub struct ExplainParams {
     pub horizon: u16,
     /// Step, s.
     pub dt: f32,
-    /// LBP damping.
+    /// LBP damping (of oscillating messages with the sweep schedule).
     pub damping: f32,
+    /// LBP damping of a message until it oscillates (sweep schedule).
+    #[serde(default)]
+    pub damping_steady: f32,
     /// LBP tolerance.
     pub tolerance: f32,
     /// LBP iteration cap.
@@ -402,6 +405,7 @@ pub(crate) fn build_from(
             horizon: p.horizon,
             dt: p.dt,
             damping: p.damping,
+            damping_steady: p.damping_steady,
             tolerance: p.tolerance,
             cap: p.max_iters,
             schedule: p.schedule.name().to_string(),

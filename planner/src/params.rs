@@ -76,8 +76,17 @@ pub struct ModelParams {
     pub horizon: u16,
     /// Step dt, s; default 0.1.
     pub dt: f32,
-    /// LBP damping in the log domain (0 = none, <1); default 0.5.
+    /// LBP damping in the log domain (0 = none, <1); default 0.5. With
+    /// the sweep schedule, the damping of a message once it oscillates
+    /// (see `damping_steady`).
     pub damping: f32,
+    /// Sweep schedule: damping of a message from its second computation
+    /// until its residual fails to shrink to `lbp::OSC_SHRINK` of the
+    /// previous one, after which it uses `damping` for the rest of the
+    /// run; default 0.1 (a message that converges steadily moves further
+    /// per sweep: 29 → 22 sweeps on the N = 32 / K = 100 bench scene,
+    /// docs/engine.md). Equal to `damping`, it is plain damping.
+    pub damping_steady: f32,
     /// LBP tolerance on the residual (probability units); default 1e-3.
     pub tolerance: f32,
     /// LBP iteration cap; default 50.
@@ -175,6 +184,7 @@ impl Default for ModelParams {
             horizon: 30,
             dt: 0.1,
             damping: 0.5,
+            damping_steady: 0.1,
             tolerance: 1e-3,
             max_iters: 50,
             schedule: LbpSchedule::Sweep,
@@ -334,6 +344,9 @@ impl ModelParams {
         }
         if !(0.0..1.0).contains(&self.damping) {
             return err("damping", "must be in [0, 1)");
+        }
+        if !(0.0..1.0).contains(&self.damping_steady) {
+            return err("damping_steady", "must be in [0, 1)");
         }
         if !(self.prune_mass.is_finite() && (0.0..0.5).contains(&self.prune_mass)) {
             return err("prune_mass", "must be in [0, 0.5)");

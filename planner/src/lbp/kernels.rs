@@ -449,15 +449,16 @@ pub(super) fn compute_message(
     finish_message(logm, d, alpha, ds, &mut out[..pb.k])
 }
 
-/// Computes both messages of edge `e` (`2e` into `out0`, `2e + 1` into
-/// `out1`) from the same current messages, reading the factor once;
+/// Computes both messages of edge `e` (`2e` into `out0` damped by
+/// `alpha0`, `2e + 1` into `out1` by `alpha1`) from the same current
+/// messages, reading the factor once;
 /// identical to two [`compute_message`] calls (neither reads the other).
 /// Returns both residuals.
 pub(super) fn compute_pair(
     pb: &LbpProblem<'_>,
     logm: &MsgView<'_>,
     e: usize,
-    alpha: f32,
+    (alpha0, alpha1): (f32, f32),
     sc: &mut MsgScratch,
     out0: &mut [f32],
     out1: &mut [f32],
@@ -468,8 +469,8 @@ pub(super) fn compute_pair(
     source_weights(pb, logm, 2 * e + 1, d1);
     pair_kernel(pb, e, d0, d1);
     (
-        finish_message(logm, 2 * e, alpha, d0, &mut out0[..k]),
-        finish_message(logm, 2 * e + 1, alpha, d1, &mut out1[..k]),
+        finish_message(logm, 2 * e, alpha0, d0, &mut out0[..k]),
+        finish_message(logm, 2 * e + 1, alpha1, d1, &mut out1[..k]),
     )
 }
 

@@ -75,7 +75,7 @@ pub(super) fn flood_edges(
     let mut r: f32 = 0.0;
     for (off, pair) in chunk.chunks_mut(2 * k).enumerate() {
         let (o0, o1) = pair.split_at_mut(k);
-        let (r0, r1) = compute_pair(pb, view, e0 + off, alpha, sc, o0, o1);
+        let (r0, r1) = compute_pair(pb, view, e0 + off, (alpha, alpha), sc, o0, o1);
         r = r.max(r0).max(r1);
     }
     r
@@ -90,6 +90,9 @@ pub(super) fn flood_edges(
 pub struct LazySweep {
     pub(super) res: Vec<f32>,
     pub(super) acc: Vec<f32>,
+    /// Per directed message: its residual has failed to shrink to
+    /// [`OSC_SHRINK`] of the previous one (damped by `damping` from then on).
+    pub(super) osc: Vec<bool>,
     /// Node changes of the previous sweep: (largest, its source, second).
     pub(super) prev: Vec<(f32, u32, f32)>,
     /// Node changes of this sweep, per block (merged after the sweep).
@@ -102,6 +105,7 @@ impl LazySweep {
         LazySweep {
             res: Vec::with_capacity(2 * edges),
             acc: Vec::with_capacity(2 * edges),
+            osc: Vec::with_capacity(2 * edges),
             prev: Vec::with_capacity(nodes),
             next: std::array::from_fn(|_| Vec::with_capacity(nodes)),
         }
@@ -113,6 +117,8 @@ impl LazySweep {
         self.res.resize(n_msgs, f32::INFINITY);
         self.acc.clear();
         self.acc.resize(n_msgs, 0.0);
+        self.osc.clear();
+        self.osc.resize(n_msgs, false);
         self.prev.clear();
         self.prev
             .resize(nodes, (f32::INFINITY, u32::MAX, f32::INFINITY));
@@ -145,10 +151,9 @@ pub(super) fn sweep_block(
     lo: usize,
     hi: usize,
     (snap, snap_lo): (&[f32], usize),
-    alpha: f32,
+    (alpha, alpha_steady): (f32, f32),
     still: f32,
-    res: &mut [f32],
-    acc: &mut [f32],
+    (res, acc, osc): (&mut [f32], &mut [f32], &mut [bool]),
     prev: &[(f32, u32, f32)],
     next: &mut [(f32, u32, f32)],
     sc: &mut MsgScratch,
@@ -183,17 +188,28 @@ pub(super) fn sweep_block(
             rest_lo: snap_lo,
             k,
         };
+        let damping = |dd: usize| {
+            // The first computation (from the initial residual, infinite)
+            // and every one after the message has oscillated: `alpha`.
+            let i = dd - lo;
+            if osc[i] || !(res[i] < f32::INFINITY) {
+                alpha
+            } else {
+                alpha_steady
+            }
+        };
         let (r0, r1) = match (n0, n1) {
             (true, true) => {
-                let (a, b) = compute_pair(pb, &view, d / 2, alpha, sc, &mut out, &mut out2);
+                let alphas = (damping(d), damping(d + 1));
+                let (a, b) = compute_pair(pb, &view, d / 2, alphas, sc, &mut out, &mut out2);
                 (Some(a), Some(b))
             }
             (true, false) => (
-                Some(compute_message(pb, &view, d, alpha, sc, &mut out)),
+                Some(compute_message(pb, &view, d, damping(d), sc, &mut out)),
                 None,
             ),
             (false, true) => {
-                let b = compute_message(pb, &view, d + 1, alpha, sc, &mut out2);
+                let b = compute_message(pb, &view, d + 1, damping(d + 1), sc, &mut out2);
                 (None, Some(b))
             }
             (false, false) => (None, None),
@@ -202,6 +218,9 @@ pub(super) fn sweep_block(
             let Some(rd) = rd else { continue };
             let i = dd - lo;
             region[i * k..(i + 1) * k].copy_from_slice(&o[..k]);
+            // A residual that does not shrink by OSC_SHRINK marks an
+            // oscillating message (the first one, against infinity, never).
+            osc[i] |= rd > OSC_SHRINK * res[i];
             res[i] = rd;
             acc[i] = 0.0;
             let (u, v) = (msg_from(edges, dd), msg_to(edges, dd));
@@ -232,7 +251,7 @@ pub fn sweep_iteration(
     pb: &LbpProblem<'_>,
     logm: &mut [f32],
     snap: &mut [f32],
-    alpha: f32,
+    alphas: (f32, f32),
     still: f32,
     lazy: &mut LazySweep,
     pool: Option<&rayon::ThreadPool>,
@@ -255,6 +274,7 @@ pub fn sweep_iteration(
     let (r0, r1) = logm.split_at_mut(mid * k);
     let (res0, res1) = lazy.res[..n_msgs].split_at_mut(mid);
     let (acc0, acc1) = lazy.acc[..n_msgs].split_at_mut(mid);
+    let (osc0, osc1) = lazy.osc[..n_msgs].split_at_mut(mid);
     let prev = &lazy.prev[..];
     let [n0, n1] = &mut lazy.next;
     for n in [&mut *n0, &mut *n1] {
@@ -265,12 +285,32 @@ pub fn sweep_iteration(
         (Some(pool), [s0, s1, ..]) if parallel => pool.join(
             || {
                 sweep_block(
-                    pb, r0, 0, mid, whole, alpha, still, res0, acc0, prev, n0, s0,
+                    pb,
+                    r0,
+                    0,
+                    mid,
+                    whole,
+                    alphas,
+                    still,
+                    (res0, acc0, osc0),
+                    prev,
+                    n0,
+                    s0,
                 )
             },
             || {
                 sweep_block(
-                    pb, r1, mid, n_msgs, whole, alpha, still, res1, acc1, prev, n1, s1,
+                    pb,
+                    r1,
+                    mid,
+                    n_msgs,
+                    whole,
+                    alphas,
+                    still,
+                    (res1, acc1, osc1),
+                    prev,
+                    n1,
+                    s1,
                 )
             },
         ),
@@ -281,16 +321,25 @@ pub fn sweep_iteration(
                 0,
                 mid,
                 (&*r1, mid),
-                alpha,
+                alphas,
                 still,
-                res0,
-                acc0,
+                (res0, acc0, osc0),
                 prev,
                 n0,
                 s0,
             );
             let b = sweep_block(
-                pb, r1, mid, n_msgs, whole, alpha, still, res1, acc1, prev, n1, s0,
+                pb,
+                r1,
+                mid,
+                n_msgs,
+                whole,
+                alphas,
+                still,
+                (res1, acc1, osc1),
+                prev,
+                n1,
+                s0,
             );
             (a, b)
         }
@@ -307,6 +356,14 @@ pub fn sweep_iteration(
     a.max(b)
 }
 
+/// A message whose residual is above this fraction of its previous one
+/// is taken to oscillate, and damped by the full `damping` for the rest of
+/// the run; default 0.7 (of 0.5 / 0.6 / 0.7 / 0.8 / 0.9 / 1.0 with
+/// `damping_steady` 0.1, the only one that needed no more sweeps than
+/// plain damping on any bench or example scene, docs/engine.md).
+pub const OSC_SHRINK: f32 = 0.7;
+
 /// Fixed number of blocks of [`sweep_iteration`] (not the thread count,
 /// so that plans are identical for any number of threads).
 pub const SWEEP_BLOCKS: usize = 2;
+
