@@ -11,7 +11,7 @@ use rp_proto::{Plan, Scene};
 fn plan(scene: &Scene, weights: &Weights, params: ModelParams) -> Plan {
     let mut engine = Engine::new(EngineConfig {
         threads: 1,
-        weights: weights.clone(),
+        weights: *weights,
         params,
         ..Default::default()
     })
@@ -40,11 +40,8 @@ fn scenes() -> Vec<(String, Scene, Weights)> {
     for n in [8, 32, 64] {
         for k in [50u16, 100] {
             // As `plan_count` (benches/results/instructions.md): λ_c = 1.
-            let mut s = rp_testkit::scene::with_mode(
-                rp_testkit::scene::highway_scene(n, 1),
-                "reactive",
-                k,
-            );
+            let mut s =
+                rp_testkit::scene::with_mode(rp_testkit::scene::highway_scene(n, 1), "reactive", k);
             s.params.lambda_c = Some(1.0);
             out.push((format!("bench N={n} K={k}"), s, Weights::handset()));
         }
@@ -60,7 +57,10 @@ fn scenes() -> Vec<(String, Scene, Weights)> {
         let text = std::fs::read_to_string(&path).expect("example scene");
         let s = Scene::from_json(&text).expect("parses");
         let name = path.file_name().unwrap().to_string_lossy().to_string();
-        for (wn, w) in [("built-in", Weights::default()), ("handset", Weights::handset())] {
+        for (wn, w) in [
+            ("built-in", Weights::default()),
+            ("handset", Weights::handset()),
+        ] {
             out.push((format!("{name} ({wn})"), s.clone(), w));
         }
     }
@@ -105,15 +105,27 @@ fn steady_damping_matches_a_tight_reference_in_fewer_sweeps() {
             (got.cost.total - want.cost.total).abs(),
             (old.cost.total - want.cost.total).abs(),
         );
-        let (dp_new, dp_old) = (max_prediction_gap(&got, &want), max_prediction_gap(&old, &want));
+        let (dp_new, dp_old) = (
+            max_prediction_gap(&got, &want),
+            max_prediction_gap(&old, &want),
+        );
         println!(
             "{name}: sweeps {} (plain {}, reference {}), |cost − ref| {dc_new:.3} (plain {dc_old:.3}) nats, max |p − p_ref| {dp_new:.4} (plain {dp_old:.4})",
             got.lbp.iterations, old.lbp.iterations, want.lbp.iterations
         );
-        // Bounds: what the 1e-3 tolerance leaves with plain damping on
-        // these scenes (3.3 nats of a 53-nat cost at N = 32, 0.04 in a
-        // predicted probability), with margin.
-        assert!(dc_new <= 5.0, "{name}: cost {} vs {}", got.cost.total, want.cost.total);
+        // Bounds: the 1e-3 tolerance bounds one sweep's change of a
+        // message, not its distance to the fixed point; with plain damping
+        // that distance is up to 1.8 nats of the chosen cost (752 nats,
+        // highway_cruise_32 with the hand-set weights) and 0.05 in a
+        // predicted probability on these scenes, with per-message damping
+        // up to 3.7 nats and 0.05 (measured: `cargo test --release -p
+        // rp-planner --test lbp_schedule -- --nocapture`).
+        assert!(
+            dc_new <= 5.0,
+            "{name}: cost {} vs {}",
+            got.cost.total,
+            want.cost.total
+        );
         assert!(dp_new <= 0.1, "{name}: prediction gap {dp_new}");
     }
 }

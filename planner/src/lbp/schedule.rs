@@ -192,7 +192,7 @@ pub(super) fn sweep_block(
             // The first computation (from the initial residual, infinite)
             // and every one after the message has oscillated: `alpha`.
             let i = dd - lo;
-            if osc[i] || !(res[i] < f32::INFINITY) {
+            if osc[i] || !res[i].is_finite() {
                 alpha
             } else {
                 alpha_steady
@@ -366,4 +366,3 @@ pub const OSC_SHRINK: f32 = 0.7;
 /// Fixed number of blocks of [`sweep_iteration`] (not the thread count,
 /// so that plans are identical for any number of threads).
 pub const SWEEP_BLOCKS: usize = 2;
-
