@@ -7,9 +7,10 @@
 //! which stays stable when energies span hundreds of nats. Forests are
 //! solved exactly with an undamped two-pass schedule; loopy graphs use
 //! block Gauss–Seidel sweeps (default; messages that have stopped moving
-//! are not recomputed) or flooding, until the residual (max change of a
-//! normalised message, before damping) falls below the tolerance, the
-//! iteration cap, or the deadline.
+//! are not recomputed, and a message is damped by `damping_steady` until
+//! it oscillates, then by `damping`) or flooding, until the residual (max
+//! change of a normalised message, before damping) falls below the
+//! tolerance, the iteration cap, or the deadline.
 
 //!
 //! * [`graph`](self::graph): the kept-edge graph ([`Graph`], [`Edge`]) and
