@@ -877,7 +877,7 @@ impl Engine {
                 &pb,
                 &mut ws.logm,
                 &mut ws.logm_next,
-                p.damping,
+                (p.damping, p.damping_steady),
                 p.tolerance,
                 &mut ws.lazy,
                 self.pool.as_ref(),
