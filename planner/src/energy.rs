@@ -673,6 +673,25 @@ pub struct NodeBounds {
     /// are one slice): x, y, cos, sin, speed of the chunk's steps as lanes
     /// (steps past T repeat the last).
     pub lanes: Vec<ChunkLanes>,
+    /// The chords of `x0` … `dev` per block of eight samples (index
+    /// `chunk * K8 / 8 + a / 8`, lane `a % 8`): one block of the chord test
+    /// is one struct.
+    pub chords: Vec<ChordBlock>,
+}
+
+/// The chords of eight samples over one chunk (see [`NodeBounds`]).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ChordBlock {
+    /// Chord start x.
+    pub x0: [f32; LANES],
+    /// Chord start y.
+    pub y0: [f32; LANES],
+    /// Chord displacement per step, x.
+    pub ux: [f32; LANES],
+    /// Chord displacement per step, y.
+    pub uy: [f32; LANES],
+    /// Largest distance of a pose from its chord point, inflated.
+    pub dev: [f32; LANES],
 }
 
 /// Steps per chunk of the coarse-to-fine interaction test, and SIMD lanes
@@ -732,10 +751,12 @@ impl NodeBounds {
             uy: Vec::with_capacity(c * k.next_multiple_of(LANES)),
             dev: Vec::with_capacity(c * k.next_multiple_of(LANES)),
             lanes: Vec::with_capacity(c * k),
+            chords: Vec::with_capacity(c * k.div_ceil(LANES)),
         }
     }
 
     /// Recomputes the bounds and lanes of a node's samples.
+    #[inline(never)] // a frame of its own for instruction counts per stage
     pub fn compute(&mut self, ns: &NodeSamples<'_>) {
         let (k, t) = (ns.k, ns.t);
         let nc = num_chunks(t);
@@ -773,37 +794,76 @@ impl NodeBounds {
         }
         self.lanes.clear();
         self.lanes.resize(nc * k, ChunkLanes::default());
-        for a in 0..k {
-            for c in 0..nc {
-                let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
-                let lane = &mut self.lanes[c * k + a];
-                for l in 0..LANES {
-                    let i = (t0 + l).min(t1 - 1) * k + a;
-                    lane.x[l] = ns.x[i];
-                    lane.y[l] = ns.y[i];
-                    lane.c[l] = ns.c[i];
-                    lane.s[l] = ns.s[i];
-                    lane.v[l] = ns.v[i];
+        // Sample-inner loops (a node's step is one slice over the samples):
+        // the same operations per sample as one sample at a time.
+        for c in 0..nc {
+            let (t0, t1) = (c * LANES, ((c + 1) * LANES).min(t));
+            let lanes = &mut self.lanes[c * k..(c + 1) * k];
+            for l in 0..LANES {
+                let o = (t0 + l).min(t1 - 1) * k;
+                let cols = ns.x[o..o + k]
+                    .iter()
+                    .zip(&ns.y[o..o + k])
+                    .zip(ns.c[o..o + k].iter().zip(&ns.s[o..o + k]))
+                    .zip(&ns.v[o..o + k]);
+                for (lane, (((&x, &y), (&c, &s)), &v)) in lanes.iter_mut().zip(cols) {
+                    lane.x[l] = x;
+                    lane.y[l] = y;
+                    lane.c[l] = c;
+                    lane.s[l] = s;
+                    lane.v[l] = v;
                 }
-                let (ia, ib) = (t0 * k + a, (t1 - 1) * k + a);
-                let span = (t1 - t0 - 1).max(1) as f32;
-                let (x0, y0) = (ns.x[ia], ns.y[ia]);
-                let ux = (ns.x[ib] - x0) / span;
-                let uy = (ns.y[ib] - y0) / span;
-                let mut d2: f32 = 0.0;
-                for (n, st) in (t0..t1).enumerate() {
-                    let i = st * k + a;
-                    let dx = ns.x[i] - (x0 + n as f32 * ux);
-                    let dy = ns.y[i] - (y0 + n as f32 * uy);
-                    d2 = d2.max(dx * dx + dy * dy);
-                }
-                let q = c * kp + a;
-                self.x0[q] = x0;
-                self.y0[q] = y0;
-                self.ux[q] = ux;
-                self.uy[q] = uy;
-                self.dev[q] = d2.sqrt() * 1.001 + CHORD_SLACK;
             }
+            let span = (t1 - t0 - 1).max(1) as f32;
+            let q = c * kp;
+            let (oa, ob) = (t0 * k, (t1 - 1) * k);
+            let x0 = &mut self.x0[q..q + k];
+            let y0 = &mut self.y0[q..q + k];
+            let ux = &mut self.ux[q..q + k];
+            let uy = &mut self.uy[q..q + k];
+            let dev = &mut self.dev[q..q + k];
+            x0.copy_from_slice(&ns.x[oa..oa + k]);
+            y0.copy_from_slice(&ns.y[oa..oa + k]);
+            for (u, (&xb, &xa)) in ux.iter_mut().zip(ns.x[ob..ob + k].iter().zip(&*x0)) {
+                *u = (xb - xa) / span;
+            }
+            for (u, (&yb, &ya)) in uy.iter_mut().zip(ns.y[ob..ob + k].iter().zip(&*y0)) {
+                *u = (yb - ya) / span;
+            }
+            // Largest squared distance of a pose from its chord point,
+            // accumulated in `dev` in step order.
+            dev.fill(0.0);
+            for (n, st) in (t0..t1).enumerate() {
+                let o = st * k;
+                let nf = n as f32;
+                let pts = ns.x[o..o + k].iter().zip(&ns.y[o..o + k]);
+                let chord = x0.iter().zip(&*y0).zip(ux.iter().zip(&*uy));
+                for (d2, ((&x, &y), ((&xs, &ys), (&ux, &uy)))) in dev.iter_mut().zip(pts.zip(chord))
+                {
+                    let dx = x - (xs + nf * ux);
+                    let dy = y - (ys + nf * uy);
+                    *d2 = d2.max(dx * dx + dy * dy);
+                }
+            }
+            for d in dev.iter_mut() {
+                *d = d.sqrt() * 1.001 + CHORD_SLACK;
+            }
+        }
+        self.chords.clear();
+        let blocks = self
+            .x0
+            .chunks_exact(LANES)
+            .zip(self.y0.chunks_exact(LANES))
+            .zip(self.ux.chunks_exact(LANES).zip(self.uy.chunks_exact(LANES)))
+            .zip(self.dev.chunks_exact(LANES));
+        for (((x0, y0), (ux, uy)), dev) in blocks {
+            self.chords.push(ChordBlock {
+                x0: x0.try_into().unwrap(),
+                y0: y0.try_into().unwrap(),
+                ux: ux.try_into().unwrap(),
+                uy: uy.try_into().unwrap(),
+                dev: dev.try_into().unwrap(),
+            });
         }
     }
 }
@@ -859,14 +919,15 @@ pub fn may_interact(bi: &NodeBounds, bj: &NodeBounds, reach: f32) -> bool {
 /// Scratch for one interaction matrix computation.
 #[derive(Debug, Default, Clone)]
 pub struct PairScratch {
-    cand: Vec<u16>,
+    /// Per block of eight b, the chord test's comparison mask.
+    masks: Vec<u8>,
 }
 
 impl PairScratch {
     /// Storage for K samples.
     pub fn with_capacity(k: usize) -> PairScratch {
         PairScratch {
-            cand: vec![0; k.max(1)],
+            masks: vec![0; k.div_ceil(LANES).max(1)],
         }
     }
 }
@@ -1081,6 +1142,8 @@ fn interaction_matrix_of<const KEPT: bool>(
     // Candidate tests run over whole blocks of eight b: the padding past K
     // never passes (its chords start at infinity, see [`NodeBounds`]).
     let kp = k.next_multiple_of(LANES);
+    // Per block of eight b, which passed the chord test.
+    let masks = &mut scratch.masks[..kp / LANES];
     for a in 0..k {
         let row = &mut out[a * k..(a + 1) * k];
         row.fill(0.0);
@@ -1110,21 +1173,14 @@ fn interaction_matrix_of<const KEPT: bool>(
                 continue;
             }
             // Closest approach of the two chords over the chunk, eight b at a
-            // time, and the candidates compacted from the comparison mask
-            // (the padding past K never passes), in increasing b.
-            let cand = &mut scratch.cand;
-            let mut n_cand = 0usize;
-            let o = c * kp;
-            let chords = bj.x0[o..o + kp]
-                .chunks_exact(LANES)
-                .zip(bj.y0[o..o + kp].chunks_exact(LANES))
-                .zip(
-                    bj.ux[o..o + kp]
-                        .chunks_exact(LANES)
-                        .zip(bj.uy[o..o + kp].chunks_exact(LANES)),
-                )
-                .zip(bj.dev[o..o + kp].chunks_exact(LANES));
-            for (blk, (((x0, y0), (ux, uy)), dev)) in chords.enumerate() {
+            // time: one comparison mask per block of eight b (the padding
+            // past K never passes). A pass of its own keeps the chord
+            // test's values in registers.
+            let nb = kp / LANES;
+            let chords = &bj.chords[c * nb..(c + 1) * nb];
+            let mut any_pass = 0u32;
+            for (blk, (mask, cb)) in masks.iter_mut().zip(chords).enumerate() {
+                let (x0, y0, ux, uy, dev) = (&cb.x0, &cb.y0, &cb.ux, &cb.uy, &cb.dev);
                 let mut d2 = [0.0f32; LANES];
                 let mut r2 = [0.0f32; LANES];
                 for l in 0..LANES {
@@ -1149,37 +1205,39 @@ fn interaction_matrix_of<const KEPT: bool>(
                         }
                     }
                 }
-                let mut m = lt_mask(&d2, &r2);
-                while m != 0 {
-                    cand[n_cand] = (blk * LANES + m.trailing_zeros() as usize) as u16;
-                    n_cand += 1;
-                    m &= m - 1;
-                }
+                let m = lt_mask(&d2, &r2);
+                *mask = m as u8;
+                any_pass |= m;
             }
-            if n_cand == 0 {
+            if any_pass == 0 {
                 continue;
             }
+            touched = true;
+            // The b that passed, straight from the masks, in increasing b.
             let la = &bi.lanes[c * k + a];
             let lanes_j = &bj.lanes[c * k..(c + 1) * k];
-            for &b in &scratch.cand[..n_cand] {
-                let b = b as usize;
-                // One bounds check for the row, the flags and the lanes
-                // (the candidates are below K).
-                if b >= k {
-                    break;
+            for (blk, &mask) in masks.iter().enumerate() {
+                let mut m = mask as u32;
+                while m != 0 {
+                    let b = blk * LANES + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    // One bounds check for the row, the flags and the lanes
+                    // (the candidates are below K).
+                    if b >= k {
+                        break;
+                    }
+                    let lb = &lanes_j[b];
+                    // Collision is an indicator over time: counted at the
+                    // first chunk with an overlap only.
+                    let want_hit = hits[b] == 0;
+                    let (pen, hit) =
+                        chunk_terms(la, lb, &valid[c], &open[c], reaches, g, d_safe, want_hit);
+                    hits[b] |= hit as u8;
+                    // Branch-free: adding 0.0 leaves a non-negative entry as
+                    // it is, so this is the sum of before.
+                    row[b] = (row[b] + ws_dt * pen) + if hit { gamma } else { 0.0 };
                 }
-                let lb = &lanes_j[b];
-                // Collision is an indicator over time: counted at the first
-                // chunk with an overlap only.
-                let want_hit = hits[b] == 0;
-                let (pen, hit) =
-                    chunk_terms(la, lb, &valid[c], &open[c], reaches, g, d_safe, want_hit);
-                hits[b] |= hit as u8;
-                // Branch-free: adding 0.0 leaves a non-negative entry as
-                // it is, so this is the sum of before.
-                row[b] = (row[b] + ws_dt * pen) + if hit { gamma } else { 0.0 };
             }
-            touched = true;
         }
         // Entries only grow from 0, so the row has a positive entry when
         // its largest is > 0 (eight lanes at a time, padded with 0).
