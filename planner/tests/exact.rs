@@ -377,10 +377,12 @@ fn check_reactive_dump(cfg: EngineConfig) {
 
 #[test]
 fn interpolated_limits() {
-    // The limits hold for the paper's reactive objective (no yield or speed-up doubt).
+    // The limits hold for the paper's reactive objective (no yield,
+    // speed-up or cavity doubt).
     let mut config = EngineConfig::default();
     config.params.yield_doubt = 0.0;
     config.params.yield_speedup_mps = 0.0;
+    config.params.yield_doubt_cross = 0.0;
     for base in [example("lane_merge.json"), small(star_scene(), 10)] {
         let mut e = Engine::new(config).unwrap();
         let k = e
