@@ -249,15 +249,20 @@ fn prune_mass_per_request_equals_the_configured_one() {
 /// The settled stop ends LBP before the residual reaches the tolerance on
 /// the bench scenes, keeps the exact model's chosen plan there, and the
 /// scene's `lbp_stop` selects it per request like the configuration does.
+/// With plain damping (`damping_steady = damping`): with the default
+/// per-message damping LBP converges at N = 32 before the settled check
+/// can stop it, so the stop has nothing to end there.
 #[test]
 fn settled_stop_keeps_the_chosen_plan_in_fewer_sweeps() {
+    let mut plain = EngineConfig::default();
+    plain.params.damping_steady = plain.params.damping;
     for n in [32, 64] {
         let base = rp_testkit::scene::highway_scene(n, 1);
-        let exact = plan(EngineConfig::default(), &base);
+        let exact = plan(plain, &base);
         assert_eq!(exact.lbp.stop_reason, "converged", "N = {n}");
         let mut settled = base.clone();
         settled.params.lbp_stop = Some("settled".into());
-        let by_scene = plan(EngineConfig::default(), &settled);
+        let by_scene = plan(plain, &settled);
         assert_eq!(by_scene.lbp.stop_reason, "settled", "N = {n}");
         assert!(by_scene.lbp.iterations < exact.lbp.iterations, "N = {n}");
         assert!(
@@ -265,7 +270,7 @@ fn settled_stop_keeps_the_chosen_plan_in_fewer_sweeps() {
             "N = {n}: stopped before the tolerance"
         );
         assert_eq!(by_scene.chosen_index, exact.chosen_index, "N = {n}");
-        let mut configured = EngineConfig::default();
+        let mut configured = plain;
         configured.params.lbp_stop = rp_planner::LbpStop::Settled;
         assert_eq!(
             answer(&plan(configured, &base)),
