@@ -369,9 +369,10 @@ pub fn build_scene(
         .filter(|(_, l)| !l.traffic_only)
         .filter_map(|(i, l)| {
             let pr = l.line.project(e);
+            let (back, ahead) = lane_window(l.line.heading_at(pr.s), world.ego.pose.heading);
             let (lo, hi) = (
-                (pr.s - WINDOW_BACK_M).clamp(0.0, l.line.length()),
-                (pr.s + WINDOW_AHEAD_M).clamp(0.0, l.line.length()),
+                (pr.s - back).clamp(0.0, l.line.length()),
+                (pr.s + ahead).clamp(0.0, l.line.length()),
             );
             let pts = l.line.window_points(lo, hi, MAX_LANE_POINTS);
             (pr.d.abs() <= opts.sense_radius_m && pts.len() >= 2).then(|| {
@@ -489,10 +490,24 @@ pub fn build_scene(
     }
 }
 
-/// Lane window sent behind the ego's projection, m.
+/// Lane window sent behind the ego (along the ego's heading), m.
 pub const WINDOW_BACK_M: f64 = 20.0;
-/// Lane window sent ahead of the ego's projection, m.
+/// Lane window sent ahead of the ego (along the ego's heading), m.
 pub const WINDOW_AHEAD_M: f64 = 80.0;
+
+/// The window of a lane to send, as arc length (behind, ahead) of the
+/// ego's projection along the lane's own direction: 20 m behind and 80 m
+/// ahead of the ego in the ego's direction of travel, so a lane running
+/// against the ego (oncoming traffic) is sent over the same stretch of
+/// road, where the traffic that meets the ego comes from, and not 80 m
+/// behind the ego.
+pub fn lane_window(lane_heading: f64, ego_heading: f64) -> (f64, f64) {
+    if (lane_heading - ego_heading).cos() < 0.0 {
+        (WINDOW_AHEAD_M, WINDOW_BACK_M)
+    } else {
+        (WINDOW_BACK_M, WINDOW_AHEAD_M)
+    }
+}
 
 /// The boundaries within `radius` of `center`: each cut to the disc (a
 /// closed polygon wholly inside stays closed), pieces longer than

@@ -437,3 +437,35 @@ fn the_classic_twelve_keep_no_boundaries_and_their_splits() {
     assert_eq!(set_split_seeds("map", "test"), Some(40..240));
     assert_eq!(map_templates().len(), 4);
 }
+
+/// A lane running against the ego (the curve's oncoming lane) is sent over
+/// the stretch ahead of the ego, where the traffic that meets it comes
+/// from, like the ego's own lane: both reach 60 m ahead of the ego along
+/// its heading, and neither starts more than 25 m behind it.
+#[test]
+fn oncoming_lanes_are_sent_ahead_of_the_ego() {
+    let opts = SimOptions::default();
+    let t = map_templates()
+        .into_iter()
+        .find(|t| t.name == "map-curve-twoway")
+        .expect("the curve template");
+    let sc = t.generate(3);
+    let world = World::new(&sc).unwrap();
+    let scene = build_scene(
+        &world,
+        &sc,
+        overrides(Variant::Reactive, &opts, 3, 0),
+        &opts,
+        None,
+    );
+    let p = world.ego.pose;
+    let dir = V2::new(p.heading.cos(), p.heading.sin());
+    let along = |q: &[f32; 2]| (V2::new(q[0] as f64, q[1] as f64) - V2::new(p.x, p.y)).dot(dir);
+    assert_eq!(scene.lanes.len(), 2, "both directions are sent");
+    for (i, l) in scene.lanes.iter().enumerate() {
+        let ahead = l.points.iter().map(along).fold(f64::MIN, f64::max);
+        let behind = l.points.iter().map(along).fold(f64::MAX, f64::min);
+        assert!(ahead >= 60.0, "lane {i} reaches only {ahead:.1} m ahead");
+        assert!(behind >= -25.0, "lane {i} starts {:.1} m behind", -behind);
+    }
+}
