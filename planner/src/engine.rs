@@ -1016,14 +1016,9 @@ impl Engine {
         if p.yield_doubt_cross > 0.0 && p.mode == mode::REACTIVE {
             for e in 0..ws.n_ego_edges {
                 let j = ws.graph.edges[e].j;
-                // The speed-up slack's heading test: the cross value for
-                // actors heading more than 60° from the ego, else 0.
-                ws.cavity_share.push(objective::speedup_slack(
-                    0.0,
-                    p.yield_doubt_cross,
-                    ws.inits[0].heading,
-                    ws.inits[j].heading,
-                ));
+                let crossing = objective::crosses_ego(ws.inits[0].heading, ws.inits[j].heading);
+                ws.cavity_share
+                    .push(if crossing { p.yield_doubt_cross } else { 0.0 });
             }
         }
         for e in 0..ws.n_ego_edges {

@@ -284,11 +284,20 @@ pub fn mean_speeds(actor: &crate::sampler::NodeSamples<'_>, out: &mut Vec<f32>) 
 /// whose speeding up means passing through the ego's path first), else
 /// `slack` = `ModelParams::yield_speedup_mps`.
 pub fn speedup_slack(slack: f32, cross: f32, ego_heading: f32, actor_heading: f32) -> f32 {
-    if cross > 0.0 && (ego_heading - actor_heading).cos() < crate::energy::LANE_DIRECTION_COS {
+    if cross > 0.0 && crosses_ego(ego_heading, actor_heading) {
         cross
     } else {
         slack
     }
+}
+
+/// Whether an actor heading `actor_heading` is oncoming or crossing
+/// traffic for an ego heading `ego_heading`: more than 60° apart (cos
+/// below [`crate::energy::LANE_DIRECTION_COS`]). The heading test of the
+/// speed-up doubt's crossing slack and of the cavity doubt
+/// (`ModelParams::yield_doubt_cross`).
+pub fn crosses_ego(ego_heading: f32, actor_heading: f32) -> bool {
+    (ego_heading - actor_heading).cos() < crate::energy::LANE_DIRECTION_COS
 }
 
 /// Rear blindness: for each ego candidate a, whether actor i can react to
