@@ -1650,7 +1650,7 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
         let pr = &mut out.predictions[a];
         pr.id = ws.inits[node].id;
         pr.num_steps = t as u16;
-        pr._pad = 0;
+        pr.from_stack = 0;
         pr._pad2 = 0;
         let (ns, top): (_, [(usize, f32); TOP_PREDICTIONS]) = if ans.stage == 0 {
             // The actor's forecasts, equally likely.

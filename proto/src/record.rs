@@ -23,9 +23,11 @@ use std::path::{Path, PathBuf};
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"RPRECORD";
-/// Format version written. Version 1 (frames without
-/// [`RecordFrame::after_end`]) is still read, as `after_end` 0.
-pub const RECORD_VERSION: u32 = 2;
+/// Format version written and read. Version 3 follows scene format 3
+/// (right-of-way, stop lines, predicted modes, episode and scene time);
+/// recordings of versions 1 and 2 hold scenes of the older format and are
+/// refused with a message to re-record them.
+pub const RECORD_VERSION: u32 = 3;
 /// Kind code: every frame carries the agents' true futures.
 pub const KIND_FUTURES: u32 = 0;
 /// Kind code: a stream of snapshots as a stack sent them (no futures yet).
@@ -67,18 +69,6 @@ pub struct RecordFrame {
     /// ran on with the actors driving as before and the ego braking at
     /// 3 m/s². 0 for a future wholly inside the episode (and in streams).
     pub after_end: u32,
-}
-
-/// A version-1 frame (no `after_end`).
-#[derive(Deserialize)]
-struct RecordFrameV1 {
-    source: String,
-    episode: u64,
-    step: u64,
-    stamp_ns: u64,
-    scene: Scene,
-    ego_future: Vec<PoseSpec>,
-    futures: Vec<AgentFuture>,
 }
 
 impl RecordFrame {
@@ -210,11 +200,21 @@ impl RecordReader {
             return Err(err(path, None, "not a recording (magic is not RPRECORD)"));
         }
         let version = u32::from_le_bytes(head[8..12].try_into().unwrap());
-        if version != RECORD_VERSION && version != 1 {
+        if version == 1 || version == 2 {
             return Err(err(
                 path,
                 None,
-                format!("recording format version {version} is not 1 or {RECORD_VERSION}"),
+                format!(
+                    "recording format version {version} holds scenes of an older format; \
+                     re-record it (planner-sim record) to get version {RECORD_VERSION}"
+                ),
+            ));
+        }
+        if version != RECORD_VERSION {
+            return Err(err(
+                path,
+                None,
+                format!("recording format version {version} is not {RECORD_VERSION}"),
             ));
         }
         let kind = u32::from_le_bytes(head[12..16].try_into().unwrap());
@@ -259,24 +259,8 @@ impl RecordReader {
             .read_exact(&mut buf)
             .map_err(|_| err(&self.path, Some(self.index), "truncated frame"))?;
         let bad = |e: bincode::error::DecodeError| err(&self.path, Some(self.index), e.to_string());
-        let (frame, used): (RecordFrame, usize) = if self.version == 1 {
-            let (f, used): (RecordFrameV1, usize) =
-                bincode::serde::decode_from_slice(&buf, bincode::config::standard())
-                    .map_err(bad)?;
-            let frame = RecordFrame {
-                source: f.source,
-                episode: f.episode,
-                step: f.step,
-                stamp_ns: f.stamp_ns,
-                scene: f.scene,
-                ego_future: f.ego_future,
-                futures: f.futures,
-                after_end: 0,
-            };
-            (frame, used)
-        } else {
-            bincode::serde::decode_from_slice(&buf, bincode::config::standard()).map_err(bad)?
-        };
+        let (frame, used): (RecordFrame, usize) =
+            bincode::serde::decode_from_slice(&buf, bincode::config::standard()).map_err(bad)?;
         if used != buf.len() {
             return Err(err(
                 &self.path,
@@ -347,6 +331,7 @@ mod tests {
                 client_id: 0,
                 flags: 0,
                 ego: Agent {
+                    predictions: Vec::new(),
                     id: 0,
                     class: Default::default(),
                     length: 4.6,
@@ -392,33 +377,14 @@ mod tests {
         let e = RecordReader::open(&p).unwrap().read_all().unwrap_err();
         assert_eq!(e.frame, Some(2));
         assert!(e.problem.contains("truncated"), "{e}");
-        // Version 1 (no after_end) still reads, as after_end 0.
-        let mut v1 = bytes[..16].to_vec();
-        v1[8..12].copy_from_slice(&1u32.to_le_bytes());
-        for s in 0..3 {
-            let f = frame(s);
-            let old = (
-                &f.source,
-                f.episode,
-                f.step,
-                f.stamp_ns,
-                &f.scene,
-                &f.ego_future,
-                &f.futures,
-            );
-            let b = bincode::serde::encode_to_vec(old, bincode::config::standard()).unwrap();
-            v1.extend_from_slice(&(b.len() as u32).to_le_bytes());
-            v1.extend_from_slice(&b);
+        // Versions 1 and 2 hold older scenes: refused, asking to re-record.
+        for old in [1u32, 2] {
+            let mut b = bytes.clone();
+            b[8..12].copy_from_slice(&old.to_le_bytes());
+            std::fs::write(&p, &b).unwrap();
+            let e = RecordReader::open(&p).err().unwrap();
+            assert!(e.to_string().contains("re-record"), "{e}");
         }
-        std::fs::write(&p, &v1).unwrap();
-        let old = RecordReader::open(&p).unwrap().read_all().unwrap();
-        let want: Vec<RecordFrame> = (0..3)
-            .map(|s| RecordFrame {
-                after_end: 0,
-                ..frame(s)
-            })
-            .collect();
-        assert_eq!(old, want);
         // Unknown version.
         let mut b2 = bytes.clone();
         b2[8] = 9;

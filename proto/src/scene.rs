@@ -58,8 +58,32 @@ impl AgentClass {
     }
 }
 
+/// One of the stack's own predicted trajectories of an actor (a mode):
+/// box-centre positions at `dt, 2·dt, …` after the stamp.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeSpec {
+    /// Probability of the mode, in [0, 1]; an actor's modes sum to ≤ 1.
+    pub probability: f32,
+    /// Time between points, s (default 0.1).
+    #[serde(default = "default_mode_dt")]
+    pub dt: f32,
+    /// Positions, m, the first at `dt` after the stamp.
+    pub points: Vec<[f32; 2]>,
+    /// Position standard deviation per point, m (empty: not given).
+    #[serde(default)]
+    pub std: Vec<f32>,
+}
+
+/// Spacing of a mode's points when a file leaves it out, s.
+pub const DEFAULT_MODE_DT_S: f32 = 0.1;
+
+fn default_mode_dt() -> f32 {
+    DEFAULT_MODE_DT_S
+}
+
 /// The ego or an actor.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Agent {
     /// Track id.
@@ -74,6 +98,27 @@ pub struct Agent {
     pub width: f32,
     /// Poses oldest → newest; the last is the current pose.
     pub history: Vec<PoseSpec>,
+    /// The stack's predicted modes of this actor (at most
+    /// [`MAX_MODES_PER_ACTOR`]; none for the ego). Left out of JSON when
+    /// empty.
+    #[serde(default)]
+    pub predictions: Vec<ModeSpec>,
+}
+
+impl Serialize for Agent {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let text = s.is_human_readable();
+        let mut st = s.serialize_struct("Agent", 6)?;
+        st.serialize_field("id", &self.id)?;
+        st.serialize_field("class", &self.class)?;
+        st.serialize_field("length", &self.length)?;
+        st.serialize_field("width", &self.width)?;
+        st.serialize_field("history", &self.history)?;
+        let p = &self.predictions;
+        field_or_skip(&mut st, text, "predictions", p, p.is_empty())?;
+        st.end()
+    }
 }
 
 impl Agent {
@@ -199,7 +244,91 @@ fn default_lane_width() -> f32 {
     DEFAULT_LANE_WIDTH_M
 }
 
-/// A lane: centreline in driving order, speed limit, width and links.
+/// Kind of a stop line, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopKind {
+    /// A stop line: stop, then proceed when the lanes it yields to are clear.
+    #[default]
+    Stop,
+    /// A give-way line.
+    Yield,
+    /// A traffic light's stop line (its state in `signal`).
+    Signal,
+}
+
+impl StopKind {
+    /// Wire code.
+    pub fn code(self) -> u8 {
+        match self {
+            StopKind::Stop => stop_kind::STOP,
+            StopKind::Yield => stop_kind::YIELD,
+            StopKind::Signal => stop_kind::SIGNAL,
+        }
+    }
+}
+
+/// A traffic light's state, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SignalState {
+    /// Not known (occluded, flashing, out of order): a stop line.
+    #[default]
+    Unknown,
+    /// Red.
+    Red,
+    /// Amber.
+    Amber,
+    /// Green.
+    Green,
+}
+
+impl SignalState {
+    /// Wire code.
+    pub fn code(self) -> u8 {
+        match self {
+            SignalState::Unknown => signal::UNKNOWN,
+            SignalState::Red => signal::RED,
+            SignalState::Amber => signal::AMBER,
+            SignalState::Green => signal::GREEN,
+        }
+    }
+
+    /// From a wire code (`None` for `signal::NONE` and unknown codes).
+    pub fn from_code(c: u8) -> Option<Self> {
+        match c {
+            signal::UNKNOWN => Some(SignalState::Unknown),
+            signal::RED => Some(SignalState::Red),
+            signal::AMBER => Some(SignalState::Amber),
+            signal::GREEN => Some(SignalState::Green),
+            _ => None,
+        }
+    }
+}
+
+/// A lane's stop or give-way line, or a traffic light's stop line with
+/// the light's state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopLineSpec {
+    /// What the line is (default `stop`).
+    #[serde(default)]
+    pub kind: StopKind,
+    /// Arc length along the lane's centreline from its first point, m
+    /// (default: the lane's end).
+    #[serde(default)]
+    pub s: Option<f32>,
+    /// The light's state (kind `signal` only; default `unknown`).
+    #[serde(default)]
+    pub signal: Option<SignalState>,
+    /// When the state was observed, s relative to the stamp (in [−10, 0];
+    /// default 0).
+    #[serde(default)]
+    pub signal_t: f64,
+}
+
+/// A lane: centreline in driving order, speed limit, width, links, the
+/// lanes it yields to and its stop line.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LaneSpec {
@@ -216,6 +345,13 @@ pub struct LaneSpec {
     /// Indices of the lanes leading into this one.
     #[serde(default)]
     pub predecessors: Vec<u8>,
+    /// Indices of the lanes with right of way over this one where they
+    /// cross or merge (at most 4).
+    #[serde(default)]
+    pub yield_to: Vec<u8>,
+    /// Stop, give-way or signal line (none when absent).
+    #[serde(default)]
+    pub stop_line: Option<StopLineSpec>,
 }
 
 impl LaneSpec {
@@ -227,7 +363,17 @@ impl LaneSpec {
             points,
             successors: Vec::new(),
             predecessors: Vec::new(),
+            yield_to: Vec::new(),
+            stop_line: None,
         }
+    }
+
+    /// Length of the centreline polyline, m.
+    pub fn length(&self) -> f32 {
+        self.points
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum()
     }
 }
 
@@ -235,7 +381,7 @@ impl Serialize for LaneSpec {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
         let text = s.is_human_readable();
-        let mut st = s.serialize_struct("LaneSpec", 5)?;
+        let mut st = s.serialize_struct("LaneSpec", 7)?;
         st.serialize_field("speed_limit", &self.speed_limit)?;
         let w = self.width;
         field_or_skip(&mut st, text, "width", &w, w == DEFAULT_LANE_WIDTH_M)?;
@@ -243,6 +389,10 @@ impl Serialize for LaneSpec {
         let (su, pr) = (&self.successors, &self.predecessors);
         field_or_skip(&mut st, text, "successors", su, su.is_empty())?;
         field_or_skip(&mut st, text, "predecessors", pr, pr.is_empty())?;
+        let y = &self.yield_to;
+        field_or_skip(&mut st, text, "yield_to", y, y.is_empty())?;
+        let sl = &self.stop_line;
+        field_or_skip(&mut st, text, "stop_line", sl, sl.is_none())?;
         st.end()
     }
 }
@@ -445,6 +595,14 @@ pub struct Scene {
     /// Request flags ([`flags`]).
     #[serde(default)]
     pub flags: u32,
+    /// The client's episode (stream) id; track ids are comparable only
+    /// within one episode (0: not given; left out of JSON when 0).
+    #[serde(default)]
+    pub episode: u64,
+    /// The time the scene describes on the client's own clock (simulation
+    /// time), ns (0: not given, the stamp's clock; left out of JSON when 0).
+    #[serde(default)]
+    pub scene_time_ns: u64,
     /// The ego.
     pub ego: Agent,
     /// Other agents.
@@ -483,10 +641,14 @@ impl Serialize for Scene {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
         let text = s.is_human_readable();
-        let mut st = s.serialize_struct("Scene", 13)?;
+        let mut st = s.serialize_struct("Scene", 15)?;
         st.serialize_field("seq", &self.seq)?;
         st.serialize_field("client_id", &self.client_id)?;
         st.serialize_field("flags", &self.flags)?;
+        let ep = self.episode;
+        field_or_skip(&mut st, text, "episode", &ep, ep == 0)?;
+        let stn = self.scene_time_ns;
+        field_or_skip(&mut st, text, "scene_time_ns", &stn, stn == 0)?;
         st.serialize_field("ego", &self.ego)?;
         st.serialize_field("actors", &self.actors)?;
         st.serialize_field("goal", &self.goal)?;
@@ -612,6 +774,26 @@ fn agent_to_wire(
     Ok(())
 }
 
+fn stop_line_from_wire(l: &Lane) -> Option<StopLineSpec> {
+    let kind = match l.stop_kind {
+        stop_kind::STOP => StopKind::Stop,
+        stop_kind::YIELD => StopKind::Yield,
+        stop_kind::SIGNAL => StopKind::Signal,
+        _ => return None,
+    };
+    let signal = SignalState::from_code(l.signal);
+    Some(StopLineSpec {
+        kind,
+        s: Some(l.stop_s),
+        signal,
+        signal_t: if signal.is_some() {
+            -(l.signal_age_s as f64)
+        } else {
+            0.0
+        },
+    })
+}
+
 fn agent_from_wire(a: &AgentState, stamp_ns: u64) -> Agent {
     let n = (a.history_len as usize).min(MAX_HISTORY);
     Agent {
@@ -619,6 +801,7 @@ fn agent_from_wire(a: &AgentState, stamp_ns: u64) -> Agent {
         class: AgentClass::from_code(a.class),
         length: a.length,
         width: a.width,
+        predictions: Vec::new(),
         history: a.history[..n]
             .iter()
             .map(|p| PoseSpec {
@@ -677,7 +860,7 @@ impl Scene {
             return Err(over(
                 field::HEADER_NUM_LANES,
                 self.lanes.len(),
-                "at most 32 lanes",
+                "at most 48 lanes",
             ));
         }
         if self.obstacles.len() > MAX_OBSTACLES {
@@ -691,7 +874,7 @@ impl Scene {
             return Err(over(
                 field::HEADER_NUM_BOUNDARIES,
                 self.boundaries.len(),
-                "at most 32 boundaries",
+                "at most 64 boundaries",
             ));
         }
         if self.route.len() > MAX_ROUTE_LANES {
@@ -708,6 +891,32 @@ impl Scene {
                 "at most 50 waypoints",
             ));
         }
+        if !self.ego.predictions.is_empty() {
+            return Err(Rejection::new(
+                reason::OUT_OF_RANGE,
+                field::HEADER_NUM_MODES,
+                0,
+                "the ego carries no predicted modes (ego.predictions must be empty)",
+            ));
+        }
+        let mut num_modes = 0usize;
+        for (i, a) in self.actors.iter().enumerate() {
+            if a.predictions.len() > MAX_MODES_PER_ACTOR {
+                return Err(over(
+                    field::MODE_ACTOR,
+                    i,
+                    "an actor has at most 6 predicted modes",
+                ));
+            }
+            num_modes += a.predictions.len();
+        }
+        if num_modes > MAX_PREDICTED_MODES {
+            return Err(over(
+                field::HEADER_NUM_MODES,
+                num_modes,
+                "at most 128 predicted modes over all actors",
+            ));
+        }
         out.header = SceneHeader {
             magic: SCENE_MAGIC,
             version: WIRE_VERSION,
@@ -720,7 +929,11 @@ impl Scene {
             num_lanes: self.lanes.len() as u8,
             num_obstacles: self.obstacles.len() as u8,
             num_boundaries: self.boundaries.len() as u8,
-            _pad: [0; 7],
+            _pad: 0,
+            num_modes: num_modes as u16,
+            _pad2: [0; 4],
+            episode: self.episode,
+            scene_time_ns: self.scene_time_ns,
         };
         out.params = self.params.to_wire();
         agent_to_wire(&self.ego, stamp_ns, &mut out.ego, field::EGO_HISTORY_LEN, 0)?;
@@ -767,6 +980,13 @@ impl Scene {
                     "a lane has at most 4 successors and 4 predecessors",
                 ));
             }
+            if l.yield_to.len() > MAX_YIELD_LINKS {
+                return Err(over(
+                    field::LANE_YIELD_TO,
+                    i * MAX_YIELD_LINKS,
+                    "a lane yields to at most 4 lanes",
+                ));
+            }
             let d = &mut out.lanes[i];
             *d = Lane::zeroed();
             d.num_points = l.points.len() as u16;
@@ -776,6 +996,23 @@ impl Scene {
             d.num_predecessors = l.predecessors.len() as u8;
             d.successors[..l.successors.len()].copy_from_slice(&l.successors);
             d.predecessors[..l.predecessors.len()].copy_from_slice(&l.predecessors);
+            d.num_yield_to = l.yield_to.len() as u8;
+            d.yield_to[..l.yield_to.len()].copy_from_slice(&l.yield_to);
+            if let Some(sl) = &l.stop_line {
+                d.stop_kind = sl.kind.code();
+                d.stop_s = sl.s.unwrap_or_else(|| l.length());
+                if sl.kind == StopKind::Signal {
+                    d.signal = sl.signal.unwrap_or_default().code();
+                    d.signal_age_s = (-sl.signal_t) as f32;
+                } else if sl.signal.is_some() {
+                    return Err(Rejection::new(
+                        reason::OUT_OF_RANGE,
+                        field::LANE_SIGNAL,
+                        i,
+                        "only a stop line of kind signal has a signal state",
+                    ));
+                }
+            }
             for (q, p) in d.points.iter_mut().zip(&l.points) {
                 *q = Point2 { x: p[0], y: p[1] };
             }
@@ -820,6 +1057,38 @@ impl Scene {
             u64::MAX
         };
         out.prev_plan.waypoints[..self.prev_plan.len()].copy_from_slice(&self.prev_plan);
+        let mut m = 0usize;
+        for (i, a) in self.actors.iter().enumerate() {
+            for mode in &a.predictions {
+                if mode.points.len() > MAX_WAYPOINTS {
+                    return Err(over(
+                        field::MODE_NUM_POINTS,
+                        m,
+                        "a predicted mode holds at most 50 points",
+                    ));
+                }
+                if !mode.std.is_empty() && mode.std.len() != mode.points.len() {
+                    return Err(Rejection::new(
+                        reason::OUT_OF_RANGE,
+                        field::MODE_STD,
+                        m,
+                        "std must be empty or hold one value per point",
+                    ));
+                }
+                let d = &mut out.modes[m];
+                *d = PredictedMode::zeroed();
+                d.actor = i as u16;
+                d.num_points = mode.points.len() as u16;
+                d.probability = mode.probability;
+                d.dt = mode.dt;
+                d.has_std = (!mode.std.is_empty()) as u8;
+                for (q, p) in d.points.iter_mut().zip(&mode.points) {
+                    *q = Point2 { x: p[0], y: p[1] };
+                }
+                d.std[..mode.std.len()].copy_from_slice(&mode.std);
+                m += 1;
+            }
+        }
         validate(out)
     }
 
@@ -853,16 +1122,32 @@ impl Scene {
             _ => GoalSpec::None,
         };
         let pp_n = s.prev_plan.num_waypoints as usize;
+        let mut actors: Vec<Agent> = s
+            .actors()
+            .iter()
+            .map(|a| agent_from_wire(a, h.stamp_ns))
+            .collect();
+        for m in s.modes() {
+            let n = m.num_points as usize;
+            actors[m.actor as usize].predictions.push(ModeSpec {
+                probability: m.probability,
+                dt: m.dt,
+                points: m.points[..n].iter().map(|p| [p.x, p.y]).collect(),
+                std: if m.has_std == 1 {
+                    m.std[..n].to_vec()
+                } else {
+                    Vec::new()
+                },
+            });
+        }
         Ok(Scene {
             seq: h.seq,
             client_id: h.client_id,
             flags: h.flags,
+            episode: h.episode,
+            scene_time_ns: h.scene_time_ns,
             ego: agent_from_wire(&s.ego, h.stamp_ns),
-            actors: s
-                .actors()
-                .iter()
-                .map(|a| agent_from_wire(a, h.stamp_ns))
-                .collect(),
+            actors,
             goal,
             lanes: s.lanes[..h.num_lanes as usize]
                 .iter()
@@ -875,6 +1160,8 @@ impl Scene {
                         .collect(),
                     successors: l.successors[..l.num_successors as usize].to_vec(),
                     predecessors: l.predecessors[..l.num_predecessors as usize].to_vec(),
+                    yield_to: l.yield_to[..l.num_yield_to as usize].to_vec(),
+                    stop_line: stop_line_from_wire(l),
                 })
                 .collect(),
             obstacles: s.obstacles[..h.num_obstacles as usize]
@@ -933,6 +1220,9 @@ pub struct PredictedTrajectory {
     pub probability: f32,
     /// Sample index.
     pub sample: u16,
+    /// True when the trajectory is one of the stack's predicted modes.
+    #[serde(default)]
+    pub from_stack: bool,
     /// Positions at `k·dt`, k = 1..=T.
     pub points: Vec<[f32; 2]>,
 }
@@ -979,6 +1269,17 @@ pub struct Plan {
     /// With a skipped stage: its estimate that did not fit, ns.
     #[serde(default)]
     pub skipped_estimate_ns: u64,
+    /// The validator's verdict (`not_run`, `passed`, `replaced`,
+    /// `no_safe_plan`).
+    #[serde(default)]
+    pub validator: String,
+    /// The first safety rule the planner's own choice broke (`none` when
+    /// it passed).
+    #[serde(default)]
+    pub validator_rule: String,
+    /// The safety rules the sent plan breaks (empty unless `no_safe_plan`).
+    #[serde(default)]
+    pub violations: Vec<String>,
     /// Effective mode name.
     pub mode: String,
     /// Chosen ego sample.
@@ -1007,7 +1308,7 @@ impl Serialize for Plan {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
         let text = s.is_human_readable();
-        let mut st = s.serialize_struct("Plan", 18)?;
+        let mut st = s.serialize_struct("Plan", 21)?;
         st.serialize_field("seq", &self.seq)?;
         st.serialize_field("client_id", &self.client_id)?;
         st.serialize_field("status", &self.status)?;
@@ -1016,6 +1317,9 @@ impl Serialize for Plan {
         st.serialize_field("stage", &self.stage)?;
         st.serialize_field("degrade_reason", &self.degrade_reason)?;
         st.serialize_field("skipped_estimate_ns", &self.skipped_estimate_ns)?;
+        st.serialize_field("validator", &self.validator)?;
+        st.serialize_field("validator_rule", &self.validator_rule)?;
+        st.serialize_field("violations", &self.violations)?;
         st.serialize_field("mode", &self.mode)?;
         st.serialize_field("chosen_index", &self.chosen_index)?;
         st.serialize_field("num_samples", &self.num_samples)?;
@@ -1049,6 +1353,12 @@ impl Plan {
             stage: r.stage,
             degrade_reason: degrade_reason::name(r.degrade_reason).to_string(),
             skipped_estimate_ns: r.skipped_estimate_ns,
+            validator: validator::name(r.validator).to_string(),
+            validator_rule: safety_rule::name(r.validator_rule).to_string(),
+            violations: (1..safety_rule::COUNT)
+                .filter(|&c| r.violations & (1u32 << c) != 0)
+                .map(|c| safety_rule::name(c).to_string())
+                .collect(),
             mode: mode::name(r.mode).unwrap_or("unknown").to_string(),
             chosen_index: r.chosen_index,
             num_samples: r.num_samples,
@@ -1079,6 +1389,7 @@ impl Plan {
                             .map(|k| PredictedTrajectory {
                                 probability: p.probability[k],
                                 sample: p.sample_index[k],
+                                from_stack: p.from_stack & (1 << k) != 0,
                                 points: p.trajectories[k][..steps]
                                     .iter()
                                     .map(|q| [q.x, q.y])

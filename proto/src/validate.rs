@@ -207,6 +207,32 @@ pub mod field {
     pub const ROUTE_LANE: u16 = 91;
     /// `header.stamp_ns`.
     pub const HEADER_STAMP: u16 = 17;
+    /// `lanes[i].num_yield_to` / `yield_to[j]` (index `lane *
+    /// MAX_YIELD_LINKS + j`).
+    pub const LANE_YIELD_TO: u16 = 56;
+    /// `lanes[i].stop_kind`.
+    pub const LANE_STOP_KIND: u16 = 57;
+    /// `lanes[i].stop_s`.
+    pub const LANE_STOP_S: u16 = 58;
+    /// `lanes[i].signal`.
+    pub const LANE_SIGNAL: u16 = 59;
+    /// `lanes[i].signal_age_s`.
+    pub const LANE_SIGNAL_AGE: u16 = 62;
+    /// `header.num_modes`.
+    pub const HEADER_NUM_MODES: u16 = 100;
+    /// `modes[i].actor` (with an actor's mode count or probability sum:
+    /// index = the actor).
+    pub const MODE_ACTOR: u16 = 101;
+    /// `modes[i].num_points`.
+    pub const MODE_NUM_POINTS: u16 = 102;
+    /// `modes[i].dt`.
+    pub const MODE_DT: u16 = 103;
+    /// `modes[i].probability` (index: the mode; an actor's sum: the actor).
+    pub const MODE_PROBABILITY: u16 = 104;
+    /// `modes[i].points[j]` (index `mode * MAX_WAYPOINTS + j`).
+    pub const MODE_POINT: u16 = 105;
+    /// `modes[i].std[j]` or `has_std` (index `mode * MAX_WAYPOINTS + j`).
+    pub const MODE_STD: u16 = 106;
 
     /// Dotted path of a field code, for messages.
     pub fn name(code: u16) -> &'static str {
@@ -268,6 +294,18 @@ pub mod field {
             PREV_PLAN_NUM_WAYPOINTS => "prev_plan.num_waypoints",
             PREV_PLAN_WAYPOINT => "prev_plan.waypoints",
             HEADER_STAMP => "header.stamp_ns",
+            LANE_YIELD_TO => "lanes.yield_to",
+            LANE_STOP_KIND => "lanes.stop_kind",
+            LANE_STOP_S => "lanes.stop_s",
+            LANE_SIGNAL => "lanes.signal",
+            LANE_SIGNAL_AGE => "lanes.signal_age_s",
+            HEADER_NUM_MODES => "header.num_modes",
+            MODE_ACTOR => "modes.actor",
+            MODE_NUM_POINTS => "modes.num_points",
+            MODE_DT => "modes.dt",
+            MODE_PROBABILITY => "modes.probability",
+            MODE_POINT => "modes.points",
+            MODE_STD => "modes.std",
             _ => "unknown",
         }
     }
@@ -493,7 +531,7 @@ pub fn validate_header(h: &SceneHeader) -> Check {
             reason::BAD_VERSION,
             field::HEADER_VERSION,
             0,
-            "wire version must be 2 (this daemon speaks wire v2 only)",
+            "wire version must be 3 (this daemon speaks wire v3 only)",
         ));
     }
     if h.deadline_ns <= h.stamp_ns {
@@ -525,7 +563,7 @@ pub fn validate_header(h: &SceneHeader) -> Check {
             reason::OVER_CAPACITY,
             field::HEADER_NUM_LANES,
             h.num_lanes as usize,
-            "num_lanes must be <= 32",
+            "num_lanes must be <= 48",
         ));
     }
     if h.num_obstacles as usize > MAX_OBSTACLES {
@@ -541,7 +579,15 @@ pub fn validate_header(h: &SceneHeader) -> Check {
             reason::OVER_CAPACITY,
             field::HEADER_NUM_BOUNDARIES,
             h.num_boundaries as usize,
-            "num_boundaries must be <= 32",
+            "num_boundaries must be <= 64",
+        ));
+    }
+    if h.num_modes as usize > MAX_PREDICTED_MODES {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::HEADER_NUM_MODES,
+            h.num_modes as usize,
+            "num_modes must be <= 128",
         ));
     }
     Ok(())
@@ -721,7 +767,7 @@ pub const MAX_LANE_WIDTH_M: f32 = 20.0;
 
 /// Whether [`lane_ok`] accepts `l` in a snapshot of `num_lanes` lanes.
 #[inline(always)]
-fn lane_accepted(l: &Lane, num_lanes: usize) -> bool {
+fn lane_accepted(l: &Lane, i: usize, num_lanes: usize) -> bool {
     let n = l.num_points as usize;
     let (ns, np) = (l.num_successors as usize, l.num_predecessors as usize);
     let links = l.successors[..ns.min(MAX_LANE_LINKS)]
@@ -735,6 +781,7 @@ fn lane_accepted(l: &Lane, num_lanes: usize) -> bool {
         & (np <= MAX_LANE_LINKS)
         & links
         & points_accepted(&l.points[..n.min(MAX_LANE_POINTS)])
+        && lane_rules_accepted(l, i, num_lanes)
 }
 
 /// Whether [`boundary_ok`] accepts `b`.
@@ -911,8 +958,225 @@ fn lane_ok(l: &Lane, i: usize, num_lanes: usize) -> Check {
     for (j, p) in l.points[..n].iter().enumerate() {
         point_ok(p, field::LANE_POINT, i * MAX_LANE_POINTS + j)?;
     }
+    let ny = l.num_yield_to as usize;
+    if ny > MAX_YIELD_LINKS {
+        return Err(Rejection::new(
+            reason::OVER_CAPACITY,
+            field::LANE_YIELD_TO,
+            i * MAX_YIELD_LINKS,
+            "a lane yields to at most 4 lanes",
+        ));
+    }
+    for (j, &target) in l.yield_to[..ny].iter().enumerate() {
+        if target as usize >= num_lanes || target as usize == i {
+            return Err(Rejection::new(
+                reason::BAD_REFERENCE,
+                field::LANE_YIELD_TO,
+                i * MAX_YIELD_LINKS + j,
+                "yield_to must name another of the snapshot's lanes",
+            ));
+        }
+    }
+    if l.stop_kind >= stop_kind::COUNT {
+        return Err(Rejection::new(
+            reason::UNKNOWN_CODE,
+            field::LANE_STOP_KIND,
+            i,
+            "stop_kind must be 0 (none), 1 (stop), 2 (yield) or 3 (signal)",
+        ));
+    }
+    if l.stop_kind != stop_kind::NONE {
+        let len = polyline_length(&l.points[..n]);
+        if !l.stop_s.is_finite() {
+            return Err(Rejection::new(
+                reason::NON_FINITE,
+                field::LANE_STOP_S,
+                i,
+                "stop_s must be a finite arc length, m",
+            ));
+        }
+        if l.stop_s < 0.0 || l.stop_s > len + STOP_S_SLACK_M {
+            return Err(Rejection::new(
+                reason::OUT_OF_RANGE,
+                field::LANE_STOP_S,
+                i,
+                "stop_s must lie on the lane: 0 <= stop_s <= the centreline's length",
+            ));
+        }
+    }
+    let want_signal = l.stop_kind == stop_kind::SIGNAL;
+    if l.signal >= signal::COUNT || want_signal != (l.signal != signal::NONE) {
+        return Err(Rejection::new(
+            reason::UNKNOWN_CODE,
+            field::LANE_SIGNAL,
+            i,
+            "signal must be 1..=4 (unknown, red, amber, green) on a stop line of kind signal, 0 (none) elsewhere",
+        ));
+    }
+    if want_signal {
+        finite_in(
+            l.signal_age_s,
+            0.0,
+            MAX_SIGNAL_AGE_S,
+            field::LANE_SIGNAL_AGE,
+            i,
+            "signal_age_s must be in [0, 10] s (observed at most 10 s before the stamp)",
+        )?;
+    }
     Ok(())
 }
+
+/// How far past the centreline's end a stop line may lie, m (rounding of
+/// an arc length computed by the sender).
+pub const STOP_S_SLACK_M: f32 = 0.5;
+
+/// Longest accepted age of a traffic light's state, s.
+pub const MAX_SIGNAL_AGE_S: f32 = 10.0;
+
+/// Length of a polyline, m.
+fn polyline_length(p: &[Point2]) -> f32 {
+    p.windows(2)
+        .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
+        .sum()
+}
+
+/// Whether the right-of-way and stop-line fields of lane `i` pass
+/// [`lane_ok`]'s checks.
+#[inline(always)]
+fn lane_rules_accepted(l: &Lane, i: usize, num_lanes: usize) -> bool {
+    let ny = l.num_yield_to as usize;
+    let refs = l.yield_to[..ny.min(MAX_YIELD_LINKS)]
+        .iter()
+        .fold(true, |ok, &j| {
+            ok & ((j as usize) < num_lanes) & (j as usize != i)
+        });
+    let want_signal = l.stop_kind == stop_kind::SIGNAL;
+    let basic = (ny <= MAX_YIELD_LINKS)
+        & refs
+        & (l.stop_kind < stop_kind::COUNT)
+        & (l.signal < signal::COUNT)
+        & (want_signal == (l.signal != signal::NONE))
+        & (!want_signal | ((l.signal_age_s >= 0.0) & (l.signal_age_s <= MAX_SIGNAL_AGE_S)));
+    if !basic {
+        return false;
+    }
+    if l.stop_kind == stop_kind::NONE {
+        return true;
+    }
+    let n = (l.num_points as usize).min(MAX_LANE_POINTS);
+    let len = polyline_length(&l.points[..n]);
+    l.stop_s >= 0.0 && l.stop_s <= len + STOP_S_SLACK_M
+}
+
+/// Checks the predicted modes against the actors they name: actor index,
+/// point count, spacing, probability, points, standard deviations, then
+/// per actor the number of modes and the sum of their probabilities.
+#[cold]
+fn modes_ok(modes: &[PredictedMode], num_actors: usize) -> Check {
+    let mut count = [0u8; MAX_ACTORS];
+    let mut sum = [0.0f32; MAX_ACTORS];
+    for (i, m) in modes.iter().enumerate() {
+        let a = m.actor as usize;
+        if a >= num_actors {
+            return Err(Rejection::new(
+                reason::BAD_REFERENCE,
+                field::MODE_ACTOR,
+                i,
+                "a predicted mode's actor must name one of the snapshot's actors",
+            ));
+        }
+        let n = m.num_points as usize;
+        if n > MAX_WAYPOINTS {
+            return Err(Rejection::new(
+                reason::OVER_CAPACITY,
+                field::MODE_NUM_POINTS,
+                i,
+                "a predicted mode holds at most 50 points",
+            ));
+        }
+        if n == 0 {
+            return Err(Rejection::new(
+                reason::TOO_FEW,
+                field::MODE_NUM_POINTS,
+                i,
+                "a predicted mode needs at least 1 point",
+            ));
+        }
+        finite_in(
+            m.dt,
+            0.0,
+            MAX_MODE_DT_S,
+            field::MODE_DT,
+            i,
+            "dt must be in (0, 1] s",
+        )?;
+        if m.dt <= 0.0 {
+            return Err(Rejection::new(
+                reason::OUT_OF_RANGE,
+                field::MODE_DT,
+                i,
+                "dt must be in (0, 1] s",
+            ));
+        }
+        finite_in(
+            m.probability,
+            0.0,
+            1.0,
+            field::MODE_PROBABILITY,
+            i,
+            "probability must be in [0, 1]",
+        )?;
+        for (j, p) in m.points[..n].iter().enumerate() {
+            point_ok(p, field::MODE_POINT, i * MAX_WAYPOINTS + j)?;
+        }
+        if m.has_std > 1 {
+            return Err(Rejection::new(
+                reason::UNKNOWN_CODE,
+                field::MODE_STD,
+                i * MAX_WAYPOINTS,
+                "has_std must be 0 or 1",
+            ));
+        }
+        if m.has_std == 1 {
+            for (j, &v) in m.std[..n].iter().enumerate() {
+                finite_in(
+                    v,
+                    0.0,
+                    MAX_MODE_STD_M,
+                    field::MODE_STD,
+                    i * MAX_WAYPOINTS + j,
+                    "std must be in [0, 100] m",
+                )?;
+            }
+        }
+        count[a] = count[a].saturating_add(1);
+        sum[a] += m.probability;
+        if count[a] as usize > MAX_MODES_PER_ACTOR {
+            return Err(Rejection::new(
+                reason::OVER_CAPACITY,
+                field::MODE_ACTOR,
+                a,
+                "an actor has at most 6 predicted modes",
+            ));
+        }
+        if sum[a] > 1.0 + MODE_PROBABILITY_SLACK {
+            return Err(Rejection::new(
+                reason::OUT_OF_RANGE,
+                field::MODE_PROBABILITY,
+                a,
+                "an actor's mode probabilities must sum to at most 1",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Longest accepted spacing of a predicted mode's points, s.
+pub const MAX_MODE_DT_S: f32 = 1.0;
+/// Largest accepted position standard deviation of a predicted mode, m.
+pub const MAX_MODE_STD_M: f32 = 100.0;
+/// How far above 1 an actor's mode probabilities may sum (rounding).
+pub const MODE_PROBABILITY_SLACK: f32 = 1e-3;
 
 /// Checks boundary `i`: kind, closed flag, point count, points.
 #[cold]
@@ -1036,7 +1300,7 @@ fn prev_plan_ok(pp: &PreviousPlan, stamp_ns: u64) -> Check {
 
 /// Validates a whole snapshot and reports the first problem, in field order:
 /// header, params, ego, actors, route, goal, lanes, obstacles, boundaries,
-/// previous plan.
+/// previous plan, predicted modes.
 /// Never panics, whatever the bytes.
 ///
 /// Accepting costs one pass of branch-free compares (`agent_accepted` and
@@ -1064,7 +1328,7 @@ pub fn validate(s: &SceneSnapshot) -> Check {
         goal_ok(&s.goal, s.route.num_lanes)?;
     }
     for (i, l) in s.lanes[..nl].iter().enumerate() {
-        if !lane_accepted(l, nl) {
+        if !lane_accepted(l, i, nl) {
             lane_ok(l, i, nl)?;
         }
     }
@@ -1082,7 +1346,7 @@ pub fn validate(s: &SceneSnapshot) -> Check {
     if !prev_plan_accepted(&s.prev_plan, stamp) {
         prev_plan_ok(&s.prev_plan, stamp)?;
     }
-    Ok(())
+    modes_ok(s.modes(), h.num_actors as usize)
 }
 
 /// How many actors ahead [`copy_validated`] asks for the source's lines.
@@ -1143,9 +1407,9 @@ pub fn copy_validated(src: &SceneSnapshot, dst: &mut SceneSnapshot) -> Check {
     ok &= route_accepted(&dst.route, nl);
     dst.goal = src.goal;
     ok &= goal_accepted(&dst.goal, dst.route.num_lanes);
-    for (d, l) in dst.lanes[..nl].iter_mut().zip(&src.lanes[..nl]) {
+    for (i, (d, l)) in dst.lanes[..nl].iter_mut().zip(&src.lanes[..nl]).enumerate() {
         *d = *l;
-        ok &= lane_accepted(d, nl);
+        ok &= lane_accepted(d, i, nl);
     }
     dst.obstacles = src.obstacles;
     let no = (h.num_obstacles as usize).min(MAX_OBSTACLES);
@@ -1161,8 +1425,11 @@ pub fn copy_validated(src: &SceneSnapshot, dst: &mut SceneSnapshot) -> Check {
     let nw = (dst.prev_plan.num_waypoints as usize).min(MAX_WAYPOINTS);
     dst.prev_plan.waypoints[..nw].copy_from_slice(&src.prev_plan.waypoints[..nw]);
     ok &= prev_plan_accepted(&dst.prev_plan, stamp);
+    let nm = (h.num_modes as usize).min(MAX_PREDICTED_MODES);
+    dst.modes[..nm].copy_from_slice(&src.modes[..nm]);
     if ok {
-        validate_params(&dst.params)
+        validate_params(&dst.params)?;
+        modes_ok(&dst.modes[..nm], na)
     } else {
         // Something was refused: the detailed verdict, in field order.
         validate(dst)
@@ -1192,7 +1459,8 @@ pub fn validate_detailed(s: &SceneSnapshot) -> Check {
     for (i, b) in s.boundaries[..h.num_boundaries as usize].iter().enumerate() {
         boundary_ok(b, i)?;
     }
-    prev_plan_ok(&s.prev_plan, h.stamp_ns)
+    prev_plan_ok(&s.prev_plan, h.stamp_ns)?;
+    modes_ok(s.modes(), h.num_actors as usize)
 }
 
 /// Requests stamped more than this after the daemon's clock are rejected

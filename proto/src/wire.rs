@@ -12,12 +12,12 @@ pub const SCENE_MAGIC: u32 = u32::from_le_bytes(*b"RPSS");
 /// Magic word of a [`PlanResponse`] ("RPPL" little endian).
 pub const PLAN_MAGIC: u32 = u32::from_le_bytes(*b"RPPL");
 /// Version of the wire layout; both sides must agree.
-pub const WIRE_VERSION: u32 = 2;
+pub const WIRE_VERSION: u32 = 3;
 
 /// iceoryx2 type name of [`SceneSnapshot`] (carries the version).
-pub const SCENE_TYPE_NAME: &str = "rp::SceneSnapshot::v2";
+pub const SCENE_TYPE_NAME: &str = "rp::SceneSnapshot::v3";
 /// iceoryx2 type name of [`PlanResponse`] (carries the version).
-pub const PLAN_TYPE_NAME: &str = "rp::PlanResponse::v2";
+pub const PLAN_TYPE_NAME: &str = "rp::PlanResponse::v3";
 
 /// Most actors (besides the ego) in one snapshot.
 pub const MAX_ACTORS: usize = 64;
@@ -25,16 +25,18 @@ pub const MAX_ACTORS: usize = 64;
 pub const MAX_HISTORY: usize = 10;
 /// Most future steps of a plan or prediction (horizon T cap).
 pub const MAX_WAYPOINTS: usize = 50;
-/// Most lanes per snapshot (a two-lane roundabout with four arms, each
-/// ring quarter its own lane, needs about 24).
-pub const MAX_LANES: usize = 32;
+/// Most lanes per snapshot (a signalised four-arm junction with two
+/// approach lanes per arm and a connector per movement needs about 40 in
+/// an 80 m window).
+pub const MAX_LANES: usize = 48;
 /// Most points per lane centreline polyline (a 20 m ring at 2 m spacing
 /// is 63 points; longer lanes are split into successors).
 pub const MAX_LANE_POINTS: usize = 64;
 /// Most successors (and most predecessors) of one lane.
 pub const MAX_LANE_LINKS: usize = 4;
-/// Most drivable-area boundaries (road edges, kerbs, lane ends, islands).
-pub const MAX_BOUNDARIES: usize = 32;
+/// Most drivable-area boundaries (road edges, kerbs, lane ends, islands;
+/// a single-lane roundabout cut to an 80 m disc has about 40 pieces).
+pub const MAX_BOUNDARIES: usize = 64;
 /// Most points per boundary polyline or polygon.
 pub const MAX_BOUNDARY_POINTS: usize = 64;
 /// Most lanes in the ego's route.
@@ -47,6 +49,13 @@ pub const MAX_OBSTACLES: usize = 16;
 pub const MAX_SAMPLES: usize = 128;
 /// Predicted trajectories reported per actor.
 pub const TOP_PREDICTIONS: usize = 3;
+/// Most lanes a lane yields to ([`Lane::yield_to`]).
+pub const MAX_YIELD_LINKS: usize = 4;
+/// Most predicted modes (the stack's own forecasts) per snapshot, over all
+/// actors ([`SceneSnapshot::modes`]).
+pub const MAX_PREDICTED_MODES: usize = 128;
+/// Most predicted modes of one actor.
+pub const MAX_MODES_PER_ACTOR: usize = 6;
 /// Slots of [`PlanResponse::stage_ns`].
 pub const NUM_TIMING_SLOTS: usize = 12;
 
@@ -222,6 +231,151 @@ pub mod boundary_kind {
     }
 }
 
+/// What a lane's stop line is ([`Lane::stop_kind`]): where a lane must
+/// stop or give way, at arc length [`Lane::stop_s`] along its centreline.
+pub mod stop_kind {
+    /// No line on this lane.
+    pub const NONE: u8 = 0;
+    /// A stop line (stop sign): stop, then proceed when the lanes it
+    /// yields to are clear.
+    pub const STOP: u8 = 1;
+    /// A give-way line: proceed without stopping only when the lanes it
+    /// yields to are clear.
+    pub const YIELD: u8 = 2;
+    /// A traffic light's stop line; its state is [`Lane::signal`].
+    pub const SIGNAL: u8 = 3;
+    /// Number of kinds.
+    pub const COUNT: u8 = 4;
+
+    /// Text name of a stop-line kind.
+    pub fn name(code: u8) -> Option<&'static str> {
+        match code {
+            NONE => Some("none"),
+            STOP => Some("stop"),
+            YIELD => Some("yield"),
+            SIGNAL => Some("signal"),
+            _ => None,
+        }
+    }
+
+    /// Kind code of a text name.
+    pub fn from_name(name: &str) -> Option<u8> {
+        (0..COUNT).find(|&c| self::name(c) == Some(name))
+    }
+}
+
+/// Traffic-light states ([`Lane::signal`]).
+pub mod signal {
+    /// No traffic light (the lane's stop line is not a signal's).
+    pub const NONE: u8 = 0;
+    /// A traffic light whose state is not known (occluded, flashing,
+    /// out of order): treated as a stop line.
+    pub const UNKNOWN: u8 = 1;
+    /// Red: do not pass the stop line.
+    pub const RED: u8 = 2;
+    /// Amber: stop unless the line cannot be reached at a comfortable
+    /// deceleration.
+    pub const AMBER: u8 = 3;
+    /// Green: proceed, still giving way where the lane yields.
+    pub const GREEN: u8 = 4;
+    /// Number of codes.
+    pub const COUNT: u8 = 5;
+
+    /// Text name of a signal state.
+    pub fn name(code: u8) -> Option<&'static str> {
+        match code {
+            NONE => Some("none"),
+            UNKNOWN => Some("unknown"),
+            RED => Some("red"),
+            AMBER => Some("amber"),
+            GREEN => Some("green"),
+            _ => None,
+        }
+    }
+
+    /// State code of a text name.
+    pub fn from_name(name: &str) -> Option<u8> {
+        (0..COUNT).find(|&c| self::name(c) == Some(name))
+    }
+}
+
+/// The validator's verdict on an answer ([`PlanResponse::validator`]).
+pub mod validator {
+    /// Not checked (no plan in the response: echo, rejected, expired).
+    pub const NOT_RUN: u8 = 0;
+    /// The planner's choice kept every safety rule and was sent.
+    pub const PASSED: u8 = 1;
+    /// The planner's choice broke a rule ([`PlanResponse::validator_rule`])
+    /// and was replaced by the best rule-planner proposal that keeps them.
+    pub const REPLACED: u8 = 2;
+    /// No proposal kept every rule: the proposal with the latest first
+    /// violation was sent ([`PlanResponse::violations`] says which rules it
+    /// breaks).
+    pub const NO_SAFE_PLAN: u8 = 3;
+
+    /// Text name of a verdict.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            NOT_RUN => "not_run",
+            PASSED => "passed",
+            REPLACED => "replaced",
+            NO_SAFE_PLAN => "no_safe_plan",
+            _ => "unknown",
+        }
+    }
+}
+
+/// The safety rules every answer is checked against; bit `1 << code` in
+/// [`PlanResponse::violations`], code in [`PlanResponse::validator_rule`].
+pub mod safety_rule {
+    /// No rule broken.
+    pub const NONE: u8 = 0;
+    /// The ego's box overlaps an actor's constant-velocity or
+    /// lane-following forecast, or a static obstacle.
+    pub const COLLISION: u8 = 1;
+    /// Closer to the vehicle ahead in its path than the distance it needs
+    /// to stop if that vehicle brakes hard.
+    pub const FOLLOWING_DISTANCE: u8 = 2;
+    /// Closer than the standstill gap to a vehicle ahead while slow.
+    pub const STANDSTILL_GAP: u8 = 3;
+    /// Enters a conflict zone that a vehicle with right of way reaches
+    /// within its gap.
+    pub const RIGHT_OF_WAY: u8 = 4;
+    /// Passes a red (or amber, where it could stop) signal's stop line, or
+    /// a stop line without stopping.
+    pub const STOP_LINE: u8 = 5;
+    /// Leaves the route.
+    pub const ROUTE: u8 = 6;
+    /// Above the lateral-acceleration limit.
+    pub const LATERAL_ACCEL: u8 = 7;
+    /// The box touches a drivable-area boundary.
+    pub const BOUNDARY: u8 = 8;
+    /// Above the speed limit (and not slowing down).
+    pub const SPEED_LIMIT: u8 = 9;
+    /// Stops inside a junction's conflict zone.
+    pub const STOPS_IN_JUNCTION: u8 = 10;
+    /// Number of codes.
+    pub const COUNT: u8 = 11;
+
+    /// Text name of a rule.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            NONE => "none",
+            COLLISION => "collision",
+            FOLLOWING_DISTANCE => "following_distance",
+            STANDSTILL_GAP => "standstill_gap",
+            RIGHT_OF_WAY => "right_of_way",
+            STOP_LINE => "stop_line",
+            ROUTE => "route",
+            LATERAL_ACCEL => "lateral_accel",
+            BOUNDARY => "boundary",
+            SPEED_LIMIT => "speed_limit",
+            STOPS_IN_JUNCTION => "stops_in_junction",
+            _ => "unknown",
+        }
+    }
+}
+
 /// Why a plan is degraded ([`PlanResponse::degrade_reason`]).
 pub mod degrade_reason {
     /// Not degraded (stage 2, LBP not cut by the deadline).
@@ -393,10 +547,11 @@ pub struct Point2 {
 }
 
 /// A lane: centreline in driving order (the order is the direction of
-/// travel), speed limit, width, and its links in the lane graph.
+/// travel), speed limit, width, its links in the lane graph, the lanes it
+/// yields to, and its stop line with the traffic light's state.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::Lane::v2")]
+#[type_name("rp::Lane::v3")]
 pub struct Lane {
     /// Valid entries of `points` (2..=MAX_LANE_POINTS).
     pub num_points: u16,
@@ -412,8 +567,53 @@ pub struct Lane {
     pub successors: [u8; MAX_LANE_LINKS],
     /// Indices of the lanes that lead into this one.
     pub predecessors: [u8; MAX_LANE_LINKS],
+    /// Indices of the lanes that have right of way over this one where
+    /// they cross or merge (Lanelet2's right-of-way element: this lane is
+    /// a yield lanelet of theirs; a roundabout's entries yield to the ring).
+    pub yield_to: [u8; MAX_YIELD_LINKS],
+    /// Valid entries of `yield_to` (0..=MAX_YIELD_LINKS).
+    pub num_yield_to: u8,
+    /// Stop-line kind code ([`stop_kind`]).
+    pub stop_kind: u8,
+    /// Traffic-light state code ([`signal`]); `NONE` unless `stop_kind` is
+    /// `SIGNAL`.
+    pub signal: u8,
+    /// Explicit padding (write 0).
+    pub _pad: u8,
+    /// Arc length of the stop line along the centreline from its first
+    /// point, m (ignored when `stop_kind` is `NONE`).
+    pub stop_s: f32,
+    /// How long before the snapshot's stamp the signal state was
+    /// observed, s (in [0, 10]; 0 when `signal` is `NONE`).
+    pub signal_age_s: f32,
     /// Centreline points in driving order.
     pub points: [Point2; MAX_LANE_POINTS],
+}
+
+/// One of the stack's own predicted trajectories (a mode) of an actor:
+/// positions on a time grid starting one step after the snapshot's stamp,
+/// with the mode's probability and optionally a per-point position
+/// standard deviation.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("rp::PredictedMode::v1")]
+pub struct PredictedMode {
+    /// Index of the actor (into [`SceneSnapshot::actors`]).
+    pub actor: u16,
+    /// Valid entries of `points` (1..=MAX_WAYPOINTS).
+    pub num_points: u16,
+    /// Probability of the mode, in [0, 1]; an actor's modes sum to ≤ 1.
+    pub probability: f32,
+    /// Time between points, s (point k at `stamp + (k + 1)·dt`), (0, 1].
+    pub dt: f32,
+    /// 1: `std` holds a standard deviation per point; 0: none given.
+    pub has_std: u8,
+    /// Explicit padding (write 0).
+    pub _pad: [u8; 3],
+    /// Box-centre positions.
+    pub points: [Point2; MAX_WAYPOINTS],
+    /// Position standard deviation per point, m (≥ 0; read when `has_std`).
+    pub std: [f32; MAX_WAYPOINTS],
 }
 
 /// A drivable-area boundary: a polyline (or, `closed`, a polygon) that no
@@ -555,7 +755,7 @@ pub struct PreviousPlan {
 /// Header of a request.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rp::SceneHeader::v2")]
+#[type_name("rp::SceneHeader::v3")]
 pub struct SceneHeader {
     /// Must be [`SCENE_MAGIC`].
     pub magic: u32,
@@ -580,13 +780,25 @@ pub struct SceneHeader {
     /// Valid entries of [`SceneSnapshot::boundaries`].
     pub num_boundaries: u8,
     /// Explicit padding.
-    pub _pad: [u8; 7],
+    pub _pad: u8,
+    /// Valid entries of [`SceneSnapshot::modes`].
+    pub num_modes: u16,
+    /// Explicit padding.
+    pub _pad2: [u8; 4],
+    /// The client's episode (or sequence) id: snapshots of one stream of
+    /// consecutive scenes share it, and track ids are only comparable
+    /// within one episode. 0: not given.
+    pub episode: u64,
+    /// The time the snapshot describes on the client's own clock (for a
+    /// simulator, simulation time), ns; 0: the same as `stamp_ns`. Carried
+    /// into recordings; deadlines and ages use `stamp_ns`.
+    pub scene_time_ns: u64,
 }
 
 /// A request: everything the planner needs for one cycle.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::SceneSnapshot::v2")]
+#[type_name("rp::SceneSnapshot::v3")]
 pub struct SceneSnapshot {
     /// Header.
     pub header: SceneHeader,
@@ -608,6 +820,8 @@ pub struct SceneSnapshot {
     pub route: Route,
     /// Optional previous plan.
     pub prev_plan: PreviousPlan,
+    /// The stack's predicted modes of its actors; `header.num_modes` valid.
+    pub modes: [PredictedMode; MAX_PREDICTED_MODES],
 }
 
 /// The chosen plan's cost terms.
@@ -634,14 +848,15 @@ pub struct CostBreakdown {
 /// One actor's most likely trajectories under the chosen plan.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::ActorPrediction::v1")]
+#[type_name("rp::ActorPrediction::v2")]
 pub struct ActorPrediction {
     /// Track id of the actor.
     pub id: u32,
     /// Valid trajectories (≤ TOP_PREDICTIONS).
     pub num_trajectories: u8,
-    /// Explicit padding.
-    pub _pad: u8,
+    /// Bit i set: trajectory i is one of the stack's predicted modes
+    /// ([`PredictedMode`]), not one of the planner's own samples.
+    pub from_stack: u8,
     /// Valid steps per trajectory (= plan waypoints).
     pub num_steps: u16,
     /// Sample index of each trajectory.
@@ -657,7 +872,7 @@ pub struct ActorPrediction {
 /// A response: the plan, how it was obtained, and predictions.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("rp::PlanResponse::v2")]
+#[type_name("rp::PlanResponse::v3")]
 pub struct PlanResponse {
     /// [`PLAN_MAGIC`].
     pub magic: u32,
@@ -703,8 +918,16 @@ pub struct PlanResponse {
     pub k_cond: u16,
     /// Why the plan is degraded ([`degrade_reason`]); 0 when it is not.
     pub degrade_reason: u8,
+    /// The validator's verdict ([`validator`]).
+    pub validator: u8,
+    /// With `REPLACED` or `NO_SAFE_PLAN`: the first rule ([`safety_rule`])
+    /// the planner's own choice broke.
+    pub validator_rule: u8,
     /// Explicit padding.
-    pub _pad: [u8; 7],
+    pub _pad: u8,
+    /// Rules the sent plan breaks, bit `1 << code` of [`safety_rule`]
+    /// (0 unless `validator` is `NO_SAFE_PLAN`).
+    pub violations: u32,
     /// With a skipped stage: the estimate of its time that did not fit, ns.
     pub skipped_estimate_ns: u64,
     /// Echo of the request's stamp, ns.
@@ -754,6 +977,7 @@ macro_rules! zeroed_impl {
 zeroed_impl!(
     AgentState,
     Lane,
+    PredictedMode,
     Boundary,
     Goal,
     PreviousPlan,
@@ -783,6 +1007,11 @@ impl SceneSnapshot {
     /// Lanes in use (count clamped to capacity).
     pub fn lanes(&self) -> &[Lane] {
         &self.lanes[..(self.header.num_lanes as usize).min(MAX_LANES)]
+    }
+
+    /// Predicted modes in use (count clamped to capacity).
+    pub fn modes(&self) -> &[PredictedMode] {
+        &self.modes[..(self.header.num_modes as usize).min(MAX_PREDICTED_MODES)]
     }
 
     /// Boundaries in use (count clamped to capacity).
@@ -828,7 +1057,10 @@ impl PlanResponse {
         self.num_samples = 0;
         self.k_cond = 0;
         self.degrade_reason = degrade_reason::NONE;
-        self._pad = [0; 7];
+        self.validator = validator::NOT_RUN;
+        self.validator_rule = safety_rule::NONE;
+        self._pad = 0;
+        self.violations = 0;
         self.skipped_estimate_ns = 0;
         self.recv_ns = 0;
         self.dequeue_ns = 0;
@@ -873,14 +1105,14 @@ pub fn boxed_zeroed<T: Zeroable>() -> Box<T> {
 }
 
 /// iceoryx2 type name of [`DaemonStatus`].
-pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v2";
+pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v3";
 
 /// One sample of the daemon's status topic (`names::status`). Counters are
 /// totals since start; latency fields describe the requests answered in the
 /// last window (receive → send, ns).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize)]
-#[type_name("rp::DaemonStatus::v2")]
+#[type_name("rp::DaemonStatus::v3")]
 pub struct DaemonStatus {
     /// Process id of the daemon.
     pub pid: u32,
@@ -941,6 +1173,10 @@ pub struct DaemonStatus {
     pub stage1_skips: u64,
     /// Requests whose stage 2 was skipped because its estimate did not fit.
     pub stage2_skips: u64,
+    /// Answers whose planned choice the validator replaced.
+    pub validator_replacements: u64,
+    /// Answers for which no proposal kept every safety rule.
+    pub validator_no_safe_plan: u64,
 }
 
 impl PlanResponse {

@@ -12,7 +12,7 @@ fn sizes_and_alignments() {
         (256, 8)
     );
     assert_eq!((size_of::<Point2>(), align_of::<Point2>()), (8, 4));
-    assert_eq!(size_of::<Lane>(), 532);
+    assert_eq!(size_of::<Lane>(), 548);
     assert_eq!(size_of::<Boundary>(), 516);
     assert_eq!(size_of::<Route>(), 20);
     assert_eq!(size_of::<Obstacle>(), 20);
@@ -20,10 +20,14 @@ fn sizes_and_alignments() {
     assert_eq!((size_of::<PlanParams>(), align_of::<PlanParams>()), (40, 8));
     assert_eq!(size_of::<Waypoint>(), 28);
     assert_eq!(size_of::<PreviousPlan>(), 1416);
-    assert_eq!(size_of::<SceneHeader>(), 56);
+    assert_eq!(size_of::<SceneHeader>(), 72);
+    assert_eq!(
+        (size_of::<PredictedMode>(), align_of::<PredictedMode>()),
+        (616, 4)
+    );
     assert_eq!(
         (size_of::<SceneSnapshot>(), align_of::<SceneSnapshot>()),
-        (52544, 8)
+        (157200, 8)
     );
     assert_eq!(size_of::<CostBreakdown>(), 24);
     assert_eq!(size_of::<ActorPrediction>(), 1228);
@@ -33,7 +37,7 @@ fn sizes_and_alignments() {
     );
     assert_eq!(
         (size_of::<DaemonStatus>(), align_of::<DaemonStatus>()),
-        (192, 8)
+        (208, 8)
     );
 }
 
@@ -49,31 +53,50 @@ fn field_offsets() {
     assert_eq!(offset_of!(SceneHeader, flags), 40);
     assert_eq!(offset_of!(SceneHeader, num_actors), 44);
     assert_eq!(offset_of!(SceneHeader, num_boundaries), 48);
-    assert_eq!(offset_of!(SceneSnapshot, params), 56);
-    assert_eq!(offset_of!(SceneSnapshot, ego), 96);
-    assert_eq!(offset_of!(SceneSnapshot, actors), 352);
-    assert_eq!(offset_of!(SceneSnapshot, goal), 16736);
-    assert_eq!(offset_of!(SceneSnapshot, lanes), 17252);
-    assert_eq!(offset_of!(SceneSnapshot, obstacles), 34276);
-    assert_eq!(offset_of!(SceneSnapshot, boundaries), 34596);
-    assert_eq!(offset_of!(SceneSnapshot, route), 51108);
-    assert_eq!(offset_of!(SceneSnapshot, prev_plan), 51128);
+    assert_eq!(offset_of!(SceneSnapshot, params), 72);
+    assert_eq!(offset_of!(SceneSnapshot, ego), 112);
+    assert_eq!(offset_of!(SceneSnapshot, actors), 368);
+    assert_eq!(offset_of!(SceneSnapshot, goal), 16752);
+    assert_eq!(offset_of!(SceneSnapshot, lanes), 17268);
+    assert_eq!(offset_of!(SceneSnapshot, obstacles), 43572);
+    assert_eq!(offset_of!(SceneSnapshot, boundaries), 43892);
+    assert_eq!(offset_of!(SceneSnapshot, route), 76916);
+    assert_eq!(offset_of!(SceneSnapshot, prev_plan), 76936);
+    assert_eq!(offset_of!(SceneSnapshot, modes), 78352);
+    assert_eq!(offset_of!(SceneHeader, num_modes), 50);
+    assert_eq!(offset_of!(SceneHeader, episode), 56);
+    assert_eq!(offset_of!(SceneHeader, scene_time_ns), 64);
     assert_eq!(offset_of!(Lane, width), 8);
     assert_eq!(offset_of!(Lane, successors), 12);
     assert_eq!(offset_of!(Lane, predecessors), 16);
-    assert_eq!(offset_of!(Lane, points), 20);
+    assert_eq!(offset_of!(Lane, yield_to), 20);
+    assert_eq!(offset_of!(Lane, num_yield_to), 24);
+    assert_eq!(offset_of!(Lane, stop_kind), 25);
+    assert_eq!(offset_of!(Lane, signal), 26);
+    assert_eq!(offset_of!(Lane, stop_s), 28);
+    assert_eq!(offset_of!(Lane, signal_age_s), 32);
+    assert_eq!(offset_of!(Lane, points), 36);
+    assert_eq!(offset_of!(PredictedMode, probability), 4);
+    assert_eq!(offset_of!(PredictedMode, dt), 8);
+    assert_eq!(offset_of!(PredictedMode, has_std), 12);
+    assert_eq!(offset_of!(PredictedMode, points), 16);
+    assert_eq!(offset_of!(PredictedMode, std), 416);
     assert_eq!(offset_of!(PreviousPlan, num_waypoints), 8);
     assert_eq!(offset_of!(PreviousPlan, waypoints), 16);
     assert_eq!(offset_of!(PlanResponse, status), 24);
     assert_eq!(offset_of!(PlanResponse, reject_reason), 28);
     assert_eq!(offset_of!(PlanResponse, lbp_iterations), 40);
     assert_eq!(offset_of!(PlanResponse, degrade_reason), 64);
+    assert_eq!(offset_of!(PlanResponse, validator), 65);
+    assert_eq!(offset_of!(PlanResponse, validator_rule), 66);
+    assert_eq!(offset_of!(PlanResponse, violations), 68);
     assert_eq!(offset_of!(PlanResponse, skipped_estimate_ns), 72);
     assert_eq!(offset_of!(PlanResponse, stamp_ns), 80);
     assert_eq!(offset_of!(PlanResponse, stage_ns), 112);
     assert_eq!(offset_of!(PlanResponse, cost), 208);
     assert_eq!(offset_of!(PlanResponse, waypoints), 232);
     assert_eq!(offset_of!(PlanResponse, predictions), 1632);
+    assert_eq!(offset_of!(ActorPrediction, from_stack), 5);
     assert_eq!(offset_of!(ActorPrediction, probability), 16);
     assert_eq!(offset_of!(ActorPrediction, trajectories), 28);
     assert_eq!(offset_of!(DaemonStatus, started_ns), 8);
@@ -82,6 +105,8 @@ fn field_offsets() {
     assert_eq!(offset_of!(DaemonStatus, max_ns), 144);
     assert_eq!(offset_of!(DaemonStatus, est_stage1_unit_ns), 152);
     assert_eq!(offset_of!(DaemonStatus, stage2_skips), 184);
+    assert_eq!(offset_of!(DaemonStatus, validator_replacements), 192);
+    assert_eq!(offset_of!(DaemonStatus, validator_no_safe_plan), 200);
 }
 
 #[test]

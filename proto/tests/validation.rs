@@ -18,6 +18,7 @@ fn pose(t: f64, x: f32, y: f32, v: f32) -> PoseSpec {
 
 fn agent(id: u32, x: f32, y: f32, v: f32) -> Agent {
     Agent {
+        predictions: Vec::new(),
         id,
         class: AgentClass::Vehicle,
         length: 4.5,
@@ -194,7 +195,7 @@ fn stamps_deadline_codes_magic_version() {
         (r.reason, r.field),
         (reason::BAD_VERSION, field::HEADER_VERSION)
     );
-    assert!(r.detail.contains("version must be 2"), "{}", r.detail);
+    assert!(r.detail.contains("version must be 3"), "{}", r.detail);
     let mut snap = snap_of(&scene());
     snap.actors[1].class = 7;
     assert_eq!(reject(&snap).field, field::ACTOR_CLASS);
@@ -294,7 +295,7 @@ fn approximate_overrides_out_of_range_are_rejected() {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(400))]
     #[test]
-    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512), offsets in proptest::collection::vec(0usize..20824, 0..512)) {
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512), offsets in proptest::collection::vec(0usize..std::mem::size_of::<SceneSnapshot>(), 0..512)) {
         let mut snap = snap_of(&scene());
         // SAFETY: SceneSnapshot is plain data; any byte pattern is a valid value.
         let raw = unsafe { std::slice::from_raw_parts_mut((&mut *snap as *mut SceneSnapshot).cast::<u8>(), std::mem::size_of::<SceneSnapshot>()) };
@@ -308,14 +309,44 @@ proptest! {
     }
 }
 
-/// A scene with the v2 map parts: linked lanes, a route goal, boundaries,
-/// a stamped previous plan.
+/// A scene with the map parts: linked lanes (the second yields to the
+/// first behind a red light), a route goal, boundaries, a stamped previous
+/// plan, and two predicted modes for the actor.
 fn map_scene() -> Scene {
     let mut s = scene();
     s.lanes
         .push(LaneSpec::new(14.0, vec![[200.0, 0.0], [300.0, 10.0]]));
     s.lanes[0].successors = vec![1];
     s.lanes[1].predecessors = vec![0];
+    s.lanes
+        .push(LaneSpec::new(10.0, vec![[150.0, -50.0], [150.0, 50.0]]));
+    s.lanes[1].yield_to = vec![2];
+    s.lanes[1].stop_line = Some(StopLineSpec {
+        kind: StopKind::Signal,
+        s: Some(2.0),
+        signal: Some(SignalState::Red),
+        signal_t: -0.25,
+    });
+    s.lanes[2].stop_line = Some(StopLineSpec {
+        kind: StopKind::Yield,
+        s: None,
+        signal: None,
+        signal_t: 0.0,
+    });
+    s.actors[0].predictions = vec![
+        ModeSpec {
+            probability: 0.7,
+            dt: 0.1,
+            points: (1..=30).map(|k| [k as f32, 0.0]).collect(),
+            std: (1..=30).map(|k| 0.05 * k as f32).collect(),
+        },
+        ModeSpec {
+            probability: 0.2,
+            dt: 0.5,
+            points: vec![[5.0, 1.0], [10.0, 3.0]],
+            std: vec![],
+        },
+    ];
     s.route = vec![0, 1];
     s.goal = GoalSpec::Route;
     s.boundaries = vec![
@@ -348,7 +379,11 @@ fn map_scene_passes_and_round_trips() {
     let back = Scene::from_snapshot(&snap).unwrap();
     assert_eq!(back.route, s.route);
     assert_eq!(back.boundaries, s.boundaries);
-    assert_eq!(back.lanes, s.lanes);
+    assert_eq!(back.lanes[..2], s.lanes[..2]);
+    // A default stop line comes back at the lane's end, measured.
+    let end = back.lanes[2].stop_line.as_ref().unwrap().s.unwrap();
+    assert!((end - 100.0).abs() < 1e-3, "{end}");
+    assert_eq!(back.actors[0].predictions, s.actors[0].predictions);
     assert_eq!(back.goal, GoalSpec::Route);
     assert!((back.prev_plan_t + 0.1).abs() < 1e-9);
 }
@@ -382,7 +417,7 @@ fn bad_map_parts_name_their_field() {
             0,
         ),
         (
-            Box::new(|s| s.route.lanes[1] = 2),
+            Box::new(|s| s.route.lanes[1] = 3),
             reason::BAD_REFERENCE,
             field::ROUTE_LANE,
             1,
@@ -418,10 +453,130 @@ fn bad_map_parts_name_their_field() {
             1,
         ),
         (
-            Box::new(|s| s.header.num_boundaries = 33),
+            Box::new(|s| s.header.num_boundaries = 65),
             reason::OVER_CAPACITY,
             field::HEADER_NUM_BOUNDARIES,
-            33,
+            65,
+        ),
+        (
+            Box::new(|s| s.lanes[1].yield_to[0] = 1),
+            reason::BAD_REFERENCE,
+            field::LANE_YIELD_TO,
+            MAX_YIELD_LINKS as u16,
+        ),
+        (
+            Box::new(|s| s.lanes[1].yield_to[0] = 9),
+            reason::BAD_REFERENCE,
+            field::LANE_YIELD_TO,
+            MAX_YIELD_LINKS as u16,
+        ),
+        (
+            Box::new(|s| s.lanes[1].num_yield_to = 5),
+            reason::OVER_CAPACITY,
+            field::LANE_YIELD_TO,
+            MAX_YIELD_LINKS as u16,
+        ),
+        (
+            Box::new(|s| s.lanes[1].stop_kind = 4),
+            reason::UNKNOWN_CODE,
+            field::LANE_STOP_KIND,
+            1,
+        ),
+        (
+            Box::new(|s| s.lanes[1].stop_s = 500.0),
+            reason::OUT_OF_RANGE,
+            field::LANE_STOP_S,
+            1,
+        ),
+        (
+            Box::new(|s| s.lanes[1].stop_s = f32::NAN),
+            reason::NON_FINITE,
+            field::LANE_STOP_S,
+            1,
+        ),
+        (
+            Box::new(|s| s.lanes[1].signal = signal::NONE),
+            reason::UNKNOWN_CODE,
+            field::LANE_SIGNAL,
+            1,
+        ),
+        (
+            Box::new(|s| s.lanes[2].signal = signal::GREEN),
+            reason::UNKNOWN_CODE,
+            field::LANE_SIGNAL,
+            2,
+        ),
+        (
+            Box::new(|s| s.lanes[1].signal_age_s = 11.0),
+            reason::OUT_OF_RANGE,
+            field::LANE_SIGNAL_AGE,
+            1,
+        ),
+        (
+            Box::new(|s| s.header.num_modes = 129),
+            reason::OVER_CAPACITY,
+            field::HEADER_NUM_MODES,
+            129,
+        ),
+        (
+            Box::new(|s| s.modes[1].actor = 5),
+            reason::BAD_REFERENCE,
+            field::MODE_ACTOR,
+            1,
+        ),
+        (
+            Box::new(|s| s.modes[0].num_points = 0),
+            reason::TOO_FEW,
+            field::MODE_NUM_POINTS,
+            0,
+        ),
+        (
+            Box::new(|s| s.modes[0].num_points = 51),
+            reason::OVER_CAPACITY,
+            field::MODE_NUM_POINTS,
+            0,
+        ),
+        (
+            Box::new(|s| s.modes[1].dt = 0.0),
+            reason::OUT_OF_RANGE,
+            field::MODE_DT,
+            1,
+        ),
+        (
+            Box::new(|s| s.modes[1].probability = f32::NAN),
+            reason::NON_FINITE,
+            field::MODE_PROBABILITY,
+            1,
+        ),
+        (
+            Box::new(|s| s.modes[1].probability = 1.5),
+            reason::OUT_OF_RANGE,
+            field::MODE_PROBABILITY,
+            1,
+        ),
+        (
+            Box::new(|s| s.modes[1].probability = 0.5),
+            reason::OUT_OF_RANGE,
+            field::MODE_PROBABILITY,
+            0,
+        ),
+        (
+            Box::new(|s| s.modes[0].points[3].y = f32::INFINITY),
+            reason::NON_FINITE,
+            field::MODE_POINT,
+            3,
+        ),
+        (
+            Box::new(|s| s.modes[0].std[2] = -1.0),
+            reason::OUT_OF_RANGE,
+            field::MODE_STD,
+            2,
+        ),
+        (
+            Box::new(|s| s.modes[1].has_std = 2),
+            reason::UNKNOWN_CODE,
+            field::MODE_STD,
+            MAX_WAYPOINTS as u16,
         ),
         (
             Box::new(|s| s.prev_plan.stamp_ns = s.header.stamp_ns + 1),
@@ -439,7 +594,7 @@ fn bad_map_parts_name_their_field() {
     for (i, (corrupt, r, f, idx)) in cases.iter().enumerate() {
         let mut snap = snap_of(&map_scene());
         corrupt(&mut snap);
-        let got = reject(&snap);
+        let got = validate(&snap).expect_err(&format!("case {i} must be rejected"));
         assert_eq!(
             (got.reason, got.field, got.index),
             (*r, *f, *idx),

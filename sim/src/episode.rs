@@ -311,6 +311,7 @@ fn agent(id: u32, v: &Vehicle) -> Agent {
         class: AgentClass::Vehicle,
         length: v.length as f32,
         width: v.width as f32,
+        predictions: Vec::new(),
         history: v
             .history
             .iter()
@@ -474,6 +475,8 @@ pub fn build_scene(
         seq: world.step,
         client_id: 0,
         flags: 0,
+        episode: 0,
+        scene_time_ns: 0,
         ego: agent(0, &world.ego),
         actors: near
             .iter()

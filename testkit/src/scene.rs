@@ -40,6 +40,7 @@ fn vehicle(id: u32, x: f32, y: f32, v: f32, length: f32) -> Agent {
         class: AgentClass::Vehicle,
         length,
         width: 2.0,
+        predictions: Vec::new(),
         history: (0..5)
             .map(|i| {
                 let back = (4 - i) as f32 * 0.1;

@@ -45,7 +45,9 @@ pub fn layout() -> Value {
             layout!(AgentState { id, class, history_len, _pad, length, width, history }),
             layout!(Point2 { x, y }),
             layout!(Lane { num_points, num_successors, num_predecessors, speed_limit, width,
-                successors, predecessors, points }),
+                successors, predecessors, yield_to, num_yield_to, stop_kind, signal, _pad, stop_s,
+                signal_age_s, points }),
+            layout!(PredictedMode { actor, num_points, probability, dt, has_std, _pad, points, std }),
             layout!(Boundary { kind, closed, num_points, points }),
             layout!(Route { num_lanes, _pad, lanes }),
             layout!(Obstacle { x, y, heading, length, width }),
@@ -55,16 +57,17 @@ pub fn layout() -> Value {
             layout!(Waypoint { t, x, y, heading, speed, accel, curvature }),
             layout!(PreviousPlan { stamp_ns, num_waypoints, _pad, waypoints }),
             layout!(SceneHeader { magic, version, seq, client_id, stamp_ns, deadline_ns, flags,
-                num_actors, num_lanes, num_obstacles, num_boundaries, _pad }),
+                num_actors, num_lanes, num_obstacles, num_boundaries, _pad, num_modes, _pad2, episode,
+                scene_time_ns }),
             layout!(SceneSnapshot { header, params, ego, actors, goal, lanes, obstacles, boundaries,
-                route, prev_plan }),
+                route, prev_plan, modes }),
             layout!(CostBreakdown { unary, goal, interaction, actor, actor_actor, total }),
-            layout!(ActorPrediction { id, num_trajectories, _pad, num_steps, sample_index, _pad2,
+            layout!(ActorPrediction { id, num_trajectories, from_stack, num_steps, sample_index, _pad2,
                 probability, trajectories }),
             layout!(PlanResponse { magic, version, seq, client_id, status, stage, stop_reason, mode,
                 reject_reason, reject_field, reject_index, chosen_index, num_waypoints,
                 num_predictions, lbp_iterations, lbp_residual, edges_kept, edges_total, ego_edges,
-                num_samples, k_cond, degrade_reason, _pad, skipped_estimate_ns, stamp_ns, recv_ns, dequeue_ns, send_ns, stage_ns, cost,
+                num_samples, k_cond, degrade_reason, validator, validator_rule, _pad, violations, skipped_estimate_ns, stamp_ns, recv_ns, dequeue_ns, send_ns, stage_ns, cost,
                 waypoints, predictions }),
         ],
         "constants": constants(),
@@ -77,6 +80,10 @@ pub fn layout() -> Value {
             "lbp_stops": code_table(|c| lbp_stop::name(c as u8)),
             "degrade_reasons": code_table(|c| Some(degrade_reason::name(c as u8))),
             "boundary_kinds": code_table(|c| boundary_kind::name(c as u8)),
+            "stop_kinds": code_table(|c| stop_kind::name(c as u8)),
+            "signals": code_table(|c| signal::name(c as u8)),
+            "validator": code_table(|c| Some(validator::name(c as u8))),
+            "safety_rules": code_table(|c| Some(safety_rule::name(c as u8))),
             "classes": code_table(|c| class::name(c as u8)),
             "timing": timing::NAMES,
         },
@@ -128,6 +135,23 @@ fn constants() -> Value {
         "MAX_PREV_PLAN_AGE_NS": validate::MAX_PREV_PLAN_AGE_NS,
         "DEFAULT_LANE_WIDTH_M": DEFAULT_LANE_WIDTH_M,
     });
+    // v3 capacities and ranges (outside the macro: its recursion limit).
+    for (name, value) in [
+        ("MAX_YIELD_LINKS", json!(MAX_YIELD_LINKS)),
+        ("MAX_PREDICTED_MODES", json!(MAX_PREDICTED_MODES)),
+        ("MAX_MODES_PER_ACTOR", json!(MAX_MODES_PER_ACTOR)),
+        ("MAX_SIGNAL_AGE_S", json!(validate::MAX_SIGNAL_AGE_S)),
+        ("STOP_S_SLACK_M", json!(validate::STOP_S_SLACK_M)),
+        ("MAX_MODE_DT_S", json!(validate::MAX_MODE_DT_S)),
+        ("MAX_MODE_STD_M", json!(validate::MAX_MODE_STD_M)),
+        (
+            "MODE_PROBABILITY_SLACK",
+            json!(validate::MODE_PROBABILITY_SLACK),
+        ),
+        ("DEFAULT_MODE_DT_S", json!(DEFAULT_MODE_DT_S)),
+    ] {
+        v[name] = value;
+    }
     // Mode codes (outside the macro: its recursion limit).
     for (name, code) in [
         ("MODE_REACTIVE", mode::REACTIVE),

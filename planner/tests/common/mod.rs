@@ -7,6 +7,7 @@ use rp_proto::*;
 pub fn agent(id: u32, x: f32, y: f32, heading: f32, v: f32) -> Agent {
     let (s, c) = heading.sin_cos();
     Agent {
+        predictions: Vec::new(),
         id,
         class: AgentClass::Vehicle,
         length: 4.5,

@@ -75,8 +75,9 @@ fn bases() -> &'static [Base] {
     })
 }
 
-/// A v2 map: linked lanes, a route goal, an open road edge and a closed
-/// island, and a stamped previous plan.
+/// A map: linked lanes, one yielding to the other behind a red light, a
+/// route goal, an open road edge and a closed island, a stamped previous
+/// plan, and two predicted modes for an actor.
 fn map_scene() -> crate::Scene {
     use crate::{BoundaryKind, BoundarySpec};
     let mut s = dense_scene(3, 8);
@@ -85,6 +86,27 @@ fn map_scene() -> crate::Scene {
     s.lanes[0].successors = vec![1];
     s.lanes[1].predecessors = vec![0];
     s.lanes[1].width = 3.2;
+    s.lanes[1].yield_to = vec![0];
+    s.lanes[1].stop_line = Some(crate::StopLineSpec {
+        kind: crate::StopKind::Signal,
+        s: Some(1.0),
+        signal: Some(crate::SignalState::Red),
+        signal_t: -0.5,
+    });
+    s.actors[0].predictions = vec![
+        crate::ModeSpec {
+            probability: 0.6,
+            dt: 0.1,
+            points: (1..=20).map(|k| [k as f32, 0.0]).collect(),
+            std: (1..=20).map(|k| 0.1 * k as f32).collect(),
+        },
+        crate::ModeSpec {
+            probability: 0.3,
+            dt: 0.2,
+            points: (1..=10).map(|k| [k as f32, 0.5 * k as f32]).collect(),
+            std: vec![],
+        },
+    ];
     s.route = vec![0, 1];
     s.goal = GoalSpec::Route;
     s.boundaries = vec![
@@ -188,6 +210,10 @@ fn counted_parts_equal(a: &SceneSnapshot, b: &SceneSnapshot) -> bool {
             .iter()
             .zip(&b.prev_plan.waypoints[..nw])
             .all(|(x, y)| bytes_of(x) == bytes_of(y))
+        && a.modes()
+            .iter()
+            .zip(b.modes())
+            .all(|(x, y)| bytes_of(x) == bytes_of(y))
 }
 
 thread_local! {
@@ -237,7 +263,7 @@ fn predicates_agree(s: &SceneSnapshot) -> Result<(), TestCaseError> {
     let nl = (s.header.num_lanes as usize).min(MAX_LANES);
     for (i, l) in s.lanes.iter().enumerate() {
         prop_assert_eq!(
-            lane_accepted(l, nl),
+            lane_accepted(l, i, nl),
             lane_ok(l, i, nl).is_ok(),
             "lane {}",
             i
@@ -317,9 +343,11 @@ fn bases_are_valid() {
 fn every_slot_with_every_boundary_value_agrees() {
     let floats = interesting_f32();
     let mut rejected = 0usize;
-    for base in [&bases()[2].snap, &bases()[6].snap, &bases()[5].snap] {
+    // Past the fourth predicted mode the bytes are unread by construction.
+    let swept = std::mem::offset_of!(SceneSnapshot, modes) + 4 * std::mem::size_of::<PredictedMode>();
+    for base in [2, 6, 5, 7].map(|i| &bases()[i].snap) {
         let mut s = base.clone();
-        for off in (0..SIZE).step_by(4) {
+        for off in (0..swept).step_by(4) {
             let saved: [u8; 4] = bytes_mut(&mut s)[off..off + 4].try_into().unwrap();
             for &v in &floats {
                 bytes_mut(&mut s)[off..off + 4].copy_from_slice(&v.to_ne_bytes());
@@ -328,7 +356,7 @@ fn every_slot_with_every_boundary_value_agrees() {
             }
             bytes_mut(&mut s)[off..off + 4].copy_from_slice(&saved);
         }
-        for off in 0..SIZE {
+        for off in 0..swept {
             for &v in &SMALL {
                 let saved = bytes_mut(&mut s)[off..(off + 2).min(SIZE)].to_vec();
                 bytes_mut(&mut s)[off] = v as u8;
