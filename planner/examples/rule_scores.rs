@@ -19,16 +19,16 @@ fn main() {
     let mut engine = Engine::new(EngineConfig::default()).expect("engine");
     let inputs = engine.scene_inputs(&scene).expect("valid scene");
     let mut rule = RulePlanner::new();
-    let chosen = rule.plan(inputs.inits, inputs.map, &inputs.params);
+    let chosen = rule.plan(inputs.inits, inputs.map, &inputs.params, inputs.safety);
     let v = rule.proposals_view();
     println!(
-        "{:>3} {:>5} {:>6} {:>5} | {:>4} {:>5} {:>5} {:>6} {:>5} | {:>7} {:>5} {:>4} {:>5} {:>4} | {:>6} {:>6} {:>6}",
+        "{:>3} {:>5} {:>6} {:>5} | {:>4} {:>5} {:>5} {:>6} {:>5} | {:>7} {:>5} {:>4} {:>5} {:>4} | {:>6} {:>6} {:>6} | safety",
         "#", "path", "off", "frac", "mult", "coll", "off", "wrong", "spd!", "prog m", "prog", "ttc", "speed", "comf", "score", "v_end", "y_end"
     );
     for (a, (k, s)) in rule.kinds().iter().zip(rule.scores()).enumerate() {
         let last = (v.t - 1) * v.k + a;
         println!(
-            "{:>3} {:>5} {:>6.1} {:>5.1} | {:>4.1} {:>5} {:>5} {:>6.1} {:>5} | {:>7.1} {:>5.2} {:>4.0} {:>5.2} {:>4.0} | {:>6.3} {:>6.2} {:>6.2}{}",
+            "{:>3} {:>5} {:>6.1} {:>5.1} | {:>4.1} {:>5} {:>5} {:>6.1} {:>5} | {:>7.1} {:>5.2} {:>4.0} {:>5.2} {:>4.0} | {:>6.3} {:>6.2} {:>6.2} | {}{}",
             a,
             k.path.map_or("fixed".to_string(), |p| p.to_string()),
             k.offset_m,
@@ -46,6 +46,9 @@ fn main() {
             s.score,
             v.v[last],
             v.y[last],
+            rp_planner::details::safety::rule_names(s.safety)
+                .collect::<Vec<_>>()
+                .join(","),
             if a == chosen { "  <- chosen" } else { "" }
         );
     }
@@ -85,7 +88,7 @@ fn main() {
         let n: u32 = n.parse().unwrap_or(100);
         let t0 = std::time::Instant::now();
         for _ in 0..n {
-            rule.plan(inputs.inits, inputs.map, &inputs.params);
+            rule.plan(inputs.inits, inputs.map, &inputs.params, inputs.safety);
         }
         println!(
             "{:.1} µs per plan",

@@ -21,6 +21,7 @@ use crate::lbp::{self, Edge, Graph, LbpProblem, LbpResult, MsgScratch};
 use crate::objective::{self, ObjectiveTerms};
 use crate::params::{EngineConfig, LbpSchedule, LbpStop, ModelParams, ParamsError};
 use crate::rule::RulePlanner;
+use crate::safety::{SafetyContext, Verdict};
 use crate::sampler::{self, AgentInit, Samples};
 use glam::Vec2;
 use rayon::prelude::*;
@@ -189,19 +190,26 @@ macro_rules! lbp_problem {
 /// The settled stop's test after an objective check ([`LbpStop::Settled`]):
 /// true when a previous check exists (`checked`) and chose the same plan,
 /// and every other candidate's cost gap to the chosen one moved since by
-/// less than `nats` or less than its gap / `ratio`; then stores this
-/// check's costs for the next one.
+/// less than `nats` or less than its gap / `ratio` (vetoed candidates,
+/// which cannot overtake a chosen one that is not, are left out); then
+/// stores this check's costs for the next one.
 fn settle_check(ws: &mut Workspace, chosen: usize, checked: bool, nats: f32, ratio: f32) -> bool {
     let total = &ws.terms.total;
+    let vetoed = |a: usize| ws.terms.vetoed.get(a).copied().unwrap_or(false);
     let prev = &mut ws.settle_prev;
     let mut settled = checked && chosen == ws.settle_chosen && prev.len() == total.len();
     if settled {
         let (c_now, c_prev) = (total[chosen], prev[chosen]);
-        settled = total.iter().zip(prev.iter()).all(|(&now, &before)| {
-            let gap = now - c_now;
-            let moved = (gap - (before - c_prev)).abs();
-            moved < nats.max(gap / ratio)
-        });
+        let free = !vetoed(chosen);
+        settled = total
+            .iter()
+            .zip(prev.iter())
+            .enumerate()
+            .all(|(a, (&now, &before))| {
+                let gap = now - c_now;
+                let moved = (gap - (before - c_prev)).abs();
+                (free && vetoed(a)) || moved < nats.max(gap / ratio)
+            });
     }
     prev.clear();
     prev.extend_from_slice(total);
@@ -216,6 +224,27 @@ struct Answer {
     chosen: usize,
     cost: CostBreakdown,
     lbp: LbpResult,
+    /// `chosen` is a rule-planner proposal (the validator's replacement,
+    /// or stage 0's own choice).
+    rule_proposal: bool,
+}
+
+/// What the validator decided about an answer.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct ValidatorOutcome {
+    /// `rp_proto::validator` code.
+    pub verdict: u8,
+    /// The first rule the planner's own choice broke.
+    pub rule: u8,
+    /// The rules the planner's own choice broke.
+    pub own_mask: u32,
+    /// The rules the sent plan breaks (0 unless no plan kept them all).
+    pub sent_mask: u32,
+    /// The planner's own choice (stage ≥ 1: an ego sample; stage 0: a
+    /// proposal).
+    pub own_choice: usize,
+    /// The rule-planner proposal sent instead, if any.
+    pub sent_proposal: Option<usize>,
 }
 
 /// The preallocated per-engine workspace (reused for every request).
@@ -256,9 +285,17 @@ struct Workspace {
     set_w: Vec<f32>,
     set_scratch: Vec<(f32, u16)>,
     terms: ObjectiveTerms,
-    /// Per ego candidate: whether its box touches a boundary (the road
-    /// veto's flags; empty when the veto is off).
+    /// Per ego candidate: whether its box touches a boundary.
     ego_off_road: Vec<bool>,
+    /// Per ego candidate: the safety rules it breaks.
+    ego_unsafe: Vec<u32>,
+    /// Per ego candidate: vetoed (off the road under the road veto, or
+    /// breaking a safety rule).
+    ego_vetoed: Vec<bool>,
+    /// The safety envelope of the request.
+    safety: SafetyContext,
+    /// The validator's decision on the last answer.
+    validator: ValidatorOutcome,
     msg_scratch: Vec<MsgScratch>,
     /// Per worker: scratch of the ego-conditioned marginals (K each).
     cond_lq: Vec<f32>,
@@ -332,6 +369,10 @@ impl Workspace {
             set_scratch: Vec::with_capacity(k),
             terms: ObjectiveTerms::with_capacity(k),
             ego_off_road: Vec::with_capacity(k),
+            ego_unsafe: Vec::with_capacity(k),
+            ego_vetoed: Vec::with_capacity(k),
+            safety: SafetyContext::new(),
+            validator: ValidatorOutcome::default(),
             msg_scratch: (0..threads.max(1)).map(|_| MsgScratch::new(k)).collect(),
             cond_lq: vec![0.0; threads.max(1) * k],
             tmp: vec![0.0; k],
@@ -498,6 +539,11 @@ impl Engine {
             terms: &ws.terms,
             map: &ws.map,
             ego_weights: &self.config.weights.ego,
+            ego_off_road: &ws.ego_off_road,
+            ego_unsafe: &ws.ego_unsafe,
+            safety: &ws.safety,
+            rule: &ws.rule,
+            validator: ws.validator,
         }
     }
 
@@ -586,7 +632,11 @@ impl Engine {
             out.ego_edges = self.ws.n_ego_edges as u32;
         }
         let o0 = now_ns();
+        let outcome = validate_answer(&mut self.ws, &mut ans);
         write_answer(&self.ws, &ans, out);
+        out.validator = outcome.verdict;
+        out.validator_rule = outcome.rule;
+        out.violations = outcome.sent_mask;
         out.degrade_reason = skipped.0;
         out.skipped_estimate_ns = skipped.1.clamp(0.0, u64::MAX as f64) as u64;
         if skipped.0 == degrade_reason::NONE && out.stop_reason == stop_reason::DEADLINE {
@@ -669,8 +719,19 @@ impl Engine {
                     Some(&mut ws.ego_off_road),
                 );
             });
-            if !(p.road_veto && weights.ego.offroad > 0.0) {
-                ws.ego_off_road.clear();
+            // The veto: off the road (with the road veto) or breaking a
+            // safety rule against the rule planner's forecasts.
+            let road_veto = p.road_veto && weights.ego.offroad > 0.0;
+            let ego = samples.node(0);
+            let fc = ws.rule.forecast_set();
+            ws.ego_unsafe.clear();
+            ws.ego_vetoed.clear();
+            for a in 0..k {
+                let v = ws.safety.check(map, &ego, a, &fc, ws.ego_off_road[a]);
+                ws.ego_unsafe.push(v.mask);
+                let rules = v.mask & !crate::safety::bit(safety_rule::BOUNDARY);
+                ws.ego_vetoed
+                    .push((p.safety.veto && rules != 0) || (road_veto && ws.ego_off_road[a]));
             }
             let fill = |(n, u): (usize, &mut [f32])| {
                 let n = n + 1;
@@ -748,7 +809,7 @@ impl Engine {
             crate::math::softmax_into(neg, b);
         }
         ws.terms
-            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_off_road);
+            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_vetoed);
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref());
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
@@ -768,6 +829,7 @@ impl Engine {
             chosen,
             cost: cost_of(&ws.terms, chosen),
             lbp: LbpResult::default(),
+            rule_proposal: false,
         }
     }
 
@@ -954,7 +1016,7 @@ impl Engine {
         let k = p.num_samples as usize;
         let t = p.horizon as usize;
         ws.terms
-            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_off_road);
+            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_vetoed);
         let kc = (p.k_cond as usize).clamp(1, k);
         if p.mode == mode::INTERPOLATED {
             ws.sets.clear();
@@ -1096,8 +1158,87 @@ impl Engine {
             chosen,
             cost: cost_of(&ws.terms, chosen),
             lbp: LbpResult::default(),
+            rule_proposal: false,
         }
     }
+}
+
+/// The validator: checks the answer against the safety envelope; a plan
+/// that breaks a rule is replaced by the best-scored rule-planner proposal
+/// that keeps them all, or, when none does, by the plan (the answer or a
+/// proposal) whose first violation comes latest (then: fewest rules
+/// broken).
+fn validate_answer(ws: &mut Workspace, ans: &mut Answer) -> ValidatorOutcome {
+    let fc = ws.rule.forecast_set();
+    let props = ws.rule.proposals_view();
+    let check_prop = |i: usize| {
+        let off = ws.rule.scores().get(i).is_some_and(|s| s.offroad);
+        ws.safety.check(&ws.map, &props, i, &fc, off)
+    };
+    let own: Verdict = if ans.rule_proposal {
+        check_prop(ans.chosen)
+    } else {
+        let ego = ws.samples.node(0);
+        let off = ws.ego_off_road.get(ans.chosen).copied().unwrap_or(false);
+        ws.safety.check(&ws.map, &ego, ans.chosen, &fc, off)
+    };
+    let mut out = ValidatorOutcome {
+        verdict: validator::PASSED,
+        rule: own.first_rule(),
+        own_mask: own.mask,
+        sent_mask: 0,
+        own_choice: ans.chosen,
+        sent_proposal: None,
+    };
+    if own.passed() {
+        ws.validator = out;
+        return out;
+    }
+    // The best passing proposal by the rule planner's score; else the
+    // latest first violation.
+    let scores = ws.rule.scores();
+    let mut best: Option<(f32, usize)> = None;
+    let mut least = (
+        own.first_step,
+        u32::MAX - own.mask.count_ones(),
+        None::<usize>,
+    );
+    for i in 0..props.k.min(scores.len()) {
+        let v = check_prop(i);
+        if v.passed() {
+            if best.is_none_or(|(sc, _)| scores[i].score > sc) {
+                best = Some((scores[i].score, i));
+            }
+        } else {
+            let key = (v.first_step, u32::MAX - v.mask.count_ones(), Some(i));
+            if (key.0, key.1) > (least.0, least.1) {
+                least = key;
+            }
+        }
+    }
+    let replace = |ans: &mut Answer, i: usize| {
+        ans.chosen = i;
+        ans.rule_proposal = true;
+    };
+    match (best, least.2) {
+        (Some((_, i)), _) => {
+            out.verdict = validator::REPLACED;
+            out.sent_proposal = Some(i);
+            replace(ans, i);
+        }
+        (None, Some(i)) => {
+            out.verdict = validator::NO_SAFE_PLAN;
+            out.sent_mask = check_prop(i).mask;
+            out.sent_proposal = Some(i);
+            replace(ans, i);
+        }
+        (None, None) => {
+            out.verdict = validator::NO_SAFE_PLAN;
+            out.sent_mask = own.mask;
+        }
+    }
+    ws.validator = out;
+    out
 }
 
 fn cost_of(terms: &ObjectiveTerms, a: usize) -> CostBreakdown {
@@ -1156,6 +1297,11 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
             half_width: 0.5 * l.width,
             succ: l.successors,
             n_succ: l.num_successors.min(MAX_LANE_LINKS as u8),
+            yield_to: l.yield_to,
+            n_yield: l.num_yield_to.min(MAX_YIELD_LINKS as u8),
+            stop_kind: l.stop_kind,
+            stop_s: l.stop_s,
+            signal: l.signal,
         });
     }
     for b in snap.boundaries() {
@@ -1209,6 +1355,7 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     if !route.is_empty() {
         map.build_route(route, Vec2::ZERO, path_len(ws.inits[0].speed) + 20.0);
     }
+
     // The previous plan at this plan's steps (stamp + k·dt), in this frame.
     let pp = &snap.prev_plan;
     let npp = (pp.num_waypoints as usize).min(MAX_WAYPOINTS);
@@ -1231,6 +1378,14 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
             map.prev_at.push(at);
         }
     }
+    let rollout_s = p.dt * RulePlanner::rollout_steps(&p) as f32;
+    ws.safety.build(
+        &ws.map,
+        &ws.inits,
+        &p.safety,
+        p.dt,
+        rollout_s.max(horizon_s),
+    );
 }
 
 /// The farthest the ego may legally get over the horizon, m: what its
@@ -1263,7 +1418,7 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
     let p = plan_params(&ws.params, &cfg.weights);
     let t = p.horizon as usize;
     let nodes = ws.nodes;
-    let chosen = ws.rule.plan(&ws.inits[..nodes], &ws.map, &p);
+    let chosen = ws.rule.plan(&ws.inits[..nodes], &ws.map, &p, &ws.safety);
     // The chosen rollout's first T steps as a one-sample node.
     let props = ws.rule.proposals_view();
     ws.stage0.reshape(1, 1, t);
@@ -1333,6 +1488,7 @@ fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
             total,
         },
         lbp: LbpResult::default(),
+        rule_proposal: true,
     }
 }
 
@@ -1610,7 +1766,7 @@ fn build_graph(ws: &mut Workspace, with_actors: bool) {
 fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
     let p = &ws.params;
     let t = p.horizon as usize;
-    let (ego, k) = if ans.stage == 0 {
+    let (ego, k) = if ans.rule_proposal {
         let v = ws.rule.proposals_view();
         (v, v.k)
     } else {
@@ -1731,6 +1887,8 @@ pub struct SceneInputs<'a> {
     pub map: &'a MapContext,
     /// The effective model parameters (defaults with the scene's overrides).
     pub params: ModelParams,
+    /// The safety envelope read from the scene.
+    pub safety: &'a SafetyContext,
 }
 
 impl Engine {
@@ -1746,6 +1904,7 @@ impl Engine {
             inits: &self.ws.inits,
             map: &self.ws.map,
             params: self.ws.params,
+            safety: &self.ws.safety,
         })
     }
 }

@@ -221,11 +221,118 @@ pub struct ExplainCandidate {
     /// The map terms inside `unary`.
     #[serde(default)]
     pub map: ExplainMapTerms,
-    /// Whether the road veto holds this candidate back (its box touches a
-    /// boundary; false when the veto is off): the chosen candidate is the
-    /// cheapest `total` among those not flagged, if any, else among all.
+    /// Whether its box touches a drivable-area boundary.
     #[serde(default)]
     pub off_road: bool,
+    /// The safety rules it breaks (`rp_proto::safety_rule` names).
+    #[serde(default)]
+    pub safety: Vec<String>,
+    /// Whether the objective holds it back (off the road under the road
+    /// veto, or breaking a safety rule under the safety veto): the chosen
+    /// candidate is the cheapest `total` among those not vetoed, if any,
+    /// else among all.
+    #[serde(default)]
+    pub vetoed: bool,
+}
+
+/// The validator's decision on the plan.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainValidator {
+    /// `passed`, `replaced` or `no_safe_plan`.
+    pub verdict: String,
+    /// The objective's own choice (an ego sample; `chosen` above).
+    pub own_choice: usize,
+    /// The rules that choice breaks.
+    pub own_rules: Vec<String>,
+    /// The rule-planner proposal sent instead, if any (an index of
+    /// `safety.proposals`).
+    pub sent_proposal: Option<usize>,
+    /// The rules the sent plan breaks (empty unless `no_safe_plan`).
+    pub sent_rules: Vec<String>,
+}
+
+/// What the safety checks read: their limits, the route's stop lines and
+/// conflict zones, the arrivals of actors with right of way, the actors'
+/// forecasts and the rule planner's proposals with the rules each breaks.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainSafety {
+    /// The limits.
+    pub params: crate::safety::SafetyParams,
+    /// The ego's arc length on the route, m (stop lines and zones are on
+    /// the same scale).
+    pub route_s0: f32,
+    /// Stop lines ahead: route arc length, kind, signal names.
+    pub stops: Vec<ExplainStop>,
+    /// Conflict zones ahead.
+    pub zones: Vec<ExplainZone>,
+    /// When actors with right of way occupy the zones the ego gives way in.
+    pub arrivals: Vec<ExplainArrival>,
+    /// The forecasts checked against: per forecast, the actor's track id
+    /// (None: a static obstacle) and its [x, y, heading, speed] per step
+    /// (world frame).
+    pub forecasts: Vec<ExplainForecast>,
+    /// The rule planner's proposals: [x, y, heading, speed] per step and
+    /// the rules each breaks.
+    pub proposals: Vec<ExplainProposal>,
+}
+
+/// A stop line on the route.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainStop {
+    /// Route arc length, m.
+    pub s: f32,
+    /// `stop`, `yield` or `signal`.
+    pub kind: String,
+    /// `red`, `amber`, `green`, `unknown` or `none`.
+    pub signal: String,
+}
+
+/// A conflict zone on the route.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainZone {
+    /// Route arc lengths it covers, m.
+    pub lo: f32,
+    /// End.
+    pub hi: f32,
+    /// The crossing lane's index.
+    pub lane: usize,
+    /// Whether the ego gives way to it.
+    pub yields: bool,
+    /// Whether a queued vehicle past it leaves the ego no room.
+    pub blocked: bool,
+}
+
+/// When an actor with right of way occupies a zone.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainArrival {
+    /// Zone index.
+    pub zone: usize,
+    /// The actor's track id.
+    pub id: u32,
+    /// Its front enters, s.
+    pub t_in: f32,
+    /// Its rear leaves, s.
+    pub t_out: f32,
+}
+
+/// One forecast trajectory.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainForecast {
+    /// Track id (None: a static obstacle).
+    pub id: Option<u32>,
+    /// Half length and half width, m.
+    pub half_extent: [f32; 2],
+    /// [x, y, heading, speed] per step.
+    pub states: Vec<[f32; 4]>,
+}
+
+/// One rule-planner proposal.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ExplainProposal {
+    /// [x, y, heading, speed] per step.
+    pub states: Vec<[f32; 4]>,
+    /// The rules it breaks.
+    pub safety: Vec<String>,
 }
 
 /// LBP summary.
@@ -258,10 +365,16 @@ pub struct Explanation {
     pub conditional: Vec<ExplainConditional>,
     /// Objective terms per ego sample.
     pub candidates: Vec<ExplainCandidate>,
-    /// Chosen ego sample.
+    /// Chosen ego sample (the objective's argmin under the veto).
     pub chosen: usize,
     /// LBP summary.
     pub lbp: ExplainLbp,
+    /// The validator's decision.
+    #[serde(default)]
+    pub validator: Option<ExplainValidator>,
+    /// What the safety checks read.
+    #[serde(default)]
+    pub safety: Option<ExplainSafety>,
 }
 
 /// Borrowed engine state after a run.
@@ -287,6 +400,92 @@ pub(crate) struct View<'a> {
     pub terms: &'a ObjectiveTerms,
     pub map: &'a crate::map::MapContext,
     pub ego_weights: &'a crate::params::UnaryWeights,
+    pub ego_off_road: &'a [bool],
+    pub ego_unsafe: &'a [u32],
+    pub safety: &'a crate::safety::SafetyContext,
+    pub rule: &'a crate::rule::RulePlanner,
+    pub validator: crate::engine::ValidatorOutcome,
+}
+
+fn names(mask: u32) -> Vec<String> {
+    crate::safety::rule_names(mask)
+        .map(str::to_string)
+        .collect()
+}
+
+fn states_of(ns: &crate::sampler::NodeSamples<'_>, i: usize, f: &Frame) -> Vec<[f32; 4]> {
+    (0..ns.t)
+        .map(|s| {
+            let j = s * ns.k + i;
+            let q = f.to_world(Vec2::new(ns.x[j], ns.y[j]));
+            [q.x, q.y, ns.heading[j] + f.heading, ns.v[j]]
+        })
+        .collect()
+}
+
+fn safety_of(v: &View<'_>) -> ExplainSafety {
+    let sc = v.safety;
+    let fc = v.rule.forecast_set();
+    let mut owner = vec![None; fc.view.k];
+    for n in 1..v.inits.len() {
+        let (f0, c) = v.rule.forecasts_of(n);
+        for o in owner.iter_mut().skip(f0).take(c) {
+            *o = Some(v.inits[n].id);
+        }
+    }
+    let props = v.rule.proposals_view();
+    let scores = v.rule.scores();
+    ExplainSafety {
+        params: *sc.params(),
+        route_s0: sc.route_s0(),
+        stops: sc
+            .stops()
+            .iter()
+            .map(|st| ExplainStop {
+                s: st.s,
+                kind: rp_proto::stop_kind::name(st.kind)
+                    .unwrap_or("none")
+                    .to_string(),
+                signal: rp_proto::signal::name(st.signal)
+                    .unwrap_or("none")
+                    .to_string(),
+            })
+            .collect(),
+        zones: sc
+            .zones()
+            .iter()
+            .map(|z| ExplainZone {
+                lo: z.lo,
+                hi: z.hi,
+                lane: z.lane,
+                yields: z.yields,
+                blocked: z.blocked,
+            })
+            .collect(),
+        arrivals: sc
+            .arrivals()
+            .iter()
+            .map(|a| ExplainArrival {
+                zone: a.zone,
+                id: v.inits[a.node].id,
+                t_in: a.t_in,
+                t_out: a.t_out,
+            })
+            .collect(),
+        forecasts: (0..fc.view.k.min(fc.dims.len()))
+            .map(|f| ExplainForecast {
+                id: if f < fc.actors { owner[f] } else { None },
+                half_extent: [fc.dims[f].0, fc.dims[f].1],
+                states: states_of(&fc.view, f, v.frame),
+            })
+            .collect(),
+        proposals: (0..props.k.min(scores.len()))
+            .map(|i| ExplainProposal {
+                states: states_of(&props, i, v.frame),
+                safety: names(scores[i].safety),
+            })
+            .collect(),
+    }
 }
 
 fn rows(v: &[f32], k: usize) -> Vec<Vec<f32>> {
@@ -394,7 +593,9 @@ pub(crate) fn build_from(
                     out_of_lane: ew.out_of_lane * f.out_of_lane,
                     consistency: ew.consistency * f.consistency,
                 },
-                off_road: tr.off_road[a],
+                off_road: v.ego_off_road.get(a).copied().unwrap_or(false),
+                safety: names(v.ego_unsafe.get(a).copied().unwrap_or(0)),
+                vetoed: tr.vetoed[a],
             }
         })
         .collect();
@@ -459,6 +660,14 @@ pub(crate) fn build_from(
             converged: lbp.2 == sr::CONVERGED || lbp.2 == sr::EXACT_TREE,
             stop_reason: sr::name(lbp.2).to_string(),
         },
+        validator: Some(ExplainValidator {
+            verdict: rp_proto::validator::name(v.validator.verdict).to_string(),
+            own_choice: v.validator.own_choice,
+            own_rules: names(v.validator.own_mask),
+            sent_proposal: v.validator.sent_proposal,
+            sent_rules: names(v.validator.sent_mask),
+        }),
+        safety: Some(safety_of(&v)),
     }
 }
 
@@ -472,10 +681,14 @@ pub(crate) fn build(engine: &Engine, plan: &rp_proto::Plan) -> Explanation {
         "settled" => rp_proto::stop_reason::SETTLED,
         _ => rp_proto::stop_reason::NOT_RUN,
     };
+    let view = engine.ws_view();
+    // The objective's own choice (the plan may be the validator's
+    // replacement).
+    let chosen = view.validator.own_choice;
     build_from(
-        engine.ws_view(),
+        view,
         plan.stage,
-        plan.chosen_index as usize,
+        chosen,
         (plan.lbp.iterations, plan.lbp.residual, code),
     )
 }

@@ -31,6 +31,7 @@ mod math;
 mod objective;
 mod params;
 mod rule;
+mod safety;
 mod sampler;
 
 pub use engine::{CostEstimates, Engine};
@@ -40,6 +41,7 @@ pub use params::{
     ParamsError, UnaryWeights, Weights,
 };
 pub use rule::RuleParams;
+pub use safety::SafetyParams;
 
 /// The engine's building blocks, for the trainer (`rp-train`), benches and
 /// tests that check them against their definitions. Not a stable
@@ -66,6 +68,10 @@ pub mod details {
     /// The rule-based planner (stage 0 and mode `rule`).
     pub mod rule {
         pub use crate::rule::*;
+    }
+    /// The ego's safety envelope and the validator's checks.
+    pub mod safety {
+        pub use crate::safety::*;
     }
     /// A scene set up as the engine plans it ([`crate::Engine::scene_inputs`]).
     pub mod engine {

@@ -34,6 +34,43 @@ pub struct LaneInfo {
     pub succ: [u8; MAX_LANE_LINKS],
     /// Valid entries of `succ`.
     pub n_succ: u8,
+    /// Lanes this lane gives way to where they cross or merge.
+    pub yield_to: [u8; rp_proto::MAX_YIELD_LINKS],
+    /// Valid entries of `yield_to`.
+    pub n_yield: u8,
+    /// Stop-line kind (`rp_proto::stop_kind`).
+    pub stop_kind: u8,
+    /// Arc length of the stop line from the lane's first point, m.
+    pub stop_s: f32,
+    /// Traffic-light state at the stop line (`rp_proto::signal`).
+    pub signal: u8,
+}
+
+impl LaneInfo {
+    /// Whether this lane gives way to lane `other`.
+    pub fn yields_to(&self, other: usize) -> bool {
+        self.yield_to[..(self.n_yield as usize).min(rp_proto::MAX_YIELD_LINKS)]
+            .iter()
+            .any(|&j| j as usize == other)
+    }
+
+    /// Whether lane `other` is one of its successors.
+    pub fn has_successor(&self, other: usize) -> bool {
+        self.succ[..(self.n_succ as usize).min(MAX_LANE_LINKS)]
+            .iter()
+            .any(|&j| j as usize == other)
+    }
+}
+
+/// One lane of the route on the joined route polyline.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RouteLane {
+    /// Lane index.
+    pub lane: usize,
+    /// Route arc length of the lane's first point, m.
+    pub s0: f32,
+    /// Route arc length of the lane's last point, m.
+    pub s1: f32,
 }
 
 /// One lane segment as the unary pass sees it.
@@ -201,6 +238,8 @@ pub struct MapContext {
     pub route_cum: Vec<f32>,
     /// Speed limit of the route segment starting at each point.
     pub route_limit: Vec<f32>,
+    /// The route's lanes with their arc lengths on `route_pts`.
+    pub route_lanes: Vec<RouteLane>,
     /// The ego's arc length on the route now.
     pub route_s0: f32,
     /// Highest speed limit on the route ahead within the horizon's reach.
@@ -245,6 +284,7 @@ impl MapContext {
             route_pts: Vec::with_capacity(MAX_ROUTE_LANES * MAX_LANE_POINTS),
             route_cum: Vec::with_capacity(MAX_ROUTE_LANES * MAX_LANE_POINTS),
             route_limit: Vec::with_capacity(MAX_ROUTE_LANES * MAX_LANE_POINTS),
+            route_lanes: Vec::with_capacity(MAX_ROUTE_LANES),
             route_s0: 0.0,
             route_limit_max: 0.0,
             prev_at: Vec::with_capacity(MAX_WAYPOINTS),
@@ -270,6 +310,7 @@ impl MapContext {
         self.route_pts.clear();
         self.route_cum.clear();
         self.route_limit.clear();
+        self.route_lanes.clear();
         self.route_s0 = 0.0;
         self.route_limit_max = 0.0;
         self.prev_at.clear();
@@ -536,6 +577,7 @@ impl MapContext {
             let Some(l) = self.lanes.get(li as usize).copied() else {
                 continue;
             };
+            let mut s0 = None;
             for i in l.start..l.end {
                 let q = self.lane_points[i];
                 if let Some(&prev) = self.route_pts.last() {
@@ -545,15 +587,22 @@ impl MapContext {
                     }
                     total += d;
                 }
+                s0.get_or_insert(total);
                 self.route_pts.push(q);
                 self.route_cum.push(total);
                 self.route_limit.push(l.limit);
             }
+            self.route_lanes.push(RouteLane {
+                lane: li as usize,
+                s0: s0.unwrap_or(total),
+                s1: total,
+            });
         }
         if self.route_pts.len() < 2 {
             self.route_pts.clear();
             self.route_cum.clear();
             self.route_limit.clear();
+            self.route_lanes.clear();
             return;
         }
         let (pts, cum) = (&self.route_pts, &self.route_cum);

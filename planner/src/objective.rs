@@ -15,9 +15,10 @@ pub struct ObjectiveTerms {
     pub actor: Vec<f32>,
     /// Sum.
     pub total: Vec<f32>,
-    /// Whether the candidate's box touches a drivable-area boundary at
-    /// some step (set only with the road veto; else all false).
-    pub off_road: Vec<bool>,
+    /// Whether the candidate is vetoed: its box touches a drivable-area
+    /// boundary (with the road veto) or it breaks a rule of the safety
+    /// envelope (`crate::safety`).
+    pub vetoed: Vec<bool>,
 }
 
 impl ObjectiveTerms {
@@ -29,14 +30,14 @@ impl ObjectiveTerms {
             interaction: Vec::with_capacity(k),
             actor: Vec::with_capacity(k),
             total: Vec::with_capacity(k),
-            off_road: Vec::with_capacity(k),
+            vetoed: Vec::with_capacity(k),
         }
     }
 
-    /// Starts a new evaluation with the ego's own terms. `off_road`: per
-    /// candidate, whether its box touches a boundary (the road veto of
-    /// [`ObjectiveTerms::finish`]); empty for no veto.
-    pub fn reset(&mut self, unary: &[f32], goal: &[f32], w_goal: f32, off_road: &[bool]) {
+    /// Starts a new evaluation with the ego's own terms. `vetoed`: per
+    /// candidate, whether it is vetoed (see [`ObjectiveTerms::finish`]);
+    /// empty for no veto.
+    pub fn reset(&mut self, unary: &[f32], goal: &[f32], w_goal: f32, vetoed: &[bool]) {
         self.unary.clear();
         self.unary.extend_from_slice(unary);
         self.goal.clear();
@@ -48,10 +49,10 @@ impl ObjectiveTerms {
         self.actor.resize(k, 0.0);
         self.total.clear();
         self.total.resize(k, 0.0);
-        self.off_road.clear();
-        self.off_road.resize(k, false);
-        if off_road.len() == k {
-            self.off_road.copy_from_slice(off_road);
+        self.vetoed.clear();
+        self.vetoed.resize(k, false);
+        if vetoed.len() == k {
+            self.vetoed.copy_from_slice(vetoed);
         }
     }
 
@@ -190,14 +191,14 @@ impl ObjectiveTerms {
     }
 
     /// Sums the terms and returns the argmin (ties to the lower index)
-    /// under the road veto: the argmin over the candidates not flagged
-    /// `off_road` when there is one, else over all.
+    /// under the veto: the argmin over the candidates not `vetoed` when
+    /// there is one, else over all.
     pub fn finish(&mut self) -> usize {
         let mut best = 0;
         for a in 0..self.unary.len() {
             self.total[a] = self.unary[a] + self.goal[a] + self.interaction[a] + self.actor[a];
-            // (off road, total) in lexicographic order.
-            let better = match (self.off_road[a], self.off_road[best]) {
+            // (vetoed, total) in lexicographic order.
+            let better = match (self.vetoed[a], self.vetoed[best]) {
                 (false, true) => true,
                 (true, false) => false,
                 _ => self.total[a] < self.total[best],

@@ -184,6 +184,9 @@ pub struct ModelParams {
     /// The rule-based planner (stage 0 and mode `rule`); defaults and
     /// reasons in [`crate::rule::RuleParams`].
     pub rule: crate::rule::RuleParams,
+    /// The ego's safety envelope (veto, rule planner, validator); limits
+    /// and reasons in [`crate::safety::SafetyParams`].
+    pub safety: crate::safety::SafetyParams,
 }
 
 impl Default for ModelParams {
@@ -228,6 +231,7 @@ impl Default for ModelParams {
             settle_nats: 0.05,
             settle_ratio: 4.0,
             rule: crate::rule::RuleParams::default(),
+            safety: crate::safety::SafetyParams::default(),
         }
     }
 }
@@ -391,7 +395,8 @@ impl ModelParams {
         if !(self.ego_accel[0] < 0.0 && self.ego_accel[1] > 0.0) {
             return err("ego_accel", "must be [negative, positive] m/s²");
         }
-        self.rule.check()
+        self.rule.check()?;
+        self.safety.check()
     }
 
     /// These parameters with a request's overrides applied: a field whose

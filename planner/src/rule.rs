@@ -36,6 +36,7 @@
 use crate::geometry::{obb_overlap, Obb};
 use crate::map::{box_touches_segment, LaneSeg, MapContext};
 use crate::params::{ModelParams, ParamsError};
+use crate::safety::{ForecastSet, SafetyContext};
 use crate::sampler::{self, AgentInit, NodeSamples, Samples};
 use glam::Vec2;
 use rp_proto::{class, MAX_ACTORS, MAX_OBSTACLES, MAX_WAYPOINTS};
@@ -302,6 +303,8 @@ pub struct ProposalScore {
     pub wrong_way_m: f32,
     /// Exceeds the limit + tolerance without slowing down.
     pub speeding: bool,
+    /// The safety rules it breaks (`crate::safety::Verdict::mask`).
+    pub safety: u32,
     /// Progress along the route (or path, goal, heading), m.
     pub progress_m: f32,
     /// Progress score in [0, 1].
@@ -349,6 +352,10 @@ pub struct RulePlanner {
     scores: Vec<ProposalScore>,
     fc: Samples,
     fc_meta: Vec<Forecast>,
+    /// Per forecast: half length and half width (for the safety checks).
+    fc_dims: Vec<(f32, f32)>,
+    /// Forecasts of actors (the rest are static obstacles).
+    fc_actors: usize,
     /// Per node: first forecast index and count (node 0: none).
     fc_of: Vec<(usize, usize)>,
     near: Vec<usize>,
@@ -631,6 +638,8 @@ impl RulePlanner {
             scores: Vec::with_capacity(MAX_PROPOSALS),
             fc: Samples::with_capacity(1, MAX_FORECASTS, MAX_WAYPOINTS),
             fc_meta: Vec::with_capacity(MAX_FORECASTS),
+            fc_dims: Vec::with_capacity(MAX_FORECASTS),
+            fc_actors: 0,
             fc_of: Vec::with_capacity(nodes),
             near: Vec::with_capacity(MAX_FORECASTS),
             fc_box: Vec::with_capacity(MAX_FORECASTS * MAX_CHUNKS),
@@ -675,7 +684,13 @@ impl RulePlanner {
     /// Plans: forecasts, proposals, rollouts, scores; returns the chosen
     /// proposal. `inits[0]` is the ego at the origin heading +x (the
     /// engine's planning frame), `map` the request's map in that frame.
-    pub fn plan(&mut self, inits: &[AgentInit], map: &MapContext, p: &ModelParams) -> usize {
+    pub fn plan(
+        &mut self,
+        inits: &[AgentInit],
+        map: &MapContext,
+        p: &ModelParams,
+        safety: &SafetyContext,
+    ) -> usize {
         let tr = Self::rollout_steps(p);
         self.tr = tr;
         let Some(ego) = inits.first() else {
@@ -686,11 +701,11 @@ impl RulePlanner {
         };
         self.forecast(inits, map, p, tr);
         self.proposals(ego, map, p, tr);
-        self.gather_map(ego, map, p, tr);
+        self.gather_map(ego, map, p, tr, safety);
         self.project_forecasts(ego, map, p, tr);
         self.compact_leaders(ego, p, tr);
         self.rollout(ego, map, p, tr);
-        self.score(ego, map, p, tr);
+        self.score(ego, map, p, tr, safety);
         self.chosen
     }
 
@@ -718,6 +733,15 @@ impl RulePlanner {
     /// The forecasts of the last plan (K = forecasts, T = rollout steps).
     pub fn forecasts_view(&self) -> NodeSamples<'_> {
         self.fc.node(0)
+    }
+
+    /// The forecasts with their boxes, for the safety checks.
+    pub fn forecast_set(&self) -> ForecastSet<'_> {
+        ForecastSet {
+            view: self.fc.node(0),
+            dims: &self.fc_dims,
+            actors: self.fc_actors,
+        }
     }
 
     /// Forecast indices of node `n` (an actor, 1..): first and count.
@@ -924,6 +948,10 @@ impl RulePlanner {
             }
         }
         self.fc_of.truncate(inits.len());
+        self.fc_dims.clear();
+        self.fc_dims
+            .extend(self.fc_meta.iter().map(|m| (m.hl, m.hw)));
+        self.fc_actors = nf;
     }
 
     fn lane_forecast_ok(init: &AgentInit) -> bool {
@@ -998,7 +1026,14 @@ impl RulePlanner {
 
     // ---- map near the ego ----
 
-    fn gather_map(&mut self, ego: &AgentInit, map: &MapContext, p: &ModelParams, tr: usize) {
+    fn gather_map(
+        &mut self,
+        ego: &AgentInit,
+        map: &MapContext,
+        p: &ModelParams,
+        tr: usize,
+        safety: &SafetyContext,
+    ) {
         let horizon = p.dt * tr as f32;
         let reach = ego.speed.max(0.0) * horizon
             + 0.5 * sampler::MAX_SAMPLE_ACCEL * horizon * horizon
@@ -1060,6 +1095,15 @@ impl RulePlanner {
                         }
                     }
                 }
+            }
+        }
+        // Where the safety envelope stops the ego on its route: a stop
+        // line, or a zone it must give way in (the route is path 0, its
+        // arc length 0 at the ego).
+        if self.refs.use_route {
+            let line = safety.stop_before() - map.route_s0;
+            if line.is_finite() {
+                self.stop_s[0] = self.stop_s[0].min(line.max(0.0) + 0.5 * ego.length);
             }
         }
     }
@@ -1230,7 +1274,16 @@ impl RulePlanner {
                 } else {
                     ego.speed.max(0.0)
                 };
-                let acc = idm(&rp, v, kind.speed_fraction * v_ref, leader);
+                // Curve speed: the lateral-acceleration limit at the
+                // braking distance ahead.
+                let kappa = path_curvature(pts, cum, look);
+                let v_curve = if kappa > 1e-4 {
+                    (p.safety.lat_accel_max * CURVE_SPEED_SHARE / kappa).sqrt()
+                } else {
+                    f32::INFINITY
+                };
+                let target = (kind.speed_fraction * v_ref).min(v_curve);
+                let acc = idm(&rp, v, target, leader);
                 let v1 = (v + acc * dt).max(0.0);
                 s += 0.5 * (v + v1) * dt;
                 let t1 = dt * (step + 1) as f32;
@@ -1258,7 +1311,14 @@ impl RulePlanner {
 
     // ---- 4. scores ----
 
-    fn score(&mut self, ego: &AgentInit, map: &MapContext, p: &ModelParams, tr: usize) {
+    fn score(
+        &mut self,
+        ego: &AgentInit,
+        map: &MapContext,
+        p: &ModelParams,
+        tr: usize,
+        safety: &SafetyContext,
+    ) {
         let rp = p.rule;
         let dt = p.dt;
         let k = self.kinds.len();
@@ -1519,7 +1579,22 @@ impl RulePlanner {
             } else {
                 0.0
             };
-            sc.multiplier = if sc.at_fault_collision || sc.offroad || sc.off_lanes || sc.speeding {
+            let fset = ForecastSet {
+                view: fcv,
+                dims: &self.fc_dims,
+                actors: self.fc_actors,
+            };
+            let verdict = safety.check(map, &props, a, &fset, sc.offroad);
+            sc.safety = verdict.mask;
+            if !verdict.passed() {
+                violate(&mut sc, verdict.first_step);
+            }
+            sc.multiplier = if sc.at_fault_collision
+                || sc.offroad
+                || sc.off_lanes
+                || sc.speeding
+                || !verdict.passed()
+            {
                 0.0
             } else {
                 dir_mult
@@ -1666,6 +1741,25 @@ fn lane_entry(map: &MapContext, pos: Vec2, u: Vec2, reach: f32) -> Option<usize>
 }
 
 /// Where segment a–b crosses segment c–d: the fraction along a–b.
+/// Share of the lateral-acceleration limit the rule planner's curve speed
+/// targets.
+const CURVE_SPEED_SHARE: f32 = 1.0;
+/// Half the length over which the curve speed's curvature is averaged, m
+/// (about a car length and a half: a polyline's corner is not a curve).
+const CURVE_HALF_WINDOW_M: f32 = 6.0;
+
+/// Curvature of a path around arc length `s`: the heading change between
+/// [`CURVE_HALF_WINDOW_M`] before and after, over the window (1/m,
+/// unsigned).
+fn path_curvature(pts: &[Vec2], cum: &[f32], s: f32) -> f32 {
+    if pts.len() < 2 {
+        return 0.0;
+    }
+    let (_, d0) = crate::map::point_at(pts, cum, s - CURVE_HALF_WINDOW_M);
+    let (_, d1) = crate::map::point_at(pts, cum, s + CURVE_HALF_WINDOW_M);
+    d0.perp_dot(d1).atan2(d0.dot(d1)).abs() / (2.0 * CURVE_HALF_WINDOW_M)
+}
+
 fn segment_intersection(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Option<f32> {
     let r = b - a;
     let s = d - c;

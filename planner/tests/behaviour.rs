@@ -234,6 +234,11 @@ fn reactive_merges_where_nonreactive_waits() {
         };
         config.params.yield_doubt = 0.0;
         config.params.yield_speedup_mps = 0.0;
+        // The objective's property, without the safety envelope (which
+        // forbids this merge: it leaves less than the following distance
+        // to the car ahead in the target lane; see
+        // `the_envelope_vetoes_the_tight_merge`).
+        config.params.safety.enabled = false;
         let mut e = Engine::new(config).unwrap();
         let mut s = example("lane_merge.json");
         s.params.lambda_c = Some(1.0);
@@ -394,4 +399,44 @@ fn cavity_doubt_applies_to_crossing_actors_only() {
         .unwrap();
     assert_eq!(ex.params.mode, "nonreactive");
     assert!(ex.conditional.iter().all(|c| c.cavity_share.is_none()));
+}
+
+/// The paper's merge of `reactive_merges_where_nonreactive_waits` squeezes
+/// into a 9 m gap at 10 m/s: every candidate that ends in the target lane
+/// there breaks a safety rule but one, and the envelope's plan keeps its
+/// lane unless that one is the cheapest.
+#[test]
+fn the_envelope_vetoes_the_tight_merge() {
+    let mut config = EngineConfig::default();
+    config.params.yield_doubt = 0.0;
+    config.params.yield_speedup_mps = 0.0;
+    let mut e = Engine::new(config).unwrap();
+    let mut s = example("lane_merge.json");
+    s.params.lambda_c = Some(1.0);
+    s.params.mode = Some("reactive".into());
+    let (p, ex) = e.explain(&s).unwrap();
+    let merging: Vec<usize> = (0..ex.candidates.len())
+        .filter(|&a| ex.nodes[0].samples[a].last().unwrap()[1] > 2.5)
+        .collect();
+    assert!(!merging.is_empty());
+    let safe: Vec<usize> = merging
+        .iter()
+        .copied()
+        .filter(|&a| ex.candidates[a].safety.is_empty())
+        .collect();
+    assert!(
+        safe.len() * 4 < merging.len(),
+        "{} of {} merges keep the rules",
+        safe.len(),
+        merging.len()
+    );
+    let c = &ex.candidates[ex.chosen];
+    assert!(c.safety.is_empty() && !c.vetoed, "{c:?}");
+    assert_eq!(p.validator, "passed");
+    // The chosen plan is the cheapest candidate that is not vetoed.
+    let best = (0..ex.candidates.len())
+        .filter(|&a| !ex.candidates[a].vetoed)
+        .min_by(|&x, &y| ex.candidates[x].total.total_cmp(&ex.candidates[y].total))
+        .unwrap();
+    assert_eq!(ex.chosen, best);
 }

@@ -156,10 +156,12 @@ fn the_road_veto_keeps_the_plan_on_the_road() {
     let (_, free) = run(false);
     let (plan, ex) = run(true);
     assert!(ex.params.road_veto && !free.params.road_veto);
-    assert!(
-        free.candidates.iter().all(|c| !c.off_road),
-        "no flags without the veto"
-    );
+    // The boundary flags are geometry: the same with and without the veto.
+    assert!(free
+        .candidates
+        .iter()
+        .zip(&ex.candidates)
+        .all(|(f, c)| f.off_road == c.off_road));
     let ego = &ex.nodes[0];
     let touches: Vec<Option<bool>> = ego
         .samples
@@ -189,11 +191,12 @@ fn the_road_veto_keeps_the_plan_on_the_road() {
         Some(true),
         "the goal draws the free plan off the road"
     );
-    // With it the plan is the cheapest on the road.
+    // With it the plan is the cheapest on the road (among the candidates
+    // that keep the safety rules too).
     let chosen = plan.chosen_index as usize;
     assert!(!ex.candidates[chosen].off_road);
     let best_clean = (0..ex.candidates.len())
-        .filter(|&a| !ex.candidates[a].off_road)
+        .filter(|&a| !ex.candidates[a].vetoed)
         .min_by(|&x, &y| ex.candidates[x].total.total_cmp(&ex.candidates[y].total))
         .unwrap();
     assert_eq!(chosen, best_clean);

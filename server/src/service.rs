@@ -781,6 +781,7 @@ impl Daemon {
         let engine = &mut self.engine;
         let validated_ns = slot.validated_ns;
         let mut result = (status::OK, 0u8, stop_reason::NOT_RUN, mode::REACTIVE);
+        let mut verdict = rp_proto::validator::NOT_RUN;
         let sent = respond_with(&self.node, &mut self.notifiers, &active, |out| {
             engine.plan_validated(&slot.snap, out);
             if clamped && out.status == status::EXPIRED {
@@ -793,6 +794,7 @@ impl Daemon {
             out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);
             out.stage_ns[timing::QUEUE] = dequeue_ns.saturating_sub(validated_ns);
             result = (out.status, out.stage, out.stop_reason, out.mode);
+            verdict = out.validator;
         });
         self.queue.release(i);
         let st = &mut self.stats.status;
@@ -802,6 +804,11 @@ impl Daemon {
                 // Mode `rule` answers with stage 0 by request.
                 if (result.1 < 2 && result.3 != mode::RULE) || result.2 == stop_reason::DEADLINE {
                     st.degraded += 1;
+                }
+                match verdict {
+                    rp_proto::validator::REPLACED => st.validator_replacements += 1,
+                    rp_proto::validator::NO_SAFE_PLAN => st.validator_no_safe_plan += 1,
+                    _ => {}
                 }
             }
             status::REJECTED => st.rejected += 1,

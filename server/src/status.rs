@@ -149,6 +149,7 @@ pub fn render(s: &DaemonStatus) -> String {
         "plannerd pid {} up {:.1} s{}{}{}\n\
          received {}  served {}  echoed {}  rejected {}  expired {}  unavailable {}\n\
          degraded {}  dropped {}  send failures {}  queue {} (peak {})\n\
+         validator: replaced {}  no safe plan {}\n\
          last window {:.2} s: {} answered, latency p50 {:.1} us  p90 {:.1} us  p99 {:.1} us  max {:.1} us\n\
          stage estimates: stage 1 {:.2} ns/unit  pairs {:.3} ns/unit  finish {:.1} us  \
          skipped: stage 1 {}  stage 2 {}",
@@ -168,6 +169,8 @@ pub fn render(s: &DaemonStatus) -> String {
         s.send_failures,
         s.queue_len,
         s.queue_peak,
+        s.validator_replacements,
+        s.validator_no_safe_plan,
         s.window_ns as f64 / 1e9,
         s.window_count,
         us(s.p50_ns),

@@ -344,7 +344,8 @@ fn every_slot_with_every_boundary_value_agrees() {
     let floats = interesting_f32();
     let mut rejected = 0usize;
     // Past the fourth predicted mode the bytes are unread by construction.
-    let swept = std::mem::offset_of!(SceneSnapshot, modes) + 4 * std::mem::size_of::<PredictedMode>();
+    let swept =
+        std::mem::offset_of!(SceneSnapshot, modes) + 4 * std::mem::size_of::<PredictedMode>();
     for base in [2, 6, 5, 7].map(|i| &bases()[i].snap) {
         let mut s = base.clone();
         for off in (0..swept).step_by(4) {

@@ -1,0 +1,911 @@
+//! The ego's safety envelope: rules that no goal, cost or predicted
+//! courtesy can buy out (docs/safety.md).
+//!
+//! [`SafetyContext::build`] reads the request's map in the planning frame
+//! once: the stop lines on the ego's route (stop, give-way, traffic light
+//! and its state), the conflict zones where the route crosses or merges
+//! with another lane and whether the ego gives way there, and when each
+//! actor with right of way reaches each such zone (constant speed along
+//! its lane). [`SafetyContext::check`] then tests one ego trajectory
+//! against every rule and the actors' forecasts and returns the broken
+//! rules as a bitmask of `1 << rp_proto::safety_rule` codes with the first
+//! step that breaks one. The objectives never choose a candidate that
+//! breaks a rule while one that keeps them exists, the rule planner scores
+//! such proposals zero, and the validator checks every answer with it.
+
+use crate::geometry::{obb_overlap, Obb};
+use crate::map::MapContext;
+use crate::params::ParamsError;
+use crate::sampler::{AgentInit, NodeSamples};
+use glam::Vec2;
+use rp_proto::{safety_rule, signal, stop_kind, MAX_ROUTE_LANES, MAX_WAYPOINTS};
+use serde::{Deserialize, Serialize};
+
+/// Margin added to a crossing zone on either side along the route, m.
+const ZONE_MARGIN_M: f32 = 1.0;
+/// Below this speed at the horizon's end, a box inside a conflict zone is
+/// stopping there, m/s.
+const CRAWL_MPS: f32 = 0.5;
+
+/// Half window of the yaw rate in the lateral-acceleration check, steps.
+const LAT_WINDOW: usize = 3;
+
+/// Below this speed a vehicle ahead is queued (it makes no room), m/s.
+const BLOCKING_MPS: f32 = 2.0;
+
+/// Most conflict zones kept per request (the nearest along the route).
+pub const MAX_ZONES: usize = 64;
+/// Most (zone, actor) arrivals kept per request.
+pub const MAX_ARRIVALS: usize = 256;
+
+/// The safety envelope's limits (every field with its unit and default).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SafetyParams {
+    /// Enforce the envelope (veto, rule-planner scoring, validator);
+    /// default true. False turns every check off (for measurements).
+    pub enabled: bool,
+    /// Veto the model's candidates that break a rule in the objectives;
+    /// default true. False leaves them to the validator alone (which then
+    /// replaces such a choice by a rule-planner proposal).
+    pub veto: bool,
+    /// Lateral-acceleration limit v²·|κ|, m/s²; default 3.0 (a comfortable
+    /// curve speed that keeps the box inside its lane: on an R = 20 m
+    /// ring, 7.7 m/s).
+    pub lat_accel_max: f32,
+    /// Reaction time of the following-distance rule, s; default 0.5.
+    pub reaction_s: f32,
+    /// Braking the ego is assumed to apply in the following-distance
+    /// rule, m/s²; default 6.0 (its hard braking).
+    pub ego_brake: f32,
+    /// Hardest braking assumed of the vehicle ahead, m/s²; default 6.0
+    /// (as hard as the ego brakes: the distance is then the reaction
+    /// distance plus the standstill gap and what the ego's surplus speed
+    /// needs; docs/safety.md says why not RSS's 4 against 8).
+    pub lead_brake: f32,
+    /// Gap kept to the vehicle ahead at standstill, m; default 2.0.
+    pub standstill_gap_m: f32,
+    /// How long before a vehicle with right of way arrives the ego must
+    /// have cleared a conflict zone, s; default 2.0.
+    pub priority_gap_s: f32,
+    /// How long after a vehicle with right of way has left a conflict zone
+    /// the ego may enter it, s (the post-encroachment time); default 1.0.
+    pub behind_gap_s: f32,
+    /// Deceleration at which the ego stops for amber, m/s²; default 3.0
+    /// (harder than that it drives on).
+    pub amber_decel: f32,
+    /// Hardest deceleration the ego can apply, m/s²; default 6.0 (a red
+    /// line it cannot stop for at this is not a violation).
+    pub max_decel: f32,
+    /// Highest speed at which the ego may cross a stop sign's line, m/s;
+    /// default 1.5 (a stop, then crawling on).
+    pub stop_line_speed: f32,
+    /// Distance from the route's centreline beyond which the ego has left
+    /// its route, m; default 4.5 (a neighbouring lane's centre is ~3.5 m).
+    pub route_leave_m: f32,
+    /// How far ahead the collision check against forecasts looks, s;
+    /// default 2.0.
+    pub collision_s: f32,
+}
+
+impl Default for SafetyParams {
+    fn default() -> Self {
+        SafetyParams {
+            enabled: true,
+            veto: true,
+            lat_accel_max: 3.0,
+            reaction_s: 0.5,
+            ego_brake: 6.0,
+            lead_brake: 6.0,
+            standstill_gap_m: 2.0,
+            priority_gap_s: 2.0,
+            behind_gap_s: 1.0,
+            amber_decel: 3.0,
+            max_decel: 6.0,
+            stop_line_speed: 1.5,
+            route_leave_m: 4.5,
+            collision_s: 2.0,
+        }
+    }
+}
+
+impl SafetyParams {
+    /// Every limit finite and positive (reaction time may be 0).
+    pub fn check(&self) -> Result<(), ParamsError> {
+        let positive = [
+            ("safety.lat_accel_max", self.lat_accel_max),
+            ("safety.ego_brake", self.ego_brake),
+            ("safety.lead_brake", self.lead_brake),
+            ("safety.standstill_gap_m", self.standstill_gap_m),
+            ("safety.amber_decel", self.amber_decel),
+            ("safety.max_decel", self.max_decel),
+            ("safety.stop_line_speed", self.stop_line_speed),
+            ("safety.route_leave_m", self.route_leave_m),
+            ("safety.collision_s", self.collision_s),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ParamsError {
+                    field,
+                    problem: format!("must be finite and > 0, got {v}"),
+                });
+            }
+        }
+        for (field, v) in [
+            ("safety.reaction_s", self.reaction_s),
+            ("safety.priority_gap_s", self.priority_gap_s),
+            ("safety.behind_gap_s", self.behind_gap_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ParamsError {
+                    field,
+                    problem: format!("must be finite and >= 0, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The bit of rule `code` in a violation mask.
+pub const fn bit(code: u8) -> u32 {
+    1 << code
+}
+
+/// What a trajectory breaks: a mask of `1 << safety_rule` bits and the
+/// first step that breaks one (the trajectory's length when none).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Verdict {
+    /// Broken rules.
+    pub mask: u32,
+    /// First breaking step.
+    pub first_step: usize,
+}
+
+impl Verdict {
+    fn clean(steps: usize) -> Verdict {
+        Verdict {
+            mask: 0,
+            first_step: steps,
+        }
+    }
+
+    /// Whether it keeps every rule.
+    pub fn passed(&self) -> bool {
+        self.mask == 0
+    }
+
+    /// The lowest rule code broken (`safety_rule::NONE` when none).
+    pub fn first_rule(&self) -> u8 {
+        if self.mask == 0 {
+            safety_rule::NONE
+        } else {
+            self.mask.trailing_zeros() as u8
+        }
+    }
+
+    fn add(&mut self, code: u8, step: usize) {
+        self.mask |= bit(code);
+        self.first_step = self.first_step.min(step);
+    }
+}
+
+/// The actors' forecasts a trajectory is checked against: the rule
+/// planner's constant-velocity and lane-following forecasts.
+#[derive(Clone, Copy)]
+pub struct ForecastSet<'a> {
+    /// Forecast trajectories (K = forecasts).
+    pub view: NodeSamples<'a>,
+    /// Per forecast: half length, half width, m.
+    pub dims: &'a [(f32, f32)],
+    /// Forecasts `0..actors` are of actors, the rest static obstacles.
+    pub actors: usize,
+}
+
+/// A stop line on the route.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RouteStop {
+    /// Route arc length of the line, m.
+    pub s: f32,
+    /// `rp_proto::stop_kind`.
+    pub kind: u8,
+    /// `rp_proto::signal`.
+    pub signal: u8,
+}
+
+/// Where another lane crosses or joins the route.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Zone {
+    /// Route arc lengths the crossing lane covers, m.
+    pub lo: f32,
+    /// End (exclusive).
+    pub hi: f32,
+    /// The crossing lane.
+    pub lane: usize,
+    /// Arc length of the conflict on the crossing lane, m.
+    pub lane_s: f32,
+    /// Whether the ego gives way to that lane here.
+    pub yields: bool,
+    /// A slow or stopped vehicle ahead on the route leaves no room for the
+    /// ego past the zone: entering it would block the junction.
+    pub blocked: bool,
+}
+
+/// When an actor with right of way occupies a zone (constant speed).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Arrival {
+    /// Zone index.
+    pub zone: usize,
+    /// Actor node.
+    pub node: usize,
+    /// Time its front enters, s.
+    pub t_in: f32,
+    /// Time its rear leaves, s.
+    pub t_out: f32,
+}
+
+/// The per-request safety context (preallocated; rebuilding allocates
+/// nothing).
+#[derive(Debug, Clone)]
+pub struct SafetyContext {
+    params: SafetyParams,
+    dt: f32,
+    /// The ego is within `route_leave_m` of its route now.
+    on_route: bool,
+    s0: f32,
+    route_end: f32,
+    hl: f32,
+    hw: f32,
+    v0: f32,
+    /// The ego's lateral acceleration now (a trajectory may keep it).
+    lat0: f32,
+    stops: Vec<RouteStop>,
+    zones: Vec<Zone>,
+    arrivals: Vec<Arrival>,
+    /// Cumulative arc length of every lane's points (as `lane_points`).
+    lane_cum: Vec<f32>,
+}
+
+impl Default for SafetyContext {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Progress of a trajectory along the route at each step.
+struct Along {
+    s: [f32; MAX_WAYPOINTS],
+    n: usize,
+}
+
+impl SafetyContext {
+    /// A context with buffers for the wire capacities.
+    pub fn new() -> SafetyContext {
+        SafetyContext {
+            params: SafetyParams::default(),
+            dt: 0.1,
+            on_route: false,
+            s0: 0.0,
+            route_end: 0.0,
+            hl: 0.0,
+            hw: 0.0,
+            v0: 0.0,
+            lat0: 0.0,
+            stops: Vec::with_capacity(MAX_ROUTE_LANES),
+            zones: Vec::with_capacity(MAX_ZONES),
+            arrivals: Vec::with_capacity(MAX_ARRIVALS),
+            lane_cum: Vec::with_capacity(rp_proto::MAX_LANES * rp_proto::MAX_LANE_POINTS),
+        }
+    }
+
+    /// The limits in force.
+    pub fn params(&self) -> &SafetyParams {
+        &self.params
+    }
+
+    /// Stop lines on the route ahead.
+    pub fn stops(&self) -> &[RouteStop] {
+        &self.stops
+    }
+
+    /// Conflict zones on the route ahead.
+    pub fn zones(&self) -> &[Zone] {
+        &self.zones
+    }
+
+    /// Arrivals of actors with right of way at the zones the ego gives way
+    /// in.
+    pub fn arrivals(&self) -> &[Arrival] {
+        &self.arrivals
+    }
+
+    /// Reads the map and the actors of one request (planning frame: ego at
+    /// the origin heading +x). `horizon_s` bounds how far ahead it looks.
+    pub fn build(
+        &mut self,
+        map: &MapContext,
+        inits: &[AgentInit],
+        params: &SafetyParams,
+        dt: f32,
+        horizon_s: f32,
+    ) {
+        self.params = *params;
+        self.dt = dt;
+        self.stops.clear();
+        self.zones.clear();
+        self.arrivals.clear();
+        self.lane_cum.clear();
+        self.on_route = false;
+        let Some(ego) = inits.first() else {
+            return;
+        };
+        self.hl = 0.5 * ego.length;
+        self.hw = 0.5 * ego.width;
+        self.v0 = ego.speed.max(0.0);
+        self.lat0 = ego.speed * ego.yaw_rate.abs();
+        if !params.enabled {
+            return;
+        }
+        // Arc lengths of every lane.
+        for l in &map.lanes {
+            let pts = &map.lane_points[l.start..l.end];
+            let mut total = 0.0f32;
+            for (i, p) in pts.iter().enumerate() {
+                if i > 0 {
+                    total += (*p - pts[i - 1]).length();
+                }
+                self.lane_cum.push(total);
+            }
+        }
+        if !map.has_route() {
+            return;
+        }
+        let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
+        self.s0 = map.route_s0;
+        self.route_end = *cum.last().unwrap_or(&0.0);
+        let d0 = crate::map::project(pts, cum, Vec2::ZERO, self.s0 - 1.0, self.s0 + 1.0)
+            .map_or(f32::INFINITY, |(_, d)| d);
+        self.on_route = d0 <= params.route_leave_m;
+        if !self.on_route {
+            return;
+        }
+        let reach = self.s0
+            + self.v0 * horizon_s
+            + 0.5 * crate::sampler::MAX_SAMPLE_ACCEL * horizon_s * horizon_s
+            + 30.0;
+        let lo = self.s0 - self.hl - 1.0;
+        // Stop lines.
+        for rl in &map.route_lanes {
+            let l = &map.lanes[rl.lane];
+            if l.stop_kind == stop_kind::NONE {
+                continue;
+            }
+            let s = (rl.s0 + l.stop_s).min(rl.s1);
+            if s >= lo && s <= reach {
+                self.stops.push(RouteStop {
+                    s,
+                    kind: l.stop_kind,
+                    signal: l.signal,
+                });
+            }
+        }
+        self.find_zones(map, lo, reach);
+        self.find_blocked(map, inits);
+        self.find_arrivals(map, inits, horizon_s);
+    }
+
+    fn on_route_lane(map: &MapContext, li: usize) -> bool {
+        map.route_lanes.iter().any(|r| r.lane == li)
+    }
+
+    /// Crossings of the route by lanes off it, and joins (a lane ending on
+    /// the route where one of its successors is a route lane).
+    fn find_zones(&mut self, map: &MapContext, lo: f32, reach: f32) {
+        let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
+        let lane_cum = std::mem::take(&mut self.lane_cum);
+        for (li, l) in map.lanes.iter().enumerate() {
+            if Self::on_route_lane(map, li) {
+                continue;
+            }
+            let lp = &map.lane_points[l.start..l.end];
+            let lc = &lane_cum[l.start..l.end];
+            let len = *lc.last().unwrap_or(&0.0);
+            // A join: the lane ends on the route and continues on it.
+            let joins = map.route_lanes.iter().any(|r| l.has_successor(r.lane));
+            if joins {
+                if let Some(&end) = lp.last() {
+                    if let Some((s, d)) = crate::map::project(pts, cum, end, lo, reach) {
+                        if d <= l.half_width.max(1.0) + 0.5 {
+                            self.push_zone(map, li, s - 0.5, s + 2.0 * self.hl + 0.5, len);
+                        }
+                    }
+                }
+            }
+            for j in 0..lp.len().saturating_sub(1) {
+                let (a, b) = (lp[j], lp[j + 1]);
+                for i in 0..pts.len().saturating_sub(1) {
+                    if cum[i + 1] < lo || cum[i] > reach {
+                        continue;
+                    }
+                    let (c, d) = (pts[i], pts[i + 1]);
+                    let Some((u, w)) = intersect(c, d, a, b) else {
+                        continue;
+                    };
+                    let s_lane = lc[j] + w * (lc[j + 1] - lc[j]);
+                    // Near its first point: a fork off the route; near its
+                    // last point when it joins: the join above.
+                    if s_lane < 1.5 || (joins && s_lane > len - 1.5) {
+                        continue;
+                    }
+                    let s = cum[i] + u * (cum[i + 1] - cum[i]);
+                    let (ur, ul) = ((d - c).normalize_or_zero(), (b - a).normalize_or_zero());
+                    let sin = (ur.x * ul.y - ur.y * ul.x).abs().max(0.2);
+                    let cos = ur.dot(ul).abs();
+                    // Where the ego's front corner meets the lane's edge,
+                    // plus a margin for the box turning on a curve.
+                    let half = (l.half_width / sin + self.hw * cos / sin).min(15.0) + ZONE_MARGIN_M;
+                    self.push_zone(map, li, s - half, s + half, s_lane);
+                }
+            }
+        }
+        self.lane_cum = lane_cum;
+    }
+
+    fn push_zone(&mut self, map: &MapContext, lane: usize, lo: f32, hi: f32, lane_s: f32) {
+        if self.zones.len() >= MAX_ZONES {
+            return;
+        }
+        if self
+            .zones
+            .iter()
+            .any(|z| z.lane == lane && z.lo < hi && lo < z.hi)
+        {
+            return;
+        }
+        // The ego gives way when a route lane leading to or holding the
+        // zone yields to the crossing lane, to the lane feeding it or to
+        // the lane it feeds.
+        let other = &map.lanes[lane];
+        let yields = map.route_lanes.iter().any(|r| {
+            r.s0 <= hi
+                && r.s1 >= lo - 40.0
+                && map.lanes[r.lane]
+                    .yield_to
+                    .iter()
+                    .take(map.lanes[r.lane].n_yield as usize)
+                    .any(|&y| {
+                        let y = y as usize;
+                        y == lane
+                            || other.has_successor(y)
+                            || map.lanes.get(y).is_some_and(|q| q.has_successor(lane))
+                    })
+        });
+        self.zones.push(Zone {
+            lo,
+            hi,
+            lane,
+            lane_s,
+            yields,
+            blocked: false,
+        });
+    }
+
+    /// Marks the zones past which a slow vehicle on the route leaves less
+    /// room than the ego's length and the standstill gap.
+    fn find_blocked(&mut self, map: &MapContext, inits: &[AgentInit]) {
+        let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
+        let room_needed = 2.0 * self.hl + self.params.standstill_gap_m + 0.5;
+        for a in inits.iter().skip(1) {
+            if a.speed >= BLOCKING_MPS {
+                continue;
+            }
+            let pos = Vec2::new(a.x, a.y);
+            let Some((s, d)) = crate::map::project(pts, cum, pos, self.s0, f32::INFINITY) else {
+                continue;
+            };
+            if d > self.hw + 0.5 * a.width + 0.5 {
+                continue;
+            }
+            let rear = s - 0.5 * a.length;
+            for z in &mut self.zones {
+                if rear > z.lo && rear - z.hi < room_needed {
+                    z.blocked = true;
+                }
+            }
+        }
+    }
+
+    /// For every zone the ego gives way in, when each actor on the crossing
+    /// lane (or on a lane feeding it) gets there at its current speed.
+    fn find_arrivals(&mut self, map: &MapContext, inits: &[AgentInit], horizon_s: f32) {
+        let t_max = 2.0 * horizon_s + self.params.priority_gap_s;
+        for (n, a) in inits.iter().enumerate().skip(1) {
+            if a.class == rp_proto::class::PEDESTRIAN {
+                continue;
+            }
+            let pos = Vec2::new(a.x, a.y);
+            let dir = Vec2::new(a.heading.cos(), a.heading.sin());
+            let Some((la, seg, _)) = map.lane_of(pos, dir) else {
+                continue;
+            };
+            let l = &map.lanes[la];
+            let lp = &map.lane_points[l.start..l.end];
+            let lc = &self.lane_cum[l.start..l.end];
+            let (p0, p1) = (lp[seg], lp[seg + 1]);
+            let u =
+                ((pos - p0).dot(p1 - p0) / (p1 - p0).length_squared().max(1e-9)).clamp(0.0, 1.0);
+            let s_here = lc[seg] + u * (lc[seg + 1] - lc[seg]);
+            let len_a = *lc.last().unwrap_or(&0.0);
+            let v = a.speed.max(0.0);
+            for (zi, z) in self.zones.iter().enumerate() {
+                if !z.yields || self.arrivals.len() >= MAX_ARRIVALS {
+                    continue;
+                }
+                let d = if la == z.lane {
+                    z.lane_s - s_here
+                } else if l.has_successor(z.lane) {
+                    len_a - s_here + z.lane_s
+                } else {
+                    continue;
+                };
+                let half = 0.5 * a.length;
+                let extent = 0.5 * (z.hi - z.lo).min(8.0);
+                if d < -(half + extent) {
+                    continue; // past it
+                }
+                if v < 0.5 && d - half > extent + 1.0 {
+                    continue; // waiting short of it
+                }
+                let vv = v.max(0.1);
+                let t_in = ((d - half - extent).max(0.0)) / vv;
+                let t_out = (d + half + extent) / vv;
+                if t_in > t_max {
+                    continue;
+                }
+                self.arrivals.push(Arrival {
+                    zone: zi,
+                    node: n,
+                    t_in,
+                    t_out,
+                });
+            }
+        }
+    }
+
+    /// Route arc length at which the ego's front must stop (∞ when none):
+    /// a red line, an amber line it can stop for, a stop sign it has not
+    /// stopped at, or a zone it gives way in while a vehicle with right of
+    /// way would reach it before the ego could clear it. For the rule
+    /// planner's virtual stop.
+    pub fn stop_before(&self) -> f32 {
+        if !self.params.enabled || !self.on_route {
+            return f32::INFINITY;
+        }
+        let p = &self.params;
+        let front0 = self.s0 + self.hl;
+        let mut best = f32::INFINITY;
+        for st in &self.stops {
+            let dist = st.s - front0;
+            if dist < -0.1 {
+                continue;
+            }
+            let brake = |a: f32| self.v0 * self.v0 / (2.0 * a);
+            let stop = match (st.kind, st.signal) {
+                (stop_kind::SIGNAL, signal::RED) => brake(p.max_decel) <= dist,
+                (stop_kind::SIGNAL, signal::AMBER) => brake(p.amber_decel) <= dist,
+                (stop_kind::STOP, _) | (stop_kind::SIGNAL, signal::UNKNOWN) => {
+                    // Stopped at the line already: go on (give way below).
+                    !(self.v0 < 0.5 && dist < 3.0) && brake(p.max_decel) <= dist
+                }
+                _ => false,
+            };
+            if stop {
+                best = best.min(st.s);
+            }
+        }
+        for (zi, z) in self.zones.iter().enumerate() {
+            if front0 >= z.lo || z.lo >= best {
+                continue;
+            }
+            if z.blocked {
+                best = z.lo;
+                continue;
+            }
+            if !z.yields {
+                continue;
+            }
+            // Clearing time from here at 1.5 m/s² up to the current speed
+            // or beyond.
+            let need = z.hi + self.hl - self.s0;
+            let t_clear = (-self.v0 + (self.v0 * self.v0 + 3.0 * need).sqrt()) / 1.5;
+            let t_enter = ((z.lo - front0).max(0.0)) / self.v0.max(1.0);
+            let blocked = self.arrivals.iter().any(|a| {
+                a.zone == zi
+                    && t_enter < a.t_out + p.behind_gap_s
+                    && a.t_in < t_clear + p.priority_gap_s
+            });
+            if blocked {
+                best = best.min(z.lo);
+            }
+        }
+        best
+    }
+
+    /// The ego's route arc length now.
+    pub fn route_s0(&self) -> f32 {
+        self.s0
+    }
+
+    /// Tests trajectory `a` of `ego` (the planning frame; step `i` at
+    /// time `(i + 1)·dt`) against every rule. `off_road`: its box touches a
+    /// boundary (the map pass already knows).
+    pub fn check(
+        &self,
+        map: &MapContext,
+        ego: &NodeSamples<'_>,
+        a: usize,
+        fc: &ForecastSet<'_>,
+        off_road: bool,
+    ) -> Verdict {
+        let t = ego.t.min(MAX_WAYPOINTS);
+        let mut v = Verdict::clean(t);
+        if !self.params.enabled || t == 0 {
+            return v;
+        }
+        if off_road {
+            v.add(safety_rule::BOUNDARY, 0);
+        }
+        let along = self.along(map, ego, a, t, &mut v);
+        self.check_motion(ego, a, t, &mut v);
+        self.check_forecasts(ego, a, t, fc, &mut v);
+        if let Some(al) = &along {
+            self.check_stops(ego, a, al, &mut v);
+            self.check_zones(ego, a, al, &mut v);
+        }
+        v
+    }
+
+    /// Route progress at every step (None off the route); flags leaving it.
+    fn along(
+        &self,
+        map: &MapContext,
+        ego: &NodeSamples<'_>,
+        a: usize,
+        t: usize,
+        v: &mut Verdict,
+    ) -> Option<Along> {
+        if !self.on_route {
+            return None;
+        }
+        let (pts, cum) = (&map.route_pts[..], &map.route_cum[..]);
+        let mut al = Along {
+            s: [0.0; MAX_WAYPOINTS],
+            n: t,
+        };
+        let mut s_prev = self.s0;
+        let mut left = false;
+        for step in 0..t {
+            let i = step * ego.k + a;
+            let q = Vec2::new(ego.x[i], ego.y[i]);
+            let reach = ego.v[i].abs() * self.dt * 2.0 + 3.0;
+            let (s, d) = crate::map::project(pts, cum, q, s_prev - 3.0, s_prev + reach)
+                .unwrap_or((s_prev, f32::INFINITY));
+            al.s[step] = s;
+            s_prev = s;
+            if !left && d > self.params.route_leave_m && s < self.route_end - 1.0 {
+                left = true;
+                v.add(safety_rule::ROUTE, step);
+            }
+        }
+        Some(al)
+    }
+
+    /// Lateral acceleration v·ω, with the yaw rate ω taken over
+    /// ±[`LAT_WINDOW`] steps (a polyline's corners are not curves).
+    fn check_motion(&self, ego: &NodeSamples<'_>, a: usize, t: usize, v: &mut Verdict) {
+        let limit = self.params.lat_accel_max.max(self.lat0) + 0.05;
+        // Heading at step s, with step -1 the start (heading 0).
+        let h = |s: isize| {
+            if s < 0 {
+                0.0
+            } else {
+                ego.heading[(s as usize).min(t - 1) * ego.k + a]
+            }
+        };
+        for step in 0..t {
+            let (lo, hi) = (step as isize - LAT_WINDOW as isize, step + LAT_WINDOW);
+            let span = (hi.min(t - 1) as isize - lo.max(-1)) as f32 * self.dt;
+            if span <= 0.0 {
+                continue;
+            }
+            let omega = (h(hi as isize) - h(lo.max(-1))) / span;
+            let lat = ego.v[step * ego.k + a].abs() * omega.abs();
+            if lat > limit {
+                v.add(safety_rule::LATERAL_ACCEL, step);
+                return;
+            }
+        }
+    }
+
+    /// At-fault collisions within the collision horizon, the following
+    /// distance and the standstill gap.
+    fn check_forecasts(
+        &self,
+        ego: &NodeSamples<'_>,
+        a: usize,
+        t: usize,
+        fc: &ForecastSet<'_>,
+        v: &mut Verdict,
+    ) {
+        let p = &self.params;
+        let fv = &fc.view;
+        let nf = fv.k.min(fc.dims.len());
+        let steps = t.min(fv.t);
+        let r_e = (self.hl * self.hl + self.hw * self.hw).sqrt();
+        let coll_steps = ((p.collision_s / self.dt).round() as usize).min(steps);
+        for f in 0..nf {
+            let (hl_f, hw_f) = fc.dims[f];
+            let r_f = (hl_f * hl_f + hw_f * hw_f).sqrt();
+            let is_actor = f < fc.actors;
+            // The gap at the start (ego at the origin heading +x).
+            let j0 = f;
+            let gap_start = fv.x[j0] - self.hl - hl_f;
+            for step in 0..steps {
+                let i = step * ego.k + a;
+                let j = step * fv.k + f;
+                let q = Vec2::new(ego.x[i], ego.y[i]);
+                let qf = Vec2::new(fv.x[j], fv.y[j]);
+                let rel = qf - q;
+                let d2 = rel.length_squared();
+                if d2 > 3600.0 {
+                    continue;
+                }
+                let u = Vec2::new(ego.c[i], ego.s[i]);
+                let uf = Vec2::new(fv.c[j], fv.s[j]);
+                let lon = rel.dot(u);
+                let same_way = uf.dot(u);
+                if step < coll_steps && d2 <= (r_e + r_f) * (r_e + r_f) {
+                    let eo = Obb {
+                        centre: q,
+                        c: u.x,
+                        s: u.y,
+                        hl: self.hl,
+                        hw: self.hw,
+                    };
+                    let fo = Obb {
+                        centre: qf,
+                        c: uf.x,
+                        s: uf.y,
+                        hl: hl_f,
+                        hw: hw_f,
+                    };
+                    // From behind by a car running the ego's way: not the
+                    // ego's fault.
+                    if obb_overlap(&eo, &fo) && !(is_actor && lon < 0.0 && same_way > 0.87) {
+                        v.add(safety_rule::COLLISION, step);
+                    }
+                }
+                if !is_actor || lon <= 0.0 || same_way < 0.7 {
+                    continue;
+                }
+                let lat = rel.perp_dot(u).abs();
+                if lat >= self.hw + hw_f + 0.3 {
+                    continue;
+                }
+                let gap = lon - self.hl - hl_f;
+                if gap < p.standstill_gap_m && gap < gap_start - 0.05 {
+                    v.add(safety_rule::STANDSTILL_GAP, step);
+                }
+                let ve = ego.v[i].max(0.0);
+                let vl = (fv.v[j] * same_way).max(0.0);
+                let lead_stop = vl * vl / (2.0 * p.lead_brake);
+                let d_safe = p.standstill_gap_m + ve * p.reaction_s + ve * ve / (2.0 * p.ego_brake)
+                    - lead_stop;
+                if gap < d_safe - 0.1 && ve > 0.1 {
+                    // The proper response: braking at least as hard as it
+                    // takes to stop short of where the leader could stop.
+                    let room = (gap - p.standstill_gap_m + lead_stop).max(0.1);
+                    let needed = (ve * ve / (2.0 * room)).min(p.max_decel);
+                    if -ego.accel[i] < needed - 0.3 {
+                        v.add(safety_rule::FOLLOWING_DISTANCE, step);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Stop lines: red, amber it can stop for, stop signs crossed fast.
+    fn check_stops(&self, ego: &NodeSamples<'_>, a: usize, al: &Along, v: &mut Verdict) {
+        let p = &self.params;
+        let front0 = self.s0 + self.hl;
+        for st in &self.stops {
+            let dist = st.s - front0;
+            if dist < -0.1 {
+                continue;
+            }
+            let Some(c) = (0..al.n).find(|&step| al.s[step] + self.hl >= st.s) else {
+                continue;
+            };
+            let brake = |acc: f32| self.v0 * self.v0 / (2.0 * acc);
+            let v_cross = ego.v[c * ego.k + a];
+            let broken = match (st.kind, st.signal) {
+                (stop_kind::SIGNAL, signal::RED) => brake(p.max_decel) <= dist,
+                (stop_kind::SIGNAL, signal::AMBER) => brake(p.amber_decel) <= dist,
+                (stop_kind::STOP, _) | (stop_kind::SIGNAL, signal::UNKNOWN) => {
+                    v_cross > p.stop_line_speed && brake(p.max_decel) <= dist
+                }
+                _ => false,
+            };
+            if broken {
+                v.add(safety_rule::STOP_LINE, c);
+            }
+        }
+    }
+
+    /// Conflict zones: right of way, and never coming to a stop inside one.
+    fn check_zones(&self, ego: &NodeSamples<'_>, a: usize, al: &Along, v: &mut Verdict) {
+        let p = &self.params;
+        let n = al.n;
+        if n == 0 {
+            return;
+        }
+        let (front0, rear0) = (self.s0 + self.hl, self.s0 - self.hl);
+        let last = (n - 1) * ego.k + a;
+        let v_end = ego.v[last];
+        for (zi, z) in self.zones.iter().enumerate() {
+            if rear0 >= z.hi {
+                continue;
+            }
+            let (f_end, r_end) = (al.s[n - 1] + self.hl, al.s[n - 1] - self.hl);
+            if v_end < CRAWL_MPS && f_end > z.lo + 0.5 && r_end < z.hi {
+                v.add(safety_rule::STOPS_IN_JUNCTION, n - 1);
+            }
+            if z.blocked && front0 < z.lo + 0.5 {
+                if let Some(s) = (0..n).find(|&s| al.s[s] + self.hl > z.lo + 0.5) {
+                    v.add(safety_rule::STOPS_IN_JUNCTION, s);
+                }
+            }
+            if !z.yields || front0 >= z.lo {
+                continue;
+            }
+            let Some(enter) = (0..n).find(|&s| al.s[s] + self.hl >= z.lo) else {
+                continue;
+            };
+            let t_enter = self.dt * (enter + 1) as f32;
+            let t_clear = match (0..n).find(|&s| al.s[s] - self.hl >= z.hi) {
+                Some(s) => self.dt * (s + 1) as f32,
+                None if v_end >= 0.5 => self.dt * n as f32 + (z.hi - r_end) / v_end,
+                None => f32::INFINITY,
+            };
+            let conflict = self.arrivals.iter().any(|ar| {
+                ar.zone == zi
+                    && t_enter < ar.t_out + p.behind_gap_s
+                    && ar.t_in < t_clear + p.priority_gap_s
+            });
+            if conflict {
+                v.add(safety_rule::RIGHT_OF_WAY, enter);
+            }
+        }
+    }
+}
+
+/// Intersection of segments a–b and c–d: the parameters along each.
+fn intersect(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Option<(f32, f32)> {
+    let r = b - a;
+    let s = d - c;
+    let den = r.x * s.y - r.y * s.x;
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let ac = c - a;
+    let u = (ac.x * s.y - ac.y * s.x) / den;
+    let w = (ac.x * r.y - ac.y * r.x) / den;
+    ((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&w)).then_some((u, w))
+}
+
+/// Names of the rules in a mask, lowest code first.
+pub fn rule_names(mask: u32) -> impl Iterator<Item = &'static str> {
+    (1..safety_rule::COUNT)
+        .filter(move |&c| mask & bit(c) != 0)
+        .map(safety_rule::name)
+}
