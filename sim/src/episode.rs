@@ -5,12 +5,13 @@
 use crate::backend::PlannerBackend;
 use crate::ego::{stop_step, track, Baseline, Controller};
 use crate::geom::{clip_to_disc, wrap_angle, Obb, V2};
+use crate::predictor::Predictor;
 use crate::rng::mix;
 use crate::scenario::{GoalDef, Scenario};
 use crate::world::{route_polyline, CollisionKind, Pose, Vehicle, World, DT};
 use rp_proto::{
     Agent, AgentClass, BoundarySpec, GoalSpec, LaneSpec, ObstacleSpec, ParamOverrides, Plan,
-    PoseSpec, Scene, Waypoint, MAX_ACTORS, MAX_BOUNDARIES, MAX_BOUNDARY_POINTS, MAX_GOAL_POINTS,
+    PoseSpec, Scene, SignalState, StopKind, StopLineSpec, Waypoint, MAX_YIELD_LINKS, MAX_ACTORS, MAX_BOUNDARIES, MAX_BOUNDARY_POINTS, MAX_GOAL_POINTS,
     MAX_LANES, MAX_LANE_LINKS, MAX_LANE_POINTS, MAX_OBSTACLES, MAX_ROUTE_LANES,
 };
 use serde::Serialize;
@@ -110,6 +111,8 @@ pub struct SimOptions {
     pub max_actors: usize,
     /// Perception radius around the ego, m (default 60).
     pub sense_radius_m: f64,
+    /// External predictor stand-in filling `Agent.predictions`.
+    pub predictor: Predictor,
 }
 
 impl Default for SimOptions {
@@ -124,6 +127,7 @@ impl Default for SimOptions {
             controller: Controller::Perfect,
             max_actors: 12,
             sense_radius_m: 60.0,
+            predictor: Predictor::None,
         }
     }
 }
@@ -180,6 +184,110 @@ pub struct EpisodeResult {
     pub plan_flips: u32,
     /// Largest |longitudinal jerk| of the ego, m/s³ (10 Hz differences).
     pub max_jerk: f64,
+    /// Actor brake events the ego caused ([`crate::world::World::step_actors`]:
+    /// a deceleration rising above 3 m/s² while the ego was the vehicle
+    /// the actor braked for, or was crossing or merging into its path
+    /// ahead where the actor had right of way).
+    pub forced_brakes: u32,
+    /// Times the ego's front crossed a signal's stop line at red, or at
+    /// amber when at the amber's onset it could have stopped at 3 m/s².
+    pub red_violations: u32,
+    /// Smallest bumper gap to the vehicle ahead while the ego stood still
+    /// (speed < 0.1 m/s), m; `None` if it never stood still behind one
+    /// within 30 m.
+    pub standstill_gap_min: Option<f64>,
+    /// Plans whose validator verdict was `replaced`.
+    pub validator_replaced: u32,
+}
+
+/// Deceleration at which the ego could have stopped for an amber, m/s².
+pub const AMBER_EGO_DECEL: f64 = 3.0;
+
+/// Stop-line crossings of the ego at red, or at amber it could have
+/// stopped for ([`EpisodeResult::red_violations`]).
+#[derive(Debug, Clone, Default)]
+pub struct RedMeter {
+    /// Per world lane: the ego front's arc length along it at the last
+    /// step when the ego was on it.
+    last_s: Vec<Option<f64>>,
+    /// Per world lane: at the onset of the current amber, could the ego
+    /// have stopped (true when it was not on the lane then).
+    could_stop: Vec<bool>,
+    last_state: Vec<Option<SignalState>>,
+    /// Violations so far.
+    pub violations: u32,
+}
+
+impl RedMeter {
+    /// Records the world after a step (the ego at its new pose, the
+    /// lights at the new time).
+    pub fn record(&mut self, world: &World) {
+        let n = world.lanes.len();
+        if self.last_s.len() != n {
+            self.last_s = vec![None; n];
+            self.could_stop = vec![true; n];
+            self.last_state = vec![None; n];
+        }
+        let e = world.ego.pose;
+        let dir = V2::from_heading(e.heading);
+        let front = V2::new(e.x, e.y) + dir.scale(world.ego.length / 2.0);
+        for (i, l) in world.lanes.iter().enumerate() {
+            let Some(st) = l.stop.filter(|st| st.kind == StopKind::Signal) else {
+                continue;
+            };
+            let state = world.lane_signal(i).map_or(SignalState::Unknown, |s| s.0);
+            let pr = l.line.project(front);
+            let on = (l.line.point_at(pr.s) - front).norm() <= l.half_width + 0.5
+                && wrap_angle(e.heading - l.line.heading_at(pr.s)).abs() < 45f64.to_radians();
+            if state == SignalState::Amber && self.last_state[i] != Some(SignalState::Amber) {
+                let d = st.s - pr.s;
+                self.could_stop[i] =
+                    !on || d < 0.0 || d >= e.speed * e.speed / (2.0 * AMBER_EGO_DECEL);
+            }
+            if on {
+                if let Some(prev) = self.last_s[i] {
+                    if prev < st.s && pr.s >= st.s {
+                        let bad = match state {
+                            SignalState::Red | SignalState::Unknown => true,
+                            SignalState::Amber => self.could_stop[i],
+                            SignalState::Green => false,
+                        };
+                        self.violations += bad as u32;
+                    }
+                }
+                self.last_s[i] = Some(pr.s);
+            } else {
+                self.last_s[i] = None;
+            }
+            self.last_state[i] = Some(state);
+        }
+    }
+}
+
+/// Bumper gap from the ego's front to the nearest vehicle ahead in its
+/// path (an active actor's box points ahead of the ego's front, within
+/// half the ego's width + 0.5 m of its centre line), m, if within 30 m.
+pub fn gap_ahead(world: &World) -> Option<f64> {
+    let e = world.ego.pose;
+    let dir = V2::from_heading(e.heading);
+    let c = V2::new(e.x, e.y);
+    let half_l = world.ego.length / 2.0;
+    let half_w = world.ego.width / 2.0 + 0.5;
+    let mut best: Option<f64> = None;
+    for a in world.actors.iter().filter(|a| a.active) {
+        for p in a.veh.obb().probe_points() {
+            let rel = p - c;
+            let lon = rel.dot(dir);
+            let lat = dir.cross(rel);
+            if lon > half_l && lat.abs() <= half_w && lon - half_l <= 30.0 {
+                let g = lon - half_l;
+                if best.is_none_or(|b| g < b) {
+                    best = Some(g);
+                }
+            }
+        }
+    }
+    best
 }
 
 /// Overspeed tolerance above a lane's limit, m/s.
@@ -379,6 +487,17 @@ pub fn build_scene(
             (pr.d.abs() <= opts.sense_radius_m && pts.len() >= 2).then(|| {
                 let mut spec = LaneSpec::new(l.speed_limit as f32, to_f32(&pts));
                 spec.width = (2.0 * l.half_width) as f32;
+                spec.stop_line = l
+                    .stop
+                    .filter(|st| st.s >= lo && st.s <= hi)
+                    .map(|st| StopLineSpec {
+                        kind: st.kind,
+                        s: Some((st.s - lo) as f32),
+                        signal: (st.kind == StopKind::Signal).then(|| {
+                            world.lane_signal(i).map_or(SignalState::Unknown, |s| s.0)
+                        }),
+                        signal_t: 0.0,
+                    });
                 (pr.d.abs(), i, lo, hi, spec)
             })
         })
@@ -410,6 +529,21 @@ pub fn build_scene(
         if lanes[b].4.predecessors.len() < MAX_LANE_LINKS {
             lanes[b].4.predecessors.push(a as u8);
         }
+    }
+    // Right of way in force, re-indexed to the lanes sent.
+    for k in 0..lanes.len() {
+        let w = lanes[k].1;
+        if !world.yields_in_force(w) {
+            continue;
+        }
+        let ys: Vec<u8> = world.lanes[w]
+            .yield_to
+            .iter()
+            .filter_map(|&j| sent(j))
+            .map(|j| j as u8)
+            .take(MAX_YIELD_LINKS)
+            .collect();
+        lanes[k].4.yield_to = ys;
     }
     let mut route: Vec<u8> = Vec::new();
     for n in &sc.ego.route {
@@ -475,8 +609,8 @@ pub fn build_scene(
         seq: world.step,
         client_id: 0,
         flags: 0,
-        episode: 0,
-        scene_time_ns: 0,
+        episode: episode_id(sc),
+        scene_time_ns: world.step * (DT * 1e9).round() as u64,
         ego: agent(0, &world.ego),
         actors: near
             .iter()
@@ -491,6 +625,15 @@ pub fn build_scene(
         prev_plan,
         prev_plan_t,
     }
+}
+
+/// The stable id of a scenario's episode (`Scene.episode`): a hash of
+/// its template name and seed, never 0.
+pub fn episode_id(sc: &Scenario) -> u64 {
+    let h = sc.template.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    });
+    mix(h ^ mix(sc.seed)) | 1
 }
 
 /// Lane window sent behind the ego (along the ego's heading), m.
@@ -734,6 +877,20 @@ pub fn run_episode_observed(
         plans_compared: 0,
         plan_flips: 0,
         max_jerk: 0.0,
+        forced_brakes: 0,
+        red_violations: 0,
+        standstill_gap_min: None,
+        validator_replaced: 0,
+    };
+    let mut red = RedMeter::default();
+    let with_predictions = |scene: &mut Scene, world: &World, prev: Option<&PrevPlan>| {
+        if opts.predictor != Predictor::None {
+            let fut = crate::predictor::ego_future(
+                world.ego.pose,
+                prev.map(|q| (q.waypoints.as_slice(), q.t, q.start)),
+            );
+            crate::predictor::fill(opts.predictor, world, &fut, scene, sc.seed);
+        }
     };
     let max_steps = (sc.timer_s / DT).round() as u64;
     let mut meter = EgoMeter::new(world.ego.pose.speed);
@@ -744,29 +901,34 @@ pub fn run_episode_observed(
         let next = if let Some(b) = baseline.as_mut() {
             if let Some(obs) = observer.as_deref_mut() {
                 let v = Variant::Reactive;
-                let scene = build_scene(
+                let mut scene = build_scene(
                     &world,
                     sc,
                     overrides(v, opts, sc.seed, step),
                     opts,
                     prev.as_ref(),
                 );
+                with_predictions(&mut scene, &world, prev.as_ref());
                 obs(&world, Some(&scene));
             }
             b.step(&world)
         } else {
-            let scene = build_scene(
+            let mut scene = build_scene(
                 &world,
                 sc,
                 overrides(variant, opts, sc.seed, step),
                 opts,
                 prev.as_ref(),
             );
+            with_predictions(&mut scene, &world, prev.as_ref());
             if let Some(obs) = observer.as_deref_mut() {
                 obs(&world, Some(&scene));
             }
             res.plans += 1;
             let got = backend.as_mut().map(|b| b.plan(&scene));
+            if let Some(Ok(p)) = &got {
+                res.validator_replaced += (p.validator == "replaced") as u32;
+            }
             match got {
                 Some(Ok(p)) if p.status == "ok" && !p.waypoints.is_empty() => {
                     res.planner_ns += p.timings_ns.get("total").copied().unwrap_or(0);
@@ -809,6 +971,12 @@ pub fn run_episode_observed(
         world.ego.set_pose(next);
         res.time_s = (step + 1) as f64 * DT;
         meter.record(world.ego.pose.speed, world.ego_speed_limit());
+        red.record(&world);
+        if world.ego.pose.speed < 0.1 {
+            if let Some(g) = gap_ahead(&world) {
+                res.standstill_gap_min = Some(res.standstill_gap_min.map_or(g, |m: f64| m.min(g)));
+            }
+        }
         let (d, reached) = goal_status(&world, &sc.goal);
         res.goal_m = d;
         if let Some(kind) = world.ego_collision() {
@@ -829,6 +997,8 @@ pub fn run_episode_observed(
         f.push(frame(&world, world.step, None));
     }
     res.brakes = world.brake_events();
+    res.forced_brakes = world.forced_brakes();
+    res.red_violations = red.violations;
     res.steps = meter.steps;
     res.overspeed_steps = meter.overspeed_steps;
     res.max_jerk = meter.max_jerk;

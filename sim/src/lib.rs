@@ -14,6 +14,8 @@
 //! * [`episode`]: one closed-loop run, the scene the ego sends (v2 map,
 //!   route, previous plan) and the metrics (success, collisions, offroad,
 //!   overspeed, plan flips, jerk).
+//! * [`predictor`]: stand-ins for an external predictor (noisy oracle,
+//!   wrong modes) filling the actors' predicted modes.
 //! * [`eval`]: many episodes on both cores, tables, CSV and JSON.
 //! * [`record`], recordings for training the joint model: per step the
 //!   scene and every agent's true future.
@@ -24,6 +26,7 @@ pub mod ego;
 pub mod episode;
 pub mod eval;
 pub mod geom;
+pub mod predictor;
 pub mod progress;
 pub mod record;
 pub mod render;

@@ -33,6 +33,181 @@ pub struct LaneDef {
     /// but it is never sent to the planner.
     #[serde(default, skip_serializing_if = "is_false")]
     pub traffic_only: bool,
+    /// Lanes with right of way over this one where they cross or merge
+    /// (by name or by index into `lanes`; at most 4).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub yield_to: Vec<LaneRef>,
+    /// The lane's stop, give-way or signal line.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_line: Option<StopLineDef>,
+    /// The signal group whose state governs this lane's movement when it
+    /// has no signal line of its own (e.g. a turn lane through the box
+    /// after its approach's line). While the group shows a protected green
+    /// the lane's `yield_to` is not in force.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal_group: Option<String>,
+}
+
+/// A reference to a lane of the same template: its name or its index.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum LaneRef {
+    /// Index into the template's `lanes`.
+    Index(usize),
+    /// Lane name.
+    Name(String),
+}
+
+impl LaneRef {
+    /// The index this reference names in `lanes`, if any.
+    pub fn resolve(&self, lanes: &[LaneDef]) -> Option<usize> {
+        match self {
+            LaneRef::Index(i) => (*i < lanes.len()).then_some(*i),
+            LaneRef::Name(n) => lanes.iter().position(|l| &l.name == n),
+        }
+    }
+}
+
+/// A stop line, give-way line or traffic light's stop line on a lane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopLineDef {
+    /// `stop` (stop, then go when the lanes yielded to are clear), `yield`
+    /// (give way without stopping when clear) or `signal` (a traffic
+    /// light's line; its state comes from `group` in the template's
+    /// `signal` controller).
+    #[serde(default)]
+    pub kind: rp_proto::StopKind,
+    /// Arc length along the lane, m (default: the lane's end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub s: Option<f64>,
+    /// Signal group (kind `signal` only; required there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
+    /// Length of the junction box beyond the line, m (default 12): an
+    /// actor crosses the line only when its lane has room for it beyond
+    /// the box.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub box_m: Option<f64>,
+}
+
+/// Default junction-box length beyond a stop line, m.
+pub const DEFAULT_BOX_M: f64 = 12.0;
+
+/// One phase of a signal controller: the groups showing green (and green
+/// arrow, `protected`) and amber; every other group shows red.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseDef {
+    /// Duration, s.
+    pub duration_s: f64,
+    /// Groups with a (permissive) green: go, still giving way where the
+    /// lane yields.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub green: Vec<String>,
+    /// Groups with a protected green (arrow): go, the lanes' `yield_to`
+    /// not in force (the conflicting movements have red).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub protected: Vec<String>,
+    /// Groups with amber.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub amber: Vec<String>,
+}
+
+/// A fixed-time traffic-light controller: phases in a cycle, started at
+/// an offset drawn per seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalDef {
+    /// Phases in cycle order.
+    pub phases: Vec<PhaseDef>,
+    /// Range of the cycle offset drawn per seed, s (default: [0, cycle)):
+    /// at t = 0 the controller is this far into its cycle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset_s: Option<[f64; 2]>,
+}
+
+impl SignalDef {
+    /// Cycle length, s.
+    pub fn cycle_s(&self) -> f64 {
+        self.phases.iter().map(|p| p.duration_s).sum()
+    }
+
+    /// The group names, in first-mention order.
+    pub fn groups(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for p in &self.phases {
+            for g in p.green.iter().chain(&p.protected).chain(&p.amber) {
+                if !out.contains(g) {
+                    out.push(g.clone());
+                }
+            }
+        }
+        out
+    }
+
+    /// The state of `group` at `t` s into the cycle, and whether a green
+    /// is protected.
+    pub fn state_at(&self, group: &str, t: f64) -> (rp_proto::SignalState, bool) {
+        use rp_proto::SignalState;
+        let cycle = self.cycle_s();
+        if !(cycle > 0.0) {
+            return (SignalState::Unknown, false);
+        }
+        let mut u = t.rem_euclid(cycle);
+        for p in &self.phases {
+            if u < p.duration_s {
+                let has = |v: &Vec<String>| v.iter().any(|g| g == group);
+                return if has(&p.protected) {
+                    (SignalState::Green, true)
+                } else if has(&p.green) {
+                    (SignalState::Green, false)
+                } else if has(&p.amber) {
+                    (SignalState::Amber, false)
+                } else {
+                    (SignalState::Red, false)
+                };
+            }
+            u -= p.duration_s;
+        }
+        (SignalState::Red, false)
+    }
+
+    fn check(&self, lanes: &[LaneDef]) -> Result<(), String> {
+        if self.phases.is_empty() {
+            return Err("signal: needs at least one phase".into());
+        }
+        for (i, p) in self.phases.iter().enumerate() {
+            if !(p.duration_s.is_finite() && p.duration_s > 0.0) {
+                return Err(format!("signal.phases[{i}]: duration_s must be > 0"));
+            }
+        }
+        if self.cycle_s() > 600.0 {
+            return Err("signal: cycle must be at most 600 s".into());
+        }
+        if let Some([a, b]) = self.offset_s {
+            if !(a.is_finite() && b.is_finite() && a <= b) {
+                return Err("signal.offset_s: need [lo, hi] with lo <= hi".into());
+            }
+        }
+        let groups = self.groups();
+        for l in lanes {
+            let g = l
+                .stop_line
+                .as_ref()
+                .and_then(|s| s.group.as_ref())
+                .or(l.signal_group.as_ref());
+            if let Some(g) = g {
+                if !groups.contains(g) {
+                    return Err(format!(
+                        "lane {}: signal group {g} appears in no signal phase",
+                        l.name
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 fn is_false(b: &bool) -> bool {
@@ -453,6 +628,10 @@ pub struct Template {
     /// Traffic.
     #[serde(default)]
     pub traffic: Vec<StreamDef>,
+    /// Traffic-light controller of the lanes' `signal` lines (none: no
+    /// lights).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal: Option<SignalDef>,
     /// Perturbation ranges.
     #[serde(default)]
     pub perturb: PerturbDef,
@@ -526,6 +705,17 @@ pub struct Scenario {
     pub goal: GoalDef,
     /// Actors.
     pub actors: Vec<ActorInit>,
+    /// Traffic-light controller.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub signal: Option<SignalDef>,
+    /// How far into its cycle the controller is at t = 0, s (drawn per
+    /// seed from the template's `signal.offset_s`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub signal_offset_s: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Template {
@@ -538,8 +728,14 @@ impl Template {
 
     /// Checks that lanes build and every reference names a lane.
     pub fn check(&self) -> Result<(), ScenarioError> {
-        check_layout(&self.lanes, &self.boundaries, &self.ego, &self.goal)
-            .map_err(ScenarioError::Invalid)?;
+        check_layout(
+            &self.lanes,
+            &self.boundaries,
+            &self.ego,
+            &self.goal,
+            self.signal.as_ref(),
+        )
+        .map_err(ScenarioError::Invalid)?;
         for s in &self.traffic {
             if !self.lanes.iter().any(|l| l.name == s.lane) {
                 return Err(ScenarioError::Invalid(format!(
@@ -610,7 +806,18 @@ impl Template {
                 });
             }
         }
+        // Drawn after everything else, so templates without lights draw
+        // the same scenarios as before lights existed.
+        let signal_offset_s = match &self.signal {
+            Some(sig) => {
+                let [lo, hi] = sig.offset_s.unwrap_or([0.0, sig.cycle_s()]);
+                rng.range(lo, hi)
+            }
+            None => 0.0,
+        };
         Scenario {
+            signal: self.signal.clone(),
+            signal_offset_s,
             template: self.name.clone(),
             seed,
             timer_s: self.timer_s,
@@ -629,6 +836,7 @@ fn check_layout(
     boundaries: &[BoundaryDef],
     ego: &EgoDef,
     goal: &GoalDef,
+    signal: Option<&SignalDef>,
 ) -> Result<(), String> {
     if lanes.is_empty() {
         return Err("at least one lane is needed".into());
@@ -647,6 +855,59 @@ fn check_layout(
         if !(l.speed_limit.is_finite() && l.speed_limit > 0.0) {
             return Err(format!("lane {}: speed_limit must be > 0", l.name));
         }
+        if l.yield_to.len() > rp_proto::MAX_YIELD_LINKS {
+            return Err(format!("lane {}: yield_to holds at most 4 lanes", l.name));
+        }
+        for r in &l.yield_to {
+            match r.resolve(lanes) {
+                None => {
+                    return Err(format!(
+                        "lane {}: yield_to {r:?} names no lane",
+                        l.name
+                    ))
+                }
+                Some(j) if j == i => {
+                    return Err(format!("lane {}: yields to itself", l.name));
+                }
+                Some(_) => {}
+            }
+        }
+        if let Some(sl) = &l.stop_line {
+            let len = lines[i].length();
+            if let Some(s) = sl.s {
+                if !(s.is_finite() && (0.0..=len).contains(&s)) {
+                    return Err(format!(
+                        "lane {}: stop_line.s must be in [0, {len:.1}] m",
+                        l.name
+                    ));
+                }
+            }
+            if sl.box_m.is_some_and(|b| !(b.is_finite() && b >= 0.0)) {
+                return Err(format!("lane {}: stop_line.box_m must be >= 0", l.name));
+            }
+            let is_signal = sl.kind == rp_proto::StopKind::Signal;
+            if is_signal && (sl.group.is_none() || signal.is_none()) {
+                return Err(format!(
+                    "lane {}: a signal line needs a group and the template's signal",
+                    l.name
+                ));
+            }
+            if !is_signal && sl.group.is_some() {
+                return Err(format!(
+                    "lane {}: only a signal line has a group",
+                    l.name
+                ));
+            }
+        }
+        if l.signal_group.is_some() && signal.is_none() {
+            return Err(format!(
+                "lane {}: signal_group needs the template's signal",
+                l.name
+            ));
+        }
+    }
+    if let Some(sig) = signal {
+        sig.check(lanes)?;
     }
     let has = |n: &String| lanes.iter().any(|l| &l.name == n);
     if ego.route.is_empty() {
@@ -676,7 +937,14 @@ impl Scenario {
     /// Parses a concrete scenario (TOML) and checks its references.
     pub fn from_toml(text: &str) -> Result<Scenario, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(ScenarioError::Toml)?;
-        check_layout(&s.lanes, &s.boundaries, &s.ego, &s.goal).map_err(ScenarioError::Invalid)?;
+        check_layout(
+            &s.lanes,
+            &s.boundaries,
+            &s.ego,
+            &s.goal,
+            s.signal.as_ref(),
+        )
+        .map_err(ScenarioError::Invalid)?;
         for a in &s.actors {
             if !s.lanes.iter().any(|l| l.name == a.lane) {
                 return Err(ScenarioError::Invalid(format!(

@@ -4,7 +4,8 @@
 //! within the detection range, is a leader).
 
 use crate::geom::{wrap_angle, Obb, Polyline, V2};
-use crate::scenario::{ActorParams, Scenario};
+use crate::scenario::{ActorParams, Scenario, SignalDef, DEFAULT_BOX_M};
+use rp_proto::{SignalState, StopKind};
 use std::collections::VecDeque;
 
 /// Simulation step, s (10 Hz).
@@ -29,6 +30,78 @@ pub struct LaneGeo {
     pub line: Polyline,
     /// A traffic path only (never sent to the planner).
     pub traffic_only: bool,
+    /// Lanes (indices into [`World::lanes`]) with right of way over this
+    /// one where they cross or merge.
+    pub yield_to: Vec<usize>,
+    /// Stop, give-way or signal line.
+    pub stop: Option<StopGeo>,
+    /// Signal group (index into the controller's groups) governing the
+    /// lane: its line's group, else its `signal_group`.
+    pub group: Option<usize>,
+    /// Where this lane meets each of its `yield_to` lanes.
+    pub conflicts: Vec<Conflict>,
+}
+
+/// A lane's stop line in the world.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StopGeo {
+    /// Kind.
+    pub kind: StopKind,
+    /// Arc length along the lane, m.
+    pub s: f64,
+    /// Junction box beyond the line, m.
+    pub box_m: f64,
+}
+
+/// Where a yielding lane meets a lane with right of way: the first point
+/// of the yielding lane's centreline within [`CONFLICT_TOL_M`] of the
+/// other's (a crossing, or the join of a merge).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conflict {
+    /// The lane with right of way.
+    pub other: usize,
+    /// Arc length of the point along the yielding lane, m.
+    pub s_self: f64,
+    /// Arc length of the point along the other lane, m.
+    pub s_other: f64,
+    /// The point.
+    pub at: V2,
+}
+
+/// Centrelines closer than this meet (crossing or merge), m.
+pub const CONFLICT_TOL_M: f64 = 1.0;
+
+/// The conflict point of yielding lane `y` with lane `p` (index `pi`):
+/// the first point of `y` (0.5 m steps) within [`CONFLICT_TOL_M`] of `p`'s
+/// centreline, else the closest point when the lanes' corridors overlap.
+pub fn conflict_point(y: &Polyline, p: &Polyline, pi: usize, overlap_m: f64) -> Option<Conflict> {
+    let len = y.length();
+    let n = (len / 0.5).ceil() as usize;
+    let mut best: Option<(f64, f64, f64)> = None;
+    for k in 0..=n {
+        let s = (k as f64 * 0.5).min(len);
+        let pt = y.point_at(s);
+        let pr = p.project(pt);
+        let d = (p.point_at(pr.s) - pt).norm();
+        if d <= CONFLICT_TOL_M {
+            return Some(Conflict {
+                other: pi,
+                s_self: s,
+                s_other: pr.s,
+                at: pt,
+            });
+        }
+        if best.is_none_or(|b| d < b.0) {
+            best = Some((d, s, pr.s));
+        }
+    }
+    let (d, s, so) = best?;
+    (d <= overlap_m).then(|| Conflict {
+        other: pi,
+        s_self: s,
+        s_other: so,
+        at: y.point_at(s),
+    })
 }
 
 /// A drivable-area boundary in the world.
@@ -246,7 +319,54 @@ pub struct Actor {
     /// corridor; a vehicle is a leader once this exceeds the reaction delay.
     seen: Vec<u32>,
     braking: bool,
+    /// What bound its acceleration at the last step.
+    pub cause: Cause,
+    /// Brake events ([`BRAKE_DECEL`] rising edges) the ego caused
+    /// ([`World::step_actors`]: the ego was the leader it braked for, or
+    /// was in its path where it had right of way).
+    pub forced_brakes: u32,
+    /// At amber: the decision taken when it first saw amber (true: go).
+    amber_go: Option<bool>,
+    /// At a stop sign: it has come to a stop at the line.
+    stopped_at_line: bool,
 }
+
+/// What bound an actor's acceleration at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Cause {
+    /// Free road (IDM towards its desired speed).
+    #[default]
+    Free,
+    /// Following a vehicle (0 = ego, 1 + i = actor i).
+    Vehicle(usize),
+    /// Holding at its line (or before its first conflict point).
+    Hold(Hold),
+}
+
+/// Why an actor holds at its line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hold {
+    /// Red, unknown, or amber it can stop for comfortably.
+    Signal,
+    /// A stop sign not yet stopped at.
+    StopSign,
+    /// Giving way to this vehicle (0 = ego, 1 + i = actor i) on a lane it
+    /// yields to.
+    GiveWay(usize),
+    /// No room beyond the junction box.
+    Box,
+}
+
+/// Deceleration up to which an actor stops at amber, m/s² (above it, it
+/// goes on).
+pub const AMBER_STOP_DECEL: f64 = 3.0;
+/// Actors consider their line from this far ahead, m.
+pub const LINE_LOOKAHEAD_M: f64 = 60.0;
+/// Where an actor's front stops before its line, m.
+pub const LINE_STOP_MARGIN: f64 = 1.0;
+/// A yielding lane without a line holds this far before its first
+/// conflict point (plus the other lane's half width), m.
+pub const CONFLICT_SETBACK_M: f64 = 2.0;
 
 /// The leader an actor reacts to: bumper gap, m, and speed along the lane, m/s.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -333,6 +453,18 @@ pub fn idm_accel(p: &ActorParams, v: f64, leader: Option<(f64, f64)>) -> f64 {
     (p.max_accel * (free - inter)).clamp(-p.max_decel, p.max_accel)
 }
 
+/// Time to cover `dist` m from speed `v` accelerating at `a` up to `vmax`, s.
+pub fn time_to_cover(v: f64, a: f64, vmax: f64, dist: f64) -> f64 {
+    let vmax = vmax.max(v).max(0.1);
+    let t_acc = (vmax - v) / a;
+    let d_acc = v * t_acc + 0.5 * a * t_acc * t_acc;
+    if dist <= d_acc {
+        (-v + (v * v + 2.0 * a * dist).sqrt()) / a
+    } else {
+        t_acc + (dist - d_acc) / vmax
+    }
+}
+
 /// Advances a longitudinal state by one step with acceleration `a`,
 /// never reversing: returns (distance, new speed).
 pub fn integrate(v: f64, a: f64) -> (f64, f64) {
@@ -363,6 +495,26 @@ pub struct World {
     pub actors: Vec<Actor>,
     /// Steps taken.
     pub step: u64,
+    /// Traffic lights.
+    pub signal: Option<Signals>,
+}
+
+/// The traffic-light controller of a world.
+#[derive(Debug, Clone)]
+pub struct Signals {
+    /// Phases and groups.
+    pub def: SignalDef,
+    /// Group names (index = [`LaneGeo::group`]).
+    pub groups: Vec<String>,
+    /// How far into its cycle the controller was at t = 0, s.
+    pub offset_s: f64,
+}
+
+impl Signals {
+    /// State of group `g` at world time `t` and whether a green is protected.
+    pub fn state(&self, g: usize, t: f64) -> (SignalState, bool) {
+        self.def.state_at(&self.groups[g], t + self.offset_s)
+    }
 }
 
 /// Joins route lanes: each next lane continues from the projection of the
@@ -396,15 +548,52 @@ impl World {
             .lanes
             .iter()
             .map(|l| {
+                let line = l.polyline()?;
+                let groups = sc.signal.as_ref().map(|d| d.groups()).unwrap_or_default();
+                let gname = l
+                    .stop_line
+                    .as_ref()
+                    .and_then(|st| st.group.as_ref())
+                    .or(l.signal_group.as_ref());
                 Ok(LaneGeo {
                     name: l.name.clone(),
                     speed_limit: l.speed_limit,
                     half_width: l.width / 2.0,
-                    line: l.polyline()?,
+                    stop: l.stop_line.as_ref().map(|st| StopGeo {
+                        kind: st.kind,
+                        s: st.s.unwrap_or(line.length()).clamp(0.0, line.length()),
+                        box_m: st.box_m.unwrap_or(DEFAULT_BOX_M),
+                    }),
+                    group: gname.and_then(|g| groups.iter().position(|x| x == g)),
+                    yield_to: l
+                        .yield_to
+                        .iter()
+                        .filter_map(|r| r.resolve(&sc.lanes))
+                        .collect(),
+                    conflicts: Vec::new(),
+                    line,
                     traffic_only: l.traffic_only,
                 })
             })
             .collect::<Result<Vec<_>, String>>()?;
+        let mut lanes = lanes;
+        for i in 0..lanes.len() {
+            let mut cs = Vec::new();
+            for &j in &lanes[i].yield_to {
+                let overlap = lanes[i].half_width + lanes[j].half_width;
+                match conflict_point(&lanes[i].line, &lanes[j].line, j, overlap) {
+                    Some(c) => cs.push(c),
+                    None => {
+                        return Err(format!(
+                            "lane {} yields to {}, but they neither cross nor merge",
+                            lanes[i].name, lanes[j].name
+                        ))
+                    }
+                }
+            }
+            cs.sort_by(|a, b| a.s_self.total_cmp(&b.s_self));
+            lanes[i].conflicts = cs;
+        }
         let route = route_polyline(&lanes, &sc.ego.route)?;
         fn along(line: &Polyline, s: f64, v: f64) -> impl Fn(usize) -> Pose + '_ {
             move |k: usize| {
@@ -440,6 +629,10 @@ impl World {
                 brake_events: 0,
                 seen: vec![0; n + 1],
                 braking: false,
+                cause: Cause::Free,
+                forced_brakes: 0,
+                amber_go: None,
+                stopped_at_line: false,
             });
         }
         let obstacles = sc
@@ -471,6 +664,11 @@ impl World {
             ego,
             actors,
             step: 0,
+            signal: sc.signal.as_ref().map(|d| Signals {
+                groups: d.groups(),
+                def: d.clone(),
+                offset_s: sc.signal_offset_s,
+            }),
         };
         // Whatever is in a corridor at t = 0 has been there for a while.
         for i in 0..w.actors.len() {
@@ -537,20 +735,260 @@ impl World {
         best
     }
 
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.step as f64 * DT
+    }
+
+    /// The signal state governing lane `l` now (its line's group, else its
+    /// `signal_group`) and whether a green is protected; `None` without a
+    /// light.
+    pub fn lane_signal(&self, l: usize) -> Option<(SignalState, bool)> {
+        let g = self.lanes[l].group?;
+        Some(self.signal.as_ref()?.state(g, self.time_s()))
+    }
+
+    /// Time since the state of lane `l`'s signal last changed, s (capped
+    /// at one cycle); `None` without a light.
+    pub fn lane_signal_age(&self, l: usize) -> Option<f64> {
+        let sig = self.signal.as_ref()?;
+        let g = self.lanes[l].group?;
+        let t = self.time_s();
+        let now = sig.state(g, t);
+        let cycle = sig.def.cycle_s();
+        let mut age = 0.0;
+        while age < cycle && sig.state(g, t - age - DT) == now {
+            age += DT;
+        }
+        Some(age)
+    }
+
+    /// True when lane `l`'s `yield_to` is in force now: always, except
+    /// while its signal shows a protected green.
+    pub fn yields_in_force(&self, l: usize) -> bool {
+        !self.lanes[l].yield_to.is_empty() && !self.lane_signal(l).is_some_and(|(_, p)| p)
+    }
+
+    /// True when vehicle `v`, with its centre at arc length `s_on` along
+    /// lane `p`, will be held by `p`'s red light before arc length `s_conf`.
+    fn held_at_red(&self, p: usize, v: &Vehicle, s_on: f64, s_conf: f64) -> bool {
+        let Some(st) = self.lanes[p].stop else {
+            return false;
+        };
+        st.kind == StopKind::Signal
+            && st.s <= s_conf
+            && s_on + v.length / 2.0 <= st.s + 0.5
+            && self
+                .lane_signal(p)
+                .is_some_and(|(s, _)| s == SignalState::Red)
+    }
+
+    /// The vehicle actor `i` must give way to now at its lane's conflict
+    /// points, if any: a vehicle on a lane it yields to (centre within the
+    /// lane's corridor + 0.5 m, heading within 60°) that is in the
+    /// conflict zone or reaches it sooner than the actor's critical gap
+    /// (3 s + its headway) or its time to clear the zone + 1 s, whichever
+    /// is longer. Vehicles that a red light holds before the conflict
+    /// point do not count.
+    pub fn must_give_way(&self, i: usize) -> Option<usize> {
+        let a = &self.actors[i];
+        let lane = &self.lanes[a.lane];
+        let front = a.s + a.veh.length / 2.0;
+        let v = a.veh.pose.speed;
+        let p = &a.params;
+        for c in &lane.conflicts {
+            let other = &self.lanes[c.other];
+            let d = (c.s_self - front).max(0.0);
+            let clear = d + a.veh.length + 2.0 * other.half_width;
+            let t_clear = time_to_cover(v, p.max_accel.max(0.5), p.desired_speed, clear);
+            let need = (3.0 + p.headway_s).max(t_clear + 1.0);
+            for j in 0..=self.actors.len() {
+                if j == i + 1 {
+                    continue;
+                }
+                let Some(veh) = self.vehicle(j) else {
+                    continue;
+                };
+                let centre = veh.center();
+                if (centre - c.at).norm() > 150.0 {
+                    continue;
+                }
+                let pr = other.line.project(centre);
+                let off = (other.line.point_at(pr.s) - centre).norm();
+                let dh = wrap_angle(veh.pose.heading - other.line.heading_at(pr.s)).abs();
+                if off > other.half_width + 0.5 || dh > 60f64.to_radians() {
+                    continue;
+                }
+                let zone = lane.half_width + veh.length / 2.0 + 1.0;
+                let (vf, vr) = (pr.s + veh.length / 2.0, pr.s - veh.length / 2.0);
+                if vr > c.s_other + zone {
+                    continue;
+                }
+                if vf >= c.s_other - zone {
+                    return Some(j);
+                }
+                if self.held_at_red(c.other, veh, pr.s, c.s_other) {
+                    continue;
+                }
+                let t_arr = (c.s_other - zone - vf) / veh.pose.speed.max(0.1);
+                if t_arr < need {
+                    return Some(j);
+                }
+            }
+        }
+        None
+    }
+
+    /// Where actor `i` must hold now, as the distance from its front to
+    /// the hold point, and why; updates its amber decision and stop-sign
+    /// state. The hold point is its lane's line, or for a yielding lane
+    /// without one, [`CONFLICT_SETBACK_M`] + the other lane's half width
+    /// before the first conflict point.
+    fn rule_hold(&mut self, i: usize, lead: Option<Leader>) -> Option<(f64, Hold)> {
+        let a = &self.actors[i];
+        let lane = &self.lanes[a.lane];
+        let front = a.s + a.veh.length / 2.0;
+        let v = a.veh.pose.speed;
+        let yields = !lane.conflicts.is_empty() && self.yields_in_force(a.lane);
+        let (line_s, stop) = match (lane.stop, lane.conflicts.first()) {
+            (Some(st), _) => (st.s, Some(st)),
+            (None, Some(c)) if yields => (
+                c.s_self - CONFLICT_SETBACK_M - self.lanes[c.other].half_width,
+                None,
+            ),
+            _ => return None,
+        };
+        let gap = line_s - front;
+        if gap < -0.5 {
+            // Past the line: committed.
+            let a = &mut self.actors[i];
+            a.amber_go = None;
+            a.stopped_at_line = false;
+            return None;
+        }
+        if gap > LINE_LOOKAHEAD_M {
+            return None;
+        }
+        let gap = gap.max(0.0);
+        let need = v * v / (2.0 * gap.max(0.1));
+        if let Some(st) = stop {
+            match st.kind {
+                StopKind::Signal => {
+                    let state = self
+                        .lane_signal(a.lane)
+                        .map_or(SignalState::Unknown, |s| s.0);
+                    let max_decel = a.params.max_decel;
+                    match state {
+                        SignalState::Red | SignalState::Unknown => {
+                            self.actors[i].amber_go = None;
+                            // A red it can no longer stop for is run.
+                            if need <= max_decel || v < 0.5 {
+                                return Some((gap, Hold::Signal));
+                            }
+                        }
+                        SignalState::Amber => {
+                            let go = *self.actors[i]
+                                .amber_go
+                                .get_or_insert(need > AMBER_STOP_DECEL);
+                            if !go {
+                                return Some((gap, Hold::Signal));
+                            }
+                        }
+                        SignalState::Green => self.actors[i].amber_go = None,
+                    }
+                }
+                StopKind::Stop => {
+                    if !self.actors[i].stopped_at_line {
+                        if v < 0.3 && gap < 3.0 {
+                            self.actors[i].stopped_at_line = true;
+                        } else {
+                            return Some((gap, Hold::StopSign));
+                        }
+                    }
+                }
+                StopKind::Yield => {}
+            }
+        }
+        if yields {
+            if let Some(j) = self.must_give_way(i) {
+                return Some((gap, Hold::GiveWay(j)));
+            }
+        }
+        if let (Some(st), Some(l)) = (stop, lead) {
+            // Enter the box only with room beyond it.
+            let a = &self.actors[i];
+            let room_from = line_s + st.box_m + a.veh.length + a.params.min_gap_m;
+            if l.speed < 2.0 && front + l.gap < room_from {
+                return Some((gap, Hold::Box));
+            }
+        }
+        None
+    }
+
+    /// True when the ego's box is in actor `i`'s path ahead (its corridor,
+    /// within its detection range) crossing or merging into it (heading
+    /// more than 30° off the lane's) where the actor has right of way: the
+    /// actor's lane does not yield (in force) to a lane the ego is on.
+    pub fn ego_in_path_with_priority(&self, i: usize) -> bool {
+        let a = &self.actors[i];
+        let Some((_, _)) = self.corridor(i).probe(a.veh.center(), &self.ego) else {
+            return false;
+        };
+        let lane = &self.lanes[a.lane];
+        let e = self.ego.center();
+        let pr = lane.line.project(e);
+        let dh = wrap_angle(self.ego.pose.heading - lane.line.heading_at(pr.s)).abs();
+        if dh <= 30f64.to_radians() {
+            return false;
+        }
+        if self.yields_in_force(a.lane) {
+            let on = |l: usize| {
+                let line = &self.lanes[l].line;
+                let q = line.project(e);
+                (line.point_at(q.s) - e).norm() <= self.lanes[l].half_width + 0.5
+            };
+            if lane.yield_to.iter().any(|&l| on(l)) {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Moves every active actor one step (all decide on the same state
-    /// first), counting brake events. The ego is moved by the caller.
+    /// first), counting brake events. An actor's acceleration is the
+    /// lowest of IDM behind its leader and IDM towards its hold point
+    /// ([`Hold`]: a red or unknown light it can stop for, an amber it can
+    /// stop for at ≤ [`AMBER_STOP_DECEL`], a stop sign until it has
+    /// stopped, giving way at a yield or stop line or before a conflict
+    /// point, no room beyond the junction box). The ego is moved by the
+    /// caller.
     pub fn step_actors(&mut self) {
         let n = self.actors.len();
         let mut acc = vec![0.0; n];
+        let mut ego_path = vec![false; n];
         for (i, a) in acc.iter_mut().enumerate() {
             if !self.actors[i].active {
                 continue;
             }
-            let lead = self.leader(i).map(|l| (l.gap, l.speed));
+            let lead = self.leader(i);
+            let hold = self.rule_hold(i, lead);
             let act = &self.actors[i];
-            *a = idm_accel(&act.params, act.veh.pose.speed, lead);
+            let p = act.params;
+            let v = act.veh.pose.speed;
+            let mut cmd = idm_accel(&p, v, lead.map(|l| (l.gap, l.speed)));
+            let mut cause = lead.map_or(Cause::Free, |l| Cause::Vehicle(l.vehicle));
+            if let Some((gap, why)) = hold {
+                let stop = idm_accel(&p, v, Some((gap + p.min_gap_m - LINE_STOP_MARGIN, 0.0)));
+                if stop < cmd {
+                    cmd = stop;
+                    cause = Cause::Hold(why);
+                }
+            }
+            self.actors[i].cause = cause;
+            ego_path[i] = self.ego_in_path_with_priority(i);
+            *a = cmd;
         }
-        for (a, &cmd) in self.actors.iter_mut().zip(&acc) {
+        for ((a, &cmd), &in_path) in self.actors.iter_mut().zip(&acc).zip(&ego_path) {
             if !a.active {
                 continue;
             }
@@ -571,6 +1009,9 @@ impl World {
             let braking = a.veh.accel < -BRAKE_DECEL;
             if braking && !a.braking {
                 a.brake_events += 1;
+                if a.cause == Cause::Vehicle(0) || in_path {
+                    a.forced_brakes += 1;
+                }
             }
             a.braking = braking;
         }
@@ -636,6 +1077,11 @@ impl World {
             }
         }
         inside.or(same_way).or(any).map_or(f64::INFINITY, |b| b.1)
+    }
+
+    /// Brake events the ego caused so far, all actors.
+    pub fn forced_brakes(&self) -> u32 {
+        self.actors.iter().map(|a| a.forced_brakes).sum()
     }
 
     /// Brake events of all actors so far.
