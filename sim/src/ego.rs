@@ -4,8 +4,9 @@
 
 use crate::geom::{wrap_angle, Polyline, V2};
 use crate::scenario::{ActorParams, GapDef};
-use crate::world::{idm_accel, integrate, Corridor, LaneGeo, Pose, World, DT};
+use crate::world::{idm_accel, integrate, Corridor, LaneGeo, Pose, World, AMBER_STOP_DECEL, DT};
 use rp_proto::Waypoint;
+use rp_proto::{SignalState, StopKind};
 
 /// How a planned trajectory is tracked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -110,6 +111,9 @@ pub struct Baseline {
     params: ActorParams,
     /// Conflict lanes (index) with the conflict point's arc length on them.
     conflicts: Vec<(usize, f64)>,
+    /// Signal lines on the route: (route arc length, lane, amber decision
+    /// taken when it first saw amber: true = go).
+    lights: Vec<(f64, usize, Option<bool>)>,
 }
 
 impl Baseline {
@@ -132,7 +136,16 @@ impl Baseline {
             .filter_map(|n| lanes.iter().position(|l| &l.name == n))
             .map(|i| (i, lanes[i].line.project(c).s))
             .collect();
+        let lights = route_names
+            .iter()
+            .filter_map(|n| lanes.iter().position(|l| &l.name == n))
+            .filter_map(|i| {
+                let st = lanes[i].stop.filter(|st| st.kind == StopKind::Signal)?;
+                Some((route.project(lanes[i].line.point_at(st.s)).s, i, None))
+            })
+            .collect();
         Baseline {
+            lights,
             route,
             route_lanes,
             gap: gap.clone(),
@@ -296,6 +309,34 @@ impl Baseline {
             }
             if self.gap.rolling && self.s + len / 2.0 > self.gap.commit_s - window {
                 a_slot = self.slot_accel(world, &p);
+            }
+        }
+        // Lights on the route: hold at red (unless it can no longer stop)
+        // and at an amber it can stop for at 3 m/s² when it first sees it.
+        let front = self.s + len / 2.0;
+        for (ls, lane, amber_go) in &mut self.lights {
+            let gap = *ls - front;
+            if !(-0.5..=60.0).contains(&gap) {
+                *amber_go = None;
+                continue;
+            }
+            let need = now.speed * now.speed / (2.0 * gap.max(0.1));
+            let state = world
+                .lane_signal(*lane)
+                .map_or(SignalState::Unknown, |s| s.0);
+            let hold = match state {
+                SignalState::Red | SignalState::Unknown => {
+                    *amber_go = None;
+                    need <= p.max_decel || now.speed < 0.5
+                }
+                SignalState::Amber => !*amber_go.get_or_insert(need > AMBER_STOP_DECEL),
+                SignalState::Green => {
+                    *amber_go = None;
+                    false
+                }
+            };
+            if hold {
+                consider((gap.max(0.0) + p.min_gap_m - 1.0, 0.0));
             }
         }
         let a = idm_accel(&p, now.speed, lead).min(a_slot);

@@ -11,8 +11,9 @@ use crate::scenario::{GoalDef, Scenario};
 use crate::world::{route_polyline, CollisionKind, Pose, Vehicle, World, DT};
 use rp_proto::{
     Agent, AgentClass, BoundarySpec, GoalSpec, LaneSpec, ObstacleSpec, ParamOverrides, Plan,
-    PoseSpec, Scene, SignalState, StopKind, StopLineSpec, Waypoint, MAX_YIELD_LINKS, MAX_ACTORS, MAX_BOUNDARIES, MAX_BOUNDARY_POINTS, MAX_GOAL_POINTS,
-    MAX_LANES, MAX_LANE_LINKS, MAX_LANE_POINTS, MAX_OBSTACLES, MAX_ROUTE_LANES,
+    PoseSpec, Scene, SignalState, StopKind, StopLineSpec, Waypoint, MAX_ACTORS, MAX_BOUNDARIES,
+    MAX_BOUNDARY_POINTS, MAX_GOAL_POINTS, MAX_LANES, MAX_LANE_LINKS, MAX_LANE_POINTS,
+    MAX_OBSTACLES, MAX_ROUTE_LANES, MAX_YIELD_LINKS,
 };
 use serde::Serialize;
 
@@ -265,7 +266,8 @@ impl RedMeter {
 }
 
 /// Bumper gap from the ego's front to the nearest vehicle ahead in its
-/// path (an active actor's box points ahead of the ego's front, within
+/// path (an active actor heading within 45° of the ego's heading, whose
+/// box points lie ahead of the ego's front, within
 /// half the ego's width + 0.5 m of its centre line), m, if within 30 m.
 pub fn gap_ahead(world: &World) -> Option<f64> {
     let e = world.ego.pose;
@@ -274,7 +276,12 @@ pub fn gap_ahead(world: &World) -> Option<f64> {
     let half_l = world.ego.length / 2.0;
     let half_w = world.ego.width / 2.0 + 0.5;
     let mut best: Option<f64> = None;
-    for a in world.actors.iter().filter(|a| a.active) {
+    let same_way = |h: f64| wrap_angle(h - e.heading).abs() < 45f64.to_radians();
+    for a in world
+        .actors
+        .iter()
+        .filter(|a| a.active && same_way(a.veh.pose.heading))
+    {
         for p in a.veh.obb().probe_points() {
             let rel = p - c;
             let lon = rel.dot(dir);
@@ -487,17 +494,17 @@ pub fn build_scene(
             (pr.d.abs() <= opts.sense_radius_m && pts.len() >= 2).then(|| {
                 let mut spec = LaneSpec::new(l.speed_limit as f32, to_f32(&pts));
                 spec.width = (2.0 * l.half_width) as f32;
-                spec.stop_line = l
-                    .stop
-                    .filter(|st| st.s >= lo && st.s <= hi)
-                    .map(|st| StopLineSpec {
-                        kind: st.kind,
-                        s: Some((st.s - lo) as f32),
-                        signal: (st.kind == StopKind::Signal).then(|| {
-                            world.lane_signal(i).map_or(SignalState::Unknown, |s| s.0)
-                        }),
-                        signal_t: 0.0,
-                    });
+                spec.stop_line =
+                    l.stop
+                        .filter(|st| st.s >= lo && st.s <= hi)
+                        .map(|st| StopLineSpec {
+                            kind: st.kind,
+                            s: Some((st.s - lo) as f32),
+                            signal: (st.kind == StopKind::Signal).then(|| {
+                                world.lane_signal(i).map_or(SignalState::Unknown, |s| s.0)
+                            }),
+                            signal_t: 0.0,
+                        });
                 (pr.d.abs(), i, lo, hi, spec)
             })
         })

@@ -95,6 +95,19 @@ pub struct Summary {
     pub plan_flips: f64,
     /// Mean over episodes of the ego's largest |jerk|, m/s³.
     pub max_jerk: f64,
+    /// Episodes in which the ego made an actor brake harder than 3 m/s²
+    /// ([`EpisodeResult::forced_brakes`] > 0).
+    pub forced_brakes: usize,
+    /// Episodes in which the ego crossed a stop line at red, or at an
+    /// amber it could have stopped for at 3 m/s².
+    pub red_violations: usize,
+    /// Smallest bumper gap to the vehicle ahead while the ego stood still,
+    /// over episodes, m (NaN if it never stood behind one).
+    pub standstill_gap_min: f64,
+    /// Plans whose validator verdict was `replaced`, summed over episodes.
+    pub validator_replacements: u64,
+    /// Episodes with at least one such plan.
+    pub validator_replaced_episodes: usize,
 }
 
 /// Summarises episodes; `timers` gives each template's timer.
@@ -108,8 +121,20 @@ pub fn summarize<'a>(
     let (mut plans, mut ns) = (0u64, 0u64);
     let (mut off, mut steps, mut over, mut cmp, mut flips, mut jerk) =
         (0usize, 0u64, 0u64, 0u64, 0u64, 0.0);
+    s.standstill_gap_min = f64::NAN;
     for e in eps {
         s.episodes += 1;
+        s.forced_brakes += (e.forced_brakes > 0) as usize;
+        s.red_violations += (e.red_violations > 0) as usize;
+        if let Some(g) = e.standstill_gap_min {
+            s.standstill_gap_min = if s.standstill_gap_min.is_nan() {
+                g
+            } else {
+                s.standstill_gap_min.min(g)
+            };
+        }
+        s.validator_replacements += e.validator_replaced as u64;
+        s.validator_replaced_episodes += (e.validator_replaced > 0) as usize;
         off += e.offroad() as usize;
         steps += e.steps as u64;
         over += e.overspeed_steps as u64;
@@ -232,7 +257,7 @@ impl Report {
     pub fn table(&self) -> String {
         let mut out = String::new();
         let head = format!(
-            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>15} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7}",
+            "{:<14} {:>8} {:>8} {:>8} {:>9} {:>15} {:>7} {:>8} {:>7} {:>7} {:>7} {:>7} {:>6} {:>5} {:>6} {:>9}",
             "variant",
             "succ %",
             "TTC s",
@@ -244,12 +269,16 @@ impl Report {
             "off %",
             "ovsp %",
             "flip %",
-            "jerk"
+            "jerk",
+            "forced",
+            "red",
+            "gap0 m",
+            "val repl"
         );
         let row = |out: &mut String, name: &str, s: &Summary| {
             let _ = writeln!(
                 out,
-                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>15} {:>7.2} {:>8.2} {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
+                "{:<14} {:>8.1} {:>8.2} {:>8.2} {:>9.1} {:>15} {:>7.2} {:>8.2} {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>6} {:>5} {:>6} {:>9}",
                 name,
                 100.0 * s.success,
                 s.ttc_s,
@@ -267,7 +296,15 @@ impl Report {
                 100.0 * s.offroad,
                 100.0 * s.overspeed,
                 100.0 * s.plan_flips,
-                s.max_jerk
+                s.max_jerk,
+                s.forced_brakes,
+                s.red_violations,
+                if s.standstill_gap_min.is_nan() {
+                    "-".to_string()
+                } else {
+                    format!("{:.2}", s.standstill_gap_min)
+                },
+                format!("{}/{}", s.validator_replacements, s.validator_replaced_episodes)
             );
         };
         let _ = writeln!(
@@ -296,7 +333,10 @@ impl Report {
 
     /// The JSON object: `{"split", "scenarios", "variants": {NAME:
     /// {"success", "ttc_s", "goal_m", "collision", "brakes", "offroad",
-    /// "overspeed", "plan_flips", "max_jerk"}}}`.
+    /// "overspeed", "plan_flips", "max_jerk", "forced_brakes",
+    /// "red_violations", "standstill_gap_min", "validator_replacements",
+    /// "validator_replaced_episodes"}}}` (the last five are counts, the
+    /// gap in m or null).
     pub fn json(&self) -> serde_json::Value {
         let variants: serde_json::Map<String, serde_json::Value> = self
             .variants
@@ -315,6 +355,12 @@ impl Report {
                         "overspeed": s.overspeed,
                         "plan_flips": s.plan_flips,
                         "max_jerk": s.max_jerk,
+                        "forced_brakes": s.forced_brakes,
+                        "red_violations": s.red_violations,
+                        "standstill_gap_min": (!s.standstill_gap_min.is_nan())
+                            .then_some(s.standstill_gap_min),
+                        "validator_replacements": s.validator_replacements,
+                        "validator_replaced_episodes": s.validator_replaced_episodes,
                     }),
                 )
             })
@@ -329,12 +375,12 @@ impl Report {
     /// Summary CSV: one row per (template or `ALL`, variant).
     pub fn summary_csv(&self) -> String {
         let mut out = String::from(
-            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,coll_obstacle,coll_rear_ended,coll_ego_into_leader,coll_crossing,brakes,plan_ms,plan_failures,degraded,offroad,overspeed,plan_flips,max_jerk\n",
+            "template,variant,episodes,success,ttc_s,ttc_success_s,goal_m,collision,coll_obstacle,coll_rear_ended,coll_ego_into_leader,coll_crossing,brakes,plan_ms,plan_failures,degraded,offroad,overspeed,plan_flips,max_jerk,forced_brakes,red_violations,standstill_gap_min,validator_replacements,validator_replaced_episodes\n",
         );
         let mut put = |t: &str, v: &str, s: &Summary| {
             let _ = writeln!(
                 out,
-                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{},{:.4},{:.4},{:.4},{:.3}",
+                "{t},{v},{},{:.4},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{},{:.4},{:.4},{:.4},{:.3},{},{},{:.3},{},{}",
                 s.episodes,
                 s.success,
                 s.ttc_s,
@@ -352,7 +398,12 @@ impl Report {
                 s.offroad,
                 s.overspeed,
                 s.plan_flips,
-                s.max_jerk
+                s.max_jerk,
+                s.forced_brakes,
+                s.red_violations,
+                s.standstill_gap_min,
+                s.validator_replacements,
+                s.validator_replaced_episodes
             );
         };
         for v in &self.variants {
@@ -369,12 +420,12 @@ impl Report {
     /// Per-episode CSV.
     pub fn episodes_csv(&self) -> String {
         let mut out = String::from(
-            "template,seed,variant,outcome,collision_with,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms,steps,overspeed_steps,plans_compared,plan_flips,max_jerk\n",
+            "template,seed,variant,outcome,collision_with,time_s,goal_m,brakes,plans,plan_failures,degraded,planner_ms,steps,overspeed_steps,plans_compared,plan_flips,max_jerk,forced_brakes,red_violations,standstill_gap_min,validator_replaced\n",
         );
         for e in &self.episodes {
             let _ = writeln!(
                 out,
-                "{},{},{},{:?},{},{:.1},{:.3},{},{},{},{},{:.3},{},{},{},{},{:.3}",
+                "{},{},{},{:?},{},{:.1},{:.3},{},{},{},{},{:.3},{},{},{},{},{:.3},{},{},{},{}",
                 e.template,
                 e.seed,
                 e.variant,
@@ -391,7 +442,12 @@ impl Report {
                 e.overspeed_steps,
                 e.plans_compared,
                 e.plan_flips,
-                e.max_jerk
+                e.max_jerk,
+                e.forced_brakes,
+                e.red_violations,
+                e.standstill_gap_min
+                    .map_or(String::new(), |g| format!("{g:.3}")),
+                e.validator_replaced
             );
         }
         out

@@ -17,6 +17,7 @@ use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 use rp_sim::ego::Controller;
 use rp_sim::episode::{run_episode_observed, Observer, SimOptions, Variant};
 use rp_sim::eval::{run_all, BackendFactory, Report};
+use rp_sim::predictor::Predictor;
 use rp_sim::progress::Progress;
 use rp_sim::render;
 use rp_sim::scenario::{
@@ -196,6 +197,11 @@ struct EvalArgs {
     /// Directory for summary.csv and episodes.csv.
     #[arg(long, default_value = "sim-results")]
     out: PathBuf,
+    /// External predictor stand-in filling the actors' predicted modes:
+    /// none, oracle-noisy (calibrated noisy modes around the true future)
+    /// or wrong (confident modes that miss).
+    #[arg(long, default_value = "none")]
+    predictor: Predictor,
 }
 
 #[derive(Args)]
@@ -444,7 +450,10 @@ fn eval(a: EvalArgs) -> Result<()> {
         Some(v) => parse_variants(v)?,
         None => Variant::all(),
     };
-    let opts = options(&a.sim);
+    let opts = SimOptions {
+        predictor: a.predictor,
+        ..options(&a.sim)
+    };
     let f = factory(&a.sim)?;
     let start = std::time::Instant::now();
     let progress = Progress::new("eval", scs.len() * variants.len(), !a.sim.quiet);

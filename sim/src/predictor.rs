@@ -285,7 +285,9 @@ pub fn fill(kind: Predictor, world: &World, ego_future: &[Pose], scene: &mut Sce
         let Some(a) = world.actors.get(i) else {
             continue;
         };
-        let mut rng = Rng::new(mix(seed ^ mix(world.step.wrapping_mul(0x9E37) ^ agent.id as u64)));
+        let mut rng = Rng::new(mix(
+            seed ^ mix(world.step.wrapping_mul(0x9E37) ^ agent.id as u64)
+        ));
         agent.predictions = modes(kind, a.veh.pose, &futures[i], &mut rng);
     }
 }

@@ -2,7 +2,7 @@
 //! ego's start, route and goal, traffic streams and perturbation ranges;
 //! [`Template::generate`] draws one concrete [`Scenario`] from a seed. The
 //! built-in templates live in `sim/scenarios/*.toml`: the twelve of the
-//! `classic` set and the four `map-*` ones of the `map` set.
+//! `classic` set and the five `map-*` ones of the `map` set.
 
 use crate::geom::{arc_points, bezier_points, Polyline, V2};
 use crate::rng::{mix, Rng};
@@ -860,12 +860,7 @@ fn check_layout(
         }
         for r in &l.yield_to {
             match r.resolve(lanes) {
-                None => {
-                    return Err(format!(
-                        "lane {}: yield_to {r:?} names no lane",
-                        l.name
-                    ))
-                }
+                None => return Err(format!("lane {}: yield_to {r:?} names no lane", l.name)),
                 Some(j) if j == i => {
                     return Err(format!("lane {}: yields to itself", l.name));
                 }
@@ -893,10 +888,7 @@ fn check_layout(
                 ));
             }
             if !is_signal && sl.group.is_some() {
-                return Err(format!(
-                    "lane {}: only a signal line has a group",
-                    l.name
-                ));
+                return Err(format!("lane {}: only a signal line has a group", l.name));
             }
         }
         if l.signal_group.is_some() && signal.is_none() {
@@ -937,14 +929,8 @@ impl Scenario {
     /// Parses a concrete scenario (TOML) and checks its references.
     pub fn from_toml(text: &str) -> Result<Scenario, ScenarioError> {
         let s: Scenario = toml::from_str(text).map_err(ScenarioError::Toml)?;
-        check_layout(
-            &s.lanes,
-            &s.boundaries,
-            &s.ego,
-            &s.goal,
-            s.signal.as_ref(),
-        )
-        .map_err(ScenarioError::Invalid)?;
+        check_layout(&s.lanes, &s.boundaries, &s.ego, &s.goal, s.signal.as_ref())
+            .map_err(ScenarioError::Invalid)?;
         for a in &s.actors {
             if !s.lanes.iter().any(|l| l.name == a.lane) {
                 return Err(ScenarioError::Invalid(format!(
@@ -1026,7 +1012,7 @@ const BUILTIN: [(&str, &str); 12] = [
     ),
 ];
 
-const MAP_SET: [(&str, &str); 4] = [
+const MAP_SET: [(&str, &str); 5] = [
     (
         "map-merge-edges",
         include_str!("../scenarios/map-merge-edges.toml"),
@@ -1043,6 +1029,10 @@ const MAP_SET: [(&str, &str); 4] = [
         "map-curve-twoway",
         include_str!("../scenarios/map-curve-twoway.toml"),
     ),
+    (
+        "map-signal-junction",
+        include_str!("../scenarios/map-signal-junction.toml"),
+    ),
 ];
 
 /// The built-in template sets: `classic` (the twelve of [`builtin_templates`])
@@ -1050,10 +1040,12 @@ const MAP_SET: [(&str, &str); 4] = [
 /// [`map_templates`]).
 pub const SETS: [&str; 2] = ["classic", "map"];
 
-/// The four `map` templates, in a fixed order: a merge between road edges
-/// and an acceleration lane's end with a point goal, an unprotected turn
-/// across oncoming traffic with a route goal, a two-lane roundabout left at
-/// another arm, a curved two-way road.
+/// The five `map` templates, in a fixed order: a merge between road edges
+/// and an acceleration lane's end with a point goal (the slip road gives
+/// way), a left turn at a signalised T junction (protected, then
+/// permissive) with a route goal, a two-lane roundabout left at another
+/// arm (entries give way to the ring), a curved two-way road, a
+/// signalised crossroads where actors queue at red.
 pub fn map_templates() -> Vec<Template> {
     MAP_SET
         .iter()
@@ -1186,7 +1178,7 @@ pub const MAP_TEST_SCENARIOS: u64 = 200;
 
 /// The seeds of a split of a set: `classic` as [`split_seeds`] (`val`
 /// 0..50, `test` 50..300), `map` `val` 0..40 and `test` 40..240 (with its
-/// four templates: 10 and 50 scenarios per template).
+/// five templates: 8 and 40 scenarios per template).
 pub fn set_split_seeds(set: &str, split: &str) -> Option<std::ops::Range<u64>> {
     match (set, split) {
         ("classic", _) => split_seeds(split),

@@ -53,9 +53,10 @@ pub struct StopGeo {
     pub box_m: f64,
 }
 
-/// Where a yielding lane meets a lane with right of way: the first point
-/// of the yielding lane's centreline within [`CONFLICT_TOL_M`] of the
-/// other's (a crossing, or the join of a merge).
+/// Where a yielding lane meets a lane with right of way: the closest
+/// approach of the centrelines after the yielding lane's first point
+/// within [`CONFLICT_TOL_M`] of the other's (a crossing's intersection, or
+/// the join of a merge).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Conflict {
     /// The lane with right of way.
@@ -72,8 +73,9 @@ pub struct Conflict {
 pub const CONFLICT_TOL_M: f64 = 1.0;
 
 /// The conflict point of yielding lane `y` with lane `p` (index `pi`):
-/// the first point of `y` (0.5 m steps) within [`CONFLICT_TOL_M`] of `p`'s
-/// centreline, else the closest point when the lanes' corridors overlap.
+/// from the first point of `y` (0.5 m steps) within [`CONFLICT_TOL_M`] of
+/// `p`'s centreline on to the closest approach (0.25 m steps, ≤ 30 m),
+/// else the closest point when the lanes' corridors overlap.
 pub fn conflict_point(y: &Polyline, p: &Polyline, pi: usize, overlap_m: f64) -> Option<Conflict> {
     let len = y.length();
     let n = (len / 0.5).ceil() as usize;
@@ -84,11 +86,25 @@ pub fn conflict_point(y: &Polyline, p: &Polyline, pi: usize, overlap_m: f64) -> 
         let pr = p.project(pt);
         let d = (p.point_at(pr.s) - pt).norm();
         if d <= CONFLICT_TOL_M {
+            // On to the closest approach (a crossing's intersection, a
+            // merge's join), at most 30 m further.
+            let (mut bs, mut bd, mut bo) = (s, d, pr.s);
+            let mut t = s;
+            while t < (s + 30.0).min(len) {
+                t = (t + 0.25).min(len);
+                let q = y.point_at(t);
+                let pq = p.project(q);
+                let dq = (p.point_at(pq.s) - q).norm();
+                if dq > bd + 1e-9 {
+                    break;
+                }
+                (bs, bd, bo) = (t, dq, pq.s);
+            }
             return Some(Conflict {
                 other: pi,
-                s_self: s,
-                s_other: pr.s,
-                at: pt,
+                s_self: bs,
+                s_other: bo,
+                at: y.point_at(bs),
             });
         }
         if best.is_none_or(|b| d < b.0) {

@@ -33,6 +33,9 @@ fn lane(name: &str, y: f64) -> LaneDef {
         arc: None,
         bezier: None,
         traffic_only: false,
+        yield_to: vec![],
+        stop_line: None,
+        signal_group: None,
     }
 }
 
@@ -74,6 +77,8 @@ fn two_lanes(ego_x: f64, actor: ActorParams, timer_s: f64) -> Scenario {
             width: 1.9,
             params: actor,
         }],
+        signal: None,
+        signal_offset_s: 0.0,
     }
 }
 

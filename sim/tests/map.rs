@@ -24,6 +24,9 @@ fn lane(name: &str, y: f64) -> LaneDef {
         arc: None,
         bezier: None,
         traffic_only: false,
+        yield_to: vec![],
+        stop_line: None,
+        signal_group: None,
     }
 }
 
@@ -69,6 +72,8 @@ fn one_lane(boundaries: Vec<BoundaryDef>, timer_s: f64) -> Scenario {
             radius_m: 1.0,
         },
         actors: vec![],
+        signal: None,
+        signal_offset_s: 0.0,
     }
 }
 
@@ -435,7 +440,7 @@ fn the_classic_twelve_keep_no_boundaries_and_their_splits() {
     assert_eq!(set_split_seeds("classic", "test"), Some(50..300));
     assert_eq!(set_split_seeds("map", "val"), Some(0..40));
     assert_eq!(set_split_seeds("map", "test"), Some(40..240));
-    assert_eq!(map_templates().len(), 4);
+    assert_eq!(map_templates().len(), 5);
 }
 
 /// A lane running against the ego (the curve's oncoming lane) is sent over
