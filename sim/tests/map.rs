@@ -372,18 +372,18 @@ fn scene_route_links_and_boundaries_match_the_template() {
 
 #[test]
 fn route_indices_survive_the_lane_cap() {
-    // 40 parallel lanes 1.5 m apart, the ego on l20: the 32 nearest are
-    // sent (l4..=l35 with l4 winning the tie at 24 m), so of the route
-    // l2, l20, l21, l36 only l20 and l21 are left, at their new indices.
+    // 60 parallel lanes 1.5 m apart, the ego on l30: the 48 nearest are
+    // sent (l6..=l53 with l6 winning the tie at 36 m), so of the route
+    // l2, l30, l31, l56 only l30 and l31 are left, at their new indices.
     let mut sc = one_lane(vec![], 1.0);
-    sc.lanes = (0..40)
+    sc.lanes = (0..60)
         .map(|k| lane(&format!("l{k}"), -1.5 * k as f64))
         .collect();
-    sc.ego.route = vec!["l2".into(), "l20".into(), "l21".into(), "l36".into()];
+    sc.ego.route = vec!["l2".into(), "l30".into(), "l31".into(), "l56".into()];
     sc.ego.s = 100.0;
     let world = {
         let mut s2 = sc.clone();
-        s2.ego.route = vec!["l20".into()];
+        s2.ego.route = vec!["l30".into()];
         let mut w = World::new(&s2).unwrap();
         w.route = sc.ego.route.clone();
         w
@@ -396,14 +396,15 @@ fn route_indices_survive_the_lane_cap() {
         &opts,
         None,
     );
-    assert_eq!(scene.lanes.len(), 32);
+    assert_eq!(scene.lanes.len(), rp_proto::MAX_LANES);
+    assert_eq!(scene.lanes.len(), 48);
     let ys: Vec<f32> = scene
         .route
         .iter()
         .map(|&i| scene.lanes[i as usize].points[0][1])
         .collect();
-    assert_eq!(ys, vec![-30.0, -31.5]);
-    assert_eq!(scene.lanes[0].points[0][1], -30.0);
+    assert_eq!(ys, vec![-45.0, -46.5]);
+    assert_eq!(scene.lanes[0].points[0][1], -45.0);
 }
 
 #[test]
