@@ -538,19 +538,18 @@ pub fn build_scene(
         }
     }
     // Right of way in force, re-indexed to the lanes sent.
-    for k in 0..lanes.len() {
-        let w = lanes[k].1;
+    for l in lanes.iter_mut() {
+        let w = l.1;
         if !world.yields_in_force(w) {
             continue;
         }
-        let ys: Vec<u8> = world.lanes[w]
+        l.4.yield_to = world.lanes[w]
             .yield_to
             .iter()
             .filter_map(|&j| sent(j))
             .map(|j| j as u8)
             .take(MAX_YIELD_LINKS)
             .collect();
-        lanes[k].4.yield_to = ys;
     }
     let mut route: Vec<u8> = Vec::new();
     for n in &sc.ego.route {

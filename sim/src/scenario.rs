@@ -151,7 +151,7 @@ impl SignalDef {
     pub fn state_at(&self, group: &str, t: f64) -> (rp_proto::SignalState, bool) {
         use rp_proto::SignalState;
         let cycle = self.cycle_s();
-        if !(cycle > 0.0) {
+        if cycle.is_nan() || cycle <= 0.0 {
             return (SignalState::Unknown, false);
         }
         let mut u = t.rem_euclid(cycle);

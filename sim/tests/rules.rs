@@ -422,7 +422,12 @@ fn validator_replacements_are_counted_per_step_and_episode() {
     assert_eq!(r.plans, 120);
     assert_eq!(r.validator_replaced, 30);
     let calm = run(&sc, |s| along_x(s, 0.0, 5.0));
-    let report = Report::new("t", &[sc.clone()], &[Variant::Reactive], vec![r, calm]);
+    let report = Report::new(
+        "t",
+        std::slice::from_ref(&sc),
+        &[Variant::Reactive],
+        vec![r, calm],
+    );
     let j = report.json();
     let v = &j["variants"]["reactive"];
     assert_eq!(v["validator_replacements"], 30);
