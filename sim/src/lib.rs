@@ -3,7 +3,8 @@
 //!
 //! * [`scenario`]: templates and concrete scenarios as TOML data, the
 //!   built-in sets (`classic`: twelve templates, `map`: four with road
-//!   edges, lane ends and routes) and their `val` / `test` splits by seed.
+//!   edges, lane ends, routes, right of way and lights) and their `val` /
+//!   `test` splits by seed.
 //! * [`world`]: lanes and their graph, boxes, boundaries, IDM actors with
 //!   hazard detection, 10 Hz step.
 //! * [`ego`]: plan tracking (perfect or kinematic bicycle) and the
