@@ -2,7 +2,7 @@
 //! Planning", Table I and the supplement's interpolation table).
 //!
 //! * [`scenario`]: templates and concrete scenarios as TOML data, the
-//!   built-in sets (`classic`: twelve templates, `map`: four with road
+//!   built-in sets (`classic`: twelve templates, `map`: five with road
 //!   edges, lane ends, routes, right of way and lights) and their `val` /
 //!   `test` splits by seed.
 //! * [`world`]: lanes and their graph, boxes, boundaries, IDM actors with
