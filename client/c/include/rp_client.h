@@ -214,8 +214,98 @@
 // `stage_ns` slot: queue wait.
 #define rp_TIMING_QUEUE 10
 
+// Stop-line kind (`Lane.stop_kind`): no line.
+#define rp_STOP_KIND_NONE 0
+
+// Stop-line kind: a stop line (stop sign).
+#define rp_STOP_KIND_STOP 1
+
+// Stop-line kind: a give-way line.
+#define rp_STOP_KIND_YIELD 2
+
+// Stop-line kind: a traffic light's stop line (state in `Lane.signal`).
+#define rp_STOP_KIND_SIGNAL 3
+
+// Traffic-light state (`Lane.signal`): no light.
+#define rp_SIGNAL_NONE 0
+
+// Traffic-light state: not known (treated as a stop line).
+#define rp_SIGNAL_UNKNOWN 1
+
+// Traffic-light state: red.
+#define rp_SIGNAL_RED 2
+
+// Traffic-light state: amber.
+#define rp_SIGNAL_AMBER 3
+
+// Traffic-light state: green.
+#define rp_SIGNAL_GREEN 4
+
+// Validator verdict (`PlanResponse.validator`): not checked.
+#define rp_VALIDATOR_NOT_RUN 0
+
+// Validator verdict: the planner's choice kept every safety rule.
+#define rp_VALIDATOR_PASSED 1
+
+// Validator verdict: the planner's choice was replaced.
+#define rp_VALIDATOR_REPLACED 2
+
+// Validator verdict: no proposal kept every rule.
+#define rp_VALIDATOR_NO_SAFE_PLAN 3
+
+// Safety rule (`validator_rule`, bit `1 << code` of `violations`): none.
+#define rp_SAFETY_NONE 0
+
+// Safety rule: collision with a forecast or an obstacle.
+#define rp_SAFETY_COLLISION 1
+
+// Safety rule: following distance.
+#define rp_SAFETY_FOLLOWING_DISTANCE 2
+
+// Safety rule: standstill gap.
+#define rp_SAFETY_STANDSTILL_GAP 3
+
+// Safety rule: right of way.
+#define rp_SAFETY_RIGHT_OF_WAY 4
+
+// Safety rule: stop line or signal.
+#define rp_SAFETY_STOP_LINE 5
+
+// Safety rule: leaves the route.
+#define rp_SAFETY_ROUTE 6
+
+// Safety rule: lateral acceleration.
+#define rp_SAFETY_LATERAL_ACCEL 7
+
+// Safety rule: touches a boundary.
+#define rp_SAFETY_BOUNDARY 8
+
+// Safety rule: speed limit.
+#define rp_SAFETY_SPEED_LIMIT 9
+
+// Safety rule: stops inside a junction's conflict zone.
+#define rp_SAFETY_STOPS_IN_JUNCTION 10
+
+// Oldest accepted traffic-light state, s before the stamp.
+#define rp_MAX_SIGNAL_AGE_S 10.0
+
+// How far past a lane's end its stop line may lie, m.
+#define rp_STOP_S_SLACK_M 0.5
+
+// Longest accepted spacing of a predicted mode's points, s.
+#define rp_MAX_MODE_DT_S 1.0
+
+// Largest accepted per-point standard deviation of a mode, m.
+#define rp_MAX_MODE_STD_M 100.0
+
+// How far above 1 an actor's mode probabilities may sum.
+#define rp_MODE_PROBABILITY_SLACK 0.001
+
+// Mode point spacing a scene file gets when it leaves it out, s.
+#define rp_DEFAULT_MODE_DT_S 0.1
+
 // Version of the wire layout; both sides must agree.
-#define rp_WIRE_VERSION 2
+#define rp_WIRE_VERSION 3
 
 // Most actors (besides the ego) in one snapshot.
 #define rp_MAX_ACTORS 64
@@ -226,9 +316,10 @@
 // Most future steps of a plan or prediction (horizon T cap).
 #define rp_MAX_WAYPOINTS 50
 
-// Most lanes per snapshot (a two-lane roundabout with four arms, each
-// ring quarter its own lane, needs about 24).
-#define rp_MAX_LANES 32
+// Most lanes per snapshot (a signalised four-arm junction with two
+// approach lanes per arm and a connector per movement needs about 40 in
+// an 80 m window).
+#define rp_MAX_LANES 48
 
 // Most points per lane centreline polyline (a 20 m ring at 2 m spacing
 // is 63 points; longer lanes are split into successors).
@@ -237,8 +328,9 @@
 // Most successors (and most predecessors) of one lane.
 #define rp_MAX_LANE_LINKS 4
 
-// Most drivable-area boundaries (road edges, kerbs, lane ends, islands).
-#define rp_MAX_BOUNDARIES 32
+// Most drivable-area boundaries (road edges, kerbs, lane ends, islands;
+// a single-lane roundabout cut to an 80 m disc has about 40 pieces).
+#define rp_MAX_BOUNDARIES 64
 
 // Most points per boundary polyline or polygon.
 #define rp_MAX_BOUNDARY_POINTS 64
@@ -257,6 +349,16 @@
 
 // Predicted trajectories reported per actor.
 #define rp_TOP_PREDICTIONS 3
+
+// Most lanes a lane yields to ([`Lane::yield_to`]).
+#define rp_MAX_YIELD_LINKS 4
+
+// Most predicted modes (the stack's own forecasts) per snapshot, over all
+// actors ([`SceneSnapshot::modes`]).
+#define rp_MAX_PREDICTED_MODES 128
+
+// Most predicted modes of one actor.
+#define rp_MAX_MODES_PER_ACTOR 6
 
 // Slots of [`PlanResponse::stage_ns`].
 #define rp_NUM_TIMING_SLOTS 12
@@ -369,7 +471,19 @@ typedef struct rp_SceneHeader {
   // Valid entries of [`SceneSnapshot::boundaries`].
   uint8_t num_boundaries;
   // Explicit padding.
-  uint8_t _pad[7];
+  uint8_t _pad;
+  // Valid entries of [`SceneSnapshot::modes`].
+  uint16_t num_modes;
+  // Explicit padding.
+  uint8_t _pad2[4];
+  // The client's episode (or sequence) id: snapshots of one stream of
+  // consecutive scenes share it, and track ids are only comparable
+  // within one episode. 0: not given.
+  uint64_t episode;
+  // The time the snapshot describes on the client's own clock (for a
+  // simulator, simulation time), ns; 0: the same as `stamp_ns`. Carried
+  // into recordings; deadlines and ages use `stamp_ns`.
+  uint64_t scene_time_ns;
 } rp_SceneHeader;
 
 // Per-request model parameters; 0 (with its override bit clear) means the
@@ -455,7 +569,8 @@ typedef struct rp_Goal {
 } rp_Goal;
 
 // A lane: centreline in driving order (the order is the direction of
-// travel), speed limit, width, and its links in the lane graph.
+// travel), speed limit, width, its links in the lane graph, the lanes it
+// yields to, and its stop line with the traffic light's state.
 typedef struct rp_Lane {
   // Valid entries of `points` (2..=MAX_LANE_POINTS).
   uint16_t num_points;
@@ -471,6 +586,25 @@ typedef struct rp_Lane {
   uint8_t successors[rp_MAX_LANE_LINKS];
   // Indices of the lanes that lead into this one.
   uint8_t predecessors[rp_MAX_LANE_LINKS];
+  // Indices of the lanes that have right of way over this one where
+  // they cross or merge (Lanelet2's right-of-way element: this lane is
+  // a yield lanelet of theirs; a roundabout's entries yield to the ring).
+  uint8_t yield_to[rp_MAX_YIELD_LINKS];
+  // Valid entries of `yield_to` (0..=MAX_YIELD_LINKS).
+  uint8_t num_yield_to;
+  // Stop-line kind code ([`stop_kind`]).
+  uint8_t stop_kind;
+  // Traffic-light state code ([`signal`]); `NONE` unless `stop_kind` is
+  // `SIGNAL`.
+  uint8_t signal;
+  // Explicit padding (write 0).
+  uint8_t _pad;
+  // Arc length of the stop line along the centreline from its first
+  // point, m (ignored when `stop_kind` is `NONE`).
+  float stop_s;
+  // How long before the snapshot's stamp the signal state was
+  // observed, s (in [0, 10]; 0 when `signal` is `NONE`).
+  float signal_age_s;
   // Centreline points in driving order.
   struct rp_Point2 points[rp_MAX_LANE_POINTS];
 } rp_Lane;
@@ -546,6 +680,29 @@ typedef struct rp_PreviousPlan {
   struct rp_Waypoint waypoints[rp_MAX_WAYPOINTS];
 } rp_PreviousPlan;
 
+// One of the stack's own predicted trajectories (a mode) of an actor:
+// positions on a time grid starting one step after the snapshot's stamp,
+// with the mode's probability and optionally a per-point position
+// standard deviation.
+typedef struct rp_PredictedMode {
+  // Index of the actor (into [`SceneSnapshot::actors`]).
+  uint16_t actor;
+  // Valid entries of `points` (1..=MAX_WAYPOINTS).
+  uint16_t num_points;
+  // Probability of the mode, in [0, 1]; an actor's modes sum to ≤ 1.
+  float probability;
+  // Time between points, s (point k at `stamp + (k + 1)·dt`), (0, 1].
+  float dt;
+  // 1: `std` holds a standard deviation per point; 0: none given.
+  uint8_t has_std;
+  // Explicit padding (write 0).
+  uint8_t _pad[3];
+  // Box-centre positions.
+  struct rp_Point2 points[rp_MAX_WAYPOINTS];
+  // Position standard deviation per point, m (≥ 0; read when `has_std`).
+  float std[rp_MAX_WAYPOINTS];
+} rp_PredictedMode;
+
 // A request: everything the planner needs for one cycle.
 typedef struct rp_SceneSnapshot {
   // Header.
@@ -568,6 +725,8 @@ typedef struct rp_SceneSnapshot {
   struct rp_Route route;
   // Optional previous plan.
   struct rp_PreviousPlan prev_plan;
+  // The stack's predicted modes of its actors; `header.num_modes` valid.
+  struct rp_PredictedMode modes[rp_MAX_PREDICTED_MODES];
 } rp_SceneSnapshot;
 
 // The chosen plan's cost terms.
@@ -592,8 +751,9 @@ typedef struct rp_ActorPrediction {
   uint32_t id;
   // Valid trajectories (≤ TOP_PREDICTIONS).
   uint8_t num_trajectories;
-  // Explicit padding.
-  uint8_t _pad;
+  // Bit i set: trajectory i is one of the stack's predicted modes
+  // ([`PredictedMode`]), not one of the planner's own samples.
+  uint8_t from_stack;
   // Valid steps per trajectory (= plan waypoints).
   uint16_t num_steps;
   // Sample index of each trajectory.
@@ -652,8 +812,16 @@ typedef struct rp_PlanResponse {
   uint16_t k_cond;
   // Why the plan is degraded ([`degrade_reason`]); 0 when it is not.
   uint8_t degrade_reason;
+  // The validator's verdict ([`validator`]).
+  uint8_t validator;
+  // With `REPLACED` or `NO_SAFE_PLAN`: the first rule ([`safety_rule`])
+  // the planner's own choice broke.
+  uint8_t validator_rule;
   // Explicit padding.
-  uint8_t _pad[7];
+  uint8_t _pad;
+  // Rules the sent plan breaks, bit `1 << code` of [`safety_rule`]
+  // (0 unless `validator` is `NO_SAFE_PLAN`).
+  uint32_t violations;
   // With a skipped stage: the estimate of its time that did not fit, ns.
   uint64_t skipped_estimate_ns;
   // Echo of the request's stamp, ns.
@@ -799,6 +967,97 @@ rp_Error rp_scene_from_json_file(const char *path,
                                  uint64_t deadline_ns,
                                  struct rp_SceneSnapshot *out);
 
+// Zeroes the whole snapshot `out` (a loaned one holds what an earlier
+// request left) and writes its header's magic, wire version, stamp and
+// absolute deadline: the start of filling a snapshot from code. Counts
+// (`header.num_actors`, `num_lanes`, ...) are then the caller's to set.
+//
+// # Safety
+// `out` is NULL or points to a writable snapshot.
+rp_Error rp_snapshot_init(struct rp_SceneSnapshot *out, uint64_t stamp_ns, uint64_t deadline_ns);
+
+// Checks the whole snapshot as the daemon will and reports the first
+// problem as [`Error::InvalidScene`] (codes via [`rp_last_rejection`]).
+//
+// # Safety
+// `snapshot` is NULL or points to a readable snapshot.
+rp_Error rp_snapshot_validate(const struct rp_SceneSnapshot *snapshot);
+
+// Length of a lane's centreline polyline, m (its first `num_points`
+// points; 0 if `lane` is NULL): the arc length of a stop line at its end.
+//
+// # Safety
+// `lane` is NULL or points to a readable lane.
+float rp_lane_length(const struct rp_Lane *lane);
+
+// Sets the lanes that have right of way over lane `lane` where they cross
+// or merge (`n` indices at `lanes`, at most `rp_MAX_YIELD_LINKS`; `n` 0
+// clears). Lane `lane` must be one of the snapshot's `header.num_lanes`
+// lanes ([`Error::InvalidArgument`] otherwise); each index must name
+// another of them ([`Error::InvalidScene`], `bad_reference` in
+// `lanes.yield_to[lane * 4 + j]`). On failure the lane is unchanged.
+//
+// # Safety
+// `snapshot` is NULL or writable; `lanes` is NULL or readable for `n`
+// bytes.
+rp_Error rp_lane_set_yield_to(struct rp_SceneSnapshot *snapshot,
+                              uint8_t lane,
+                              const uint8_t *lanes,
+                              size_t n);
+
+// Sets lane `lane`'s stop line: `kind` `rp_STOP_KIND_STOP`, `…_YIELD` or
+// `…_SIGNAL` at arc length `stop_s` (m from the centreline's first point,
+// within the lane: `rp_lane_length` gives its end), or `rp_STOP_KIND_NONE`
+// to clear it (`stop_s` ignored). Set the lane's points first. A signal's
+// line starts with state `rp_SIGNAL_UNKNOWN`, observed now; set its state
+// with [`rp_lane_set_signal`]. Failures are [`Error::InvalidScene`] with
+// the daemon's codes (`lanes.stop_kind`, `lanes.stop_s`); the lane is
+// then unchanged.
+//
+// # Safety
+// `snapshot` is NULL or writable.
+rp_Error rp_lane_set_stop_line(struct rp_SceneSnapshot *snapshot,
+                               uint8_t lane,
+                               uint8_t kind,
+                               float stop_s);
+
+// Sets the traffic-light state of lane `lane`'s signal stop line:
+// `signal` `rp_SIGNAL_UNKNOWN`, `…_RED`, `…_AMBER` or `…_GREEN`, observed
+// `age_s` seconds before the snapshot's stamp (in [0, 10]). The lane's
+// stop line must be of kind `rp_STOP_KIND_SIGNAL` ([`rp_lane_set_stop_line`]).
+// Failures are [`Error::InvalidScene`] with the daemon's codes
+// (`lanes.signal`, `lanes.signal_age_s`); the lane is then unchanged.
+//
+// # Safety
+// `snapshot` is NULL or writable.
+rp_Error rp_lane_set_signal(struct rp_SceneSnapshot *snapshot,
+                            uint8_t lane,
+                            uint8_t signal,
+                            float age_s);
+
+// Appends one of the stack's predicted modes of actor `actor` (an index
+// into the snapshot's `header.num_actors` actors) to `snapshot->modes` and
+// counts it in `header.num_modes`: `num_points` box-centre positions at
+// `points` (1..=`rp_MAX_WAYPOINTS`), point k at `stamp + (k + 1)·dt`
+// (`dt` in (0, 1] s), with `probability` in [0, 1] (an actor's modes sum
+// to at most 1) and, unless `std` is NULL, one position standard
+// deviation per point (m, in [0, 100]). Checked as the daemon checks it:
+// a failure is [`Error::InvalidScene`] with the daemon's reason, field
+// (`modes.actor`, `modes.num_points`, `modes.dt`, `modes.probability`,
+// `modes.points`, `modes.std`, `header.num_modes`) and index, and adds
+// nothing.
+//
+// # Safety
+// `snapshot` is NULL or writable; `points` is NULL or readable for
+// `num_points` points; `std` is NULL or readable for `num_points` floats.
+rp_Error rp_actor_add_mode(struct rp_SceneSnapshot *snapshot,
+                           uint16_t actor,
+                           float probability,
+                           float dt,
+                           const struct rp_Point2 *points,
+                           size_t num_points,
+                           const float *std);
+
 // The message of the last failed call on this thread ("" if none failed
 // yet; successful calls leave it); valid until the next failing `rp_*`
 // call on this thread.
@@ -827,6 +1086,22 @@ const char *rp_degrade_reason_name(uint8_t code);
 
 // Text name of an LBP stop reason (`"converged"`, `"deadline"`, ...).
 const char *rp_stop_reason_name(uint8_t code);
+
+// Text name of a validator verdict (`"not_run"`, `"passed"`,
+// `"replaced"`, `"no_safe_plan"`; `"unknown"`).
+const char *rp_validator_name(uint8_t code);
+
+// Text name of a safety rule (`"collision"`, `"stop_line"`, ...; the
+// codes of `validator_rule` and the bits of `violations`).
+const char *rp_safety_rule_name(uint8_t code);
+
+// Text name of a stop-line kind (`"none"`, `"stop"`, `"yield"`,
+// `"signal"`; `"unknown"`).
+const char *rp_stop_kind_name(uint8_t code);
+
+// Text name of a traffic-light state (`"none"`, `"unknown"`, `"red"`,
+// `"amber"`, `"green"`; `"unknown"` for other codes too).
+const char *rp_signal_name(uint8_t code);
 
 // Text name of an [`Error`] code (`"timeout"`, ...).
 const char *rp_error_name(rp_Error code);

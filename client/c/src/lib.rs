@@ -590,6 +590,427 @@ pub unsafe extern "C" fn rp_scene_from_json_file(
     })
 }
 
+/// A scene the wire format refuses: the rejection's message and codes
+/// ([`rp_last_rejection`]), as [`Error::InvalidScene`].
+fn invalid_scene(r: Rejection) -> Error {
+    set_error(Error::InvalidScene, r.to_string());
+    set_rejection(r.reason, r.field, r.index);
+    Error::InvalidScene
+}
+
+/// `Err(InvalidScene)` unless `v` is finite and in `[lo, hi]` (reason
+/// `non_finite` or `out_of_range`, as the daemon reports it).
+fn finite_in(
+    v: f32,
+    lo: f32,
+    hi: f32,
+    field: u16,
+    index: usize,
+    detail: &'static str,
+) -> Result<(), Error> {
+    use rp_proto::validate::reason;
+    if !v.is_finite() {
+        return Err(invalid_scene(Rejection::new(
+            reason::NON_FINITE,
+            field,
+            index,
+            detail,
+        )));
+    }
+    if v < lo || v > hi {
+        return Err(invalid_scene(Rejection::new(
+            reason::OUT_OF_RANGE,
+            field,
+            index,
+            detail,
+        )));
+    }
+    Ok(())
+}
+
+/// # Safety
+/// `snapshot` is NULL or points to a writable snapshot.
+unsafe fn snapshot_arg<'a>(snapshot: *mut SceneSnapshot) -> Result<&'a mut SceneSnapshot, Error> {
+    // SAFETY: NULL or a writable snapshot, per the caller's contract.
+    unsafe { snapshot.as_mut() }.ok_or_else(|| null_arg("snapshot"))
+}
+
+/// Lane `lane` of `s`, which must be one of its `header.num_lanes` lanes.
+fn lane_arg(s: &mut SceneSnapshot, lane: u8) -> Result<&mut rp_proto::Lane, Error> {
+    let n = (s.header.num_lanes as usize).min(rp_proto::MAX_LANES);
+    if lane as usize >= n {
+        return Err(set_error(
+            Error::InvalidArgument,
+            format!(
+                "lane {lane} is not one of the snapshot's {n} lanes (set header.num_lanes first)"
+            ),
+        ));
+    }
+    Ok(&mut s.lanes[lane as usize])
+}
+
+/// Zeroes the whole snapshot `out` (a loaned one holds what an earlier
+/// request left) and writes its header's magic, wire version, stamp and
+/// absolute deadline: the start of filling a snapshot from code. Counts
+/// (`header.num_actors`, `num_lanes`, ...) are then the caller's to set.
+///
+/// # Safety
+/// `out` is NULL or points to a writable snapshot.
+#[no_mangle]
+pub unsafe extern "C" fn rp_snapshot_init(
+    out: *mut SceneSnapshot,
+    stamp_ns: u64,
+    deadline_ns: u64,
+) -> Error {
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let s = unsafe { snapshot_arg(out) }?;
+        // SAFETY: every bit pattern of zero bytes is a valid snapshot (plain
+        // numbers and arrays of them).
+        unsafe { std::ptr::write_bytes(s as *mut SceneSnapshot, 0, 1) };
+        s.header.magic = rp_proto::SCENE_MAGIC;
+        s.header.version = rp_proto::WIRE_VERSION;
+        s.header.stamp_ns = stamp_ns;
+        s.header.deadline_ns = deadline_ns;
+        Ok(())
+    })
+}
+
+/// Checks the whole snapshot as the daemon will and reports the first
+/// problem as [`Error::InvalidScene`] (codes via [`rp_last_rejection`]).
+///
+/// # Safety
+/// `snapshot` is NULL or points to a readable snapshot.
+#[no_mangle]
+pub unsafe extern "C" fn rp_snapshot_validate(snapshot: *const SceneSnapshot) -> Error {
+    guard(|| {
+        // SAFETY: NULL or a readable snapshot, per the contract.
+        let Some(s) = (unsafe { snapshot.as_ref() }) else {
+            return Err(null_arg("snapshot"));
+        };
+        rp_proto::validate::validate(s).map_err(invalid_scene)
+    })
+}
+
+/// Length of a lane's centreline polyline, m (its first `num_points`
+/// points; 0 if `lane` is NULL): the arc length of a stop line at its end.
+///
+/// # Safety
+/// `lane` is NULL or points to a readable lane.
+#[no_mangle]
+pub unsafe extern "C" fn rp_lane_length(lane: *const rp_proto::Lane) -> f32 {
+    // SAFETY: NULL or a readable lane, per the contract.
+    let Some(l) = (unsafe { lane.as_ref() }) else {
+        return 0.0;
+    };
+    let n = (l.num_points as usize).min(rp_proto::MAX_LANE_POINTS);
+    l.points[..n]
+        .windows(2)
+        .map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y))
+        .sum()
+}
+
+/// Sets the lanes that have right of way over lane `lane` where they cross
+/// or merge (`n` indices at `lanes`, at most `rp_MAX_YIELD_LINKS`; `n` 0
+/// clears). Lane `lane` must be one of the snapshot's `header.num_lanes`
+/// lanes ([`Error::InvalidArgument`] otherwise); each index must name
+/// another of them ([`Error::InvalidScene`], `bad_reference` in
+/// `lanes.yield_to[lane * 4 + j]`). On failure the lane is unchanged.
+///
+/// # Safety
+/// `snapshot` is NULL or writable; `lanes` is NULL or readable for `n`
+/// bytes.
+#[no_mangle]
+pub unsafe extern "C" fn rp_lane_set_yield_to(
+    snapshot: *mut SceneSnapshot,
+    lane: u8,
+    lanes: *const u8,
+    n: usize,
+) -> Error {
+    use rp_proto::validate::{field, reason};
+    use rp_proto::MAX_YIELD_LINKS;
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let s = unsafe { snapshot_arg(snapshot) }?;
+        let num_lanes = (s.header.num_lanes as usize).min(rp_proto::MAX_LANES);
+        let l = lane_arg(s, lane)?;
+        let i = lane as usize;
+        if n > MAX_YIELD_LINKS {
+            return Err(invalid_scene(Rejection::new(
+                reason::OVER_CAPACITY,
+                field::LANE_YIELD_TO,
+                i * MAX_YIELD_LINKS,
+                "a lane yields to at most 4 lanes",
+            )));
+        }
+        let targets: &[u8] = if n == 0 {
+            &[]
+        } else if lanes.is_null() {
+            return Err(null_arg("lanes"));
+        } else {
+            // SAFETY: non-NULL and readable for `n` bytes, per the contract.
+            unsafe { std::slice::from_raw_parts(lanes, n) }
+        };
+        for (j, &t) in targets.iter().enumerate() {
+            if t as usize >= num_lanes || t as usize == i {
+                return Err(invalid_scene(Rejection::new(
+                    reason::BAD_REFERENCE,
+                    field::LANE_YIELD_TO,
+                    i * MAX_YIELD_LINKS + j,
+                    "yield_to must name another of the snapshot's lanes",
+                )));
+            }
+        }
+        l.yield_to = [0; MAX_YIELD_LINKS];
+        l.yield_to[..n].copy_from_slice(targets);
+        l.num_yield_to = n as u8;
+        Ok(())
+    })
+}
+
+/// Sets lane `lane`'s stop line: `kind` `rp_STOP_KIND_STOP`, `…_YIELD` or
+/// `…_SIGNAL` at arc length `stop_s` (m from the centreline's first point,
+/// within the lane: `rp_lane_length` gives its end), or `rp_STOP_KIND_NONE`
+/// to clear it (`stop_s` ignored). Set the lane's points first. A signal's
+/// line starts with state `rp_SIGNAL_UNKNOWN`, observed now; set its state
+/// with [`rp_lane_set_signal`]. Failures are [`Error::InvalidScene`] with
+/// the daemon's codes (`lanes.stop_kind`, `lanes.stop_s`); the lane is
+/// then unchanged.
+///
+/// # Safety
+/// `snapshot` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn rp_lane_set_stop_line(
+    snapshot: *mut SceneSnapshot,
+    lane: u8,
+    kind: u8,
+    stop_s: f32,
+) -> Error {
+    use rp_proto::validate::{field, reason, STOP_S_SLACK_M};
+    use rp_proto::{signal, stop_kind};
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let s = unsafe { snapshot_arg(snapshot) }?;
+        let l = lane_arg(s, lane)?;
+        let i = lane as usize;
+        if kind >= stop_kind::COUNT {
+            return Err(invalid_scene(Rejection::new(
+                reason::UNKNOWN_CODE,
+                field::LANE_STOP_KIND,
+                i,
+                "stop_kind must be 0 (none), 1 (stop), 2 (yield) or 3 (signal)",
+            )));
+        }
+        let stop_s = if kind == stop_kind::NONE {
+            0.0
+        } else {
+            // SAFETY: a reference to a live lane.
+            let len = unsafe { rp_lane_length(l) };
+            finite_in(
+                stop_s,
+                0.0,
+                len + STOP_S_SLACK_M,
+                field::LANE_STOP_S,
+                i,
+                "stop_s must lie on the lane: 0 <= stop_s <= the centreline's length",
+            )?;
+            stop_s
+        };
+        l.stop_kind = kind;
+        l.stop_s = stop_s;
+        l.signal = if kind == stop_kind::SIGNAL {
+            signal::UNKNOWN
+        } else {
+            signal::NONE
+        };
+        l.signal_age_s = 0.0;
+        Ok(())
+    })
+}
+
+/// Sets the traffic-light state of lane `lane`'s signal stop line:
+/// `signal` `rp_SIGNAL_UNKNOWN`, `…_RED`, `…_AMBER` or `…_GREEN`, observed
+/// `age_s` seconds before the snapshot's stamp (in [0, 10]). The lane's
+/// stop line must be of kind `rp_STOP_KIND_SIGNAL` ([`rp_lane_set_stop_line`]).
+/// Failures are [`Error::InvalidScene`] with the daemon's codes
+/// (`lanes.signal`, `lanes.signal_age_s`); the lane is then unchanged.
+///
+/// # Safety
+/// `snapshot` is NULL or writable.
+#[no_mangle]
+pub unsafe extern "C" fn rp_lane_set_signal(
+    snapshot: *mut SceneSnapshot,
+    lane: u8,
+    signal: u8,
+    age_s: f32,
+) -> Error {
+    use rp_proto::validate::{field, reason, MAX_SIGNAL_AGE_S};
+    use rp_proto::{signal as sig, stop_kind};
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let s = unsafe { snapshot_arg(snapshot) }?;
+        let l = lane_arg(s, lane)?;
+        let i = lane as usize;
+        if l.stop_kind != stop_kind::SIGNAL || signal == sig::NONE || signal >= sig::COUNT {
+            return Err(invalid_scene(Rejection::new(
+                reason::UNKNOWN_CODE,
+                field::LANE_SIGNAL,
+                i,
+                "signal must be 1..=4 (unknown, red, amber, green) on a stop line of kind signal, 0 (none) elsewhere",
+            )));
+        }
+        finite_in(
+            age_s,
+            0.0,
+            MAX_SIGNAL_AGE_S,
+            field::LANE_SIGNAL_AGE,
+            i,
+            "signal_age_s must be in [0, 10] s (observed at most 10 s before the stamp)",
+        )?;
+        l.signal = signal;
+        l.signal_age_s = age_s;
+        Ok(())
+    })
+}
+
+/// Appends one of the stack's predicted modes of actor `actor` (an index
+/// into the snapshot's `header.num_actors` actors) to `snapshot->modes` and
+/// counts it in `header.num_modes`: `num_points` box-centre positions at
+/// `points` (1..=`rp_MAX_WAYPOINTS`), point k at `stamp + (k + 1)·dt`
+/// (`dt` in (0, 1] s), with `probability` in [0, 1] (an actor's modes sum
+/// to at most 1) and, unless `std` is NULL, one position standard
+/// deviation per point (m, in [0, 100]). Checked as the daemon checks it:
+/// a failure is [`Error::InvalidScene`] with the daemon's reason, field
+/// (`modes.actor`, `modes.num_points`, `modes.dt`, `modes.probability`,
+/// `modes.points`, `modes.std`, `header.num_modes`) and index, and adds
+/// nothing.
+///
+/// # Safety
+/// `snapshot` is NULL or writable; `points` is NULL or readable for
+/// `num_points` points; `std` is NULL or readable for `num_points` floats.
+#[no_mangle]
+pub unsafe extern "C" fn rp_actor_add_mode(
+    snapshot: *mut SceneSnapshot,
+    actor: u16,
+    probability: f32,
+    dt: f32,
+    points: *const rp_proto::Point2,
+    num_points: usize,
+    std: *const f32,
+) -> Error {
+    use rp_proto::validate::{field, reason, MAX_COORD_M, MAX_MODE_DT_S, MAX_MODE_STD_M};
+    use rp_proto::{MAX_MODES_PER_ACTOR, MAX_PREDICTED_MODES, MAX_WAYPOINTS};
+    guard(|| {
+        // SAFETY: forwarded contract.
+        let s = unsafe { snapshot_arg(snapshot) }?;
+        let m = s.header.num_modes as usize;
+        let reject = |r: u16, f: u16, i: usize, d: &'static str| -> Result<(), Error> {
+            Err(invalid_scene(Rejection::new(r, f, i, d)))
+        };
+        if m >= MAX_PREDICTED_MODES {
+            return reject(
+                reason::OVER_CAPACITY,
+                field::HEADER_NUM_MODES,
+                m,
+                "at most 128 predicted modes over all actors",
+            );
+        }
+        let a = actor as usize;
+        if a >= (s.header.num_actors as usize).min(rp_proto::MAX_ACTORS) {
+            return reject(
+                reason::BAD_REFERENCE,
+                field::MODE_ACTOR,
+                m,
+                "a predicted mode's actor must name one of the snapshot's actors",
+            );
+        }
+        let theirs = s.modes[..m].iter().filter(|x| x.actor == actor);
+        let (count, sum) = theirs.fold((0usize, 0.0f32), |(c, p), x| (c + 1, p + x.probability));
+        if count >= MAX_MODES_PER_ACTOR {
+            return reject(
+                reason::OVER_CAPACITY,
+                field::MODE_ACTOR,
+                a,
+                "an actor has at most 6 predicted modes",
+            );
+        }
+        if num_points > MAX_WAYPOINTS {
+            return reject(
+                reason::OVER_CAPACITY,
+                field::MODE_NUM_POINTS,
+                m,
+                "a predicted mode holds at most 50 points",
+            );
+        }
+        if num_points == 0 {
+            return reject(
+                reason::TOO_FEW,
+                field::MODE_NUM_POINTS,
+                m,
+                "a predicted mode needs at least 1 point",
+            );
+        }
+        if points.is_null() {
+            return Err(null_arg("points"));
+        }
+        // SAFETY: non-NULL and readable for `num_points` points, per the contract.
+        let pts = unsafe { std::slice::from_raw_parts(points, num_points) };
+        // SAFETY: NULL or readable for `num_points` floats, per the contract.
+        let sd = (!std.is_null()).then(|| unsafe { std::slice::from_raw_parts(std, num_points) });
+        const DT: &str = "dt must be in (0, 1] s";
+        finite_in(dt, 0.0, MAX_MODE_DT_S, field::MODE_DT, m, DT)?;
+        if dt <= 0.0 {
+            return reject(reason::OUT_OF_RANGE, field::MODE_DT, m, DT);
+        }
+        finite_in(
+            probability,
+            0.0,
+            1.0,
+            field::MODE_PROBABILITY,
+            m,
+            "probability must be in [0, 1]",
+        )?;
+        const XY: &str = "coordinates must be finite with |x|,|y| <= 10 km";
+        for (j, p) in pts.iter().enumerate() {
+            let k = m * MAX_WAYPOINTS + j;
+            finite_in(p.x, -MAX_COORD_M, MAX_COORD_M, field::MODE_POINT, k, XY)?;
+            finite_in(p.y, -MAX_COORD_M, MAX_COORD_M, field::MODE_POINT, k, XY)?;
+        }
+        for (j, &v) in sd.unwrap_or(&[]).iter().enumerate() {
+            finite_in(
+                v,
+                0.0,
+                MAX_MODE_STD_M,
+                field::MODE_STD,
+                m * MAX_WAYPOINTS + j,
+                "std must be in [0, 100] m",
+            )?;
+        }
+        if sum + probability > 1.0 + rp_proto::validate::MODE_PROBABILITY_SLACK {
+            return reject(
+                reason::OUT_OF_RANGE,
+                field::MODE_PROBABILITY,
+                a,
+                "an actor's mode probabilities must sum to at most 1",
+            );
+        }
+        let d = &mut s.modes[m];
+        // SAFETY: zero bytes are a valid mode (plain numbers).
+        unsafe { std::ptr::write_bytes(d as *mut rp_proto::PredictedMode, 0, 1) };
+        d.actor = actor;
+        d.num_points = num_points as u16;
+        d.probability = probability;
+        d.dt = dt;
+        d.points[..num_points].copy_from_slice(pts);
+        if let Some(sd) = sd {
+            d.has_std = 1;
+            d.std[..num_points].copy_from_slice(sd);
+        }
+        s.header.num_modes = (m + 1) as u16;
+        Ok(())
+    })
+}
+
 /// The message of the last failed call on this thread ("" if none failed
 /// yet; successful calls leave it); valid until the next failing `rp_*`
 /// call on this thread.
@@ -672,6 +1093,42 @@ pub extern "C" fn rp_degrade_reason_name(code: u8) -> *const c_char {
 pub extern "C" fn rp_stop_reason_name(code: u8) -> *const c_char {
     static T: OnceLock<Vec<CString>> = OnceLock::new();
     static_name(&T, code as usize, |c| rp_proto::stop_reason::name(c as u8))
+}
+
+/// Text name of a validator verdict (`"not_run"`, `"passed"`,
+/// `"replaced"`, `"no_safe_plan"`; `"unknown"`).
+#[no_mangle]
+pub extern "C" fn rp_validator_name(code: u8) -> *const c_char {
+    static T: OnceLock<Vec<CString>> = OnceLock::new();
+    static_name(&T, code as usize, |c| rp_proto::validator::name(c as u8))
+}
+
+/// Text name of a safety rule (`"collision"`, `"stop_line"`, ...; the
+/// codes of `validator_rule` and the bits of `violations`).
+#[no_mangle]
+pub extern "C" fn rp_safety_rule_name(code: u8) -> *const c_char {
+    static T: OnceLock<Vec<CString>> = OnceLock::new();
+    static_name(&T, code as usize, |c| rp_proto::safety_rule::name(c as u8))
+}
+
+/// Text name of a stop-line kind (`"none"`, `"stop"`, `"yield"`,
+/// `"signal"`; `"unknown"`).
+#[no_mangle]
+pub extern "C" fn rp_stop_kind_name(code: u8) -> *const c_char {
+    static T: OnceLock<Vec<CString>> = OnceLock::new();
+    static_name(&T, code as usize, |c| {
+        rp_proto::stop_kind::name(c as u8).unwrap_or("unknown")
+    })
+}
+
+/// Text name of a traffic-light state (`"none"`, `"unknown"`, `"red"`,
+/// `"amber"`, `"green"`; `"unknown"` for other codes too).
+#[no_mangle]
+pub extern "C" fn rp_signal_name(code: u8) -> *const c_char {
+    static T: OnceLock<Vec<CString>> = OnceLock::new();
+    static_name(&T, code as usize, |c| {
+        rp_proto::signal::name(c as u8).unwrap_or("unknown")
+    })
 }
 
 /// Text name of an [`Error`] code (`"timeout"`, ...).
@@ -860,6 +1317,67 @@ pub mod consts {
     /// `stage_ns` slot: queue wait.
     pub const TIMING_QUEUE: usize = 10;
 
+    /// Stop-line kind (`Lane.stop_kind`): no line.
+    pub const STOP_KIND_NONE: u8 = 0;
+    /// Stop-line kind: a stop line (stop sign).
+    pub const STOP_KIND_STOP: u8 = 1;
+    /// Stop-line kind: a give-way line.
+    pub const STOP_KIND_YIELD: u8 = 2;
+    /// Stop-line kind: a traffic light's stop line (state in `Lane.signal`).
+    pub const STOP_KIND_SIGNAL: u8 = 3;
+    /// Traffic-light state (`Lane.signal`): no light.
+    pub const SIGNAL_NONE: u8 = 0;
+    /// Traffic-light state: not known (treated as a stop line).
+    pub const SIGNAL_UNKNOWN: u8 = 1;
+    /// Traffic-light state: red.
+    pub const SIGNAL_RED: u8 = 2;
+    /// Traffic-light state: amber.
+    pub const SIGNAL_AMBER: u8 = 3;
+    /// Traffic-light state: green.
+    pub const SIGNAL_GREEN: u8 = 4;
+    /// Validator verdict (`PlanResponse.validator`): not checked.
+    pub const VALIDATOR_NOT_RUN: u8 = 0;
+    /// Validator verdict: the planner's choice kept every safety rule.
+    pub const VALIDATOR_PASSED: u8 = 1;
+    /// Validator verdict: the planner's choice was replaced.
+    pub const VALIDATOR_REPLACED: u8 = 2;
+    /// Validator verdict: no proposal kept every rule.
+    pub const VALIDATOR_NO_SAFE_PLAN: u8 = 3;
+    /// Safety rule (`validator_rule`, bit `1 << code` of `violations`): none.
+    pub const SAFETY_NONE: u8 = 0;
+    /// Safety rule: collision with a forecast or an obstacle.
+    pub const SAFETY_COLLISION: u8 = 1;
+    /// Safety rule: following distance.
+    pub const SAFETY_FOLLOWING_DISTANCE: u8 = 2;
+    /// Safety rule: standstill gap.
+    pub const SAFETY_STANDSTILL_GAP: u8 = 3;
+    /// Safety rule: right of way.
+    pub const SAFETY_RIGHT_OF_WAY: u8 = 4;
+    /// Safety rule: stop line or signal.
+    pub const SAFETY_STOP_LINE: u8 = 5;
+    /// Safety rule: leaves the route.
+    pub const SAFETY_ROUTE: u8 = 6;
+    /// Safety rule: lateral acceleration.
+    pub const SAFETY_LATERAL_ACCEL: u8 = 7;
+    /// Safety rule: touches a boundary.
+    pub const SAFETY_BOUNDARY: u8 = 8;
+    /// Safety rule: speed limit.
+    pub const SAFETY_SPEED_LIMIT: u8 = 9;
+    /// Safety rule: stops inside a junction's conflict zone.
+    pub const SAFETY_STOPS_IN_JUNCTION: u8 = 10;
+    /// Oldest accepted traffic-light state, s before the stamp.
+    pub const MAX_SIGNAL_AGE_S: f32 = 10.0;
+    /// How far past a lane's end its stop line may lie, m.
+    pub const STOP_S_SLACK_M: f32 = 0.5;
+    /// Longest accepted spacing of a predicted mode's points, s.
+    pub const MAX_MODE_DT_S: f32 = 1.0;
+    /// Largest accepted per-point standard deviation of a mode, m.
+    pub const MAX_MODE_STD_M: f32 = 100.0;
+    /// How far above 1 an actor's mode probabilities may sum.
+    pub const MODE_PROBABILITY_SLACK: f32 = 0.001;
+    /// Mode point spacing a scene file gets when it leaves it out, s.
+    pub const DEFAULT_MODE_DT_S: f32 = 0.1;
+
     // Each value is rp-proto's (cbindgen reads literals, not paths).
     const _: () = {
         use rp_proto::validate as v;
@@ -928,5 +1446,34 @@ pub mod consts {
         assert!(TIMING_OUTPUT == rp_proto::timing::OUTPUT);
         assert!(TIMING_TOTAL == rp_proto::timing::TOTAL);
         assert!(TIMING_QUEUE == rp_proto::timing::QUEUE);
+        assert!(STOP_KIND_NONE == rp_proto::stop_kind::NONE);
+        assert!(STOP_KIND_STOP == rp_proto::stop_kind::STOP);
+        assert!(STOP_KIND_YIELD == rp_proto::stop_kind::YIELD);
+        assert!(STOP_KIND_SIGNAL == rp_proto::stop_kind::SIGNAL);
+        assert!(SIGNAL_NONE == rp_proto::signal::NONE);
+        assert!(SIGNAL_UNKNOWN == rp_proto::signal::UNKNOWN);
+        assert!(SIGNAL_RED == rp_proto::signal::RED);
+        assert!(SIGNAL_AMBER == rp_proto::signal::AMBER);
+        assert!(SIGNAL_GREEN == rp_proto::signal::GREEN);
+        assert!(VALIDATOR_NOT_RUN == rp_proto::validator::NOT_RUN);
+        assert!(VALIDATOR_PASSED == rp_proto::validator::PASSED);
+        assert!(VALIDATOR_REPLACED == rp_proto::validator::REPLACED);
+        assert!(VALIDATOR_NO_SAFE_PLAN == rp_proto::validator::NO_SAFE_PLAN);
+        assert!(SAFETY_NONE == rp_proto::safety_rule::NONE);
+        assert!(SAFETY_COLLISION == rp_proto::safety_rule::COLLISION);
+        assert!(SAFETY_FOLLOWING_DISTANCE == rp_proto::safety_rule::FOLLOWING_DISTANCE);
+        assert!(SAFETY_STANDSTILL_GAP == rp_proto::safety_rule::STANDSTILL_GAP);
+        assert!(SAFETY_RIGHT_OF_WAY == rp_proto::safety_rule::RIGHT_OF_WAY);
+        assert!(SAFETY_STOP_LINE == rp_proto::safety_rule::STOP_LINE);
+        assert!(SAFETY_ROUTE == rp_proto::safety_rule::ROUTE);
+        assert!(SAFETY_LATERAL_ACCEL == rp_proto::safety_rule::LATERAL_ACCEL);
+        assert!(SAFETY_BOUNDARY == rp_proto::safety_rule::BOUNDARY);
+        assert!(SAFETY_SPEED_LIMIT == rp_proto::safety_rule::SPEED_LIMIT);
+        assert!(SAFETY_STOPS_IN_JUNCTION == rp_proto::safety_rule::STOPS_IN_JUNCTION);
+        assert!(SAFETY_STOPS_IN_JUNCTION + 1 == rp_proto::safety_rule::COUNT);
+        assert!(MAX_SIGNAL_AGE_S == v::MAX_SIGNAL_AGE_S && STOP_S_SLACK_M == v::STOP_S_SLACK_M);
+        assert!(MAX_MODE_DT_S == v::MAX_MODE_DT_S && MAX_MODE_STD_M == v::MAX_MODE_STD_M);
+        assert!(MODE_PROBABILITY_SLACK == v::MODE_PROBABILITY_SLACK);
+        assert!(DEFAULT_MODE_DT_S == rp_proto::DEFAULT_MODE_DT_S);
     };
 }

@@ -38,18 +38,21 @@ from .client import (
     monotonic_ns,
     summary_dict,
     timings_ns,
+    validator_dict,
+    violations_list,
 )
 from .codes import Field, Reason, field_name, reason_name
-from .scene import SceneError, write_snapshot
+from .scene import SceneError, lane_length, write_snapshot
 from .wire import PlanResponse, SceneSnapshot
 
 __all__ = [
     "Busy", "ConnectError", "DaemonAbsent", "DaemonGone", "Expired", "Incompatible", "Loan",
     "PendingPlan", "PlanError", "PlannerClient", "Rejected", "Reply", "Timeout", "Unavailable",
     "InvalidServiceName", "IpcError", "ResourcesError", "TooManyClients", "TooManyHeldReplies",
-    "monotonic_ns", "cost_dict", "lbp_dict", "summary_dict", "timings_ns",
+    "monotonic_ns", "cost_dict", "lbp_dict", "summary_dict", "timings_ns", "validator_dict",
+    "violations_list",
     "Field", "Reason", "field_name", "reason_name",
-    "SceneError", "write_snapshot", "PlanResponse", "SceneSnapshot", "codes", "names", "wire",
+    "SceneError", "lane_length", "write_snapshot", "PlanResponse", "SceneSnapshot", "codes", "names", "wire",
     "__version__",
 ]
 

@@ -150,11 +150,32 @@ def lbp_dict(r: wire.PlanResponse) -> Dict[str, Any]:
     }
 
 
+def violations_list(r: wire.PlanResponse) -> List[str]:
+    """The safety rules the sent plan breaks, by name (bit ``1 << code`` of
+    ``violations``; empty unless the verdict is ``no_safe_plan``)."""
+    return [
+        name for code, name in sorted(wire.SAFETY_RULE_NAMES.items())
+        if code > 0 and r.violations & (1 << code)
+    ]
+
+
+def validator_dict(r: wire.PlanResponse) -> Dict[str, Any]:
+    """The validator's verdict (``not_run``, ``passed``, ``replaced``,
+    ``no_safe_plan``), the first rule the planner's own choice broke
+    (``none`` when it passed) and the rules the sent plan breaks."""
+    return {
+        "validator": wire.VALIDATOR_NAMES.get(r.validator, "unknown"),
+        "validator_rule": wire.SAFETY_RULE_NAMES.get(r.validator_rule, "unknown"),
+        "violations": violations_list(r),
+    }
+
+
 def summary_dict(r: wire.PlanResponse) -> Dict[str, Any]:
     """Everything of a response but its waypoints and predictions (cheap:
     no per-actor conversion): status, stage, mode, degrade reason and the
-    skipped stage's estimate, chosen sample, effective K and k, costs,
-    timings, LBP figures and the daemon's stamps."""
+    skipped stage's estimate, the validator's verdict, rule and violations,
+    chosen sample, effective K and k, costs, timings, LBP figures and the
+    daemon's stamps."""
     return {
         "seq": r.seq,
         "client_id": r.client_id,
@@ -164,6 +185,7 @@ def summary_dict(r: wire.PlanResponse) -> Dict[str, Any]:
         "stop_reason": wire.STOP_REASON_NAMES.get(r.stop_reason, "unknown"),
         "degrade_reason": wire.DEGRADE_REASON_NAMES.get(r.degrade_reason, "unknown"),
         "skipped_estimate_ns": r.skipped_estimate_ns,
+        **validator_dict(r),
         "chosen_index": r.chosen_index,
         "num_samples": r.num_samples,
         "k_cond": r.k_cond,
@@ -223,8 +245,14 @@ class Reply:
         out["predictions"] = self.predictions() if predictions else []
         return out
 
+    def validator(self) -> Dict[str, Any]:
+        """The validator's verdict, rule and violations by name."""
+        return validator_dict(self.response)
+
     def predictions(self) -> List[Dict[str, Any]]:
-        """Each actor's top trajectories with probabilities (a copy)."""
+        """Each actor's top trajectories with probabilities (a copy);
+        ``from_stack`` is true for a trajectory that is one of the stack's
+        own predicted modes (sent in the snapshot), not a planner sample."""
         r = self.response
         preds = []
         for p in r.predictions[: min(r.num_predictions, wire.MAX_ACTORS)]:
@@ -236,6 +264,7 @@ class Reply:
                         {
                             "probability": p.probability[k],
                             "sample": p.sample_index[k],
+                            "from_stack": bool(p.from_stack & (1 << k)),
                             "points": [[q.x, q.y] for q in p.trajectories[k][:steps]],
                         }
                         for k in range(n)

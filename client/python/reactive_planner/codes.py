@@ -12,7 +12,12 @@ ego pose fields; ``actor * MAX_HISTORY + pose`` for actor pose fields; the
 actor index for other actor fields; ``lane * MAX_LANE_POINTS + point`` for
 lane points; ``boundary * MAX_BOUNDARY_POINTS + point`` for boundary points;
 ``lane * MAX_LANE_LINKS + j`` for lane links (predecessors after successors
-by ``MAX_LANES * MAX_LANE_LINKS``); the element index elsewhere.
+by ``MAX_LANES * MAX_LANE_LINKS``); ``lane * MAX_YIELD_LINKS + j`` for a
+lane's ``yield_to``; ``mode * MAX_WAYPOINTS + point`` for a predicted mode's
+points and standard deviations; the actor index for an actor's mode count
+or probability sum (``modes.actor``, ``modes.probability``); the element
+index elsewhere (the lane for stop-line fields, the mode for other mode
+fields).
 """
 
 import enum
@@ -37,7 +42,7 @@ class Reason(enum.IntEnum):
     UNKNOWN_CODE = 6
     #: Wrong magic word.
     BAD_MAGIC = 7
-    #: Wrong wire version (e.g. a v1 client talking to a v2 daemon).
+    #: Wrong wire version (e.g. a header saying 2 to a v3 daemon).
     BAD_VERSION = 8
     #: A count is below its minimum (e.g. empty history).
     TOO_FEW = 9
@@ -101,6 +106,11 @@ class Field(enum.IntEnum):
     LANE_WIDTH = 53
     LANE_NUM_LINKS = 54
     LANE_LINK = 55
+    LANE_YIELD_TO = 56
+    LANE_STOP_KIND = 57
+    LANE_STOP_S = 58
+    LANE_SIGNAL = 59
+    LANE_SIGNAL_AGE = 62
     OBSTACLE_POSE = 60
     OBSTACLE_SIZE = 61
     PREV_PLAN_NUM_WAYPOINTS = 70
@@ -112,6 +122,13 @@ class Field(enum.IntEnum):
     BOUNDARY_POINT = 83
     ROUTE_NUM_LANES = 90
     ROUTE_LANE = 91
+    HEADER_NUM_MODES = 100
+    MODE_ACTOR = 101
+    MODE_NUM_POINTS = 102
+    MODE_DT = 103
+    MODE_PROBABILITY = 104
+    MODE_POINT = 105
+    MODE_STD = 106
 
 
 #: ``code -> text name`` of every reason (``rp_proto::reason::name``).
@@ -165,6 +182,11 @@ FIELD_NAMES: Dict[int, str] = {
     Field.LANE_WIDTH: "lanes.width",
     Field.LANE_NUM_LINKS: "lanes.num_links",
     Field.LANE_LINK: "lanes.links",
+    Field.LANE_YIELD_TO: "lanes.yield_to",
+    Field.LANE_STOP_KIND: "lanes.stop_kind",
+    Field.LANE_STOP_S: "lanes.stop_s",
+    Field.LANE_SIGNAL: "lanes.signal",
+    Field.LANE_SIGNAL_AGE: "lanes.signal_age_s",
     Field.OBSTACLE_POSE: "obstacles.pose",
     Field.OBSTACLE_SIZE: "obstacles.size",
     Field.PREV_PLAN_NUM_WAYPOINTS: "prev_plan.num_waypoints",
@@ -176,6 +198,13 @@ FIELD_NAMES: Dict[int, str] = {
     Field.BOUNDARY_POINT: "boundaries.points",
     Field.ROUTE_NUM_LANES: "route.num_lanes",
     Field.ROUTE_LANE: "route.lanes",
+    Field.HEADER_NUM_MODES: "header.num_modes",
+    Field.MODE_ACTOR: "modes.actor",
+    Field.MODE_NUM_POINTS: "modes.num_points",
+    Field.MODE_DT: "modes.dt",
+    Field.MODE_PROBABILITY: "modes.probability",
+    Field.MODE_POINT: "modes.points",
+    Field.MODE_STD: "modes.std",
 }
 
 

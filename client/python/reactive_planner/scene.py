@@ -3,8 +3,10 @@ into a :class:`~reactive_planner.wire.SceneSnapshot`, the same way
 ``Scene::write_snapshot`` does in Rust."""
 
 import ctypes
+import ctypes.util
 import math
-from typing import Any, Dict, Sequence
+import struct
+from typing import Any, Dict, List, Sequence
 
 from . import wire
 
@@ -28,11 +30,93 @@ _LBP_STOPS = {v: k for k, v in wire.LBP_STOP_NAMES.items()}
 
 
 class SceneError(ValueError):
-    """The scene does not fit the wire capacities."""
+    """The scene does not fit the wire format (capacities, a stop line's
+    fields, a mode's ``std`` length); nothing is sent."""
+
+
+def _f32(x: float) -> float:
+    """``x`` rounded to the nearest f32 (as Rust's f32 arithmetic rounds)."""
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def _load_hypotf():
+    try:
+        libm = ctypes.CDLL(ctypes.util.find_library("m") or "libm.so.6")
+        f = libm.hypotf
+    except (OSError, AttributeError):
+        return None
+    f.argtypes, f.restype = [ctypes.c_float, ctypes.c_float], ctypes.c_float
+    return f
+
+
+# Rust's f32::hypot is libm's hypotf; calling the same one keeps a default
+# stop line's arc length bit-identical with ``Scene::write_snapshot``.
+_HYPOTF = _load_hypotf()
+
+
+def lane_length(points: Sequence[Sequence[float]]) -> float:
+    """Length of a lane centreline polyline, m, in f32 arithmetic (the
+    arc length a stop line without ``s`` gets: the lane's end)."""
+    total = 0.0
+    for (x0, y0), (x1, y1) in zip(points, points[1:]):
+        dx, dy = _f32(_f32(x1) - _f32(x0)), _f32(_f32(y1) - _f32(y0))
+        h = _HYPOTF(dx, dy) if _HYPOTF is not None else _f32(math.hypot(dx, dy))
+        total = _f32(total + h)
+    return total
 
 
 def _round_half_away(x: float) -> int:
     return int(math.copysign(math.floor(abs(x) + 0.5), x))
+
+
+def _stop_line(lane: Dict[str, Any], i: int, d: wire.Lane) -> None:
+    """Writes lane ``i``'s ``stop_line`` (``kind`` stop / yield / signal,
+    ``s``, ``signal`` red / amber / green / unknown, ``signal_t``)."""
+    sl = lane.get("stop_line")
+    if sl is None:
+        return
+    unknown = set(sl) - {"kind", "s", "signal", "signal_t"}
+    if unknown:
+        raise SceneError(f"lane {i}: unknown stop_line keys {sorted(unknown)}")
+    kind = sl.get("kind", "stop")
+    if kind not in wire.STOP_KIND_CODES:
+        raise SceneError(f"lane {i}: unknown stop_line kind {kind!r} (stop, yield or signal)")
+    d.stop_kind = wire.STOP_KIND_CODES[kind]
+    s = sl.get("s")
+    d.stop_s = lane_length(lane["points"]) if s is None else s
+    signal = sl.get("signal")
+    if kind == "signal":
+        name = "unknown" if signal is None else signal
+        if name not in wire.SIGNAL_CODES:
+            raise SceneError(f"lane {i}: unknown signal {name!r} (unknown, red, amber or green)")
+        d.signal = wire.SIGNAL_CODES[name]
+        d.signal_age_s = -float(sl.get("signal_t", 0.0))
+    elif signal is not None:
+        raise SceneError(f"lane {i}: only a stop line of kind signal has a signal state")
+
+
+def _modes(actors: List[Dict[str, Any]], out: wire.SceneSnapshot) -> int:
+    """Writes every actor's ``predictions`` into ``out.modes`` in actor
+    order; returns their number."""
+    m = 0
+    for i, a in enumerate(actors):
+        for mode in a.get("predictions", []):
+            pts, std = mode["points"], mode.get("std", [])
+            if len(pts) > wire.MAX_WAYPOINTS:
+                raise SceneError(f"a predicted mode holds at most {wire.MAX_WAYPOINTS} points")
+            if std and len(std) != len(pts):
+                raise SceneError(f"actor {i}: std must be empty or hold one value per point")
+            d = out.modes[m]
+            ctypes_zero(d)
+            d.actor = i
+            d.num_points = _points(pts, wire.MAX_WAYPOINTS, "a predicted mode", d.points)
+            d.probability = mode["probability"]
+            d.dt = mode.get("dt", wire.DEFAULT_MODE_DT_S)
+            d.has_std = 1 if std else 0
+            for k, v in enumerate(std):
+                d.std[k] = v
+            m += 1
+    return m
 
 
 def _agent(a: Dict[str, Any], stamp_ns: int, out: wire.AgentState) -> None:
@@ -73,12 +157,19 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
     only enforces the capacities (:class:`SceneError` otherwise).
 
     Keys (all but ``ego`` optional): ``seq``, ``client_id``, ``flags``,
-    ``ego``, ``actors``, ``goal`` (``{"kind": "none" | "point" | "lane" |
-    "route"}``), ``lanes`` (``speed_limit``, ``points``, ``width`` (default
-    3.5 m), ``successors``, ``predecessors``), ``obstacles``, ``boundaries``
-    (``kind``, ``closed``, ``points``), ``route`` (lane indices), ``params``,
-    ``prev_plan`` (waypoint dicts) and ``prev_plan_t`` (its stamp, s relative
-    to ``stamp_ns``, <= 0)."""
+    ``episode`` (the client's stream id), ``scene_time_ns`` (the scene's
+    time on the client's clock), ``ego``, ``actors`` (each may carry
+    ``predictions``: up to 6 modes ``{"probability", "dt" (default 0.1 s),
+    "points", "std" (optional, one per point)}``), ``goal`` (``{"kind":
+    "none" | "point" | "lane" | "route"}``), ``lanes`` (``speed_limit``,
+    ``points``, ``width`` (default 3.5 m), ``successors``,
+    ``predecessors``, ``yield_to`` (lanes with right of way over this one),
+    ``stop_line`` (``{"kind": "stop" | "yield" | "signal", "s" (default the
+    lane's end), "signal": "red" | "amber" | "green" | "unknown",
+    "signal_t" (s relative to the stamp, <= 0)}``)), ``obstacles``,
+    ``boundaries`` (``kind``, ``closed``, ``points``), ``route`` (lane
+    indices), ``params``, ``prev_plan`` (waypoint dicts) and ``prev_plan_t``
+    (its stamp, s relative to ``stamp_ns``, <= 0)."""
     actors = scene.get("actors", [])
     lanes = scene.get("lanes", [])
     obstacles = scene.get("obstacles", [])
@@ -97,6 +188,16 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
         raise SceneError(f"a route holds at most {wire.MAX_ROUTE_LANES} lanes")
     if len(prev) > wire.MAX_WAYPOINTS:
         raise SceneError(f"at most {wire.MAX_WAYPOINTS} previous waypoints")
+    if scene["ego"].get("predictions"):
+        raise SceneError("the ego carries no predicted modes (ego.predictions must be empty)")
+    num_modes = 0
+    for i, a in enumerate(actors):
+        n = len(a.get("predictions", []))
+        if n > wire.MAX_MODES_PER_ACTOR:
+            raise SceneError(f"actor {i}: an actor has at most {wire.MAX_MODES_PER_ACTOR} predicted modes")
+        num_modes += n
+    if num_modes > wire.MAX_PREDICTED_MODES:
+        raise SceneError(f"at most {wire.MAX_PREDICTED_MODES} predicted modes over all actors")
     h = out.header
     ctypes_zero(h)
     h.magic, h.version = wire.SCENE_MAGIC, wire.WIRE_VERSION
@@ -106,6 +207,9 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
     h.flags = scene.get("flags", 0)
     h.num_actors, h.num_lanes, h.num_obstacles = len(actors), len(lanes), len(obstacles)
     h.num_boundaries = len(boundaries)
+    h.num_modes = num_modes
+    h.episode = scene.get("episode", 0)
+    h.scene_time_ns = scene.get("scene_time_ns", 0)
 
     ctypes_zero(out.params)
     params = scene.get("params", {})
@@ -145,6 +249,9 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
         if len(succ) > wire.MAX_LANE_LINKS or len(pred) > wire.MAX_LANE_LINKS:
             raise SceneError(f"a lane has at most {wire.MAX_LANE_LINKS} successors and "
                              f"{wire.MAX_LANE_LINKS} predecessors")
+        yields = lane.get("yield_to", [])
+        if len(yields) > wire.MAX_YIELD_LINKS:
+            raise SceneError(f"a lane yields to at most {wire.MAX_YIELD_LINKS} lanes")
         d.num_points = _points(lane["points"], wire.MAX_LANE_POINTS, "a lane", d.points)
         d.speed_limit = lane["speed_limit"]
         d.width = lane.get("width", DEFAULT_LANE_WIDTH_M)
@@ -153,6 +260,10 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
             d.successors[k] = j
         for k, j in enumerate(pred):
             d.predecessors[k] = j
+        d.num_yield_to = len(yields)
+        for k, j in enumerate(yields):
+            d.yield_to[k] = j
+        _stop_line(lane, i, d)
 
     for i, o in enumerate(obstacles):
         d = out.obstacles[i]
@@ -188,6 +299,8 @@ def write_snapshot(scene: Dict[str, Any], stamp_ns: int, deadline_ns: int,
         d = pp.waypoints[k]
         for f in ("t", "x", "y", "heading", "speed", "accel", "curvature"):
             setattr(d, f, w[f])
+
+    _modes(actors, out)
 
 
 def ctypes_zero(s: ctypes.Structure) -> None:

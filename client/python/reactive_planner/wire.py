@@ -1,4 +1,4 @@
-"""ctypes mirrors of the rp-proto wire types (layout v2).
+"""ctypes mirrors of the rp-proto wire types (layout v3).
 
 The layout is a public contract: ``tests/test_layout.py`` checks every
 struct's size, alignment and field offsets against the JSON a Rust test
@@ -9,18 +9,18 @@ import ctypes
 
 SCENE_MAGIC = int.from_bytes(b"RPSS", "little")
 PLAN_MAGIC = int.from_bytes(b"RPPL", "little")
-WIRE_VERSION = 2
-SCENE_TYPE_NAME = "rp::SceneSnapshot::v2"
-PLAN_TYPE_NAME = "rp::PlanResponse::v2"
+WIRE_VERSION = 3
+SCENE_TYPE_NAME = "rp::SceneSnapshot::v3"
+PLAN_TYPE_NAME = "rp::PlanResponse::v3"
 
 # Capacities of the fixed-size arrays (``rp_proto::MAX_*``).
 MAX_ACTORS = 64
 MAX_HISTORY = 10
 MAX_WAYPOINTS = 50
-MAX_LANES = 32
+MAX_LANES = 48
 MAX_LANE_POINTS = 64
 MAX_LANE_LINKS = 4
-MAX_BOUNDARIES = 32
+MAX_BOUNDARIES = 64
 MAX_BOUNDARY_POINTS = 64
 MAX_ROUTE_LANES = 16
 MAX_GOAL_POINTS = 64
@@ -28,6 +28,9 @@ MAX_OBSTACLES = 16
 MAX_SAMPLES = 128
 TOP_PREDICTIONS = 3
 NUM_TIMING_SLOTS = 12
+MAX_YIELD_LINKS = 4         # lanes one lane yields to (Lane.yield_to)
+MAX_PREDICTED_MODES = 128   # the stack's predicted modes per snapshot, over all actors
+MAX_MODES_PER_ACTOR = 6     # predicted modes of one actor
 
 # Ranges the daemon's validation accepts (``rp_proto::validate``); values
 # outside are rejected with reason ``out_of_range`` naming the field.
@@ -42,6 +45,12 @@ MAX_LANE_WIDTH_M = 20.0               # largest lane width, m
 MAX_WEIGHT = 1.0e4                    # largest lambda / weight override
 MAX_PREV_PLAN_AGE_NS = 10_000_000_000  # oldest previous plan, ns before the stamp
 DEFAULT_LANE_WIDTH_M = 3.5            # lane width when a scene leaves it out, m
+MAX_SIGNAL_AGE_S = 10.0               # oldest traffic-light state, s before the stamp
+STOP_S_SLACK_M = 0.5                  # how far past a lane's end its stop line may lie, m
+MAX_MODE_DT_S = 1.0                   # longest spacing of a predicted mode's points, s
+MAX_MODE_STD_M = 100.0                # largest per-point standard deviation of a mode, m
+MODE_PROBABILITY_SLACK = 1e-3         # how far above 1 an actor's mode probabilities may sum
+DEFAULT_MODE_DT_S = 0.1               # mode point spacing when a scene leaves it out, s
 
 FLAG_ECHO = 1 << 0
 
@@ -70,6 +79,31 @@ DEGRADE_REASON_NAMES = {
     2: "stage2_skipped_for_time",
     3: "lbp_cut_by_deadline",
 }
+# Stop lines (Lane.stop_kind) and traffic-light states (Lane.signal).
+STOP_KIND_NONE, STOP_KIND_STOP, STOP_KIND_YIELD, STOP_KIND_SIGNAL = 0, 1, 2, 3
+STOP_KIND_NAMES = {0: "none", 1: "stop", 2: "yield", 3: "signal"}
+STOP_KIND_CODES = {n: c for c, n in STOP_KIND_NAMES.items() if c != STOP_KIND_NONE}
+SIGNAL_NONE, SIGNAL_UNKNOWN, SIGNAL_RED, SIGNAL_AMBER, SIGNAL_GREEN = 0, 1, 2, 3, 4
+SIGNAL_NAMES = {0: "none", 1: "unknown", 2: "red", 3: "amber", 4: "green"}
+SIGNAL_CODES = {n: c for c, n in SIGNAL_NAMES.items() if c != SIGNAL_NONE}
+# The validator's verdict (PlanResponse.validator) and the safety rules
+# (PlanResponse.validator_rule; bit 1 << code of PlanResponse.violations).
+VALIDATOR_NOT_RUN, VALIDATOR_PASSED, VALIDATOR_REPLACED, VALIDATOR_NO_SAFE_PLAN = 0, 1, 2, 3
+VALIDATOR_NAMES = {0: "not_run", 1: "passed", 2: "replaced", 3: "no_safe_plan"}
+SAFETY_RULE_NAMES = {
+    0: "none",
+    1: "collision",
+    2: "following_distance",
+    3: "standstill_gap",
+    4: "right_of_way",
+    5: "stop_line",
+    6: "route",
+    7: "lateral_accel",
+    8: "boundary",
+    9: "speed_limit",
+    10: "stops_in_junction",
+}
+SAFETY_RULE_CODES = {n: c for c, n in SAFETY_RULE_NAMES.items()}
 TIMING_NAMES = (
     "validate", "stage0", "sample", "unary", "ego_edges", "actor_edges",
     "lbp", "objective", "output", "total", "queue", "reserved",
@@ -106,7 +140,8 @@ class Point2(ctypes.Structure):
 
 
 class Lane(ctypes.Structure):
-    """A lane: centreline in driving order, speed limit, width, graph links."""
+    """A lane: centreline in driving order, speed limit, width, graph links,
+    the lanes it yields to, and its stop line with the traffic light's state."""
 
     _fields_ = [
         ("num_points", u16),
@@ -116,7 +151,31 @@ class Lane(ctypes.Structure):
         ("width", f32),
         ("successors", u8 * MAX_LANE_LINKS),
         ("predecessors", u8 * MAX_LANE_LINKS),
+        ("yield_to", u8 * MAX_YIELD_LINKS),
+        ("num_yield_to", u8),
+        ("stop_kind", u8),
+        ("signal", u8),
+        ("_pad", u8),
+        ("stop_s", f32),
+        ("signal_age_s", f32),
         ("points", Point2 * MAX_LANE_POINTS),
+    ]
+
+
+class PredictedMode(ctypes.Structure):
+    """One of the stack's predicted trajectories (a mode) of an actor: points
+    at ``(k + 1) * dt`` after the stamp, its probability, optional per-point
+    position standard deviation (read when ``has_std`` is 1)."""
+
+    _fields_ = [
+        ("actor", u16),
+        ("num_points", u16),
+        ("probability", f32),
+        ("dt", f32),
+        ("has_std", u8),
+        ("_pad", u8 * 3),
+        ("points", Point2 * MAX_WAYPOINTS),
+        ("std", f32 * MAX_WAYPOINTS),
     ]
 
 
@@ -213,12 +272,16 @@ class SceneHeader(ctypes.Structure):
         ("num_lanes", u8),
         ("num_obstacles", u8),
         ("num_boundaries", u8),
-        ("_pad", u8 * 7),
+        ("_pad", u8),
+        ("num_modes", u16),
+        ("_pad2", u8 * 4),
+        ("episode", u64),
+        ("scene_time_ns", u64),
     ]
 
 
 class SceneSnapshot(ctypes.Structure):
-    """A request (iceoryx2 type name ``rp::SceneSnapshot::v2``)."""
+    """A request (iceoryx2 type name ``rp::SceneSnapshot::v3``)."""
 
     _fields_ = [
         ("header", SceneHeader),
@@ -231,6 +294,7 @@ class SceneSnapshot(ctypes.Structure):
         ("boundaries", Boundary * MAX_BOUNDARIES),
         ("route", Route),
         ("prev_plan", PreviousPlan),
+        ("modes", PredictedMode * MAX_PREDICTED_MODES),
     ]
 
     @staticmethod
@@ -258,7 +322,7 @@ class ActorPrediction(ctypes.Structure):
     _fields_ = [
         ("id", u32),
         ("num_trajectories", u8),
-        ("_pad", u8),
+        ("from_stack", u8),  # bit i: trajectory i is one of the stack's modes
         ("num_steps", u16),
         ("sample_index", u16 * TOP_PREDICTIONS),
         ("_pad2", u16),
@@ -268,7 +332,7 @@ class ActorPrediction(ctypes.Structure):
 
 
 class PlanResponse(ctypes.Structure):
-    """A response (iceoryx2 type name ``rp::PlanResponse::v2``)."""
+    """A response (iceoryx2 type name ``rp::PlanResponse::v3``)."""
 
     _fields_ = [
         ("magic", u32),
@@ -293,7 +357,10 @@ class PlanResponse(ctypes.Structure):
         ("num_samples", u16),
         ("k_cond", u16),
         ("degrade_reason", u8),
-        ("_pad", u8 * 7),
+        ("validator", u8),
+        ("validator_rule", u8),
+        ("_pad", u8),
+        ("violations", u32),
         ("skipped_estimate_ns", u64),
         ("stamp_ns", u64),
         ("recv_ns", u64),
@@ -321,6 +388,7 @@ STRUCTS = {
         AgentState,
         Point2,
         Lane,
+        PredictedMode,
         Boundary,
         Route,
         Obstacle,

@@ -14,8 +14,35 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from reactive_planner import codes, wire  # noqa: E402
 
 
-def check(layout: dict) -> list:
+# Wire v3 as pinned in proto/tests/layout.rs: a mirror that agrees with a
+# layout dump of another version fails here as well.
+PINNED = {
+    "WIRE_VERSION": 3,
+    "SCENE_TYPE_NAME": "rp::SceneSnapshot::v3",
+    "PLAN_TYPE_NAME": "rp::PlanResponse::v3",
+    "sizeof": {"Lane": 548, "SceneHeader": 72, "PredictedMode": 616,
+               "SceneSnapshot": 157200, "PlanResponse": 80224, "ActorPrediction": 1228},
+    "offsetof": {("SceneSnapshot", "modes"): 78352, ("SceneHeader", "episode"): 56,
+                 ("Lane", "points"): 36, ("PlanResponse", "violations"): 68},
+}
+
+
+def check_pinned() -> list:
     problems = []
+    for name in ("WIRE_VERSION", "SCENE_TYPE_NAME", "PLAN_TYPE_NAME"):
+        if getattr(wire, name) != PINNED[name]:
+            problems.append(f"pinned {name}: {getattr(wire, name)!r} != {PINNED[name]!r}")
+    for name, size in PINNED["sizeof"].items():
+        if ctypes.sizeof(wire.STRUCTS[name]) != size:
+            problems.append(f"pinned sizeof {name}: {ctypes.sizeof(wire.STRUCTS[name])} != {size}")
+    for (name, f), off in PINNED["offsetof"].items():
+        if getattr(wire.STRUCTS[name], f).offset != off:
+            problems.append(f"pinned offset {name}.{f}: {getattr(wire.STRUCTS[name], f).offset} != {off}")
+    return problems
+
+
+def check(layout: dict) -> list:
+    problems = check_pinned()
     for s in layout["structs"]:
         cls = wire.STRUCTS.get(s["name"])
         if cls is None:
@@ -49,6 +76,10 @@ def check(layout: dict) -> list:
         "lbp_stops": wire.LBP_STOP_NAMES,
         "degrade_reasons": wire.DEGRADE_REASON_NAMES,
         "boundary_kinds": {c: n for n, c in wire.BOUNDARY_KIND_CODES.items()},
+        "stop_kinds": wire.STOP_KIND_NAMES,
+        "signals": wire.SIGNAL_NAMES,
+        "validator": wire.VALIDATOR_NAMES,
+        "safety_rules": wire.SAFETY_RULE_NAMES,
         "classes": {c: n for n, c in wire.CLASS_CODES.items()},
     }
     for name, rust in layout["tables"].items():

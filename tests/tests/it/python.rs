@@ -124,6 +124,22 @@ fn python_round_trip(py: &PathBuf, service: &str, fixture: &str) {
         mine.prev_plan.waypoints[..nw],
         snap.prev_plan.waypoints[..nw]
     );
+    assert_eq!(mine.modes(), snap.modes(), "{fixture}");
+    // Read back, the Python-written request is the scene's modes, right of
+    // way and stop lines.
+    let back = rp_proto::Scene::from_snapshot(&snap).unwrap();
+    assert_eq!(
+        (back.episode, back.scene_time_ns),
+        (rust_scene.episode, rust_scene.scene_time_ns)
+    );
+    for (b, a) in back.actors.iter().zip(&rust_scene.actors) {
+        assert_eq!(b.predictions, a.predictions, "{fixture}");
+    }
+    for (b, l) in back.lanes.iter().zip(&rust_scene.lanes) {
+        assert_eq!(b.yield_to, l.yield_to, "{fixture}");
+        let kind = |s: &Option<rp_proto::StopLineSpec>| s.map(|x| (x.kind, x.signal));
+        assert_eq!(kind(&b.stop_line), kind(&l.stop_line), "{fixture}");
+    }
 }
 
 #[test]
@@ -135,6 +151,10 @@ fn python_plan_equals_in_process_engine() {
     // Every v2 part: lane widths and links, boundaries, a route goal, a
     // stamped previous plan, obstacles, parameter overrides.
     python_round_trip(&py, &d.service, "tests/fixtures/merge_v2.json");
+    // Every v3 part: predicted modes (with and without std, default and
+    // explicit dt), a traffic light, stop and yield lines, right of way,
+    // episode and scene time.
+    python_round_trip(&py, &d.service, "tests/fixtures/merge_v3.json");
     let scene = workspace_root().join("tests/fixtures/merge_v2.json");
     // Errors are typed in Python as well (rejected, expired, absent).
     let out = run_py(
@@ -143,6 +163,25 @@ fn python_plan_equals_in_process_engine() {
         &["--service", &d.service, "--scene", scene.to_str().unwrap()],
     );
     assert!(out.contains("errors ok"), "{out}");
+}
+
+/// Wire v3 through the Python client: the modes, stop lines and light of
+/// `merge_v3.json` as written, planned by the daemon; invalid modes (an
+/// actor's probabilities summing above 1, a NaN point), stop lines, right
+/// of way and a version-2 header rejected naming the field; what does not
+/// fit refused locally.
+#[test]
+fn python_v3_scene_parts_are_planned_or_rejected_by_field() {
+    init();
+    let Some(py) = python() else { return };
+    let d = DaemonProc::start(&unique_service("py-v3"), &[]);
+    let scene = workspace_root().join("tests/fixtures/merge_v3.json");
+    let out = run_py(
+        &py,
+        "tests/v3.py",
+        &["--service", &d.service, "--scene", scene.to_str().unwrap()],
+    );
+    assert!(out.contains("v3 plan ok") && out.contains("v3 ok"), "{out}");
 }
 
 /// The first ```python block of the package README.
