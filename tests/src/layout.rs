@@ -24,17 +24,20 @@ macro_rules! layout {
     };
 }
 
-/// `code → name` of every code `name` knows (the ones it does not call
-/// "unknown"), as a JSON object keyed by the decimal code.
+/// `code → name` of every code `name` knows (the ones it returns `Some`
+/// for), as a JSON object keyed by the decimal code.
 fn code_table(name: impl Fn(u16) -> Option<&'static str>) -> Value {
     let map: serde_json::Map<String, Value> = (0..=u8::MAX as u16)
-        .filter_map(|c| {
-            name(c)
-                .filter(|n| *n != "unknown")
-                .map(|n| (c.to_string(), json!(n)))
-        })
+        .filter_map(|c| name(c).map(|n| (c.to_string(), json!(n))))
         .collect();
     Value::Object(map)
+}
+
+/// A name function that answers `"unknown"` for codes it does not know, as
+/// one that answers `None` for them (for [`code_table`]). Only for tables
+/// where "unknown" is no code's own name (it is one in `signal`).
+fn known(name: impl Fn(u16) -> &'static str) -> impl Fn(u16) -> Option<&'static str> {
+    move |c| Some(name(c)).filter(|n| *n != "unknown")
 }
 
 /// Every wire struct, constant and code table the mirrors must match.
@@ -72,18 +75,18 @@ pub fn layout() -> Value {
         ],
         "constants": constants(),
         "tables": {
-            "reasons": code_table(|c| Some(reason::name(c))),
-            "fields": code_table(|c| Some(field::name(c))),
-            "statuses": code_table(|c| Some(status::name(c as u8))),
+            "reasons": code_table(known(reason::name)),
+            "fields": code_table(known(field::name)),
+            "statuses": code_table(known(|c| status::name(c as u8))),
             "modes": code_table(|c| mode::name(c as u8)),
-            "stop_reasons": code_table(|c| Some(stop_reason::name(c as u8))),
+            "stop_reasons": code_table(known(|c| stop_reason::name(c as u8))),
             "lbp_stops": code_table(|c| lbp_stop::name(c as u8)),
-            "degrade_reasons": code_table(|c| Some(degrade_reason::name(c as u8))),
+            "degrade_reasons": code_table(known(|c| degrade_reason::name(c as u8))),
             "boundary_kinds": code_table(|c| boundary_kind::name(c as u8)),
             "stop_kinds": code_table(|c| stop_kind::name(c as u8)),
             "signals": code_table(|c| signal::name(c as u8)),
-            "validator": code_table(|c| Some(validator::name(c as u8))),
-            "safety_rules": code_table(|c| Some(safety_rule::name(c as u8))),
+            "validator": code_table(known(|c| validator::name(c as u8))),
+            "safety_rules": code_table(known(|c| safety_rule::name(c as u8))),
             "classes": code_table(|c| class::name(c as u8)),
             "timing": timing::NAMES,
         },

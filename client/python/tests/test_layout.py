@@ -7,6 +7,7 @@ Run: ``python tests/test_layout.py LAYOUT.json`` (or pytest with
 import ctypes
 import json
 import os
+import struct
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
@@ -25,6 +26,10 @@ PINNED = {
     "offsetof": {("SceneSnapshot", "modes"): 78352, ("SceneHeader", "episode"): 56,
                  ("Lane", "points"): 36, ("PlanResponse", "violations"): 68},
 }
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("f", struct.pack("f", x))[0]
 
 
 def check_pinned() -> list:
@@ -65,6 +70,10 @@ def check(layout: dict) -> list:
                 )
     for name, value in layout["constants"].items():
         mine = getattr(wire, name, None)
+        if isinstance(value, float) and isinstance(mine, float):
+            # The Rust constant is an f32 (dumped widened to f64): equal
+            # when the mirror's value stores as the same f32.
+            mine, value = _f32(mine), _f32(value)
         if mine != value:
             problems.append(f"constant {name}: {mine!r} != {value!r}")
     tables = {
