@@ -685,3 +685,27 @@ fn c_abi_reports_misuse_and_rejections_by_code() {
         assert_eq!(name(rp_error_name(Error::Timeout)), "timeout");
     }
 }
+
+/// The README's block on filling a snapshot from code is the code of
+/// `examples/build_snapshot.c` (which the examples test compiles and runs
+/// against the daemon), line for line.
+#[test]
+fn c_readme_builder_block_is_the_example_code() {
+    let readme = std::fs::read_to_string(c_dir().join("README.md")).unwrap();
+    let from = readme
+        .find("## Filling a snapshot from code")
+        .expect("the README's section");
+    let start = from + readme[from..].find("```c\n").expect("a C block") + "```c\n".len();
+    let block = &readme[start..start + readme[start..].find("```").expect("closed block")];
+    let example = std::fs::read_to_string(c_dir().join("examples/build_snapshot.c")).unwrap();
+    let lines: Vec<&str> = example.lines().map(str::trim).collect();
+    let mut checked = 0;
+    for line in block.lines().map(str::trim).filter(|l| !l.is_empty()) {
+        assert!(
+            lines.contains(&line),
+            "README line not in build_snapshot.c: {line}"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 10, "{checked} lines");
+}

@@ -186,10 +186,55 @@ fn python_v3_scene_parts_are_planned_or_rejected_by_field() {
 
 /// The first ```python block of the package README.
 fn readme_example() -> String {
+    readme_block("")
+}
+
+/// The first ```python block of the package README after `heading` ("":
+/// from the start).
+fn readme_block(heading: &str) -> String {
     let readme = std::fs::read_to_string(py_dir().join("README.md")).unwrap();
-    let start = readme.find("```python\n").expect("a python block") + "```python\n".len();
+    let from = readme.find(heading).expect("the README's heading");
+    let start =
+        from + readme[from..].find("```python\n").expect("a python block") + "```python\n".len();
     let len = readme[start..].find("```").expect("closed block");
     readme[start..start + len].to_string()
+}
+
+/// The README's wire v3 block (predicted modes, a traffic light, right of
+/// way, a rejected mode) runs against a real daemon.
+#[test]
+fn python_readme_v3_example_runs_against_a_daemon() {
+    init();
+    let Some(py) = python() else { return };
+    let d = DaemonProc::start(&unique_service("py-readme-v3"), &[]);
+    let dir = std::env::temp_dir().join(format!("rp-readme-v3-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let script = dir.join("v3.py");
+    std::fs::write(
+        &script,
+        readme_block("## Predicted modes, stop lines and right of way"),
+    )
+    .unwrap();
+    let out = Command::new(&py)
+        .arg(&script)
+        .arg(&d.service)
+        .env("PYTHONPATH", py_dir())
+        .env("IOX2_LOG_LEVEL", "Error")
+        .output()
+        .expect("run python");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("status ok validator "), "{stdout}");
+    assert!(stdout.contains("actor 7: p="), "{stdout}");
+    assert!(
+        stdout.contains("rejected: out_of_range in modes.probability[0]"),
+        "{stdout}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
