@@ -37,8 +37,9 @@ int main(int argc, char **argv) {
         return 1;
     }
     rp_SceneSnapshot *snap = rp_loan_snapshot(loan);
-    printf("request: %u actors, %u lanes, %u boundaries\n", (unsigned)snap->header.num_actors,
-           (unsigned)snap->header.num_lanes, (unsigned)snap->header.num_boundaries);
+    printf("request: %u actors, %u lanes, %u boundaries, %u predicted modes\n",
+           (unsigned)snap->header.num_actors, (unsigned)snap->header.num_lanes,
+           (unsigned)snap->header.num_boundaries, (unsigned)snap->header.num_modes);
 
     rp_Pending *pending = NULL;
     if ((e = rp_loan_send(loan, &pending)) != RP_ERROR_OK) return fail("send", e);
@@ -58,9 +59,11 @@ int main(int argc, char **argv) {
 
     const rp_PlanResponse *r = rp_reply_response(reply);
     const rp_Waypoint *last = &r->waypoints[r->num_waypoints - 1];
-    printf("plan: status=%s stage=%u degrade=%s waypoints=%u predictions=%u chosen=%u\n",
+    printf("plan: status=%s stage=%u degrade=%s waypoints=%u predictions=%u chosen=%u "
+           "validator=%s rule=%s\n",
            rp_status_name(r->status), (unsigned)r->stage, rp_degrade_reason_name(r->degrade_reason),
-           (unsigned)r->num_waypoints, (unsigned)r->num_predictions, (unsigned)r->chosen_index);
+           (unsigned)r->num_waypoints, (unsigned)r->num_predictions, (unsigned)r->chosen_index,
+           rp_validator_name(r->validator), rp_safety_rule_name(r->validator_rule));
     printf("last waypoint: t=%.2f s x=%.2f m y=%.2f m speed=%.2f m/s\n", last->t, last->x, last->y,
            last->speed);
     printf("cost total=%.3f lbp iterations=%u (%s) engine %.2f ms\n", r->cost.total,

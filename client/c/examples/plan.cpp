@@ -75,10 +75,12 @@ int main(int argc, char **argv) {
         std::cout << "plan: status=" << rp_status_name(r.status) << " stage=" << unsigned(r.stage)
                   << " degrade=" << rp_degrade_reason_name(r.degrade_reason)
                   << " waypoints=" << r.num_waypoints << " predictions=" << r.num_predictions
-                  << " chosen=" << r.chosen_index << "\n";
+                  << " chosen=" << r.chosen_index << " validator=" << rp_validator_name(r.validator)
+                  << " rule=" << rp_safety_rule_name(r.validator_rule) << "\n";
         for (unsigned i = 0; i < r.num_predictions && i < 3; ++i) {
             const rp_ActorPrediction &p = r.predictions[i];
-            std::cout << "actor " << p.id << ": most likely p=" << p.probability[0] << "\n";
+            std::cout << "actor " << p.id << ": most likely p=" << p.probability[0]
+                      << ((p.from_stack & 1) ? " (a stack mode)" : " (a planner sample)") << "\n";
         }
         std::cout << "cost total=" << r.cost.total << " engine "
                   << double(r.stage_ns[rp_TIMING_TOTAL]) / 1e6 << " ms\n";

@@ -195,12 +195,20 @@ fn c_and_cpp_examples_plan_lane_merge_through_a_real_daemon() {
 
     let d = DaemonProc::start(&unique_service("c-abi"), &[]);
     let scene = workspace_root().join("examples/scenes/lane_merge.json");
-    let n_actors = rp_proto::Scene::from_json(&std::fs::read_to_string(&scene).unwrap())
-        .unwrap()
-        .actors
-        .len();
-    for exe in [&c_exe, &cpp_exe] {
-        let o = run_example(exe, &scene, &d.service);
+    // A v3 scene file (predicted modes, stop lines, a light, right of way)
+    // through the same programs.
+    let v3 = workspace_root().join("tests/fixtures/merge_v3.json");
+    for (exe, file) in [
+        (&c_exe, &scene),
+        (&cpp_exe, &scene),
+        (&c_exe, &v3),
+        (&cpp_exe, &v3),
+    ] {
+        let n_actors = rp_proto::Scene::from_json(&std::fs::read_to_string(file).unwrap())
+            .unwrap()
+            .actors
+            .len();
+        let o = run_example(exe, file, &d.service);
         let stdout = String::from_utf8_lossy(&o.stdout);
         assert!(
             o.status.success(),
@@ -215,6 +223,13 @@ fn c_and_cpp_examples_plan_lane_merge_through_a_real_daemon() {
         assert!(line.contains("status=ok"), "{line}");
         assert!(line.contains(&format!("predictions={n_actors}")), "{line}");
         assert!(!line.contains("waypoints=0 "), "{line}");
+        assert!(
+            line.contains(" validator=") && !line.contains("validator=unknown"),
+            "{line}"
+        );
+        if exe == &c_exe && file == &v3 {
+            assert!(stdout.contains("3 predicted modes"), "{stdout}");
+        }
     }
 
     // A scene the wire format refuses: the error names reason and field.
