@@ -37,6 +37,8 @@ def main() -> None:
     dt = time.perf_counter() - t0
     print(f"status {plan['status']}  stage {plan['stage']}  mode {plan['mode']}  "
           f"degrade {plan['degrade_reason']}  round trip {dt * 1e6:.0f} us")
+    print(f"validator {plan['validator']}  rule {plan['validator_rule']}  "
+          f"violations {plan['violations'] or 'none'}")
     print(f"cost {plan['cost']['total']:.3f}  lbp {plan['lbp']['iterations']} iterations "
           f"({plan['lbp']['stop_reason']})  engine {plan['timings_ns']['total'] / 1e6:.2f} ms")
     for w in plan["waypoints"][4::5]:
@@ -44,7 +46,8 @@ def main() -> None:
     for p in plan["predictions"]:
         if p["trajectories"]:
             t = p["trajectories"][0]
-            print(f"  actor {p['id']}: p={t['probability']:.2f} ends at {t['points'][-1]}")
+            src = "stack mode" if t["from_stack"] else "sample"
+            print(f"  actor {p['id']}: p={t['probability']:.2f} ({src}) ends at {t['points'][-1]}")
 
 
 if __name__ == "__main__":

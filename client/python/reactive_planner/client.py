@@ -69,8 +69,8 @@ class InvalidServiceName(ConnectError):
 
 class Incompatible(ConnectError):
     """The service exists with other wire types, pattern or limits (a
-    daemon of another wire version, e.g. ``rp::SceneSnapshot::v1``, or a
-    peer created it with other settings)."""
+    daemon of another wire version, e.g. ``rp::SceneSnapshot::v2`` against
+    this client's ``v3``, or a peer created it with other settings)."""
 
 
 class TooManyClients(ConnectError, PlanError):
