@@ -7,6 +7,7 @@ Run: ``python tests/test_layout.py LAYOUT.json`` (or pytest with
 import ctypes
 import json
 import os
+import struct
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
@@ -14,8 +15,39 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from reactive_planner import codes, wire  # noqa: E402
 
 
-def check(layout: dict) -> list:
+# Wire v3 as pinned in proto/tests/layout.rs: a mirror that agrees with a
+# layout dump of another version fails here as well.
+PINNED = {
+    "WIRE_VERSION": 3,
+    "SCENE_TYPE_NAME": "rp::SceneSnapshot::v3",
+    "PLAN_TYPE_NAME": "rp::PlanResponse::v3",
+    "sizeof": {"Lane": 548, "SceneHeader": 72, "PredictedMode": 616,
+               "SceneSnapshot": 157200, "PlanResponse": 80224, "ActorPrediction": 1228},
+    "offsetof": {("SceneSnapshot", "modes"): 78352, ("SceneHeader", "episode"): 56,
+                 ("Lane", "points"): 36, ("PlanResponse", "violations"): 68},
+}
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("f", struct.pack("f", x))[0]
+
+
+def check_pinned() -> list:
     problems = []
+    for name in ("WIRE_VERSION", "SCENE_TYPE_NAME", "PLAN_TYPE_NAME"):
+        if getattr(wire, name) != PINNED[name]:
+            problems.append(f"pinned {name}: {getattr(wire, name)!r} != {PINNED[name]!r}")
+    for name, size in PINNED["sizeof"].items():
+        if ctypes.sizeof(wire.STRUCTS[name]) != size:
+            problems.append(f"pinned sizeof {name}: {ctypes.sizeof(wire.STRUCTS[name])} != {size}")
+    for (name, f), off in PINNED["offsetof"].items():
+        if getattr(wire.STRUCTS[name], f).offset != off:
+            problems.append(f"pinned offset {name}.{f}: {getattr(wire.STRUCTS[name], f).offset} != {off}")
+    return problems
+
+
+def check(layout: dict) -> list:
+    problems = check_pinned()
     for s in layout["structs"]:
         cls = wire.STRUCTS.get(s["name"])
         if cls is None:
@@ -38,6 +70,10 @@ def check(layout: dict) -> list:
                 )
     for name, value in layout["constants"].items():
         mine = getattr(wire, name, None)
+        if isinstance(value, float) and isinstance(mine, float):
+            # The Rust constant is an f32 (dumped widened to f64): equal
+            # when the mirror's value stores as the same f32.
+            mine, value = _f32(mine), _f32(value)
         if mine != value:
             problems.append(f"constant {name}: {mine!r} != {value!r}")
     tables = {
@@ -49,6 +85,10 @@ def check(layout: dict) -> list:
         "lbp_stops": wire.LBP_STOP_NAMES,
         "degrade_reasons": wire.DEGRADE_REASON_NAMES,
         "boundary_kinds": {c: n for n, c in wire.BOUNDARY_KIND_CODES.items()},
+        "stop_kinds": wire.STOP_KIND_NAMES,
+        "signals": wire.SIGNAL_NAMES,
+        "validator": wire.VALIDATOR_NAMES,
+        "safety_rules": wire.SAFETY_RULE_NAMES,
         "classes": {c: n for n, c in wire.CLASS_CODES.items()},
     }
     for name, rust in layout["tables"].items():
