@@ -61,6 +61,17 @@ pub struct UnaryFeatures {
 }
 
 impl UnaryFeatures {
+    /// The motion-model part of [`UnaryFeatures::energy`]: deviation from
+    /// the history's continuation, acceleration, jerk, lateral
+    /// acceleration (what a sample says about how the agent moves, as
+    /// opposed to where: the map terms).
+    pub fn motion_energy(&self, w: &UnaryWeights) -> f32 {
+        w.deviation * self.deviation
+            + w.accel * self.accel
+            + w.jerk * self.jerk
+            + w.lat_accel * self.lat_accel
+    }
+
     /// The weighted energy (obstacle hits, boundary contact and the hard
     /// speed limit cost `gamma` times their weights).
     pub fn energy(&self, w: &UnaryWeights, gamma: f32) -> f32 {

@@ -23,6 +23,7 @@ use crate::params::{EngineConfig, LbpSchedule, LbpStop, ModelParams, ParamsError
 use crate::rule::RulePlanner;
 use crate::safety::{SafetyContext, Verdict};
 use crate::sampler::{self, AgentInit, Samples};
+use crate::stack::{Origin, StackModes};
 use glam::Vec2;
 use rayon::prelude::*;
 use rp_proto::*;
@@ -294,6 +295,10 @@ struct Workspace {
     ego_vetoed: Vec<bool>,
     /// The safety envelope of the request.
     safety: SafetyContext,
+    /// The stack's predicted modes of the request.
+    stack: StackModes,
+    /// Per node and sample: where it came from (the sampler or a mode).
+    origin: Vec<Origin>,
     /// The validator's decision on the last answer.
     validator: ValidatorOutcome,
     msg_scratch: Vec<MsgScratch>,
@@ -372,6 +377,8 @@ impl Workspace {
             ego_unsafe: Vec::with_capacity(k),
             ego_vetoed: Vec::with_capacity(k),
             safety: SafetyContext::new(),
+            stack: StackModes::new(),
+            origin: Vec::with_capacity(MAX_NODES * k),
             validator: ValidatorOutcome::default(),
             msg_scratch: (0..threads.max(1)).map(|_| MsgScratch::new(k)).collect(),
             cond_lq: vec![0.0; threads.max(1) * k],
@@ -540,6 +547,8 @@ impl Engine {
             map: &ws.map,
             ego_weights: &self.config.weights.ego,
             ego_off_road: &ws.ego_off_road,
+            origin: &ws.origin,
+            w_pred: self.config.weights.w_pred,
             ego_unsafe: &ws.ego_unsafe,
             safety: &ws.safety,
             rule: &ws.rule,
@@ -665,27 +674,36 @@ impl Engine {
         let weights = &self.config.weights;
         let a0 = now_ns();
         ws.samples.reshape(nodes, k, t);
+        ws.origin.clear();
+        ws.origin.resize(nodes * k, Origin::default());
         {
             let inits = &ws.inits;
             let map = &ws.map;
+            let stack = &ws.stack;
+            let n_lane = sampler::lane_follow_count(&p, k);
             let bounds = &mut ws.bounds[..nodes];
-            let fill = |(n, (block, b)): (usize, (&mut [f32], &mut NodeBounds))| {
+            type Chunk<'c> = (&'c mut [f32], (&'c mut NodeBounds, &'c mut [Origin]));
+            let fill = |(n, (block, (b, origin))): (usize, Chunk<'_>)| {
                 sampler::engine_node_samples(&inits[n], n, &p, map, k, t, block);
+                if n > 0 {
+                    crate::stack::fill(&inits[n], stack.of(n), n_lane, k, t, p.dt, block, origin);
+                }
                 let view = sampler::Samples::view_of(block, k, t);
                 b.compute(&view);
             };
             let bl = ws.samples.block_len();
             let data = ws.samples.data_mut();
+            let origin = &mut ws.origin[..];
             match &self.pool {
                 Some(pool) => pool.install(|| {
                     data.par_chunks_mut(bl)
-                        .zip(bounds.par_iter_mut())
+                        .zip(bounds.par_iter_mut().zip(origin.par_chunks_mut(k)))
                         .enumerate()
                         .for_each(fill)
                 }),
                 None => data
                     .chunks_mut(bl)
-                    .zip(bounds.iter_mut())
+                    .zip(bounds.iter_mut().zip(origin.chunks_mut(k)))
                     .enumerate()
                     .for_each(fill),
             }
@@ -733,12 +751,43 @@ impl Engine {
                 ws.ego_vetoed
                     .push((p.safety.veto && rules != 0) || (road_veto && ws.ego_off_road[a]));
             }
+            let origin = &ws.origin;
             let fill = |(n, u): (usize, &mut [f32])| {
                 let n = n + 1;
                 let w = weights.for_class(Some(inits[n].class));
+                let own = &origin[n * k..(n + 1) * k];
                 MAP_SCRATCH.with(|s| {
                     let ms = &mut *s.borrow_mut();
-                    energy::unary_node(&samples.node(n), &inits[n], w, map, &p, &[], ms, u, None);
+                    if own.iter().all(|o| o.mode == 0) {
+                        energy::unary_node(
+                            &samples.node(n),
+                            &inits[n],
+                            w,
+                            map,
+                            &p,
+                            &[],
+                            ms,
+                            u,
+                            None,
+                        );
+                    } else {
+                        let mut motion = [0.0f32; MAX_SAMPLES];
+                        energy::unary_node_features(
+                            &samples.node(n),
+                            &inits[n],
+                            w,
+                            map,
+                            &p,
+                            &[],
+                            false,
+                            ms,
+                            |a, f| {
+                                u[a] = f.energy(w, p.gamma);
+                                motion[a] = f.motion_energy(w);
+                            },
+                        );
+                        crate::stack::weigh(u, &motion[..k], own, weights.w_pred);
+                    }
                 });
             };
             match &self.pool {
@@ -1386,6 +1435,8 @@ fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
         p.dt,
         rollout_s.max(horizon_s),
     );
+    ws.stack
+        .read(snap.modes(), &ws.inits, &frame, p.dt, p.horizon as usize);
 }
 
 /// The farthest the ego may legally get over the horizon, m: what its
@@ -1828,6 +1879,9 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
                 continue;
             }
             n = slot + 1;
+            if ans.stage > 0 && ws.origin.get(node * k + idx).is_some_and(|o| o.mode > 0) {
+                pr.from_stack |= 1 << slot;
+            }
             pr.sample_index[slot] = idx as u16;
             pr.probability[slot] = prob;
             for step in 0..t {

@@ -104,6 +104,9 @@ pub struct ExplainParams {
     /// offroad weight is positive.
     #[serde(default)]
     pub road_veto: bool,
+    /// w_pred: weight of −ln p(mode) in the unary of the stack's samples.
+    #[serde(default)]
+    pub w_pred: f32,
 }
 
 /// The weights of the map terms of an energy.
@@ -155,6 +158,14 @@ pub struct ExplainNode {
     /// Node 0 only: unweighted goal energy G per sample.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal: Option<Vec<f32>>,
+    /// Per sample: 0 when the planner drew it, m + 1 when it is the
+    /// stack's predicted mode m (or a jittered copy of it); its unary
+    /// includes −w_pred · ln p(mode).
+    #[serde(default)]
+    pub from_stack: Vec<u8>,
+    /// Per sample: the probability of its stack mode (0 for own samples).
+    #[serde(default)]
+    pub stack_probability: Vec<f32>,
 }
 
 /// One kept edge.
@@ -300,6 +311,8 @@ pub struct ExplainZone {
     pub yields: bool,
     /// Whether a queued vehicle past it leaves the ego no room.
     pub blocked: bool,
+    /// Whether the lane joins the route there (a merge).
+    pub join: bool,
 }
 
 /// When an actor with right of way occupies a zone.
@@ -401,6 +414,8 @@ pub(crate) struct View<'a> {
     pub map: &'a crate::map::MapContext,
     pub ego_weights: &'a crate::params::UnaryWeights,
     pub ego_off_road: &'a [bool],
+    pub origin: &'a [crate::stack::Origin],
+    pub w_pred: f32,
     pub ego_unsafe: &'a [u32],
     pub safety: &'a crate::safety::SafetyContext,
     pub rule: &'a crate::rule::RulePlanner,
@@ -460,6 +475,7 @@ fn safety_of(v: &View<'_>) -> ExplainSafety {
                 lane: z.lane,
                 yields: z.yields,
                 blocked: z.blocked,
+                join: z.join,
             })
             .collect(),
         arrivals: sc
@@ -522,6 +538,14 @@ pub(crate) fn build_from(
                 samples,
                 unary: v.unary[n * k..(n + 1) * k].to_vec(),
                 goal: (n == 0).then(|| v.goal.to_vec()),
+                from_stack: v.origin[n * k..(n + 1) * k]
+                    .iter()
+                    .map(|o| o.mode)
+                    .collect(),
+                stack_probability: v.origin[n * k..(n + 1) * k]
+                    .iter()
+                    .map(|o| o.probability)
+                    .collect(),
             }
         })
         .collect();
@@ -647,6 +671,7 @@ pub(crate) fn build_from(
                 consistency: ew.consistency,
             },
             road_veto: p.road_veto,
+            w_pred: v.w_pred,
         },
         nodes,
         edges,

@@ -33,6 +33,7 @@ mod params;
 mod rule;
 mod safety;
 mod sampler;
+mod stack;
 
 pub use engine::{CostEstimates, Engine};
 pub use explain::Explanation;

@@ -517,6 +517,15 @@ pub struct Weights {
     /// `params.lambda_c` still overrides it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lambda_c: Option<f32>,
+    /// w_pred: weight of −ln p(mode) in the unary of an actor's sample that
+    /// is one of the stack's predicted modes (or a jittered copy of one),
+    /// nats per nat; 0 for the planner's own samples. Absent in a file: 1.
+    #[serde(default = "default_w_pred")]
+    pub w_pred: f32,
+}
+
+fn default_w_pred() -> f32 {
+    1.0
 }
 
 /// Current weights-file version (2: adds `interaction` and the map terms
@@ -672,6 +681,8 @@ impl Weights {
             // at 1 the reactive planner bought a few metres with another
             // car's hard brake.
             lambda_c: Some(16.0),
+            // The stack's mode probabilities as they are.
+            w_pred: 1.0,
         }
     }
 

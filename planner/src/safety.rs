@@ -30,6 +30,9 @@ const CRAWL_MPS: f32 = 0.5;
 /// Half window of the yaw rate in the lateral-acceleration check, steps.
 const LAT_WINDOW: usize = 3;
 
+/// How many lane links back an arrival at a zone is looked for.
+const ARRIVAL_DEPTH: usize = 4;
+
 /// Below this speed a vehicle ahead is queued (it makes no room), m/s.
 const BLOCKING_MPS: f32 = 2.0;
 
@@ -49,9 +52,9 @@ pub struct SafetyParams {
     /// default true. False leaves them to the validator alone (which then
     /// replaces such a choice by a rule-planner proposal).
     pub veto: bool,
-    /// Lateral-acceleration limit v²·|κ|, m/s²; default 3.0 (a comfortable
-    /// curve speed that keeps the box inside its lane: on an R = 20 m
-    /// ring, 7.7 m/s).
+    /// Lateral-acceleration limit v·ω, m/s²; default 4.0 (the sampler's
+    /// own curvature bound: on an R = 20 m ring, 8.9 m/s; 3.0 kept the ego
+    /// below the ring traffic's speed, docs/safety.md).
     pub lat_accel_max: f32,
     /// Reaction time of the following-distance rule, s; default 0.5.
     pub reaction_s: f32,
@@ -68,6 +71,10 @@ pub struct SafetyParams {
     /// How long before a vehicle with right of way arrives the ego must
     /// have cleared a conflict zone, s; default 2.0.
     pub priority_gap_s: f32,
+    /// Hardest braking the ego may ask of a vehicle with right of way it
+    /// merges in front of, m/s²; default 2.0 (below the 3 m/s² at which a
+    /// brake is forced).
+    pub yield_brake: f32,
     /// How long after a vehicle with right of way has left a conflict zone
     /// the ego may enter it, s (the post-encroachment time); default 1.0.
     pub behind_gap_s: f32,
@@ -93,13 +100,14 @@ impl Default for SafetyParams {
         SafetyParams {
             enabled: true,
             veto: true,
-            lat_accel_max: 3.0,
+            lat_accel_max: 4.0,
             reaction_s: 0.5,
             ego_brake: 6.0,
             lead_brake: 6.0,
             standstill_gap_m: 2.0,
             priority_gap_s: 2.0,
             behind_gap_s: 1.0,
+            yield_brake: 2.0,
             amber_decel: 3.0,
             max_decel: 6.0,
             stop_line_speed: 1.5,
@@ -122,6 +130,7 @@ impl SafetyParams {
             ("safety.stop_line_speed", self.stop_line_speed),
             ("safety.route_leave_m", self.route_leave_m),
             ("safety.collision_s", self.collision_s),
+            ("safety.yield_brake", self.yield_brake),
         ];
         for (field, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -229,6 +238,9 @@ pub struct Zone {
     /// A slow or stopped vehicle ahead on the route leaves no room for the
     /// ego past the zone: entering it would block the junction.
     pub blocked: bool,
+    /// The crossing lane joins the route here (a merge, not a crossing):
+    /// `lo` is where the ego's front reaches the join.
+    pub join: bool,
 }
 
 /// When an actor with right of way occupies a zone (constant speed).
@@ -242,6 +254,12 @@ pub struct Arrival {
     pub t_in: f32,
     /// Time its rear leaves, s.
     pub t_out: f32,
+    /// Distance of its centre to the conflict along its lanes now, m.
+    pub d: f32,
+    /// Its speed, m/s.
+    pub v: f32,
+    /// Its half length, m.
+    pub half: f32,
 }
 
 /// The per-request safety context (preallocated; rebuilding allocates
@@ -416,7 +434,7 @@ impl SafetyContext {
                 if let Some(&end) = lp.last() {
                     if let Some((s, d)) = crate::map::project(pts, cum, end, lo, reach) {
                         if d <= l.half_width.max(1.0) + 0.5 {
-                            self.push_zone(map, li, s - 0.5, s + 2.0 * self.hl + 0.5, len);
+                            self.push_zone(map, li, s - 0.5, s + 2.0 * self.hl + 0.5, len, true);
                         }
                     }
                 }
@@ -444,14 +462,22 @@ impl SafetyContext {
                     // Where the ego's front corner meets the lane's edge,
                     // plus a margin for the box turning on a curve.
                     let half = (l.half_width / sin + self.hw * cos / sin).min(15.0) + ZONE_MARGIN_M;
-                    self.push_zone(map, li, s - half, s + half, s_lane);
+                    self.push_zone(map, li, s - half, s + half, s_lane, false);
                 }
             }
         }
         self.lane_cum = lane_cum;
     }
 
-    fn push_zone(&mut self, map: &MapContext, lane: usize, lo: f32, hi: f32, lane_s: f32) {
+    fn push_zone(
+        &mut self,
+        map: &MapContext,
+        lane: usize,
+        lo: f32,
+        hi: f32,
+        lane_s: f32,
+        join: bool,
+    ) {
         if self.zones.len() >= MAX_ZONES {
             return;
         }
@@ -487,6 +513,7 @@ impl SafetyContext {
             lane_s,
             yields,
             blocked: false,
+            join,
         });
     }
 
@@ -541,20 +568,21 @@ impl SafetyContext {
                 if !z.yields || self.arrivals.len() >= MAX_ARRIVALS {
                     continue;
                 }
+                let Some(ahead) = self.distance_to_lane(map, la, z.lane, ARRIVAL_DEPTH) else {
+                    continue;
+                };
                 let d = if la == z.lane {
                     z.lane_s - s_here
-                } else if l.has_successor(z.lane) {
-                    len_a - s_here + z.lane_s
                 } else {
-                    continue;
+                    len_a - s_here + ahead + z.lane_s
                 };
                 let half = 0.5 * a.length;
                 let extent = 0.5 * (z.hi - z.lo).min(8.0);
                 if d < -(half + extent) {
                     continue; // past it
                 }
-                if v < 0.5 && d - half > extent + 1.0 {
-                    continue; // waiting short of it
+                if v < BLOCKING_MPS && d - half > extent + 1.0 {
+                    continue; // waiting (or letting the ego go) short of it
                 }
                 let vv = v.max(0.1);
                 let t_in = ((d - half - extent).max(0.0)) / vv;
@@ -567,9 +595,54 @@ impl SafetyContext {
                     node: n,
                     t_in,
                     t_out,
+                    d,
+                    v,
+                    half,
                 });
             }
         }
+    }
+
+    /// Length of the lanes between the end of lane `from` and the start of
+    /// lane `to` along successors (0 when `to` follows `from`, `Some(0)`
+    /// too when they are the same lane), within `depth` links.
+    fn distance_to_lane(
+        &self,
+        map: &MapContext,
+        from: usize,
+        to: usize,
+        depth: usize,
+    ) -> Option<f32> {
+        if from == to {
+            return Some(0.0);
+        }
+        if depth == 0 {
+            return None;
+        }
+        let l = &map.lanes[from];
+        let mut best: Option<f32> = None;
+        for &nx in &l.succ[..(l.n_succ as usize).min(rp_proto::MAX_LANE_LINKS)] {
+            let nx = nx as usize;
+            if nx >= map.lanes.len() {
+                continue;
+            }
+            let through = if nx == to {
+                Some(0.0)
+            } else {
+                let ln = &map.lanes[nx];
+                let len = self
+                    .lane_cum
+                    .get(ln.end.saturating_sub(1))
+                    .copied()
+                    .unwrap_or(0.0);
+                self.distance_to_lane(map, nx, to, depth - 1)
+                    .map(|d| d + len)
+            };
+            if let Some(d) = through {
+                best = Some(best.map_or(d, |b: f32| b.min(d)));
+            }
+        }
+        best
     }
 
     /// Route arc length at which the ego's front must stop (∞ when none):
@@ -857,12 +930,15 @@ impl SafetyContext {
                 continue;
             }
             let (f_end, r_end) = (al.s[n - 1] + self.hl, al.s[n - 1] - self.hl);
-            if v_end < CRAWL_MPS && f_end > z.lo + 0.5 && r_end < z.hi {
-                v.add(safety_rule::STOPS_IN_JUNCTION, n - 1);
-            }
-            if z.blocked && front0 < z.lo + 0.5 {
-                if let Some(s) = (0..n).find(|&s| al.s[s] + self.hl > z.lo + 0.5) {
-                    v.add(safety_rule::STOPS_IN_JUNCTION, s);
+            // A merge is not a junction box: waiting at its end is normal.
+            if !z.join {
+                if v_end < CRAWL_MPS && f_end > z.lo + 0.5 && r_end < z.hi {
+                    v.add(safety_rule::STOPS_IN_JUNCTION, n - 1);
+                }
+                if z.blocked && front0 < z.lo + 0.5 {
+                    if let Some(s) = (0..n).find(|&s| al.s[s] + self.hl > z.lo + 0.5) {
+                        v.add(safety_rule::STOPS_IN_JUNCTION, s);
+                    }
                 }
             }
             if !z.yields || front0 >= z.lo {
@@ -871,21 +947,68 @@ impl SafetyContext {
             let Some(enter) = (0..n).find(|&s| al.s[s] + self.hl >= z.lo) else {
                 continue;
             };
-            let t_enter = self.dt * (enter + 1) as f32;
-            let t_clear = match (0..n).find(|&s| al.s[s] - self.hl >= z.hi) {
-                Some(s) => self.dt * (s + 1) as f32,
-                None if v_end >= 0.5 => self.dt * n as f32 + (z.hi - r_end) / v_end,
-                None => f32::INFINITY,
+            let conflict = if z.join {
+                self.merge_conflict(ego, a, al, zi, z)
+            } else {
+                let t_enter = self.dt * (enter + 1) as f32;
+                let t_clear = match (0..n).find(|&s| al.s[s] - self.hl >= z.hi) {
+                    Some(s) => self.dt * (s + 1) as f32,
+                    None if v_end >= 0.5 => self.dt * n as f32 + (z.hi - r_end) / v_end,
+                    None => f32::INFINITY,
+                };
+                self.arrivals.iter().any(|ar| {
+                    ar.zone == zi
+                        && t_enter < ar.t_out + p.behind_gap_s
+                        && ar.t_in < t_clear + p.priority_gap_s
+                })
             };
-            let conflict = self.arrivals.iter().any(|ar| {
-                ar.zone == zi
-                    && t_enter < ar.t_out + p.behind_gap_s
-                    && ar.t_in < t_clear + p.priority_gap_s
-            });
             if conflict {
                 v.add(safety_rule::RIGHT_OF_WAY, enter);
             }
         }
+    }
+
+    /// Merging in front of a vehicle with right of way: when the ego's rear
+    /// passes the join, the vehicle must be far enough behind to follow it
+    /// braking no harder than `yield_brake` (after the reaction time, with
+    /// the standstill gap), and not beside it.
+    fn merge_conflict(
+        &self,
+        ego: &NodeSamples<'_>,
+        a: usize,
+        al: &Along,
+        zi: usize,
+        z: &Zone,
+    ) -> bool {
+        let p = &self.params;
+        let n = al.n;
+        let join = z.lo + 0.5;
+        let last = (n - 1) * ego.k + a;
+        let v_end = ego.v[last];
+        // When the rear passes the join, and at what speed.
+        let (t_r, v_r) = match (0..n).find(|&s| al.s[s] - self.hl >= join) {
+            Some(s) => (self.dt * (s + 1) as f32, ego.v[s * ego.k + a]),
+            None if v_end >= 0.5 => (
+                self.dt * n as f32 + (join - (al.s[n - 1] - self.hl)) / v_end,
+                v_end,
+            ),
+            None => (f32::INFINITY, 0.0),
+        };
+        self.arrivals.iter().filter(|ar| ar.zone == zi).any(|ar| {
+            if !t_r.is_finite() {
+                // Stuck across the join: in the way of whoever comes.
+                return ar.t_in <= self.dt * n as f32 + p.priority_gap_s;
+            }
+            // Its front's distance behind the join then (constant speed).
+            let gap = ar.d - ar.half - ar.v * t_r;
+            if gap < -2.0 * ar.half {
+                return false; // it is ahead: the ego follows it
+            }
+            let need = p.standstill_gap_m
+                + ar.v * p.reaction_s
+                + (ar.v * ar.v - v_r * v_r).max(0.0) / (2.0 * p.yield_brake);
+            gap < need
+        })
     }
 }
 

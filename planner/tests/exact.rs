@@ -320,6 +320,7 @@ fn check_reactive_dump(cfg: EngineConfig) {
         (small(example("unprotected_left.json"), 16), false),
         (small(star_scene(), 8), false),
         (loopy_scene(), true),
+        (with_stack_modes(example("lane_merge.json")), true),
     ] {
         let (plan, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
         assert_eq!(ex.params.mode, "reactive");
@@ -354,11 +355,8 @@ fn check_reactive_dump(cfg: EngineConfig) {
                 c.total
             );
         }
-        // The road veto: the cheapest among the candidates on the road,
-        // if any.
-        let on_road: Vec<usize> = (0..f.len())
-            .filter(|&a| !ex.candidates[a].off_road)
-            .collect();
+        // The veto: the cheapest among the candidates not vetoed, if any.
+        let on_road: Vec<usize> = (0..f.len()).filter(|&a| !ex.candidates[a].vetoed).collect();
         let pool = if on_road.is_empty() {
             (0..f.len()).collect()
         } else {
@@ -368,10 +366,12 @@ fn check_reactive_dump(cfg: EngineConfig) {
             .into_iter()
             .min_by(|&x, &y| f[x].total_cmp(&f[y]))
             .unwrap();
-        assert!(!ex.candidates[ex.chosen].off_road || ex.candidates.iter().all(|c| c.off_road));
+        assert!(!ex.candidates[ex.chosen].vetoed || ex.candidates.iter().all(|c| c.vetoed));
         assert!(f[ex.chosen] - f[best] < 1e-3 * (1.0 + f[best].abs()));
-        assert_eq!(plan.chosen_index as usize, ex.chosen);
-        assert!((plan.cost.total - ex.candidates[ex.chosen].total).abs() < 1e-5);
+        if plan.validator == "passed" {
+            assert_eq!(plan.chosen_index as usize, ex.chosen);
+            assert!((plan.cost.total - ex.candidates[ex.chosen].total).abs() < 1e-5);
+        }
     }
 }
 
@@ -670,4 +670,32 @@ fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
     }
     assert!(pairs > 100, "{pairs} interacting pairs");
     assert!(collisions > 1000, "{collisions} colliding sample pairs");
+}
+
+/// The scene with two predicted modes for its first actor (one slowing
+/// down, one keeping its speed) and one for the second, so that the
+/// stack's samples take part in the dumped problem.
+fn with_stack_modes(mut s: Scene) -> Scene {
+    for (i, a) in s.actors.iter_mut().take(2).enumerate() {
+        let p = *a.history.last().unwrap();
+        let (c, sn) = (p.heading.cos(), p.heading.sin());
+        let mode = |v_end: f32, probability: f32| ModeSpec {
+            probability,
+            dt: 0.1,
+            points: (1..=30)
+                .map(|k| {
+                    let t = 0.1 * k as f32;
+                    let d = p.speed * t + 0.5 * (v_end - p.speed) / 3.0 * t * t;
+                    [p.x + c * d, p.y + sn * d]
+                })
+                .collect(),
+            std: (1..=30).map(|k| 0.1 + 0.05 * k as f32).collect(),
+        };
+        a.predictions = if i == 0 {
+            vec![mode(p.speed * 0.5, 0.6), mode(p.speed, 0.3)]
+        } else {
+            vec![mode(p.speed, 0.9)]
+        };
+    }
+    s
 }

@@ -466,7 +466,7 @@ fn does_not_stop_inside_a_junction() {
 }
 
 /// On an R = 20 m curve the lateral acceleration of every executed step
-/// stays under the 3 m/s² limit, and the ego still drives the curve.
+/// stays under the limit, and the ego still drives the curve.
 #[test]
 fn drives_an_r20_curve_under_the_lateral_limit() {
     let mut pts = vec![[-100.0, 0.0]];
@@ -482,6 +482,7 @@ fn drives_an_r20_curve_under_the_lateral_limit() {
     let scene = route_scene(vec![lane(15.0, pts)], vec![0]);
     let mut e = engine(true);
     let run = drive(&mut e, &scene, (-60.0, 0.0, 0.0, 14.0), &[], 120);
+    let limit = rp_planner::SafetyParams::default().lat_accel_max;
     let mut worst = 0.0f32;
     for (i, w) in run.ego.windows(2).enumerate() {
         let d = w[1].2 - w[0].2;
@@ -489,7 +490,7 @@ fn drives_an_r20_curve_under_the_lateral_limit() {
         let lat = w[1].3 * (dh / DT as f32).abs();
         worst = worst.max(lat);
         assert!(
-            lat <= 3.3,
+            lat <= limit + 0.3,
             "step {i}: lateral acceleration {lat:.2} m/s² at {:.2} m/s",
             w[1].3
         );

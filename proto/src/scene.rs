@@ -1128,8 +1128,12 @@ impl Scene {
             .map(|a| agent_from_wire(a, h.stamp_ns))
             .collect();
         for m in s.modes() {
-            let n = m.num_points as usize;
-            actors[m.actor as usize].predictions.push(ModeSpec {
+            let n = (m.num_points as usize).min(MAX_WAYPOINTS);
+            // Validated snapshots name their actors; raw bytes may not.
+            let Some(actor) = actors.get_mut(m.actor as usize) else {
+                continue;
+            };
+            actor.predictions.push(ModeSpec {
                 probability: m.probability,
                 dt: m.dt,
                 points: m.points[..n].iter().map(|p| [p.x, p.y]).collect(),
