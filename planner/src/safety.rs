@@ -56,7 +56,10 @@ pub struct SafetyParams {
     /// own curvature bound: on an R = 20 m ring, 8.9 m/s; 3.0 kept the ego
     /// below the ring traffic's speed, docs/safety.md).
     pub lat_accel_max: f32,
-    /// Reaction time of the following-distance rule, s; default 0.5.
+    /// Reaction time of the following-distance rule, s; default 0.2 (the
+    /// planning cycle and actuation lag: the ego replans every 0.1 s; a
+    /// human's 0.5 s cost 18 points of success on the classic `val` set,
+    /// docs/safety.md).
     pub reaction_s: f32,
     /// Braking the ego is assumed to apply in the following-distance
     /// rule, m/s²; default 6.0 (its hard braking).
@@ -101,7 +104,7 @@ impl Default for SafetyParams {
             enabled: true,
             veto: true,
             lat_accel_max: 4.0,
-            reaction_s: 0.5,
+            reaction_s: 0.2,
             ego_brake: 6.0,
             lead_brake: 6.0,
             standstill_gap_m: 2.0,
@@ -270,6 +273,9 @@ pub struct SafetyContext {
     dt: f32,
     /// The ego is within `route_leave_m` of its route now.
     on_route: bool,
+    /// The goal is the route: leaving it is a violation (with a lane or
+    /// point goal the route only places the stop lines and zones).
+    route_goal: bool,
     s0: f32,
     route_end: f32,
     hl: f32,
@@ -303,6 +309,7 @@ impl SafetyContext {
             params: SafetyParams::default(),
             dt: 0.1,
             on_route: false,
+            route_goal: false,
             s0: 0.0,
             route_end: 0.0,
             hl: 0.0,
@@ -384,6 +391,7 @@ impl SafetyContext {
         let d0 = crate::map::project(pts, cum, Vec2::ZERO, self.s0 - 1.0, self.s0 + 1.0)
             .map_or(f32::INFINITY, |(_, d)| d);
         self.on_route = d0 <= params.route_leave_m;
+        self.route_goal = map.goal_kind == rp_proto::goal_kind::ROUTE;
         if !self.on_route {
             return;
         }
@@ -765,7 +773,8 @@ impl SafetyContext {
                 .unwrap_or((s_prev, f32::INFINITY));
             al.s[step] = s;
             s_prev = s;
-            if !left && d > self.params.route_leave_m && s < self.route_end - 1.0 {
+            if self.route_goal && !left && d > self.params.route_leave_m && s < self.route_end - 1.0
+            {
                 left = true;
                 v.add(safety_rule::ROUTE, step);
             }
@@ -970,8 +979,9 @@ impl SafetyContext {
 
     /// Merging in front of a vehicle with right of way: when the ego's rear
     /// passes the join, the vehicle must be far enough behind to follow it
-    /// braking no harder than `yield_brake` (after the reaction time, with
-    /// the standstill gap), and not beside it.
+    /// braking no harder than `yield_brake` (with the standstill gap; no
+    /// reaction time, the merging ego has been in its view all along), and
+    /// not beside it.
     fn merge_conflict(
         &self,
         ego: &NodeSamples<'_>,
@@ -1004,9 +1014,9 @@ impl SafetyContext {
             if gap < -2.0 * ar.half {
                 return false; // it is ahead: the ego follows it
             }
-            let need = p.standstill_gap_m
-                + ar.v * p.reaction_s
-                + (ar.v * ar.v - v_r * v_r).max(0.0) / (2.0 * p.yield_brake);
+            // No reaction time: the ego has been in its view all along.
+            let need =
+                p.standstill_gap_m + (ar.v * ar.v - v_r * v_r).max(0.0) / (2.0 * p.yield_brake);
             gap < need
         })
     }
