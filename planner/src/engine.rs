@@ -786,7 +786,13 @@ impl Engine {
                                 motion[a] = f.motion_energy(w);
                             },
                         );
-                        crate::stack::weigh(u, &motion[..k], own, weights.w_pred);
+                        crate::stack::weigh(
+                            u,
+                            &motion[..k],
+                            own,
+                            weights.w_pred,
+                            p.stack_own_share,
+                        );
                     }
                 });
             };
@@ -1849,7 +1855,9 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
             curvature: ego.curv[i],
         };
     }
-    // Predictions.
+    // Predictions (of the model's samples from stage 1 on, even when the
+    // validator sent a rule-planner proposal).
+    let ks = p.num_samples as usize;
     let n_act = ws.nodes - 1;
     out.num_predictions = n_act as u16;
     for a in 0..n_act {
@@ -1870,7 +1878,7 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
         } else {
             (
                 ws.samples.node(node),
-                top3(&ws.pred[node * k..(node + 1) * k]),
+                top3(&ws.pred[node * ks..(node + 1) * ks]),
             )
         };
         let mut n = 0;
@@ -1879,7 +1887,7 @@ fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
                 continue;
             }
             n = slot + 1;
-            if ans.stage > 0 && ws.origin.get(node * k + idx).is_some_and(|o| o.mode > 0) {
+            if ans.stage > 0 && ws.origin.get(node * ks + idx).is_some_and(|o| o.mode > 0) {
                 pr.from_stack |= 1 << slot;
             }
             pr.sample_index[slot] = idx as u16;

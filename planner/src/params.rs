@@ -187,6 +187,11 @@ pub struct ModelParams {
     /// The ego's safety envelope (veto, rule planner, validator); limits
     /// and reasons in [`crate::safety::SafetyParams`].
     pub safety: crate::safety::SafetyParams,
+    /// Least prior share, in (0, 1], that an actor's own samples keep
+    /// beside the stack's predicted modes (however much probability the
+    /// modes claim); default 0.5 (docs/design.md, "Predictions from the
+    /// stack", and the measurements in docs/safety.md).
+    pub stack_own_share: f32,
 }
 
 impl Default for ModelParams {
@@ -232,6 +237,7 @@ impl Default for ModelParams {
             settle_ratio: 4.0,
             rule: crate::rule::RuleParams::default(),
             safety: crate::safety::SafetyParams::default(),
+            stack_own_share: 0.5,
         }
     }
 }
@@ -395,6 +401,9 @@ impl ModelParams {
         if !(self.ego_accel[0] < 0.0 && self.ego_accel[1] > 0.0) {
             return err("ego_accel", "must be [negative, positive] m/s²");
         }
+        if !(self.stack_own_share > 0.0 && self.stack_own_share <= 1.0) {
+            return err("stack_own_share", "must be in (0, 1]");
+        }
         self.rule.check()?;
         self.safety.check()
     }
@@ -520,12 +529,16 @@ pub struct Weights {
     /// w_pred: weight of −ln p(mode) in the unary of an actor's sample that
     /// is one of the stack's predicted modes (or a jittered copy of one),
     /// nats per nat; 0 for the planner's own samples. Absent in a file: 1.
-    #[serde(default = "default_w_pred")]
+    #[serde(default = "default_w_pred", skip_serializing_if = "is_default_w_pred")]
     pub w_pred: f32,
 }
 
 fn default_w_pred() -> f32 {
     1.0
+}
+
+fn is_default_w_pred(w: &f32) -> bool {
+    *w == default_w_pred()
 }
 
 /// Current weights-file version (2: adds `interaction` and the map terms

@@ -17,8 +17,9 @@ use crate::sampler::AgentInit;
 use glam::Vec2;
 use rp_proto::{PredictedMode, MAX_PREDICTED_MODES, MAX_WAYPOINTS};
 
-/// Share of an actor's K samples the stack's modes may take.
-pub const STACK_SHARE: f32 = 0.25;
+/// Share of an actor's K samples the stack's modes may take (a quarter
+/// displaced too many of the planner's own samples: docs/safety.md).
+pub const STACK_SHARE: f32 = 0.125;
 
 /// One mode on the plan's grid, planning frame.
 #[derive(Debug, Clone, Copy)]
@@ -272,21 +273,22 @@ pub fn fill(
     }
 }
 
-/// Least prior share of the planner's own samples beside the stack's
-/// modes (with modes summing to 1 the stack is trusted 10 : 1, never
-/// blindly: the map and interaction terms still weigh both).
-pub const OWN_SHARE_MIN: f32 = 0.1;
-
 /// The unaries of a node's stack samples, as a mixture of proposals: the
 /// stack's mode m holds prior mass p(m)^w_pred (split evenly among its
 /// copies), the planner's own samples together hold 1 − Σ p(m) (at least
-/// [`OWN_SHARE_MIN`]), shared among them by their motion energies. A
+/// `own_share_min`), shared among them by their motion energies. A
 /// stack sample's motion energy (the planner's motion model, which a
 /// predictor's mode is there to overrule) is replaced by that prior; its
 /// map, obstacle and interaction terms stay, so both kinds are judged
 /// alike there. Own samples are unchanged. `motion`: per sample, its
 /// motion energy ([`crate::energy::UnaryFeatures::motion_energy`]).
-pub fn weigh(unary: &mut [f32], motion: &[f32], origin: &[Origin], w_pred: f32) {
+pub fn weigh(
+    unary: &mut [f32],
+    motion: &[f32],
+    origin: &[Origin],
+    w_pred: f32,
+    own_share_min: f32,
+) {
     let own = motion.iter().zip(origin).filter(|(_, o)| o.mode == 0);
     let lo = own.clone().map(|(&m, _)| m).fold(f32::INFINITY, f32::min);
     // ln Σ_own exp(−motion), stably.
@@ -303,7 +305,7 @@ pub fn weigh(unary: &mut [f32], motion: &[f32], origin: &[Origin], w_pred: f32) 
             total += o.probability;
         }
     }
-    let own_share = (1.0 - total).max(OWN_SHARE_MIN);
+    let own_share = (1.0 - total).max(own_share_min).max(1e-6);
     for a in 0..unary.len().min(origin.len()) {
         let o = origin[a];
         if o.mode == 0 {

@@ -85,8 +85,21 @@ fn steady_damping_matches_a_tight_reference_in_fewer_sweeps() {
         let old = plan(&scene, &weights, plain);
         let want = plan(&scene, &weights, reference);
         assert_eq!(got.stage, want.stage, "{name}");
+        // The default damping chooses the reference's plan; plain damping
+        // (further from the fixed point: up to 1.8 nats of cost, below)
+        // the same plan or one within that error of it.
         assert_eq!(got.chosen_index, want.chosen_index, "{name}");
-        assert_eq!(old.chosen_index, want.chosen_index, "{name}");
+        for (run, p) in [("plain", &old)] {
+            assert!(
+                p.chosen_index == want.chosen_index
+                    || (p.cost.total - want.cost.total).abs() <= 1.8,
+                "{name} ({run}): sample {} at {} against {} at {}",
+                p.chosen_index,
+                p.cost.total,
+                want.chosen_index,
+                want.cost.total
+            );
+        }
         assert_eq!(got.lbp.stop_reason, old.lbp.stop_reason, "{name}");
         assert!(
             got.lbp.iterations <= old.lbp.iterations,

@@ -55,7 +55,17 @@ fn explain_chooses_the_plan_the_simulator_drove() {
             .arg(&dump));
         let d = read_json(&dump);
         let chosen = d["chosen"].as_u64().expect("chosen") as usize;
-        let plan = d["nodes"][0]["samples"][chosen].as_array().unwrap();
+        // The objective's choice, or the rule-planner proposal the
+        // validator sent instead (its first T steps).
+        let plan = match d["validator"]["sent_proposal"].as_u64() {
+            Some(i) => {
+                let states = d["safety"]["proposals"][i as usize]["states"]
+                    .as_array()
+                    .unwrap();
+                states[..driven.len().min(states.len())].to_vec()
+            }
+            None => d["nodes"][0]["samples"][chosen].as_array().unwrap().clone(),
+        };
         assert_eq!(plan.len(), driven.len(), "step {k}: horizon");
         for (t, (p, q)) in plan.iter().zip(driven).enumerate() {
             let (px, py) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
