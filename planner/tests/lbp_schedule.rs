@@ -89,17 +89,15 @@ fn steady_damping_matches_a_tight_reference_in_fewer_sweeps() {
         // (further from the fixed point: up to 1.8 nats of cost, below)
         // the same plan or one within that error of it.
         assert_eq!(got.chosen_index, want.chosen_index, "{name}");
-        for (run, p) in [("plain", &old)] {
-            assert!(
-                p.chosen_index == want.chosen_index
-                    || (p.cost.total - want.cost.total).abs() <= 1.8,
-                "{name} ({run}): sample {} at {} against {} at {}",
-                p.chosen_index,
-                p.cost.total,
-                want.chosen_index,
-                want.cost.total
-            );
-        }
+        assert!(
+            old.chosen_index == want.chosen_index
+                || (old.cost.total - want.cost.total).abs() <= 1.8,
+            "{name} (plain): sample {} at {} against {} at {}",
+            old.chosen_index,
+            old.cost.total,
+            want.chosen_index,
+            want.cost.total
+        );
         assert_eq!(got.lbp.stop_reason, old.lbp.stop_reason, "{name}");
         assert!(
             got.lbp.iterations <= old.lbp.iterations,
