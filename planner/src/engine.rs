@@ -1224,6 +1224,22 @@ impl Engine {
 /// proposal) whose first violation comes latest (then: fewest rules
 /// broken).
 fn validate_answer(ws: &mut Workspace, ans: &mut Answer) -> ValidatorOutcome {
+    // Stage 1 and the rule planner checked their candidates already: their
+    // masks decide; the verdicts (with the first breaking step) are only
+    // recomputed when the answer fails.
+    let own_mask = if ans.rule_proposal {
+        ws.rule.scores().get(ans.chosen).map_or(0, |s| s.safety)
+    } else {
+        ws.ego_unsafe.get(ans.chosen).copied().unwrap_or(0)
+    };
+    if own_mask == 0 {
+        ws.validator = ValidatorOutcome {
+            verdict: validator::PASSED,
+            own_choice: ans.chosen,
+            ..ValidatorOutcome::default()
+        };
+        return ws.validator;
+    }
     let fc = ws.rule.forecast_set();
     let props = ws.rule.proposals_view();
     let check_prop = |i: usize| {
@@ -1245,10 +1261,6 @@ fn validate_answer(ws: &mut Workspace, ans: &mut Answer) -> ValidatorOutcome {
         own_choice: ans.chosen,
         sent_proposal: None,
     };
-    if own.passed() {
-        ws.validator = out;
-        return out;
-    }
     // The best passing proposal by the rule planner's score; else the
     // latest first violation.
     let scores = ws.rule.scores();
@@ -1259,12 +1271,12 @@ fn validate_answer(ws: &mut Workspace, ans: &mut Answer) -> ValidatorOutcome {
         None::<usize>,
     );
     for i in 0..props.k.min(scores.len()) {
-        let v = check_prop(i);
-        if v.passed() {
+        if scores[i].safety == 0 {
             if best.is_none_or(|(sc, _)| scores[i].score > sc) {
                 best = Some((scores[i].score, i));
             }
-        } else {
+        } else if best.is_none() {
+            let v = check_prop(i);
             let key = (v.first_step, u32::MAX - v.mask.count_ones(), Some(i));
             if (key.0, key.1) > (least.0, least.1) {
                 least = key;
