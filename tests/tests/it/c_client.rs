@@ -164,7 +164,17 @@ fn build_examples(lib: &Path, out: &Path) -> (PathBuf, PathBuf, PathBuf) {
     (c_exe, cpp_exe, build_exe)
 }
 
+/// Makes a built example executable whatever the umask was when it was
+/// linked (the linker honours the process umask, which iceoryx2 changes
+/// while other tests in this process create their resources).
+fn make_executable(exe: &Path) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(exe, std::fs::Permissions::from_mode(0o755))
+        .unwrap_or_else(|e| panic!("{}: {e}", exe.display()));
+}
+
 fn run_example(exe: &Path, scene: &Path, service: &str) -> Output {
+    make_executable(exe);
     Command::new(exe)
         .arg(scene)
         .arg(service)
@@ -253,6 +263,7 @@ fn c_and_cpp_examples_plan_lane_merge_through_a_real_daemon() {
 
     // A snapshot filled from code (stop line, light, right of way,
     // predicted modes) is planned; the invalid modes are refused by field.
+    make_executable(&build_exe);
     let o = Command::new(&build_exe)
         .arg(&d.service)
         .env("IOX2_LOG_LEVEL", "Error")
