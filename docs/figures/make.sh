@@ -1,5 +1,5 @@
 #!/bin/sh
-# Regenerates the figures of docs/guide/scene.md and docs/results.md.
+# Regenerates the figures of docs/guide/scene.md and docs/results/pictures.md.
 # Run from anywhere; paths are taken from the repository root.
 #
 #   docs/figures/make.sh            # every figure (the evaluation takes minutes)
