@@ -1,12 +1,12 @@
 #!/bin/sh
 # Records the training data and fits the shipped weights, weights/learned.json
 # (the engine's built-in defaults): `sh train/learn.sh [OUT.json]`, from the
-# repository root. Under 30 minutes on two shared cores (docs/learning.md).
+# repository root. Under 30 minutes on two shared cores (docs/history/learning.md).
 # The ego is driven with the hand-set weights and the fit starts from them,
 # so the result does not depend on what the build has built in; the
 # recorded egos plan at λ_c 12 (not the hand-set file's 16), and the
 # fitted file carries λ_c 12, chosen for it in closed loop
-# (docs/learning.md).
+# (docs/history/learning.md).
 set -e
 OUT=${1:-weights/learned.json}
 cargo build --release -p rp-sim -p rp-train

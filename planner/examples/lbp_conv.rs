@@ -10,13 +10,13 @@ fn main() {
         threads: a[1].parse().unwrap(),
         ..Default::default()
     };
-    cfg.params.damping = a[2].parse().unwrap();
-    cfg.params.max_iters = a[3].parse().unwrap();
+    cfg.params.lbp.damping = a[2].parse().unwrap();
+    cfg.params.lbp.max_iters = a[3].parse().unwrap();
     if let Some(g) = a.get(5) {
-        cfg.params.gamma = g.parse().unwrap();
+        cfg.params.model.gamma = g.parse().unwrap();
     }
     if a.get(4).map(String::as_str) == Some("flood") {
-        cfg.params.schedule = rp_planner::LbpSchedule::Flood;
+        cfg.params.lbp.schedule = rp_planner::LbpSchedule::Flood;
     }
     let mut engine = Engine::new(cfg).unwrap();
     for _ in 0..2 {

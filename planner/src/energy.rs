@@ -258,7 +258,7 @@ pub fn unary_features(
     p: &ModelParams,
 ) -> UnaryFeatures {
     let (k, t) = (ns.k, ns.t);
-    let dt = p.dt;
+    let dt = p.model.dt;
     let clearance = w.obstacle_clearance;
     let obstacles = m.obstacles;
     let inv_t = 1.0 / t as f32;
@@ -357,7 +357,7 @@ pub fn unary_features(
         }
         if let Some(Some(q)) = m.prev_at.get(step) {
             let d2 = (Vec2::new(ns.x[i], ns.y[i]) - *q).length_squared();
-            f.consistency += d2.min(p.consistency_cap_m * p.consistency_cap_m);
+            f.consistency += d2.min(p.objective.consistency_cap_m * p.objective.consistency_cap_m);
         }
     }
     if m.has_lanes {
@@ -422,7 +422,7 @@ pub fn unary_features(
                     continue;
                 }
                 let allowed =
-                    (lim + p.speed_tolerance).max(v0 - LIMIT_BRAKE * dt * (step + 1) as f32);
+                    (lim + p.map.speed_tolerance).max(v0 - LIMIT_BRAKE * dt * (step + 1) as f32);
                 if ns.v[step * k + a] > allowed {
                     f.speed_hard = 1.0;
                     break;
@@ -531,7 +531,7 @@ pub fn unary_node(
             if let Some(off) = off_road.as_deref_mut() {
                 off[a] = f.offroad > 0.0;
             }
-            *o = f.energy(w, p.gamma);
+            *o = f.energy(w, p.model.gamma);
         }
     });
 }
@@ -575,7 +575,7 @@ fn with_node_map(
         NodeRole::Ego { prev_at } => (prev_at, true, None),
         NodeRole::Actor { stop } => (&[], false, stop),
     };
-    let horizon_s = p.dt * ns.t as f32;
+    let horizon_s = p.model.dt * ns.t as f32;
     let MapScratch {
         near,
         probe,
@@ -1174,7 +1174,7 @@ pub fn interaction_matrix(
 }
 
 /// [`interaction_matrix`] over the kept samples only (approximate mode,
-/// [`ModelParams::prune_mass`]): `keep_i[a]` / `keep_j[b]` are 1.0 for a
+/// [`crate::LbpParams::prune_mass`]): `keep_i[a]` / `keep_j[b]` are 1.0 for a
 /// kept sample and 0.0 for a pruned one, whose row / column stays 0 (a
 /// pruned sample has no mass, so its energies are never used).
 #[allow(clippy::too_many_arguments)]
@@ -1209,8 +1209,8 @@ fn interaction_matrix_of<const KEPT: bool>(
 ) -> bool {
     let (k, t) = (ni.k, ni.t);
     debug_assert!(nj.k == k && nj.t == t);
-    let ws_dt = p.w_s * p.dt;
-    let (gamma, d_safe) = (p.gamma, p.d_safe);
+    let ws_dt = p.model.w_s * p.model.dt;
+    let (gamma, d_safe) = (p.model.gamma, p.model.d_safe);
     let mut any = false;
     let nc = num_chunks(t);
     let mut active = [false; rp_proto::MAX_WAYPOINTS.div_ceil(LANES)];
@@ -1382,7 +1382,12 @@ pub fn pair_energy(
     for step in 0..t {
         let ia = step * ki + a;
         let ib = step * kj + b;
-        pen += safety_term(StepPose::of(ni, ia), StepPose::of(nj, ib), g, p.d_safe);
+        pen += safety_term(
+            StepPose::of(ni, ia),
+            StepPose::of(nj, ib),
+            g,
+            p.model.d_safe,
+        );
         if !collide {
             let oa = Obb {
                 centre: Vec2::new(ni.x[ia], ni.y[ia]),
@@ -1401,7 +1406,7 @@ pub fn pair_energy(
             collide = obb_overlap(&oa, &ob);
         }
     }
-    p.gamma * collide as u8 as f32 + p.w_s * p.dt * pen
+    p.model.gamma * collide as u8 as f32 + p.model.w_s * p.model.dt * pen
 }
 
 #[cfg(test)]
@@ -1681,6 +1686,6 @@ mod tests {
             Some(&mut off),
         );
         assert_eq!(off, [false, true, false]);
-        assert!(u[1] - u[0] > 0.99 * p.gamma, "{u:?}");
+        assert!(u[1] - u[0] > 0.99 * p.model.gamma, "{u:?}");
     }
 }

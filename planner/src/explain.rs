@@ -44,7 +44,7 @@ pub struct ExplainParams {
     #[serde(default)]
     pub yield_doubt_cross: f32,
     /// Whether actors with right of way over the ego are expected under
-    /// their cavity (`ModelParams::priority_cavity`).
+    /// their cavity (`ObjectiveParams::priority_cavity`).
     #[serde(default)]
     pub priority_cavity: bool,
     /// Weight of the route distance in a point goal's energy (0 = the
@@ -90,7 +90,7 @@ pub struct ExplainParams {
     /// The ego's weights of the map terms (offroad and speed_hard × γ).
     #[serde(default)]
     pub ego_map_weights: MapWeights,
-    /// Road veto (see `ModelParams::road_veto`); on only where the ego's
+    /// Road veto (see `MapParams::road_veto`); on only where the ego's
     /// offroad weight is positive.
     #[serde(default)]
     pub road_veto: bool,
@@ -210,14 +210,14 @@ pub struct ExplainConditional {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub doubted: Option<Vec<f32>>,
     /// With the speed-up doubt only: this actor's slack s, m/s
-    /// (`ModelParams::yield_speedup_mps`).
+    /// (`ObjectiveParams::yield_speedup_mps`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speedup_slack: Option<f32>,
     /// With the crossing actors' cavity doubt or the priority cavity: this
     /// actor's share η of the interaction expected under `cavity` for
     /// every candidate (1 when it has right of way over the ego and
-    /// `ModelParams::priority_cavity` is on; else
-    /// `ModelParams::yield_doubt_cross` if it heads more than 60° from the
+    /// `ObjectiveParams::priority_cavity` is on; else
+    /// `ObjectiveParams::yield_doubt_cross` if it heads more than 60° from the
     /// ego, else 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cavity_share: Option<f32>,
@@ -530,7 +530,7 @@ pub(crate) fn build_from(
     lbp: (u32, f32, u8),
 ) -> Explanation {
     let p = v.params;
-    let (k, t) = (p.num_samples as usize, p.horizon as usize);
+    let (k, t) = (p.model.num_samples as usize, p.model.horizon as usize);
     let nodes = (0..v.inits.len())
         .map(|n| {
             let ns = v.samples.node(n);
@@ -647,33 +647,33 @@ pub(crate) fn build_from(
             mode: rp_proto::mode::name(p.mode)
                 .unwrap_or("unknown")
                 .to_string(),
-            k: p.k_cond,
-            lambda_b: p.lambda_b,
-            lambda_c: p.lambda_c,
-            gamma: p.gamma,
+            k: p.objective.k_cond,
+            lambda_b: p.objective.lambda_b,
+            lambda_c: p.objective.lambda_c,
+            gamma: p.model.gamma,
             plan_gamma: v.plan_gamma,
-            w_s: p.w_s,
-            d_safe: p.d_safe,
-            w_goal: p.w_goal,
-            yield_doubt: p.yield_doubt,
-            yield_speedup_mps: p.yield_speedup_mps,
-            yield_doubt_cross: p.yield_doubt_cross,
-            priority_cavity: p.priority_cavity,
-            point_goal_route: p.point_goal_route,
-            num_samples: p.num_samples,
-            horizon: p.horizon,
-            dt: p.dt,
-            damping: p.damping,
-            damping_steady: p.damping_steady,
-            tolerance: p.tolerance,
-            cap: p.max_iters,
-            schedule: p.schedule.name().to_string(),
-            seed: p.seed,
-            speed_tolerance: p.speed_tolerance,
-            consistency_cap_m: p.consistency_cap_m,
-            lane_follow_fraction: p.lane_follow_fraction,
-            prune_mass: p.prune_mass,
-            lbp_stop: rp_proto::lbp_stop::name(p.lbp_stop.code())
+            w_s: p.model.w_s,
+            d_safe: p.model.d_safe,
+            w_goal: p.objective.w_goal,
+            yield_doubt: p.objective.yield_doubt,
+            yield_speedup_mps: p.objective.yield_speedup_mps,
+            yield_doubt_cross: p.objective.yield_doubt_cross,
+            priority_cavity: p.objective.priority_cavity,
+            point_goal_route: p.map.point_goal_route,
+            num_samples: p.model.num_samples,
+            horizon: p.model.horizon,
+            dt: p.model.dt,
+            damping: p.lbp.damping,
+            damping_steady: p.lbp.damping_steady,
+            tolerance: p.lbp.tolerance,
+            cap: p.lbp.max_iters,
+            schedule: p.lbp.schedule.name().to_string(),
+            seed: p.model.seed,
+            speed_tolerance: p.map.speed_tolerance,
+            consistency_cap_m: p.objective.consistency_cap_m,
+            lane_follow_fraction: p.model.lane_follow_fraction,
+            prune_mass: p.lbp.prune_mass,
+            lbp_stop: rp_proto::lbp_stop::name(p.lbp.stop.code())
                 .unwrap_or("converged")
                 .to_string(),
             ego_map_weights: MapWeights {
@@ -684,7 +684,7 @@ pub(crate) fn build_from(
                 out_of_lane: ew.out_of_lane,
                 consistency: ew.consistency,
             },
-            road_veto: p.road_veto,
+            road_veto: p.map.road_veto,
             w_pred: v.w_pred,
         },
         nodes,

@@ -218,7 +218,7 @@ mod tests {
             sample_node(&ia, &p, k, t, 11, s.block_mut(0));
             sample_node(&ib, &p, k, t, 12, s.block_mut(1));
             let (ni, nj) = (s.node(0), s.node(1));
-            let g = PairGeom::new(&ia, &ib, p.d_safe);
+            let g = PairGeom::new(&ia, &ib, p.model.d_safe);
             let (mut hits, mut behind) = (0, 0);
             for a in 0..k {
                 for b in 0..k {
@@ -226,11 +226,11 @@ mod tests {
                         i: ni,
                         j: nj,
                         geom: g,
-                        d_safe: p.d_safe,
-                        dt: p.dt,
+                        d_safe: p.model.d_safe,
+                        dt: p.model.dt,
                     };
                     let f = pair_features(&pair, a, b);
-                    let e = p.gamma * f.collision + p.w_s * f.safety;
+                    let e = p.model.gamma * f.collision + p.model.w_s * f.safety;
                     let r = pair_energy(&ni, a, &nj, b, &g, &p);
                     assert!(
                         (e - r).abs() <= 1e-4 * r.abs().max(1.0),

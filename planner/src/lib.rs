@@ -40,8 +40,9 @@ pub use engine::{CostEstimates, Engine, Estimator, PreemptHook, WorkCounts};
 pub use explain::Explanation;
 pub use online::{OnlineCalibration, OnlineParams};
 pub use params::{
-    EngineConfig, ExplicitParams, InteractionWeights, LbpSchedule, LbpStop, ModelParams,
-    ParamsError, RuleParams, SafetyParams, UnaryWeights, Weights,
+    EngineConfig, ExplicitParams, InteractionWeights, JointModelParams, LbpParams, LbpSchedule,
+    LbpStop, MapParams, ModelParams, ObjectiveParams, ParamsError, RuleParams, SafetyParams,
+    UnaryWeights, Weights,
 };
 
 /// The engine's building blocks, for the trainer (`rp-train`), benches and

@@ -266,7 +266,7 @@ pub struct MapContext {
     /// (∞ without a path), m/s.
     pub path_limit: Vec<f32>,
     /// Weight of the route distance in a point goal's energy, m/m (the
-    /// engine copies [`crate::ModelParams::point_goal_route`]).
+    /// engine copies [`crate::MapParams::point_goal_route`]).
     pub point_goal_route: f32,
     /// Per node: the lane it is on and the segment index in that lane.
     pub node_lane: Vec<Option<(usize, usize)>>,

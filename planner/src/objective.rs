@@ -59,7 +59,7 @@ impl ObjectiveTerms {
     /// Adds the reactive terms of one ego edge: `cond` is p(b|a) (K×K,
     /// row a), `energy` is E_0i (row a), `unary_i` is U_i. With yield
     /// doubt `doubt` = ε > 0 the interaction is expected under
-    /// `(1 − ε)·p(b|a) + ε·belief_i(b)` (see `ModelParams::yield_doubt`).
+    /// `(1 − ε)·p(b|a) + ε·belief_i(b)` (see `ObjectiveParams::yield_doubt`).
     /// With `speedup = (δ, cavity)` (see [`speedup_doubt`]), the share
     /// δ(b) of p(b|a) on each response b is moved to the actor's cavity
     /// distribution before that mixing: the interaction is expected under
@@ -199,7 +199,7 @@ pub struct CavityDoubt<'a> {
     pub cavity: &'a [f32],
     /// Share η taken under the cavity for every candidate, in [0, 1]
     /// (1 for an actor with right of way over the ego,
-    /// `ModelParams::yield_doubt_cross` for crossing actors, at least the
+    /// `ObjectiveParams::yield_doubt_cross` for crossing actors, at least the
     /// online calibration's share of the actor's track, else 0).
     pub share: f32,
 }
@@ -229,7 +229,7 @@ pub fn speedup_doubt(
 /// Whether an actor heading `actor_heading` is oncoming or crossing
 /// traffic for an ego heading `ego_heading`: more than 60° apart (cos
 /// below [`crate::energy::LANE_DIRECTION_COS`]). The heading test of the
-/// cavity doubt (`ModelParams::yield_doubt_cross`).
+/// cavity doubt (`ObjectiveParams::yield_doubt_cross`).
 pub fn crosses_ego(ego_heading: f32, actor_heading: f32) -> bool {
     (ego_heading - actor_heading).cos() < crate::energy::LANE_DIRECTION_COS
 }

@@ -70,7 +70,7 @@ pub const MAX_TEMPERATURE: f32 = 3.0;
 pub struct OnlineParams {
     /// Whether the engine learns and uses per-track estimates when the
     /// caller keeps a stream state (the daemon per client, the simulator
-    /// per episode); default false (docs/online.md: on the validation
+    /// per episode); default false (docs/history/online.md: on the validation
     /// sets it has not yet paid).
     pub enabled: bool,
     /// Prior mean of an actor's responsiveness ρ before it has shown

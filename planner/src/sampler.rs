@@ -216,9 +216,10 @@ pub const OBSERVED_LAT_MARGIN: f32 = 1.0;
 #[inline]
 pub fn lateral_bound(p: &ModelParams, init: &AgentInit) -> f32 {
     if !init.follows_observed {
-        return p.a_lat_max;
+        return p.model.a_lat_max;
     }
-    p.a_lat_max
+    p.model
+        .a_lat_max
         .max((init.speed.max(0.0) * init.yaw_rate).abs() + OBSERVED_LAT_MARGIN)
 }
 
@@ -226,7 +227,7 @@ pub fn lateral_bound(p: &ModelParams, init: &AgentInit) -> f32 {
 /// `min(κ_max, a_lat / v²)`.
 #[inline]
 pub fn kappa_bound(p: &ModelParams, v: f32, a_lat: f32) -> f32 {
-    p.kappa_max.min(a_lat / (v * v).max(1e-6))
+    p.model.kappa_max.min(a_lat / (v * v).max(1e-6))
 }
 
 fn profile(init: &AgentInit, p: &ModelParams, k: usize, kk: usize, seed: u64) -> Profile {
@@ -268,7 +269,7 @@ fn profile(init: &AgentInit, p: &ModelParams, k: usize, kk: usize, seed: u64) ->
     let accel = lo + u1 * (MAX_SAMPLE_ACCEL - lo);
     // Stratified mode: straight 30 %, arc 20 %, Euler spiral 50 %.
     let u0 = (j as f32 + 0.5) / m;
-    let reach = (v.max(2.0) * p.dt * p.horizon as f32).max(5.0);
+    let reach = (v.max(2.0) * p.model.dt * p.model.horizon as f32).max(5.0);
     if u0 < 0.3 {
         Profile {
             accel,
@@ -323,7 +324,7 @@ pub fn sample_node(
     block: &mut [f32],
 ) {
     let [x, y, cc, ss, vv, hh, aa, kap] = channels_mut(block, k * t);
-    let dt = p.dt;
+    let dt = p.model.dt;
     let (s0, c0) = init.heading.sin_cos();
     let a_lat = lateral_bound(p, init);
     for n in 0..k {
@@ -361,7 +362,7 @@ pub fn sample_node(
 /// Number of an agent's K samples that follow its lane path (the last
 /// ones; samples 0–2 always stay keep-speed and the two stops).
 pub fn lane_follow_count(p: &ModelParams, k: usize) -> usize {
-    ((p.lane_follow_fraction * k as f32).round() as usize).min(k.saturating_sub(3))
+    ((p.model.lane_follow_fraction * k as f32).round() as usize).min(k.saturating_sub(3))
 }
 
 /// Accelerations of the lane-following samples span this range, m/s².
@@ -397,7 +398,7 @@ pub fn engine_node_samples(
     t: usize,
     block: &mut [f32],
 ) {
-    sample_node(init, p, k, t, node_seed(p.seed, n), block);
+    sample_node(init, p, k, t, node_seed(p.model.seed, n), block);
     if let Some(ranges) = map.paths.get(n) {
         let br = [map.path(ranges[0]), map.path(ranges[1])];
         let (off, ms) = (&map.path_offset[n], &map.path_merge_s[n]);
@@ -515,7 +516,7 @@ pub fn lane_follow_samples(
         return;
     }
     let [x, y, cc, ss, vv, hh, aa, kap] = channels_mut(block, k * t);
-    let dt = p.dt;
+    let dt = p.model.dt;
     let per_branch = n.div_ceil(nb);
     let (lo, hi) = if init.speed < STANDING_SPEED {
         (0.0, LANE_ACCEL[1])
@@ -586,7 +587,8 @@ pub fn lane_follow_samples(
             let e = amp * (1.0 - smoothstep(u));
             let (c, dir) = crate::map::point_at(pts, cum, s);
             let q = c + glam::Vec2::new(-dir.y, dir.x) * e;
-            let (h_new, kappa) = crate::math::step_heading(h, q.x - px, q.y - py, p.kappa_max);
+            let (h_new, kappa) =
+                crate::math::step_heading(h, q.x - px, q.y - py, p.model.kappa_max);
             h = h_new;
             (px, py) = (q.x, q.y);
             let i = step * k + sample;
@@ -615,7 +617,7 @@ mod tests {
 
     fn run(init: AgentInit, k: usize) -> (Samples, ModelParams) {
         let p = ModelParams::default();
-        let t = p.horizon as usize;
+        let t = p.model.horizon as usize;
         let mut s = Samples::with_capacity(1, k, t);
         s.reshape(1, k, t);
         sample_node(&init, &p, k, t, node_seed(1, 0), s.block_mut(0));
@@ -642,7 +644,7 @@ mod tests {
         for i in 0..n.k * n.t {
             assert!(n.v[i] >= 0.0);
             let vm = n.v[i];
-            let a = p.a_lat_max;
+            let a = p.model.a_lat_max;
             assert!(
                 n.curv[i].abs() <= kappa_bound(&p, vm * 0.5, a).max(kappa_bound(&p, vm, a)) + 1e-6
             );
@@ -673,7 +675,7 @@ mod tests {
         let n = s.node(0);
         let r = v / w;
         for step in 0..n.t {
-            let time = p.dt * (step + 1) as f32;
+            let time = p.model.dt * (step + 1) as f32;
             // The circle through the origin with centre (0, r).
             let (ex, ey) = (r * (w * time).sin(), r * (1.0 - (w * time).cos()));
             let i = step * n.k;
@@ -694,7 +696,10 @@ mod tests {
         let n = s.node(0);
         for i in 0..n.k * n.t {
             let lat = n.v[i] * n.v[i] * n.curv[i].abs();
-            assert!(lat <= p.a_lat_max * 1.25 + 1e-3, "ego sample at {lat} m/s²");
+            assert!(
+                lat <= p.model.a_lat_max * 1.25 + 1e-3,
+                "ego sample at {lat} m/s²"
+            );
         }
     }
 
@@ -754,7 +759,7 @@ mod tests {
     /// sample, samples again from there. Returns its offset after `steps`.
     fn offset_after(fade: Fade, steps: usize) -> f32 {
         let p = ModelParams::default();
-        let (k, t) = (8usize, p.horizon as usize);
+        let (k, t) = (8usize, p.model.horizon as usize);
         let mut block = vec![0.0f32; CHANNELS * k * t];
         let mut init = AgentInit {
             y: 2.0,
@@ -787,7 +792,7 @@ mod tests {
 
     #[test]
     fn continued_fade_completes_in_closed_loop() {
-        let steps = (LANE_MERGE_S / ModelParams::default().dt) as usize + 5;
+        let steps = (LANE_MERGE_S / ModelParams::default().model.dt) as usize + 5;
         // Each replanning restarts the smoothstep at zero slope: the offset
         // barely shrinks.
         let restart = offset_after(Fade::Restart, steps);

@@ -18,7 +18,7 @@ use glam::Vec2;
 use rp_proto::{PredictedMode, MAX_PREDICTED_MODES, MAX_WAYPOINTS};
 
 /// Share of an actor's K samples the stack's modes may take (a quarter
-/// displaced too many of the planner's own samples: docs/safety.md).
+/// displaced too many of the planner's own samples: docs/history/safety.md).
 pub const STACK_SHARE: f32 = 0.125;
 
 /// One mode on the plan's grid, planning frame.

@@ -1,4 +1,4 @@
-//! Approximate mode (`ModelParams::prune_mass`): which samples it keeps,
+//! Approximate mode (`LbpParams::prune_mass`): which samples it keeps,
 //! and that the kept part of the model is the exact model's.
 #![allow(clippy::needless_range_loop)]
 
@@ -11,7 +11,7 @@ use rp_proto::Scene;
 
 fn explain(scene: &Scene, prune_mass: f32) -> Explanation {
     let mut config = EngineConfig::default();
-    config.params.prune_mass = prune_mass;
+    config.params.lbp.prune_mass = prune_mass;
     let mut engine = Engine::new(config).expect("valid config");
     engine.explain(scene).expect("scene accepted").1
 }
@@ -151,7 +151,7 @@ fn kept_matrix_matches_definition_on_kept_pairs() {
                     .collect()
             };
             let (ki, kj) = (mask(&mut state), mask(&mut state));
-            let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+            let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let (ni, nj) = (s.node(i), s.node(j));
             interaction_matrix(
                 &ni,
@@ -200,9 +200,9 @@ fn kept_matrix_matches_definition_on_kept_pairs() {
 fn prune_mass_outside_its_range_is_a_configuration_error() {
     for m in [-1e-3f32, 0.5, f32::NAN] {
         let mut config = EngineConfig::default();
-        config.params.prune_mass = m;
+        config.params.lbp.prune_mass = m;
         let err = Engine::new(config).err().expect("rejected");
-        assert_eq!(err.field, "prune_mass", "{m}");
+        assert_eq!(err.field, "lbp.prune_mass", "{m}");
     }
 }
 
@@ -230,7 +230,7 @@ fn prune_mass_per_request_equals_the_configured_one() {
     let mut approx = base.clone();
     approx.params.prune_mass = Some(1e-6);
     let mut configured = EngineConfig::default();
-    configured.params.prune_mass = 1e-6;
+    configured.params.lbp.prune_mass = 1e-6;
     let by_scene = plan(EngineConfig::default(), &approx);
     let by_config = plan(configured, &base);
     assert_eq!(answer(&by_scene), answer(&by_config));
@@ -255,7 +255,7 @@ fn prune_mass_per_request_equals_the_configured_one() {
 #[test]
 fn settled_stop_keeps_the_chosen_plan_in_fewer_sweeps() {
     let mut plain = EngineConfig::default();
-    plain.params.damping_steady = plain.params.damping;
+    plain.params.lbp.damping_steady = plain.params.lbp.damping;
     for n in [32, 64] {
         let base = rp_testkit::scene::highway_scene(n, 1);
         let exact = plan(plain, &base);
@@ -279,7 +279,7 @@ fn settled_stop_keeps_the_chosen_plan_in_fewer_sweeps() {
             );
         }
         let mut configured = plain;
-        configured.params.lbp_stop = rp_planner::LbpStop::Settled;
+        configured.params.lbp.stop = rp_planner::LbpStop::Settled;
         assert_eq!(
             answer(&plan(configured, &base)),
             answer(&by_scene),

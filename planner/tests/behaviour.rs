@@ -232,8 +232,8 @@ fn reactive_merges_where_nonreactive_waits() {
             weights,
             ..EngineConfig::default()
         };
-        config.params.yield_doubt = 0.0;
-        config.params.yield_speedup_mps = 0.0;
+        config.params.objective.yield_doubt = 0.0;
+        config.params.objective.yield_speedup_mps = 0.0;
         // The objective's property, without the safety envelope (which
         // forbids this merge: it leaves less than the following distance
         // to the car ahead in the target lane; see
@@ -376,7 +376,7 @@ fn cavity_doubt_applies_to_crossing_actors_only() {
     let want = |share: f32, id: u32| if id >= 3 { share } else { 0.0 };
     for share in [0.5f32, 1.0] {
         let mut cfg = EngineConfig::default();
-        cfg.params.yield_doubt_cross = share;
+        cfg.params.objective.yield_doubt_cross = share;
         let (_, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
         assert_eq!(ex.params.yield_doubt_cross, share);
         assert_eq!(ex.conditional.len(), 4, "every actor has an ego edge");
@@ -390,8 +390,8 @@ fn cavity_doubt_applies_to_crossing_actors_only() {
     // actor has right of way anyway), or in the non-reactive objective:
     // nothing doubted, nothing dumped.
     let mut cfg = EngineConfig::default();
-    cfg.params.yield_doubt_cross = 0.0;
-    cfg.params.priority_cavity = false;
+    cfg.params.objective.yield_doubt_cross = 0.0;
+    cfg.params.objective.priority_cavity = false;
     let (_, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
     assert!(ex.conditional.iter().all(|c| c.cavity_share.is_none()));
     let mut nr = s.clone();
@@ -411,8 +411,8 @@ fn cavity_doubt_applies_to_crossing_actors_only() {
 #[test]
 fn the_envelope_vetoes_the_tight_merge() {
     let mut config = EngineConfig::default();
-    config.params.yield_doubt = 0.0;
-    config.params.yield_speedup_mps = 0.0;
+    config.params.objective.yield_doubt = 0.0;
+    config.params.objective.yield_speedup_mps = 0.0;
     let mut e = Engine::new(config).unwrap();
     let mut s = example("lane_merge.json");
     s.params.lambda_c = Some(1.0);

@@ -161,9 +161,9 @@ fn loopy_marginals_are_close() {
 fn sweep_and_flood_schedules_agree_on_a_loopy_graph() {
     let run = |schedule| {
         let mut cfg = EngineConfig::default();
-        cfg.params.schedule = schedule;
-        cfg.params.tolerance = 1e-5;
-        cfg.params.max_iters = 500;
+        cfg.params.lbp.schedule = schedule;
+        cfg.params.lbp.tolerance = 1e-5;
+        cfg.params.lbp.max_iters = 500;
         let mut e = Engine::new(cfg).unwrap();
         e.explain(&small(loopy_scene(), 6)).unwrap().1
     };
@@ -292,9 +292,9 @@ fn reactive_cost_recomputed_from_dump() {
         for speedup in [0.0, 1.0, 8.0] {
             for doubt_cross in [0.0, 0.5, 1.0] {
                 let mut cfg = EngineConfig::default();
-                cfg.params.yield_doubt = yield_doubt;
-                cfg.params.yield_speedup_mps = speedup;
-                cfg.params.yield_doubt_cross = doubt_cross;
+                cfg.params.objective.yield_doubt = yield_doubt;
+                cfg.params.objective.yield_speedup_mps = speedup;
+                cfg.params.objective.yield_doubt_cross = doubt_cross;
                 check_reactive_dump(cfg);
             }
         }
@@ -311,10 +311,16 @@ fn check_reactive_dump(cfg: EngineConfig) {
     ] {
         let (plan, ex) = Engine::new(cfg).unwrap().explain(&s).unwrap();
         assert_eq!(ex.params.mode, "reactive");
-        assert_eq!(ex.params.yield_doubt, cfg.params.yield_doubt);
-        assert_eq!(ex.params.yield_speedup_mps, cfg.params.yield_speedup_mps);
-        assert_eq!(ex.params.yield_doubt_cross, cfg.params.yield_doubt_cross);
-        if cfg.params.yield_speedup_mps > 0.0 {
+        assert_eq!(ex.params.yield_doubt, cfg.params.objective.yield_doubt);
+        assert_eq!(
+            ex.params.yield_speedup_mps,
+            cfg.params.objective.yield_speedup_mps
+        );
+        assert_eq!(
+            ex.params.yield_doubt_cross,
+            cfg.params.objective.yield_doubt_cross
+        );
+        if cfg.params.objective.yield_speedup_mps > 0.0 {
             // The doubt acts: some response of some actor is doubted.
             assert!(ex.conditional.iter().any(|c| c
                 .doubted
@@ -357,14 +363,15 @@ fn interpolated_limits() {
     // The limits hold for the paper's reactive objective (no yield,
     // speed-up or cavity doubt).
     let mut config = EngineConfig::default();
-    config.params.yield_doubt = 0.0;
-    config.params.yield_speedup_mps = 0.0;
-    config.params.yield_doubt_cross = 0.0;
+    config.params.objective.yield_doubt = 0.0;
+    config.params.objective.yield_speedup_mps = 0.0;
+    config.params.objective.yield_doubt_cross = 0.0;
     for base in [example("lane_merge.json"), small(star_scene(), 10)] {
         let mut e = Engine::new(config).unwrap();
         let k = e
             .config()
             .params
+            .model
             .num_samples
             .min(base.params.samples.unwrap_or(u16::MAX));
         let with = |mode: &str, kc: Option<u16>| {
@@ -398,7 +405,7 @@ fn interpolated_limits() {
 fn interaction_matrix_matches_definition() {
     use rp_planner::details::sampler::AgentInit;
     let p = rp_planner::ModelParams::default();
-    let (k, t) = (40usize, p.horizon as usize);
+    let (k, t) = (40usize, p.model.horizon as usize);
     let inits = [
         AgentInit {
             speed: 10.0,
@@ -463,7 +470,7 @@ fn check_against_definition(
     let (mut nonzero_pairs, mut collisions) = (0, 0);
     for i in 0..n {
         for j in i + 1..n {
-            let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+            let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let any = interaction_matrix(
                 &s.node(i),
                 &s.node(j),
@@ -479,7 +486,7 @@ fn check_against_definition(
                 for b in 0..k {
                     let want = pair_energy(&s.node(i), a, &s.node(j), b, &g, p);
                     ref_any |= want > 0.0;
-                    collisions += (want >= p.gamma) as usize;
+                    collisions += (want >= p.model.gamma) as usize;
                     let got = out[a * k + b];
                     assert!(
                         (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
@@ -567,7 +574,7 @@ fn engine_samples(
     let mut engine = Engine::new(EngineConfig::default()).unwrap();
     let inp = engine.scene_inputs(&s).expect("valid scene");
     let (p, n) = (inp.params, inp.inits.len());
-    let (k, t) = (p.num_samples as usize, p.horizon as usize);
+    let (k, t) = (p.model.num_samples as usize, p.model.horizon as usize);
     let mut samples = Samples::with_capacity(n, k, t);
     samples.reshape(n, k, t);
     for (i, init) in inp.inits.iter().enumerate() {
@@ -602,8 +609,8 @@ fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
     let (mut pairs, mut collisions) = (0, 0);
     for (name, scene) in &scenes {
         let (s, inits, p) = engine_samples(scene, 100);
-        let (n, k) = (inits.len(), p.num_samples as usize);
-        let t = p.horizon as usize;
+        let (n, k) = (inits.len(), p.model.num_samples as usize);
+        let t = p.model.horizon as usize;
         let bounds: Vec<NodeBounds> = (0..n)
             .map(|i| {
                 let mut b = NodeBounds::with_capacity(k, t);
@@ -615,7 +622,7 @@ fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
         let mut out = vec![0.0; k * k];
         for i in 0..n {
             for j in i + 1..n {
-                let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+                let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
                 let (ni, nj) = (s.node(i), s.node(j));
                 let any = interaction_matrix(
                     &ni,
@@ -632,7 +639,7 @@ fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
                     for b in 0..k {
                         let want = pair_energy(&ni, a, &nj, b, &g, &p);
                         ref_any |= want > 0.0;
-                        collisions += (want >= p.gamma) as usize;
+                        collisions += (want >= p.model.gamma) as usize;
                         let got = out[a * k + b];
                         assert!(
                             (got - want).abs() <= 1e-4 * (1.0 + want.abs()),

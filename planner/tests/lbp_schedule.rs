@@ -5,7 +5,7 @@
 //! and its chosen cost and predicted probabilities stay within the error
 //! that the 1e-3 tolerance already leaves with plain damping.
 
-use rp_planner::{Engine, EngineConfig, ModelParams, Weights};
+use rp_planner::{Engine, EngineConfig, LbpParams, ModelParams, Weights};
 use rp_proto::{Plan, Scene};
 
 fn plan(scene: &Scene, weights: &Weights, params: ModelParams) -> Plan {
@@ -70,14 +70,20 @@ fn scenes() -> Vec<(String, Scene, Weights)> {
 #[test]
 fn steady_damping_matches_a_tight_reference_in_fewer_sweeps() {
     let default = ModelParams::default();
-    assert!(default.damping_steady < default.damping);
+    assert!(default.lbp.damping_steady < default.lbp.damping);
     let plain = ModelParams {
-        damping_steady: default.damping,
+        lbp: LbpParams {
+            damping_steady: default.lbp.damping,
+            ..default.lbp
+        },
         ..default
     };
     let reference = ModelParams {
-        tolerance: 1e-6,
-        max_iters: 400,
+        lbp: LbpParams {
+            tolerance: 1e-6,
+            max_iters: 400,
+            ..plain.lbp
+        },
         ..plain
     };
     for (name, scene, weights) in scenes() {

@@ -150,7 +150,7 @@ fn the_road_veto_keeps_the_plan_on_the_road() {
     let run = |veto: bool| {
         let mut cfg = EngineConfig::default();
         cfg.weights.ego.offroad = 1e-3;
-        cfg.params.road_veto = veto;
+        cfg.params.map.road_veto = veto;
         Engine::new(cfg).unwrap().explain(&s).unwrap()
     };
     let (_, free) = run(false);

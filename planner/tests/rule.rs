@@ -206,7 +206,7 @@ fn narrow_road(edge: f32, limit: f32, kerb: bool) -> Scene {
 
 #[test]
 fn never_plans_past_the_drivable_area_or_above_the_limit() {
-    let tol = rp_planner::ModelParams::default().speed_tolerance;
+    let tol = rp_planner::ModelParams::default().map.speed_tolerance;
     let mut checked = 0;
     for (i, &(edge, limit, kerb)) in [
         (2.1f32, 10.0f32, false),

@@ -78,9 +78,9 @@ fn defaults_are_bit_identical_and_features_act() {
     let base = plan_with(Weights::handset());
     let explicit = plan_with(Weights {
         interaction: InteractionWeights {
-            gamma: Some(rp_planner::ModelParams::default().gamma),
-            w_s: Some(rp_planner::ModelParams::default().w_s),
-            plan_gamma: Some(rp_planner::ModelParams::default().gamma),
+            gamma: Some(rp_planner::ModelParams::default().model.gamma),
+            w_s: Some(rp_planner::ModelParams::default().model.w_s),
+            plan_gamma: Some(rp_planner::ModelParams::default().model.gamma),
             ..Default::default()
         },
         ..Weights::handset()
@@ -125,12 +125,13 @@ fn the_default_lambda_c_is_the_weights() {
         })
         .unwrap()
     };
-    let lc = |w: Weights| engine(w).config().params.lambda_c;
+    let lc = |w: Weights| engine(w).config().params.objective.lambda_c;
     assert_eq!(
         Engine::new(EngineConfig::default())
             .unwrap()
             .config()
             .params
+            .objective
             .lambda_c,
         file_lc
     );
@@ -139,7 +140,10 @@ fn the_default_lambda_c_is_the_weights() {
         lambda_c: None,
         ..Weights::default()
     };
-    assert_eq!(lc(without), rp_planner::ModelParams::default().lambda_c);
+    assert_eq!(
+        lc(without),
+        rp_planner::ModelParams::default().objective.lambda_c
+    );
     assert_ne!(lc(without), file_lc);
     // What the plans use (the explain dump's effective parameters), and
     // the objective's actor term: the default plans as an explicit 12.

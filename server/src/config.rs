@@ -238,7 +238,16 @@ impl ServerConfig {
         let mut c: ServerConfig = toml::from_str(text).map_err(ConfigError::Parse)?;
         let table: toml::Table = toml::from_str(text).map_err(ConfigError::Parse)?;
         if let Some(p) = table.get("params").and_then(|p| p.as_table()) {
-            c.params_explicit = ExplicitParams::from_keys(p.keys().map(String::as_str));
+            // Key paths of the groups' entries: `[params.model] gamma` is
+            // `model.gamma`.
+            let paths: Vec<String> = p
+                .iter()
+                .flat_map(|(group, v)| match v.as_table() {
+                    Some(t) => t.keys().map(|k| format!("{group}.{k}")).collect(),
+                    None => vec![group.clone()],
+                })
+                .collect();
+            c.params_explicit = ExplicitParams::from_keys(paths.iter().map(String::as_str));
         }
         Ok(c)
     }
@@ -366,7 +375,7 @@ mod tests {
         let c = ServerConfig::default();
         c.check().unwrap();
         let text = toml::to_string(&c).unwrap();
-        // The text spells out every key, `[params] gamma`, `w_s` and
+        // The text spells out every key, `[params.model] gamma`, `w_s` and `[params.objective]`
         // `lambda_c` included, so read back it pins them over the weights'.
         let back = ServerConfig::from_toml(&text).unwrap();
         let all = ExplicitParams {
@@ -389,25 +398,25 @@ mod tests {
     fn lambda_c_follows_the_weights_unless_the_file_sets_it() {
         let weights = rp_planner::Weights::default();
         let carried = weights.lambda_c.expect("the built-in weights carry λ_c");
-        assert_ne!(carried, ModelParams::default().lambda_c);
+        assert_ne!(carried, ModelParams::default().objective.lambda_c);
         let engine_lambda_c = |c: &ServerConfig| {
             let e = rp_planner::Engine::new(c.engine_config().unwrap()).unwrap();
-            e.config().params.lambda_c
+            e.config().params.objective.lambda_c
         };
-        let c = ServerConfig::from_toml("[params]\nnum_samples = 50\n").unwrap();
+        let c = ServerConfig::from_toml("[params.model]\nnum_samples = 50\n").unwrap();
         assert_eq!(c.params_explicit, ExplicitParams::default());
         assert_eq!(engine_lambda_c(&c), carried);
         assert_eq!(engine_lambda_c(&ServerConfig::default()), carried);
-        let c = ServerConfig::from_toml("[params]\nlambda_c = 3.5\n").unwrap();
+        let c = ServerConfig::from_toml("[params.objective]\nlambda_c = 3.5\n").unwrap();
         assert!(c.params_explicit.lambda_c);
         assert_eq!(engine_lambda_c(&c), 3.5);
         // Given at the engine's own default value it still wins.
-        let c = ServerConfig::from_toml("[params]\nlambda_c = 1.0\n").unwrap();
+        let c = ServerConfig::from_toml("[params.objective]\nlambda_c = 1.0\n").unwrap();
         assert_eq!(engine_lambda_c(&c), 1.0);
     }
 
     /// The same rule for γ: the learned weights carry their fitted γ, and a
-    /// `[params] gamma` the file writes is the one the daemon plans with.
+    /// `[params.model] gamma` the file writes is the one the daemon plans with.
     #[test]
     fn gamma_follows_the_weights_unless_the_file_sets_it() {
         let carried = rp_planner::Weights::default()
@@ -416,12 +425,12 @@ mod tests {
             .expect("the built-in weights carry γ");
         let engine_gamma = |c: &ServerConfig| {
             let e = rp_planner::Engine::new(c.engine_config().unwrap()).unwrap();
-            e.config().params.gamma
+            e.config().params.model.gamma
         };
         assert_eq!(engine_gamma(&ServerConfig::default()), carried);
-        let c = ServerConfig::from_toml("[params]\nlambda_c = 2.0\n").unwrap();
+        let c = ServerConfig::from_toml("[params.objective]\nlambda_c = 2.0\n").unwrap();
         assert_eq!(engine_gamma(&c), carried);
-        let c = ServerConfig::from_toml("[params]\ngamma = 50.0\n").unwrap();
+        let c = ServerConfig::from_toml("[params.model]\ngamma = 50.0\n").unwrap();
         assert_eq!(engine_gamma(&c), 50.0);
         assert_ne!(carried, 50.0);
     }
@@ -435,15 +444,27 @@ mod tests {
         assert!(e.to_string().contains("lambda_d"), "{e}");
     }
 
+    /// Model parameters live in their groups (`[params.model]`,
+    /// `[params.objective]`, `[params.map]`, `[params.lbp]`, ...): a key
+    /// written directly under `[params]` is refused by name.
+    #[test]
+    fn ungrouped_params_are_refused_by_name() {
+        let e = ServerConfig::from_toml("[params]\ngamma = 50.0\n").unwrap_err();
+        assert!(matches!(e, ConfigError::Parse(_)), "{e:?}");
+        assert!(e.to_string().contains("gamma"), "{e}");
+        let c = ServerConfig::from_toml("[params]\nmode = 1\n[params.lbp]\ndamping = 0.3\n");
+        assert_eq!(c.unwrap().params.lbp.damping, 0.3);
+    }
+
     #[test]
     fn partial_file_and_params() {
         let c = ServerConfig::from_toml(
-            "service = \"x/y\"\nqueue_depth = 8\n[params]\nnum_samples = 50\n",
+            "service = \"x/y\"\nqueue_depth = 8\n[params.model]\nnum_samples = 50\n",
         )
         .unwrap();
         assert_eq!(c.service, "x/y");
         assert_eq!(c.queue_depth, 8);
-        assert_eq!(c.params.num_samples, 50);
+        assert_eq!(c.params.model.num_samples, 50);
         assert_eq!(c.max_clients, 16);
     }
 

@@ -62,7 +62,7 @@ const SPIN_HOUSEKEEPING: u32 = 256;
 /// Time a preempted plan is given, beyond its estimated wind-down, to
 /// reach its next preemption point and answer: the longest stretch between
 /// two points is the sampling pass or set-up and stage 0, ~20 ms on the
-/// largest scenes on a loaded 2-core machine (docs/engine.md, "Deadlines").
+/// largest scenes on a loaded 2-core machine (docs/history/engine.md, "Deadlines").
 const PREEMPT_SLACK_NS: u64 = 20_000_000;
 
 /// How often the daemon hands its last status sample (the topic's history)

@@ -1,12 +1,12 @@
 //! An approximate engine against the exact one on the simulator's
 //! replanning stream: every step of every reactive episode of a split is
 //! planned by the exact engine (which drives the ego) and by an engine
-//! with the settled LBP stop (`ModelParams::lbp_stop`, and `prune_mass`
+//! with the settled LBP stop (`LbpParams::stop`, and `prune_mass`
 //! if given), both fed the very same scenes. Prints the LBP sweeps of
 //! each, how often the approximate engine stopped `settled`, how often the
 //! chosen sample agrees and how far the chosen plans' costs are apart.
 //! Closed-loop metrics with each engine driving: `planner-sim eval
-//! --params FILE` with `{"lbp_stop": "settled"}` (docs/engine.md).
+//! --params FILE` with `{"lbp_stop": "settled"}` (docs/history/engine.md).
 //! `TRAFFIC=idm-mobil` (etc.) runs another actor population.
 //!
 //! ```text
@@ -30,10 +30,10 @@ fn engine(approx: Option<(f32, u32, u32)>) -> Engine {
         ..EngineConfig::default()
     };
     if let Some((m, first, every)) = approx {
-        config.params.lbp_stop = LbpStop::Settled;
-        config.params.prune_mass = m;
-        config.params.settle_first = first;
-        config.params.settle_every = every;
+        config.params.lbp.stop = LbpStop::Settled;
+        config.params.lbp.prune_mass = m;
+        config.params.lbp.settle_first = first;
+        config.params.lbp.settle_every = every;
     }
     Engine::new(config).expect("valid config")
 }
@@ -108,7 +108,7 @@ fn main() -> Result<(), String> {
             .map_or(Ok(d), |s| s.parse())
             .map_err(|e| format!("{e}"))
     };
-    let (first, every) = (num(3, d.settle_first)?, num(4, d.settle_every)?);
+    let (first, every) = (num(3, d.lbp.settle_first)?, num(4, d.lbp.settle_every)?);
     let templates = builtin_set(set).ok_or(format!("no set {set}"))?;
     let seeds = set_split_seeds(set, split).ok_or(format!("no split {split}"))?;
     let traffic = rp_sim::traffic::Traffic::from_env()?;

@@ -74,16 +74,16 @@ impl InProcess {
             config.params = p;
         }
         if let Some(g) = tuning.gamma {
-            config.params.gamma = g;
+            config.params.model.gamma = g;
         }
         if let Some(c) = tuning.lbp_cap {
-            config.params.max_iters = c;
+            config.params.lbp.max_iters = c;
         }
         if let Some(m) = tuning.prune_mass {
-            config.params.prune_mass = m;
+            config.params.lbp.prune_mass = m;
         }
         if let Some(e) = tuning.yield_doubt {
-            config.params.yield_doubt = e;
+            config.params.objective.yield_doubt = e;
         }
         if tuning.online {
             config.params.online.enabled = true;

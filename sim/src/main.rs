@@ -114,7 +114,7 @@ struct SimArgs {
     /// λ_c: weight of the expected actor energies (reactive terms), sent
     /// with every request. Default: not sent, so the planner uses the λ_c
     /// its weights carry: 12 for the built-in learned weights (chosen on
-    /// `val` and map 1000..1200 among {4, 8, 12, 16}, docs/learning.md:
+    /// `val` and map 1000..1200 among {4, 8, 12, 16}, docs/history/learning.md:
     /// lower values let the reactive planner force actors into hard
     /// braking for a few metres of progress), 16 for
     /// weights/handset.json (tuned on `val`).
@@ -165,8 +165,8 @@ struct SimArgs {
     #[arg(long)]
     weights: Option<PathBuf>,
     /// Model parameters file of the in-process engine (JSON object with
-    /// fields of rp-planner's ModelParams, e.g. {"lane_follow_fraction":
-    /// 0}; absent fields keep the engine's defaults, or the weights' for
+    /// the groups of rp-planner's ModelParams, e.g. {"model":
+    /// {"lane_follow_fraction": 0}}; absent fields keep the engine's defaults, or the weights' for
     /// γ, w_s and λ_c). The flags above apply on top; the request overrides
     /// the simulator sends (K, T, λ_b, --lambda-c, w_goal, mode) still win.
     #[arg(long)]
@@ -323,6 +323,7 @@ fn lambda_c_shown(a: &SimArgs, opts: &SimOptions) -> Result<String> {
     let (weights, params, explicit) = in_process_model(a)?;
     Ok(weights
         .apply_to(&params.unwrap_or_default(), explicit)
+        .objective
         .lambda_c
         .to_string())
 }
@@ -346,13 +347,21 @@ fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>, Explic
             params
                 .check()
                 .map_err(|e| anyhow!("{}: {e}", p.display()))?;
-            // The object's keys say what the file set (the parse above
-            // already rejected anything but an object of known keys).
+            // The object's key paths say what the file set (the parse
+            // above already rejected anything but known keys):
+            // {"model": {"gamma": 20}} sets `model.gamma`.
             let keys: serde_json::Map<String, serde_json::Value> =
                 serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            let paths: Vec<String> = keys
+                .iter()
+                .flat_map(|(group, v)| match v.as_object() {
+                    Some(o) => o.keys().map(|k| format!("{group}.{k}")).collect(),
+                    None => vec![group.clone()],
+                })
+                .collect();
             (
                 Some(params),
-                ExplicitParams::from_keys(keys.keys().map(String::as_str)),
+                ExplicitParams::from_keys(paths.iter().map(String::as_str)),
             )
         }
         None => (None, ExplicitParams::default()),

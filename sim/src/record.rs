@@ -38,7 +38,7 @@ pub fn ego_mix(seed: u64, base: &SimOptions) -> (Variant, SimOptions) {
     let f_b = (r.range(0.4f64.ln(), 2.5f64.ln())).exp() as f32;
     let w_goal = base
         .w_goal
-        .unwrap_or(rp_planner::ModelParams::default().w_goal);
+        .unwrap_or(rp_planner::ModelParams::default().objective.w_goal);
     let opts = SimOptions {
         w_goal: Some(w_goal * f_goal),
         lambda_b: base.lambda_b * f_b,

@@ -63,7 +63,7 @@ fn a_params_file_lambda_c_wins_over_the_weights() {
         String::from_utf8(out.stdout).unwrap()
     };
     assert!(run(None).contains("λ_c = 12)"));
-    assert!(run(Some(r#"{"lambda_c": 3.5}"#)).contains("λ_c = 3.5)"));
+    assert!(run(Some(r#"{"objective": {"lambda_c": 3.5}}"#)).contains("λ_c = 3.5)"));
     // A file that sets other keys leaves the weights' λ_c.
-    assert!(run(Some(r#"{"yield_doubt": 0.1}"#)).contains("λ_c = 12)"));
+    assert!(run(Some(r#"{"objective": {"yield_doubt": 0.1}}"#)).contains("λ_c = 12)"));
 }

@@ -85,9 +85,13 @@ impl Harness {
             margin_ns: 0,
             ..Default::default()
         };
-        cfg.params.num_samples = cfg.params.num_samples.min(FUZZ_MAX_SAMPLES);
-        cfg.params.horizon = cfg.params.horizon.min(FUZZ_MAX_HORIZON);
-        cfg.params.k_cond = cfg.params.k_cond.min(cfg.params.num_samples);
+        cfg.params.model.num_samples = cfg.params.model.num_samples.min(FUZZ_MAX_SAMPLES);
+        cfg.params.model.horizon = cfg.params.model.horizon.min(FUZZ_MAX_HORIZON);
+        cfg.params.objective.k_cond = cfg
+            .params
+            .objective
+            .k_cond
+            .min(cfg.params.model.num_samples);
         Harness {
             engine: Engine::new(cfg).expect("default engine"),
             raw: SceneSnapshot::new_boxed(),

@@ -102,7 +102,7 @@ fn main() -> anyhow::Result<()> {
             let Ok(inp) = eng.scene_inputs(&fr.scene) else {
                 continue;
             };
-            let t = inp.params.horizon as usize;
+            let t = inp.params.model.horizon as usize;
             if fr.min_future_len() < t {
                 continue;
             }

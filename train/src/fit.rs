@@ -305,10 +305,10 @@ pub fn fit(
 pub fn weights_for(base: &Weights, params: &ModelParams, theta: &[f64]) -> Weights {
     let mut w = table::write(&table::materialise(base, params), theta);
     let i = &mut w.interaction;
-    if base.interaction.gamma.is_none() && i.gamma == Some(params.gamma) {
+    if base.interaction.gamma.is_none() && i.gamma == Some(params.model.gamma) {
         i.gamma = None;
     }
-    if base.interaction.w_s.is_none() && i.w_s == Some(params.w_s) {
+    if base.interaction.w_s.is_none() && i.w_s == Some(params.model.w_s) {
         i.w_s = None;
     }
     w

@@ -257,7 +257,7 @@ pub fn build(
         .scene_inputs(&frame.scene)
         .map_err(|r| format!("scene rejected: {r:?}"))?;
     let p = inputs.params;
-    let (k, t) = (p.num_samples as usize, p.horizon as usize);
+    let (k, t) = (p.model.num_samples as usize, p.model.horizon as usize);
     if frame.min_future_len() < t || frame.futures.len() != frame.scene.actors.len() {
         return Ok(None);
     }
@@ -294,7 +294,15 @@ pub fn build(
         // lane-following ones along the node's lane paths.
         sampler::engine_node_samples(init, n, &p, inputs.map, k, t, samples.block_mut(0));
         let mut b = Vec::new();
-        with_truth(samples.block_mut(0), k, t, init, &truths[n], p.dt, &mut b);
+        with_truth(
+            samples.block_mut(0),
+            k,
+            t,
+            init,
+            &truths[n],
+            p.model.dt,
+            &mut b,
+        );
         blocks.push(b);
     }
     let view = |n: usize| Samples::view_of(&blocks[n], k1, t);
@@ -351,7 +359,7 @@ pub fn build(
     let (mut edges, mut pstart, mut pidx, mut pval) = (Vec::new(), vec![0], Vec::new(), Vec::new());
     for i in 0..nodes {
         for j in i + 1..nodes {
-            let g = PairGeom::new(&inputs.inits[i], &inputs.inits[j], p.d_safe);
+            let g = PairGeom::new(&inputs.inits[i], &inputs.inits[j], p.model.d_safe);
             if !energy::may_interact(&bounds[i], &bounds[j], g.reach) {
                 continue;
             }
@@ -359,8 +367,8 @@ pub fn build(
                 i: view(i),
                 j: view(j),
                 geom: g,
-                d_safe: p.d_safe,
-                dt: p.dt,
+                d_safe: p.model.d_safe,
+                dt: p.model.dt,
             };
             let start = pidx.len();
             for a in 0..k1 {

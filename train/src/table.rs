@@ -263,8 +263,8 @@ pub fn pair_index_of(name: &str) -> usize {
 /// leaves them to the configuration.
 pub fn materialise(w: &Weights, params: &ModelParams) -> Weights {
     let mut w = *w;
-    w.interaction.gamma.get_or_insert(params.gamma);
-    w.interaction.w_s.get_or_insert(params.w_s);
+    w.interaction.gamma.get_or_insert(params.model.gamma);
+    w.interaction.w_s.get_or_insert(params.model.w_s);
     w
 }
 

@@ -97,6 +97,6 @@ fn trainer_energies_equal_the_engines_on_map_scenes() {
 fn trainer_energies_follow_a_separate_planning_gamma() {
     let mut w = Weights::handset();
     w.interaction.gamma = Some(30.0);
-    w.interaction.plan_gamma = Some(ModelParams::default().gamma);
+    w.interaction.plan_gamma = Some(ModelParams::default().model.gamma);
     check(w);
 }

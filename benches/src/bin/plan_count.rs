@@ -3,8 +3,8 @@
 //! `benches/instructions.py`) sees only planning:
 //! `plan_count N K MODE REPS [PRUNE_MASS [settled[:FIRST:EVERY]]]` (MODE:
 //! reactive | nonreactive; PRUNE_MASS > 0 plans in approximate mode,
-//! `ModelParams::prune_mass`; `settled` stops LBP once the decision has
-//! settled, `ModelParams::lbp_stop`, with optional `settle_first` and
+//! `LbpParams::prune_mass`; `settled` stops LBP once the decision has
+//! settled, `LbpParams::stop`, with optional `settle_first` and
 //! `settle_every`, and prints the stop reason). The environment variable
 //! `PLAN_COUNT_WEIGHTS` names a weights file (JSON) to plan with instead of
 //! the built-in weights. Every plan is made at λ_c = 1 (the weights
@@ -51,7 +51,7 @@ fn main() {
         });
     }
     if let Some(m) = a.get(4) {
-        config.params.prune_mass = m.parse().unwrap_or_else(|_| {
+        config.params.lbp.prune_mass = m.parse().unwrap_or_else(|_| {
             eprintln!("plan_count: PRUNE_MASS must be a number");
             std::process::exit(2)
         });
@@ -60,10 +60,10 @@ fn main() {
     let stop: Vec<&str> = a.get(5).map_or(vec![], |s| s.split(':').collect());
     let settled = stop.first() == Some(&"settled");
     if settled {
-        config.params.lbp_stop = rp_planner::LbpStop::Settled;
+        config.params.lbp.stop = rp_planner::LbpStop::Settled;
         let num = |i: usize, d: u32| stop.get(i).and_then(|v| v.parse().ok()).unwrap_or(d);
-        config.params.settle_first = num(1, config.params.settle_first);
-        config.params.settle_every = num(2, config.params.settle_every);
+        config.params.lbp.settle_first = num(1, config.params.lbp.settle_first);
+        config.params.lbp.settle_every = num(2, config.params.lbp.settle_every);
     }
     let mut engine = rp_planner::Engine::new(config).unwrap_or_else(|e| {
         eprintln!("plan_count: {e}");

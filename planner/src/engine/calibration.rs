@@ -9,7 +9,7 @@ use rp_proto::*;
 /// Divides each actor's unary by its track's temperature (a surprising
 /// actor's predictions spread; [`crate::online`]).
 pub(super) fn apply_temperature(ws: &mut Workspace) {
-    let k = ws.params.num_samples as usize;
+    let k = ws.params.model.num_samples as usize;
     for (n, o) in ws.online.iter().enumerate().skip(1) {
         if o.temperature > 1.0 {
             for u in &mut ws.unary[n * k..(n + 1) * k] {
@@ -33,11 +33,11 @@ pub(super) fn record_predictions(
     if ans.stage != 2 || ans.rule_proposal || p.mode != mode::REACTIVE {
         return;
     }
-    let k = p.num_samples as usize;
-    let t = p.horizon as usize;
+    let k = p.model.num_samples as usize;
+    let t = p.model.horizon as usize;
     // Samples are at (step + 1)·dt.
-    let step = ((online::LOOKAHEAD_S / p.dt).round() as usize).clamp(1, t) - 1;
-    let ahead_ns = ((step + 1) as f64 * p.dt as f64 * 1e9) as u64;
+    let step = ((online::LOOKAHEAD_S / p.model.dt).round() as usize).clamp(1, t) - 1;
+    let ahead_ns = ((step + 1) as f64 * p.model.dt as f64 * 1e9) as u64;
     let at_ns = online::scene_time_ns(snap).saturating_add(ahead_ns);
     for e in 0..ws.n_ego_edges {
         let j = ws.graph.edges[e].j;

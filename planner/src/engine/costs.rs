@@ -161,8 +161,8 @@ impl WorkCounts {
             .sum();
         WorkCounts {
             nodes: 1 + snap.actors().len(),
-            k: p.num_samples as usize,
-            t: p.horizon as usize,
+            k: p.model.num_samples as usize,
+            t: p.model.horizon as usize,
             t_rule: RulePlanner::rollout_steps(p),
             boundary_segments,
             obstacles: (snap.header.num_obstacles as usize).min(MAX_OBSTACLES),
@@ -245,7 +245,7 @@ impl Default for CostModel {
     fn default() -> Self {
         CostModel {
             // Start at what a plan costs on a 2-core machine shared with
-            // builds (docs/engine.md, "Deadlines": `plannerd plan` on the
+            // builds (docs/history/engine.md, "Deadlines": `plannerd plan` on the
             // example scenes and on boundary-, obstacle- and lane-heavy
             // scenes): estimates fall at once to a faster measurement but
             // rise slowly, so a low start would let the first short-deadline

@@ -12,7 +12,7 @@ use rayon::prelude::*;
 /// weights' planning γ when they set one.
 pub(super) fn plan_params(p: &ModelParams, weights: &crate::params::Weights) -> ModelParams {
     let mut pp = *p;
-    pp.gamma = weights.interaction.plan_gamma.unwrap_or(p.gamma);
+    pp.model.gamma = weights.interaction.plan_gamma.unwrap_or(p.model.gamma);
     pp
 }
 
@@ -33,25 +33,25 @@ pub(super) fn fill_plan_energy(
         return ws.plan_energy_on;
     }
     let p = ws.params;
-    let gp = plan_params(&p, weights).gamma;
-    ws.plan_energy_on = gp != p.gamma;
+    let gp = plan_params(&p, weights).model.gamma;
+    ws.plan_energy_on = gp != p.model.gamma;
     if !ws.plan_energy_on {
         return false;
     }
-    let kk = (p.num_samples as usize).pow(2);
+    let kk = (p.model.num_samples as usize).pow(2);
     let n_ego = ws.n_ego_edges;
     if ws.plan_energy.len() < n_ego * kk {
         ws.plan_energy.resize(n_ego * kk, 0.0);
     }
     // Only the contact term, scaled by the difference.
     let mut pd = p;
-    pd.gamma = gp - p.gamma;
-    pd.w_s = 0.0;
+    pd.model.gamma = gp - p.model.gamma;
+    pd.model.w_s = 0.0;
     let (samples, bounds, inits) = (&ws.samples, &ws.bounds, &ws.inits);
     let (edges, model) = (&ws.graph.edges, &ws.energy);
     let f = |(e, out): (usize, &mut [f32])| {
         let j = edges[e].j;
-        let g = PairGeom::new(&inits[0], &inits[j], p.d_safe);
+        let g = PairGeom::new(&inits[0], &inits[j], p.model.d_safe);
         PAIR_SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
             energy::interaction_matrix(
@@ -94,7 +94,7 @@ pub(super) fn compute_pairs(
     let clock = &guard.clock;
     debug_assert_eq!(end, ws.cands.len());
     let p = ws.params;
-    let k = p.num_samples as usize;
+    let k = p.model.num_samples as usize;
     let kk = k * k;
     if ws.energy.len() < end * kk {
         ws.energy.resize(end * kk, 0.0);
@@ -103,13 +103,13 @@ pub(super) fn compute_pairs(
     let bounds = &ws.bounds;
     let inits = &ws.inits;
     let keep = &ws.keep;
-    let pruned = p.prune_mass > 0.0;
+    let pruned = p.lbp.prune_mass > 0.0;
     let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
         if !clock.fits(pair_est) {
             return;
         }
         let (i, j, _) = *c;
-        let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+        let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
         PAIR_SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
             let (ni, nj) = (&samples.node(i), &samples.node(j));
@@ -179,17 +179,17 @@ pub(super) fn compute_pairs(
 /// weight e^−U is then exactly 0 in every product (approximate mode).
 pub(super) const PRUNED_UNARY_NATS: f32 = 1e4;
 
-/// Approximate mode ([`ModelParams::prune_mass`]): per actor, marks the
+/// Approximate mode ([`LbpParams::prune_mass`]): per actor, marks the
 /// samples outside the smallest set holding 1 − `prune_mass` of
 /// softmax(−U) (samples 0–2 always kept) as pruned, in `ws.keep` and by a
 /// unary energy that gives them no mass. The ego keeps every sample. Off:
 /// everything kept, unaries untouched.
 pub(super) fn prune_samples(ws: &mut Workspace) {
     let p = ws.params;
-    let k = p.num_samples as usize;
+    let k = p.model.num_samples as usize;
     ws.keep.clear();
     ws.keep.resize(ws.nodes * k, 1.0);
-    if p.prune_mass <= 0.0 {
+    if p.lbp.prune_mass <= 0.0 {
         return;
     }
     for n in 1..ws.nodes {
@@ -204,7 +204,7 @@ pub(super) fn prune_samples(ws: &mut Workspace) {
         order.extend(u.iter().enumerate().map(|(b, &x)| (x, b as u16)));
         order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let total: f32 = order.iter().map(|&(x, _)| (u_min - x).exp()).sum();
-        let need = (1.0 - p.prune_mass) * total;
+        let need = (1.0 - p.lbp.prune_mass) * total;
         let mut mass = 0.0;
         keep.fill(0.0);
         for &(x, b) in order.iter() {
@@ -241,19 +241,19 @@ pub(super) fn add_interaction_features(
         return;
     }
     let p = ws.params;
-    let kk = (p.num_samples as usize).pow(2);
+    let kk = (p.model.num_samples as usize).pow(2);
     let samples = &ws.samples;
     let inits = &ws.inits;
     let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
         let (i, j, keep) = *c;
         if keep {
-            let g = PairGeom::new(&inits[i], &inits[j], p.d_safe);
+            let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let pair = crate::interaction::SamplePair {
                 i: samples.node(i),
                 j: samples.node(j),
                 geom: g,
-                d_safe: p.d_safe,
-                dt: p.dt,
+                d_safe: p.model.d_safe,
+                dt: p.model.dt,
             };
             c.2 = crate::interaction::add_extra_energy(&pair, iw, i == 0, out);
         }
@@ -274,7 +274,7 @@ pub(super) fn add_interaction_features(
 /// Compacts kept candidates (non-zero energy) into edges; ego edges first.
 /// With `with_actors` false only ego candidates are considered (stage 1).
 pub(super) fn build_graph(ws: &mut Workspace, with_actors: bool) {
-    let k = ws.params.num_samples as usize;
+    let k = ws.params.model.num_samples as usize;
     let kk = k * k;
     ws.graph.edges.clear();
     let mut n_ego = 0;

@@ -246,7 +246,7 @@ impl Engine {
             graph: &ws.graph,
             energy: &ws.energy,
             plan_energy: ws.plan_energy_on.then_some(&ws.plan_energy[..]),
-            plan_gamma: plan_params(&ws.params, &self.config.weights).gamma,
+            plan_gamma: plan_params(&ws.params, &self.config.weights).model.gamma,
             beliefs: &ws.beliefs,
             cond: &ws.cond,
             cavity: &ws.cavity,
@@ -289,11 +289,11 @@ impl Engine {
             return;
         }
         let params = self.config.params.with_overrides(&snap.params);
-        let k = params.num_samples as usize;
+        let k = params.model.num_samples as usize;
         let counts = WorkCounts::of(snap, &params);
         out.mode = params.mode;
         out.num_samples = k as u16;
-        out.k_cond = params.k_cond;
+        out.k_cond = params.objective.k_cond;
         let g = Guard {
             clock: Clock {
                 stop: AtomicU64::new(deadline),
@@ -511,7 +511,7 @@ mod tests {
     fn planning_gamma_equal_to_the_models_changes_nothing() {
         let scene = highway_scene(8, 3);
         let a = engine_with(None, None).plan_scene(&scene, None).unwrap();
-        let b = engine_with(None, Some(ModelParams::default().gamma))
+        let b = engine_with(None, Some(ModelParams::default().model.gamma))
             .plan_scene(&scene, None)
             .unwrap();
         assert_eq!(a.waypoints, b.waypoints);
@@ -529,18 +529,18 @@ mod tests {
         let planned = e.plan_scene(&scene, None).unwrap();
         let ws = &e.ws;
         let p = ws.params;
-        assert_eq!(p.gamma, 20.0);
-        let k = p.num_samples as usize;
+        assert_eq!(p.model.gamma, 20.0);
+        let k = p.model.num_samples as usize;
         let kk = k * k;
         assert!(ws.n_ego_edges > 0);
         let mut contacts = 0;
         let mut scratch = PairScratch::with_capacity(MAX_SAMPLES);
         for ed in 0..ws.n_ego_edges {
             let j = ws.graph.edges[ed].j;
-            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.model.d_safe);
             let mut at = |gamma: f32| {
                 let mut q = p;
-                q.gamma = gamma;
+                q.model.gamma = gamma;
                 let mut out = vec![0.0f32; kk];
                 energy::interaction_matrix(
                     &ws.samples.node(0),

@@ -32,12 +32,12 @@ pub fn write_rejection(out: &mut PlanResponse, r: &Rejection) {
 #[inline(never)] // a frame of its own for instruction counts per stage
 pub(super) fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse) {
     let p = &ws.params;
-    let t = p.horizon as usize;
+    let t = p.model.horizon as usize;
     let (ego, k) = if ans.rule_proposal {
         let v = ws.rule.proposals_view();
         (v, v.k)
     } else {
-        (ws.samples.node(0), p.num_samples as usize)
+        (ws.samples.node(0), p.model.num_samples as usize)
     };
     let mut chosen = ans.chosen.min(k - 1);
     if !plan_ok(&ego, chosen, p) {
@@ -56,7 +56,7 @@ pub(super) fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse)
         let i = step * k + chosen;
         let q = f.to_world(Vec2::new(ego.x[i], ego.y[i]));
         out.waypoints[step] = Waypoint {
-            t: (step + 1) as f32 * p.dt,
+            t: (step + 1) as f32 * p.model.dt,
             x: q.x,
             y: q.y,
             heading: ego.heading[i] + f.heading,
@@ -67,7 +67,7 @@ pub(super) fn write_answer(ws: &Workspace, ans: &Answer, out: &mut PlanResponse)
     }
     // Predictions (of the model's samples from stage 1 on, even when the
     // validator sent a rule-planner proposal).
-    let ks = p.num_samples as usize;
+    let ks = p.model.num_samples as usize;
     let n_act = ws.nodes - 1;
     out.num_predictions = n_act as u16;
     for a in 0..n_act {
@@ -127,10 +127,10 @@ pub(super) fn write_fallback(snap: &SceneSnapshot, p: &ModelParams, out: &mut Pl
         *h = (t as f32, q.x - last.x, q.y - last.y, q.heading, q.speed);
     }
     let init = sampler::estimate_state(&hist[..n], e.length, e.width, e.class, e.id);
-    let t = (p.horizon as usize).clamp(1, MAX_WAYPOINTS);
+    let t = (p.model.horizon as usize).clamp(1, MAX_WAYPOINTS);
     let mut v = init.speed.max(0.0);
     let kappa = if v > 0.5 {
-        (init.yaw_rate / v).clamp(-p.kappa_max, p.kappa_max)
+        (init.yaw_rate / v).clamp(-p.model.kappa_max, p.model.kappa_max)
     } else {
         0.0
     };
@@ -141,15 +141,15 @@ pub(super) fn write_fallback(snap: &SceneSnapshot, p: &ModelParams, out: &mut Pl
     out.num_waypoints = t as u16;
     out.num_predictions = 0;
     for step in 0..t {
-        let v1 = (v + sampler::HARD_DECEL * p.dt).max(0.0);
-        let accel = (v1 - v) / p.dt;
-        let ds = 0.5 * (v + v1) * p.dt;
+        let v1 = (v + sampler::HARD_DECEL * p.model.dt).max(0.0);
+        let accel = (v1 - v) / p.model.dt;
+        let ds = 0.5 * (v + v1) * p.model.dt;
         h += (kappa * ds) as f64;
         x += ds as f64 * h.cos();
         y += ds as f64 * h.sin();
         v = v1;
         out.waypoints[step] = Waypoint {
-            t: (step + 1) as f32 * p.dt,
+            t: (step + 1) as f32 * p.model.dt,
             x: x as f32,
             y: y as f32,
             heading: h as f32,
@@ -190,8 +190,8 @@ pub(super) fn plan_ok(ego: &sampler::NodeSamples<'_>, a: usize, p: &ModelParams)
         ];
         vals.iter().all(|v| v.is_finite())
             && ego.v[i] >= 0.0
-            && ego.accel[i] >= p.ego_accel[0].min(sampler::HARD_DECEL) - 1e-3
-            && ego.accel[i] <= p.ego_accel[1].max(sampler::MAX_SAMPLE_ACCEL) + 1e-3
-            && ego.curv[i].abs() <= p.kappa_max + 1e-5
+            && ego.accel[i] >= p.model.ego_accel[0].min(sampler::HARD_DECEL) - 1e-3
+            && ego.accel[i] <= p.model.ego_accel[1].max(sampler::MAX_SAMPLE_ACCEL) + 1e-3
+            && ego.curv[i].abs() <= p.model.kappa_max + 1e-5
     })
 }

@@ -90,12 +90,12 @@ pub(super) fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
         map.goal_kind = goal_kind::NONE;
     }
     let p = ws.params;
-    let horizon_s = p.dt * p.horizon as f32;
+    let horizon_s = p.model.dt * p.model.horizon as f32;
     // Lane paths: long enough for the fastest lane-following sample.
     let path_len =
         |v: f32| v * horizon_s + 0.5 * sampler::LANE_ACCEL[1] * horizon_s * horizon_s + 10.0;
     let route = snap.route_lanes();
-    map.point_goal_route = p.point_goal_route;
+    map.point_goal_route = p.map.point_goal_route;
     for (n, init) in ws.inits.iter().enumerate() {
         let r = if n == 0 { Some(route) } else { None };
         map.build_paths(
@@ -116,8 +116,8 @@ pub(super) fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
     if npp > 0 {
         let age = (stamp.saturating_sub(pp.stamp_ns)) as f64 * 1e-9;
         let wps = &pp.waypoints[..npp];
-        for step in 1..=p.horizon as usize {
-            let tq = (age + p.dt as f64 * step as f64) as f32;
+        for step in 1..=p.model.horizon as usize {
+            let tq = (age + p.model.dt as f64 * step as f64) as f32;
             let at = wps
                 .windows(2)
                 .find(|w| w[0].t <= tq && tq <= w[1].t)
@@ -132,16 +132,21 @@ pub(super) fn setup_scene(ws: &mut Workspace, snap: &SceneSnapshot) {
             map.prev_at.push(at);
         }
     }
-    let rollout_s = p.dt * RulePlanner::rollout_steps(&p) as f32;
+    let rollout_s = p.model.dt * RulePlanner::rollout_steps(&p) as f32;
     ws.safety.build(
         &ws.map,
         &ws.inits,
         &p.safety,
-        p.dt,
+        p.model.dt,
         rollout_s.max(horizon_s),
     );
-    ws.stack
-        .read(snap.modes(), &ws.inits, &frame, p.dt, p.horizon as usize);
+    ws.stack.read(
+        snap.modes(),
+        &ws.inits,
+        &frame,
+        p.model.dt,
+        p.model.horizon as usize,
+    );
 }
 
 /// The farthest the ego may legally get over the horizon, m: what its
@@ -157,9 +162,9 @@ pub(super) fn legal_reach(map: &MapContext, ego: &AgentInit, p: &ModelParams) ->
         return f32::INFINITY;
     };
     let (mut v, mut d) = (ego.speed.max(0.0), 0.0f32);
-    for _ in 0..p.horizon {
-        let v1 = sampler::toward(v, lim, p.dt);
-        d += 0.5 * (v + v1) * p.dt;
+    for _ in 0..p.model.horizon {
+        let v1 = sampler::toward(v, lim, p.model.dt);
+        d += 0.5 * (v + v1) * p.model.dt;
         v = v1;
     }
     d

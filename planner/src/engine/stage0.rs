@@ -15,7 +15,7 @@ use rp_proto::*;
 pub(super) fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
     // A planning-only stage: every collision costs the planning γ.
     let p = plan_params(&ws.params, &cfg.weights);
-    let t = p.horizon as usize;
+    let t = p.model.horizon as usize;
     let nodes = ws.nodes;
     let chosen = ws.rule.plan(&ws.inits[..nodes], &ws.map, &p, &ws.safety);
     // The chosen rollout's first T steps as a one-sample node.
@@ -66,7 +66,7 @@ pub(super) fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
         if n == 0 {
             continue;
         }
-        let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+        let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.model.d_safe);
         // Expected over the actor's forecasts (equally likely).
         let mut e = 0.0;
         for f in f0..f0 + n {
@@ -74,14 +74,14 @@ pub(super) fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
         }
         inter += e / n as f32;
     }
-    let total = ws.unary0[0] + p.w_goal * goal[0] + p.lambda_b * inter;
+    let total = ws.unary0[0] + p.objective.w_goal * goal[0] + p.objective.lambda_b * inter;
     Answer {
         stage: 0,
         chosen,
         cost: CostBreakdown {
             unary: ws.unary0[0],
-            goal: p.w_goal * goal[0],
-            interaction: p.lambda_b * inter,
+            goal: p.objective.w_goal * goal[0],
+            interaction: p.objective.lambda_b * inter,
             actor: 0.0,
             total,
             ..CostBreakdown::default()

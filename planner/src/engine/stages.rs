@@ -83,7 +83,11 @@ impl Engine {
         let costs = &mut self.costs;
         let ws = &mut self.ws;
         let p = ws.params;
-        let (k, t, nodes) = (p.num_samples as usize, p.horizon as usize, ws.nodes);
+        let (k, t, nodes) = (
+            p.model.num_samples as usize,
+            p.model.horizon as usize,
+            ws.nodes,
+        );
         let weights = &self.config.weights;
         let a0 = now_ns();
         ws.samples.reshape(nodes, k, t);
@@ -106,7 +110,7 @@ impl Engine {
                     let out = crate::stack::NodeBlock {
                         k,
                         t,
-                        dt: p.dt,
+                        dt: p.model.dt,
                         block,
                         origin,
                     };
@@ -173,7 +177,7 @@ impl Engine {
             });
             // The veto: off the road (with the road veto) or breaking a
             // safety rule against the rule planner's forecasts.
-            let road_veto = p.road_veto && weights.ego.offroad > 0.0;
+            let road_veto = p.map.road_veto && weights.ego.offroad > 0.0;
             let ego = samples.node(0);
             let fc = ws.rule.forecast_set();
             ws.ego_unsafe.clear();
@@ -222,7 +226,7 @@ impl Engine {
                             energy::NodeRole::of(map, n),
                             ms,
                             |a, f| {
-                                u[a] = f.energy(w, p.gamma);
+                                u[a] = f.energy(w, p.model.gamma);
                                 motion[a] = f.motion_energy(w);
                             },
                         );
@@ -231,7 +235,7 @@ impl Engine {
                             &motion[..k],
                             own,
                             weights.w_pred,
-                            p.stack_own_share,
+                            p.model.stack_own_share,
                         );
                     }
                 });
@@ -268,7 +272,7 @@ impl Engine {
         // Ego–actor candidate pairs.
         ws.cands.clear();
         for j in 1..nodes {
-            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.d_safe);
+            let g = PairGeom::new(&ws.inits[0], &ws.inits[j], p.model.d_safe);
             if energy::may_interact(&ws.bounds[0], &ws.bounds[j], g.reach) {
                 ws.cands.push((0, j, false));
             }
@@ -296,15 +300,15 @@ impl Engine {
     #[inline(never)] // a frame of its own for instruction counts per stage
     /// Returns false when the guard cut it (stage 2 is then abandoned).
     pub(super) fn actor_edges(&mut self, g: &Guard<'_>) -> bool {
-        let pair_est =
-            self.costs.pair_per_unit.at(now_ns()) * (self.ws.params.num_samples as f64).powi(2);
+        let pair_est = self.costs.pair_per_unit.at(now_ns())
+            * (self.ws.params.model.num_samples as f64).powi(2);
         let ws = &mut self.ws;
         let p = ws.params;
         let nodes = ws.nodes;
         let start = ws.cands.len();
         for i in 1..nodes {
             for j in i + 1..nodes {
-                let g = PairGeom::new(&ws.inits[i], &ws.inits[j], p.d_safe);
+                let g = PairGeom::new(&ws.inits[i], &ws.inits[j], p.model.d_safe);
                 if energy::may_interact(&ws.bounds[i], &ws.bounds[j], g.reach) {
                     ws.cands.push((i, j, false));
                 }
@@ -316,7 +320,9 @@ impl Engine {
         };
         add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), start, end);
         // Compaction moves up to every matrix: not started unless it fits.
-        let units = (end * ws.params.num_samples as usize * ws.params.num_samples as usize) as f64;
+        let units = (end
+            * ws.params.model.num_samples as usize
+            * ws.params.model.num_samples as usize) as f64;
         if !g.poll(self.costs.graph_per_unit.at(now_ns()) * units) {
             return false;
         }
@@ -330,7 +336,7 @@ impl Engine {
         let ws = &mut self.ws;
         build_graph(ws, false);
         let p = ws.params;
-        let k = p.num_samples as usize;
+        let k = p.model.num_samples as usize;
         ws.beliefs.clear();
         ws.beliefs.resize(ws.nodes * k, 0.0);
         for n in 0..ws.nodes {
@@ -345,7 +351,7 @@ impl Engine {
             crate::math::softmax_into(neg, b);
         }
         ws.terms
-            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_vetoed);
+            .reset(&ws.unary[..k], &ws.goal, p.objective.w_goal, &ws.ego_vetoed);
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref(), true);
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
@@ -353,7 +359,7 @@ impl Engine {
             ws.terms.add_nonreactive(
                 &ws.beliefs[j * k..(j + 1) * k],
                 &costs[e * k * k..(e + 1) * k * k],
-                p.lambda_b,
+                p.objective.lambda_b,
             );
         }
         let chosen = ws.terms.finish();
@@ -373,7 +379,7 @@ impl Engine {
     pub(super) fn run_lbp(&mut self, g: &Guard<'_>) -> (LbpResult, Option<Answer>) {
         // Factors and messages: one pass over every kept matrix, started
         // only if it fits (else no iteration: the stage-1 answer stands).
-        let k = self.ws.params.num_samples as usize;
+        let k = self.ws.params.model.num_samples as usize;
         let units = (self.ws.graph.edges.len() * k * k) as f64;
         let s0 = now_ns();
         if !g.poll(self.costs.graph_per_unit.at(s0) * units + self.costs.finish_ns.at(s0)) {
@@ -393,24 +399,24 @@ impl Engine {
         }
         if self.ws.graph.is_forest {
             let ws = &mut self.ws;
-            let pb = lbp_problem!(ws, ws.params.num_samples as usize);
+            let pb = lbp_problem!(ws, ws.params.model.num_samples as usize);
             let res = lbp::run_forest(&pb, &mut ws.logm, &mut ws.msg_scratch[0], &mut ws.tmp);
             self.lbp_outputs();
             return (res, None);
         }
         let p = self.ws.params;
-        let (k, n_msgs) = (p.num_samples as usize, 2 * self.ws.graph.edges.len());
+        let (k, n_msgs) = (p.model.num_samples as usize, 2 * self.ws.graph.edges.len());
         let mut res = LbpResult {
             iterations: 0,
             residual: f32::INFINITY,
             stop_reason: rp_proto::stop_reason::CAP,
         };
-        let settle = p.lbp_stop == LbpStop::Settled;
+        let settle = p.lbp.stop == LbpStop::Settled;
         let mut checked = false;
         let mut settled = None;
         let est_iter = (n_msgs * k * k) as f64 * 0.5;
         let mut last_iter = est_iter;
-        for _ in 0..p.max_iters {
+        for _ in 0..p.lbp.max_iters {
             let finish = self.costs.finish_ns.at(now_ns());
             let now = now_ns() as f64;
             if !g.poll(last_iter + finish) {
@@ -422,15 +428,15 @@ impl Engine {
             last_iter = after - now;
             res.iterations += 1;
             res.residual = r;
-            if r < p.tolerance {
+            if r < p.lbp.tolerance {
                 res.stop_reason = rp_proto::stop_reason::CONVERGED;
                 break;
             }
             let n = res.iterations;
             let due = settle
-                && n >= p.settle_first
-                && (n - p.settle_first).is_multiple_of(p.settle_every)
-                && n < p.max_iters;
+                && n >= p.lbp.settle_first
+                && (n - p.lbp.settle_first).is_multiple_of(p.lbp.settle_every)
+                && n < p.lbp.max_iters;
             // A check costs about one finish (marginals and objective):
             // only when another one and a sweep still fit.
             if due && after + ESTIMATE_SAFETY * (last_iter + 2.0 * finish) <= g.stop_ns() as f64 {
@@ -440,8 +446,8 @@ impl Engine {
                     &mut self.ws,
                     a.chosen,
                     checked,
-                    p.settle_nats,
-                    p.settle_ratio,
+                    p.lbp.settle_nats,
+                    p.lbp.settle_ratio,
                 ) {
                     res.stop_reason = rp_proto::stop_reason::SETTLED;
                     settled = Some(a);
@@ -460,7 +466,7 @@ impl Engine {
     pub(super) fn lbp_setup(&mut self) {
         let ws = &mut self.ws;
         let p = ws.params;
-        let k = p.num_samples as usize;
+        let k = p.model.num_samples as usize;
         let n_edges = ws.graph.edges.len();
         let n_msgs = 2 * n_edges;
         // Factors ψ = exp(−(E − min E)) as their non-trivial blocks.
@@ -481,14 +487,14 @@ impl Engine {
     pub(super) fn lbp_iteration(&mut self) -> f32 {
         let ws = &mut self.ws;
         let p = ws.params;
-        let pb = lbp_problem!(ws, p.num_samples as usize);
-        match p.schedule {
+        let pb = lbp_problem!(ws, p.model.num_samples as usize);
+        match p.lbp.schedule {
             LbpSchedule::Sweep => lbp::sweep_iteration(
                 &pb,
                 &mut ws.logm,
                 &mut ws.logm_next,
-                (p.damping, p.damping_steady),
-                p.tolerance,
+                (p.lbp.damping, p.lbp.damping_steady),
+                p.lbp.tolerance,
                 &mut ws.lazy,
                 self.pool.as_ref(),
                 &mut ws.msg_scratch,
@@ -498,7 +504,7 @@ impl Engine {
                     &pb,
                     &ws.logm,
                     &mut ws.logm_next,
-                    p.damping,
+                    p.lbp.damping,
                     self.pool.as_ref(),
                     &mut ws.msg_scratch,
                 );
@@ -511,7 +517,7 @@ impl Engine {
     /// Beliefs and the ego-conditioned marginals from the current messages.
     pub(super) fn lbp_outputs(&mut self) {
         let ws = &mut self.ws;
-        let k = ws.params.num_samples as usize;
+        let k = ws.params.model.num_samples as usize;
         let pb = lbp_problem!(ws, k);
         ws.beliefs.clear();
         ws.beliefs.resize(ws.nodes * k, 0.0);
@@ -561,11 +567,11 @@ impl Engine {
     pub(super) fn objective_stage2(&mut self) -> Answer {
         let ws = &mut self.ws;
         let p = ws.params;
-        let k = p.num_samples as usize;
-        let t = p.horizon as usize;
+        let k = p.model.num_samples as usize;
+        let t = p.model.horizon as usize;
         ws.terms
-            .reset(&ws.unary[..k], &ws.goal, p.w_goal, &ws.ego_vetoed);
-        let kc = (p.k_cond as usize).clamp(1, k);
+            .reset(&ws.unary[..k], &ws.goal, p.objective.w_goal, &ws.ego_vetoed);
+        let kc = (p.objective.k_cond as usize).clamp(1, k);
         if p.mode == mode::INTERPOLATED {
             ws.sets.clear();
             ws.sets.resize(k * kc, 0);
@@ -583,24 +589,35 @@ impl Engine {
         }
         ws.doubted.clear();
         ws.speedup_slack.clear();
-        if p.yield_speedup_mps > 0.0 && p.mode == mode::REACTIVE {
+        if p.objective.yield_speedup_mps > 0.0 && p.mode == mode::REACTIVE {
             for e in 0..ws.n_ego_edges {
                 let actor = ws.samples.node(ws.graph.edges[e].j);
                 let cav = &ws.cavity[e * k..(e + 1) * k];
-                ws.speedup_slack.push(p.yield_speedup_mps);
-                objective::speedup_doubt(&actor, cav, p.yield_speedup_mps, &mut ws.doubted);
+                ws.speedup_slack.push(p.objective.yield_speedup_mps);
+                objective::speedup_doubt(
+                    &actor,
+                    cav,
+                    p.objective.yield_speedup_mps,
+                    &mut ws.doubted,
+                );
             }
         }
         let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref(), false);
         ws.cavity_share.clear();
-        if (p.yield_doubt_cross > 0.0 || p.priority_cavity || !ws.online.is_empty())
+        if (p.objective.yield_doubt_cross > 0.0
+            || p.objective.priority_cavity
+            || !ws.online.is_empty())
             && p.mode == mode::REACTIVE
         {
             for e in 0..ws.n_ego_edges {
                 let j = ws.graph.edges[e].j;
                 let crossing = objective::crosses_ego(ws.inits[0].heading, ws.inits[j].heading);
-                let cross = if crossing { p.yield_doubt_cross } else { 0.0 };
-                let priority = p.priority_cavity && ws.safety.has_priority_over_ego(j);
+                let cross = if crossing {
+                    p.objective.yield_doubt_cross
+                } else {
+                    0.0
+                };
+                let priority = p.objective.priority_cavity && ws.safety.has_priority_over_ego(j);
                 // What the actor has shown of responding to the ego.
                 let unshown = ws.online.get(j).map_or(0.0, |o| o.cavity_share());
                 ws.cavity_share
@@ -614,19 +631,27 @@ impl Engine {
             let cond = &ws.cond[e * k * k..(e + 1) * k * k];
             let uj = &ws.unary[j * k..(j + 1) * k];
             match p.mode {
-                mode::NONREACTIVE => {
-                    ws.terms
-                        .add_nonreactive(&ws.beliefs[j * k..(j + 1) * k], en, p.lambda_b)
-                }
+                mode::NONREACTIVE => ws.terms.add_nonreactive(
+                    &ws.beliefs[j * k..(j + 1) * k],
+                    en,
+                    p.objective.lambda_b,
+                ),
                 mode::INTERPOLATED => ws.terms.add_interpolated(
-                    cond, en, uj, &ws.sets, &ws.set_w, kc, p.lambda_b, p.lambda_c,
+                    cond,
+                    en,
+                    uj,
+                    &ws.sets,
+                    &ws.set_w,
+                    kc,
+                    p.objective.lambda_b,
+                    p.objective.lambda_c,
                 ),
                 _ => ws.terms.add_reactive(
                     cond,
                     en,
                     uj,
                     &ws.beliefs[j * k..(j + 1) * k],
-                    p.yield_doubt,
+                    p.objective.yield_doubt,
                     (!ws.doubted.is_empty()).then(|| {
                         (
                             &ws.doubted[e * k..(e + 1) * k],
@@ -637,8 +662,8 @@ impl Engine {
                         cavity: &ws.cavity[e * k..(e + 1) * k],
                         share: ws.cavity_share.get(e).copied().unwrap_or(0.0),
                     }),
-                    p.lambda_b,
-                    p.lambda_c,
+                    p.objective.lambda_b,
+                    p.objective.lambda_c,
                 ),
             }
         }

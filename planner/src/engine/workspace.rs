@@ -91,7 +91,7 @@ pub(super) struct Workspace {
     /// (`objective::speedup_doubt`); empty when it is off.
     pub(super) doubted: Vec<f32>,
     /// Per ego edge: the share of the interaction expected under the
-    /// cavity (`ModelParams::yield_doubt_cross`); empty when it is off.
+    /// cavity (`ObjectiveParams::yield_doubt_cross`); empty when it is off.
     pub(super) cavity_share: Vec<f32>,
     /// Per ego edge: the speed-up doubt's slack (`objective::speedup_slack`;
     /// 0: none); empty when the doubt is off.

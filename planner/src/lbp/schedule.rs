@@ -360,7 +360,7 @@ pub fn sweep_iteration(
 /// is taken to oscillate, and damped by the full `damping` for the rest of
 /// the run; default 0.7 (of 0.5 / 0.6 / 0.7 / 0.8 / 0.9 / 1.0 with
 /// `damping_steady` 0.1, the only one that needed no more sweeps than
-/// plain damping on any bench or example scene, docs/engine.md).
+/// plain damping on any bench or example scene, docs/history/engine.md).
 pub const OSC_SHRINK: f32 = 0.7;
 
 /// Fixed number of blocks of [`sweep_iteration`] (not the thread count,

@@ -10,12 +10,94 @@ mod safety;
 pub use rule::{RuleParams, N_FRACTIONS, N_OFFSETS};
 pub use safety::SafetyParams;
 
-/// Every parameter of the model and of inference. Units in field docs.
+/// Every parameter of the model and of inference, grouped by concern.
+/// Units in field docs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ModelParams {
     /// Objective mode code ([`rp_proto::mode`]); default reactive.
     pub mode: u8,
+    /// The joint model: samples, motion limits, interaction energy.
+    pub model: JointModelParams,
+    /// The planning objective's weights and doubts.
+    pub objective: ObjectiveParams,
+    /// The map's terms in the objective.
+    pub map: MapParams,
+    /// Loopy belief propagation and its approximate modes.
+    pub lbp: LbpParams,
+    /// The rule-based planner (stage 0 and mode `rule`); defaults and
+    /// reasons in [`RuleParams`].
+    pub rule: RuleParams,
+    /// The ego's safety envelope (veto, rule planner, validator); limits
+    /// and reasons in [`SafetyParams`].
+    pub safety: SafetyParams,
+    /// Online calibration per track of a client's snapshot stream
+    /// ([`crate::online`]): how far each actor responds to the ego and how
+    /// far its motion surprises the model, used by the reactive objective
+    /// and the predictions.
+    pub online: crate::online::OnlineParams,
+}
+
+/// The joint model: samples per agent, horizon, motion limits and the interaction energy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct JointModelParams {
+    /// Samples per agent K; default 100.
+    pub num_samples: u16,
+    /// Horizon T, steps; default 30.
+    pub horizon: u16,
+    /// Step dt, s; default 0.1.
+    pub dt: f32,
+    /// Sampler seed used when the request leaves it unset; default 0x5EED.
+    pub seed: u64,
+    /// Curvature cap κ_max, 1/m; default 0.2.
+    pub kappa_max: f32,
+    /// Lateral acceleration cap of samples, m/s²; default 4.
+    pub a_lat_max: f32,
+    /// Ego acceleration limits [min, max], m/s²; default [-6, 3].
+    pub ego_accel: [f32; 2],
+    /// Fraction of every agent's K samples that follow its lane path
+    /// (lane and successors, several speed profiles) when it is on a
+    /// lane; default 0.25. 0 gives the paper's sampler alone.
+    pub lane_follow_fraction: f32,
+    /// Least prior share, in (0, 1], that an actor's own samples keep
+    /// beside the stack's predicted modes (however much probability the
+    /// modes claim); default 0.5 (docs/design.md, "Predictions from the
+    /// stack", and the measurements in docs/history/safety.md).
+    pub stack_own_share: f32,
+    /// Collision energy γ, nats; default 100. What a contact of two boxes
+    /// costs: it must outweigh seconds of progress so no plan buys speed
+    /// with a collision (how 100 was chosen: docs/history/engine.md, model defaults).
+    pub gamma: f32,
+    /// Safety-distance weight w_s, nats/(m²·m); default 0.1.
+    pub w_s: f32,
+    /// Safety distance d_safe, m; default 4 (paper).
+    pub d_safe: f32,
+}
+
+impl Default for JointModelParams {
+    fn default() -> Self {
+        JointModelParams {
+            num_samples: 100,
+            horizon: 30,
+            dt: 0.1,
+            seed: 0x5EED,
+            kappa_max: 0.2,
+            a_lat_max: 4.0,
+            ego_accel: [-6.0, 3.0],
+            lane_follow_fraction: 0.25,
+            stack_own_share: 0.5,
+            gamma: 100.0,
+            w_s: 0.1,
+            d_safe: 4.0,
+        }
+    }
+}
+
+/// The planning objective: the weights of its terms and the reactive objective's doubts.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObjectiveParams {
     /// Conditioning-set size k of the interpolated objective; default 20.
     pub k_cond: u16,
     /// Weight λ_b of the expected ego–actor interaction; default 1.
@@ -23,8 +105,8 @@ pub struct ModelParams {
     /// Weight λ_c of the expected actor energies; default 1, the value
     /// for weights that do not carry their own: an engine built with a
     /// weights file that sets [`Weights::lambda_c`] (the built-in learned
-    /// weights: 12, chosen in closed loop, docs/learning.md) plans with
-    /// that instead, and a request's `params.lambda_c` overrides both.
+    /// weights do) plans with that instead, and a request's
+    /// `params.lambda_c` overrides both.
     pub lambda_c: f32,
     /// Weight of the goal energy, nats/m; default 3.
     pub w_goal: f32,
@@ -34,12 +116,12 @@ pub struct ModelParams {
     /// the actor does not react to the plan. Under a strong collision
     /// energy the conditional gives a colliding response almost no mass,
     /// so the pure reactive objective trusts every yield, and every leader
-    /// that the ego closes in on to make way; ε prices the doubt. 0.1 was
-    /// chosen in closed loop on the simulator's `val` splits (docs/driving.md).
+    /// that the ego closes in on to make way; ε prices the doubt
+    /// (measurements: docs/history/driving.md).
     pub yield_doubt: f32,
     /// Speed-up doubt of the reactive objective: slack s, m/s; default 8
-    /// (0 = off, the paper's objective; 8 chosen in closed loop,
-    /// docs/driving.md). Drivers respond to another car by
+    /// (0 = off, the paper's objective; measurements:
+    /// docs/history/driving.md). Drivers respond to another car by
     /// slowing down, not by speeding up, but the pairwise energy is
     /// symmetric, so the conditional p(y_i | y_0) lets an ego that closes
     /// in on an actor push it forward. With s > 0 the share δ(b) =
@@ -55,11 +137,10 @@ pub struct ModelParams {
     /// ego–actor interaction is taken under its cavity distribution, as
     /// if it ignored the plan (the actor term λ_c stays under the
     /// conditional: forcing it to yield still costs). A crossing actor
-    /// that does not yield meets the ego in its path, and on
-    /// never-trained recordings 56 % of the yields the ego's plan induces
-    /// happened against 85 % predicted (map set: 41 %; docs/learning.md,
-    /// calibration). 1 was chosen in closed loop on the validation sets
-    /// among {0, 0.3, 0.5, 1} (docs/driving.md).
+    /// that does not yield meets the ego in its path, and the learned
+    /// conditional over-predicts the yields the ego's plan induces
+    /// (calibration: docs/history/learning.md; the closed-loop choice:
+    /// docs/history/driving.md).
     pub yield_doubt_cross: f32,
     /// Whether an actor with right of way over the ego (arriving at a
     /// crossing or merge where the ego's route gives way, as the safety
@@ -67,65 +148,33 @@ pub struct ModelParams {
     /// the reactive objective: the map says it will not yield, so the
     /// objective does not count on it yielding. Default true.
     pub priority_cavity: bool,
-    /// Collision energy γ, nats; default 100. What a contact of two boxes
-    /// costs: it must outweigh seconds of progress so no plan buys speed
-    /// with a collision (how 100 was chosen: docs/engine.md, model defaults).
-    pub gamma: f32,
-    /// Safety-distance weight w_s, nats/(m²·m); default 0.1.
-    pub w_s: f32,
-    /// Safety distance d_safe, m; default 4 (paper).
-    pub d_safe: f32,
-    /// Samples per agent K; default 100.
-    pub num_samples: u16,
-    /// Horizon T, steps; default 30.
-    pub horizon: u16,
-    /// Step dt, s; default 0.1.
-    pub dt: f32,
-    /// LBP damping in the log domain (0 = none, <1); default 0.5. With
-    /// the sweep schedule, the damping of a message once it oscillates
-    /// (see `damping_steady`).
-    pub damping: f32,
-    /// Sweep schedule: damping of a message from its second computation
-    /// until its residual fails to shrink to `lbp::OSC_SHRINK` of the
-    /// previous one, after which it uses `damping` for the rest of the
-    /// run; default 0.1 (a message that converges steadily moves further
-    /// per sweep: 29 → 22 sweeps on the N = 32 / K = 100 bench scene,
-    /// docs/engine.md). Equal to `damping`, it is plain damping.
-    pub damping_steady: f32,
-    /// LBP tolerance on the residual (probability units); default 1e-3.
-    pub tolerance: f32,
-    /// LBP iteration cap; default 50.
-    pub max_iters: u32,
-    /// LBP message schedule on loopy graphs; default sweep.
-    pub schedule: LbpSchedule,
-    /// Sampler seed used when the request leaves it unset; default 0x5EED.
-    pub seed: u64,
-    /// Curvature cap κ_max, 1/m; default 0.2.
-    pub kappa_max: f32,
-    /// Lateral acceleration cap of samples, m/s²; default 4.
-    pub a_lat_max: f32,
-    /// Ego acceleration limits [min, max], m/s²; default [-6, 3].
-    pub ego_accel: [f32; 2],
-    /// Speed above a lane's limit the hard speed term tolerates, m/s;
-    /// default 0.5 (the simulator counts overspeed from +1 m/s).
-    pub speed_tolerance: f32,
     /// Cap of one step's deviation from the previous plan in the
     /// consistency term, m; default 8. Beyond it a plan is simply another
     /// plan, so a changed world is not priced without bound (measured:
-    /// docs/driving.md, "Consistency cap 8 m").
+    /// docs/history/driving.md, "Consistency cap 8 m").
     pub consistency_cap_m: f32,
-    /// Fraction of every agent's K samples that follow its lane path
-    /// (lane and successors, several speed profiles) when it is on a
-    /// lane; default 0.25. 0 gives the paper's sampler alone.
-    pub lane_follow_fraction: f32,
-    /// Weight of the route in a point goal's energy, m per m; default 2
-    /// (0 = the point distance alone). With a point goal and a route the
-    /// goal energy adds this times the mean distance of the waypoints from
-    /// the route ([`crate::energy::route_distance`]), because a distant
-    /// goal point hardly tells neighbouring lanes apart and would not draw
-    /// the ego back to its route lane (measured: docs/driving.md, "Point
-    /// goals with a route").
-    pub point_goal_route: f32,
+}
+
+impl Default for ObjectiveParams {
+    fn default() -> Self {
+        ObjectiveParams {
+            k_cond: 20,
+            lambda_b: 1.0,
+            lambda_c: 1.0,
+            w_goal: 3.0,
+            yield_doubt: 0.1,
+            yield_speedup_mps: 8.0,
+            yield_doubt_cross: 1.0,
+            priority_cavity: true,
+            consistency_cap_m: 8.0,
+        }
+    }
+}
+
+/// How the map enters the objective: the road veto, the speed limit's tolerance and a point goal's route.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapParams {
     /// Road veto of the objectives; default true (false: a boundary
     /// contact is only the ego's `offroad` term, γ × its weight). When set
     /// and the ego's `offroad` weight is positive, an ego candidate whose
@@ -135,20 +184,58 @@ pub struct ModelParams {
     /// that all touch, the objective decides as before (see
     /// [`crate::objective::ObjectiveTerms::finish`]).
     pub road_veto: bool,
-    /// Approximate mode: per actor, keep only the samples that hold
-    /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
-    /// samples 0–2: keep speed, soft and hard stop); the others leave the
-    /// model (no mass, no interaction energies computed). Default 0: off,
-    /// the exact model. 1e-6 is the documented speed setting.
-    pub prune_mass: f32,
+    /// Speed above a lane's limit the hard speed term tolerates, m/s;
+    /// default 0.5 (the simulator counts overspeed from +1 m/s).
+    pub speed_tolerance: f32,
+    /// Weight of the route in a point goal's energy, m per m; default 2
+    /// (0 = the point distance alone). With a point goal and a route the
+    /// goal energy adds this times the mean distance of the waypoints from
+    /// the route ([`crate::energy::route_distance`]), because a distant
+    /// goal point hardly tells neighbouring lanes apart and would not draw
+    /// the ego back to its route lane (measured: docs/history/driving.md, "Point
+    /// goals with a route").
+    pub point_goal_route: f32,
+}
+
+impl Default for MapParams {
+    fn default() -> Self {
+        MapParams {
+            road_veto: true,
+            speed_tolerance: 0.5,
+            point_goal_route: 2.0,
+        }
+    }
+}
+
+/// Loopy belief propagation: damping, schedule, stop rule and the approximate mode's pruning.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LbpParams {
+    /// LBP damping in the log domain (0 = none, <1); default 0.5. With
+    /// the sweep schedule, the damping of a message once it oscillates
+    /// (see `damping_steady`).
+    pub damping: f32,
+    /// Sweep schedule: damping of a message from its second computation
+    /// until its residual fails to shrink to `lbp::OSC_SHRINK` of the
+    /// previous one, after which it uses `damping` for the rest of the
+    /// run; default 0.1: a message that converges steadily moves further
+    /// per sweep, so LBP needs fewer sweeps (docs/history/engine.md).
+    /// Equal to `damping`, it is plain damping.
+    pub damping_steady: f32,
+    /// LBP tolerance on the residual (probability units); default 1e-3.
+    pub tolerance: f32,
+    /// LBP iteration cap; default 50.
+    pub max_iters: u32,
+    /// LBP message schedule on loopy graphs; default sweep.
+    pub schedule: LbpSchedule,
     /// LBP stop rule; default `converged` (the exact fixed point).
     /// `settled` is approximate: see [`LbpStop::Settled`].
-    pub lbp_stop: LbpStop,
+    pub stop: LbpStop,
     /// Settled stop: the first objective check after this many sweeps;
     /// default 12. A check (beliefs, ego-conditioned marginals, objective)
     /// costs about three sweeps on the N = 32 / K = 100 bench scene, so
     /// early checks do not pay; graphs that converge within 12 sweeps are
-    /// never checked (docs/engine.md, "Settled LBP stop").
+    /// never checked (docs/history/engine.md, "Settled LBP stop").
     pub settle_first: u32,
     /// Settled stop: sweeps between two objective checks; default 4.
     pub settle_every: u32,
@@ -161,65 +248,41 @@ pub struct ModelParams {
     /// 4 (at the last change's size, four more changes in the same
     /// direction before that candidate could overtake the chosen one).
     pub settle_ratio: f32,
-    /// The rule-based planner (stage 0 and mode `rule`); defaults and
-    /// reasons in [`RuleParams`].
-    pub rule: RuleParams,
-    /// The ego's safety envelope (veto, rule planner, validator); limits
-    /// and reasons in [`SafetyParams`].
-    pub safety: SafetyParams,
-    /// Least prior share, in (0, 1], that an actor's own samples keep
-    /// beside the stack's predicted modes (however much probability the
-    /// modes claim); default 0.5 (docs/design.md, "Predictions from the
-    /// stack", and the measurements in docs/safety.md).
-    pub stack_own_share: f32,
-    /// Online calibration per track of a client's snapshot stream
-    /// ([`crate::online`]): how far each actor responds to the ego and how
-    /// far its motion surprises the model, used by the reactive objective
-    /// and the predictions.
-    pub online: crate::online::OnlineParams,
+    /// Approximate mode: per actor, keep only the samples that hold
+    /// 1 − `prune_mass` of its unary distribution softmax(−U) (and always
+    /// samples 0–2: keep speed, soft and hard stop); the others leave the
+    /// model (no mass, no interaction energies computed). Default 0: off,
+    /// the exact model. 1e-6 is the documented speed setting.
+    pub prune_mass: f32,
 }
 
-impl Default for ModelParams {
+impl Default for LbpParams {
     fn default() -> Self {
-        ModelParams {
-            mode: mode::REACTIVE,
-            k_cond: 20,
-            lambda_b: 1.0,
-            lambda_c: 1.0,
-            w_goal: 3.0,
-            yield_doubt: 0.1,
-            yield_speedup_mps: 8.0,
-            yield_doubt_cross: 1.0,
-            priority_cavity: true,
-            gamma: 100.0,
-            w_s: 0.1,
-            d_safe: 4.0,
-            num_samples: 100,
-            horizon: 30,
-            dt: 0.1,
+        LbpParams {
             damping: 0.5,
             damping_steady: 0.1,
             tolerance: 1e-3,
             max_iters: 50,
             schedule: LbpSchedule::Sweep,
-            seed: 0x5EED,
-            kappa_max: 0.2,
-            a_lat_max: 4.0,
-            ego_accel: [-6.0, 3.0],
-            speed_tolerance: 0.5,
-            consistency_cap_m: 8.0,
-            lane_follow_fraction: 0.25,
-            point_goal_route: 2.0,
-            road_veto: true,
-            prune_mass: 0.0,
-            lbp_stop: LbpStop::Converged,
+            stop: LbpStop::Converged,
             settle_first: 12,
             settle_every: 4,
             settle_nats: 0.05,
             settle_ratio: 4.0,
+            prune_mass: 0.0,
+        }
+    }
+}
+impl Default for ModelParams {
+    fn default() -> Self {
+        ModelParams {
+            mode: mode::REACTIVE,
+            model: JointModelParams::default(),
+            objective: ObjectiveParams::default(),
+            map: MapParams::default(),
+            lbp: LbpParams::default(),
             rule: RuleParams::default(),
             safety: SafetyParams::default(),
-            stack_own_share: 0.5,
             online: crate::online::OnlineParams::default(),
         }
     }
@@ -320,69 +383,78 @@ impl ModelParams {
                 "must be reactive, nonreactive, interpolated or rule",
             );
         }
-        if !(3..=MAX_SAMPLES).contains(&(self.num_samples as usize)) {
-            return err("num_samples", "must be in [3, 128]");
+        if !(3..=MAX_SAMPLES).contains(&(self.model.num_samples as usize)) {
+            return err("model.num_samples", "must be in [3, 128]");
         }
-        if !(1..=MAX_WAYPOINTS).contains(&(self.horizon as usize)) {
-            return err("horizon", "must be in [1, 50]");
+        if !(1..=MAX_WAYPOINTS).contains(&(self.model.horizon as usize)) {
+            return err("model.horizon", "must be in [1, 50]");
         }
-        if self.k_cond == 0 || self.k_cond > self.num_samples {
-            return err("k_cond", "must be in [1, num_samples]");
+        if self.objective.k_cond == 0 || self.objective.k_cond > self.model.num_samples {
+            return err("objective.k_cond", "must be in [1, model.num_samples]");
         }
         let finite_nonneg = [
-            ("lambda_b", self.lambda_b),
-            ("lambda_c", self.lambda_c),
-            ("w_goal", self.w_goal),
-            ("gamma", self.gamma),
-            ("w_s", self.w_s),
-            ("d_safe", self.d_safe),
-            ("tolerance", self.tolerance),
-            ("kappa_max", self.kappa_max),
-            ("a_lat_max", self.a_lat_max),
-            ("speed_tolerance", self.speed_tolerance),
-            ("consistency_cap_m", self.consistency_cap_m),
-            ("yield_speedup_mps", self.yield_speedup_mps),
-            ("settle_nats", self.settle_nats),
-            ("settle_ratio", self.settle_ratio),
-            ("point_goal_route", self.point_goal_route),
+            ("objective.lambda_b", self.objective.lambda_b),
+            ("objective.lambda_c", self.objective.lambda_c),
+            ("objective.w_goal", self.objective.w_goal),
+            ("model.gamma", self.model.gamma),
+            ("model.w_s", self.model.w_s),
+            ("model.d_safe", self.model.d_safe),
+            ("lbp.tolerance", self.lbp.tolerance),
+            ("model.kappa_max", self.model.kappa_max),
+            ("model.a_lat_max", self.model.a_lat_max),
+            ("map.speed_tolerance", self.map.speed_tolerance),
+            (
+                "objective.consistency_cap_m",
+                self.objective.consistency_cap_m,
+            ),
+            (
+                "objective.yield_speedup_mps",
+                self.objective.yield_speedup_mps,
+            ),
+            ("lbp.settle_nats", self.lbp.settle_nats),
+            ("lbp.settle_ratio", self.lbp.settle_ratio),
+            ("map.point_goal_route", self.map.point_goal_route),
         ];
         for (name, v) in finite_nonneg {
             if !v.is_finite() || v < 0.0 {
                 return err(name, "must be finite and >= 0");
             }
         }
-        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
-            return err("dt", "must be in (0, 1] s");
+        if !(self.model.dt.is_finite() && self.model.dt > 0.0 && self.model.dt <= 1.0) {
+            return err("model.dt", "must be in (0, 1] s");
         }
-        if !(0.0..=1.0).contains(&self.yield_doubt) {
-            return err("yield_doubt", "must be in [0, 1]");
+        if !(0.0..=1.0).contains(&self.objective.yield_doubt) {
+            return err("objective.yield_doubt", "must be in [0, 1]");
         }
-        if !(0.0..=1.0).contains(&self.yield_doubt_cross) {
-            return err("yield_doubt_cross", "must be in [0, 1]");
+        if !(0.0..=1.0).contains(&self.objective.yield_doubt_cross) {
+            return err("objective.yield_doubt_cross", "must be in [0, 1]");
         }
-        if !(0.0..1.0).contains(&self.damping) {
-            return err("damping", "must be in [0, 1)");
+        if !(0.0..1.0).contains(&self.lbp.damping) {
+            return err("lbp.damping", "must be in [0, 1)");
         }
-        if !(0.0..1.0).contains(&self.damping_steady) {
-            return err("damping_steady", "must be in [0, 1)");
+        if !(0.0..1.0).contains(&self.lbp.damping_steady) {
+            return err("lbp.damping_steady", "must be in [0, 1)");
         }
-        if !(self.prune_mass.is_finite() && (0.0..0.5).contains(&self.prune_mass)) {
-            return err("prune_mass", "must be in [0, 0.5)");
+        if !(self.lbp.prune_mass.is_finite() && (0.0..0.5).contains(&self.lbp.prune_mass)) {
+            return err("lbp.prune_mass", "must be in [0, 0.5)");
         }
-        if !(0.0..=0.9).contains(&self.lane_follow_fraction) {
-            return err("lane_follow_fraction", "must be in [0, 0.9]");
+        if !(0.0..=0.9).contains(&self.model.lane_follow_fraction) {
+            return err("model.lane_follow_fraction", "must be in [0, 0.9]");
         }
-        if self.settle_first == 0 || self.settle_every == 0 {
-            return err("settle_first", "settle_first and settle_every must be >= 1");
+        if self.lbp.settle_first == 0 || self.lbp.settle_every == 0 {
+            return err(
+                "lbp.settle_first",
+                "lbp.settle_first and lbp.settle_every must be >= 1",
+            );
         }
-        if self.max_iters == 0 {
-            return err("max_iters", "must be >= 1");
+        if self.lbp.max_iters == 0 {
+            return err("lbp.max_iters", "must be >= 1");
         }
-        if !(self.ego_accel[0] < 0.0 && self.ego_accel[1] > 0.0) {
-            return err("ego_accel", "must be [negative, positive] m/s²");
+        if !(self.model.ego_accel[0] < 0.0 && self.model.ego_accel[1] > 0.0) {
+            return err("model.ego_accel", "must be [negative, positive] m/s²");
         }
-        if !(self.stack_own_share > 0.0 && self.stack_own_share <= 1.0) {
-            return err("stack_own_share", "must be in (0, 1]");
+        if !(self.model.stack_own_share > 0.0 && self.model.stack_own_share <= 1.0) {
+            return err("model.stack_own_share", "must be in (0, 1]");
         }
         if let Err((field, problem)) = self.online.check() {
             return err(field, problem);
@@ -401,32 +473,32 @@ impl ModelParams {
             out.mode = p.mode;
         }
         if m & overrides::NUM_SAMPLES != 0 || p.num_samples != 0 {
-            out.num_samples = p.num_samples;
+            out.model.num_samples = p.num_samples;
         }
         if m & overrides::HORIZON != 0 || p.horizon != 0 {
-            out.horizon = p.horizon;
+            out.model.horizon = p.horizon;
         }
         if m & overrides::K_COND != 0 || p.k_cond != 0 {
-            out.k_cond = p.k_cond;
+            out.objective.k_cond = p.k_cond;
         }
-        out.k_cond = out.k_cond.clamp(1, out.num_samples.max(1));
+        out.objective.k_cond = out.objective.k_cond.clamp(1, out.model.num_samples.max(1));
         if m & overrides::LAMBDA_B != 0 || p.lambda_b != 0.0 {
-            out.lambda_b = p.lambda_b;
+            out.objective.lambda_b = p.lambda_b;
         }
         if m & overrides::LAMBDA_C != 0 || p.lambda_c != 0.0 {
-            out.lambda_c = p.lambda_c;
+            out.objective.lambda_c = p.lambda_c;
         }
         if m & overrides::W_GOAL != 0 || p.w_goal != 0.0 {
-            out.w_goal = p.w_goal;
+            out.objective.w_goal = p.w_goal;
         }
         if m & overrides::SEED != 0 || p.seed != 0 {
-            out.seed = p.seed;
+            out.model.seed = p.seed;
         }
         if m & overrides::PRUNE_MASS != 0 || p.prune_mass != 0.0 {
-            out.prune_mass = p.prune_mass;
+            out.lbp.prune_mass = p.prune_mass;
         }
         if m & overrides::LBP_STOP != 0 || p.lbp_stop != 0 {
-            out.lbp_stop = LbpStop::from_code(p.lbp_stop);
+            out.lbp.stop = LbpStop::from_code(p.lbp_stop);
         }
         out
     }
@@ -498,7 +570,7 @@ pub struct Weights {
     #[serde(default)]
     pub interaction: InteractionWeights,
     /// The planning λ_c that goes with these weights (None: the
-    /// configuration's [`ModelParams::lambda_c`]). λ_c weighs the actors'
+    /// configuration's [`ObjectiveParams::lambda_c`]). λ_c weighs the actors'
     /// expected unary energies in the reactive objective, so its scale
     /// follows the unary weights: fitted weights come with the λ_c chosen
     /// for them in closed loop. When set it replaces the configuration's
@@ -537,11 +609,11 @@ pub const WEIGHTS_VERSION: u32 = 2;
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct InteractionWeights {
-    /// Collision energy γ, nats (None: [`ModelParams::gamma`]). When set it
+    /// Collision energy γ, nats (None: [`JointModelParams::gamma`]). When set it
     /// replaces the configuration's γ in the engine built with these weights.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gamma: Option<f32>,
-    /// Safety-distance weight w_s, nats/(m²·m) (None: [`ModelParams::w_s`]).
+    /// Safety-distance weight w_s, nats/(m²·m) (None: [`JointModelParams::w_s`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub w_s: Option<f32>,
     /// The planner's own collision cost, nats (None: the model's γ). The
@@ -588,7 +660,7 @@ impl InteractionWeights {
 
 /// The built-in weights: `weights/learned.json`, fitted to recorded
 /// traffic by `planner-train fit` (train/README.md; measured against the
-/// hand-set weights in docs/learning.md).
+/// hand-set weights in docs/history/learning.md).
 const LEARNED_JSON: &str = include_str!("../../../weights/learned.json");
 
 impl Default for Weights {
@@ -670,7 +742,7 @@ impl Weights {
                 ..vehicle
             },
             interaction: InteractionWeights::default(),
-            // Chosen on `val` for these weights (docs/closed-loop.md):
+            // Chosen on `val` for these weights (docs/history/closed-loop.md):
             // at 1 the reactive planner bought a few metres with another
             // car's hard brake.
             lambda_c: Some(16.0),
@@ -769,13 +841,13 @@ impl Weights {
     pub fn apply_to(&self, params: &ModelParams, explicit: ExplicitParams) -> ModelParams {
         let mut p = *params;
         if !explicit.gamma {
-            p.gamma = self.interaction.gamma.unwrap_or(p.gamma);
+            p.model.gamma = self.interaction.gamma.unwrap_or(p.model.gamma);
         }
         if !explicit.w_s {
-            p.w_s = self.interaction.w_s.unwrap_or(p.w_s);
+            p.model.w_s = self.interaction.w_s.unwrap_or(p.model.w_s);
         }
         if !explicit.lambda_c {
-            p.lambda_c = self.lambda_c.unwrap_or(p.lambda_c);
+            p.objective.lambda_c = self.lambda_c.unwrap_or(p.objective.lambda_c);
         }
         p
     }
@@ -807,15 +879,16 @@ pub struct ExplicitParams {
 }
 
 impl ExplicitParams {
-    /// The parameters among `keys` (the keys of a params table, as
-    /// [`ModelParams`] spells them) that a weights file could replace.
+    /// The parameters among `keys` (the key paths of a params table, as
+    /// [`ModelParams`] nests them: `model.gamma`, `model.w_s`,
+    /// `objective.lambda_c`) that a weights file could replace.
     pub fn from_keys<'a>(keys: impl IntoIterator<Item = &'a str>) -> ExplicitParams {
         let mut e = ExplicitParams::default();
         for k in keys {
             match k {
-                "gamma" => e.gamma = true,
-                "w_s" => e.w_s = true,
-                "lambda_c" => e.lambda_c = true,
+                "model.gamma" => e.gamma = true,
+                "model.w_s" => e.w_s = true,
+                "objective.lambda_c" => e.lambda_c = true,
                 _ => {}
             }
         }
@@ -862,7 +935,26 @@ mod tests {
     fn removed_lambda_d_is_refused_by_name() {
         let e = serde_json::from_str::<ModelParams>(r#"{"lambda_d": 0.0}"#).unwrap_err();
         assert!(e.to_string().contains("unknown field `lambda_d`"), "{e}");
-        let p: ModelParams = serde_json::from_str(r#"{"lambda_c": 2.0}"#).unwrap();
-        assert_eq!(p.lambda_c, 2.0);
+        let p: ModelParams = serde_json::from_str(r#"{"objective": {"lambda_c": 2.0}}"#).unwrap();
+        assert_eq!(p.objective.lambda_c, 2.0);
+        assert_eq!(p.model, JointModelParams::default());
+    }
+
+    /// Every group keeps its keys: a key of one group is unknown in
+    /// another, and at the top level.
+    #[test]
+    fn keys_belong_to_their_group() {
+        for text in [r#"{"lambda_c": 2.0}"#, r#"{"model": {"lambda_c": 2.0}}"#] {
+            let e = serde_json::from_str::<ModelParams>(text).unwrap_err();
+            assert!(e.to_string().contains("unknown field `lambda_c`"), "{e}");
+        }
+        let p: ModelParams =
+            serde_json::from_str(r#"{"mode": 1, "lbp": {"stop": "settled", "damping": 0.3}}"#)
+                .unwrap();
+        assert_eq!(
+            (p.mode, p.lbp.stop, p.lbp.damping),
+            (1, LbpStop::Settled, 0.3)
+        );
+        assert_eq!(p.objective, ObjectiveParams::default());
     }
 }

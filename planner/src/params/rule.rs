@@ -104,8 +104,8 @@ pub struct RuleParams {
     pub lane_forecasts: bool,
     /// Off a lane, keep the actor's estimated turn rate (CTRV) rather than
     /// its heading (CV); default false: the rate comes from the last two
-    /// history poses, and on the map set's bends it put oncoming cars 2 m
-    /// into the ego's lane within a second.
+    /// history poses, too noisy to extrapolate over the horizon (oncoming
+    /// cars on a bend are forecast into the ego's lane; docs/rule-planner.md).
     pub forecast_turn_rate: bool,
 }
 

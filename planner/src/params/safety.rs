@@ -14,14 +14,13 @@ pub struct SafetyParams {
     /// default true. False leaves them to the validator alone (which then
     /// replaces such a choice by a rule-planner proposal).
     pub veto: bool,
-    /// Lateral-acceleration limit v·ω, m/s²; default 4.0 (the sampler's
-    /// own curvature bound: on an R = 20 m ring, 8.9 m/s; 3.0 kept the ego
-    /// below the ring traffic's speed, docs/safety.md).
+    /// Lateral-acceleration limit v·ω, m/s²; default 4.0, equal to the
+    /// sampler's own bound (`model.a_lat_max`) (measurements:
+    /// docs/history/safety.md).
     pub lat_accel_max: f32,
-    /// Reaction time of the following-distance rule, s; default 0.2 (the
-    /// planning cycle and actuation lag: the ego replans every 0.1 s; a
-    /// human's 0.5 s cost 18 points of success on the classic `val` set,
-    /// docs/safety.md).
+    /// Reaction time of the following-distance rule, s; default 0.2: the
+    /// planning cycle and actuation lag (the ego replans every 0.1 s), not
+    /// a human's reaction (measurements: docs/history/safety.md).
     pub reaction_s: f32,
     /// Braking the ego is assumed to apply in the following-distance
     /// rule, m/s²; default 6.0 (its hard braking).
@@ -29,7 +28,7 @@ pub struct SafetyParams {
     /// Hardest braking assumed of the vehicle ahead, m/s²; default 6.0
     /// (as hard as the ego brakes: the distance is then the reaction
     /// distance plus the standstill gap and what the ego's surplus speed
-    /// needs; docs/safety.md says why not RSS's 4 against 8).
+    /// needs).
     pub lead_brake: f32,
     /// Gap kept to the vehicle ahead at standstill, m; default 2.0.
     pub standstill_gap_m: f32,

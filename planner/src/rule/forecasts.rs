@@ -21,7 +21,7 @@ impl RulePlanner {
         tr: usize,
     ) {
         let rp = &p.rule;
-        let dt = p.dt;
+        let dt = p.model.dt;
         // Count first: one per actor, one per branch at a fork, one per obstacle.
         self.fc_of.clear();
         self.fc_of.push((0, 0));
@@ -175,7 +175,7 @@ impl RulePlanner {
                         } else {
                             // Constant speed, and turn rate if asked.
                             let kappa = if v > 0.5 && rp.forecast_turn_rate {
-                                (init.yaw_rate / v).clamp(-p.kappa_max, p.kappa_max)
+                                (init.yaw_rate / v).clamp(-p.model.kappa_max, p.model.kappa_max)
                             } else {
                                 0.0
                             };
@@ -237,7 +237,7 @@ impl RulePlanner {
         let nf = self.fc.k;
         let fcv = self.fc.node(0);
         // Near: the forecast comes within reach of the ego at some step.
-        let horizon = p.dt * tr as f32;
+        let horizon = p.model.dt * tr as f32;
         let v0 = ego.speed.max(0.0);
         let reach = v0 * horizon + 0.5 * sampler::MAX_SAMPLE_ACCEL * horizon * horizon + 15.0;
         self.near.clear();
@@ -253,7 +253,7 @@ impl RulePlanner {
         }
         // Chunk boxes of every near forecast over its chunk + the TTC
         // lookahead.
-        let ttc_steps = (rp.ttc_s / p.dt).ceil() as usize;
+        let ttc_steps = (rp.ttc_s / p.model.dt).ceil() as usize;
         let nch = tr.div_ceil(CHUNK);
         self.fc_box.clear();
         for &f in &self.near {
@@ -286,7 +286,7 @@ impl RulePlanner {
                     let q = Vec2::new(fcv.x[i], fcv.y[i]);
                     let (c, s_, v) = (fcv.c[i], fcv.s[i], fcv.v[i]);
                     let (lo, hi) = if s_prev.is_finite() {
-                        (s_prev - 3.0, s_prev + v * p.dt + 3.0)
+                        (s_prev - 3.0, s_prev + v * p.model.dt + 3.0)
                     } else {
                         (f32::NEG_INFINITY, f32::INFINITY)
                     };

@@ -242,8 +242,8 @@ impl RulePlanner {
     /// Steps of the rollout for these parameters: the horizon T or the
     /// rule horizon, whichever is longer (at most the wire's waypoints).
     pub fn rollout_steps(p: &ModelParams) -> usize {
-        let t = p.horizon as usize;
-        let tr = (p.rule.horizon_s / p.dt).round() as usize;
+        let t = p.model.horizon as usize;
+        let tr = (p.rule.horizon_s / p.model.dt).round() as usize;
         tr.max(t).clamp(1, MAX_WAYPOINTS)
     }
 

@@ -21,7 +21,7 @@ impl RulePlanner {
         tr: usize,
         safety: &SafetyContext,
     ) {
-        let horizon = p.dt * tr as f32;
+        let horizon = p.model.dt * tr as f32;
         let reach = ego.speed.max(0.0) * horizon
             + 0.5 * sampler::MAX_SAMPLE_ACCEL * horizon * horizon
             + ego.radius()

@@ -55,7 +55,7 @@ impl RulePlanner {
         // The sampler's fixed candidates (samples 0, 1, 2) over the rollout;
         // the other columns are overwritten by the rollouts.
         let mut fixed = *p;
-        fixed.horizon = tr as u16;
+        fixed.model.horizon = tr as u16;
         sampler::sample_node(
             ego,
             &fixed,

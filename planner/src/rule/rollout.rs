@@ -22,7 +22,7 @@ impl RulePlanner {
         tr: usize,
     ) {
         let rp = p.rule;
-        let dt = p.dt;
+        let dt = p.model.dt;
         let k = self.kinds.len();
 
         let (hl_e, hw_e) = (0.5 * ego.length, 0.5 * ego.width);
@@ -89,7 +89,7 @@ impl RulePlanner {
                 let (c0, dir) = point_at_cursor(pts, cum, s, &mut seg);
                 let q = c0 + Vec2::new(-dir.y, dir.x) * e;
                 let d = q - prev;
-                let (h_new, kappa) = crate::math::step_heading(h, d.x, d.y, p.kappa_max);
+                let (h_new, kappa) = crate::math::step_heading(h, d.x, d.y, p.model.kappa_max);
                 h = h_new;
                 prev = q;
                 let i = step * k + a;

@@ -181,7 +181,7 @@ impl Checks<'_> {
     /// Collisions and time to collision against the near forecasts `fcs`.
     fn forecasts(&self, t: &mut Tally, st: usize, i: usize, fcs: &[usize]) {
         let (props, fcv, rp) = (&self.props, &self.fcv, self.rp);
-        let (dt, tr, nf) = (self.p.dt, self.tr, fcv.k);
+        let (dt, tr, nf) = (self.p.model.dt, self.tr, fcv.k);
         let r_e = self.ego_box.r;
         let q = Vec2::new(props.x[i], props.y[i]);
         let (cs, sn, v) = (props.c[i], props.s[i], props.v[i]);
@@ -265,7 +265,7 @@ impl Checks<'_> {
         path_lims: Option<(&[Vec2], &[f32], &[f32])>,
         lanes: &[usize],
     ) {
-        let (props, k, dt) = (&self.props, self.k, self.p.dt);
+        let (props, k, dt) = (&self.props, self.k, self.p.model.dt);
         let ego_speed = self.ego.speed;
         let v = props.v[i];
         let lim = match path_lims {
@@ -286,7 +286,7 @@ impl Checks<'_> {
             let over = (v - lim).max(0.0);
             t.over_sum += over;
             let v_before = if st > 0 { props.v[i - k] } else { ego_speed };
-            if v > lim + self.p.speed_tolerance && v >= v_before - 1e-4 && !t.sc.speeding {
+            if v > lim + self.p.map.speed_tolerance && v >= v_before - 1e-4 && !t.sc.speeding {
                 t.sc.speeding = true;
                 t.violate(st);
             }
@@ -333,7 +333,7 @@ impl Checks<'_> {
         if st % 5 == 4 {
             let mean = (st - 4..=st).map(|u| props.accel[u * k + a]).sum::<f32>() / 5.0;
             if t.a_prev_mean.is_finite()
-                && ((mean - t.a_prev_mean) / (5.0 * self.p.dt)).abs() > rp.comfort_jerk
+                && ((mean - t.a_prev_mean) / (5.0 * self.p.model.dt)).abs() > rp.comfort_jerk
             {
                 t.comfort_ok = false;
             }
@@ -434,7 +434,7 @@ impl RulePlanner {
             union_lane_off: &self.union_lane_off,
             ego_box,
             body: (0.5 * ego.length, 0.5 * ego.width),
-            ttc_steps: (rp.ttc_s / p.dt).ceil() as usize,
+            ttc_steps: (rp.ttc_s / p.model.dt).ceil() as usize,
             ttc_probe: [0.5 * rp.ttc_s, rp.ttc_s],
         };
         self.scores.clear();

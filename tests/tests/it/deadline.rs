@@ -196,7 +196,7 @@ fn a_long_stage_is_preempted_for_an_earlier_deadline() {
     .unwrap();
     // The heavy client's own answers: about one run in ten has one that
     // overruns its deadline by ~90 ms (an unlocated stretch without a
-    // check, docs/engine.md "Deadlines"); bounded here, not hidden.
+    // check, docs/history/engine.md "Deadlines"); bounded here, not hidden.
     isolation_run(&d.service, &heavy, 600_000_000, 150_000_000, &light);
 }
 
