@@ -310,7 +310,7 @@ pub fn unary_features(
                 hw,
             };
             for o in obstacles {
-                let d = (crate::geometry::point_obb_distance(me.centre, o) - hw).max(0.0);
+                let d = (crate::geometry::point_box_distance(me.centre, o) - hw).max(0.0);
                 let viol = (clearance - d).max(0.0);
                 f.obstacle += viol * viol;
                 if f.obstacle_hit == 0.0 && obb_overlap(&me, o) {
@@ -320,10 +320,17 @@ pub fn unary_features(
         }
         if m.bends.len() > step + 1 {
             let c = Vec2::new(ns.x[i], ns.y[i]);
+            let sample_box = Obb {
+                centre: c,
+                c: ns.c[i],
+                s: ns.s[i],
+                hl,
+                hw,
+            };
             let bc = w.boundary_clearance;
             for &(s0, s1) in &m.bseg[m.bends[step]..m.bends[step + 1]] {
                 if m.box_clearance {
-                    let d = box_segment_distance(c, ns.c[i], ns.s[i], hl, hw, s0, s1);
+                    let d = box_segment_distance(&sample_box, s0, s1);
                     if d == 0.0 {
                         f.offroad = 1.0;
                     }
@@ -331,7 +338,7 @@ pub fn unary_features(
                     f.boundary += viol * viol;
                     continue;
                 }
-                if f.offroad == 0.0 && box_touches_segment(c, ns.c[i], ns.s[i], hl, hw, s0, s1) {
+                if f.offroad == 0.0 && box_touches_segment(&sample_box, s0, s1) {
                     f.offroad = 1.0;
                 }
                 if bc > 0.0 {
@@ -510,22 +517,35 @@ fn seg_aabb_gap2(a: Vec2, b: Vec2, bb: (f32, f32, f32, f32)) -> f32 {
     gx * gx + gy * gy
 }
 
+/// One node's inputs to its unary pass: its samples, start state and
+/// class weights, the map, the parameters and its role.
+#[derive(Clone, Copy)]
+pub struct UnaryInputs<'a> {
+    /// The node's samples.
+    pub samples: NodeSamples<'a>,
+    /// Its start state (history, class, size).
+    pub init: &'a AgentInit,
+    /// Its class's unary weights.
+    pub weights: &'a UnaryWeights,
+    /// The map in the planning frame.
+    pub map: &'a MapContext,
+    /// The model parameters.
+    pub params: &'a ModelParams,
+    /// Ego or actor, with what only that role has.
+    pub role: NodeRole<'a>,
+}
+
 /// Writes the unary energy of every sample of a node into `out` (len K).
 /// `off_road`: per sample whether it touches a boundary (len K; the
 /// ego's pass fills it, see [`crate::objective::ObjectiveTerms::reset`]).
-#[allow(clippy::too_many_arguments)]
 pub fn unary_node(
-    ns: &NodeSamples<'_>,
-    init: &AgentInit,
-    w: &UnaryWeights,
-    map: &MapContext,
-    p: &ModelParams,
-    role: NodeRole<'_>,
+    node: &UnaryInputs<'_>,
     scratch: &mut MapScratch,
     out: &mut [f32],
     mut off_road: Option<&mut [bool]>,
 ) {
-    with_node_map(ns, init, w, map, p, role, scratch, |nm| {
+    let (ns, init, w, p) = (&node.samples, node.init, node.weights, node.params);
+    with_node_map(node, scratch, |nm| {
         for (a, o) in out.iter_mut().enumerate().take(ns.k) {
             let f = unary_features(ns, a, init, nm, w, p);
             if let Some(off) = off_road.as_deref_mut() {
@@ -538,20 +558,15 @@ pub fn unary_node(
 
 /// Computes the [`UnaryFeatures`] of every sample of a node (the ones
 /// [`unary_node`] weighs) and hands each to `visit(sample, features)`, for
-/// dumps and training. `w` selects the map lists (clearances, which terms
-/// are on).
-#[allow(clippy::too_many_arguments)]
+/// dumps and training. The weights select the map lists (clearances,
+/// which terms are on).
 pub fn unary_node_features(
-    ns: &NodeSamples<'_>,
-    init: &AgentInit,
-    w: &UnaryWeights,
-    map: &MapContext,
-    p: &ModelParams,
-    role: NodeRole<'_>,
+    node: &UnaryInputs<'_>,
     scratch: &mut MapScratch,
     mut visit: impl FnMut(usize, &UnaryFeatures),
 ) {
-    with_node_map(ns, init, w, map, p, role, scratch, |nm| {
+    let (ns, init, w, p) = (&node.samples, node.init, node.weights, node.params);
+    with_node_map(node, scratch, |nm| {
         for a in 0..ns.k {
             visit(a, &unary_features(ns, a, init, nm, w, p));
         }
@@ -560,17 +575,15 @@ pub fn unary_node_features(
 
 /// Gathers what a node's unary pass needs of the map into `scratch` and
 /// hands it to `f`.
-#[allow(clippy::too_many_arguments)]
-fn with_node_map(
-    ns: &NodeSamples<'_>,
-    init: &AgentInit,
-    w: &UnaryWeights,
-    map: &MapContext,
-    p: &ModelParams,
-    role: NodeRole<'_>,
-    scratch: &mut MapScratch,
-    f: impl FnOnce(&NodeMap<'_>),
-) {
+fn with_node_map(node: &UnaryInputs<'_>, scratch: &mut MapScratch, f: impl FnOnce(&NodeMap<'_>)) {
+    let (ns, init, w, map, p, role) = (
+        &node.samples,
+        node.init,
+        node.weights,
+        node.map,
+        node.params,
+        node.role,
+    );
     let (prev_at, box_clearance, stop): (&[Option<Vec2>], bool, _) = match role {
         NodeRole::Ego { prev_at } => (prev_at, true, None),
         NodeRole::Actor { stop } => (&[], false, stop),
@@ -1055,8 +1068,23 @@ impl StepPose {
 fn safety_term(a: StepPose, b: StepPose, g: &PairGeom, d_safe: f32) -> f32 {
     let (xa, ya, ca, sa, va) = (a.x, a.y, a.c, a.s, a.v);
     let (xb, yb, cb, sb, vb) = (b.x, b.y, b.c, b.s, b.v);
-    let dab = point_box_distance(xa, ya, xb, yb, cb, sb, g.hl_j, g.hw_j);
-    let dba = point_box_distance(xb, yb, xa, ya, ca, sa, g.hl_i, g.hw_i);
+    let (pa, pb) = (Vec2::new(xa, ya), Vec2::new(xb, yb));
+    let box_a = Obb {
+        centre: pa,
+        c: ca,
+        s: sa,
+        hl: g.hl_i,
+        hw: g.hw_i,
+    };
+    let box_b = Obb {
+        centre: pb,
+        c: cb,
+        s: sb,
+        hl: g.hl_j,
+        hw: g.hw_j,
+    };
+    let dab = point_box_distance(pa, &box_b);
+    let dba = point_box_distance(pb, &box_a);
     let ha = (d_safe - dab).max(0.0);
     let hb = (d_safe - dba).max(0.0);
     va * ha * ha + vb * hb * hb
@@ -1082,12 +1110,9 @@ fn hsum(v: &[f32; LANES]) -> f32 {
 /// of i's centre and inside j's box); `open[l]` is 0 on valid lanes and −∞
 /// on padding.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn chunk_terms(
-    a: &ChunkLanes,
-    b: &ChunkLanes,
-    valid: &[f32; LANES],
-    open: &[f32; LANES],
+    (a, b): (&ChunkLanes, &ChunkLanes),
+    (valid, open): (&[f32; LANES], &[f32; LANES]),
     (reach_i, reach_j): (f32, f32),
     g: &PairGeom,
     d_safe: f32,
@@ -1152,6 +1177,19 @@ fn chunk_terms(
     (sum, lt_mask(&[0.0; LANES], &hit) != 0)
 }
 
+/// One node of a pair as the interaction kernel reads it: its samples,
+/// their per-chunk bounds and (approximate mode) which samples are kept.
+#[derive(Clone, Copy)]
+pub struct PairSide<'a> {
+    /// The node's samples.
+    pub samples: NodeSamples<'a>,
+    /// Their per-chunk bounds ([`NodeBounds::compute`]).
+    pub bounds: &'a NodeBounds,
+    /// Per sample 1.0 if kept, 0.0 if pruned; read only by
+    /// [`interaction_matrix_kept`] (empty otherwise).
+    pub keep: &'a [f32],
+}
+
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
 /// entry is non-zero (a zero edge is dropped). Exact: per chunk of
 /// [`LANES`] steps, a sample a is skipped when its chord cannot reach j's
@@ -1159,54 +1197,43 @@ fn chunk_terms(
 /// (less both deviations) stays beyond `reach`; the rest is evaluated at
 /// every step, eight steps at a time. K ≤ [`rp_proto::MAX_SAMPLES`] and
 /// T ≤ [`rp_proto::MAX_WAYPOINTS`] (what the wire accepts).
-#[allow(clippy::too_many_arguments)]
 pub fn interaction_matrix(
-    ni: &NodeSamples<'_>,
-    nj: &NodeSamples<'_>,
-    bi: &NodeBounds,
-    bj: &NodeBounds,
+    i: &PairSide<'_>,
+    j: &PairSide<'_>,
     g: &PairGeom,
     p: &ModelParams,
     scratch: &mut PairScratch,
     out: &mut [f32],
 ) -> bool {
-    interaction_matrix_of::<false>(ni, nj, bi, bj, g, p, &[], &[], scratch, out)
+    interaction_matrix_of::<false>(i, j, g, p, scratch, out)
 }
 
 /// [`interaction_matrix`] over the kept samples only (approximate mode,
-/// [`crate::LbpParams::prune_mass`]): `keep_i[a]` / `keep_j[b]` are 1.0 for a
+/// [`crate::LbpParams::prune_mass`]): each side's `keep[a]` is 1.0 for a
 /// kept sample and 0.0 for a pruned one, whose row / column stays 0 (a
 /// pruned sample has no mass, so its energies are never used).
-#[allow(clippy::too_many_arguments)]
 pub fn interaction_matrix_kept(
-    ni: &NodeSamples<'_>,
-    nj: &NodeSamples<'_>,
-    bi: &NodeBounds,
-    bj: &NodeBounds,
+    i: &PairSide<'_>,
+    j: &PairSide<'_>,
     g: &PairGeom,
     p: &ModelParams,
-    keep_i: &[f32],
-    keep_j: &[f32],
     scratch: &mut PairScratch,
     out: &mut [f32],
 ) -> bool {
-    interaction_matrix_of::<true>(ni, nj, bi, bj, g, p, keep_i, keep_j, scratch, out)
+    interaction_matrix_of::<true>(i, j, g, p, scratch, out)
 }
 
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn interaction_matrix_of<const KEPT: bool>(
-    ni: &NodeSamples<'_>,
-    nj: &NodeSamples<'_>,
-    bi: &NodeBounds,
-    bj: &NodeBounds,
+    i: &PairSide<'_>,
+    j: &PairSide<'_>,
     g: &PairGeom,
     p: &ModelParams,
-    keep_i: &[f32],
-    keep_j: &[f32],
     scratch: &mut PairScratch,
     out: &mut [f32],
 ) -> bool {
+    let (ni, nj, bi, bj) = (&i.samples, &j.samples, i.bounds, j.bounds);
+    let (keep_i, keep_j) = (i.keep, j.keep);
     let (k, t) = (ni.k, ni.t);
     debug_assert!(nj.k == k && nj.t == t);
     let ws_dt = p.model.w_s * p.model.dt;
@@ -1335,8 +1362,14 @@ fn interaction_matrix_of<const KEPT: bool>(
                     // Collision is an indicator over time: counted at the
                     // first chunk with an overlap only.
                     let want_hit = hits[b] == 0;
-                    let (pen, hit) =
-                        chunk_terms(la, lb, &valid[c], &open[c], reaches, g, d_safe, want_hit);
+                    let (pen, hit) = chunk_terms(
+                        (la, lb),
+                        (&valid[c], &open[c]),
+                        reaches,
+                        g,
+                        d_safe,
+                        want_hit,
+                    );
                     hits[b] |= hit as u8;
                     // Branch-free: adding 0.0 leaves a non-negative entry as
                     // it is, so this is the sum of before.
@@ -1575,12 +1608,14 @@ mod tests {
         let mut scratch = MapScratch::default();
         let mut got = [0.0f32; 3];
         unary_node_features(
-            &ns,
-            &init,
-            &w,
-            &m,
-            &p,
-            NodeRole::Actor { stop: None },
+            &UnaryInputs {
+                samples: ns,
+                init: &init,
+                weights: &w,
+                map: &m,
+                params: &p,
+                role: NodeRole::Actor { stop: None },
+            },
             &mut scratch,
             |a, f| got[a] = f.out_of_lane,
         );
@@ -1638,9 +1673,18 @@ mod tests {
             } else {
                 NodeRole::Actor { stop: None }
             };
-            unary_node_features(&ns, &init, &w, m, &p, role, scratch, |a, f| {
-                got[a] = (f.boundary, f.offroad)
-            });
+            unary_node_features(
+                &UnaryInputs {
+                    samples: ns,
+                    init: &init,
+                    weights: &w,
+                    map: m,
+                    params: &p,
+                    role,
+                },
+                scratch,
+                |a, f| got[a] = (f.boundary, f.offroad),
+            );
             got
         };
         // A lane-end line across the lane at x = 32.43.
@@ -1675,12 +1719,14 @@ mod tests {
         let mut u = [0.0f32; 3];
         let mut off = [false; 3];
         unary_node(
-            &ns,
-            &init,
-            &w,
-            &line,
-            &p,
-            NodeRole::Ego { prev_at: &[] },
+            &UnaryInputs {
+                samples: ns,
+                init: &init,
+                weights: &w,
+                map: &line,
+                params: &p,
+                role: NodeRole::Ego { prev_at: &[] },
+            },
             &mut scratch,
             &mut u,
             Some(&mut off),

@@ -609,12 +609,14 @@ pub(crate) fn build_from(
     );
     let ew = v.ego_weights;
     crate::energy::unary_node_features(
-        &v.samples.node(0),
-        &v.inits[0],
-        ew,
-        v.map,
-        p,
-        crate::energy::NodeRole::of(v.map, 0),
+        &crate::energy::UnaryInputs {
+            samples: v.samples.node(0),
+            init: &v.inits[0],
+            weights: ew,
+            map: v.map,
+            params: p,
+            role: crate::energy::NodeRole::of(v.map, 0),
+        },
         &mut scratch,
         |a, f| feats[a] = *f,
     );

@@ -37,34 +37,17 @@ impl Obb {
     }
 }
 
-/// Distance from a point to a closed rectangle given by its centre,
-/// orientation and half extents (0 inside). Branch-free.
-// Innermost pair kernel: eight scalars, no struct to pack per step.
-#[allow(clippy::too_many_arguments)]
+/// Distance from a point to a closed oriented box (0 inside).
+/// Branch-free (the innermost pair kernel calls it per step).
 #[inline(always)]
-pub fn point_box_distance(
-    px: f32,
-    py: f32,
-    bx: f32,
-    by: f32,
-    c: f32,
-    s: f32,
-    hl: f32,
-    hw: f32,
-) -> f32 {
-    let dx = px - bx;
-    let dy = py - by;
-    let lx = (dx * c + dy * s).abs() - hl;
-    let ly = (-dx * s + dy * c).abs() - hw;
+pub fn point_box_distance(p: Vec2, b: &Obb) -> f32 {
+    let dx = p.x - b.centre.x;
+    let dy = p.y - b.centre.y;
+    let lx = (dx * b.c + dy * b.s).abs() - b.hl;
+    let ly = (-dx * b.s + dy * b.c).abs() - b.hw;
     let ox = lx.max(0.0);
     let oy = ly.max(0.0);
     (ox * ox + oy * oy).sqrt()
-}
-
-/// [`point_box_distance`] on an [`Obb`].
-#[inline]
-pub fn point_obb_distance(p: Vec2, b: &Obb) -> f32 {
-    point_box_distance(p.x, p.y, b.centre.x, b.centre.y, b.c, b.s, b.hl, b.hw)
 }
 
 /// True when two oriented boxes intersect (closed sets: touching counts).
@@ -217,7 +200,7 @@ mod tests {
                 Vector::new(p.x, p.y),
                 true,
             );
-            let got = point_obb_distance(p, &b);
+            let got = point_box_distance(p, &b);
             assert!(
                 (got - proj).abs() < 1e-3,
                 "{p:?} {b:?} got {got} parry {proj}"

@@ -82,8 +82,23 @@ pub fn pair_features(pair: &SamplePair<'_>, a: usize, b: usize) -> PairFeatures 
         let ib = step * nj.k + b;
         let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
         let (xb, yb, cb, sb, vb) = (nj.x[ib], nj.y[ib], nj.c[ib], nj.s[ib], nj.v[ib]);
-        let dab = point_box_distance(xa, ya, xb, yb, cb, sb, g.hl_j, g.hw_j);
-        let dba = point_box_distance(xb, yb, xa, ya, ca, sa, g.hl_i, g.hw_i);
+        let (pa, pb) = (Vec2::new(xa, ya), Vec2::new(xb, yb));
+        let box_a = Obb {
+            centre: pa,
+            c: ca,
+            s: sa,
+            hl: g.hl_i,
+            hw: g.hw_i,
+        };
+        let box_b = Obb {
+            centre: pb,
+            c: cb,
+            s: sb,
+            hl: g.hl_j,
+            hw: g.hw_j,
+        };
+        let dab = point_box_distance(pa, &box_b);
+        let dba = point_box_distance(pb, &box_a);
         let ha = (d_safe - dab).max(0.0);
         let hb = (d_safe - dba).max(0.0);
         let pen = va * ha * ha + vb * hb * hb;

@@ -55,8 +55,8 @@ pub mod details {
         pub use crate::energy::{
             beyond_lane_end, goal_energy, interaction_matrix, interaction_matrix_kept, lane_probes,
             may_interact, pair_energy, unary_node, unary_node_features, MapContext, MapScratch,
-            NodeBounds, NodeRole, PairGeom, PairScratch, UnaryFeatures, LANE_DIRECTION_COS,
-            LANE_EDGE_SLACK_M, LANE_OFFSET_CAP_M,
+            NodeBounds, NodeRole, PairGeom, PairScratch, PairSide, UnaryFeatures, UnaryInputs,
+            LANE_DIRECTION_COS, LANE_EDGE_SLACK_M, LANE_OFFSET_CAP_M,
         };
         pub use crate::map::LaneSeg;
     }

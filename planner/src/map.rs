@@ -7,7 +7,7 @@
 //! Everything lives in preallocated vectors sized for the wire capacities,
 //! so rebuilding it per request allocates nothing.
 
-use crate::geometry::point_segment_distance_sq;
+use crate::geometry::{point_segment_distance_sq, Obb};
 use glam::Vec2;
 use rp_proto::{MAX_BOUNDARIES, MAX_BOUNDARY_POINTS, MAX_LANES, MAX_LANE_LINKS, MAX_LANE_POINTS};
 
@@ -157,11 +157,11 @@ pub fn project(pts: &[Vec2], cum: &[f32], p: Vec2, s_lo: f32, s_hi: f32) -> Opti
     best.map(|(s, d2)| (s, d2.sqrt()))
 }
 
-/// Whether the closed box (centre `c`, unit heading `(cs, sn)`, half
-/// extents `hl`, `hw`) touches the segment `a`–`b` (separating axis test
-/// on the box's two axes and the segment's normal; touching counts).
+/// Whether the closed box touches the segment `a`–`b` (separating axis
+/// test on the box's two axes and the segment's normal; touching counts).
 #[inline]
-pub fn box_touches_segment(c: Vec2, cs: f32, sn: f32, hl: f32, hw: f32, a: Vec2, b: Vec2) -> bool {
+pub fn box_touches_segment(bx: &Obb, a: Vec2, b: Vec2) -> bool {
+    let (c, cs, sn, hl, hw) = (bx.centre, bx.c, bx.s, bx.hl, bx.hw);
     let (pa, pb) = (a - c, b - c);
     // Box axis u = (cs, sn).
     let (ua, ub) = (pa.x * cs + pa.y * sn, pb.x * cs + pb.y * sn);
@@ -192,9 +192,9 @@ pub fn box_touches_segment(c: Vec2, cs: f32, sn: f32, hl: f32, hw: f32, a: Vec2,
 /// of them). Unlike the centre's distance less the half width, this sees
 /// a line ahead of the box's front and a kerb corner by its corner.
 #[inline]
-#[allow(clippy::too_many_arguments)]
-pub fn box_segment_distance(c: Vec2, cs: f32, sn: f32, hl: f32, hw: f32, a: Vec2, b: Vec2) -> f32 {
-    if box_touches_segment(c, cs, sn, hl, hw, a, b) {
+pub fn box_segment_distance(bx: &Obb, a: Vec2, b: Vec2) -> f32 {
+    let (c, cs, sn, hl, hw) = (bx.centre, bx.c, bx.s, bx.hl, bx.hw);
+    if box_touches_segment(bx, a, b) {
         return 0.0;
     }
     let local = |p: Vec2| {
@@ -868,7 +868,17 @@ mod tests {
         // Unit heading +x, 4 × 2 box at the origin.
         let (c, cs, sn, hl, hw) = (Vec2::ZERO, 1.0, 0.0, 2.0, 1.0);
         let t = |a: [f32; 2], b: [f32; 2]| {
-            box_touches_segment(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
+            box_touches_segment(
+                &Obb {
+                    centre: c,
+                    c: cs,
+                    s: sn,
+                    hl,
+                    hw,
+                },
+                Vec2::from(a),
+                Vec2::from(b),
+            )
         };
         assert!(t([-5.0, 0.5], [5.0, 0.5]), "crosses the box");
         assert!(t([-5.0, 1.0], [5.0, 1.0]), "touches the long side");
@@ -886,7 +896,17 @@ mod tests {
             std::f32::consts::FRAC_1_SQRT_2,
         );
         let r = |a: [f32; 2], b: [f32; 2]| {
-            box_touches_segment(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
+            box_touches_segment(
+                &Obb {
+                    centre: c,
+                    c: cs,
+                    s: sn,
+                    hl,
+                    hw,
+                },
+                Vec2::from(a),
+                Vec2::from(b),
+            )
         };
         assert!(r([2.0, -5.0], [2.0, 5.0]));
         assert!(!r([2.2, -5.0], [2.2, 5.0]));
@@ -921,7 +941,17 @@ mod tests {
             };
             let hit_in = (0..=2000).any(|i| inside(a + (b - a) * (i as f32 / 2000.0), -0.01));
             let hit_out = (0..=2000).any(|i| inside(a + (b - a) * (i as f32 / 2000.0), 0.01));
-            let got = box_touches_segment(Vec2::ZERO, cs, sn, hl, hw, a, b);
+            let got = box_touches_segment(
+                &Obb {
+                    centre: Vec2::ZERO,
+                    c: cs,
+                    s: sn,
+                    hl,
+                    hw,
+                },
+                a,
+                b,
+            );
             if hit_in {
                 assert!(got, "missed {a} {b}");
             }
@@ -948,10 +978,29 @@ mod tests {
             let brute = (0..=4000)
                 .map(|i| {
                     let q = a + (b - a) * (i as f32 / 4000.0);
-                    crate::geometry::point_box_distance(q.x, q.y, c.x, c.y, cs, sn, hl, hw)
+                    crate::geometry::point_box_distance(
+                        q,
+                        &Obb {
+                            centre: c,
+                            c: cs,
+                            s: sn,
+                            hl,
+                            hw,
+                        },
+                    )
                 })
                 .fold(f32::INFINITY, f32::min);
-            let got = box_segment_distance(c, cs, sn, hl, hw, a, b);
+            let got = box_segment_distance(
+                &Obb {
+                    centre: c,
+                    c: cs,
+                    s: sn,
+                    hl,
+                    hw,
+                },
+                a,
+                b,
+            );
             assert!(
                 got <= brute + 1e-4 && got >= brute - 3e-3,
                 "{a} {b}: {got} vs {brute}"
@@ -965,7 +1014,17 @@ mod tests {
         // at y = ±0.95.
         let (c, cs, sn, hl, hw) = (Vec2::ZERO, 1.0, 0.0, 2.4, 0.95);
         let d = |a: [f32; 2], b: [f32; 2]| {
-            box_segment_distance(c, cs, sn, hl, hw, Vec2::from(a), Vec2::from(b))
+            box_segment_distance(
+                &Obb {
+                    centre: c,
+                    c: cs,
+                    s: sn,
+                    hl,
+                    hw,
+                },
+                Vec2::from(a),
+                Vec2::from(b),
+            )
         };
         // A lane-end line 3 cm ahead of the front: the centre is 2.43 m
         // away (2.43 − 0.95 = 1.48 m by centre distance less half width).
@@ -985,11 +1044,13 @@ mod tests {
         // box: 2.43 − 0.95.
         assert!(
             (box_segment_distance(
-                c,
-                0.0,
-                1.0,
-                hl,
-                hw,
+                &Obb {
+                    centre: c,
+                    c: 0.0,
+                    s: 1.0,
+                    hl,
+                    hw
+                },
                 Vec2::new(2.43, -2.0),
                 Vec2::new(2.43, 2.0)
             ) - 1.48)

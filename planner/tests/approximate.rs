@@ -4,6 +4,7 @@
 
 use rp_planner::details::energy::{
     interaction_matrix, interaction_matrix_kept, pair_energy, NodeBounds, PairGeom, PairScratch,
+    PairSide,
 };
 use rp_planner::details::sampler::{node_seed, sample_node, AgentInit, Samples};
 use rp_planner::{Engine, EngineConfig, Explanation, ModelParams};
@@ -154,24 +155,34 @@ fn kept_matrix_matches_definition_on_kept_pairs() {
             let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let (ni, nj) = (s.node(i), s.node(j));
             interaction_matrix(
-                &ni,
-                &nj,
-                &bounds[i],
-                &bounds[j],
+                &PairSide {
+                    samples: ni,
+                    bounds: &bounds[i],
+                    keep: &[],
+                },
+                &PairSide {
+                    samples: nj,
+                    bounds: &bounds[j],
+                    keep: &[],
+                },
                 &g,
                 &p,
                 &mut scratch,
                 &mut full,
             );
             interaction_matrix_kept(
-                &ni,
-                &nj,
-                &bounds[i],
-                &bounds[j],
+                &PairSide {
+                    samples: ni,
+                    bounds: &bounds[i],
+                    keep: &ki,
+                },
+                &PairSide {
+                    samples: nj,
+                    bounds: &bounds[j],
+                    keep: &kj,
+                },
                 &g,
                 &p,
-                &ki,
-                &kj,
                 &mut scratch,
                 &mut kept,
             );

@@ -454,7 +454,7 @@ fn check_against_definition(
     p: &rp_planner::ModelParams,
 ) -> (usize, usize) {
     use rp_planner::details::energy::{
-        interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch,
+        interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch, PairSide,
     };
     use rp_planner::details::sampler::{node_seed, sample_node, Samples};
     let n = inits.len();
@@ -472,10 +472,16 @@ fn check_against_definition(
         for j in i + 1..n {
             let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let any = interaction_matrix(
-                &s.node(i),
-                &s.node(j),
-                &bounds[i],
-                &bounds[j],
+                &PairSide {
+                    samples: s.node(i),
+                    bounds: &bounds[i],
+                    keep: &[],
+                },
+                &PairSide {
+                    samples: s.node(j),
+                    bounds: &bounds[j],
+                    keep: &[],
+                },
                 &g,
                 p,
                 &mut scratch,
@@ -590,7 +596,7 @@ fn engine_samples(
 #[test]
 fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
     use rp_planner::details::energy::{
-        interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch,
+        interaction_matrix, pair_energy, NodeBounds, PairGeom, PairScratch, PairSide,
     };
     let mut scenes: Vec<(String, Scene)> = [8usize, 32]
         .iter()
@@ -625,10 +631,16 @@ fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
                 let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
                 let (ni, nj) = (s.node(i), s.node(j));
                 let any = interaction_matrix(
-                    &ni,
-                    &nj,
-                    &bounds[i],
-                    &bounds[j],
+                    &PairSide {
+                        samples: ni,
+                        bounds: &bounds[i],
+                        keep: &[],
+                    },
+                    &PairSide {
+                        samples: nj,
+                        bounds: &bounds[j],
+                        keep: &[],
+                    },
                     &g,
                     &p,
                     &mut scratch,

@@ -327,12 +327,14 @@ pub fn build(
         group.push(c);
         let class_weights = *(CLASSES[c].1)(&weights);
         energy::unary_node_features(
-            &view(n),
-            init,
-            &class_weights,
-            inputs.map,
-            &p,
-            energy::NodeRole::of(inputs.map, n),
+            &energy::UnaryInputs {
+                samples: view(n),
+                init,
+                weights: &class_weights,
+                map: inputs.map,
+                params: &p,
+                role: energy::NodeRole::of(inputs.map, n),
+            },
             &mut scratch,
             |a, f| {
                 let x = &mut ux[(n * k1 + a) * slots..(n * k1 + a + 1) * slots];

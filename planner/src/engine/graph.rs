@@ -3,7 +3,7 @@
 
 use super::deadline::{Guard, PAIRS_PER_POLL};
 use super::workspace::{Workspace, PAIR_SCRATCH};
-use crate::energy::{self, PairGeom};
+use crate::energy::{self, PairGeom, PairSide};
 use crate::lbp::Edge;
 use crate::params::ModelParams;
 use rayon::prelude::*;
@@ -55,10 +55,16 @@ pub(super) fn fill_plan_energy(
         PAIR_SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
             energy::interaction_matrix(
-                &samples.node(0),
-                &samples.node(j),
-                &bounds[0],
-                &bounds[j],
+                &PairSide {
+                    samples: samples.node(0),
+                    bounds: &bounds[0],
+                    keep: &[],
+                },
+                &PairSide {
+                    samples: samples.node(j),
+                    bounds: &bounds[j],
+                    keep: &[],
+                },
                 &g,
                 &pd,
                 s,
@@ -115,19 +121,38 @@ pub(super) fn compute_pairs(
             let (ni, nj) = (&samples.node(i), &samples.node(j));
             c.2 = if pruned {
                 energy::interaction_matrix_kept(
-                    ni,
-                    nj,
-                    &bounds[i],
-                    &bounds[j],
+                    &PairSide {
+                        samples: *ni,
+                        bounds: &bounds[i],
+                        keep: &keep[i * k..(i + 1) * k],
+                    },
+                    &PairSide {
+                        samples: *nj,
+                        bounds: &bounds[j],
+                        keep: &keep[j * k..(j + 1) * k],
+                    },
                     &g,
                     &p,
-                    &keep[i * k..(i + 1) * k],
-                    &keep[j * k..(j + 1) * k],
                     s,
                     out,
                 )
             } else {
-                energy::interaction_matrix(ni, nj, &bounds[i], &bounds[j], &g, &p, s, out)
+                energy::interaction_matrix(
+                    &PairSide {
+                        samples: *ni,
+                        bounds: &bounds[i],
+                        keep: &[],
+                    },
+                    &PairSide {
+                        samples: *nj,
+                        bounds: &bounds[j],
+                        keep: &[],
+                    },
+                    &g,
+                    &p,
+                    s,
+                    out,
+                )
             };
         });
     };

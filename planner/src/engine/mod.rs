@@ -464,7 +464,7 @@ impl Engine {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::energy::{self, PairGeom, PairScratch};
+    use crate::energy::{self, PairGeom, PairScratch, PairSide};
     use rp_testkit::scene::highway_scene;
 
     const MS: u64 = 1_000_000;
@@ -543,10 +543,16 @@ mod tests {
                 q.model.gamma = gamma;
                 let mut out = vec![0.0f32; kk];
                 energy::interaction_matrix(
-                    &ws.samples.node(0),
-                    &ws.samples.node(j),
-                    &ws.bounds[0],
-                    &ws.bounds[j],
+                    &PairSide {
+                        samples: ws.samples.node(0),
+                        bounds: &ws.bounds[0],
+                        keep: &[],
+                    },
+                    &PairSide {
+                        samples: ws.samples.node(j),
+                        bounds: &ws.bounds[j],
+                        keep: &[],
+                    },
                     &g,
                     &q,
                     &mut scratch,

@@ -45,12 +45,14 @@ pub(super) fn stage0(ws: &mut Workspace, cfg: &EngineConfig) -> Answer {
     MAP_SCRATCH.with(|s| {
         let ms = &mut *s.borrow_mut();
         energy::unary_node(
-            &ego,
-            &ws.inits[0],
-            &cfg.weights.ego,
-            &ws.map,
-            &p,
-            energy::NodeRole::of(&ws.map, 0),
+            &energy::UnaryInputs {
+                samples: ego,
+                init: &ws.inits[0],
+                weights: &cfg.weights.ego,
+                map: &ws.map,
+                params: &p,
+                role: energy::NodeRole::of(&ws.map, 0),
+            },
             ms,
             &mut ws.unary0,
             Some(&mut [false]),

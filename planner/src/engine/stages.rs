@@ -164,12 +164,14 @@ impl Engine {
             MAP_SCRATCH.with(|s| {
                 let ms = &mut *s.borrow_mut();
                 energy::unary_node(
-                    &samples.node(0),
-                    &inits[0],
-                    &weights.ego,
-                    map,
-                    &pp,
-                    energy::NodeRole::of(map, 0),
+                    &energy::UnaryInputs {
+                        samples: samples.node(0),
+                        init: &inits[0],
+                        weights: &weights.ego,
+                        map,
+                        params: &pp,
+                        role: energy::NodeRole::of(map, 0),
+                    },
                     ms,
                     u0,
                     Some(&mut ws.ego_off_road),
@@ -205,12 +207,14 @@ impl Engine {
                     let ms = &mut *s.borrow_mut();
                     if own.iter().all(|o| o.mode == 0) {
                         energy::unary_node(
-                            &samples.node(n),
-                            &inits[n],
-                            w,
-                            map,
-                            &p,
-                            energy::NodeRole::of(map, n),
+                            &energy::UnaryInputs {
+                                samples: samples.node(n),
+                                init: &inits[n],
+                                weights: w,
+                                map,
+                                params: &p,
+                                role: energy::NodeRole::of(map, n),
+                            },
                             ms,
                             u,
                             None,
@@ -218,12 +222,14 @@ impl Engine {
                     } else {
                         let mut motion = [0.0f32; MAX_SAMPLES];
                         energy::unary_node_features(
-                            &samples.node(n),
-                            &inits[n],
-                            w,
-                            map,
-                            &p,
-                            energy::NodeRole::of(map, n),
+                            &energy::UnaryInputs {
+                                samples: samples.node(n),
+                                init: &inits[n],
+                                weights: w,
+                                map,
+                                params: &p,
+                                role: energy::NodeRole::of(map, n),
+                            },
                             ms,
                             |a, f| {
                                 u[a] = f.energy(w, p.model.gamma);

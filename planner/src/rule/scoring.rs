@@ -170,7 +170,17 @@ impl Checks<'_> {
         let (bl, bw) = self.body;
         for &si in segs {
             let (s1, s2) = self.segs[si];
-            if box_touches_segment(q, props.c[i], props.s[i], bl, bw, s1, s2) {
+            if box_touches_segment(
+                &Obb {
+                    centre: q,
+                    c: props.c[i],
+                    s: props.s[i],
+                    hl: bl,
+                    hw: bw,
+                },
+                s1,
+                s2,
+            ) {
                 t.sc.offroad = true;
                 t.violate(st);
                 break;
