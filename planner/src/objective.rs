@@ -56,32 +56,32 @@ impl ObjectiveTerms {
         }
     }
 
-    /// Adds the reactive terms of one ego edge: `cond` is p(b|a) (K×K,
-    /// row a), `energy` is E_0i (row a), `unary_i` is U_i. With yield
-    /// doubt `doubt` = ε > 0 the interaction is expected under
+    /// Adds the reactive terms of one ego edge (p(b|a), E_0i and U_i in
+    /// `edge`), weighted by (λ_b, λ_c). With yield
+    /// doubt ε = `doubts.yield_doubt` > 0 the interaction is expected under
     /// `(1 − ε)·p(b|a) + ε·belief_i(b)` (see `ObjectiveParams::yield_doubt`).
-    /// With `speedup = (δ, cavity)` (see [`speedup_doubt`]), the share
+    /// With `doubts.speedup = (δ, cavity)` (see [`speedup_doubt`]), the share
     /// δ(b) of p(b|a) on each response b is moved to the actor's cavity
     /// distribution before that mixing: the interaction is expected under
     /// `(1 − ε)·[p(b|a)(1 − δ(b)) + m_a·cavity(b)] + ε·belief_i(b)` with
     /// `m_a = Σ_b p(b|a) δ(b)`.
-    /// With `cavity_doubt` (see [`CavityDoubt`]) the share η_a of the
+    /// With `doubts.cavity` (see [`CavityDoubt`]) the share η_a of the
     /// expected interaction (after the speed-up doubt, before the ε mixing)
     /// is taken under the actor's cavity distribution instead: with
     /// probability η_a the actor ignores candidate a.
-    #[allow(clippy::too_many_arguments)]
     pub fn add_reactive(
         &mut self,
-        cond: &[f32],
-        energy: &[f32],
-        unary_i: &[f32],
+        edge: &EgoEdge<'_>,
         belief_i: &[f32],
-        doubt: f32,
-        speedup: Option<(&[f32], &[f32])>,
-        cavity_doubt: Option<CavityDoubt<'_>>,
-        lambda_b: f32,
-        lambda_c: f32,
+        doubts: ResponseDoubts<'_>,
+        (lambda_b, lambda_c): (f32, f32),
     ) {
+        let (cond, energy, unary_i) = (edge.cond, edge.energy, edge.unary_i);
+        let ResponseDoubts {
+            yield_doubt: doubt,
+            speedup,
+            cavity: cavity_doubt,
+        } = doubts;
         let k = self.unary.len();
         for a in 0..k {
             let e = &energy[a * k..(a + 1) * k];
@@ -131,19 +131,15 @@ impl ObjectiveTerms {
 
     /// Adds the interpolated terms of one ego edge: for candidate a,
     /// p(b | S_a) = Σ_{a'∈S_a} w_a(a') p(b|a'), with `sets` (K×k indices)
-    /// and `weights` (K×k, each row summing to 1).
-    #[allow(clippy::too_many_arguments)]
+    /// and `weights` (K×k, each row summing to 1), weighted by (λ_b, λ_c).
     pub fn add_interpolated(
         &mut self,
-        cond: &[f32],
-        energy: &[f32],
-        unary_i: &[f32],
-        sets: &[u16],
-        weights: &[f32],
+        edge: &EgoEdge<'_>,
+        (sets, weights): (&[u16], &[f32]),
         kc: usize,
-        lambda_b: f32,
-        lambda_c: f32,
+        (lambda_b, lambda_c): (f32, f32),
     ) {
+        let (cond, energy, unary_i) = (edge.cond, edge.energy, edge.unary_i);
         let k = self.unary.len();
         for a in 0..k {
             let e = &energy[a * k..(a + 1) * k];
@@ -189,6 +185,32 @@ impl ObjectiveTerms {
         }
         best
     }
+}
+
+/// One ego edge's terms as the reactive and interpolated objectives read
+/// them.
+#[derive(Debug, Clone, Copy)]
+pub struct EgoEdge<'a> {
+    /// p(b | a): the actor's response b to ego sample a, K×K, row a.
+    pub cond: &'a [f32],
+    /// E_0i, K×K, row a.
+    pub energy: &'a [f32],
+    /// The actor's unary U_i, len K.
+    pub unary_i: &'a [f32],
+}
+
+/// How far the reactive objective doubts one actor's response to the plan
+/// ([`ObjectiveTerms::add_reactive`]); the default doubts nothing (the
+/// paper's objective).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ResponseDoubts<'a> {
+    /// Yield doubt ε in [0, 1] (`ObjectiveParams::yield_doubt`).
+    pub yield_doubt: f32,
+    /// Speed-up doubt: δ(b) per response and the actor's cavity
+    /// ([`speedup_doubt`]).
+    pub speedup: Option<(&'a [f32], &'a [f32])>,
+    /// Cavity doubt ([`CavityDoubt`]).
+    pub cavity: Option<CavityDoubt<'a>>,
 }
 
 /// Doubt of one actor's response, expected under its cavity distribution
@@ -238,10 +260,8 @@ pub fn crosses_ego(ego_heading: f32, actor_heading: f32) -> bool {
 /// {a} plus the k − 1 other samples with the smallest (D, index), where D
 /// is the L2 distance over the T future positions. Writes K×k indices.
 pub fn conditioning_sets(
-    xs: &[f32],
-    ys: &[f32],
-    k: usize,
-    t: usize,
+    (xs, ys): (&[f32], &[f32]),
+    (k, t): (usize, usize),
     kc: usize,
     scratch: &mut Vec<(f32, u16)>,
     out: &mut [u16],
@@ -298,6 +318,14 @@ mod tests {
     use super::*;
     use crate::sampler::NodeSamples;
 
+    fn edge<'a>(cond: &'a [f32], energy: &'a [f32], unary_i: &'a [f32]) -> EgoEdge<'a> {
+        EgoEdge {
+            cond,
+            energy,
+            unary_i,
+        }
+    }
+
     /// A 3-candidate, 3-sample edge: p(b|a), E_0i, U_i and the marginal.
     #[allow(clippy::type_complexity)]
     fn fixture() -> ([f32; 9], [f32; 9], [f32; 3], [f32; 3]) {
@@ -319,9 +347,11 @@ mod tests {
         let run = |doubt: f32| {
             let mut t = ObjectiveTerms::with_capacity(k);
             t.reset(&zero, &zero, 0.0, &[]);
-            t.add_reactive(
-                &cond, &energy, &unary_i, &belief, doubt, None, None, 2.0, 1.0,
-            );
+            let doubts = ResponseDoubts {
+                yield_doubt: doubt,
+                ..Default::default()
+            };
+            t.add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
             t
         };
         let mut nr = ObjectiveTerms::with_capacity(k);
@@ -353,7 +383,12 @@ mod tests {
             let mut t = ObjectiveTerms::with_capacity(k);
             t.reset(&zero, &zero, 0.0, &[]);
             let sp = Some((&delta[..], &cavity[..]));
-            t.add_reactive(&cond, &energy, &unary_i, &belief, doubt, sp, None, 2.0, 1.0);
+            let doubts = ResponseDoubts {
+                yield_doubt: doubt,
+                speedup: sp,
+                cavity: None,
+            };
+            t.add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
             for a in 0..k {
                 let p = &cond[a * k..(a + 1) * k];
                 let m: f32 = (0..k).map(|b| p[b] * delta[b]).sum();
@@ -388,17 +423,12 @@ mod tests {
                     cavity: &cavity,
                     share,
                 };
-                t.add_reactive(
-                    &cond,
-                    &energy,
-                    &unary_i,
-                    &belief,
-                    doubt,
-                    None,
-                    Some(d),
-                    2.0,
-                    1.0,
-                );
+                let doubts = ResponseDoubts {
+                    yield_doubt: doubt,
+                    speedup: None,
+                    cavity: Some(d),
+                };
+                t.add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
                 for a in 0..k {
                     let p = &cond[a * k..(a + 1) * k];
                     let eta: f32 = share;

@@ -205,6 +205,19 @@ struct Along {
     n: usize,
 }
 
+/// A vehicle behind the ego at one step, as the cut-in rule reads it.
+#[derive(Clone, Copy)]
+struct Behind {
+    /// Its centre, m.
+    q: Vec2,
+    /// Its unit heading.
+    u: Vec2,
+    /// Its speed, m/s.
+    v: f32,
+    /// Its half length and half width, m.
+    half: (f32, f32),
+}
+
 impl SafetyContext {
     /// A context with buffers for the wire capacities.
     pub fn new() -> SafetyContext {
@@ -353,7 +366,7 @@ impl SafetyContext {
                 if let Some(&end) = lp.last() {
                     if let Some((s, d)) = crate::map::project(pts, cum, end, lo, reach) {
                         if d <= l.half_width.max(1.0) + 0.5 {
-                            self.push_zone(map, li, s - 0.5, s + 2.0 * self.hl + 0.5, len, true);
+                            self.push_zone(map, li, (s - 0.5, s + 2.0 * self.hl + 0.5), len, true);
                         }
                     }
                 }
@@ -381,19 +394,20 @@ impl SafetyContext {
                     // Where the ego's front corner meets the lane's edge,
                     // plus a margin for the box turning on a curve.
                     let half = (l.half_width / sin + self.hw * cos / sin).min(15.0) + ZONE_MARGIN_M;
-                    self.push_zone(map, li, s - half, s + half, s_lane, false);
+                    self.push_zone(map, li, (s - half, s + half), s_lane, false);
                 }
             }
         }
         self.lane_cum = lane_cum;
     }
 
+    /// Adds the conflict zone `lo..hi` (m along `lane`) unless one
+    /// overlapping it is there or the zones are full.
     fn push_zone(
         &mut self,
         map: &MapContext,
         lane: usize,
-        lo: f32,
-        hi: f32,
+        (lo, hi): (f32, f32),
         lane_s: f32,
         join: bool,
     ) {
@@ -791,7 +805,13 @@ impl SafetyContext {
                     && same_way > 0.7
                     && q.perp_dot(uf0).abs() > (qf - qf0).perp_dot(uf0).abs()
                 {
-                    self.check_cut_in(q, ego.v[i], qf, uf, fv.v[j], (hl_f, hw_f), step, v);
+                    let behind = Behind {
+                        q: qf,
+                        u: uf,
+                        v: fv.v[j],
+                        half: (hl_f, hw_f),
+                    };
+                    self.check_cut_in((q, ego.v[i]), &behind, step, v);
                 }
                 if !is_actor || lon <= 0.0 || same_way < 0.7 {
                     continue;
@@ -855,19 +875,15 @@ impl SafetyContext {
     /// no harder than `cut_in_brake` to the ego's speed, the vehicle must
     /// keep the standstill gap (no reaction time: the ego has been in its
     /// view all along), or it is a following-distance violation on the
-    /// ego's part.
-    #[allow(clippy::too_many_arguments)]
-    fn check_cut_in(
-        &self,
-        q: Vec2,
-        v_ego: f32,
-        qf: Vec2,
-        uf: Vec2,
-        v_f: f32,
-        (hl_f, hw_f): (f32, f32),
-        step: usize,
-        v: &mut Verdict,
-    ) {
+    /// ego's part. The ego at `q` with speed `v_ego`; the vehicle behind
+    /// at one step as `behind`.
+    fn check_cut_in(&self, (q, v_ego): (Vec2, f32), behind: &Behind, step: usize, v: &mut Verdict) {
+        let Behind {
+            q: qf,
+            u: uf,
+            v: v_f,
+            half: (hl_f, hw_f),
+        } = *behind;
         let p = &self.params;
         let rel = q - qf;
         // The ego's centre in the vehicle's corridor: nosing in to show

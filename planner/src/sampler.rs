@@ -394,8 +394,7 @@ pub fn engine_node_samples(
     n: usize,
     p: &ModelParams,
     map: &crate::map::MapContext,
-    k: usize,
-    t: usize,
+    (k, t): (usize, usize),
     block: &mut [f32],
 ) {
     sample_node(init, p, k, t, node_seed(p.model.seed, n), block);
@@ -416,7 +415,7 @@ pub fn engine_node_samples(
             limit: lim,
             stop_at: map.stop_ahead.get(n).copied().flatten().map(|s| s.distance),
         };
-        lane_follow_samples(init, p, &paths, (k, t), n_lane, fade, block);
+        lane_follow_samples(init, p, &paths, (k, t), (n_lane, fade), block);
     }
 }
 
@@ -499,8 +498,7 @@ pub fn lane_follow_samples(
     p: &ModelParams,
     paths: &LanePaths<'_>,
     dims: (usize, usize),
-    n: usize,
-    fade: Fade,
+    (n, fade): (usize, Fade),
     block: &mut [f32],
 ) {
     let (k, t) = dims;
@@ -782,7 +780,7 @@ mod tests {
                 limit: 10.0,
                 stop_at: None,
             };
-            lane_follow_samples(&init, &p, &paths, (k, t), 1, fade, &mut block);
+            lane_follow_samples(&init, &p, &paths, (k, t), (1, fade), &mut block);
             let v = view(&block, k, t);
             let j = k - 1;
             (init.x, init.y, init.heading, init.speed) = (v.x[j], v.y[j], v.heading[j], v.v[j]);

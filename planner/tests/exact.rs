@@ -584,7 +584,7 @@ fn engine_samples(
     let mut samples = Samples::with_capacity(n, k, t);
     samples.reshape(n, k, t);
     for (i, init) in inp.inits.iter().enumerate() {
-        engine_node_samples(init, i, &p, inp.map, k, t, samples.block_mut(i));
+        engine_node_samples(init, i, &p, inp.map, (k, t), samples.block_mut(i));
     }
     (samples, inp.inits.to_vec(), p)
 }

@@ -6,7 +6,7 @@
 //! (default `map test`; `TRAFFIC=idm-mobil` etc. for another actor
 //! population). The wire carries 48 lanes and 64 boundaries.
 
-use rp_sim::episode::{run_episode_observed, SimOptions, Variant};
+use rp_sim::episode::{run_episode_observed, SimOptions, Variant, Watch};
 use rp_sim::scenario::{builtin_set, scenario_for_seed, set_split_seeds};
 use rp_sim::world::World;
 use std::collections::BTreeMap;
@@ -36,9 +36,11 @@ fn main() {
             Variant::BaselineIdm,
             None,
             &opts,
-            None,
-            Some(&mut obs),
-            0,
+            Watch {
+                frames: None,
+                observer: Some(&mut obs),
+                past_end_steps: 0,
+            },
         )
         .expect("episode runs");
     }

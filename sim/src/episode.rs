@@ -804,7 +804,17 @@ pub fn run_episode(
     opts: &SimOptions,
     frames: Option<&mut Vec<Frame>>,
 ) -> Result<EpisodeResult, String> {
-    run_episode_observed(sc, variant, backend, opts, frames, None, 0)
+    run_episode_observed(
+        sc,
+        variant,
+        backend,
+        opts,
+        Watch {
+            frames,
+            observer: None,
+            past_end_steps: 0,
+        },
+    )
 }
 
 /// Sees every step of an episode: the world before anyone moves and the
@@ -812,19 +822,32 @@ pub fn run_episode(
 /// planner would get); after the last step once more with no scene.
 pub type Observer<'o> = &'o mut dyn FnMut(&World, Option<&Scene>);
 
-/// [`run_episode`] with an [`Observer`] (the recorder's hook). With
-/// `past_end_steps` > 0 the world runs on that many steps after the
-/// episode ended (the actors as always, the ego braking at 3 m/s²), each
-/// seen with no scene; the result is the episode's, unchanged.
+/// What watches an episode besides its result ([`run_episode_observed`]).
+#[derive(Default)]
+pub struct Watch<'a> {
+    /// Receives every step.
+    pub frames: Option<&'a mut Vec<Frame>>,
+    /// Sees every step's world and scene (the recorder's hook).
+    pub observer: Option<Observer<'a>>,
+    /// Steps the world runs on after the episode ended (the actors as
+    /// always, the ego braking at 3 m/s²), each seen with no scene.
+    pub past_end_steps: usize,
+}
+
+/// [`run_episode`] watched by [`Watch`]; the result is the episode's,
+/// unchanged by what watches it.
 pub fn run_episode_observed(
     sc: &Scenario,
     variant: Variant,
     backend: Option<&mut dyn PlannerBackend>,
     opts: &SimOptions,
-    mut frames: Option<&mut Vec<Frame>>,
-    mut observer: Option<Observer<'_>>,
-    past_end_steps: usize,
+    watch: Watch<'_>,
 ) -> Result<EpisodeResult, String> {
+    let Watch {
+        mut frames,
+        mut observer,
+        past_end_steps,
+    } = watch;
     let mut world = World::new(sc)?;
     let mut baseline = if variant == Variant::BaselineIdm {
         let route = route_polyline(&world.lanes, &sc.ego.route)?;

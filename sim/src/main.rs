@@ -16,10 +16,11 @@ use clap::{Args, Parser, Subcommand};
 use rp_planner::{ExplicitParams, ModelParams, Weights};
 use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
 use rp_sim::ego::Controller;
-use rp_sim::episode::{run_episode_observed, Observer, SimOptions, Variant};
+use rp_sim::episode::{run_episode_observed, Observer, SimOptions, Variant, Watch};
 use rp_sim::eval::{run_all, BackendFactory, Report};
 use rp_sim::predictor::Predictor;
 use rp_sim::progress::Progress;
+use rp_sim::record::RecordSpec;
 use rp_sim::render;
 use rp_sim::scenario::{
     builtin_set, load_templates, scenario_for_seed, set_split_seeds, Scenario, Template,
@@ -654,11 +655,23 @@ fn render_cmd(a: RenderArgs) -> Result<()> {
             variant,
             Some(&mut **b),
             &opts,
-            Some(&mut frames),
-            observer,
-            0,
+            Watch {
+                frames: Some(&mut frames),
+                observer,
+                past_end_steps: 0,
+            },
         ),
-        None => run_episode_observed(&sc, variant, None, &opts, Some(&mut frames), observer, 0),
+        None => run_episode_observed(
+            &sc,
+            variant,
+            None,
+            &opts,
+            Watch {
+                frames: Some(&mut frames),
+                observer,
+                past_end_steps: 0,
+            },
+        ),
     }
     .map_err(|e| anyhow!(e))?;
     if let Some(e) = write_error {
@@ -729,7 +742,15 @@ fn record_cmd(a: RecordArgs) -> Result<()> {
                         slot.as_deref_mut().map(|b| b as &mut dyn PlannerBackend)
                     };
                     let (res, frames) = rp_sim::record::record_episode(
-                        &sc, variant, backend, &opts, horizon, a.stride, seed,
+                        &sc,
+                        variant,
+                        backend,
+                        &opts,
+                        RecordSpec {
+                            horizon,
+                            stride: a.stride,
+                            episode: seed,
+                        },
                     )
                     .map_err(|e| anyhow!("{}: {e}", sc.label()))?;
                     let path = a

@@ -8,7 +8,7 @@
 //! and timid egos), chosen from the scenario seed ([`ego_mix`]).
 
 use crate::backend::PlannerBackend;
-use crate::episode::{run_episode_observed, EpisodeResult, SimOptions, Variant};
+use crate::episode::{run_episode_observed, EpisodeResult, SimOptions, Variant, Watch};
 use crate::rng::{mix, Rng};
 use crate::scenario::Scenario;
 use crate::world::{Pose, World, DT};
@@ -65,6 +65,17 @@ struct Snap {
     actors: Vec<Option<Pose>>,
 }
 
+/// How an episode is recorded ([`record_episode`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RecordSpec {
+    /// Future steps per frame.
+    pub horizon: usize,
+    /// Every how many steps a frame is kept.
+    pub stride: u64,
+    /// The episode's id in the recording.
+    pub episode: u64,
+}
+
 /// Runs one episode and returns its result and the frames of every
 /// `stride`-th step whose agents all have a complete future of `horizon`
 /// steps. The world runs on `horizon` steps past the episode's end (the
@@ -76,10 +87,13 @@ pub fn record_episode(
     variant: Variant,
     backend: Option<&mut dyn PlannerBackend>,
     opts: &SimOptions,
-    horizon: usize,
-    stride: u64,
-    episode: u64,
+    rec: RecordSpec,
 ) -> Result<(EpisodeResult, Vec<RecordFrame>), String> {
+    let RecordSpec {
+        horizon,
+        stride,
+        episode,
+    } = rec;
     let mut log: Vec<Snap> = Vec::new();
     let mut scenes: Vec<Option<Scene>> = Vec::new();
     let mut obs = |w: &World, scene: Option<&Scene>| {
@@ -93,7 +107,17 @@ pub fn record_episode(
         });
         scenes.push(scene.cloned());
     };
-    let res = run_episode_observed(sc, variant, backend, opts, None, Some(&mut obs), horizon)?;
+    let res = run_episode_observed(
+        sc,
+        variant,
+        backend,
+        opts,
+        Watch {
+            frames: None,
+            observer: Some(&mut obs),
+            past_end_steps: horizon,
+        },
+    )?;
     // Steps the episode ran (the world after the last one is log[end]).
     let end = scenes.iter().filter(|s| s.is_some()).count();
     // The traffic is named unless cooperative, so default recordings

@@ -1220,13 +1220,11 @@ impl World {
     /// change's start, in the lane it changes to (judged at its point on
     /// that lane's centreline). On a lane of several laps a vehicle counts
     /// once, at its pass nearest `s_ref`.
-    #[allow(clippy::too_many_arguments)]
     pub fn in_lane(
         &self,
         l: usize,
         offset: f64,
-        s_lo: f64,
-        s_hi: f64,
+        (s_lo, s_hi): (f64, f64),
         s_ref: f64,
         skip: usize,
     ) -> Vec<InLane> {
@@ -1285,7 +1283,7 @@ impl World {
         let a = &self.actors[i];
         let offset = a.lane_change.map_or(0.0, |lc| lc.offset());
         let half = a.veh.length / 2.0;
-        self.in_lane(a.lane, offset, a.s + 1e-6, a.s + half + range, a.s, i + 1)
+        self.in_lane(a.lane, offset, (a.s + 1e-6, a.s + half + range), a.s, i + 1)
             .into_iter()
             .map(|v| Leader {
                 vehicle: v.vehicle,
@@ -1408,7 +1406,7 @@ impl World {
         // Old follower: the nearest vehicle behind in its own lane.
         let own = &self.lanes[a.lane];
         let behind_own = self
-            .in_lane(a.lane, 0.0, a.s - pp.range_m, a.s - 1e-6, a.s, i + 1)
+            .in_lane(a.lane, 0.0, (a.s - pp.range_m, a.s - 1e-6), a.s, i + 1)
             .into_iter()
             .max_by(|x, y| x.s.total_cmp(&y.s));
         let old_gain = behind_own.map_or(0.0, |o| {
@@ -1426,11 +1424,11 @@ impl World {
             let (l, pr_s) = (to.lane, to.s);
             let lane = &self.lanes[l];
             let ahead = self
-                .in_lane(l, 0.0, pr_s + 1e-6, pr_s + half + pp.range_m, pr_s, i + 1)
+                .in_lane(l, 0.0, (pr_s + 1e-6, pr_s + half + pp.range_m), pr_s, i + 1)
                 .into_iter()
                 .min_by(|x, y| x.s.total_cmp(&y.s));
             let behind = self
-                .in_lane(l, 0.0, pr_s - pp.range_m, pr_s - 1e-6, pr_s, i + 1)
+                .in_lane(l, 0.0, (pr_s - pp.range_m, pr_s - 1e-6), pr_s, i + 1)
                 .into_iter()
                 .max_by(|x, y| x.s.total_cmp(&y.s));
             let gap_ahead = ahead.map(|x| x.s - x.length / 2.0 - pr_s - half);

@@ -4,7 +4,7 @@
 use rp_proto::record::{RecordReader, RecordWriter, KIND_FUTURES};
 use rp_sim::backend::InProcess;
 use rp_sim::episode::{run_episode, SimOptions, Variant};
-use rp_sim::record::{ego_mix, record_episode};
+use rp_sim::record::{ego_mix, record_episode, RecordSpec};
 use rp_sim::scenario::{builtin_templates, scenario_for_seed};
 
 #[test]
@@ -30,8 +30,18 @@ fn futures_match_the_simulated_trajectories() {
         } else {
             (Some(&mut b1), Some(&mut b2))
         };
-        let (res, frames) =
-            record_episode(&sc, variant, backend1, &opts, horizon, 1, seed).unwrap();
+        let (res, frames) = record_episode(
+            &sc,
+            variant,
+            backend1,
+            &opts,
+            RecordSpec {
+                horizon,
+                stride: 1,
+                episode: seed,
+            },
+        )
+        .unwrap();
         // The same episode again, with the renderer's per-step boxes.
         let mut boxes = Vec::new();
         let res2 = run_episode(&sc, variant, backend2, &opts, Some(&mut boxes)).unwrap();

@@ -8,6 +8,7 @@ use rp_proto::{Plan, Scene, SignalState, StopKind, Waypoint};
 use rp_sim::backend::Scripted;
 use rp_sim::episode::{
     build_scene, overrides, run_episode, run_episode_observed, EpisodeResult, SimOptions, Variant,
+    Watch,
 };
 use rp_sim::eval::Report;
 use rp_sim::geom::V2;
@@ -523,9 +524,11 @@ fn the_scene_carries_right_of_way_lines_lights_episode_and_time() {
         Variant::BaselineIdm,
         None,
         &opts,
-        None,
-        Some(&mut obs),
-        0,
+        Watch {
+            frames: None,
+            observer: Some(&mut obs),
+            past_end_steps: 0,
+        },
     )
     .unwrap();
     assert_eq!(times[..3], [0, 100_000_000, 200_000_000]);
@@ -566,9 +569,11 @@ fn predicted_run(kind: Predictor) -> (Vec<Vec<Option<V2>>>, Vec<Scene>) {
         Variant::BaselineIdm,
         None,
         &opts,
-        None,
-        Some(&mut obs),
-        60,
+        Watch {
+            frames: None,
+            observer: Some(&mut obs),
+            past_end_steps: 60,
+        },
     )
     .unwrap();
     (positions, scenes)

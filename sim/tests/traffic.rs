@@ -5,7 +5,8 @@
 //! MOBIL changes lanes when it pays and is safe; aggressive actors take
 //! curves harder; mixed traffic is drawn from the seed.
 
-use rp_sim::episode::{run_episode_observed, SimOptions, Variant};
+use rp_sim::episode::{run_episode_observed, SimOptions, Variant, Watch};
+use rp_sim::record::RecordSpec;
 use rp_sim::scenario::{builtin_set, scenario_for_seed, Scenario};
 use rp_sim::traffic::Traffic;
 use rp_sim::world::World;
@@ -41,9 +42,11 @@ fn digest(set: &str, n: u64, traffic: Option<Traffic>) -> u64 {
             Variant::BaselineIdm,
             None,
             &opts,
-            None,
-            Some(&mut obs),
-            30,
+            Watch {
+                frames: None,
+                observer: Some(&mut obs),
+                past_end_steps: 30,
+            },
         )
         .unwrap();
         fnv(&mut h, r.time_s.to_bits());
@@ -588,9 +591,18 @@ fn recordings_name_a_traffic_other_than_cooperative() {
         (Traffic::Mixed, Some(" traffic=mixed")),
     ] {
         let sc = base.clone().with_traffic(t);
-        let (_, frames) =
-            rp_sim::record::record_episode(&sc, Variant::BaselineIdm, None, &opts, 30, 10, 10_000)
-                .unwrap();
+        let (_, frames) = rp_sim::record::record_episode(
+            &sc,
+            Variant::BaselineIdm,
+            None,
+            &opts,
+            RecordSpec {
+                horizon: 30,
+                stride: 10,
+                episode: 10_000,
+            },
+        )
+        .unwrap();
         assert!(!frames.is_empty());
         for f in &frames {
             match tag {

@@ -205,8 +205,7 @@ impl Problem {
 /// Samples of one node with the ground truth appended as sample K.
 fn with_truth(
     block: &[f32],
-    k: usize,
-    t: usize,
+    (k, t): (usize, usize),
     init: &sampler::AgentInit,
     truth: &[(Vec2, f32, f32)],
     dt: f32,
@@ -292,12 +291,11 @@ pub fn build(
     for (n, init) in inputs.inits.iter().enumerate() {
         // The planner's own samples: the paper's sampler and the
         // lane-following ones along the node's lane paths.
-        sampler::engine_node_samples(init, n, &p, inputs.map, k, t, samples.block_mut(0));
+        sampler::engine_node_samples(init, n, &p, inputs.map, (k, t), samples.block_mut(0));
         let mut b = Vec::new();
         with_truth(
             samples.block_mut(0),
-            k,
-            t,
+            (k, t),
             init,
             &truths[n],
             p.model.dt,

@@ -6,7 +6,7 @@
 
 use rp_planner::{Engine, EngineConfig, ModelParams, Weights};
 use rp_sim::episode::{SimOptions, Variant};
-use rp_sim::record::record_episode;
+use rp_sim::record::{record_episode, RecordSpec};
 use rp_sim::scenario::{map_templates, scenario_for_seed};
 use rp_train::problem;
 use rp_train::table;
@@ -27,9 +27,11 @@ fn check(weights: Weights) {
             Variant::BaselineIdm,
             None,
             &SimOptions::default(),
-            30,
-            15,
-            seed,
+            RecordSpec {
+                horizon: 30,
+                stride: 15,
+                episode: seed,
+            },
         )
         .unwrap();
         for f in frames.iter().filter(|f| !f.scene.actors.is_empty()) {

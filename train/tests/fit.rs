@@ -5,7 +5,7 @@
 use rp_planner::{ModelParams, Weights};
 use rp_proto::record::{RecordWriter, KIND_FUTURES};
 use rp_sim::episode::{SimOptions, Variant};
-use rp_sim::record::record_episode;
+use rp_sim::record::{record_episode, RecordSpec};
 use rp_sim::scenario::{builtin_templates, scenario_for_seed};
 use rp_train::bp::{BpConfig, LossKind};
 use rp_train::fit::{self, FitOptions, LossOptions};
@@ -23,9 +23,11 @@ fn recordings() -> std::path::PathBuf {
             Variant::BaselineIdm,
             None,
             &SimOptions::default(),
-            30,
-            10,
-            seed,
+            RecordSpec {
+                horizon: 30,
+                stride: 10,
+                episode: seed,
+            },
         )
         .unwrap();
         let mut w =

@@ -5,7 +5,7 @@
 
 use rp_proto::record::RecordFrame;
 use rp_sim::episode::{SimOptions, Variant};
-use rp_sim::record::record_episode;
+use rp_sim::record::{record_episode, RecordSpec};
 use rp_sim::scenario::{builtin_templates, scenario_for_seed};
 use rp_train::join::join;
 
@@ -31,9 +31,11 @@ fn join_rebuilds_futures() {
         Variant::BaselineIdm,
         None,
         &SimOptions::default(),
-        0,
-        1,
-        1,
+        RecordSpec {
+            horizon: 0,
+            stride: 1,
+            episode: 1,
+        },
     )
     .unwrap();
     let (_, truth) = record_episode(
@@ -41,9 +43,11 @@ fn join_rebuilds_futures() {
         Variant::BaselineIdm,
         None,
         &SimOptions::default(),
-        30,
-        1,
-        1,
+        RecordSpec {
+            horizon: 30,
+            stride: 1,
+            episode: 1,
+        },
     )
     .unwrap();
     let snaps = stream(&all);

@@ -105,7 +105,7 @@ impl Engine {
                 if !gr.fits(0.0) {
                     return;
                 }
-                sampler::engine_node_samples(&inits[n], n, &p, map, k, t, block);
+                sampler::engine_node_samples(&inits[n], n, &p, map, (k, t), block);
                 if n > 0 {
                     let out = crate::stack::NodeBlock {
                         k,
@@ -497,10 +497,12 @@ impl Engine {
         match p.lbp.schedule {
             LbpSchedule::Sweep => lbp::sweep_iteration(
                 &pb,
-                &mut ws.logm,
-                &mut ws.logm_next,
-                (p.lbp.damping, p.lbp.damping_steady),
-                p.lbp.tolerance,
+                (&mut ws.logm, &mut ws.logm_next),
+                lbp::SweepDamping {
+                    alpha: p.lbp.damping,
+                    alpha_steady: p.lbp.damping_steady,
+                    still: p.lbp.tolerance,
+                },
                 &mut ws.lazy,
                 self.pool.as_ref(),
                 &mut ws.msg_scratch,
@@ -549,7 +551,7 @@ impl Engine {
             for (o, (out, cav)) in out.chunks_mut(kk).zip(cav.chunks_mut(k)).enumerate() {
                 let e = ci * per + o;
                 let en = &energy[e * kk..(e + 1) * kk];
-                lbp::conditional(&pb, logm, e, en, lq, out, cav);
+                lbp::conditional(&pb, logm, e, en, lq, (out, cav));
             }
         };
         match self.pool.as_ref() {
@@ -584,7 +586,13 @@ impl Engine {
             ws.set_w.clear();
             ws.set_w.resize(k * kc, 0.0);
             let ego = ws.samples.node(0);
-            objective::conditioning_sets(ego.x, ego.y, k, t, kc, &mut ws.set_scratch, &mut ws.sets);
+            objective::conditioning_sets(
+                (ego.x, ego.y),
+                (k, t),
+                kc,
+                &mut ws.set_scratch,
+                &mut ws.sets,
+            );
             ws.log_b0.clear();
             ws.log_b0.extend(
                 ws.beliefs[..k]
@@ -636,40 +644,39 @@ impl Engine {
             let en = &costs[e * k * k..(e + 1) * k * k];
             let cond = &ws.cond[e * k * k..(e + 1) * k * k];
             let uj = &ws.unary[j * k..(j + 1) * k];
+            let edge = objective::EgoEdge {
+                cond,
+                energy: en,
+                unary_i: uj,
+            };
+            let weights = (p.objective.lambda_b, p.objective.lambda_c);
             match p.mode {
                 mode::NONREACTIVE => ws.terms.add_nonreactive(
                     &ws.beliefs[j * k..(j + 1) * k],
                     en,
                     p.objective.lambda_b,
                 ),
-                mode::INTERPOLATED => ws.terms.add_interpolated(
-                    cond,
-                    en,
-                    uj,
-                    &ws.sets,
-                    &ws.set_w,
-                    kc,
-                    p.objective.lambda_b,
-                    p.objective.lambda_c,
-                ),
+                mode::INTERPOLATED => {
+                    ws.terms
+                        .add_interpolated(&edge, (&ws.sets, &ws.set_w), kc, weights)
+                }
                 _ => ws.terms.add_reactive(
-                    cond,
-                    en,
-                    uj,
+                    &edge,
                     &ws.beliefs[j * k..(j + 1) * k],
-                    p.objective.yield_doubt,
-                    (!ws.doubted.is_empty()).then(|| {
-                        (
-                            &ws.doubted[e * k..(e + 1) * k],
-                            &ws.cavity[e * k..(e + 1) * k],
-                        )
-                    }),
-                    (!ws.cavity_share.is_empty()).then(|| objective::CavityDoubt {
-                        cavity: &ws.cavity[e * k..(e + 1) * k],
-                        share: ws.cavity_share.get(e).copied().unwrap_or(0.0),
-                    }),
-                    p.objective.lambda_b,
-                    p.objective.lambda_c,
+                    objective::ResponseDoubts {
+                        yield_doubt: p.objective.yield_doubt,
+                        speedup: (!ws.doubted.is_empty()).then(|| {
+                            (
+                                &ws.doubted[e * k..(e + 1) * k],
+                                &ws.cavity[e * k..(e + 1) * k],
+                            )
+                        }),
+                        cavity: (!ws.cavity_share.is_empty()).then(|| objective::CavityDoubt {
+                            cavity: &ws.cavity[e * k..(e + 1) * k],
+                            share: ws.cavity_share.get(e).copied().unwrap_or(0.0),
+                        }),
+                    },
+                    weights,
                 ),
             }
         }

@@ -357,8 +357,7 @@ pub(super) fn compute_pair(
     e: usize,
     (alpha0, alpha1): (f32, f32),
     sc: &mut MsgScratch,
-    out0: &mut [f32],
-    out1: &mut [f32],
+    (out0, out1): (&mut [f32], &mut [f32]),
 ) -> (f32, f32) {
     let k = pb.k;
     let [d0, d1] = &mut sc.dirs;

@@ -23,7 +23,8 @@ pub fn beliefs(pb: &LbpProblem<'_>, logm: &[f32], lw: &mut [f32], out: &mut [f32
 /// Ego-conditioned marginal of the actor on ego edge `e` (edge.i = 0):
 /// `p(b | a) ∝ φ_i(b) ψ_0i(a, b) Π_{k∈N(i)\0} m_{k→i}(b)`, as the product of
 /// incoming messages (not a belief divided by a message). Writes K×K rows
-/// (row = ego sample a, each summing to 1) into `out`; `energy` is E_0i.
+/// (row = ego sample a, each summing to 1) into `out`; `energy` is E_0i;
+/// `lq` is scratch (len K).
 /// Also writes the cavity `φ_i(b) Π_{k∈N(i)\0} m_{k→i}(b)`, normalised,
 /// into `cavity` (len K): the actor's distribution as if it ignored the
 /// ego, which is what a row of `out` equals where E_0i(a, ·) is zero.
@@ -33,8 +34,7 @@ pub fn conditional(
     e: usize,
     energy: &[f32],
     lq: &mut [f32],
-    out: &mut [f32],
-    cavity: &mut [f32],
+    (out, cavity): (&mut [f32], &mut [f32]),
 ) {
     let k = pb.k;
     let edge = pb.graph.edges[e];
@@ -153,7 +153,7 @@ mod tests {
                 factors: &Factors::default(),
             };
             let (mut lq, mut out, mut cav) = (vec![0.0; k], vec![0.0; k * k], vec![0.0; k]);
-            conditional(&pb, &logm, 0, &energy, &mut lq, &mut out, &mut cav);
+            conditional(&pb, &logm, 0, &energy, &mut lq, (&mut out, &mut cav));
             // log q: the actor's unary and the message from node 2 (id 3).
             let q: Vec<f32> = (0..k).map(|b| -unary[k + b] + logm[3 * k + b]).collect();
             let want = conditional_by_rows(&q, &energy, k);

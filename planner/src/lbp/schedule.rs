@@ -75,7 +75,7 @@ pub(super) fn flood_edges(
     let mut r: f32 = 0.0;
     for (off, pair) in chunk.chunks_mut(2 * k).enumerate() {
         let (o0, o1) = pair.split_at_mut(k);
-        let (r0, r1) = compute_pair(pb, view, e0 + off, (alpha, alpha), sc, o0, o1);
+        let (r0, r1) = compute_pair(pb, view, e0 + off, (alpha, alpha), sc, (o0, o1));
         r = r.max(r0).max(r1);
     }
     r
@@ -139,25 +139,67 @@ pub(super) fn note_change(slot: &mut (f32, u32, f32), r: f32, from: usize) {
     }
 }
 
-/// Messages of block `lo..hi` updated in place in id order, each from the
-/// newest messages of its own block and the iteration-start values of the
-/// others, `snap` (holding messages from `snap_lo` on); a message whose own last residual and accumulated input change
-/// are both below `still` is left as it is. Returns the block's max
+/// The damping of a sweep's messages and when a message counts as still.
+#[derive(Debug, Clone, Copy)]
+pub struct SweepDamping {
+    /// Damping of a message's first computation and, once it oscillates,
+    /// of every later one (`LbpParams::damping`).
+    pub alpha: f32,
+    /// Damping of a message that converges steadily
+    /// (`LbpParams::damping_steady`).
+    pub alpha_steady: f32,
+    /// A message whose own last residual and accumulated input change are
+    /// both below this is not recomputed (probability units).
+    pub still: f32,
+}
+
+/// The messages of one block: ids `lo..hi`, stored in `region`.
+pub(super) struct Block<'a> {
+    pub(super) region: &'a mut [f32],
+    pub(super) lo: usize,
+    pub(super) hi: usize,
+}
+
+/// One block's share of the lazy sweep's state ([`LazySweep`]).
+pub(super) struct BlockLazy<'a> {
+    /// Per message of the block: last residual.
+    pub(super) res: &'a mut [f32],
+    /// Per message of the block: input change since it was computed.
+    pub(super) acc: &'a mut [f32],
+    /// Per message of the block: whether it has oscillated.
+    pub(super) osc: &'a mut [bool],
+    /// Per node: the last sweep's largest changes of its inputs.
+    pub(super) prev: &'a [(f32, u32, f32)],
+    /// Per node: this sweep's, from this block.
+    pub(super) next: &'a mut [(f32, u32, f32)],
+}
+
+/// Messages of a block updated in place in id order, each from the newest
+/// messages of its own block and the iteration-start values of the
+/// others, `snap` (holding messages from `snap_lo` on); a still message
+/// ([`SweepDamping::still`]) is left as it is. Returns the block's max
 /// residual over the messages computed.
-#[allow(clippy::too_many_arguments)]
 pub(super) fn sweep_block(
     pb: &LbpProblem<'_>,
-    region: &mut [f32],
-    lo: usize,
-    hi: usize,
+    block: Block<'_>,
     (snap, snap_lo): (&[f32], usize),
-    (alpha, alpha_steady): (f32, f32),
-    still: f32,
-    (res, acc, osc): (&mut [f32], &mut [f32], &mut [bool]),
-    prev: &[(f32, u32, f32)],
-    next: &mut [(f32, u32, f32)],
+    damping: SweepDamping,
+    lazy: BlockLazy<'_>,
     sc: &mut MsgScratch,
 ) -> f32 {
+    let Block { region, lo, hi } = block;
+    let BlockLazy {
+        res,
+        acc,
+        osc,
+        prev,
+        next,
+    } = lazy;
+    let SweepDamping {
+        alpha,
+        alpha_steady,
+        still,
+    } = damping;
     let k = pb.k;
     let edges = &pb.graph.edges;
     let mut out = std::mem::take(&mut sc.out);
@@ -201,7 +243,7 @@ pub(super) fn sweep_block(
         let (r0, r1) = match (n0, n1) {
             (true, true) => {
                 let alphas = (damping(d), damping(d + 1));
-                let (a, b) = compute_pair(pb, &view, d / 2, alphas, sc, &mut out, &mut out2);
+                let (a, b) = compute_pair(pb, &view, d / 2, alphas, sc, (&mut out, &mut out2));
                 (Some(a), Some(b))
             }
             (true, false) => (
@@ -246,13 +288,11 @@ pub(super) fn sweep_block(
 /// most of the graph settles within a few sweeps while a few strong
 /// factors keep oscillating. Returns the max residual of the messages
 /// computed.
-#[allow(clippy::too_many_arguments)]
+/// `logm` holds the messages, `snap` receives their start-of-sweep copy.
 pub fn sweep_iteration(
     pb: &LbpProblem<'_>,
-    logm: &mut [f32],
-    snap: &mut [f32],
-    alphas: (f32, f32),
-    still: f32,
+    (logm, snap): (&mut [f32], &mut [f32]),
+    damping: SweepDamping,
     lazy: &mut LazySweep,
     pool: Option<&rayon::ThreadPool>,
     scratch: &mut [MsgScratch],
@@ -286,30 +326,40 @@ pub fn sweep_iteration(
             || {
                 sweep_block(
                     pb,
-                    r0,
-                    0,
-                    mid,
+                    Block {
+                        region: r0,
+                        lo: 0,
+                        hi: mid,
+                    },
                     whole,
-                    alphas,
-                    still,
-                    (res0, acc0, osc0),
-                    prev,
-                    n0,
+                    damping,
+                    BlockLazy {
+                        res: res0,
+                        acc: acc0,
+                        osc: osc0,
+                        prev,
+                        next: n0,
+                    },
                     s0,
                 )
             },
             || {
                 sweep_block(
                     pb,
-                    r1,
-                    mid,
-                    n_msgs,
+                    Block {
+                        region: r1,
+                        lo: mid,
+                        hi: n_msgs,
+                    },
                     whole,
-                    alphas,
-                    still,
-                    (res1, acc1, osc1),
-                    prev,
-                    n1,
+                    damping,
+                    BlockLazy {
+                        res: res1,
+                        acc: acc1,
+                        osc: osc1,
+                        prev,
+                        next: n1,
+                    },
                     s1,
                 )
             },
@@ -317,28 +367,38 @@ pub fn sweep_iteration(
         (_, [s0, ..]) => {
             let a = sweep_block(
                 pb,
-                r0,
-                0,
-                mid,
+                Block {
+                    region: r0,
+                    lo: 0,
+                    hi: mid,
+                },
                 (&*r1, mid),
-                alphas,
-                still,
-                (res0, acc0, osc0),
-                prev,
-                n0,
+                damping,
+                BlockLazy {
+                    res: res0,
+                    acc: acc0,
+                    osc: osc0,
+                    prev,
+                    next: n0,
+                },
                 s0,
             );
             let b = sweep_block(
                 pb,
-                r1,
-                mid,
-                n_msgs,
+                Block {
+                    region: r1,
+                    lo: mid,
+                    hi: n_msgs,
+                },
                 whole,
-                alphas,
-                still,
-                (res1, acc1, osc1),
-                prev,
-                n1,
+                damping,
+                BlockLazy {
+                    res: res1,
+                    acc: acc1,
+                    osc: osc1,
+                    prev,
+                    next: n1,
+                },
                 s0,
             );
             (a, b)
