@@ -41,9 +41,11 @@ WEIGHTS_ENV = {}
 # Stage rows: name -> the engine functions whose inclusive counts add up to it
 # (each function is `#[inline(never)]`, so it has a frame of its own).
 E = "rp_planner::engine::"
+# The stage methods of `Engine` live in `engine::stages`.
+S = E + "stages::<impl rp_planner::engine::Engine>::"
 STAGE_FUNCS = {
-    "setup": [E + "setup_scene"],
-    "stage0": [E + "stage0"],
+    "setup": [E + "scene::setup_scene"],
+    "stage0": [E + "stage0::stage0"],
     "sample": [
         "rp_planner::sampler::sample_node",
         "rp_planner::sampler::lane_follow_samples",
@@ -51,12 +53,12 @@ STAGE_FUNCS = {
     ],
     "unary": ["rp_planner::energy::unary_node", "rp_planner::energy::goal_energy"],
     # ego_edges = stage1 - sample - unary (computed below)
-    "actor_edges": [E + "Engine::actor_edges"],
-    "lbp": [E + "Engine::run_lbp"],
-    "objective": [E + "Engine::objective_stage1", E + "Engine::objective_stage2"],
-    "output": [E + "write_answer"],
+    "actor_edges": [S + "actor_edges"],
+    "lbp": [S + "run_lbp"],
+    "objective": [S + "objective_stage1", S + "objective_stage2"],
+    "output": [E + "output::write_answer"],
 }
-STAGE1 = E + "Engine::stage1"
+STAGE1 = S + "stage1"
 RUN = E + "Engine::run"
 
 LINE = re.compile(r"^\s*([\d,]+)\s+\(\s*[\d.]+%\)\s+(.*)$")
@@ -98,9 +100,11 @@ def inclusive_counts(out_file):
         if rest.startswith("PROGRAM TOTALS"):
             total = count
             continue
-        if not rest.endswith("]") or " [" not in rest:
-            continue  # inlined code attributed to a file, not a function frame
-        where = rest.rsplit(" [", 1)[0]
+        # A function's lines: its frame ("file:function [object]") and, per
+        # file its code was inlined from, "file:function" (a part of it;
+        # callgrind may also name the frame's own file that way). The
+        # largest line is the function's inclusive count.
+        where = rest.rsplit(" [", 1)[0] if rest.endswith("]") else rest
         func = where.split(":", 1)[1] if ":" in where else where
         funcs[func] = max(funcs.get(func, 0), count)
     return funcs, total
