@@ -314,7 +314,8 @@ fn run_join(a: JoinArgs) -> Result<()> {
             a.horizon,
             a.dt_ms * 1_000_000,
             a.max_gap_ms * 1_000_000,
-        );
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
         let path = a.out.join(f.file_name().unwrap_or_default());
         let mut w = RecordWriter::create(&path, KIND_FUTURES)?;
         for fr in &joined {
