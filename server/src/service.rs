@@ -875,7 +875,9 @@ impl Daemon {
                 let out = unsafe { uninit.payload_mut().assume_init_mut() };
                 out.clear_counted_entries();
                 let mut streams = std::mem::replace(&mut self.streams, Streams::empty());
-                let stream = streams.of(active.origin().value());
+                // Only a calibration that is on takes (or resets) a state.
+                let stream =
+                    streams.for_request(active.origin().value(), &engine.config().params.online);
                 engine.plan_validated_online(&snap, stream, out, &mut |est, now| {
                     self.preemption_point(est, now, deadline)
                 });

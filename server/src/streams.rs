@@ -43,6 +43,22 @@ impl Streams {
         }
     }
 
+    /// The state a request of `client` plans with: `None` while the
+    /// calibration is off (`p.enabled`, the engine's default parameters;
+    /// a request's own parameters cannot turn it on), and then the pool is
+    /// not touched: no state is claimed, none reset, `online_streams`
+    /// stays 0.
+    pub fn for_request(
+        &mut self,
+        client: u128,
+        p: &OnlineParams,
+    ) -> Option<&mut OnlineCalibration> {
+        if !p.enabled {
+            return None;
+        }
+        self.of(client)
+    }
+
     /// The state of `client`'s stream (`None` for an empty pool).
     pub fn of(&mut self, client: u128) -> Option<&mut OnlineCalibration> {
         if self.streams.is_empty() {
@@ -155,5 +171,36 @@ mod tests {
             "client 1 starts anew"
         );
         assert!(Streams::empty().of(1).is_none());
+    }
+
+    #[test]
+    fn while_the_calibration_is_off_requests_take_no_state() {
+        let on = OnlineParams {
+            enabled: true,
+            ..OnlineParams::default()
+        };
+        let off = OnlineParams::default();
+        assert!(!off.enabled, "off by default");
+        // One state: a new client would have to take (and reset) client 1's.
+        let mut streams = Streams::new(1);
+        streams
+            .for_request(1, &on)
+            .unwrap()
+            .observe(&snap(5.0), &on);
+        assert!(streams.for_request(2, &off).is_none());
+        assert!(streams.for_request(1, &off).is_none());
+        assert_eq!(
+            streams.of(1).unwrap().summary(&on).tracks,
+            1,
+            "client 1's state was neither taken nor reset"
+        );
+        // A pool no request used reports no streams.
+        let mut fresh = Streams::new(4);
+        for c in 0..10 {
+            assert!(fresh.for_request(c, &off).is_none());
+        }
+        let mut status = DaemonStatus::default();
+        fresh.summarise(&off, &mut status);
+        assert_eq!((status.online_streams, status.online_tracks), (0, 0));
     }
 }
