@@ -641,8 +641,14 @@ impl Daemon {
                 std::hint::spin_loop();
                 continue;
             }
-            let timeout =
-                Duration::from_nanos(next_status.min(next_connect).saturating_sub(now).max(1));
+            // In whole µs, at least 1: iceoryx2 hands the timeout to the
+            // socket as a timeval (µs, truncated), and a zero timeval means
+            // no timeout at all. A wake-up a little before the period's end
+            // (the socket timeout's own rounding) leaves less than 1 µs to
+            // wait, which would otherwise sleep until the next request:
+            // no status published meanwhile.
+            let wait_ns = next_status.min(next_connect).saturating_sub(now);
+            let timeout = Duration::from_micros(wait_ns.div_ceil(1000).max(1));
             // Sleep on the request event. The notifications only wake us: the
             // requests themselves are drained by `intake`. (A WaitSet would
             // do the same over epoll but allocates a Vec per wake-up in
