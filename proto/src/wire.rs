@@ -1113,14 +1113,104 @@ pub fn boxed_zeroed<T: Zeroable>() -> Box<T> {
 }
 
 /// iceoryx2 type name of [`DaemonStatus`].
-pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v4";
+pub const STATUS_TYPE_NAME: &str = "rp::DaemonStatus::v5";
+
+/// Kinds of a rejected weights reload ([`DaemonStatus::weights_error_kind`]).
+pub mod weights_error {
+    /// No reload was rejected.
+    pub const NONE: u8 = 0;
+    /// The file cannot be read (missing, a directory, no permission).
+    pub const UNREADABLE: u8 = 1;
+    /// Not a weights file this build reads: bad JSON, an unknown or
+    /// missing field, a value of the wrong type, another version.
+    pub const UNPARSABLE: u8 = 2;
+    /// A value out of its range: a weight negative or not finite, or the
+    /// model parameters with the file's γ / w_s / λ_c fail their check.
+    pub const INVALID: u8 = 3;
+
+    /// Text name of a kind.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            NONE => "none",
+            UNREADABLE => "unreadable",
+            UNPARSABLE => "unparsable",
+            INVALID => "invalid",
+            _ => "unknown",
+        }
+    }
+}
+
+/// Bytes of a [`StatusText`].
+pub const STATUS_TEXT_LEN: usize = 128;
+
+/// A short UTF-8 text in a fixed buffer, NUL-padded, for the status topic
+/// (JSON: a string). Longer texts are cut at a character boundary.
+#[repr(C)]
+#[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("rp::StatusText::v1")]
+pub struct StatusText {
+    /// The text's bytes, then zeros.
+    pub bytes: [u8; STATUS_TEXT_LEN],
+}
+
+impl Default for StatusText {
+    fn default() -> Self {
+        StatusText {
+            bytes: [0; STATUS_TEXT_LEN],
+        }
+    }
+}
+
+impl StatusText {
+    /// `text`, cut to [`STATUS_TEXT_LEN`] bytes at a character boundary.
+    pub fn new(text: &str) -> StatusText {
+        let mut end = text.len().min(STATUS_TEXT_LEN);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        let mut t = StatusText::default();
+        t.bytes[..end].copy_from_slice(&text.as_bytes()[..end]);
+        t
+    }
+
+    /// The text (up to the first NUL; invalid UTF-8 from a foreign writer
+    /// is cut at its first bad byte).
+    pub fn as_str(&self) -> &str {
+        let n = self
+            .bytes
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(STATUS_TEXT_LEN);
+        match std::str::from_utf8(&self.bytes[..n]) {
+            Ok(s) => s,
+            Err(e) => std::str::from_utf8(&self.bytes[..e.valid_up_to()]).unwrap_or(""),
+        }
+    }
+
+    /// True when the text is empty.
+    pub fn is_empty(&self) -> bool {
+        self.bytes[0] == 0
+    }
+}
+
+impl std::fmt::Debug for StatusText {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Debug::fmt(self.as_str(), f)
+    }
+}
+
+impl serde::Serialize for StatusText {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.as_str())
+    }
+}
 
 /// One sample of the daemon's status topic (`names::status`). Counters are
 /// totals since start; latency fields describe the requests answered in the
 /// last window (receive → send, ns).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend, serde::Serialize)]
-#[type_name("rp::DaemonStatus::v4")]
+#[type_name("rp::DaemonStatus::v5")]
 pub struct DaemonStatus {
     /// Process id of the daemon.
     pub pid: u32,
@@ -1200,6 +1290,32 @@ pub struct DaemonStatus {
     pub online_updates: u64,
     /// Online calibration: stream resets (new episode, time jump).
     pub online_resets: u64,
+    /// Weights reload: SIGHUPs taken in, also those that found no weights
+    /// file to reload (built-in weights).
+    pub weights_signals: u64,
+    /// Weights reload: reloads applied (the file read, parsed and checked
+    /// as at start-up, the engine rebuilt with it).
+    pub weights_reloads: u64,
+    /// Weights reload: reloads rejected (the weights in use were kept).
+    pub weights_rejects: u64,
+    /// Fingerprint of the weights in use: FNV-1a (64 bit) of their
+    /// canonical JSON (the same values give the same fingerprint however
+    /// the file is formatted).
+    pub weights_fingerprint: u64,
+    /// When the weights in use were loaded (start-up or the last applied
+    /// reload), ns (monotonic).
+    pub weights_loaded_ns: u64,
+    /// 1 when the daemon serves a weights file (`weights_file`), 0 for the
+    /// built-in weights.
+    pub weights_from_file: u8,
+    /// Kind of the last rejected reload ([`weights_error`]; 0: none yet).
+    pub weights_error_kind: u8,
+    /// Explicit padding.
+    #[serde(skip)]
+    pub _pad_weights: [u8; 6],
+    /// The last rejected reload's problem (the file is `weights_file`; cut
+    /// to fit; empty: none yet). Kept after a later reload applies.
+    pub weights_error: StatusText,
 }
 
 impl PlanResponse {
@@ -1293,5 +1409,30 @@ mod boxed_zeroed_tests {
             )
         };
         assert!(bytes.iter().all(|&b| b == 0));
+    }
+}
+
+#[cfg(test)]
+mod status_text_tests {
+    use super::*;
+
+    #[test]
+    fn short_text_round_trips_and_long_text_is_cut_at_a_character() {
+        let t = StatusText::new("weights.json: missing");
+        assert_eq!(t.as_str(), "weights.json: missing");
+        assert!(!t.is_empty() && StatusText::default().is_empty());
+        assert_eq!(
+            serde_json::to_string(&t).unwrap(),
+            "\"weights.json: missing\""
+        );
+        // 127 ASCII bytes then a 2-byte character: it does not fit whole.
+        let long = format!("{}é and more", "x".repeat(STATUS_TEXT_LEN - 1));
+        let t = StatusText::new(&long);
+        assert_eq!(t.as_str(), "x".repeat(STATUS_TEXT_LEN - 1));
+        // Bytes a foreign writer left invalid are cut, not trusted.
+        let mut t = StatusText::new("ok");
+        t.bytes[2] = 0xff;
+        t.bytes[3] = b'!';
+        assert_eq!(t.as_str(), "ok");
     }
 }

@@ -37,7 +37,7 @@ fn sizes_and_alignments() {
     );
     assert_eq!(
         (size_of::<DaemonStatus>(), align_of::<DaemonStatus>()),
-        (240, 8)
+        (416, 8)
     );
 }
 
@@ -110,6 +110,15 @@ fn field_offsets() {
     assert_eq!(offset_of!(DaemonStatus, online_streams), 208);
     assert_eq!(offset_of!(DaemonStatus, online_mean_responds), 220);
     assert_eq!(offset_of!(DaemonStatus, online_resets), 232);
+    assert_eq!(offset_of!(DaemonStatus, weights_signals), 240);
+    assert_eq!(offset_of!(DaemonStatus, weights_reloads), 248);
+    assert_eq!(offset_of!(DaemonStatus, weights_rejects), 256);
+    assert_eq!(offset_of!(DaemonStatus, weights_fingerprint), 264);
+    assert_eq!(offset_of!(DaemonStatus, weights_loaded_ns), 272);
+    assert_eq!(offset_of!(DaemonStatus, weights_from_file), 280);
+    assert_eq!(offset_of!(DaemonStatus, weights_error_kind), 281);
+    assert_eq!(offset_of!(DaemonStatus, weights_error), 288);
+    assert_eq!(size_of::<StatusText>(), STATUS_TEXT_LEN);
 }
 
 #[test]

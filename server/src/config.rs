@@ -8,7 +8,7 @@
 //! accepted configuration within what one machine can honour. Any value
 //! outside its range is a [`ConfigError`] (`plannerd` exits with code 2).
 
-use rp_planner::{EngineConfig, ExplicitParams, ModelParams, Weights};
+use rp_planner::{Engine, EngineConfig, ExplicitParams, ModelParams, Weights};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -336,16 +336,13 @@ impl ServerConfig {
     /// A weights file that cannot be read or parsed is
     /// [`ServerError::Weights`](crate::ServerError::Weights).
     pub fn engine_config(&self) -> Result<EngineConfig, crate::ServerError> {
+        self.try_engine_config().map_err(Into::into)
+    }
+
+    fn try_engine_config(&self) -> Result<EngineConfig, WeightsError> {
         let weights = match &self.weights_file {
             None => Weights::default(),
-            Some(p) => {
-                let bad = |problem: String| crate::ServerError::Weights {
-                    path: p.clone(),
-                    problem,
-                };
-                let text = std::fs::read_to_string(p).map_err(|e| bad(e.to_string()))?;
-                Weights::from_json(&text).map_err(|e| bad(e.to_string()))?
-            }
+            Some(p) => load_weights(p)?,
         };
         Ok(EngineConfig {
             params: self.params,
@@ -355,6 +352,107 @@ impl ServerConfig {
             margin_ns: self.margin_us * 1000,
         })
     }
+
+    /// The engine as `plannerd serve` builds it at start-up: the weights
+    /// file (if any) read, parsed and checked ([`load_weights`]), γ / w_s /
+    /// λ_c it carries put in where `[params]` did not set them, and the
+    /// resulting model parameters checked (`rp_planner::Engine::new`). A
+    /// reload on SIGHUP builds its engine here too, so a file is accepted
+    /// then exactly when it would be at start-up.
+    pub fn build_engine(&self) -> Result<Engine, WeightsError> {
+        let c = self.try_engine_config()?;
+        Engine::new(c).map_err(|e| match &self.weights_file {
+            // With a file, the model it makes is what failed its check
+            // (`[params]` itself passed `check`); a worker pool that could
+            // not be started is no fault of the file.
+            Some(p) if e.field != "threads" => WeightsError::File {
+                path: p.clone(),
+                kind: rp_proto::weights_error::INVALID,
+                problem: format!("params.{e} (with the file's gamma / w_s / lambda_c)"),
+            },
+            _ => WeightsError::Params(e),
+        })
+    }
+}
+
+/// Why the engine's weights cannot be used.
+#[derive(Debug)]
+pub enum WeightsError {
+    /// The weights file cannot be used.
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What kind of problem (`rp_proto::weights_error`).
+        kind: u8,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// The model parameters fail their check with the built-in weights,
+    /// or the engine's worker pool cannot be started.
+    Params(rp_planner::ParamsError),
+}
+
+impl WeightsError {
+    /// What is wrong, without the file's name.
+    pub fn problem(&self) -> String {
+        match self {
+            WeightsError::File { problem, .. } => problem.clone(),
+            WeightsError::Params(e) => e.to_string(),
+        }
+    }
+
+    /// The kind of problem (`rp_proto::weights_error`; a failed parameter
+    /// check is `INVALID`).
+    pub fn kind(&self) -> u8 {
+        match self {
+            WeightsError::File { kind, .. } => *kind,
+            WeightsError::Params(_) => rp_proto::weights_error::INVALID,
+        }
+    }
+}
+
+impl std::fmt::Display for WeightsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            WeightsError::File { path, problem, .. } => {
+                write!(f, "weights_file {}: {problem}", path.display())
+            }
+            WeightsError::Params(e) => write!(f, "engine configuration: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for WeightsError {}
+
+/// Reads, parses and checks a weights file (`rp_planner::Weights::from_json`).
+pub fn load_weights(path: &Path) -> Result<Weights, WeightsError> {
+    use rp_proto::weights_error::{INVALID, UNPARSABLE, UNREADABLE};
+    let bad = |kind: u8, problem: String| WeightsError::File {
+        path: path.to_path_buf(),
+        kind,
+        problem,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(UNREADABLE, e.to_string()))?;
+    Weights::from_json(&text).map_err(|e| {
+        // `from_json` names the JSON as a whole ("weights") or the version
+        // when the file is not one it reads, and the section of a value
+        // out of range otherwise.
+        let kind = match e.field {
+            "weights" | "version" => UNPARSABLE,
+            _ => INVALID,
+        };
+        bad(kind, e.to_string())
+    })
+}
+
+/// Fingerprint of a set of weights: FNV-1a (64 bit) of their canonical
+/// JSON, so equal values give equal fingerprints however a file spells
+/// them (`DaemonStatus::weights_fingerprint`).
+pub fn weights_fingerprint(w: &Weights) -> u64 {
+    let text = serde_json::to_string(w).expect("weights serialise");
+    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 #[cfg(test)]
@@ -424,6 +522,67 @@ mod tests {
         let c = ServerConfig::from_toml("[params]\ngamma = 50.0\n").unwrap();
         assert_eq!(engine_gamma(&c), 50.0);
         assert_ne!(carried, 50.0);
+    }
+
+    /// What a SIGHUP reload builds is what start-up builds: the file's
+    /// γ and λ_c are the model's unless `[params]` sets them, and a file
+    /// that cannot be used says which kind of problem it has.
+    #[test]
+    fn build_engine_reads_the_weights_file_by_the_start_up_rules() {
+        use rp_proto::weights_error::{INVALID, UNPARSABLE, UNREADABLE};
+        let dir = std::env::temp_dir().join(format!("rp-build-engine-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("w.json");
+        let mut w = Weights {
+            lambda_c: Some(40.0),
+            ..Weights::default()
+        };
+        w.interaction.gamma = Some(33.0);
+        std::fs::write(&file, serde_json::to_string(&w).unwrap()).unwrap();
+        let params = |c: &ServerConfig| {
+            let p = c.build_engine().unwrap().config().params;
+            (p.lambda_c, p.gamma)
+        };
+        let c = ServerConfig {
+            weights_file: Some(file.clone()),
+            ..ServerConfig::default()
+        };
+        assert_eq!(params(&c), (40.0, 33.0));
+        let c = ServerConfig::from_toml(&format!(
+            "weights_file = {:?}\n[params]\nlambda_c = 3.5\n",
+            file.display().to_string()
+        ))
+        .unwrap();
+        assert_eq!(params(&c), (3.5, 33.0));
+        let kind = |text: Option<&str>| {
+            match text {
+                Some(t) => std::fs::write(&file, t).unwrap(),
+                None => {
+                    let _ = std::fs::remove_file(&file);
+                }
+            }
+            let e = c.build_engine().map(|_| ()).unwrap_err();
+            assert!(e.to_string().contains(&file.display().to_string()), "{e}");
+            assert!(!e.problem().contains("w.json"), "{}", e.problem());
+            e.kind()
+        };
+        let mut negative = serde_json::to_value(w).unwrap();
+        negative["pedestrian"]["jerk"] = serde_json::json!(-0.5);
+        assert_eq!(kind(Some(&negative.to_string())), INVALID);
+        assert_eq!(kind(Some("{\"version\": 2")), UNPARSABLE);
+        assert_eq!(kind(Some("{\"version\": 7}")), UNPARSABLE);
+        assert_eq!(kind(None), UNREADABLE);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_fingerprint_follows_the_values_not_the_spelling() {
+        let w = Weights::default();
+        let pretty = Weights::from_json(&serde_json::to_string_pretty(&w).unwrap()).unwrap();
+        assert_eq!(weights_fingerprint(&w), weights_fingerprint(&pretty));
+        let mut other = w;
+        other.ego.accel *= 2.0;
+        assert_ne!(weights_fingerprint(&w), weights_fingerprint(&other));
     }
 
     /// `lambda_d` was removed (the objective has no actor–actor term): a

@@ -93,6 +93,17 @@ impl ServerError {
     }
 }
 
+impl From<crate::config::WeightsError> for ServerError {
+    fn from(e: crate::config::WeightsError) -> ServerError {
+        match e {
+            crate::config::WeightsError::File { path, problem, .. } => {
+                ServerError::Weights { path, problem }
+            }
+            crate::config::WeightsError::Params(e) => ServerError::Engine(e),
+        }
+    }
+}
+
 impl std::fmt::Display for ServerError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {

@@ -173,7 +173,7 @@ impl EngineArgs {
     fn engine(&self) -> Result<Engine, ServerError> {
         let c = self.apply()?;
         c.check()?;
-        Engine::new(c.engine_config()?).map_err(ServerError::Engine)
+        Ok(c.build_engine()?)
     }
 }
 

@@ -19,7 +19,7 @@
 //!    the current plan stop with its last complete stage;
 //! 4. back to 2 before sleeping.
 
-use crate::config::{ConfigError, ServerConfig};
+use crate::config::{weights_fingerprint, ConfigError, ServerConfig};
 use crate::error::{IpcFailure, ServerError};
 use crate::queue::EdfQueue;
 use crate::recorder::Recorder;
@@ -44,7 +44,7 @@ use rp_planner::Engine;
 use rp_proto::names;
 use rp_proto::{
     copy_validated, flags, mode, monotonic_ns, status, stop_reason, timing, PlanResponse,
-    SceneHeader, SceneSnapshot,
+    SceneHeader, SceneSnapshot, StatusText,
 };
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -64,6 +64,10 @@ const SPIN_HOUSEKEEPING: u32 = 256;
 /// two points is the sampling pass or set-up and stage 0, ~20 ms on the
 /// largest scenes on a loaded 2-core machine (docs/engine.md, "Deadlines").
 const PREEMPT_SLACK_NS: u64 = 20_000_000;
+
+/// Longest a new engine's warm-up after a weights reload plans (less when
+/// `budget_ms` is less; cut as soon as a request waits).
+const WARM_UP_MAX: Duration = Duration::from_millis(200);
 
 /// How often the daemon hands its last status sample (the topic's history)
 /// to subscribers that connected since: `plannerd status` then reads one
@@ -202,6 +206,42 @@ fn describe_rr(node: &Node<ipc::Service>, service: &str) -> Option<String> {
         c.max_nodes(),
         c.max_servers()
     ))
+}
+
+/// SIGHUP, seen as a flag that its handler sets (signal-hook's: the handler
+/// only stores to an atomic, which is async-signal-safe).
+///
+/// Not iceoryx2's `SignalHandler`: it tracks SIGINT/SIGTERM only (SIGHUP
+/// keeps its default action and would end the process), and a callback
+/// registered with it runs inside the handler after taking the handler's
+/// process-wide mutex, the one `termination_requested` takes on this
+/// thread (a SIGHUP landing there would deadlock), and after overwriting
+/// the one last signal it keeps (a SIGTERM just before would be lost).
+/// Unregistered on drop (SIGHUP is then ignored).
+struct HangupFlag {
+    raised: Arc<AtomicBool>,
+    id: signal_hook::SigId,
+}
+
+impl HangupFlag {
+    fn register() -> Result<HangupFlag, ServerError> {
+        let raised = Arc::new(AtomicBool::new(false));
+        let id = signal_hook::flag::register(signal_hook::consts::SIGHUP, raised.clone())
+            .map_err(|e| ServerError::Runtime(format!("cannot handle SIGHUP: {e}")))?;
+        Ok(HangupFlag { raised, id })
+    }
+
+    /// Whether SIGHUP arrived since the last call (it then counts once,
+    /// however often it arrived).
+    fn take(&self) -> bool {
+        self.raised.swap(false, Ordering::Relaxed)
+    }
+}
+
+impl Drop for HangupFlag {
+    fn drop(&mut self) {
+        signal_hook::low_level::unregister(self.id);
+    }
 }
 
 /// Lets another thread stop a running daemon (used by `plannerd demo`).
@@ -356,6 +396,13 @@ pub struct Daemon {
     stop: Arc<AtomicBool>,
     shutdown: bool,
     budget_ns: u64,
+    /// SIGHUP: reload the weights file.
+    hangup: HangupFlag,
+    /// `current` holds the last request planned (a new engine's warm-up).
+    warm_snapshot: bool,
+    /// Stage skips of the engines replaced by reloads (less their
+    /// replacements' warm-up skips), added to the engine's own counts.
+    skips_base: (u64, u64),
 }
 
 /// What to answer without planning.
@@ -371,10 +418,13 @@ impl Daemon {
     /// Cleans up resources of dead nodes, creates (or reopens) the services
     /// and ports, and builds the engine.
     pub fn new(cfg: ServerConfig) -> Result<Daemon, ServerError> {
-        // Register iceoryx2's SIGINT/SIGTERM handler before anything can block.
+        // Register iceoryx2's SIGINT/SIGTERM handler before anything can
+        // block, and ours for SIGHUP (a reload asked for during start-up is
+        // done once serving).
         let _ = SignalHandler::termination_requested();
+        let hangup = HangupFlag::register()?;
         cfg.check()?;
-        let engine = Engine::new(cfg.engine_config()?).map_err(ServerError::Engine)?;
+        let engine = cfg.build_engine()?;
         let recorder = match &cfg.record_dir {
             Some(dir) => Some(Recorder::start(dir).map_err(|message| {
                 ServerError::Config(crate::config::ConfigError::OutOfRange {
@@ -509,13 +559,22 @@ impl Daemon {
                 "queue smaller than the requests clients may have in flight; overflow answers unavailable"
             );
         }
+        let mut stats = Stats::new(cfg.spin, cfg.echo);
+        stats.status.weights_from_file = cfg.weights_file.is_some() as u8;
+        stats.status.weights_fingerprint = weights_fingerprint(&engine.config().weights);
+        stats.status.weights_loaded_ns = monotonic_ns();
+        info!(
+            weights = %weights_source(&cfg),
+            fingerprint = %format_args!("{:016x}", stats.status.weights_fingerprint),
+            "weights loaded"
+        );
         Ok(Daemon {
             budget_ns: cfg.budget_ns(),
             margin_ns: cfg.margin_us * 1000,
             engine: Some(engine),
             current: Some(SceneSnapshot::new_boxed()),
             queue: EdfQueue::new(queue_depth),
-            stats: Stats::new(cfg.spin, cfg.echo),
+            stats,
             notifiers: ClientNotifiers {
                 service: cfg.service.clone(),
                 cap: clients * 2,
@@ -538,6 +597,9 @@ impl Daemon {
             node,
             stop: Arc::new(AtomicBool::new(false)),
             shutdown: false,
+            hangup,
+            warm_snapshot: false,
+            skips_base: (0, 0),
             cfg,
         })
     }
@@ -553,6 +615,110 @@ impl Daemon {
     /// The configuration in use.
     pub fn config(&self) -> &ServerConfig {
         &self.cfg
+    }
+
+    /// Between requests: reloads the weights if SIGHUP arrived.
+    fn check_hangup(&mut self) {
+        if !self.shutdown && self.hangup.take() {
+            self.reload_weights();
+        }
+    }
+
+    /// Rebuilds the engine from the weights file, read, parsed and checked
+    /// as at start-up ([`ServerConfig::build_engine`], γ / w_s / λ_c of the
+    /// file under the same `[params]` precedence). Runs on the daemon's
+    /// thread between two requests, never while one is planned: queued
+    /// requests stay queued and are planned with the new weights. A file
+    /// that cannot be used leaves the engine as it was, logs a warning
+    /// naming the file and the problem, and is counted with its reason in
+    /// the status. Allocates (a new engine and worker pool); not on the
+    /// request path.
+    fn reload_weights(&mut self) {
+        self.stats.status.weights_signals += 1;
+        let Some(path) = self.cfg.weights_file.clone() else {
+            warn!("SIGHUP: serving the built-in weights (no weights_file): nothing to reload");
+            return;
+        };
+        let t0 = monotonic_ns();
+        match self.cfg.build_engine() {
+            Ok(mut engine) => {
+                self.warm_up(&mut engine);
+                let fingerprint = weights_fingerprint(&engine.config().weights);
+                let previous = self.stats.status.weights_fingerprint;
+                // The status counts skipped stages since start, over every
+                // engine; the warm-up's own are not requests'.
+                let warm = engine.cost_estimates();
+                // The old engine (and its worker pool) goes here.
+                if let Some(old) = self.engine.replace(engine) {
+                    let c = old.cost_estimates();
+                    let b = &mut self.skips_base;
+                    b.0 =
+                        b.0.wrapping_add(c.stage1_skips)
+                            .wrapping_sub(warm.stage1_skips);
+                    b.1 =
+                        b.1.wrapping_add(c.stage2_skips)
+                            .wrapping_sub(warm.stage2_skips);
+                }
+                let st = &mut self.stats.status;
+                st.weights_reloads += 1;
+                st.weights_fingerprint = fingerprint;
+                st.weights_loaded_ns = monotonic_ns();
+                info!(
+                    file = %path.display(),
+                    fingerprint = %format_args!("{fingerprint:016x}"),
+                    changed = fingerprint != previous,
+                    reload_ms = st.weights_loaded_ns.saturating_sub(t0) / 1_000_000,
+                    "SIGHUP: weights reloaded"
+                );
+            }
+            Err(e) => {
+                let st = &mut self.stats.status;
+                st.weights_rejects += 1;
+                st.weights_error_kind = e.kind();
+                st.weights_error = StatusText::new(&e.problem());
+                warn!(
+                    kind = rp_proto::weights_error::name(e.kind()),
+                    "SIGHUP: weights reload rejected, the weights in use are kept: {e}"
+                );
+            }
+        }
+    }
+
+    /// Plans the last request planned once more with a new `engine`, the
+    /// answer thrown away, so that its buffers grow to this traffic's
+    /// sizes now rather than on the request path (and its stage-cost
+    /// estimates start from a measurement). Bounded by the budget (at most
+    /// [`WARM_UP_MAX`]) and cut at the first preemption point at which a
+    /// request is queued or a shutdown was asked for, so an arrival waits
+    /// for it one preemption interval at most (a few ms, ~20 ms around
+    /// sampling). No stream state: the calibration sees each snapshot once.
+    fn warm_up(&mut self, engine: &mut Engine) {
+        if !self.warm_snapshot {
+            return;
+        }
+        let Some(mut snap) = self.current.take() else {
+            return;
+        };
+        let mut out = PlanResponse::new_boxed();
+        let now = monotonic_ns();
+        snap.header.deadline_ns = now
+            .saturating_add(self.budget_ns.min(WARM_UP_MAX.as_nanos() as u64))
+            .saturating_add(self.margin_ns);
+        engine.plan_validated_preemptible(&snap, &mut out, &mut |_, _| {
+            self.intake();
+            self.check_stop();
+            if self.shutdown || !self.queue.is_empty() {
+                0
+            } else {
+                u64::MAX
+            }
+        });
+        debug!(
+            stage = out.stage,
+            ms = monotonic_ns().saturating_sub(now) / 1_000_000,
+            "new engine warmed up"
+        );
+        self.current = Some(snap);
     }
 
     fn check_stop(&mut self) {
@@ -599,6 +765,7 @@ impl Daemon {
             if let Some(i) = self.pop() {
                 self.answer_queued(i, u64::MAX);
                 self.check_stop();
+                self.check_hangup();
                 if !self.shutdown {
                     continue;
                 }
@@ -637,6 +804,7 @@ impl Daemon {
             if self.shutdown {
                 break;
             }
+            self.check_hangup();
             if self.cfg.spin {
                 std::hint::spin_loop();
                 continue;
@@ -646,7 +814,7 @@ impl Daemon {
             // no timeout at all. A wake-up a little before the period's end
             // (the socket timeout's own rounding) leaves less than 1 µs to
             // wait, which would otherwise sleep until the next request:
-            // no status published meanwhile.
+            // no status, no SIGHUP seen meanwhile.
             let wait_ns = next_status.min(next_connect).saturating_sub(now);
             let timeout = Duration::from_micros(wait_ns.div_ceil(1000).max(1));
             // Sleep on the request event. The notifications only wake us: the
@@ -654,6 +822,8 @@ impl Daemon {
             // do the same over epoll but allocates a Vec per wake-up in
             // iceoryx2 0.10; with one event to wait on the listener suffices.)
             // SIGINT/SIGTERM interrupt the wait; `check_stop` sees them.
+            // So may SIGHUP (when this thread takes it): `check_hangup`
+            // sees it after the wait, within the timeout (<= 0.1 s) at most.
             let Some(listener) = &listener else {
                 continue;
             };
@@ -922,6 +1092,7 @@ impl Daemon {
         };
         self.engine = Some(engine);
         self.current = Some(snap);
+        self.warm_snapshot = true;
         let st = &mut self.stats.status;
         match result.0 {
             status::OK => {
@@ -1008,8 +1179,8 @@ impl Daemon {
         s.est_stage1_unit_ns = c.stage1_unit_ns;
         s.est_pair_unit_ns = c.pair_unit_ns;
         s.est_finish_ns = c.finish_ns;
-        s.stage1_skips = c.stage1_skips;
-        s.stage2_skips = c.stage2_skips;
+        s.stage1_skips = self.skips_base.0.wrapping_add(c.stage1_skips);
+        s.stage2_skips = self.skips_base.1.wrapping_add(c.stage2_skips);
         if let Some(e) = &self.engine {
             self.streams.summarise(&e.config().params.online, &mut s);
         }
@@ -1041,6 +1212,14 @@ impl Daemon {
                 "recording"
             );
         }
+    }
+}
+
+/// Where the weights come from, for logs.
+fn weights_source(cfg: &ServerConfig) -> String {
+    match &cfg.weights_file {
+        Some(p) => p.display().to_string(),
+        None => "built-in".into(),
     }
 }
 

@@ -154,7 +154,9 @@ pub fn render(s: &DaemonStatus) -> String {
          stage estimates: stage 1 {:.2} ns/unit  pairs {:.3} ns/unit  finish {:.1} us  \
          skipped: stage 1 {}  stage 2 {}\n\
          online calibration: {} streams  {} tracks  {} calibrated (mean responds {})  \
-         {} checks  {} resets",
+         {} checks  {} resets\n\
+         weights: {} (fingerprint {:016x}, loaded {:.1} s ago)  \
+         SIGHUP {}: reloaded {}  rejected {}{}",
         s.pid,
         s.now_ns.saturating_sub(s.started_ns) as f64 / 1e9,
         if s.spin != 0 { "  [spin]" } else { "" },
@@ -194,6 +196,25 @@ pub fn render(s: &DaemonStatus) -> String {
         },
         s.online_updates,
         s.online_resets,
+        if s.weights_from_file != 0 {
+            "file"
+        } else {
+            "built-in"
+        },
+        s.weights_fingerprint,
+        s.now_ns.saturating_sub(s.weights_loaded_ns) as f64 / 1e9,
+        s.weights_signals,
+        s.weights_reloads,
+        s.weights_rejects,
+        if s.weights_rejects > 0 {
+            format!(
+                "\nlast rejected reload ({}): {}",
+                rp_proto::weights_error::name(s.weights_error_kind),
+                s.weights_error.as_str()
+            )
+        } else {
+            String::new()
+        },
     )
 }
 

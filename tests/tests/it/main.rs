@@ -14,6 +14,7 @@ mod parallel;
 mod python;
 mod record;
 mod reliability;
+mod reload;
 mod roundtrip;
 mod sim_ipc;
 mod soak;
