@@ -550,7 +550,7 @@ mod tests {
         std::fs::write(&file, serde_json::to_string(&w).unwrap()).unwrap();
         let params = |c: &ServerConfig| {
             let p = c.build_engine().unwrap().config().params;
-            (p.lambda_c, p.gamma)
+            (p.objective.lambda_c, p.model.gamma)
         };
         let c = ServerConfig {
             weights_file: Some(file.clone()),
@@ -558,7 +558,7 @@ mod tests {
         };
         assert_eq!(params(&c), (40.0, 33.0));
         let c = ServerConfig::from_toml(&format!(
-            "weights_file = {:?}\n[params]\nlambda_c = 3.5\n",
+            "weights_file = {:?}\n[params.objective]\nlambda_c = 3.5\n",
             file.display().to_string()
         ))
         .unwrap();

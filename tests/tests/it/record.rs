@@ -97,7 +97,7 @@ fn recorded_stream_joins_into_the_true_futures() {
         assert_eq!((now.t, now.x, now.y), (0.0, pose(0, k).x, pose(0, k).y));
     }
 
-    let joined = rp_train::join::join(&stream, HORIZON, DT_NS, 250_000_000);
+    let joined = rp_train::join::join(&stream, HORIZON, DT_NS, 250_000_000).expect("joins");
     // Frames 0..=14 have every agent observed over the next 30 steps.
     assert_eq!(
         joined.iter().map(|f| f.stamp_ns).collect::<Vec<_>>(),
