@@ -50,6 +50,22 @@ pub fn point_box_distance(p: Vec2, b: &Obb) -> f32 {
     (ox * ox + oy * oy).sqrt()
 }
 
+/// Where segments a–b and c–d cross (closed: touching counts): the
+/// fractions along a–b and along c–d; None when they are parallel or
+/// miss each other.
+pub fn segment_intersection(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Option<(f32, f32)> {
+    let r = b - a;
+    let s = d - c;
+    let den = r.x * s.y - r.y * s.x;
+    if den.abs() < 1e-9 {
+        return None;
+    }
+    let ac = c - a;
+    let u = (ac.x * s.y - ac.y * s.x) / den;
+    let w = (ac.x * r.y - ac.y * r.x) / den;
+    ((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&w)).then_some((u, w))
+}
+
 /// True when two oriented boxes intersect (closed sets: touching counts).
 /// Separating-axis test on the four face normals.
 #[inline]
@@ -134,6 +150,17 @@ impl Frame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn segment_intersection_finds_crossings_only() {
+        let f = |a: [f32; 2], b: [f32; 2], c: [f32; 2], d: [f32; 2]| {
+            segment_intersection(Vec2::from(a), Vec2::from(b), Vec2::from(c), Vec2::from(d))
+        };
+        let (u, w) = f([0.0, 0.0], [10.0, 0.0], [4.0, -1.0], [4.0, 1.0]).unwrap();
+        assert!((u - 0.4).abs() < 1e-6 && (w - 0.5).abs() < 1e-6);
+        assert!(f([0.0, 0.0], [10.0, 0.0], [11.0, -1.0], [11.0, 1.0]).is_none());
+        assert!(f([0.0, 0.0], [10.0, 0.0], [0.0, 1.0], [10.0, 1.0]).is_none());
+    }
     use parry2d::math::{Pose, Vector};
     use parry2d::query;
     use parry2d::shape::Cuboid;

@@ -13,7 +13,7 @@
 //! breaks a rule while one that keeps them exists, the rule planner scores
 //! such proposals zero, and the validator checks every answer with it.
 
-use crate::geometry::{obb_overlap, Obb};
+use crate::geometry::{obb_overlap, segment_intersection, Obb};
 use crate::map::MapContext;
 use crate::params::SafetyParams;
 use crate::sampler::{AgentInit, NodeSamples};
@@ -378,7 +378,7 @@ impl SafetyContext {
                         continue;
                     }
                     let (c, d) = (pts[i], pts[i + 1]);
-                    let Some((u, w)) = intersect(c, d, a, b) else {
+                    let Some((u, w)) = segment_intersection(c, d, a, b) else {
                         continue;
                     };
                     let s_lane = lc[j] + w * (lc[j + 1] - lc[j]);
@@ -1000,20 +1000,6 @@ impl SafetyContext {
             gap < need
         })
     }
-}
-
-/// Intersection of segments a–b and c–d: the parameters along each.
-fn intersect(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Option<(f32, f32)> {
-    let r = b - a;
-    let s = d - c;
-    let den = r.x * s.y - r.y * s.x;
-    if den.abs() < 1e-9 {
-        return None;
-    }
-    let ac = c - a;
-    let u = (ac.x * s.y - ac.y * s.x) / den;
-    let w = (ac.x * r.y - ac.y * r.x) / den;
-    ((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&w)).then_some((u, w))
 }
 
 /// Names of the rules in a mask, lowest code first.

@@ -3,8 +3,8 @@
 //! each path, and per chunk of steps the segments and forecasts whose boxes
 //! meet a proposal's (the culling the scoring's checks run on).
 
-use super::paths::segment_intersection;
 use super::{RulePlanner, CHUNK};
+use crate::geometry::segment_intersection;
 use crate::map::{LaneSeg, MapContext};
 use crate::params::{ModelParams, RuleParams};
 use crate::safety::SafetyContext;
@@ -75,7 +75,7 @@ impl RulePlanner {
                 }
                 let (a, c) = (pts[i], pts[i + 1]);
                 for &(q1, q2) in &self.segs {
-                    if let Some(u) = segment_intersection(a, c, q1, q2) {
+                    if let Some((u, _)) = segment_intersection(a, c, q1, q2) {
                         let s = cum[i] + u * (cum[i + 1] - cum[i]);
                         if s > 0.0 {
                             self.stop_s[b] = self.stop_s[b].min(s);

@@ -206,34 +206,9 @@ pub(super) fn path_curvature(pts: &[Vec2], cum: &[f32], s: f32) -> f32 {
     d0.perp_dot(d1).atan2(d0.dot(d1)).abs() / (2.0 * CURVE_HALF_WINDOW_M)
 }
 
-/// Where segment a–b crosses segment c–d: the fraction along a–b.
-pub(super) fn segment_intersection(a: Vec2, b: Vec2, c: Vec2, d: Vec2) -> Option<f32> {
-    let r = b - a;
-    let s = d - c;
-    let den = r.x * s.y - r.y * s.x;
-    if den.abs() < 1e-9 {
-        return None;
-    }
-    let ac = c - a;
-    let u = (ac.x * s.y - ac.y * s.x) / den;
-    let w = (ac.x * r.y - ac.y * r.x) / den;
-    ((0.0..=1.0).contains(&u) && (0.0..=1.0).contains(&w)).then_some(u)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn segment_intersection_finds_crossings_only() {
-        let f = |a: [f32; 2], b: [f32; 2], c: [f32; 2], d: [f32; 2]| {
-            segment_intersection(Vec2::from(a), Vec2::from(b), Vec2::from(c), Vec2::from(d))
-        };
-        let u = f([0.0, 0.0], [10.0, 0.0], [4.0, -1.0], [4.0, 1.0]).unwrap();
-        assert!((u - 0.4).abs() < 1e-6);
-        assert!(f([0.0, 0.0], [10.0, 0.0], [11.0, -1.0], [11.0, 1.0]).is_none());
-        assert!(f([0.0, 0.0], [10.0, 0.0], [0.0, 1.0], [10.0, 1.0]).is_none());
-    }
 
     #[test]
     fn signed_projection_is_left_positive_and_windowed() {
