@@ -18,7 +18,7 @@ use crate::map::{box_segment_distance, box_touches_segment, project, LaneSeg, St
 #[derive(Clone, Copy, Debug)]
 pub enum NodeRole<'a> {
     /// The ego: the previous plan per step (its consistency term) and the
-    /// boundary clearance on the box ([`NodeMap::box_clearance`]).
+    /// boundary clearance on the box (`NodeMap::box_clearance`).
     Ego {
         /// Where the previous plan is at each step, if it covers it.
         prev_at: &'a [Option<Vec2>],
@@ -56,7 +56,7 @@ pub struct UnaryFeatures {
     /// Mean squared deviation from sample 0 (the CV/CTRV continuation), m².
     pub deviation: f32,
     /// Mean squared acceleration (actors: its difference from the observed
-    /// acceleration decaying over [`OBSERVED_ACCEL_DECAY_S`]).
+    /// acceleration decaying over `OBSERVED_ACCEL_DECAY_S`).
     pub accel: f32,
     /// Mean squared jerk.
     pub jerk: f32,
@@ -79,7 +79,7 @@ pub struct UnaryFeatures {
     pub offroad: f32,
     /// Mean squared violation of the boundary clearance, m²: of the box's
     /// distance to each boundary segment for the ego
-    /// ([`box_segment_distance`]: its corners count), of the centre's
+    /// (`box_segment_distance`: its corners count), of the centre's
     /// distance less the half width for actors (the feature their weights
     /// were fitted with).
     pub boundary: f32,
@@ -98,7 +98,7 @@ pub struct UnaryFeatures {
     /// covers, each capped at `consistency_cap_m`², m².
     pub consistency: f32,
     /// 1 if the sample passes a line the actor must stop at
-    /// ([`crate::map::StopAhead`]) faster than [`STOP_PASS_SPEED`].
+    /// (`crate::map::StopAhead`) faster than `STOP_PASS_SPEED`.
     pub stop_line: f32,
 }
 
@@ -537,7 +537,7 @@ pub struct UnaryInputs<'a> {
 
 /// Writes the unary energy of every sample of a node into `out` (len K).
 /// `off_road`: per sample whether it touches a boundary (len K; the
-/// ego's pass fills it, see [`crate::objective::ObjectiveTerms::reset`]).
+/// ego's pass fills it, see `crate::objective::ObjectiveTerms::reset`).
 pub fn unary_node(
     node: &UnaryInputs<'_>,
     scratch: &mut MapScratch,
@@ -751,7 +751,7 @@ pub fn route_distance(ns: &NodeSamples<'_>, a: usize, map: &MapContext) -> f32 {
 }
 
 /// Per-node culling data and a sample-major copy of the poses: per-step
-/// AABB of all sample centres; per chunk of [`LANES`] steps the chunk's
+/// AABB of all sample centres; per chunk of `LANES` steps the chunk's
 /// AABB, and per sample its chord over the chunk (start, per-step
 /// displacement, largest deviation of a pose from the chord) and the
 /// chunk's poses as eight lanes.
@@ -762,7 +762,7 @@ pub struct NodeBounds {
     /// Per chunk: AABB over the chunk's steps.
     pub chunk_aabb: Vec<[f32; 4]>,
     /// Per chunk, per sample (index `chunk * K8 + a`, K8 = K rounded up to
-    /// a multiple of [`LANES`]; the padding samples start at x = y = ∞, so
+    /// a multiple of `LANES`; the padding samples start at x = y = ∞, so
     /// no chord test passes them): chord start x.
     pub x0: Vec<f32>,
     /// Chord start y.
@@ -1192,7 +1192,7 @@ pub struct PairSide<'a> {
 
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any
 /// entry is non-zero (a zero edge is dropped). Exact: per chunk of
-/// [`LANES`] steps, a sample a is skipped when its chord cannot reach j's
+/// `LANES` steps, a sample a is skipped when its chord cannot reach j's
 /// chunk AABB, and a pair (a, b) when the closest approach of their chords
 /// (less both deviations) stays beyond `reach`; the rest is evaluated at
 /// every step, eight steps at a time. K ≤ [`rp_proto::MAX_SAMPLES`] and

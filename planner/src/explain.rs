@@ -141,7 +141,7 @@ pub struct ExplainNode {
     pub length: f32,
     /// Box width, m.
     pub width: f32,
-    /// [K][T][x, y, heading, speed] over the future steps.
+    /// \[K\]\[T\][x, y, heading, speed] over the future steps.
     pub samples: Vec<Vec<[f32; 4]>>,
     /// U_i per sample.
     pub unary: Vec<f32>,
@@ -162,7 +162,7 @@ pub struct ExplainNode {
     pub stop_line: Option<ExplainStopLine>,
 }
 
-/// A line an actor must stop at ([`crate::map::StopAhead`]), world frame.
+/// A line an actor must stop at (`crate::map::StopAhead`), world frame.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct ExplainStopLine {
     /// Centre of the line on the lane's centreline, m.
@@ -201,7 +201,7 @@ pub struct ExplainConditional {
     /// K×K, row = ego sample a, each row summing to 1.
     pub p: Vec<Vec<f32>>,
     /// With the speed-up doubt or a cavity share: the actor's cavity
-    /// distribution [K] (as if it ignored the ego).
+    /// distribution \[K\] (as if it ignored the ego).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cavity: Option<Vec<f32>>,
     /// With the speed-up doubt only: per actor sample b, the share δ(b)
@@ -385,7 +385,7 @@ pub struct Explanation {
     pub nodes: Vec<ExplainNode>,
     /// Kept edges.
     pub edges: Vec<ExplainEdge>,
-    /// Node beliefs [N+1][K].
+    /// Node beliefs [N+1]\[K\].
     pub beliefs: Vec<Vec<f32>>,
     /// Ego-conditioned marginals per ego edge.
     pub conditional: Vec<ExplainConditional>,

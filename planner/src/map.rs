@@ -380,7 +380,7 @@ impl MapContext {
     }
 
     /// The nearest lane running the way of `dir` (within 60°) whose
-    /// centreline is within [`ON_LANE_FACTOR`] half widths of `p`: (lane,
+    /// centreline is within `ON_LANE_FACTOR` half widths of `p`: (lane,
     /// segment index in the lane, signed lateral offset, left positive).
     pub fn lane_of(&self, p: Vec2, dir: Vec2) -> Option<(usize, usize, f32)> {
         self.lane_near(p, dir, None, ON_LANE_FACTOR)
@@ -576,7 +576,7 @@ impl MapContext {
     /// line ahead that it must stop at (pushes one entry per node to
     /// `stop_ahead`; the ego's is None). The line is searched on the lane
     /// the actor is on and the next two of its first path, within
-    /// [`STOP_LOOK_S`] at its speed plus [`STOP_LOOK_M`].
+    /// `STOP_LOOK_S` at its speed plus `STOP_LOOK_M`.
     pub fn build_stops(&mut self, inits: &[crate::motion::AgentInit]) {
         use rp_proto::{signal, stop_kind};
         for (n, init) in inits.iter().enumerate() {

@@ -18,7 +18,7 @@
 //!   so only interaction teaches; each observation counts with the share
 //!   of a second it covers (overlapping windows are not independent), and
 //!   the evidence decays toward the prior with a half-life of
-//!   [`HALF_LIFE_S`]. The reactive objective takes 1 − E[ρ] of the
+//!   [`HALF_LIFE_S`]. The reactive objective takes 1 − E\[ρ\] of the
 //!   actor's expected interaction under its cavity.
 //! * **surprise**, an exponential moving average of the squared
 //!   normalised error of the belief's prediction (2 for a calibrated
@@ -186,7 +186,7 @@ impl Pending {
 /// The estimates of one track.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrackEstimate {
-    /// E[ρ]: probability that the actor follows the ego-conditioned
+    /// E\[ρ\]: probability that the actor follows the ego-conditioned
     /// prediction rather than ignoring the ego.
     pub responds: f32,
     /// Seconds of telling observations behind the posterior (ones the
@@ -204,7 +204,7 @@ pub const TRUST_HALF_EVIDENCE_S: f32 = 1.0;
 
 impl TrackEstimate {
     /// The share of this actor's expected interaction the reactive
-    /// objective takes under its cavity: 1 − E[ρ], weighted by how much
+    /// objective takes under its cavity: 1 − E\[ρ\], weighted by how much
     /// telling evidence stands behind it (0 without any, so an actor the
     /// stream has not yet seen interact is planned as the model alone
     /// says).
@@ -252,7 +252,7 @@ const SURPRISE_CALIBRATED: f32 = 2.0;
 pub struct OnlineSummary {
     /// Live tracks.
     pub tracks: u32,
-    /// Mean E[ρ] over live tracks with at least 0.5 s of evidence (NaN: none).
+    /// Mean E\[ρ\] over live tracks with at least 0.5 s of evidence (NaN: none).
     pub mean_responds: f32,
     /// Live tracks with at least 0.5 s of evidence.
     pub calibrated: u32,

@@ -386,7 +386,7 @@ pub fn toward(v: f32, target: f32, dt: f32) -> f32 {
 
 /// Node `n`'s K samples exactly as the engine draws them: the paper's
 /// sampler ([`sample_node`], seed [`node_seed`]`(p.seed, n)`), then, when
-/// the map gives the node lane paths, the last [`lane_follow_count`]
+/// the map gives the node lane paths, the last `lane_follow_count`
 /// samples along them ([`lane_follow_samples`]). The planner and the
 /// trainer both sample through this.
 pub fn engine_node_samples(
@@ -483,14 +483,14 @@ pub struct LanePaths<'a> {
 }
 
 /// Overwrites samples `k − n .. k` of a node's block (n from
-/// [`lane_follow_count`]) with trajectories along its lane paths: each
+/// `lane_follow_count`) with trajectories along its lane paths: each
 /// branch in turn; per branch, half the profiles hold constant
-/// accelerations stratified over [`LANE_ACCEL`] (≥ 0 when standing) and
+/// accelerations stratified over `LANE_ACCEL` (≥ 0 when standing) and
 /// half approach a fraction of the limit or of the agent's speed,
-/// whichever is higher ([`LANE_TARGETS`], that speed itself first) and
+/// whichever is higher (`LANE_TARGETS`, that speed itself first) and
 /// hold it; with a line to stop at, the lowest target is replaced by a
 /// stop at the line. The start's lateral offset fades out over
-/// [`LANE_MERGE_S`] (a lane change's over [`LANE_CHANGE_S`]) as `fade`
+/// `LANE_MERGE_S` (a lane change's over `LANE_CHANGE_S`) as `fade`
 /// says. Heading and curvature follow the positions; curvature is clamped
 /// to κ_max. `dims` is (K, T).
 pub fn lane_follow_samples(

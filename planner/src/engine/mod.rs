@@ -132,7 +132,7 @@ impl Engine {
         self.plan_validated(snap, out);
     }
 
-    /// Plans a snapshot that already passed [`validate`] (the daemon
+    /// Plans a snapshot that already passed `validate` (the daemon
     /// validates its one copy before queueing it).
     pub fn plan_validated(&mut self, snap: &SceneSnapshot, out: &mut PlanResponse) {
         self.plan_validated_preemptible(snap, out, &mut |_, _| u64::MAX);

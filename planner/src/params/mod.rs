@@ -129,7 +129,7 @@ pub struct ObjectiveParams {
     /// response b (v̄_b its mean speed, v̄_cav the mean speed under the
     /// actor's cavity distribution, as if it ignored the ego) is expected
     /// under the cavity instead (see
-    /// [`crate::objective::ObjectiveTerms::add_reactive`]).
+    /// `crate::objective::ObjectiveTerms::add_reactive`).
     pub yield_speedup_mps: f32,
     /// Cavity doubt of crossing actors, in [0, 1]; default 1 (0 = the
     /// paper's objective). For an actor heading more than 60° from the
@@ -182,7 +182,7 @@ pub struct MapParams {
     /// while a candidate that touches none exists (lexicographic: no
     /// actor or goal term can buy a way off the road); among candidates
     /// that all touch, the objective decides as before (see
-    /// [`crate::objective::ObjectiveTerms::finish`]).
+    /// `crate::objective::ObjectiveTerms::finish`).
     pub road_veto: bool,
     /// Speed above a lane's limit the hard speed term tolerates, m/s;
     /// default 0.5 (the simulator counts overspeed from +1 m/s).
@@ -190,7 +190,7 @@ pub struct MapParams {
     /// Weight of the route in a point goal's energy, m per m; default 2
     /// (0 = the point distance alone). With a point goal and a route the
     /// goal energy adds this times the mean distance of the waypoints from
-    /// the route ([`crate::energy::route_distance`]), because a distant
+    /// the route (`crate::energy::route_distance`), because a distant
     /// goal point hardly tells neighbouring lanes apart and would not draw
     /// the ego back to its route lane (measured: docs/history/driving.md, "Point
     /// goals with a route").
@@ -603,7 +603,7 @@ fn is_default_w_pred(w: &f32) -> bool {
 pub const WEIGHTS_VERSION: u32 = 2;
 
 /// Weights of the interaction energy E_ij: the collision and safety terms
-/// and the "who reacts to whom" features of [`crate::interaction`]. Every
+/// and the "who reacts to whom" features of `crate::interaction`. Every
 /// feature weight defaults to 0, and `gamma` / `w_s` to the configuration's
 /// values, which reproduces the symmetric energy bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
