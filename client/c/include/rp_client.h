@@ -364,9 +364,23 @@
 // Slots of [`PlanResponse::stage_ns`].
 #define rp_NUM_TIMING_SLOTS 12
 
+// Bytes of a [`StatusText`].
+#define rp_STATUS_TEXT_LEN 128
+
 // The rule-based planner alone (stage 0: IDM proposals along the
 // lane path scored against constant-velocity forecasts).
 #define rp_RULE 4
+
+// The file cannot be read (missing, a directory, no permission).
+#define rp_UNREADABLE 1
+
+// Not a weights file this build reads: bad JSON, an unknown or
+// missing field, a value of the wrong type, another version.
+#define rp_UNPARSABLE 2
+
+// A value out of its range: a weight negative or not finite, or the
+// model parameters with the file's γ / w_s / λ_c fail their check.
+#define rp_INVALID 3
 
 // Result code of every fallible `rp_*` function.
 enum rp_Error
