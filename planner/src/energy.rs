@@ -1040,18 +1040,18 @@ impl PairScratch {
 /// One sample of a node at one step: box centre (m), heading as cos / sin,
 /// speed (m/s); what the safety term reads of each side of a pair.
 #[derive(Debug, Clone, Copy)]
-struct StepPose {
-    x: f32,
-    y: f32,
-    c: f32,
-    s: f32,
-    v: f32,
+pub(crate) struct StepPose {
+    pub(crate) x: f32,
+    pub(crate) y: f32,
+    pub(crate) c: f32,
+    pub(crate) s: f32,
+    pub(crate) v: f32,
 }
 
 impl StepPose {
     /// Entry `i` (`step * k + sample`) of a node's samples.
     #[inline(always)]
-    fn of(n: &NodeSamples<'_>, i: usize) -> StepPose {
+    pub(crate) fn of(n: &NodeSamples<'_>, i: usize) -> StepPose {
         StepPose {
             x: n.x[i],
             y: n.y[i],
@@ -1062,32 +1062,36 @@ impl StepPose {
     }
 }
 
+impl StepPose {
+    /// The box centre, m.
+    #[inline(always)]
+    pub(crate) fn centre(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+
+    /// The box of half extents `hl`, `hw` at this pose.
+    #[inline(always)]
+    pub(crate) fn obb(&self, hl: f32, hw: f32) -> Obb {
+        Obb {
+            centre: self.centre(),
+            c: self.c,
+            s: self.s,
+            hl,
+            hw,
+        }
+    }
+}
+
 /// Energy of one (a, b, t) triple without the collision term: speed-weighted
-/// squared safety-distance violation of both centres against the other box.
+/// squared safety-distance violation of both centres against the other box
+/// (`a` is node i of `g`, `b` node j).
 #[inline(always)]
-fn safety_term(a: StepPose, b: StepPose, g: &PairGeom, d_safe: f32) -> f32 {
-    let (xa, ya, ca, sa, va) = (a.x, a.y, a.c, a.s, a.v);
-    let (xb, yb, cb, sb, vb) = (b.x, b.y, b.c, b.s, b.v);
-    let (pa, pb) = (Vec2::new(xa, ya), Vec2::new(xb, yb));
-    let box_a = Obb {
-        centre: pa,
-        c: ca,
-        s: sa,
-        hl: g.hl_i,
-        hw: g.hw_i,
-    };
-    let box_b = Obb {
-        centre: pb,
-        c: cb,
-        s: sb,
-        hl: g.hl_j,
-        hw: g.hw_j,
-    };
-    let dab = point_box_distance(pa, &box_b);
-    let dba = point_box_distance(pb, &box_a);
+pub(crate) fn safety_term(a: StepPose, b: StepPose, g: &PairGeom, d_safe: f32) -> f32 {
+    let dab = point_box_distance(a.centre(), &b.obb(g.hl_j, g.hw_j));
+    let dba = point_box_distance(b.centre(), &a.obb(g.hl_i, g.hw_i));
     let ha = (d_safe - dab).max(0.0);
     let hb = (d_safe - dba).max(0.0);
-    va * ha * ha + vb * hb * hb
+    a.v * ha * ha + b.v * hb * hb
 }
 
 /// Sum of eight lanes as a tree (a fixed order, fewer dependent adds than
@@ -1188,6 +1192,17 @@ pub struct PairSide<'a> {
     /// Per sample 1.0 if kept, 0.0 if pruned; read only by
     /// [`interaction_matrix_kept`] (empty otherwise).
     pub keep: &'a [f32],
+}
+
+impl<'a> PairSide<'a> {
+    /// A side whose samples are all kept.
+    pub fn all(samples: NodeSamples<'a>, bounds: &'a NodeBounds) -> PairSide<'a> {
+        PairSide {
+            samples,
+            bounds,
+            keep: &[],
+        }
+    }
 }
 
 /// Fills `out` (K×K, row = sample of i) with E_ij and returns whether any

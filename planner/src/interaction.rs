@@ -15,8 +15,8 @@
 //! behind/ahead features count with the mean of their two weights (the
 //! energy does not depend on which actor is listed first).
 
-use crate::energy::PairGeom;
-use crate::geometry::{obb_overlap, point_box_distance, Obb};
+use crate::energy::{safety_term, PairGeom, StepPose};
+use crate::geometry::obb_overlap;
 use crate::params::InteractionWeights;
 use crate::sampler::NodeSamples;
 use glam::Vec2;
@@ -80,29 +80,11 @@ pub fn pair_features(pair: &SamplePair<'_>, a: usize, b: usize) -> PairFeatures 
     for step in 0..t {
         let ia = step * ni.k + a;
         let ib = step * nj.k + b;
-        let (xa, ya, ca, sa, va) = (ni.x[ia], ni.y[ia], ni.c[ia], ni.s[ia], ni.v[ia]);
-        let (xb, yb, cb, sb, vb) = (nj.x[ib], nj.y[ib], nj.c[ib], nj.s[ib], nj.v[ib]);
-        let (pa, pb) = (Vec2::new(xa, ya), Vec2::new(xb, yb));
-        let box_a = Obb {
-            centre: pa,
-            c: ca,
-            s: sa,
-            hl: g.hl_i,
-            hw: g.hw_i,
-        };
-        let box_b = Obb {
-            centre: pb,
-            c: cb,
-            s: sb,
-            hl: g.hl_j,
-            hw: g.hw_j,
-        };
-        let dab = point_box_distance(pa, &box_b);
-        let dba = point_box_distance(pb, &box_a);
-        let ha = (d_safe - dab).max(0.0);
-        let hb = (d_safe - dba).max(0.0);
-        let pen = va * ha * ha + vb * hb * hb;
-        let (pa, pb) = (Vec2::new(xa, ya), Vec2::new(xb, yb));
+        let (step_a, step_b) = (StepPose::of(ni, ia), StepPose::of(nj, ib));
+        let pen = safety_term(step_a, step_b, g, d_safe);
+        let (pa, pb) = (step_a.centre(), step_b.centre());
+        let (ca, sa, va) = (step_a.c, step_a.s, step_a.v);
+        let (cb, sb, vb) = (step_b.c, step_b.s, step_b.v);
         let i_behind = is_behind(pa, pb, cb, sb);
         let j_behind = is_behind(pb, pa, ca, sa);
         f.safety += pen;
@@ -113,20 +95,7 @@ pub fn pair_features(pair: &SamplePair<'_>, a: usize, b: usize) -> PairFeatures 
             f.safety_ahead += pen;
         }
         if first.is_none() {
-            let oa = Obb {
-                centre: pa,
-                c: ca,
-                s: sa,
-                hl: g.hl_i,
-                hw: g.hw_i,
-            };
-            let ob = Obb {
-                centre: pb,
-                c: cb,
-                s: sb,
-                hl: g.hl_j,
-                hw: g.hw_j,
-            };
+            let (oa, ob) = (step_a.obb(g.hl_i, g.hw_i), step_b.obb(g.hl_j, g.hw_j));
             if obb_overlap(&oa, &ob) {
                 first = Some(step);
                 f.collision = 1.0;

@@ -866,20 +866,8 @@ mod tests {
     #[test]
     fn box_segment_touching_cases() {
         // Unit heading +x, 4 × 2 box at the origin.
-        let (c, cs, sn, hl, hw) = (Vec2::ZERO, 1.0, 0.0, 2.0, 1.0);
-        let t = |a: [f32; 2], b: [f32; 2]| {
-            box_touches_segment(
-                &Obb {
-                    centre: c,
-                    c: cs,
-                    s: sn,
-                    hl,
-                    hw,
-                },
-                Vec2::from(a),
-                Vec2::from(b),
-            )
-        };
+        let bx = Obb::new(0.0, 0.0, 0.0, 4.0, 2.0);
+        let t = |a: [f32; 2], b: [f32; 2]| box_touches_segment(&bx, Vec2::from(a), Vec2::from(b));
         assert!(t([-5.0, 0.5], [5.0, 0.5]), "crosses the box");
         assert!(t([-5.0, 1.0], [5.0, 1.0]), "touches the long side");
         assert!(!t([-5.0, 1.01], [5.0, 1.01]), "just clear of it");
@@ -891,23 +879,13 @@ mod tests {
         // Segment ending before the box.
         assert!(!t([-5.0, 0.0], [-2.5, 0.0]));
         // Rotated box: 45°, corner along +x at 2.12 m.
-        let (cs, sn) = (
-            std::f32::consts::FRAC_1_SQRT_2,
-            std::f32::consts::FRAC_1_SQRT_2,
-        );
-        let r = |a: [f32; 2], b: [f32; 2]| {
-            box_touches_segment(
-                &Obb {
-                    centre: c,
-                    c: cs,
-                    s: sn,
-                    hl,
-                    hw,
-                },
-                Vec2::from(a),
-                Vec2::from(b),
-            )
+        let turned = Obb {
+            c: std::f32::consts::FRAC_1_SQRT_2,
+            s: std::f32::consts::FRAC_1_SQRT_2,
+            ..bx
         };
+        let r =
+            |a: [f32; 2], b: [f32; 2]| box_touches_segment(&turned, Vec2::from(a), Vec2::from(b));
         assert!(r([2.0, -5.0], [2.0, 5.0]));
         assert!(!r([2.2, -5.0], [2.2, 5.0]));
     }
@@ -941,17 +919,14 @@ mod tests {
             };
             let hit_in = (0..=2000).any(|i| inside(a + (b - a) * (i as f32 / 2000.0), -0.01));
             let hit_out = (0..=2000).any(|i| inside(a + (b - a) * (i as f32 / 2000.0), 0.01));
-            let got = box_touches_segment(
-                &Obb {
-                    centre: Vec2::ZERO,
-                    c: cs,
-                    s: sn,
-                    hl,
-                    hw,
-                },
-                a,
-                b,
-            );
+            let bx = Obb {
+                centre: Vec2::ZERO,
+                c: cs,
+                s: sn,
+                hl,
+                hw,
+            };
+            let got = box_touches_segment(&bx, a, b);
             if hit_in {
                 assert!(got, "missed {a} {b}");
             }
@@ -975,32 +950,19 @@ mod tests {
             let c = Vec2::new(rnd() - 0.5, rnd() - 0.5);
             let a = Vec2::new(8.0 * rnd() - 4.0, 8.0 * rnd() - 4.0);
             let b = Vec2::new(8.0 * rnd() - 4.0, 8.0 * rnd() - 4.0);
+            let bx = Obb {
+                centre: c,
+                c: cs,
+                s: sn,
+                hl,
+                hw,
+            };
             let brute = (0..=4000)
                 .map(|i| {
-                    let q = a + (b - a) * (i as f32 / 4000.0);
-                    crate::geometry::point_box_distance(
-                        q,
-                        &Obb {
-                            centre: c,
-                            c: cs,
-                            s: sn,
-                            hl,
-                            hw,
-                        },
-                    )
+                    crate::geometry::point_box_distance(a + (b - a) * (i as f32 / 4000.0), &bx)
                 })
                 .fold(f32::INFINITY, f32::min);
-            let got = box_segment_distance(
-                &Obb {
-                    centre: c,
-                    c: cs,
-                    s: sn,
-                    hl,
-                    hw,
-                },
-                a,
-                b,
-            );
+            let got = box_segment_distance(&bx, a, b);
             assert!(
                 got <= brute + 1e-4 && got >= brute - 3e-3,
                 "{a} {b}: {got} vs {brute}"
@@ -1012,20 +974,8 @@ mod tests {
     fn box_segment_distance_hand_values() {
         // 4.8 × 1.9 box at the origin heading +x: front at x = 2.4, sides
         // at y = ±0.95.
-        let (c, cs, sn, hl, hw) = (Vec2::ZERO, 1.0, 0.0, 2.4, 0.95);
-        let d = |a: [f32; 2], b: [f32; 2]| {
-            box_segment_distance(
-                &Obb {
-                    centre: c,
-                    c: cs,
-                    s: sn,
-                    hl,
-                    hw,
-                },
-                Vec2::from(a),
-                Vec2::from(b),
-            )
-        };
+        let bx = Obb::new(0.0, 0.0, 0.0, 4.8, 1.9);
+        let d = |a: [f32; 2], b: [f32; 2]| box_segment_distance(&bx, Vec2::from(a), Vec2::from(b));
         // A lane-end line 3 cm ahead of the front: the centre is 2.43 m
         // away (2.43 − 0.95 = 1.48 m by centre distance less half width).
         assert!((d([2.43, -2.0], [2.43, 2.0]) - 0.03).abs() < 1e-5);
@@ -1045,11 +995,9 @@ mod tests {
         assert!(
             (box_segment_distance(
                 &Obb {
-                    centre: c,
                     c: 0.0,
                     s: 1.0,
-                    hl,
-                    hw
+                    ..bx
                 },
                 Vec2::new(2.43, -2.0),
                 Vec2::new(2.43, 2.0)

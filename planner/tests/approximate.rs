@@ -155,16 +155,8 @@ fn kept_matrix_matches_definition_on_kept_pairs() {
             let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let (ni, nj) = (s.node(i), s.node(j));
             interaction_matrix(
-                &PairSide {
-                    samples: ni,
-                    bounds: &bounds[i],
-                    keep: &[],
-                },
-                &PairSide {
-                    samples: nj,
-                    bounds: &bounds[j],
-                    keep: &[],
-                },
+                &PairSide::all(ni, &bounds[i]),
+                &PairSide::all(nj, &bounds[j]),
                 &g,
                 &p,
                 &mut scratch,

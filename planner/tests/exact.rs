@@ -472,16 +472,8 @@ fn check_against_definition(
         for j in i + 1..n {
             let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
             let any = interaction_matrix(
-                &PairSide {
-                    samples: s.node(i),
-                    bounds: &bounds[i],
-                    keep: &[],
-                },
-                &PairSide {
-                    samples: s.node(j),
-                    bounds: &bounds[j],
-                    keep: &[],
-                },
+                &PairSide::all(s.node(i), &bounds[i]),
+                &PairSide::all(s.node(j), &bounds[j]),
                 &g,
                 p,
                 &mut scratch,
@@ -631,16 +623,8 @@ fn interaction_matrix_matches_definition_on_bench_and_example_scenes() {
                 let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
                 let (ni, nj) = (s.node(i), s.node(j));
                 let any = interaction_matrix(
-                    &PairSide {
-                        samples: ni,
-                        bounds: &bounds[i],
-                        keep: &[],
-                    },
-                    &PairSide {
-                        samples: nj,
-                        bounds: &bounds[j],
-                        keep: &[],
-                    },
+                    &PairSide::all(ni, &bounds[i]),
+                    &PairSide::all(nj, &bounds[j]),
                     &g,
                     &p,
                     &mut scratch,

@@ -55,16 +55,8 @@ pub(super) fn fill_plan_energy(
         PAIR_SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
             energy::interaction_matrix(
-                &PairSide {
-                    samples: samples.node(0),
-                    bounds: &bounds[0],
-                    keep: &[],
-                },
-                &PairSide {
-                    samples: samples.node(j),
-                    bounds: &bounds[j],
-                    keep: &[],
-                },
+                &PairSide::all(samples.node(0), &bounds[0]),
+                &PairSide::all(samples.node(j), &bounds[j]),
                 &g,
                 &pd,
                 s,
@@ -138,16 +130,8 @@ pub(super) fn compute_pairs(
                 )
             } else {
                 energy::interaction_matrix(
-                    &PairSide {
-                        samples: *ni,
-                        bounds: &bounds[i],
-                        keep: &[],
-                    },
-                    &PairSide {
-                        samples: *nj,
-                        bounds: &bounds[j],
-                        keep: &[],
-                    },
+                    &PairSide::all(*ni, &bounds[i]),
+                    &PairSide::all(*nj, &bounds[j]),
                     &g,
                     &p,
                     s,

@@ -543,16 +543,8 @@ mod tests {
                 q.model.gamma = gamma;
                 let mut out = vec![0.0f32; kk];
                 energy::interaction_matrix(
-                    &PairSide {
-                        samples: ws.samples.node(0),
-                        bounds: &ws.bounds[0],
-                        keep: &[],
-                    },
-                    &PairSide {
-                        samples: ws.samples.node(j),
-                        bounds: &ws.bounds[j],
-                        keep: &[],
-                    },
+                    &PairSide::all(ws.samples.node(0), &ws.bounds[0]),
+                    &PairSide::all(ws.samples.node(j), &ws.bounds[j]),
                     &g,
                     &q,
                     &mut scratch,

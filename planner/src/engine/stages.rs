@@ -203,39 +203,24 @@ impl Engine {
                 let n = n + 1;
                 let w = weights.for_class(Some(inits[n].class));
                 let own = &origin[n * k..(n + 1) * k];
+                let node = energy::UnaryInputs {
+                    samples: samples.node(n),
+                    init: &inits[n],
+                    weights: w,
+                    map,
+                    params: &p,
+                    role: energy::NodeRole::of(map, n),
+                };
                 MAP_SCRATCH.with(|s| {
                     let ms = &mut *s.borrow_mut();
                     if own.iter().all(|o| o.mode == 0) {
-                        energy::unary_node(
-                            &energy::UnaryInputs {
-                                samples: samples.node(n),
-                                init: &inits[n],
-                                weights: w,
-                                map,
-                                params: &p,
-                                role: energy::NodeRole::of(map, n),
-                            },
-                            ms,
-                            u,
-                            None,
-                        );
+                        energy::unary_node(&node, ms, u, None);
                     } else {
                         let mut motion = [0.0f32; MAX_SAMPLES];
-                        energy::unary_node_features(
-                            &energy::UnaryInputs {
-                                samples: samples.node(n),
-                                init: &inits[n],
-                                weights: w,
-                                map,
-                                params: &p,
-                                role: energy::NodeRole::of(map, n),
-                            },
-                            ms,
-                            |a, f| {
-                                u[a] = f.energy(w, p.model.gamma);
-                                motion[a] = f.motion_energy(w);
-                            },
-                        );
+                        energy::unary_node_features(&node, ms, |a, f| {
+                            u[a] = f.energy(w, p.model.gamma);
+                            motion[a] = f.motion_energy(w);
+                        });
                         crate::stack::weigh(
                             u,
                             &motion[..k],

@@ -321,86 +321,46 @@ pub fn sweep_iteration(
         n.fill((0.0, u32::MAX, 0.0));
     }
     let whole = (snap, 0);
+    let lazy0 = BlockLazy {
+        res: res0,
+        acc: acc0,
+        osc: osc0,
+        prev,
+        next: n0,
+    };
+    let lazy1 = BlockLazy {
+        res: res1,
+        acc: acc1,
+        osc: osc1,
+        prev,
+        next: n1,
+    };
+    let first = Block {
+        region: r0,
+        lo: 0,
+        hi: mid,
+    };
     let (a, b) = match (pool, scratch) {
         (Some(pool), [s0, s1, ..]) if parallel => pool.join(
+            || sweep_block(pb, first, whole, damping, lazy0, s0),
             || {
-                sweep_block(
-                    pb,
-                    Block {
-                        region: r0,
-                        lo: 0,
-                        hi: mid,
-                    },
-                    whole,
-                    damping,
-                    BlockLazy {
-                        res: res0,
-                        acc: acc0,
-                        osc: osc0,
-                        prev,
-                        next: n0,
-                    },
-                    s0,
-                )
-            },
-            || {
-                sweep_block(
-                    pb,
-                    Block {
-                        region: r1,
-                        lo: mid,
-                        hi: n_msgs,
-                    },
-                    whole,
-                    damping,
-                    BlockLazy {
-                        res: res1,
-                        acc: acc1,
-                        osc: osc1,
-                        prev,
-                        next: n1,
-                    },
-                    s1,
-                )
-            },
-        ),
-        (_, [s0, ..]) => {
-            let a = sweep_block(
-                pb,
-                Block {
-                    region: r0,
-                    lo: 0,
-                    hi: mid,
-                },
-                (&*r1, mid),
-                damping,
-                BlockLazy {
-                    res: res0,
-                    acc: acc0,
-                    osc: osc0,
-                    prev,
-                    next: n0,
-                },
-                s0,
-            );
-            let b = sweep_block(
-                pb,
-                Block {
+                let second = Block {
                     region: r1,
                     lo: mid,
                     hi: n_msgs,
-                },
-                whole,
-                damping,
-                BlockLazy {
-                    res: res1,
-                    acc: acc1,
-                    osc: osc1,
-                    prev,
-                    next: n1,
-                },
-                s0,
-            );
+                };
+                sweep_block(pb, second, whole, damping, lazy1, s1)
+            },
+        ),
+        (_, [s0, ..]) => {
+            // The first block reads the second's start values in place.
+            let a = sweep_block(pb, first, (&*r1, mid), damping, lazy0, s0);
+            let second = Block {
+                region: r1,
+                lo: mid,
+                hi: n_msgs,
+            };
+            let b = sweep_block(pb, second, whole, damping, lazy1, s0);
             (a, b)
         }
         (_, []) => (0.0, 0.0),
