@@ -237,17 +237,10 @@ impl ServerConfig {
     pub fn from_toml(text: &str) -> Result<ServerConfig, ConfigError> {
         let mut c: ServerConfig = toml::from_str(text).map_err(ConfigError::Parse)?;
         let table: toml::Table = toml::from_str(text).map_err(ConfigError::Parse)?;
-        if let Some(p) = table.get("params").and_then(|p| p.as_table()) {
-            // Key paths of the groups' entries: `[params.model] gamma` is
-            // `model.gamma`.
-            let paths: Vec<String> = p
-                .iter()
-                .flat_map(|(group, v)| match v.as_table() {
-                    Some(t) => t.keys().map(|k| format!("{group}.{k}")).collect(),
-                    None => vec![group.clone()],
-                })
-                .collect();
-            c.params_explicit = ExplicitParams::from_keys(paths.iter().map(String::as_str));
+        if let Some(p) = table.get("params") {
+            // A TOML table is a JSON object of the same keys.
+            let p = serde_json::to_value(p).unwrap_or_default();
+            c.params_explicit = ExplicitParams::of_params(&p);
         }
         Ok(c)
     }

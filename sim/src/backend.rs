@@ -41,7 +41,7 @@ pub struct Tuning {
     /// then apply on top).
     pub params: Option<ModelParams>,
     /// Which of `params`' γ, w_s and λ_c the params file set itself (they
-    /// win over the weights'; [`ExplicitParams::from_keys`]).
+    /// win over the weights'; [`ExplicitParams::of_params`]).
     pub params_explicit: ExplicitParams,
 }
 

@@ -348,22 +348,11 @@ fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>, Explic
             params
                 .check()
                 .map_err(|e| anyhow!("{}: {e}", p.display()))?;
-            // The object's key paths say what the file set (the parse
-            // above already rejected anything but known keys):
-            // {"model": {"gamma": 20}} sets `model.gamma`.
-            let keys: serde_json::Map<String, serde_json::Value> =
+            // The object's keys say what the file set (the parse above
+            // already rejected anything but known keys).
+            let keys: serde_json::Value =
                 serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?;
-            let paths: Vec<String> = keys
-                .iter()
-                .flat_map(|(group, v)| match v.as_object() {
-                    Some(o) => o.keys().map(|k| format!("{group}.{k}")).collect(),
-                    None => vec![group.clone()],
-                })
-                .collect();
-            (
-                Some(params),
-                ExplicitParams::from_keys(paths.iter().map(String::as_str)),
-            )
+            (Some(params), ExplicitParams::of_params(&keys))
         }
         None => (None, ExplicitParams::default()),
     };

@@ -867,7 +867,7 @@ impl Weights {
 /// configuration set itself, so that they keep the configuration's value
 /// instead of the weights' ([`Weights::apply_to`]). Front ends fill it
 /// from the keys their params file spells out
-/// ([`ExplicitParams::from_keys`]) and from their own flags.
+/// ([`ExplicitParams::of_params`]) and from their own flags.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ExplicitParams {
     /// `gamma` was set: the weights' `interaction.gamma` does not replace it.
@@ -879,20 +879,16 @@ pub struct ExplicitParams {
 }
 
 impl ExplicitParams {
-    /// The parameters among `keys` (the key paths of a params table, as
-    /// [`ModelParams`] nests them: `model.gamma`, `model.w_s`,
-    /// `objective.lambda_c`) that a weights file could replace.
-    pub fn from_keys<'a>(keys: impl IntoIterator<Item = &'a str>) -> ExplicitParams {
-        let mut e = ExplicitParams::default();
-        for k in keys {
-            match k {
-                "model.gamma" => e.gamma = true,
-                "model.w_s" => e.w_s = true,
-                "objective.lambda_c" => e.lambda_c = true,
-                _ => {}
-            }
+    /// What a params object (as [`ModelParams`] nests it, parsed from
+    /// JSON or TOML) sets of the parameters a weights file could replace:
+    /// `model.gamma`, `model.w_s`, `objective.lambda_c`.
+    pub fn of_params(params: &serde_json::Value) -> ExplicitParams {
+        let set = |group: &str, key: &str| params.get(group).and_then(|g| g.get(key)).is_some();
+        ExplicitParams {
+            gamma: set("model", "gamma"),
+            w_s: set("model", "w_s"),
+            lambda_c: set("objective", "lambda_c"),
         }
-        e
     }
 }
 
