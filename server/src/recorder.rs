@@ -204,7 +204,12 @@ fn write_one(
     let (_, w) = files.get_mut(&h.client_id).expect("inserted above");
     let frame = RecordFrame {
         source: format!("plannerd client={:016x}", h.client_id),
-        episode: h.client_id,
+        // The client's episode mark, else one stream per client.
+        episode: if h.episode != 0 {
+            h.episode
+        } else {
+            h.client_id
+        },
         step: h.seq,
         stamp_ns: h.stamp_ns,
         scene,

@@ -596,8 +596,8 @@ pub fn build_scene(
         seq: world.step,
         client_id: 0,
         flags: 0,
-        episode: episode_id(sc),
-        scene_time_ns: world.step * (DT * 1e9).round() as u64,
+        episode: episode_id(sc, params.mode.as_deref()),
+        scene_time_ns: SCENE_CLOCK_START_NS + world.step * (DT * 1e9).round() as u64,
         ego: agent(0, &world.ego),
         actors: near
             .iter()
@@ -614,12 +614,22 @@ pub fn build_scene(
     }
 }
 
+/// Scene time (`Scene.scene_time_ns`) of an episode's first step, ns: the
+/// simulation clock starts at 1 s, so no step's time is 0, which on the
+/// wire means "not given".
+pub const SCENE_CLOCK_START_NS: u64 = 1_000_000_000;
+
 /// The stable id of a scenario's episode (`Scene.episode`): a hash of
-/// its template name and seed, never 0.
-pub fn episode_id(sc: &Scenario) -> u64 {
-    let h = sc.template.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-    });
+/// its template name, seed and the planner mode it is driven with (the
+/// same seed under two variants is two streams), never 0.
+pub fn episode_id(sc: &Scenario, mode: Option<&str>) -> u64 {
+    let fnv = |h: u64, bytes: &[u8]| {
+        bytes
+            .iter()
+            .fold(h, |h, &b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    };
+    let h = fnv(0xcbf2_9ce4_8422_2325, sc.template.as_bytes());
+    let h = fnv(h ^ 0xff, mode.unwrap_or("").as_bytes());
     mix(h ^ mix(sc.seed)) | 1
 }
 

@@ -461,7 +461,7 @@ fn the_scene_carries_right_of_way_lines_lights_episode_and_time() {
             None,
         );
         assert_ne!(scene.episode, 0);
-        assert_eq!(scene.scene_time_ns, 0);
+        assert_eq!(scene.scene_time_ns, rp_sim::episode::SCENE_CLOCK_START_NS);
         let names: Vec<&str> = scene
             .lanes
             .iter()
@@ -531,7 +531,8 @@ fn the_scene_carries_right_of_way_lines_lights_episode_and_time() {
         },
     )
     .unwrap();
-    assert_eq!(times[..3], [0, 100_000_000, 200_000_000]);
+    // From 1 s (0 on the wire means "not given").
+    assert_eq!(times[..3], [1_000_000_000, 1_100_000_000, 1_200_000_000]);
     assert!(eps.iter().all(|&e| e == eps[0]));
 }
 

@@ -1,28 +1,46 @@
 //! `planner-train join`: turns a snapshot stream (what a stack sent, with
-//! monotonic stamps and track ids, no futures) into training frames by
-//! building each agent's future from the later snapshots of the same track.
+//! track ids, no futures) into training frames by building each agent's
+//! future from the later snapshots of the same track.
+//!
+//! **Time base.** A frame's time is its scene's `scene_time_ns` (the
+//! client's own clock, e.g. simulation time) when the stream declares one
+//! on every snapshot, else its monotonic `stamp_ns` (a stream declaring it
+//! on some snapshots only is refused: [`JoinError::MixedTimeBase`]).
+//!
+//! **Episodes.** Tracks are per episode (the scene's `episode` mark): the
+//! ego has one track per episode, each actor one per (episode, id), and no
+//! future is built across an episode boundary.
 //!
 //! Every snapshot's current poses (the last history pose of the ego and of
-//! each actor, at the frame's stamp) form one track per id (the ego has its
-//! own track). A frame's future at `stamp + k·dt` (k = 1..=T) is the
-//! track's pose there, interpolated linearly between the two observations
-//! around it (heading along the shorter arc) when they are at most
-//! `max_gap_ns` apart; a frame any of whose agents cannot be completed is
-//! left out.
+//! each actor, at the frame's time) form the tracks. A frame's future at
+//! `time + k·dt` (k = 1..=T) is the track's pose there, interpolated
+//! linearly between the two observations around it (heading along the
+//! shorter arc) when they are at most `max_gap_ns` apart.
+//!
+//! **Partial futures.** A track ends where the stream stops observing it
+//! (the episode ended, in a collision or at its goal; the actor left the
+//! sensed set). A frame is kept when every agent's future is observed for
+//! at least [`JoinOptions::min_observed`] steps; the rest of each future
+//! is completed as `planner-sim record` completes the steps after an
+//! episode's end — the actors driving on at their last speed and heading,
+//! the ego braking at [`EGO_BRAKE_MPS2`] — and the frame's `after_end`
+//! counts the completed steps of its shortest observed future (the mask:
+//! steps `T − after_end ..` of some agent are not observed).
 //!
 //! Two checks keep a stream from giving wrong futures silently:
 //!
 //! * **Jumps.** Consecutive observations of a track farther apart than
 //!   its speed could carry it ([`jumps`]) break the track there, and no
-//!   future is built across the break: a stream whose track ids restart
-//!   (a client's next episode) is never joined across the restart.
+//!   future is built across the break: a stream without episode marks
+//!   whose track ids restart (a client's next episode) is not joined
+//!   across the restart.
 //! * **Clock.** Over the whole stream, the distance the tracks move
-//!   between observations must match their speeds times the stamps'
+//!   between observations must match their speeds times the time base's
 //!   differences ([`CLOCK_TOLERANCE`]); otherwise the stamps are not on
 //!   the poses' clock (a simulator stamping wall time while it runs slower
-//!   or faster than real time) and `join` fails with
-//!   [`JoinError::ClockMismatch`] instead of placing futures at the wrong
-//!   times.
+//!   or faster than real time, without declaring its own clock) and `join`
+//!   fails with [`JoinError::ClockMismatch`] instead of placing futures at
+//!   the wrong times.
 
 use rp_proto::record::{AgentFuture, RecordFrame};
 use rp_proto::PoseSpec;
@@ -41,27 +59,102 @@ pub const CLOCK_EVIDENCE_M: f64 = 50.0;
 /// check: a standing car's position noise is no motion.
 const CLOCK_MIN_SPEED: f32 = 2.0;
 
+/// The ego's deceleration over the completed steps of a partial future,
+/// m/s² (as `planner-sim record` brakes the ego after an episode's end).
+pub const EGO_BRAKE_MPS2: f32 = 3.0;
+
+/// What `join` builds: the futures' grid and which frames it keeps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JoinOptions {
+    /// Future steps per agent (T).
+    pub horizon: usize,
+    /// Step of the futures, ns.
+    pub dt_ns: u64,
+    /// Largest gap between two observations of a track that is
+    /// interpolated, ns.
+    pub max_gap_ns: u64,
+    /// Least observed future steps of every agent for a frame to be kept
+    /// (1..=T; T keeps only frames whose futures are observed whole).
+    pub min_observed: usize,
+}
+
+impl Default for JoinOptions {
+    /// 30 steps of 100 ms, gaps up to 250 ms, frames with at least one
+    /// observed step per agent.
+    fn default() -> Self {
+        JoinOptions {
+            horizon: 30,
+            dt_ns: 100_000_000,
+            max_gap_ns: 250_000_000,
+            min_observed: 1,
+        }
+    }
+}
+
 /// Why a stream cannot be joined.
 #[derive(Debug, Clone, PartialEq)]
 pub enum JoinError {
     /// The tracks moved `ratio` times the distance their speeds and the
-    /// stamps say (over `metres` of speed-implied travel).
+    /// time base say (over `metres` of speed-implied travel).
     ClockMismatch {
-        /// Observed distance / (speed × stamp difference).
+        /// Observed distance / (speed × time difference).
         ratio: f64,
         /// The speed-implied distance the ratio is taken over, m.
         metres: f64,
+        /// Whether the time base was the scenes' own clock
+        /// (`scene_time_ns`) rather than `stamp_ns`.
+        scene_clock: bool,
+    },
+    /// Some snapshots declare their own clock (`scene_time_ns`) and
+    /// others do not: their times are not comparable.
+    MixedTimeBase {
+        /// Snapshots with `scene_time_ns`.
+        with: usize,
+        /// Snapshots without it.
+        without: usize,
+    },
+    /// [`JoinOptions::min_observed`] is outside 1..=horizon.
+    MinObserved {
+        /// The value given.
+        min_observed: usize,
+        /// The horizon.
+        horizon: usize,
     },
 }
 
 impl std::fmt::Display for JoinError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            JoinError::ClockMismatch { ratio, metres } => write!(
+            JoinError::ClockMismatch {
+                ratio,
+                metres,
+                scene_clock: false,
+            } => write!(
                 f,
                 "stamp_ns does not follow the poses' clock: the tracks moved {ratio:.2} times \
-                 what their speeds and the stamps say (over {metres:.0} m); stamp snapshots \
-                 with the simulation's own time, not wall time"
+                 what their speeds and the stamps say (over {metres:.0} m); a client whose \
+                 clock is not real time declares it in scene_time_ns (e.g. simulation time)"
+            ),
+            JoinError::ClockMismatch {
+                ratio,
+                metres,
+                scene_clock: true,
+            } => write!(
+                f,
+                "scene_time_ns does not follow the poses' clock: the tracks moved {ratio:.2} \
+                 times what their speeds and the scene times say (over {metres:.0} m)"
+            ),
+            JoinError::MixedTimeBase { with, without } => write!(
+                f,
+                "{with} snapshots declare scene_time_ns and {without} do not: a stream has \
+                 one time base (set scene_time_ns on every snapshot, never 0, or on none)"
+            ),
+            JoinError::MinObserved {
+                min_observed,
+                horizon,
+            } => write!(
+                f,
+                "min_observed must be 1..={horizon} steps (the horizon), not {min_observed}"
             ),
         }
     }
@@ -73,7 +166,7 @@ impl std::error::Error for JoinError {}
 /// before it (a future never crosses a break).
 #[derive(Debug, Clone, Copy)]
 struct Obs {
-    stamp: u64,
+    time: u64,
     pose: PoseSpec,
     segment: u32,
 }
@@ -88,15 +181,15 @@ pub fn jumps(a: &PoseSpec, b: &PoseSpec, dt_s: f64) -> bool {
 /// Sorts a track, numbers its segments, and adds its pairs' observed and
 /// speed-implied distances to `clock`.
 fn settle_track(track: &mut [Obs], max_gap_ns: u64, clock: &mut (f64, f64)) {
-    track.sort_by_key(|o| o.stamp);
+    track.sort_by_key(|o| o.time);
     let mut segment = 0;
     for i in 0..track.len() {
         if i > 0 {
             let (a, b) = (track[i - 1], track[i]);
-            let dt_s = (b.stamp - a.stamp) as f64 * 1e-9;
+            let dt_s = (b.time - a.time) as f64 * 1e-9;
             if jumps(&a.pose, &b.pose, dt_s) {
                 segment += 1;
-            } else if b.stamp - a.stamp <= max_gap_ns
+            } else if b.time - a.time <= max_gap_ns
                 && a.pose.speed.min(b.pose.speed) >= CLOCK_MIN_SPEED
             {
                 let d = ((b.pose.x - a.pose.x) as f64).hypot((b.pose.y - a.pose.y) as f64);
@@ -119,28 +212,28 @@ fn lerp_angle(a: f32, b: f32, w: f32) -> f32 {
     a + w * d
 }
 
-/// The segment of `track`'s observation at `stamp`, if there is one.
-fn segment_at(track: &[Obs], stamp: u64) -> Option<u32> {
-    let i = track.partition_point(|o| o.stamp < stamp);
-    track.get(i).filter(|o| o.stamp == stamp).map(|o| o.segment)
+/// The segment of `track`'s observation at `time`, if there is one.
+fn segment_at(track: &[Obs], time: u64) -> Option<u32> {
+    let i = track.partition_point(|o| o.time < time);
+    track.get(i).filter(|o| o.time == time).map(|o| o.segment)
 }
 
 /// The pose of `track` at `at`, if observations of `segment` bracket it
 /// closely enough.
 fn pose_at(track: &[Obs], at: u64, segment: u32, max_gap_ns: u64, t_rel: f64) -> Option<PoseSpec> {
-    let i = track.partition_point(|o| o.stamp < at);
+    let i = track.partition_point(|o| o.time < at);
     let hi = track.get(i).filter(|o| o.segment == segment)?;
-    if hi.stamp == at {
+    if hi.time == at {
         return Some(PoseSpec {
             t: t_rel,
             ..hi.pose
         });
     }
     let lo = track.get(i.checked_sub(1)?)?;
-    if hi.stamp - lo.stamp > max_gap_ns || lo.segment != segment {
+    if hi.time - lo.time > max_gap_ns || lo.segment != segment {
         return None;
     }
-    let w = (at - lo.stamp) as f32 / (hi.stamp - lo.stamp) as f32;
+    let w = (at - lo.time) as f32 / (hi.time - lo.time) as f32;
     let (a, b) = (lo.pose, hi.pose);
     Some(PoseSpec {
         t: t_rel,
@@ -151,30 +244,77 @@ fn pose_at(track: &[Obs], at: u64, segment: u32, max_gap_ns: u64, t_rel: f64) ->
     })
 }
 
-/// Joins futures of `horizon` steps of `dt_ns` into a snapshot stream
-/// (frames in any order; stamps must be distinct per track). Returns the
-/// frames that could be completed, in stamp order, or why the stream's
-/// stamps cannot be trusted.
-pub fn join(
-    frames: &[RecordFrame],
-    horizon: usize,
-    dt_ns: u64,
-    max_gap_ns: u64,
-) -> Result<Vec<RecordFrame>, JoinError> {
-    let mut ego: Vec<Obs> = Vec::new();
-    let mut tracks: BTreeMap<u32, Vec<Obs>> = BTreeMap::new();
+/// Completes `poses` (observed, at least one) to `horizon` steps of `dt_s`:
+/// on along the last pose's heading, decelerating at `brake` m/s² (0: at
+/// constant speed) down to standstill.
+fn complete(poses: &mut Vec<PoseSpec>, horizon: usize, dt_s: f64, brake: f32) {
+    while poses.len() < horizon {
+        let last = *poses.last().expect("at least one observed pose");
+        let dt = dt_s as f32;
+        let v = (last.speed - brake * dt).max(0.0);
+        let ds = 0.5 * (last.speed + v) * dt;
+        poses.push(PoseSpec {
+            t: last.t + dt_s,
+            x: last.x + ds * last.heading.cos(),
+            y: last.y + ds * last.heading.sin(),
+            heading: last.heading,
+            speed: v,
+        });
+    }
+}
+
+/// The time base of a stream: whether every frame declares its scene's
+/// own clock (`true`), none does (`false`), or it is mixed (an error).
+fn scene_clock(frames: &[RecordFrame]) -> Result<bool, JoinError> {
+    let with = frames.iter().filter(|f| f.scene.scene_time_ns != 0).count();
+    match (with, frames.len() - with) {
+        (0, _) => Ok(false),
+        (_, 0) => Ok(true),
+        (with, without) => Err(JoinError::MixedTimeBase { with, without }),
+    }
+}
+
+/// Joins futures into a snapshot stream (frames in any order; times must
+/// be distinct per track and episode). Returns the frames whose agents
+/// are each observed for at least `opts.min_observed` future steps, their
+/// futures completed to the horizon (see the module docs), in stamp
+/// order; or why the stream's times cannot be trusted.
+pub fn join(frames: &[RecordFrame], opts: &JoinOptions) -> Result<Vec<RecordFrame>, JoinError> {
+    let JoinOptions {
+        horizon,
+        dt_ns,
+        max_gap_ns,
+        min_observed,
+    } = *opts;
+    if min_observed == 0 || min_observed > horizon {
+        return Err(JoinError::MinObserved {
+            min_observed,
+            horizon,
+        });
+    }
+    let on_scene_clock = scene_clock(frames)?;
+    let time = |f: &RecordFrame| {
+        if on_scene_clock {
+            f.scene.scene_time_ns
+        } else {
+            f.stamp_ns
+        }
+    };
+    let mut egos: BTreeMap<u64, Vec<Obs>> = BTreeMap::new();
+    let mut tracks: BTreeMap<(u64, u32), Vec<Obs>> = BTreeMap::new();
     for f in frames {
+        let (ep, at) = (f.scene.episode, time(f));
         if let Some(p) = f.scene.ego.history.last() {
-            ego.push(Obs {
-                stamp: f.stamp_ns,
+            egos.entry(ep).or_default().push(Obs {
+                time: at,
                 pose: *p,
                 segment: 0,
             });
         }
         for a in &f.scene.actors {
             if let Some(p) = a.history.last() {
-                tracks.entry(a.id).or_default().push(Obs {
-                    stamp: f.stamp_ns,
+                tracks.entry((ep, a.id)).or_default().push(Obs {
+                    time: at,
                     pose: *p,
                     segment: 0,
                 });
@@ -182,8 +322,7 @@ pub fn join(
         }
     }
     let mut clock = (0.0, 0.0);
-    settle_track(&mut ego, max_gap_ns, &mut clock);
-    for t in tracks.values_mut() {
+    for t in egos.values_mut().chain(tracks.values_mut()) {
         settle_track(t, max_gap_ns, &mut clock);
     }
     if clock.1 >= CLOCK_EVIDENCE_M {
@@ -192,40 +331,52 @@ pub fn join(
             return Err(JoinError::ClockMismatch {
                 ratio,
                 metres: clock.1,
+                scene_clock: on_scene_clock,
             });
         }
     }
-    let future = |track: &[Obs], stamp: u64| -> Option<Vec<PoseSpec>> {
-        let segment = segment_at(track, stamp)?;
-        (1..=horizon)
-            .map(|k| {
-                let at = stamp + k as u64 * dt_ns;
+    let dt_s = dt_ns as f64 * 1e-9;
+    // The observed part of a track's future from `at` (up to the horizon),
+    // None when fewer than `min_observed` steps are observed.
+    let observed = |track: &[Obs], at: u64| -> Option<Vec<PoseSpec>> {
+        let segment = segment_at(track, at)?;
+        let poses: Vec<PoseSpec> = (1..=horizon)
+            .map_while(|k| {
                 pose_at(
                     track,
-                    at,
+                    at + k as u64 * dt_ns,
                     segment,
                     max_gap_ns,
-                    k as f64 * dt_ns as f64 * 1e-9,
+                    k as f64 * dt_s,
                 )
             })
-            .collect()
+            .collect();
+        (poses.len() >= min_observed).then_some(poses)
     };
     let mut out: Vec<RecordFrame> = frames
         .iter()
         .filter_map(|f| {
-            let ego_future = future(&ego, f.stamp_ns)?;
-            let futures = f
+            let (ep, at) = (f.scene.episode, time(f));
+            let mut ego_future = observed(egos.get(&ep)?, at)?;
+            let mut shortest = ego_future.len();
+            let mut futures = f
                 .scene
                 .actors
                 .iter()
                 .map(|a| {
-                    let poses = future(tracks.get(&a.id)?, f.stamp_ns)?;
+                    let poses = observed(tracks.get(&(ep, a.id))?, at)?;
+                    shortest = shortest.min(poses.len());
                     Some(AgentFuture { id: a.id, poses })
                 })
                 .collect::<Option<Vec<_>>>()?;
+            complete(&mut ego_future, horizon, dt_s, EGO_BRAKE_MPS2);
+            for fu in &mut futures {
+                complete(&mut fu.poses, horizon, dt_s, 0.0);
+            }
             Some(RecordFrame {
                 ego_future,
                 futures,
+                after_end: (horizon - shortest) as u32,
                 ..f.clone()
             })
         })

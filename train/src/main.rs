@@ -54,6 +54,11 @@ struct JoinArgs {
     /// interpolated, ms.
     #[arg(long, default_value_t = 250)]
     max_gap_ms: u64,
+    /// Least observed future of every agent for a frame to be kept, ms
+    /// (the rest is completed and counted in the frame's `after_end`);
+    /// the horizon keeps only wholly observed futures.
+    #[arg(long, default_value_t = 100)]
+    min_observed_ms: u64,
 }
 
 #[derive(Args, Clone)]
@@ -305,17 +310,21 @@ fn run_eval(a: EvalArgs) -> Result<()> {
 
 fn run_join(a: JoinArgs) -> Result<()> {
     use rp_proto::record::{recording_files, RecordReader, RecordWriter, KIND_FUTURES};
+    if a.dt_ms == 0 {
+        bail!("--dt-ms must be > 0");
+    }
+    let opts = rp_train::join::JoinOptions {
+        horizon: a.horizon,
+        dt_ns: a.dt_ms * 1_000_000,
+        max_gap_ns: a.max_gap_ms * 1_000_000,
+        min_observed: a.min_observed_ms.div_ceil(a.dt_ms) as usize,
+    };
     std::fs::create_dir_all(&a.out)?;
-    let (mut n_in, mut n_out) = (0, 0);
+    let (mut n_in, mut n_out, mut partial) = (0, 0, 0);
     for f in recording_files(&a.input)? {
         let frames = RecordReader::open(&f)?.read_all()?;
-        let joined = rp_train::join::join(
-            &frames,
-            a.horizon,
-            a.dt_ms * 1_000_000,
-            a.max_gap_ms * 1_000_000,
-        )
-        .map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
+        let joined = rp_train::join::join(&frames, &opts)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
         let path = a.out.join(f.file_name().unwrap_or_default());
         let mut w = RecordWriter::create(&path, KIND_FUTURES)?;
         for fr in &joined {
@@ -324,9 +333,11 @@ fn run_join(a: JoinArgs) -> Result<()> {
         w.finish()?;
         n_in += frames.len();
         n_out += joined.len();
+        partial += joined.iter().filter(|fr| fr.after_end > 0).count();
     }
     println!(
-        "{n_in} snapshots in, {n_out} frames with complete futures out, in {}",
+        "{n_in} snapshots in, {n_out} frames with futures out ({partial} of them completed past \
+         an agent's last observation), in {}",
         a.out.display()
     );
     Ok(())

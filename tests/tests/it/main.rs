@@ -18,3 +18,4 @@ mod reload;
 mod roundtrip;
 mod sim_ipc;
 mod soak;
+mod tutorial;

@@ -10,6 +10,7 @@ use std::time::Duration;
 const DT_NS: u64 = 100_000_000;
 const FRAMES: u64 = 45;
 const HORIZON: usize = 30;
+const EPISODE: u64 = 0x5eed;
 
 /// Agent `id`'s pose at frame `k` of the stream (a distinct, exactly
 /// representable path per agent).
@@ -27,6 +28,7 @@ fn pose(id: u32, k: u64) -> PoseSpec {
 /// Frame `k`: the ego and actor 3 throughout, actor 7 from frame 10 on.
 fn scene_at(template: &Scene, k: u64) -> Scene {
     let mut s = template.clone();
+    s.episode = EPISODE;
     let history = |id: u32| {
         (0..2u64)
             .rev()
@@ -95,9 +97,32 @@ fn recorded_stream_joins_into_the_true_futures() {
         assert_eq!(ids, if k < 10 { vec![3] } else { vec![3, 7] });
         let now = f.scene.ego.history.last().unwrap();
         assert_eq!((now.t, now.x, now.y), (0.0, pose(0, k).x, pose(0, k).y));
+        // The client's episode mark is the recorded episode.
+        assert_eq!((f.episode, f.scene.episode), (EPISODE, EPISODE));
+    }
+    let whole = rp_train::join::JoinOptions {
+        horizon: HORIZON,
+        dt_ns: DT_NS,
+        max_gap_ns: 250_000_000,
+        min_observed: HORIZON,
+    };
+    // With partial futures: every frame but the last, the steps past the
+    // stream's end completed and counted.
+    let partial = rp_train::join::join(
+        &stream,
+        &rp_train::join::JoinOptions {
+            min_observed: 1,
+            ..whole
+        },
+    )
+    .expect("joins");
+    assert_eq!(partial.len() as u64, FRAMES - 1);
+    for (k, f) in partial.iter().enumerate() {
+        let observed = (FRAMES - 1 - k as u64).min(HORIZON as u64);
+        assert_eq!(f.after_end as u64, HORIZON as u64 - observed, "frame {k}");
     }
 
-    let joined = rp_train::join::join(&stream, HORIZON, DT_NS, 250_000_000).expect("joins");
+    let joined = rp_train::join::join(&stream, &whole).expect("joins");
     // Frames 0..=14 have every agent observed over the next 30 steps.
     assert_eq!(
         joined.iter().map(|f| f.stamp_ns).collect::<Vec<_>>(),
