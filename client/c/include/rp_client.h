@@ -287,6 +287,18 @@
 // Safety rule: stops inside a junction's conflict zone.
 #define rp_SAFETY_STOPS_IN_JUNCTION 10
 
+// Rejected weights reload (`rp_DaemonStatus.weights_error_kind`): none yet.
+#define rp_WEIGHTS_ERROR_NONE 0
+
+// Rejected weights reload: the file cannot be read.
+#define rp_WEIGHTS_ERROR_UNREADABLE 1
+
+// Rejected weights reload: not a weights file this build reads.
+#define rp_WEIGHTS_ERROR_UNPARSABLE 2
+
+// Rejected weights reload: a value out of its range.
+#define rp_WEIGHTS_ERROR_INVALID 3
+
 // Oldest accepted traffic-light state, s before the stamp.
 #define rp_MAX_SIGNAL_AGE_S 10.0
 
@@ -370,17 +382,6 @@
 // The rule-based planner alone (stage 0: IDM proposals along the
 // lane path scored against constant-velocity forecasts).
 #define rp_RULE 4
-
-// The file cannot be read (missing, a directory, no permission).
-#define rp_UNREADABLE 1
-
-// Not a weights file this build reads: bad JSON, an unknown or
-// missing field, a value of the wrong type, another version.
-#define rp_UNPARSABLE 2
-
-// A value out of its range: a weight negative or not finite, or the
-// model parameters with the file's γ / w_s / λ_c fail their check.
-#define rp_INVALID 3
 
 // Result code of every fallible `rp_*` function.
 enum rp_Error

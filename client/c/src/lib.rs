@@ -1366,6 +1366,14 @@ pub mod consts {
     pub const SAFETY_SPEED_LIMIT: u8 = 9;
     /// Safety rule: stops inside a junction's conflict zone.
     pub const SAFETY_STOPS_IN_JUNCTION: u8 = 10;
+    /// Rejected weights reload (`rp_DaemonStatus.weights_error_kind`): none yet.
+    pub const WEIGHTS_ERROR_NONE: u8 = 0;
+    /// Rejected weights reload: the file cannot be read.
+    pub const WEIGHTS_ERROR_UNREADABLE: u8 = 1;
+    /// Rejected weights reload: not a weights file this build reads.
+    pub const WEIGHTS_ERROR_UNPARSABLE: u8 = 2;
+    /// Rejected weights reload: a value out of its range.
+    pub const WEIGHTS_ERROR_INVALID: u8 = 3;
     /// Oldest accepted traffic-light state, s before the stamp.
     pub const MAX_SIGNAL_AGE_S: f32 = 10.0;
     /// How far past a lane's end its stop line may lie, m.
@@ -1472,6 +1480,10 @@ pub mod consts {
         assert!(SAFETY_SPEED_LIMIT == rp_proto::safety_rule::SPEED_LIMIT);
         assert!(SAFETY_STOPS_IN_JUNCTION == rp_proto::safety_rule::STOPS_IN_JUNCTION);
         assert!(SAFETY_STOPS_IN_JUNCTION + 1 == rp_proto::safety_rule::COUNT);
+        assert!(WEIGHTS_ERROR_NONE == rp_proto::weights_error::NONE);
+        assert!(WEIGHTS_ERROR_UNREADABLE == rp_proto::weights_error::UNREADABLE);
+        assert!(WEIGHTS_ERROR_UNPARSABLE == rp_proto::weights_error::UNPARSABLE);
+        assert!(WEIGHTS_ERROR_INVALID == rp_proto::weights_error::INVALID);
         assert!(MAX_SIGNAL_AGE_S == v::MAX_SIGNAL_AGE_S && STOP_S_SLACK_M == v::STOP_S_SLACK_M);
         assert!(MAX_MODE_DT_S == v::MAX_MODE_DT_S && MAX_MODE_STD_M == v::MAX_MODE_STD_M);
         assert!(MODE_PROBABILITY_SLACK == v::MODE_PROBABILITY_SLACK);
