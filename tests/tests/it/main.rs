@@ -10,6 +10,7 @@ mod hostile;
 mod lifecycle;
 mod load;
 mod newcomer;
+mod online;
 mod parallel;
 mod python;
 mod record;
