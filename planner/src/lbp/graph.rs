@@ -307,9 +307,9 @@ impl Factors {
             let mut x = [0.0f32; rp_proto::MAX_SAMPLES.next_multiple_of(8)];
             for (&a, out) in rows[..n_a].iter().zip(sub.chunks_exact_mut(nbp.max(1))) {
                 let row = &en[a as usize * k..(a as usize + 1) * k];
-                for (xv, &b) in x.iter_mut().zip(&cols[..n_b]) {
-                    *xv = row[b as usize];
-                }
+                // SAFETY: `cols[..n_b]` holds samples b < k (written above),
+                // and `row` has length k.
+                unsafe { gather_row(row, &cols[..n_b], &mut x[..n_b]) };
                 // The padding: e^{−∞} = 0 … stored as 0 below.
                 for (o, &xv) in out[..n_b].iter_mut().zip(&x[..n_b]) {
                     let v = fast_exp(-(xv - mn));
@@ -356,6 +356,39 @@ impl Factors {
                 )
                 .for_each(edge),
         }
+    }
+}
+
+/// `x[i] = row[cols[i]]` for every i, eight at a time with AVX2 gathers
+/// where available (one instruction for eight scalar loads and stores).
+///
+/// # Safety
+///
+/// Every `cols[i]` must be below `row.len()`, and `x` at least as long as
+/// `cols`.
+#[inline(always)]
+unsafe fn gather_row(row: &[f32], cols: &[u16], x: &mut [f32]) {
+    let n = cols.len();
+    debug_assert!(x.len() >= n && cols.iter().all(|&b| (b as usize) < row.len()));
+    let mut i = 0;
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX2 is enabled at compile time; the index load reads
+        // cols[i..i + 8] and the store writes x[i..i + 8] (i + 8 <= n, both
+        // slices at least n long), and the gather reads `row` at those
+        // indices, each below row.len() (the caller's contract).
+        unsafe {
+            while i + 8 <= n {
+                let ix = _mm256_cvtepu16_epi32(_mm_loadu_si128(cols.as_ptr().add(i).cast()));
+                let v = _mm256_i32gather_ps::<4>(row.as_ptr(), ix);
+                _mm256_storeu_ps(x.as_mut_ptr().add(i), v);
+                i += 8;
+            }
+        }
+    }
+    for (xv, &b) in x[i..n].iter_mut().zip(&cols[i..]) {
+        *xv = row[b as usize];
     }
 }
 

@@ -35,12 +35,10 @@ impl DirScratch {
 }
 
 /// Scratch of one message computation, or of both directions of one edge
-/// at once (len K each).
+/// at once.
 #[derive(Debug, Clone, Default)]
 pub struct MsgScratch {
     pub(super) dirs: [DirScratch; 2],
-    pub(super) out: Vec<f32>,
-    pub(super) out2: Vec<f32>,
 }
 
 impl MsgScratch {
@@ -48,8 +46,6 @@ impl MsgScratch {
     pub fn new(k: usize) -> MsgScratch {
         MsgScratch {
             dirs: [DirScratch::new(k), DirScratch::new(k)],
-            out: vec![0.0; k],
-            out2: vec![0.0; k],
         }
     }
 }
@@ -251,16 +247,27 @@ pub(super) fn axpy(wa: f32, row: &[f32], m: &mut [f32]) {
     }
 }
 
-/// Normalises the raw message in `ds.m` into `out` (log domain) with
-/// log-damping `alpha` toward the old message `d`; returns the residual
-/// max |m_new − m_old| of the normalised message.
-pub(super) fn finish_message(
+/// Source weights of directed message `d` and its current value (into
+/// `ds.old`, padded with 0 to whole blocks of eight): everything a message
+/// reads from the current messages, so that its result may then be written
+/// over them.
+pub(super) fn prepare_message(
+    pb: &LbpProblem<'_>,
     logm: &MsgView<'_>,
     d: usize,
-    alpha: f32,
     ds: &mut DirScratch,
-    out: &mut [f32],
-) -> f32 {
+) {
+    let (k, kp) = (pb.k, pb.k.next_multiple_of(8));
+    source_weights(pb, logm, d, ds);
+    ds.old[..k].copy_from_slice(logm.get(d));
+    ds.old[k..kp].fill(0.0);
+}
+
+/// Normalises the raw message in `ds.m` into `out` (log domain) with
+/// log-damping `alpha` toward the old message in `ds.old` (see
+/// [`prepare_message`]); returns the residual max |m_new − m_old| of the
+/// normalised message.
+pub(super) fn finish_message(alpha: f32, ds: &mut DirScratch, out: &mut [f32]) -> f32 {
     let k = out.len();
     let kp = k.next_multiple_of(8);
     let m = &mut ds.m[..k];
@@ -274,8 +281,6 @@ pub(super) fn finish_message(
     // Element-wise passes over whole blocks of eight (padding: 0, finite
     // throughout, never read back), so none has a scalar remainder.
     ds.m[k..kp].fill(0.0);
-    ds.old[..k].copy_from_slice(logm.get(d));
-    ds.old[k..kp].fill(0.0);
     let (m, old) = (&mut ds.m[..kp], &ds.old[..kp]);
     // Separate branch-free loops so each vectorises: normalise, residual
     // against the old message, log, damping.
@@ -341,9 +346,9 @@ pub(super) fn compute_message(
     out: &mut [f32],
 ) -> f32 {
     let ds = &mut sc.dirs[0];
-    source_weights(pb, logm, d, ds);
+    prepare_message(pb, logm, d, ds);
     message_kernel(pb, d, ds);
-    finish_message(logm, d, alpha, ds, &mut out[..pb.k])
+    finish_message(alpha, ds, &mut out[..pb.k])
 }
 
 /// Computes both messages of edge `e` (`2e` into `out0` damped by
@@ -361,12 +366,12 @@ pub(super) fn compute_pair(
 ) -> (f32, f32) {
     let k = pb.k;
     let [d0, d1] = &mut sc.dirs;
-    source_weights(pb, logm, 2 * e, d0);
-    source_weights(pb, logm, 2 * e + 1, d1);
+    prepare_message(pb, logm, 2 * e, d0);
+    prepare_message(pb, logm, 2 * e + 1, d1);
     pair_kernel(pb, e, d0, d1);
     (
-        finish_message(logm, 2 * e, alpha0, d0, &mut out0[..k]),
-        finish_message(logm, 2 * e + 1, alpha1, d1, &mut out1[..k]),
+        finish_message(alpha0, d0, &mut out0[..k]),
+        finish_message(alpha1, d1, &mut out1[..k]),
     )
 }
 

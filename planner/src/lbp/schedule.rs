@@ -202,8 +202,6 @@ pub(super) fn sweep_block(
     } = damping;
     let k = pb.k;
     let edges = &pb.graph.edges;
-    let mut out = std::mem::take(&mut sc.out);
-    let mut out2 = std::mem::take(&mut sc.out2);
     let mut r: f32 = 0.0;
     // Whether message d must be recomputed (accumulates its input change).
     let needed = |d: usize, res: &[f32], acc: &mut [f32]| {
@@ -230,36 +228,34 @@ pub(super) fn sweep_block(
             rest_lo: snap_lo,
             k,
         };
-        let damping = |dd: usize| {
+        // Everything the messages read from the current ones is read here,
+        // so each result is then written straight over its old value.
+        let [d0, d1] = &mut sc.dirs;
+        if n0 {
+            prepare_message(pb, &view, d, d0);
+        }
+        if n1 {
+            prepare_message(pb, &view, d + 1, d1);
+        }
+        match (n0, n1) {
+            (true, true) => pair_kernel(pb, d / 2, d0, d1),
+            (true, false) => message_kernel(pb, d, d0),
+            (false, true) => message_kernel(pb, d + 1, d1),
+            (false, false) => {}
+        }
+        for (dd, need, ds) in [(d, n0, d0), (d + 1, n1, d1)] {
+            if !need {
+                continue;
+            }
+            let i = dd - lo;
             // The first computation (from the initial residual, infinite)
             // and every one after the message has oscillated: `alpha`.
-            let i = dd - lo;
-            if osc[i] || !res[i].is_finite() {
+            let damping = if osc[i] || !res[i].is_finite() {
                 alpha
             } else {
                 alpha_steady
-            }
-        };
-        let (r0, r1) = match (n0, n1) {
-            (true, true) => {
-                let alphas = (damping(d), damping(d + 1));
-                let (a, b) = compute_pair(pb, &view, d / 2, alphas, sc, (&mut out, &mut out2));
-                (Some(a), Some(b))
-            }
-            (true, false) => (
-                Some(compute_message(pb, &view, d, damping(d), sc, &mut out)),
-                None,
-            ),
-            (false, true) => {
-                let b = compute_message(pb, &view, d + 1, damping(d + 1), sc, &mut out2);
-                (None, Some(b))
-            }
-            (false, false) => (None, None),
-        };
-        for (dd, rd, o) in [(d, r0, &out), (d + 1, r1, &out2)] {
-            let Some(rd) = rd else { continue };
-            let i = dd - lo;
-            region[i * k..(i + 1) * k].copy_from_slice(&o[..k]);
+            };
+            let rd = finish_message(damping, ds, &mut region[i * k..(i + 1) * k]);
             // A residual that does not shrink by OSC_SHRINK marks an
             // oscillating message (the first one, against infinity, never).
             osc[i] |= rd > OSC_SHRINK * res[i];
@@ -271,8 +267,6 @@ pub(super) fn sweep_block(
         }
         d += if pair { 2 } else { 1 };
     }
-    sc.out = out;
-    sc.out2 = out2;
     r
 }
 
