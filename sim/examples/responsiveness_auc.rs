@@ -87,7 +87,7 @@ fn main() {
     for seed in lo..hi {
         let sc = scenario_for_seed(&tpl, seed).with_traffic(Traffic::Mixed);
         let mut backend = Calibrated {
-            engine: Engine::new(config.clone()).unwrap(),
+            engine: Engine::new(config).unwrap(),
             stream: Box::new(OnlineCalibration::new()),
             out: PlanResponse::new_boxed(),
             first: Default::default(),
