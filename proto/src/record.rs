@@ -67,7 +67,10 @@ pub struct RecordFrame {
     /// How many of the future's last steps lie after the episode ended
     /// (a collision, leaving the road, the goal or the timer): the world
     /// ran on with the actors driving as before and the ego braking at
-    /// 3 m/s². 0 for a future wholly inside the episode (and in streams).
+    /// 3 m/s². In frames `planner-train join` builds: the steps past the
+    /// last observation of the agent observed shortest, completed at
+    /// constant speed (the ego braking at 3 m/s²). 0 for a future wholly
+    /// observed (and in streams).
     pub after_end: u32,
 }
 
