@@ -8,7 +8,7 @@
 //! planner-train eval --data rec/heldout --weights weights/learned.json --json
 //! ```
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use rp_planner::{ModelParams, Weights};
 use rp_train::bp::{BpConfig, LossKind};
@@ -152,12 +152,45 @@ struct EvalArgs {
     json: bool,
 }
 
+/// A mistake in the command line or in a file it names (exit code 2);
+/// every other failure exits with 1.
+#[derive(Debug)]
+struct ConfigError(String);
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Fails with a [`ConfigError`].
+fn config_error<T>(msg: impl Into<String>) -> Result<T> {
+    Err(ConfigError(msg.into()).into())
+}
+
+/// Fails with a [`ConfigError`] when the input `path` given with `flag`
+/// does not exist.
+fn input_exists(flag: &str, path: &std::path::Path) -> Result<()> {
+    if path.exists() {
+        Ok(())
+    } else {
+        config_error(format!(
+            "{flag} {}: no such file or directory",
+            path.display()
+        ))
+    }
+}
+
 /// The weights file at `p`, or `none` without one.
 fn load_weights(p: &Option<PathBuf>, none: Weights) -> Result<Weights> {
     match p {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
-            Weights::from_json(&text).map_err(|e| anyhow!("{}: {e}", p.display()))
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| ConfigError(format!("{}: {e}", p.display())))?;
+            Weights::from_json(&text)
+                .map_err(|e| ConfigError(format!("{}: {e}", p.display())).into())
         }
         None => Ok(none),
     }
@@ -180,23 +213,27 @@ fn bp_cfg(c: &Common) -> BpConfig {
 }
 
 fn run_fit(a: FitArgs) -> Result<()> {
+    input_exists("--data", &a.data)?;
+    if let Some(h) = &a.heldout {
+        input_exists("--heldout", h)?;
+    }
     pool(&a.c)?;
     let kind = match a.loss.as_str() {
         "ignore" => LossKind::Ignore,
         "plain" => LossKind::Plain,
-        o => bail!("--loss {o}: use ignore or plain"),
+        o => return config_error(format!("--loss {o}: use ignore or plain")),
     };
     let start = std::time::Instant::now();
     let mut init = load_weights(&a.init, Weights::handset())?;
     if let Some(g) = a.plan_gamma {
         if !(g.is_finite() && g >= 0.0) {
-            bail!("--plan-gamma {g}: must be finite and >= 0");
+            return config_error(format!("--plan-gamma {g}: must be finite and >= 0"));
         }
         init.interaction.plan_gamma = Some(g);
     }
     if let Some(l) = a.lambda_c {
         if !(l.is_finite() && l >= 0.0) {
-            bail!("--lambda-c {l}: must be finite and >= 0");
+            return config_error(format!("--lambda-c {l}: must be finite and >= 0"));
         }
         init.lambda_c = Some(l);
     }
@@ -270,6 +307,7 @@ fn run_fit(a: FitArgs) -> Result<()> {
 }
 
 fn run_eval(a: EvalArgs) -> Result<()> {
+    input_exists("--data", &a.data)?;
     pool(&a.c)?;
     let w = load_weights(&a.weights, Weights::default())?;
     let base = table::materialise(&w, &ModelParams::default());
@@ -310,8 +348,9 @@ fn run_eval(a: EvalArgs) -> Result<()> {
 
 fn run_join(a: JoinArgs) -> Result<()> {
     use rp_proto::record::{recording_files, RecordReader, RecordWriter, KIND_FUTURES};
+    input_exists("--input", &a.input)?;
     if a.dt_ms == 0 {
-        bail!("--dt-ms must be > 0");
+        return config_error("--dt-ms must be > 0");
     }
     let opts = rp_train::join::JoinOptions {
         horizon: a.horizon,
@@ -319,6 +358,13 @@ fn run_join(a: JoinArgs) -> Result<()> {
         max_gap_ns: a.max_gap_ms * 1_000_000,
         min_observed: a.min_observed_ms.div_ceil(a.dt_ms) as usize,
     };
+    if opts.min_observed == 0 || opts.min_observed > opts.horizon {
+        return config_error(format!(
+            "--min-observed-ms {}: must be 1..={} ms (the horizon)",
+            a.min_observed_ms,
+            opts.horizon as u64 * a.dt_ms
+        ));
+    }
     std::fs::create_dir_all(&a.out)?;
     let (mut n_in, mut n_out, mut partial) = (0, 0, 0);
     for f in recording_files(&a.input)? {
@@ -343,10 +389,18 @@ fn run_join(a: JoinArgs) -> Result<()> {
     Ok(())
 }
 
-fn main() -> Result<()> {
-    match Cli::parse().cmd {
+fn main() -> std::process::ExitCode {
+    let run = match Cli::parse().cmd {
         Cmd::Fit(a) => run_fit(a),
         Cmd::Eval(a) => run_eval(a),
         Cmd::Join(a) => run_join(a),
+    };
+    match run {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("planner-train: {e:#}");
+            let config = e.downcast_ref::<ConfigError>().is_some();
+            std::process::ExitCode::from(if config { 2 } else { 1 })
+        }
     }
 }
