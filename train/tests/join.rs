@@ -203,14 +203,11 @@ fn a_restarted_stream_is_not_joined_across_the_restart() {
     }
 }
 
-/// Wall stamps of a simulator running at 0.7× real time, with the
-/// simulation's clock declared in `scene_time_ns`: the futures follow the
-/// scene clock and equal the simulator's; the same stamps without the
-/// declaration fail the clock check.
-#[test]
-fn a_declared_scene_clock_is_the_time_base() {
+/// Every step of seed `seed`'s episode (no futures), and the simulator's
+/// own frames with 30-step futures.
+fn steps_and_truth(seed: u64) -> (Vec<RecordFrame>, Vec<RecordFrame>) {
     let tpl = builtin_templates();
-    let sc = scenario_for_seed(&tpl, 10_002);
+    let sc = scenario_for_seed(&tpl, seed);
     let spec = |horizon| RecordSpec {
         horizon,
         stride: 1,
@@ -219,6 +216,16 @@ fn a_declared_scene_clock_is_the_time_base() {
     let opts = SimOptions::default();
     let (_, all) = record_episode(&sc, Variant::BaselineIdm, None, &opts, spec(0)).unwrap();
     let (_, truth) = record_episode(&sc, Variant::BaselineIdm, None, &opts, spec(30)).unwrap();
+    (all, truth)
+}
+
+/// Wall stamps of a simulator running at 0.7× real time, with the
+/// simulation's clock declared in `scene_time_ns`: the futures follow the
+/// scene clock and equal the simulator's; the same stamps without the
+/// declaration fail the clock check.
+#[test]
+fn a_declared_scene_clock_is_the_time_base() {
+    let (all, truth) = steps_and_truth(10_002);
     let slow: Vec<RecordFrame> = all
         .iter()
         .map(|f| RecordFrame {
@@ -313,16 +320,7 @@ fn an_episode_mark_is_never_joined_across() {
 /// 3 m/s²), and `after_end` counts the completed steps.
 #[test]
 fn frames_before_the_end_keep_their_observed_futures() {
-    let tpl = builtin_templates();
-    let sc = scenario_for_seed(&tpl, 10_002);
-    let spec = |horizon| RecordSpec {
-        horizon,
-        stride: 1,
-        episode: 1,
-    };
-    let opts = SimOptions::default();
-    let (_, all) = record_episode(&sc, Variant::BaselineIdm, None, &opts, spec(0)).unwrap();
-    let (_, truth) = record_episode(&sc, Variant::BaselineIdm, None, &opts, spec(30)).unwrap();
+    let (all, truth) = steps_and_truth(10_002);
     let end = all.iter().map(|f| f.step).max().unwrap();
     let snaps = stream(&all);
     let complete = join(&snaps, &whole(250)).unwrap();
