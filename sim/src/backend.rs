@@ -35,8 +35,9 @@ pub struct Tuning {
     pub prune_mass: Option<f32>,
     /// Yield doubt ε of the reactive objective.
     pub yield_doubt: Option<f32>,
-    /// Turns the online calibration on (`ModelParams::online.enabled`).
-    pub online: bool,
+    /// Turns the online calibration on or off (`ModelParams::online.enabled`;
+    /// `None` keeps what `params` or the engine's default says).
+    pub online: Option<bool>,
     /// Model parameters replacing the engine's defaults (the fields above
     /// then apply on top).
     pub params: Option<ModelParams>,
@@ -85,8 +86,8 @@ impl InProcess {
         if let Some(e) = tuning.yield_doubt {
             config.params.objective.yield_doubt = e;
         }
-        if tuning.online {
-            config.params.online.enabled = true;
+        if let Some(on) = tuning.online {
+            config.params.online.enabled = on;
         }
         Ok(InProcess {
             engine: Engine::new(config).map_err(|e| e.to_string())?,

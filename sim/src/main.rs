@@ -157,8 +157,12 @@ struct SimArgs {
     /// how far each actor has shown it responds to the ego, and how far
     /// its motion surprises the model; off by default, docs/online.md),
     /// for A/B comparisons.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "no_online")]
     online: bool,
+    /// Turns the in-process engine's online calibration off, whatever
+    /// --params says (the other side of an A/B comparison).
+    #[arg(long)]
+    no_online: bool,
     /// Model weights file (JSON, rp-planner format version 2, e.g.
     /// weights/handset.json; default: the built-in weights/learned.json);
     /// --gamma, and a γ, w_s or λ_c that --params sets, override the values
@@ -367,10 +371,11 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
             || a.prune_mass.is_some()
             || a.yield_doubt.is_some()
             || a.online
+            || a.no_online
             || a.weights.is_some()
             || a.params.is_some()
         {
-            bail!("--gamma, --lbp-cap, --prune-mass, --yield-doubt, --online, --weights and --params configure the in-process engine; with --ipc set them in plannerd's configuration");
+            bail!("--gamma, --lbp-cap, --prune-mass, --yield-doubt, --online, --no-online, --weights and --params configure the in-process engine; with --ipc set them in plannerd's configuration");
         }
         return ipc_factory(service.clone(), a.plan_budget_us);
     }
@@ -379,7 +384,11 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         lbp_cap: a.lbp_cap,
         prune_mass: a.prune_mass,
         yield_doubt: a.yield_doubt,
-        online: a.online,
+        online: match (a.online, a.no_online) {
+            (true, _) => Some(true),
+            (_, true) => Some(false),
+            _ => None,
+        },
         params,
         params_explicit,
     };

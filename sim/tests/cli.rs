@@ -67,3 +67,60 @@ fn a_params_file_lambda_c_wins_over_the_weights() {
     // A file that sets other keys leaves the weights' λ_c.
     assert!(run(Some(r#"{"objective": {"yield_doubt": 0.1}}"#)).contains("λ_c = 12)"));
 }
+
+/// `--no-online` turns the calibration off whatever `--params` says: the
+/// episodes equal those of the default engine; `--online` with it is a
+/// usage error.
+#[test]
+fn no_online_turns_the_calibration_off() {
+    let dir = std::env::temp_dir().join(format!("rp-sim-cli-online-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let params = dir.join("on.json");
+    std::fs::write(&params, r#"{"online": {"enabled": true}}"#).unwrap();
+    let run = |name: &str, extra: &[&std::ffi::OsStr]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_planner-sim"))
+            .args(["eval", "--seeds", "0..3", "--variants", "reactive"])
+            .args(["--traffic", "mixed", "--threads", "1", "--quiet", "--out"])
+            .arg(dir.join(name))
+            .args(extra)
+            .output()
+            .expect("planner-sim");
+        let episodes = std::fs::read_to_string(dir.join(name).join("episodes.csv")).ok();
+        (out.status.code(), episodes.map(|t| without_timing(&t)))
+    };
+    let (code, default) = run("default", &[]);
+    assert_eq!(code, Some(0));
+    let (code, off) = run(
+        "off",
+        &[
+            "--params".as_ref(),
+            params.as_os_str(),
+            "--no-online".as_ref(),
+        ],
+    );
+    assert_eq!(code, Some(0));
+    assert_eq!(off, default);
+    // The file alone turns it on, which changes these episodes.
+    let (code, on) = run("on", &["--params".as_ref(), params.as_os_str()]);
+    assert_eq!(code, Some(0));
+    assert_ne!(on, default);
+    let (code, _) = run("both", &["--online".as_ref(), "--no-online".as_ref()]);
+    assert_eq!(code, Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// episodes.csv without its `planner_ms` column.
+fn without_timing(csv: &str) -> Vec<Vec<String>> {
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let t = head.iter().position(|c| *c == "planner_ms").unwrap();
+    lines
+        .map(|l| {
+            l.split(',')
+                .enumerate()
+                .filter(|(i, _)| *i != t)
+                .map(|(_, c)| c.to_string())
+                .collect()
+        })
+        .collect()
+}
