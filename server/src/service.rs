@@ -923,7 +923,10 @@ impl Daemon {
                         if let Some(r) = &mut self.recorder {
                             r.offer(&slot.snap);
                         }
-                        (header.deadline_ns <= validated_ns).then_some(Quick::Expired)
+                        // Expired only when the deadline had passed when
+                        // the request was taken in; one that passes during
+                        // the copy or in the queue is still owed a plan.
+                        (header.deadline_ns <= recv_ns).then_some(Quick::Expired)
                     }
                 },
             };
@@ -1003,6 +1006,38 @@ impl Daemon {
         }
     }
 
+    /// Answers queued slot `i` with the engine's cheapest safe plan
+    /// ([`Engine::plan_fallback`]), without planning.
+    fn answer_fallback(&mut self, active: &ActiveReq, i: usize, dequeue_ns: u64) {
+        let Some(engine) = self.engine.take() else {
+            return;
+        };
+        let (recv_ns, validated_ns) = {
+            let s = self.queue.slot(i);
+            (s.recv_ns, s.validated_ns)
+        };
+        let queue = &self.queue;
+        let sent = respond_with(&self.node, &mut self.notifiers, active, |out| {
+            engine.plan_fallback(&queue.slot(i).snap, out);
+            out.recv_ns = recv_ns;
+            out.dequeue_ns = dequeue_ns;
+            out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);
+            out.stage_ns[timing::QUEUE] = dequeue_ns.saturating_sub(validated_ns);
+            out.send_ns = monotonic_ns();
+        });
+        match sent {
+            Some(_) => {
+                self.stats.status.served += 1;
+                self.stats.status.degraded += 1;
+            }
+            None => self.stats.status.send_failures += 1,
+        }
+        if let Some(send_ns) = sent {
+            self.stats.record_latency(send_ns.saturating_sub(recv_ns));
+        }
+        self.engine = Some(engine);
+    }
+
     /// Plans queued slot `i` (deadline clamped to `clamp_ns`) and answers.
     fn answer_queued(&mut self, i: usize, clamp_ns: u64) {
         let Some(active) = self.queue.slot_mut(i).handle.take() else {
@@ -1021,7 +1056,9 @@ impl Daemon {
             return;
         }
         if header.deadline_ns <= dequeue_ns {
-            self.quick(&active, &header, recv_ns, Quick::Expired);
+            // Taken in before its deadline, which passed in the queue: the
+            // cheapest safe plan, late, rather than none.
+            self.answer_fallback(&active, i, dequeue_ns);
             self.queue.release(i);
             return;
         }
@@ -1062,6 +1099,10 @@ impl Daemon {
                     // Our cap (budget, shutdown grace) ran out, not the
                     // request's own deadline: the daemon could not plan it.
                     out.status = status::UNAVAILABLE;
+                } else if out.status == status::EXPIRED {
+                    // The deadline passed between the dequeue and the
+                    // engine's start: still owed its cheapest safe plan.
+                    engine.plan_fallback(&snap, out);
                 }
                 out.recv_ns = recv_ns;
                 out.dequeue_ns = dequeue_ns;

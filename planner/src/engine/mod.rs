@@ -172,6 +172,18 @@ impl Engine {
         self.run(snap, deadline, stream, out, hook);
     }
 
+    /// The cheapest safe answer to a validated snapshot, without planning:
+    /// the ego's hard stop from its last observed state (stage 0 not run,
+    /// `degrade_reason` stage 1 skipped). For a request that was taken in
+    /// before its deadline but whose deadline passed before planning could
+    /// start (a queue, a slow copy): it is owed a plan, however late.
+    pub fn plan_fallback(&self, snap: &SceneSnapshot, out: &mut PlanResponse) {
+        out.reset_for(&snap.header);
+        let params = self.config.params.with_overrides(&snap.params);
+        write_fallback(snap, &params, out);
+        out.degrade_reason = degrade_reason::STAGE1_SKIPPED;
+    }
+
     /// Convenience for in-process callers: plans an owned scene stamped now
     /// with `budget_ns` (None = no deadline) and returns the owned plan.
     pub fn plan_scene(&mut self, scene: &Scene, budget_ns: Option<u64>) -> Result<Plan, Rejection> {
