@@ -36,7 +36,7 @@ mod safety;
 mod sampler;
 mod stack;
 
-pub use engine::{CostEstimates, Engine, Estimator, PreemptHook, WorkCounts};
+pub use engine::{CostEstimates, Engine, Estimator, PreemptHook, Request, WorkCounts};
 pub use explain::Explanation;
 pub use online::{OnlineCalibration, OnlineParams};
 pub use params::{

@@ -264,7 +264,7 @@ pub struct OnlineSummary {
 
 /// The calibration state of one snapshot stream (one client, one episode
 /// at a time). Create once, keep it with the stream, pass it to
-/// [`crate::Engine::plan_validated_online`] with every snapshot of it.
+/// [`crate::Engine::plan_request`] with every snapshot of it.
 #[derive(Debug, Clone)]
 pub struct OnlineCalibration {
     tracks: [Track; MAX_TRACKS],

@@ -1,7 +1,7 @@
 //! The hot path allocates nothing after warm-up: a counting global
 //! allocator watches a second plan of the same size.
 
-use rp_planner::{Engine, EngineConfig, ModelParams, OnlineCalibration, OnlineParams};
+use rp_planner::{Engine, EngineConfig, ModelParams, OnlineCalibration, OnlineParams, Request};
 use rp_proto::*;
 use rp_testkit::alloc::{CountingAllocator, Scope};
 
@@ -56,7 +56,12 @@ fn no_allocation_per_request_after_warm_up() {
     })
     .unwrap();
     for snap in &stream[..12] {
-        online.plan_validated_online(snap, Some(&mut calibration), &mut out, &mut |_, _| u64::MAX);
+        let request = Request {
+            snap,
+            received_ns: monotonic_ns(),
+            stream: Some(&mut calibration),
+        };
+        online.plan_request(request, &mut out, &mut |_, _| u64::MAX);
     }
     e.plan(&rule, &mut out);
     assert_eq!((out.status, out.stage), (status::OK, 0));
@@ -70,7 +75,12 @@ fn no_allocation_per_request_after_warm_up() {
         e.plan(&other, &mut out);
     }
     for snap in &stream[12..] {
-        online.plan_validated_online(snap, Some(&mut calibration), &mut out, &mut |_, _| u64::MAX);
+        let request = Request {
+            snap,
+            received_ns: monotonic_ns(),
+            stream: Some(&mut calibration),
+        };
+        online.plan_request(request, &mut out, &mut |_, _| u64::MAX);
     }
     let allocations = ALLOC.stop();
     assert_eq!(out.stage, 2);

@@ -2,7 +2,7 @@
 //! at a preemption point answers with its last complete stage, and a
 //! deadline too near for stage 0 still gets the cheapest safe plan.
 
-use rp_planner::{Engine, EngineConfig};
+use rp_planner::{Engine, EngineConfig, Request};
 use rp_proto::*;
 use std::path::Path;
 
@@ -121,4 +121,42 @@ fn no_time_for_stage0_gets_the_hard_stop() {
         assert!(fwd >= -1e-3);
     }
     assert!(wps.last().unwrap().speed < wps[0].speed, "braking");
+}
+
+#[test]
+fn expired_means_the_deadline_had_passed_at_intake() {
+    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let scene = rp_testkit::scene::highway_scene(8, 1);
+    let now = monotonic_ns();
+    // A 1 ms window that has already passed when planning starts.
+    let snap = scene.to_snapshot(now - 2_000_000, now - 1_000_000).unwrap();
+    let mut out = PlanResponse::new_boxed();
+    // Taken in before its deadline: owed the cheapest safe plan, late.
+    let before = Request {
+        snap: &snap,
+        received_ns: now - 1_500_000,
+        stream: None,
+    };
+    e.plan_request(before, &mut out, &mut |_, _| u64::MAX);
+    assert_eq!(out.status, status::OK);
+    assert_eq!(
+        (out.stage, out.degrade_reason),
+        (0, degrade_reason::STAGE1_SKIPPED)
+    );
+    assert!(out.num_waypoints > 0);
+    let skips = e.cost_estimates().stage1_skips;
+    // Taken in after it: expired, no plan.
+    let after = Request {
+        snap: &snap,
+        received_ns: now - 500_000,
+        stream: None,
+    };
+    e.plan_request(after, &mut out, &mut |_, _| u64::MAX);
+    assert_eq!(out.status, status::EXPIRED);
+    assert_eq!(out.num_waypoints, 0);
+    assert_eq!(
+        e.cost_estimates().stage1_skips,
+        skips,
+        "an expired request is not a skip"
+    );
 }

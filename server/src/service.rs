@@ -40,7 +40,7 @@ use iceoryx2::service::builder::request_response::RequestResponseOpenOrCreateErr
 use iceoryx2::service::port_factory::server::ServerCreateError;
 use iceoryx2::service::port_factory::{event, publish_subscribe, request_response};
 use iceoryx2_bb_posix::signal::SignalHandler;
-use rp_planner::Engine;
+use rp_planner::{Engine, Request};
 use rp_proto::names;
 use rp_proto::{
     copy_validated, flags, mode, monotonic_ns, status, stop_reason, timing, PlanResponse,
@@ -1006,38 +1006,6 @@ impl Daemon {
         }
     }
 
-    /// Answers queued slot `i` with the engine's cheapest safe plan
-    /// ([`Engine::plan_fallback`]), without planning.
-    fn answer_fallback(&mut self, active: &ActiveReq, i: usize, dequeue_ns: u64) {
-        let Some(engine) = self.engine.take() else {
-            return;
-        };
-        let (recv_ns, validated_ns) = {
-            let s = self.queue.slot(i);
-            (s.recv_ns, s.validated_ns)
-        };
-        let queue = &self.queue;
-        let sent = respond_with(&self.node, &mut self.notifiers, active, |out| {
-            engine.plan_fallback(&queue.slot(i).snap, out);
-            out.recv_ns = recv_ns;
-            out.dequeue_ns = dequeue_ns;
-            out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);
-            out.stage_ns[timing::QUEUE] = dequeue_ns.saturating_sub(validated_ns);
-            out.send_ns = monotonic_ns();
-        });
-        match sent {
-            Some(_) => {
-                self.stats.status.served += 1;
-                self.stats.status.degraded += 1;
-            }
-            None => self.stats.status.send_failures += 1,
-        }
-        if let Some(send_ns) = sent {
-            self.stats.record_latency(send_ns.saturating_sub(recv_ns));
-        }
-        self.engine = Some(engine);
-    }
-
     /// Plans queued slot `i` (deadline clamped to `clamp_ns`) and answers.
     fn answer_queued(&mut self, i: usize, clamp_ns: u64) {
         let Some(active) = self.queue.slot_mut(i).handle.take() else {
@@ -1052,13 +1020,6 @@ impl Daemon {
         if !active.is_connected() {
             self.stats.status.dropped += 1;
             debug!(seq = header.seq, "client gone before planning; dropped");
-            self.queue.release(i);
-            return;
-        }
-        if header.deadline_ns <= dequeue_ns {
-            // Taken in before its deadline, which passed in the queue: the
-            // cheapest safe plan, late, rather than none.
-            self.answer_fallback(&active, i, dequeue_ns);
             self.queue.release(i);
             return;
         }
@@ -1091,18 +1052,22 @@ impl Daemon {
                 // Only a calibration that is on takes (or resets) a state.
                 let stream =
                     streams.for_request(active.origin().value(), &engine.config().params.online);
-                engine.plan_validated_online(&snap, stream, out, &mut |est, now| {
+                // Taken in before its deadline (else it was answered
+                // `expired` at intake): if the deadline has passed since,
+                // the engine still answers with the cheapest safe plan.
+                let request = Request {
+                    snap: &snap,
+                    received_ns: recv_ns,
+                    stream,
+                };
+                engine.plan_request(request, out, &mut |est, now| {
                     self.preemption_point(est, now, deadline)
                 });
                 self.streams = streams;
                 if clamped && out.status == status::EXPIRED {
-                    // Our cap (budget, shutdown grace) ran out, not the
-                    // request's own deadline: the daemon could not plan it.
+                    // Our cap (shutdown grace) had run out at intake, not
+                    // the request's own deadline: the daemon could not plan it.
                     out.status = status::UNAVAILABLE;
-                } else if out.status == status::EXPIRED {
-                    // The deadline passed between the dequeue and the
-                    // engine's start: still owed its cheapest safe plan.
-                    engine.plan_fallback(&snap, out);
                 }
                 out.recv_ns = recv_ns;
                 out.dequeue_ns = dequeue_ns;

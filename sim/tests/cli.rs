@@ -2,6 +2,7 @@
 //! (`planner-sim list | head -1`) ends the process by SIGPIPE, not by a
 //! panic in `println!`.
 
+use rp_testkit::csv::episodes_without_timing;
 use std::process::{Command, Stdio};
 
 #[test]
@@ -86,7 +87,10 @@ fn no_online_turns_the_calibration_off() {
             .output()
             .expect("planner-sim");
         let episodes = std::fs::read_to_string(dir.join(name).join("episodes.csv")).ok();
-        (out.status.code(), episodes.map(|t| without_timing(&t)))
+        (
+            out.status.code(),
+            episodes.map(|t| episodes_without_timing(&t)),
+        )
     };
     let (code, default) = run("default", &[]);
     assert_eq!(code, Some(0));
@@ -107,20 +111,4 @@ fn no_online_turns_the_calibration_off() {
     let (code, _) = run("both", &["--online".as_ref(), "--no-online".as_ref()]);
     assert_eq!(code, Some(2));
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// episodes.csv without its `planner_ms` column.
-fn without_timing(csv: &str) -> Vec<Vec<String>> {
-    let mut lines = csv.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let t = head.iter().position(|c| *c == "planner_ms").unwrap();
-    lines
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != t)
-                .map(|(_, c)| c.to_string())
-                .collect()
-        })
-        .collect()
 }

@@ -10,8 +10,11 @@
 //!   the integration tests.
 //! * [`alloc`]: [`CountingAllocator`], the global allocator of the
 //!   "no allocation after warm-up" tests.
+//! * [`csv`]: the simulator's `episodes.csv` without its wall-clock column,
+//!   to compare runs.
 
 pub mod alloc;
+pub mod csv;
 pub mod daemon;
 pub mod procs;
 pub mod scene;

@@ -64,6 +64,20 @@ pub use costs::{CostEstimates, Estimator, WorkCounts};
 pub use deadline::PreemptHook;
 pub use output::write_rejection;
 
+/// A validated snapshot as a server hands it to [`Engine::plan_request`].
+pub struct Request<'a> {
+    /// The snapshot, already through `validate`.
+    pub snap: &'a SceneSnapshot,
+    /// When it was taken in (CLOCK_MONOTONIC ns): the request is expired
+    /// only if its deadline had passed by then.
+    pub received_ns: u64,
+    /// The calibration state of the stream it belongs to (one per client
+    /// and episode, [`OnlineCalibration`]): the snapshot first updates it,
+    /// and the plan uses and extends its per-track estimates
+    /// (`ModelParams::online`).
+    pub stream: Option<&'a mut OnlineCalibration>,
+}
+
 /// A planner with its own preallocated workspace; reuse it for every request.
 pub struct Engine {
     config: EngineConfig,
@@ -150,38 +164,32 @@ impl Engine {
         out: &mut PlanResponse,
         hook: &mut PreemptHook<'_>,
     ) {
-        self.plan_validated_online(snap, None, out, hook);
+        let request = Request {
+            snap,
+            received_ns: now_ns(),
+            stream: None,
+        };
+        self.plan_request(request, out, hook);
     }
 
-    /// Like [`Engine::plan_validated_preemptible`], with the calibration
-    /// state of the stream the snapshot belongs to (one per client and
-    /// episode, [`OnlineCalibration`]): the snapshot first updates it, and
-    /// the plan uses and extends its per-track estimates
-    /// (`ModelParams::online`).
-    pub fn plan_validated_online(
+    /// Plans a validated request as [`Engine::plan_validated_preemptible`]
+    /// does, with the time it was taken in and the calibration state of its
+    /// stream. `expired` means the deadline had passed when it was taken in;
+    /// a request whose deadline passes later (in a queue, during the copy)
+    /// is owed an answer, however late: the cheapest safe plan when not even
+    /// stage 0 fits.
+    pub fn plan_request(
         &mut self,
-        snap: &SceneSnapshot,
-        stream: Option<&mut OnlineCalibration>,
+        request: Request<'_>,
         out: &mut PlanResponse,
         hook: &mut PreemptHook<'_>,
     ) {
-        let deadline = snap
+        let deadline = request
+            .snap
             .header
             .deadline_ns
             .saturating_sub(self.config.margin_ns);
-        self.run(snap, deadline, stream, out, hook);
-    }
-
-    /// The cheapest safe answer to a validated snapshot, without planning:
-    /// the ego's hard stop from its last observed state (stage 0 not run,
-    /// `degrade_reason` stage 1 skipped). For a request that was taken in
-    /// before its deadline but whose deadline passed before planning could
-    /// start (a queue, a slow copy): it is owed a plan, however late.
-    pub fn plan_fallback(&self, snap: &SceneSnapshot, out: &mut PlanResponse) {
-        out.reset_for(&snap.header);
-        let params = self.config.params.with_overrides(&snap.params);
-        write_fallback(snap, &params, out);
-        out.degrade_reason = degrade_reason::STAGE1_SKIPPED;
+        self.run(request, deadline, out, hook);
     }
 
     /// Convenience for in-process callers: plans an owned scene stamped now
@@ -203,7 +211,7 @@ impl Engine {
     }
 
     /// Like [`Engine::plan_scene_into`], with the calibration state of the
-    /// scene's stream (see [`Engine::plan_validated_online`]).
+    /// scene's stream (see [`Request::stream`]).
     pub fn plan_scene_online(
         &mut self,
         scene: &Scene,
@@ -223,7 +231,12 @@ impl Engine {
         } else {
             u64::MAX
         };
-        self.run(&snap, eff, stream, out, &mut |_, _| u64::MAX);
+        let request = Request {
+            snap: &snap,
+            received_ns: now,
+            stream,
+        };
+        self.run(request, eff, out, &mut |_, _| u64::MAX);
         Ok(())
     }
 
@@ -282,21 +295,26 @@ impl Engine {
 
     fn run(
         &mut self,
-        snap: &SceneSnapshot,
+        request: Request<'_>,
         deadline: u64,
-        mut stream: Option<&mut OnlineCalibration>,
         out: &mut PlanResponse,
         hook: &mut PreemptHook<'_>,
     ) {
         let t_start = now_ns();
+        let Request {
+            snap,
+            received_ns,
+            mut stream,
+        } = request;
         out.reset_for(&snap.header);
         if snap.header.flags & flags::ECHO != 0 {
             out.status = status::ECHO;
             return;
         }
-        // Expired only when the request's own deadline has passed; inside
-        // the margin there is still time to send the cheapest plan.
-        if t_start >= snap.header.deadline_ns {
+        // Expired only when the request's own deadline had passed when it
+        // was taken in; inside the margin, or if it passed since, there is
+        // still the cheapest plan to send.
+        if received_ns >= snap.header.deadline_ns {
             out.status = status::EXPIRED;
             return;
         }

@@ -4,6 +4,7 @@
 //! episodes (every plan of them) a fresh daemon gives it alone; a rerun
 //! on a fresh daemon is identical (deterministic for the same stream).
 
+use rp_testkit::csv::episodes_without_timing;
 use rp_tests::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -30,19 +31,7 @@ fn sim(service: &str, traffic: &str, out: &Path) -> Child {
 
 /// episodes.csv without the timing column (`planner_ms`).
 fn episodes(out: &Path) -> Vec<Vec<String>> {
-    let text = std::fs::read_to_string(out.join("episodes.csv")).unwrap();
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let timing = head.iter().position(|c| *c == "planner_ms").unwrap();
-    lines
-        .map(|l| {
-            l.split(',')
-                .enumerate()
-                .filter(|(i, _)| *i != timing)
-                .map(|(_, c)| c.to_string())
-                .collect()
-        })
-        .collect()
+    episodes_without_timing(&std::fs::read_to_string(out.join("episodes.csv")).unwrap())
 }
 
 fn wait_ok(mut c: Child, what: &str) {
