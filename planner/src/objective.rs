@@ -56,6 +56,60 @@ impl ObjectiveTerms {
         }
     }
 
+    /// Adds the non-reactive term of one ego edge to every candidate
+    /// ([`TermRows::add_nonreactive`]).
+    pub fn add_nonreactive(&mut self, belief: &[f32], energy: &[f32], lambda_b: f32) {
+        self.all_rows().add_nonreactive(belief, energy, lambda_b);
+    }
+
+    /// The λ terms of every candidate, to add edges to.
+    pub fn all_rows(&mut self) -> TermRows<'_> {
+        TermRows {
+            first: 0,
+            interaction: &mut self.interaction,
+            actor: &mut self.actor,
+        }
+    }
+
+    /// Sums the terms and returns the argmin (ties to the lower index)
+    /// under the veto: the argmin over the candidates not `vetoed` when
+    /// there is one, else over all.
+    pub fn finish(&mut self) -> usize {
+        let mut best = 0;
+        for a in 0..self.unary.len() {
+            self.total[a] = self.unary[a] + self.goal[a] + self.interaction[a] + self.actor[a];
+            // (vetoed, total) in lexicographic order.
+            let better = match (self.vetoed[a], self.vetoed[best]) {
+                (false, true) => true,
+                (true, false) => false,
+                _ => self.total[a] < self.total[best],
+            };
+            if better {
+                best = a;
+            }
+        }
+        best
+    }
+}
+
+/// The λ_b and λ_c terms of candidates `first..first + interaction.len()`
+/// of an [`ObjectiveTerms`]: each candidate's sums over the edges are the
+/// same operations in the same order whichever rows a thread holds.
+#[derive(Debug)]
+pub struct TermRows<'a> {
+    /// The first candidate of these rows.
+    pub first: usize,
+    /// λ_b term of the rows.
+    pub interaction: &'a mut [f32],
+    /// λ_c term of the rows.
+    pub actor: &'a mut [f32],
+}
+
+impl TermRows<'_> {
+    fn candidates(&self) -> std::ops::Range<usize> {
+        self.first..self.first + self.interaction.len()
+    }
+
     /// Adds the reactive terms of one ego edge (p(b|a), E_0i and U_i in
     /// `edge`), weighted by (λ_b, λ_c). With yield
     /// doubt ε = `doubts.yield_doubt` > 0 the interaction is expected under
@@ -82,8 +136,8 @@ impl ObjectiveTerms {
             speedup,
             cavity: cavity_doubt,
         } = doubts;
-        let k = self.unary.len();
-        for a in 0..k {
+        let k = unary_i.len();
+        for (r, a) in self.candidates().enumerate() {
             let e = &energy[a * k..(a + 1) * k];
             let p = &cond[a * k..(a + 1) * k];
             let mut ie = 0.0;
@@ -114,18 +168,18 @@ impl ObjectiveTerms {
                 let ne: f32 = belief_i.iter().zip(e).map(|(q, x)| q * x).sum();
                 ie = (1.0 - doubt) * ie + doubt * ne;
             }
-            self.interaction[a] += lambda_b * ie;
-            self.actor[a] += lambda_c * iu;
+            self.interaction[r] += lambda_b * ie;
+            self.actor[r] += lambda_c * iu;
         }
     }
 
     /// Adds the non-reactive term of one ego edge: `belief` is b_i.
     pub fn add_nonreactive(&mut self, belief: &[f32], energy: &[f32], lambda_b: f32) {
-        let k = self.unary.len();
-        for a in 0..k {
+        let k = belief.len();
+        for (r, a) in self.candidates().enumerate() {
             let e = &energy[a * k..(a + 1) * k];
             let ie: f32 = belief.iter().zip(e).map(|(p, x)| p * x).sum();
-            self.interaction[a] += lambda_b * ie;
+            self.interaction[r] += lambda_b * ie;
         }
     }
 
@@ -140,8 +194,8 @@ impl ObjectiveTerms {
         (lambda_b, lambda_c): (f32, f32),
     ) {
         let (cond, energy, unary_i) = (edge.cond, edge.energy, edge.unary_i);
-        let k = self.unary.len();
-        for a in 0..k {
+        let k = unary_i.len();
+        for (r, a) in self.candidates().enumerate() {
             let e = &energy[a * k..(a + 1) * k];
             let mut ie = 0.0;
             let mut iu = 0.0;
@@ -161,29 +215,9 @@ impl ObjectiveTerms {
                 ie += w * pe;
                 iu += w * pu;
             }
-            self.interaction[a] += lambda_b * ie;
-            self.actor[a] += lambda_c * iu;
+            self.interaction[r] += lambda_b * ie;
+            self.actor[r] += lambda_c * iu;
         }
-    }
-
-    /// Sums the terms and returns the argmin (ties to the lower index)
-    /// under the veto: the argmin over the candidates not `vetoed` when
-    /// there is one, else over all.
-    pub fn finish(&mut self) -> usize {
-        let mut best = 0;
-        for a in 0..self.unary.len() {
-            self.total[a] = self.unary[a] + self.goal[a] + self.interaction[a] + self.actor[a];
-            // (vetoed, total) in lexicographic order.
-            let better = match (self.vetoed[a], self.vetoed[best]) {
-                (false, true) => true,
-                (true, false) => false,
-                _ => self.total[a] < self.total[best],
-            };
-            if better {
-                best = a;
-            }
-        }
-        best
     }
 }
 
@@ -200,7 +234,7 @@ pub struct EgoEdge<'a> {
 }
 
 /// How far the reactive objective doubts one actor's response to the plan
-/// ([`ObjectiveTerms::add_reactive`]); the default doubts nothing (the
+/// ([`TermRows::add_reactive`]); the default doubts nothing (the
 /// paper's objective).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ResponseDoubts<'a> {
@@ -214,7 +248,7 @@ pub struct ResponseDoubts<'a> {
 }
 
 /// Doubt of one actor's response, expected under its cavity distribution
-/// (the actor ignoring the ego) by [`ObjectiveTerms::add_reactive`].
+/// (the actor ignoring the ego) by [`TermRows::add_reactive`].
 #[derive(Debug, Clone, Copy)]
 pub struct CavityDoubt<'a> {
     /// The actor's cavity distribution, len K.
@@ -351,7 +385,8 @@ mod tests {
                 yield_doubt: doubt,
                 ..Default::default()
             };
-            t.add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
+            t.all_rows()
+                .add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
             t
         };
         let mut nr = ObjectiveTerms::with_capacity(k);
@@ -388,7 +423,8 @@ mod tests {
                 speedup: sp,
                 cavity: None,
             };
-            t.add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
+            t.all_rows()
+                .add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
             for a in 0..k {
                 let p = &cond[a * k..(a + 1) * k];
                 let m: f32 = (0..k).map(|b| p[b] * delta[b]).sum();
@@ -428,7 +464,12 @@ mod tests {
                     speedup: None,
                     cavity: Some(d),
                 };
-                t.add_reactive(&edge(&cond, &energy, &unary_i), &belief, doubts, (2.0, 1.0));
+                t.all_rows().add_reactive(
+                    &edge(&cond, &energy, &unary_i),
+                    &belief,
+                    doubts,
+                    (2.0, 1.0),
+                );
                 for a in 0..k {
                     let p = &cond[a * k..(a + 1) * k];
                     let eta: f32 = share;

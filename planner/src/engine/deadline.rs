@@ -72,10 +72,6 @@ impl Guard<'_> {
         self.clock.fits(est_ns)
     }
 
-    pub(super) fn fits(&self, est_ns: f64) -> bool {
-        self.clock.fits(est_ns)
-    }
-
     pub(super) fn is_cut(&self) -> bool {
         self.clock.is_cut()
     }
@@ -85,10 +81,18 @@ impl Guard<'_> {
     }
 }
 
-/// Nodes per batch of the unary pass between two preemption polls (per
-/// worker thread): a node costs ~3 ms at K = 128, T = 50 with 32 lanes and
-/// 16 obstacles, ~20 ms more with 2048 boundary segments.
-pub(super) const NODES_PER_POLL: usize = 1;
+/// Estimated work per worker thread between two preemption polls of the
+/// unary pass: a batch holds as many nodes as fit in it by their estimate
+/// (at least one: a node costs ~3 ms at K = 128, T = 50 with 32 lanes and
+/// 16 obstacles, ~20 ms more with 2048 boundary segments; ~25 µs on the
+/// N = 32 bench scene, whose whole pass is then one batch).
+pub(super) const NODE_BATCH_NS: f64 = 1e6;
+
+/// Nodes per worker thread in one batch of the unary pass, each estimated
+/// at `node_est_ns`: within [`NODE_BATCH_NS`], 1 to 64.
+pub(super) fn nodes_per_poll(node_est_ns: f64) -> usize {
+    (NODE_BATCH_NS / node_est_ns.max(1.0)).clamp(1.0, 64.0) as usize
+}
 
 /// Candidate pairs per batch between two preemption polls (per worker
 /// thread); a pair's energies cost ~0.1 ms at K = 128, T = 50.

@@ -2,7 +2,7 @@
 //! actor–actor energies, LBP and the objectives.
 
 use super::costs::{WorkCounts, ESTIMATE_SAFETY};
-use super::deadline::{now_ns, Guard, NODES_PER_POLL, SAMPLES_PER_CHECK};
+use super::deadline::{nodes_per_poll, now_ns, Guard, SAMPLES_PER_CHECK};
 use super::graph::{
     add_interaction_features, build_graph, compute_pairs, fill_plan_energy, plan_params,
     prune_samples,
@@ -19,6 +19,9 @@ use crate::sampler::{self};
 use crate::stack::Origin;
 use rayon::prelude::*;
 use rp_proto::*;
+
+/// Ego candidates per task of the objective's sums over the ego edges.
+const OBJECTIVE_ROWS: usize = 16;
 
 /// The LBP inputs of a workspace (field borrows, so the messages stay
 /// mutable next to it).
@@ -178,21 +181,45 @@ impl Engine {
                 );
             });
             // The veto: off the road (with the road veto) or breaking a
-            // safety rule against the rule planner's forecasts.
+            // safety rule against the rule planner's forecasts; in batches
+            // of ego samples, each with a clock check.
             let road_veto = p.map.road_veto && weights.ego.offroad > 0.0;
             let ego = samples.node(0);
             let fc = ws.rule.forecast_set();
             ws.ego_unsafe.clear();
+            ws.ego_unsafe.resize(k, 0);
             ws.ego_vetoed.clear();
-            for a in 0..k {
-                if a % SAMPLES_PER_CHECK == 0 && !g.fits(0.0) {
-                    return false;
+            ws.ego_vetoed.resize(k, false);
+            let (safety, off_road, gr) = (&ws.safety, &ws.ego_off_road, &g.clock);
+            type Checks<'c> = (usize, (&'c mut [u32], &'c mut [bool]));
+            let check = |(ci, (masks, vetoed)): Checks<'_>| {
+                if !gr.fits(0.0) {
+                    return;
                 }
-                let v = ws.safety.check(map, &ego, a, &fc, ws.ego_off_road[a]);
-                ws.ego_unsafe.push(v.mask);
-                let rules = v.mask & !crate::safety::bit(safety_rule::BOUNDARY);
-                ws.ego_vetoed
-                    .push((p.safety.veto && rules != 0) || (road_veto && ws.ego_off_road[a]));
+                for (o, (m, v)) in masks.iter_mut().zip(vetoed).enumerate() {
+                    let a = ci * SAMPLES_PER_CHECK + o;
+                    *m = safety.check(map, &ego, a, &fc, off_road[a]).mask;
+                    let rules = *m & !crate::safety::bit(safety_rule::BOUNDARY);
+                    *v = (p.safety.veto && rules != 0) || (road_veto && off_road[a]);
+                }
+            };
+            let (masks, vetoed) = (&mut ws.ego_unsafe[..], &mut ws.ego_vetoed[..]);
+            match &self.pool {
+                Some(pool) => pool.install(|| {
+                    masks
+                        .par_chunks_mut(SAMPLES_PER_CHECK)
+                        .zip(vetoed.par_chunks_mut(SAMPLES_PER_CHECK))
+                        .enumerate()
+                        .for_each(check)
+                }),
+                None => masks
+                    .chunks_mut(SAMPLES_PER_CHECK)
+                    .zip(vetoed.chunks_mut(SAMPLES_PER_CHECK))
+                    .enumerate()
+                    .for_each(check),
+            }
+            if g.is_cut() {
+                return false;
             }
             let origin = &ws.origin;
             let gr = &g.clock;
@@ -233,7 +260,8 @@ impl Engine {
             };
             // In batches of nodes, with a preemption poll between them.
             let workers = self.pool.as_ref().map_or(1, |p| p.current_num_threads());
-            let per = NODES_PER_POLL * workers;
+            let mean_node = costs.unary_ns(counts, nodes, a1) / nodes as f64;
+            let per = nodes_per_poll(mean_node) * workers;
             for (bi, batch) in rest.chunks_mut(per * k).enumerate() {
                 if bi > 0 && !g.poll(node_est) {
                     return false;
@@ -623,47 +651,65 @@ impl Engine {
                     .push(if priority { 1.0 } else { cross.max(unshown) });
             }
         }
-        for e in 0..ws.n_ego_edges {
-            let j = ws.graph.edges[e].j;
-            let costs = if planned { &ws.plan_energy } else { &ws.energy };
-            let en = &costs[e * k * k..(e + 1) * k * k];
-            let cond = &ws.cond[e * k * k..(e + 1) * k * k];
-            let uj = &ws.unary[j * k..(j + 1) * k];
-            let edge = objective::EgoEdge {
-                cond,
-                energy: en,
-                unary_i: uj,
+        // Every edge's terms, in rows of candidates split between threads.
+        let costs = if planned { &ws.plan_energy } else { &ws.energy };
+        let (edges, cond, unary, beliefs) = (&ws.graph.edges, &ws.cond, &ws.unary, &ws.beliefs);
+        let (cavity, doubted, share) = (&ws.cavity, &ws.doubted, &ws.cavity_share);
+        let (sets, set_w) = (&ws.sets, &ws.set_w);
+        let n_ego = ws.n_ego_edges;
+        let weights = (p.objective.lambda_b, p.objective.lambda_c);
+        let add_rows = |(ci, (interaction, actor)): (usize, (&mut [f32], &mut [f32]))| {
+            let mut rows = objective::TermRows {
+                first: ci * OBJECTIVE_ROWS,
+                interaction,
+                actor,
             };
-            let weights = (p.objective.lambda_b, p.objective.lambda_c);
-            match p.mode {
-                mode::NONREACTIVE => ws.terms.add_nonreactive(
-                    &ws.beliefs[j * k..(j + 1) * k],
-                    en,
-                    p.objective.lambda_b,
-                ),
-                mode::INTERPOLATED => {
-                    ws.terms
-                        .add_interpolated(&edge, (&ws.sets, &ws.set_w), kc, weights)
+            for e in 0..n_ego {
+                let j = edges[e].j;
+                let en = &costs[e * k * k..(e + 1) * k * k];
+                let edge = objective::EgoEdge {
+                    cond: &cond[e * k * k..(e + 1) * k * k],
+                    energy: en,
+                    unary_i: &unary[j * k..(j + 1) * k],
+                };
+                let belief = &beliefs[j * k..(j + 1) * k];
+                let cav = || &cavity[e * k..(e + 1) * k];
+                match p.mode {
+                    mode::NONREACTIVE => rows.add_nonreactive(belief, en, weights.0),
+                    mode::INTERPOLATED => rows.add_interpolated(&edge, (sets, set_w), kc, weights),
+                    _ => rows.add_reactive(
+                        &edge,
+                        belief,
+                        objective::ResponseDoubts {
+                            yield_doubt: p.objective.yield_doubt,
+                            speedup: (!doubted.is_empty())
+                                .then(|| (&doubted[e * k..(e + 1) * k], cav())),
+                            cavity: (!share.is_empty()).then(|| objective::CavityDoubt {
+                                cavity: cav(),
+                                share: share.get(e).copied().unwrap_or(0.0),
+                            }),
+                        },
+                        weights,
+                    ),
                 }
-                _ => ws.terms.add_reactive(
-                    &edge,
-                    &ws.beliefs[j * k..(j + 1) * k],
-                    objective::ResponseDoubts {
-                        yield_doubt: p.objective.yield_doubt,
-                        speedup: (!ws.doubted.is_empty()).then(|| {
-                            (
-                                &ws.doubted[e * k..(e + 1) * k],
-                                &ws.cavity[e * k..(e + 1) * k],
-                            )
-                        }),
-                        cavity: (!ws.cavity_share.is_empty()).then(|| objective::CavityDoubt {
-                            cavity: &ws.cavity[e * k..(e + 1) * k],
-                            share: ws.cavity_share.get(e).copied().unwrap_or(0.0),
-                        }),
-                    },
-                    weights,
-                ),
             }
+        };
+        let terms = &mut ws.terms;
+        match self.pool.as_ref() {
+            Some(pool) if n_ego > 0 => pool.install(|| {
+                terms
+                    .interaction
+                    .par_chunks_mut(OBJECTIVE_ROWS)
+                    .zip(terms.actor.par_chunks_mut(OBJECTIVE_ROWS))
+                    .enumerate()
+                    .for_each(add_rows)
+            }),
+            _ => terms
+                .interaction
+                .chunks_mut(OBJECTIVE_ROWS)
+                .zip(terms.actor.chunks_mut(OBJECTIVE_ROWS))
+                .enumerate()
+                .for_each(add_rows),
         }
         let chosen = ws.terms.finish();
         // Predictions under the chosen plan.
