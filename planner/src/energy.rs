@@ -1220,7 +1220,25 @@ pub fn interaction_matrix(
     scratch: &mut PairScratch,
     out: &mut [f32],
 ) -> bool {
-    interaction_matrix_of::<false>(i, j, g, p, scratch, out)
+    interaction_matrix_of::<false>(i, j, g, p, scratch, (out, &mut []))
+}
+
+/// [`interaction_matrix`] (or, with `kept`, [`interaction_matrix_kept`])
+/// that also writes the contacts: `contacts[a * K + b]` is 1 where samples
+/// a and b collide at some step (the pairs charged γ), else 0. The planning
+/// energy of an ego edge adds its planning γ's excess at these contacts
+/// without a second pass.
+pub(crate) fn interaction_matrix_and_contacts(
+    (i, j, g, p): (&PairSide<'_>, &PairSide<'_>, &PairGeom, &ModelParams),
+    kept: bool,
+    scratch: &mut PairScratch,
+    (out, contacts): (&mut [f32], &mut [u8]),
+) -> bool {
+    if kept {
+        interaction_matrix_of::<true>(i, j, g, p, scratch, (out, contacts))
+    } else {
+        interaction_matrix_of::<false>(i, j, g, p, scratch, (out, contacts))
+    }
 }
 
 /// [`interaction_matrix`] over the kept samples only (approximate mode,
@@ -1235,9 +1253,11 @@ pub fn interaction_matrix_kept(
     scratch: &mut PairScratch,
     out: &mut [f32],
 ) -> bool {
-    interaction_matrix_of::<true>(i, j, g, p, scratch, out)
+    interaction_matrix_of::<true>(i, j, g, p, scratch, (out, &mut []))
 }
 
+/// The kernel; `contacts` is empty or K×K (see
+/// [`interaction_matrix_and_contacts`]).
 #[inline(always)]
 fn interaction_matrix_of<const KEPT: bool>(
     i: &PairSide<'_>,
@@ -1245,7 +1265,7 @@ fn interaction_matrix_of<const KEPT: bool>(
     g: &PairGeom,
     p: &ModelParams,
     scratch: &mut PairScratch,
-    out: &mut [f32],
+    (out, contacts): (&mut [f32], &mut [u8]),
 ) -> bool {
     let (ni, nj, bi, bj) = (&i.samples, &j.samples, i.bounds, j.bounds);
     let (keep_i, keep_j) = (i.keep, j.keep);
@@ -1261,8 +1281,12 @@ fn interaction_matrix_of<const KEPT: bool>(
         *act = aabb_gap(&bi.chunk_aabb[c], &bj.chunk_aabb[c]) < g.reach;
         any_active |= *act;
     }
+    let with_contacts = !contacts.is_empty();
     if !any_active {
         out[..k * k].fill(0.0);
+        if with_contacts {
+            contacts[..k * k].fill(0);
+        }
         return false;
     }
     // Per chunk: which of its lanes are real steps (the last chunk of a
@@ -1295,6 +1319,9 @@ fn interaction_matrix_of<const KEPT: bool>(
         let row = &mut out[a * k..(a + 1) * k];
         row.fill(0.0);
         if KEPT && keep_i[a] == 0.0 {
+            if with_contacts {
+                contacts[a * k..(a + 1) * k].fill(0);
+            }
             continue;
         }
         // Which b have collided with a so far.
@@ -1391,6 +1418,9 @@ fn interaction_matrix_of<const KEPT: bool>(
                     row[b] = (row[b] + ws_dt * pen) + if hit { gamma } else { 0.0 };
                 }
             }
+        }
+        if with_contacts {
+            contacts[a * k..(a + 1) * k].copy_from_slice(hits);
         }
         // Entries only grow from 0, so the row has a positive entry when
         // its largest is > 0 (eight lanes at a time, padded with 0).

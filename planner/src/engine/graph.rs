@@ -18,7 +18,8 @@ pub(super) fn plan_params(p: &ModelParams, weights: &crate::params::Weights) -> 
 
 /// When the planning γ differs from the model's, writes the objective's
 /// cost of every kept ego edge into `plan_energy`: the model energy plus
-/// (γ_plan − γ) on the sample pairs in contact. Returns whether it did
+/// (γ_plan − γ) on the sample pairs in contact (`ego_contacts`, written
+/// by the ego edges' pass of [`compute_pairs`]). Returns whether it did
 /// (otherwise the objective uses the model energies, bit for bit). With
 /// `fresh` false it keeps what the stage-1 objective wrote: the ego edges
 /// and their energies are the same in stage 2 (`build_graph` keeps them
@@ -26,53 +27,26 @@ pub(super) fn plan_params(p: &ModelParams, weights: &crate::params::Weights) -> 
 pub(super) fn fill_plan_energy(
     ws: &mut Workspace,
     weights: &crate::params::Weights,
-    pool: Option<&rayon::ThreadPool>,
     fresh: bool,
 ) -> bool {
-    if !fresh {
+    if !fresh || !ws.plan_energy_on {
         return ws.plan_energy_on;
     }
     let p = ws.params;
-    let gp = plan_params(&p, weights).model.gamma;
-    ws.plan_energy_on = gp != p.model.gamma;
-    if !ws.plan_energy_on {
-        return false;
-    }
+    // Only the contact term, scaled by the difference; added to the model's
+    // energy in the order the kernel's second pass used to (the same sums).
+    let excess = plan_params(&p, weights).model.gamma - p.model.gamma;
     let kk = (p.model.num_samples as usize).pow(2);
-    let n_ego = ws.n_ego_edges;
-    if ws.plan_energy.len() < n_ego * kk {
-        ws.plan_energy.resize(n_ego * kk, 0.0);
+    let n = ws.n_ego_edges * kk;
+    if ws.plan_energy.len() < n {
+        ws.plan_energy.resize(n, 0.0);
     }
-    // Only the contact term, scaled by the difference.
-    let mut pd = p;
-    pd.model.gamma = gp - p.model.gamma;
-    pd.model.w_s = 0.0;
-    let (samples, bounds, inits) = (&ws.samples, &ws.bounds, &ws.inits);
-    let (edges, model) = (&ws.graph.edges, &ws.energy);
-    let f = |(e, out): (usize, &mut [f32])| {
-        let j = edges[e].j;
-        let g = PairGeom::new(&inits[0], &inits[j], p.model.d_safe);
-        PAIR_SCRATCH.with(|s| {
-            let s = &mut *s.borrow_mut();
-            energy::interaction_matrix(
-                &PairSide::all(samples.node(0), &bounds[0]),
-                &PairSide::all(samples.node(j), &bounds[j]),
-                &g,
-                &pd,
-                s,
-                out,
-            );
-        });
-        for (o, &m) in out.iter_mut().zip(&model[e * kk..(e + 1) * kk]) {
-            *o += m;
-        }
-    };
-    let arena = &mut ws.plan_energy[..n_ego * kk];
-    match pool {
-        Some(pool) if n_ego > 1 => {
-            pool.install(|| arena.par_chunks_mut(kk).enumerate().for_each(f))
-        }
-        _ => arena.chunks_mut(kk).enumerate().for_each(f),
+    let (model, contacts) = (&ws.energy[..n], &ws.ego_contacts[..n]);
+    for (o, (&m, &c)) in ws.plan_energy[..n]
+        .iter_mut()
+        .zip(model.iter().zip(contacts))
+    {
+        *o = m + if c != 0 { excess } else { 0.0 };
     }
     true
 }
@@ -97,12 +71,27 @@ pub(super) fn compute_pairs(
     if ws.energy.len() < end * kk {
         ws.energy.resize(end * kk, 0.0);
     }
+    // The ego edges' pass also writes their contacts when the planning γ
+    // needs them (`fill_plan_energy`).
+    let with_contacts = start == 0 && ws.plan_energy_on;
+    if with_contacts && ws.ego_contacts.len() < end * kk {
+        ws.ego_contacts.resize(end * kk, 0);
+    }
     let samples = &ws.samples;
     let bounds = &ws.bounds;
     let inits = &ws.inits;
     let keep = &ws.keep;
     let pruned = p.lbp.prune_mass > 0.0;
-    let f = |(c, out): (&mut (usize, usize, bool), &mut [f32])| {
+    let side = |n: usize| PairSide {
+        samples: samples.node(n),
+        bounds: &bounds[n],
+        keep: if pruned {
+            &keep[n * k..(n + 1) * k]
+        } else {
+            &[]
+        },
+    };
+    let f = |c: &mut (usize, usize, bool), out: &mut [f32], contacts: &mut [u8]| {
         if !clock.fits(pair_est) {
             return;
         }
@@ -110,42 +99,22 @@ pub(super) fn compute_pairs(
         let g = PairGeom::new(&inits[i], &inits[j], p.model.d_safe);
         PAIR_SCRATCH.with(|s| {
             let s = &mut *s.borrow_mut();
-            let (ni, nj) = (&samples.node(i), &samples.node(j));
-            c.2 = if pruned {
-                energy::interaction_matrix_kept(
-                    &PairSide {
-                        samples: *ni,
-                        bounds: &bounds[i],
-                        keep: &keep[i * k..(i + 1) * k],
-                    },
-                    &PairSide {
-                        samples: *nj,
-                        bounds: &bounds[j],
-                        keep: &keep[j * k..(j + 1) * k],
-                    },
-                    &g,
-                    &p,
-                    s,
-                    out,
-                )
-            } else {
-                energy::interaction_matrix(
-                    &PairSide::all(*ni, &bounds[i]),
-                    &PairSide::all(*nj, &bounds[j]),
-                    &g,
-                    &p,
-                    s,
-                    out,
-                )
-            };
+            let pair = (&side(i), &side(j), &g, &p);
+            c.2 = energy::interaction_matrix_and_contacts(pair, pruned, s, (out, contacts));
         });
     };
     let cands = &mut ws.cands[start..end];
     let arena = &mut ws.energy[start * kk..end * kk];
+    let contacts: &mut [u8] = if with_contacts {
+        &mut ws.ego_contacts[..end * kk]
+    } else {
+        &mut []
+    };
     let kept_end = match pool {
         Some(pool) if end - start > 1 => {
             // In batches, with a preemption poll between them.
             let per = PAIRS_PER_POLL * pool.current_num_threads();
+            let mut rest = contacts;
             for (bi, (cs, ar)) in cands
                 .chunks_mut(per)
                 .zip(arena.chunks_mut(per * kk))
@@ -154,7 +123,19 @@ pub(super) fn compute_pairs(
                 if bi > 0 && !guard.poll(pair_est) {
                     break;
                 }
-                pool.install(|| cs.par_iter_mut().zip(ar.par_chunks_mut(kk)).for_each(f));
+                let n = if with_contacts { cs.len() * kk } else { 0 };
+                let (hs, r) = std::mem::take(&mut rest).split_at_mut(n);
+                rest = r;
+                let pairs = cs.par_iter_mut().zip(ar.par_chunks_mut(kk));
+                if with_contacts {
+                    pool.install(|| {
+                        pairs
+                            .zip(hs.par_chunks_mut(kk))
+                            .for_each(|((c, o), h)| f(c, o, h))
+                    });
+                } else {
+                    pool.install(|| pairs.for_each(|(c, o)| f(c, o, &mut [])));
+                }
             }
             end
         }
@@ -170,7 +151,12 @@ pub(super) fn compute_pairs(
                     break;
                 }
                 let mut c = cands[ci];
-                f((&mut c, &mut arena[w * kk..(w + 1) * kk]));
+                let h = if with_contacts {
+                    &mut contacts[w * kk..(w + 1) * kk]
+                } else {
+                    &mut []
+                };
+                f(&mut c, &mut arena[w * kk..(w + 1) * kk], h);
                 cands[w] = c;
                 w += c.2 as usize;
             }
@@ -295,6 +281,9 @@ pub(super) fn build_graph(ws: &mut Workspace, with_actors: bool) {
         let e = ws.graph.edges.len();
         if e != ci {
             ws.energy.copy_within(ci * kk..(ci + 1) * kk, e * kk);
+            if i == 0 && ws.plan_energy_on {
+                ws.ego_contacts.copy_within(ci * kk..(ci + 1) * kk, e * kk);
+            }
             ws.cands[e] = ws.cands[ci];
         }
         ws.graph.edges.push(Edge { i, j });

@@ -531,7 +531,14 @@ mod tests {
     }
 
     fn engine_with(gamma: Option<f32>, plan_gamma: Option<f32>) -> Engine {
-        let mut cfg = EngineConfig::default();
+        engine_on(1, gamma, plan_gamma)
+    }
+
+    fn engine_on(threads: usize, gamma: Option<f32>, plan_gamma: Option<f32>) -> Engine {
+        let mut cfg = EngineConfig {
+            threads,
+            ..EngineConfig::default()
+        };
         cfg.weights.interaction.gamma = gamma;
         cfg.weights.interaction.plan_gamma = plan_gamma;
         Engine::new(cfg).unwrap()
@@ -551,11 +558,19 @@ mod tests {
 
     #[test]
     fn planning_gamma_charges_contacts_its_own_cost() {
+        // On one thread the ego edges' contacts are written compacted, on
+        // a pool into their candidates' slots and compacted after.
+        for threads in [1, 2] {
+            planning_gamma_charges_contacts_on(threads);
+        }
+    }
+
+    fn planning_gamma_charges_contacts_on(threads: usize) {
         // Model γ 20, planning γ 100: the objective's ego-edge costs equal
         // the energies computed from scratch with γ = 100, the model's
         // stay those with γ = 20, and predictions follow the model.
         let scene = highway_scene(10, 5);
-        let mut e = engine_with(Some(20.0), Some(100.0));
+        let mut e = engine_on(threads, Some(20.0), Some(100.0));
         let planned = e.plan_scene(&scene, None).unwrap();
         let ws = &e.ws;
         let p = ws.params;

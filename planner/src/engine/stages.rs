@@ -301,6 +301,9 @@ impl Engine {
         if !g.poll(pair_est) {
             return false;
         }
+        // The objective charges contacts at the planning γ: the ego edges'
+        // pass then also writes where the samples collide.
+        ws.plan_energy_on = plan_params(&p, weights).model.gamma != p.model.gamma;
         let Some(n_ego) = compute_pairs(ws, self.pool.as_ref(), 0, n_ego, g, pair_est) else {
             return false;
         };
@@ -371,7 +374,7 @@ impl Engine {
         }
         ws.terms
             .reset(&ws.unary[..k], &ws.goal, p.objective.w_goal, &ws.ego_vetoed);
-        let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref(), true);
+        let planned = fill_plan_energy(ws, &self.config.weights, true);
         for e in 0..ws.n_ego_edges {
             let j = ws.graph.edges[e].j;
             let costs = if planned { &ws.plan_energy } else { &ws.energy };
@@ -629,7 +632,7 @@ impl Engine {
                 );
             }
         }
-        let planned = fill_plan_energy(ws, &self.config.weights, self.pool.as_ref(), false);
+        let planned = fill_plan_energy(ws, &self.config.weights, false);
         ws.cavity_share.clear();
         if (p.objective.yield_doubt_cross > 0.0
             || p.objective.priority_cavity

@@ -51,8 +51,12 @@ pub(super) struct Workspace {
     /// Ego-edge costs of the objective when the planning γ differs from
     /// the model's ([`fill_plan_energy`]).
     pub(super) plan_energy: Vec<f32>,
-    /// Whether the last objective used `plan_energy`.
+    /// Whether the planning γ differs from the model's, so the objective
+    /// uses `plan_energy` (set before the ego edges' pass).
     pub(super) plan_energy_on: bool,
+    /// Per kept ego edge, K×K: 1 where the samples collide (the kernel's
+    /// contacts), read when `plan_energy_on`.
+    pub(super) ego_contacts: Vec<u8>,
     pub(super) factors: lbp::Factors,
     pub(super) graph: Graph,
     pub(super) n_ego_edges: usize,
@@ -136,6 +140,7 @@ impl Workspace {
             energy: Vec::new(),
             plan_energy: Vec::new(),
             plan_energy_on: false,
+            ego_contacts: Vec::new(),
             factors: lbp::Factors::default(),
             graph: Graph::with_capacity(MAX_NODES, MAX_NODES * MAX_ACTORS / 2),
             n_ego_edges: 0,
