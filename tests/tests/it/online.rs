@@ -2,7 +2,8 @@
 //! is its own. Two simulators with different actor populations drive
 //! closed loops against one daemon at the same time, and each gets the
 //! episodes (every plan of them) a fresh daemon gives it alone; a rerun
-//! on a fresh daemon is identical (deterministic for the same stream).
+//! on a fresh daemon is identical (deterministic for the same stream),
+//! and differs from the same seeds planned with the calibration off.
 
 use rp_testkit::csv::episodes_without_timing;
 use rp_tests::*;
@@ -32,6 +33,19 @@ fn sim(service: &str, traffic: &str, out: &Path) -> Child {
 /// episodes.csv without the timing column (`planner_ms`).
 fn episodes(out: &Path) -> Vec<Vec<String>> {
     episodes_without_timing(&std::fs::read_to_string(out.join("episodes.csv")).unwrap())
+}
+
+/// The same seeds planned in-process with the calibration off.
+fn sim_without_calibration(traffic: &str, out: &Path) -> Child {
+    Command::new(target_profile_dir().join("planner-sim"))
+        .args(["eval", "--seeds", "0..3", "--variants", "reactive"])
+        .args(["--traffic", traffic, "--threads", "1", "--quiet", "--json"])
+        .args(["--no-online", "--out"])
+        .arg(out)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap()
 }
 
 fn wait_ok(mut c: Child, what: &str) {
@@ -80,5 +94,15 @@ fn each_clients_calibration_is_its_own() {
         "idm-mobil: shared daemon vs alone"
     );
     assert_eq!(a_alone, episodes(&out("a-again")), "the same stream twice");
+    // The calibration acted: without it the same seeds drive otherwise.
+    wait_ok(
+        sim_without_calibration("cooperative", &out("a-off")),
+        "cooperative, calibration off",
+    );
+    assert_ne!(
+        a_alone,
+        episodes(&out("a-off")),
+        "the calibration changed nothing"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
