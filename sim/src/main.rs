@@ -11,7 +11,7 @@
 //! planner-sim eval --set map --split val --traffic idm-mobil  # other actors
 //! ```
 
-use anyhow::{anyhow, bail, Context, Result};
+use anyhow::{anyhow, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use rp_planner::{ExplicitParams, ModelParams, Weights};
 use rp_sim::backend::{InProcess, PlannerBackend, Tuning};
@@ -286,10 +286,9 @@ struct DumpArgs {
 
 fn templates(a: &TemplateArgs) -> Result<Vec<Template>> {
     let mut t = match &a.templates {
-        Some(d) => load_templates(d).map_err(|e| anyhow!(e))?,
-        None => {
-            builtin_set(&a.set).ok_or_else(|| anyhow!("unknown --set {} (classic, map)", a.set))?
-        }
+        Some(d) => load_templates(d).map_err(|e| config(format!("--templates {e}")))?,
+        None => builtin_set(&a.set)
+            .ok_or_else(|| config(format!("unknown --set {} (classic, map)", a.set)))?,
     };
     if a.attentive_actors {
         for t in &mut t {
@@ -339,23 +338,21 @@ fn lambda_c_shown(a: &SimArgs, opts: &SimOptions) -> Result<String> {
 fn in_process_model(a: &SimArgs) -> Result<(Weights, Option<ModelParams>, ExplicitParams)> {
     let weights = match &a.weights {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
-            Weights::from_json(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?
+            let text = read_input("--weights", p)?;
+            Weights::from_json(&text)
+                .map_err(|e| config(format!("--weights {}: {e}", p.display())))?
         }
         None => Weights::default(),
     };
     let (params, explicit) = match &a.params {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
-            let params: ModelParams =
-                serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?;
-            params
-                .check()
-                .map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            let text = read_input("--params", p)?;
+            let bad = |e: &dyn std::fmt::Display| config(format!("--params {}: {e}", p.display()));
+            let params: ModelParams = serde_json::from_str(&text).map_err(|e| bad(&e))?;
+            params.check().map_err(|e| bad(&e))?;
             // The object's keys say what the file set (the parse above
             // already rejected anything but known keys).
-            let keys: serde_json::Value =
-                serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+            let keys: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(&e))?;
             (Some(params), ExplicitParams::of_params(&keys))
         }
         None => (None, ExplicitParams::default()),
@@ -375,7 +372,7 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
             || a.weights.is_some()
             || a.params.is_some()
         {
-            bail!("--gamma, --lbp-cap, --prune-mass, --yield-doubt, --online, --no-online, --weights and --params configure the in-process engine; with --ipc set them in plannerd's configuration");
+            return Err(config("--gamma, --lbp-cap, --prune-mass, --yield-doubt, --online, --no-online, --weights and --params configure the in-process engine; with --ipc set them in plannerd's configuration"));
         }
         return ipc_factory(service.clone(), a.plan_budget_us);
     }
@@ -393,7 +390,7 @@ fn factory(a: &SimArgs) -> Result<Box<BackendFactory>> {
         params_explicit,
     };
     // Fail early on a bad configuration rather than inside a worker.
-    InProcess::tuned(weights, tuning).map_err(|e| anyhow!(e))?;
+    InProcess::tuned(weights, tuning).map_err(config)?;
     let budget_ns = a.plan_budget_us.map(|us| us.saturating_mul(1000));
     Ok(Box::new(move || {
         InProcess::tuned(weights, tuning)
@@ -417,10 +414,17 @@ fn ipc_factory(service: String, budget_us: Option<u64>) -> Result<Box<BackendFac
 fn parse_range(s: &str) -> Result<std::ops::Range<u64>> {
     let (a, b) = s
         .split_once("..")
-        .ok_or_else(|| anyhow!("--seeds wants A..B, got {s}"))?;
-    let (a, b): (u64, u64) = (a.trim().parse()?, b.trim().parse()?);
+        .ok_or_else(|| config(format!("--seeds wants A..B, got {s}")))?;
+    let bound = |x: &str| {
+        x.trim()
+            .parse::<u64>()
+            .map_err(|e| config(format!("--seeds {s}: {x}: {e}")))
+    };
+    let (a, b) = (bound(a)?, bound(b)?);
     if b <= a || b - a > 1_000_000 {
-        bail!("--seeds {s}: need A < B and at most 1e6 seeds");
+        return Err(config(format!(
+            "--seeds {s}: need A < B and at most 1e6 seeds"
+        )));
     }
     Ok(a..b)
 }
@@ -441,7 +445,7 @@ fn scenarios(
         None => (
             format!("{prefix}{split}"),
             set_split_seeds(set, split)
-                .ok_or_else(|| anyhow!("unknown split {split} (val, test)"))?,
+                .ok_or_else(|| config(format!("unknown split {split} (val, test)")))?,
         ),
     };
     Ok((label, range.map(|s| scenario_for_seed(tpl, s)).collect()))
@@ -458,7 +462,7 @@ fn with_traffic(scs: Vec<Scenario>, traffic: Traffic) -> Vec<Scenario> {
 
 fn parse_variants(s: &str) -> Result<Vec<Variant>> {
     s.split(',')
-        .map(|v| Variant::parse(v.trim()).map_err(|e| anyhow!(e)))
+        .map(|v| Variant::parse(v.trim()).map_err(|e| config(format!("--variants: {e}"))))
         .collect()
 }
 
@@ -512,7 +516,11 @@ fn eval(a: EvalArgs) -> Result<()> {
 
 fn parse_list(s: &str) -> Result<Vec<f32>> {
     s.split(',')
-        .map(|x| x.trim().parse::<f32>().map_err(|e| anyhow!("{x}: {e}")))
+        .map(|x| {
+            x.trim()
+                .parse::<f32>()
+                .map_err(|e| config(format!("{x}: {e}")))
+        })
         .collect()
 }
 
@@ -607,20 +615,21 @@ fn sweep(a: SweepArgs) -> Result<()> {
 fn render_cmd(a: RenderArgs) -> Result<()> {
     let sc = match (&a.scenario_file, &a.scenario) {
         (Some(p), _) => {
-            let text = std::fs::read_to_string(p).with_context(|| p.display().to_string())?;
-            Scenario::from_toml(&text).map_err(|e| anyhow!("{}: {e}", p.display()))?
+            let text = read_input("--scenario-file", p)?;
+            Scenario::from_toml(&text)
+                .map_err(|e| config(format!("--scenario-file {}: {e}", p.display())))?
         }
         (None, Some(name)) => {
             let tpl = templates(&a.sim.tpl)?;
             let t = tpl
                 .iter()
                 .find(|t| &t.name == name)
-                .ok_or_else(|| anyhow!("no template {name} (see planner-sim list)"))?;
+                .ok_or_else(|| config(format!("no template {name} (see planner-sim list)")))?;
             t.generate(a.seed).with_traffic(a.sim.tpl.traffic)
         }
-        (None, None) => bail!("give --scenario NAME or --scenario-file FILE"),
+        (None, None) => return Err(config("give --scenario NAME or --scenario-file FILE")),
     };
-    let variant = Variant::parse(&a.variant).map_err(|e| anyhow!(e))?;
+    let variant = Variant::parse(&a.variant).map_err(|e| config(format!("--variant: {e}")))?;
     let opts = options(&a.sim);
     let mut backend = if !variant.needs_planner() {
         None
@@ -788,7 +797,41 @@ fn record_cmd(a: RecordArgs) -> Result<()> {
     Ok(())
 }
 
-fn main() -> Result<()> {
+/// A mistake in the command line or in a file it names (exit code 2).
+#[derive(Debug)]
+struct ConfigError(String);
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// A [`ConfigError`] saying `msg`.
+fn config(msg: impl std::fmt::Display) -> anyhow::Error {
+    ConfigError(msg.to_string()).into()
+}
+
+/// The text of the input file `path` given with `flag`; a configuration
+/// error naming both when it cannot be read.
+fn read_input(flag: &str, path: &std::path::Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| config(format!("{flag} {}: {e}", path.display())))
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("planner-sim: {e:#}");
+            let config = e.downcast_ref::<ConfigError>().is_some();
+            std::process::ExitCode::from(if config { 2 } else { 1 })
+        }
+    }
+}
+
+fn run() -> Result<()> {
     // A closed stdout (`planner-sim list | head`) ends the process quietly,
     // as for other command-line tools, instead of a panic in `println!`.
     // SAFETY: restoring a signal's default disposition at start-up, before
@@ -815,10 +858,9 @@ fn main() -> Result<()> {
         }
         Cmd::Dump(a) => {
             let tpl = templates(&a.tpl)?;
-            let t = tpl
-                .iter()
-                .find(|t| t.name == a.scenario)
-                .ok_or_else(|| anyhow!("no template {}", a.scenario))?;
+            let t = tpl.iter().find(|t| t.name == a.scenario).ok_or_else(|| {
+                config(format!("no template {} (see planner-sim list)", a.scenario))
+            })?;
             print!(
                 "{}",
                 t.generate(a.seed).with_traffic(a.tpl.traffic).to_toml()
@@ -827,10 +869,9 @@ fn main() -> Result<()> {
         }
         Cmd::Scene(a) => {
             let tpl = templates(&a.tpl)?;
-            let t = tpl
-                .iter()
-                .find(|t| t.name == a.scenario)
-                .ok_or_else(|| anyhow!("no template {}", a.scenario))?;
+            let t = tpl.iter().find(|t| t.name == a.scenario).ok_or_else(|| {
+                config(format!("no template {} (see planner-sim list)", a.scenario))
+            })?;
             let sc = t.generate(a.seed).with_traffic(a.tpl.traffic);
             let world = World::new(&sc).map_err(|e| anyhow!(e))?;
             let opts = SimOptions::default();

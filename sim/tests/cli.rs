@@ -112,3 +112,52 @@ fn no_online_turns_the_calibration_off() {
     assert_eq!(code, Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A mistake in the command line or in a file it names exits with code 2
+/// and a message naming the flag and the value; nothing is run.
+#[test]
+fn configuration_errors_exit_2_naming_the_flag() {
+    let dir = std::env::temp_dir().join(format!("rp-sim-cli-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad_params = dir.join("bad.json");
+    std::fs::write(&bad_params, r#"{"model": {"num_samples": "many"}}"#).unwrap();
+    let missing = dir.join("missing");
+    let missing = missing.to_str().unwrap();
+    let cases: [(&[&str], &str); 7] = [
+        (&["eval", "--templates", missing], "--templates"),
+        (&["eval", "--set", "mars"], "--set mars"),
+        (&["eval", "--seeds", "5..2"], "--seeds 5..2"),
+        (&["eval", "--seeds", "a..9"], "--seeds a..9"),
+        (&["eval", "--variants", "reactive,fast"], "--variants"),
+        (
+            &["eval", "--params", bad_params.to_str().unwrap()],
+            "--params",
+        ),
+        (
+            &["dump", "--scenario", "no-such-road"],
+            "no template no-such-road",
+        ),
+    ];
+    for (args, names) in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_planner-sim"))
+            .args(args)
+            .args(
+                ["--out", dir.join("out").to_str().unwrap()]
+                    .iter()
+                    .filter(|_| args[0] == "eval"),
+            )
+            .env_remove("RUST_BACKTRACE")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(names), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+    assert!(
+        !dir.join("out").exists(),
+        "a failed configuration wrote results"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
