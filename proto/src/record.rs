@@ -23,11 +23,13 @@ use std::path::{Path, PathBuf};
 
 /// File magic.
 pub const MAGIC: [u8; 8] = *b"RPRECORD";
-/// Format version written and read. Version 3 follows scene format 3
-/// (right-of-way, stop lines, predicted modes, episode and scene time);
-/// recordings of versions 1 and 2 hold scenes of the older format and are
-/// refused with a message to re-record them.
-pub const RECORD_VERSION: u32 = 3;
+/// Format version written. Version 4 is version 3 without the scene
+/// parameter `lambda_d` (removed: the planner never used it). Version 3
+/// files are read in both layouts they were written in (with and without
+/// `lambda_d`; a frame is taken in the layout that decodes it exactly,
+/// and a `lambda_d` it carries is dropped). Versions 1 and 2 hold scenes of
+/// an older format and are refused with a message to re-record them.
+pub const RECORD_VERSION: u32 = 4;
 /// Kind code: every frame carries the agents' true futures.
 pub const KIND_FUTURES: u32 = 0;
 /// Kind code: a stream of snapshots as a stack sent them (no futures yet).
@@ -213,7 +215,7 @@ impl RecordReader {
                 ),
             ));
         }
-        if version != RECORD_VERSION {
+        if version != RECORD_VERSION && version != 3 {
             return Err(err(
                 path,
                 None,
@@ -261,16 +263,15 @@ impl RecordReader {
         self.input
             .read_exact(&mut buf)
             .map_err(|_| err(&self.path, Some(self.index), "truncated frame"))?;
-        let bad = |e: bincode::error::DecodeError| err(&self.path, Some(self.index), e.to_string());
-        let (frame, used): (RecordFrame, usize) =
-            bincode::serde::decode_from_slice(&buf, bincode::config::standard()).map_err(bad)?;
-        if used != buf.len() {
-            return Err(err(
-                &self.path,
-                Some(self.index),
-                "trailing bytes after the frame",
-            ));
-        }
+        let frame = match decode_exact::<RecordFrame>(&buf) {
+            Ok(f) => f,
+            // Version 3 before `lambda_d` left the scene parameters.
+            Err(e) if self.version == 3 => decode_exact::<v3::Frame>(&buf)
+                .map(RecordFrame::from)
+                .map_err(|_| e)
+                .map_err(|e| err(&self.path, Some(self.index), e))?,
+            Err(e) => return Err(err(&self.path, Some(self.index), e)),
+        };
         self.index += 1;
         Ok(Some(frame))
     }
@@ -282,6 +283,116 @@ impl RecordReader {
             v.push(f);
         }
         Ok(v)
+    }
+}
+
+/// One frame's bytes decoded as `T`, every byte used.
+fn decode_exact<T: serde::de::DeserializeOwned>(buf: &[u8]) -> Result<T, String> {
+    let (v, used): (T, usize) = bincode::serde::decode_from_slice(buf, bincode::config::standard())
+        .map_err(|e| e.to_string())?;
+    if used != buf.len() {
+        return Err("trailing bytes after the frame".into());
+    }
+    Ok(v)
+}
+
+/// Version 3 frames as written while the scene parameters still held
+/// `lambda_d`: the same fields in the same order, read and converted,
+/// never written.
+mod v3 {
+    use crate::scene::{Agent, BoundarySpec, GoalSpec, LaneSpec, ObstacleSpec, ParamOverrides};
+    use crate::scene::{PoseSpec, Scene};
+    use crate::wire::Waypoint;
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    pub(super) struct Frame {
+        source: String,
+        episode: u64,
+        step: u64,
+        stamp_ns: u64,
+        scene: SceneV3,
+        ego_future: Vec<PoseSpec>,
+        futures: Vec<super::AgentFuture>,
+        after_end: u32,
+    }
+
+    #[derive(Deserialize)]
+    struct SceneV3 {
+        seq: u64,
+        client_id: u64,
+        flags: u32,
+        episode: u64,
+        scene_time_ns: u64,
+        ego: Agent,
+        actors: Vec<Agent>,
+        goal: GoalSpec,
+        lanes: Vec<LaneSpec>,
+        obstacles: Vec<ObstacleSpec>,
+        boundaries: Vec<BoundarySpec>,
+        route: Vec<u8>,
+        params: ParamsV3,
+        prev_plan: Vec<Waypoint>,
+        prev_plan_t: f64,
+    }
+
+    #[derive(Deserialize)]
+    struct ParamsV3 {
+        mode: Option<String>,
+        k: Option<u16>,
+        lambda_b: Option<f32>,
+        lambda_c: Option<f32>,
+        _lambda_d: Option<f32>,
+        w_goal: Option<f32>,
+        samples: Option<u16>,
+        horizon: Option<u16>,
+        seed: Option<u64>,
+        prune_mass: Option<f32>,
+        lbp_stop: Option<String>,
+    }
+
+    impl From<Frame> for super::RecordFrame {
+        fn from(f: Frame) -> Self {
+            let s = f.scene;
+            let p = s.params;
+            super::RecordFrame {
+                source: f.source,
+                episode: f.episode,
+                step: f.step,
+                stamp_ns: f.stamp_ns,
+                scene: Scene {
+                    seq: s.seq,
+                    client_id: s.client_id,
+                    flags: s.flags,
+                    episode: s.episode,
+                    scene_time_ns: s.scene_time_ns,
+                    ego: s.ego,
+                    actors: s.actors,
+                    goal: s.goal,
+                    lanes: s.lanes,
+                    obstacles: s.obstacles,
+                    boundaries: s.boundaries,
+                    route: s.route,
+                    params: ParamOverrides {
+                        mode: p.mode,
+                        k: p.k,
+                        lambda_b: p.lambda_b,
+                        lambda_c: p.lambda_c,
+                        w_goal: p.w_goal,
+                        samples: p.samples,
+                        horizon: p.horizon,
+                        seed: p.seed,
+                        prune_mass: p.prune_mass,
+                        lbp_stop: p.lbp_stop,
+                    },
+                    prev_plan: s.prev_plan,
+                    prev_plan_t: s.prev_plan_t,
+                },
+                ego_future: f.ego_future,
+                futures: f.futures,
+                after_end: f.after_end,
+            }
+        }
     }
 }
 
@@ -397,6 +508,56 @@ mod tests {
         // Not a recording.
         std::fs::write(&p, b"hello world, not a recording").unwrap();
         assert!(RecordReader::open(&p).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Version 3 files in both layouts: the current one (a version-4 file
+    /// relabelled 3 reads the same) and the one with `lambda_d` in the
+    /// scene parameters (two frames of a recording `planner-sim record`
+    /// wrote then), whose frames keep every other field.
+    #[test]
+    fn version_3_reads_in_both_layouts() {
+        let dir = std::env::temp_dir().join(format!("rprec-v3-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("now.rprec");
+        let mut w = RecordWriter::create(&p, KIND_FUTURES).unwrap();
+        w.write(&frame(4)).unwrap();
+        w.finish().unwrap();
+        let mut b = std::fs::read(&p).unwrap();
+        assert_eq!(b[8..12], RECORD_VERSION.to_le_bytes());
+        b[8..12].copy_from_slice(&3u32.to_le_bytes());
+        std::fs::write(&p, &b).unwrap();
+        assert_eq!(
+            RecordReader::open(&p).unwrap().read_all().unwrap(),
+            vec![frame(4)]
+        );
+
+        let old = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../tests/fixtures/record_v3_with_lambda_d.rprec");
+        let r = RecordReader::open(&old).unwrap();
+        assert_eq!((r.version, r.kind), (3, KIND_FUTURES));
+        let frames = r.read_all().unwrap();
+        assert_eq!(frames.len(), 2);
+        for (i, f) in frames.iter().enumerate() {
+            assert!(f.source.starts_with("sim template="), "{}", f.source);
+            assert_eq!(f.step, i as u64);
+            assert!(!f.scene.ego.history.is_empty() && !f.scene.actors.is_empty());
+            assert_eq!(f.futures.len(), f.scene.actors.len());
+            assert!(f.ego_future.len() >= 10, "{}", f.ego_future.len());
+            assert!(f.scene.params.mode.is_some(), "{:?}", f.scene.params);
+            // Futures continue from the present.
+            let last = f.scene.ego.history.last().unwrap();
+            let next = &f.ego_future[0];
+            assert!(next.t > 0.0 && (next.x - last.x).hypot(next.y - last.y) < 5.0);
+        }
+        // Converted frames are written and read back as version 4.
+        let q = dir.join("again.rprec");
+        let mut w = RecordWriter::create(&q, KIND_FUTURES).unwrap();
+        for f in &frames {
+            w.write(f).unwrap();
+        }
+        w.finish().unwrap();
+        assert_eq!(RecordReader::open(&q).unwrap().read_all().unwrap(), frames);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
