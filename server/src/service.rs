@@ -1024,10 +1024,11 @@ impl Daemon {
             return;
         }
         // Planning time is capped by the budget (and, on shutdown, by the
-        // grace period); the request's own deadline still bounds it.
+        // grace period); the request's own deadline still bounds it. The
+        // cap ends after the intake, so a cap that runs out gets the
+        // cheapest safe plan, never `expired`.
         let limit = clamp_ns.min(dequeue_ns.saturating_add(self.budget_ns));
-        let clamped = limit < header.deadline_ns;
-        if clamped {
+        if limit < header.deadline_ns {
             self.queue.slot_mut(i).snap.header.deadline_ns = limit;
         }
         let (Some(mut engine), Some(mut snap)) = (self.engine.take(), self.current.take()) else {
@@ -1064,11 +1065,6 @@ impl Daemon {
                     self.preemption_point(est, now, deadline)
                 });
                 self.streams = streams;
-                if clamped && out.status == status::EXPIRED {
-                    // Our cap (shutdown grace) had run out at intake, not
-                    // the request's own deadline: the daemon could not plan it.
-                    out.status = status::UNAVAILABLE;
-                }
                 out.recv_ns = recv_ns;
                 out.dequeue_ns = dequeue_ns;
                 out.stage_ns[timing::VALIDATE] = validated_ns.saturating_sub(recv_ns);
