@@ -31,6 +31,7 @@ mod motion;
 mod objective;
 pub mod online;
 mod params;
+mod pool;
 mod rule;
 mod safety;
 mod sampler;

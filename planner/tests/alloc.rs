@@ -8,8 +8,16 @@ use rp_testkit::alloc::{CountingAllocator, Scope};
 #[global_allocator]
 static ALLOC: CountingAllocator = CountingAllocator::new();
 
+/// On one thread and on two (the engine's pool: the caller and a worker,
+/// both counted).
 #[test]
 fn no_allocation_per_request_after_warm_up() {
+    for threads in [1, 2] {
+        no_allocation_on(threads);
+    }
+}
+
+fn no_allocation_on(threads: usize) {
     let path = format!(
         "{}/../examples/scenes/lane_merge.json",
         env!("CARGO_MANIFEST_DIR")
@@ -43,8 +51,13 @@ fn no_allocation_per_request_after_warm_up() {
         .collect();
     let mut calibration = OnlineCalibration::new();
     let mut out = PlanResponse::new_boxed();
-    let mut e = Engine::new(EngineConfig::default()).unwrap();
+    let mut e = Engine::new(EngineConfig {
+        threads,
+        ..EngineConfig::default()
+    })
+    .unwrap();
     let mut online = Engine::new(EngineConfig {
+        threads,
         params: ModelParams {
             online: OnlineParams {
                 enabled: true,
@@ -86,6 +99,6 @@ fn no_allocation_per_request_after_warm_up() {
     assert_eq!(out.stage, 2);
     assert_eq!(
         allocations, 0,
-        "allocations on the request path after warm-up"
+        "allocations on the request path after warm-up ({threads} threads)"
     );
 }

@@ -32,12 +32,10 @@ fn per_request(spin: bool, echo: bool, record: bool) -> f64 {
         ),
         spin,
         echo,
-        // One engine thread: the count is of the daemon's own code. With a
-        // pool (threads > 1), every `ThreadPool::install` from the daemon
-        // thread pushes a job onto rayon's injector queue, which allocates
-        // one block per 63 jobs (0.08 allocations per request measured on
-        // this scene with `threads: 2`).
-        threads: 1,
+        // Two engine threads: the daemon's thread takes part in the
+        // engine's parallel sections (the worker's own allocations are
+        // counted by rp-planner's tests/alloc.rs).
+        threads: 2,
         record_dir: record.then(|| record_dir.clone()),
         summary_secs: 0,
         status_period_ms: 60_000,

@@ -6,7 +6,7 @@ use super::workspace::{Workspace, PAIR_SCRATCH};
 use crate::energy::{self, PairGeom, PairSide};
 use crate::lbp::Edge;
 use crate::params::ModelParams;
-use rayon::prelude::*;
+use crate::pool::{chunks_mut, items_mut, WorkPool};
 
 /// The parameters the planner's own costs use: `p` with γ replaced by the
 /// weights' planning γ when they set one.
@@ -57,7 +57,7 @@ pub(super) fn fill_plan_energy(
 /// dropped as they are found (the kept ones compacted from `start`).
 pub(super) fn compute_pairs(
     ws: &mut Workspace,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&WorkPool>,
     start: usize,
     end: usize,
     guard: &Guard<'_>,
@@ -113,7 +113,7 @@ pub(super) fn compute_pairs(
     let kept_end = match pool {
         Some(pool) if end - start > 1 => {
             // In batches, with a preemption poll between them.
-            let per = PAIRS_PER_POLL * pool.current_num_threads();
+            let per = PAIRS_PER_POLL * pool.threads();
             let mut rest = contacts;
             for (bi, (cs, ar)) in cands
                 .chunks_mut(per)
@@ -126,15 +126,12 @@ pub(super) fn compute_pairs(
                 let n = if with_contacts { cs.len() * kk } else { 0 };
                 let (hs, r) = std::mem::take(&mut rest).split_at_mut(n);
                 rest = r;
-                let pairs = cs.par_iter_mut().zip(ar.par_chunks_mut(kk));
+                let pairs = (items_mut(cs), chunks_mut(ar, kk));
                 if with_contacts {
-                    pool.install(|| {
-                        pairs
-                            .zip(hs.par_chunks_mut(kk))
-                            .for_each(|((c, o), h)| f(c, o, h))
-                    });
+                    let pieces = (pairs, chunks_mut(hs, kk));
+                    pool.for_each_piece(pieces, |_, ((c, o), h)| f(c, o, h));
                 } else {
-                    pool.install(|| pairs.for_each(|(c, o)| f(c, o, &mut [])));
+                    pool.for_each_piece(pairs, |_, (c, o)| f(c, o, &mut []));
                 }
             }
             end
@@ -227,7 +224,7 @@ pub(super) fn prune_samples(ws: &mut Workspace) {
 pub(super) fn add_interaction_features(
     ws: &mut Workspace,
     weights: &crate::params::Weights,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&WorkPool>,
     start: usize,
     end: usize,
 ) {
@@ -256,13 +253,8 @@ pub(super) fn add_interaction_features(
     let cands = &mut ws.cands[start..end];
     let arena = &mut ws.energy[start * kk..end * kk];
     match pool {
-        Some(pool) if end - start > 1 => pool.install(|| {
-            cands
-                .par_iter_mut()
-                .zip(arena.par_chunks_mut(kk))
-                .for_each(f)
-        }),
-        _ => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
+        Some(pool) => pool.for_each_piece((items_mut(cands), chunks_mut(arena, kk)), |_, x| f(x)),
+        None => cands.iter_mut().zip(arena.chunks_mut(kk)).for_each(f),
     }
 }
 

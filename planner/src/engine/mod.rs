@@ -45,6 +45,7 @@ use crate::explain::{self, Explanation};
 use crate::geometry::Frame;
 use crate::online::OnlineCalibration;
 use crate::params::{EngineConfig, ModelParams, ParamsError};
+use crate::pool::WorkPool;
 use crate::safety::SafetyContext;
 use crate::sampler::AgentInit;
 use calibration::{apply_temperature, record_predictions};
@@ -81,7 +82,7 @@ pub struct Request<'a> {
 /// A planner with its own preallocated workspace; reuse it for every request.
 pub struct Engine {
     config: EngineConfig,
-    pool: Option<rayon::ThreadPool>,
+    pool: WorkPool,
     ws: Workspace,
     costs: CostModel,
 }
@@ -95,20 +96,10 @@ impl Engine {
         config.params = config.weights.apply_to(&config.params, config.explicit);
         config.params.check()?;
         let threads = config.threads.max(1);
-        let pool = if threads > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .thread_name(|i| format!("rp-engine-{i}"))
-                    .build()
-                    .map_err(|e| ParamsError {
-                        field: "threads",
-                        problem: e.to_string(),
-                    })?,
-            )
-        } else {
-            None
-        };
+        let pool = WorkPool::new(threads, "rp-engine").map_err(|e| ParamsError {
+            field: "threads",
+            problem: e.to_string(),
+        })?;
         Ok(Engine {
             config,
             pool,

@@ -15,9 +15,9 @@ use crate::energy::{self, NodeBounds, PairGeom};
 use crate::lbp::{self, LbpProblem, LbpResult};
 use crate::objective::{self};
 use crate::params::{LbpSchedule, LbpStop};
+use crate::pool::{chunks_mut, items_mut};
 use crate::sampler::{self};
 use crate::stack::Origin;
-use rayon::prelude::*;
 use rp_proto::*;
 
 /// Ego candidates per task of the objective's sums over the ego edges.
@@ -125,19 +125,11 @@ impl Engine {
             let bl = ws.samples.block_len();
             let data = ws.samples.data_mut();
             let origin = &mut ws.origin[..];
-            match &self.pool {
-                Some(pool) => pool.install(|| {
-                    data.par_chunks_mut(bl)
-                        .zip(bounds.par_iter_mut().zip(origin.par_chunks_mut(k)))
-                        .enumerate()
-                        .for_each(fill)
-                }),
-                None => data
-                    .chunks_mut(bl)
-                    .zip(bounds.iter_mut().zip(origin.chunks_mut(k)))
-                    .enumerate()
-                    .for_each(fill),
-            }
+            let pieces = (
+                chunks_mut(data, bl),
+                (items_mut(bounds), chunks_mut(origin, k)),
+            );
+            self.pool.for_each_piece(pieces, |n, x| fill((n, x)));
         }
         let a1 = now_ns();
         out.stage_ns[timing::SAMPLE] = a1 - a0;
@@ -204,20 +196,11 @@ impl Engine {
                 }
             };
             let (masks, vetoed) = (&mut ws.ego_unsafe[..], &mut ws.ego_vetoed[..]);
-            match &self.pool {
-                Some(pool) => pool.install(|| {
-                    masks
-                        .par_chunks_mut(SAMPLES_PER_CHECK)
-                        .zip(vetoed.par_chunks_mut(SAMPLES_PER_CHECK))
-                        .enumerate()
-                        .for_each(check)
-                }),
-                None => masks
-                    .chunks_mut(SAMPLES_PER_CHECK)
-                    .zip(vetoed.chunks_mut(SAMPLES_PER_CHECK))
-                    .enumerate()
-                    .for_each(check),
-            }
+            let pieces = (
+                chunks_mut(masks, SAMPLES_PER_CHECK),
+                chunks_mut(vetoed, SAMPLES_PER_CHECK),
+            );
+            self.pool.for_each_piece(pieces, |ci, x| check((ci, x)));
             if g.is_cut() {
                 return false;
             }
@@ -259,20 +242,15 @@ impl Engine {
                 });
             };
             // In batches of nodes, with a preemption poll between them.
-            let workers = self.pool.as_ref().map_or(1, |p| p.current_num_threads());
+            let workers = self.pool.threads();
             let mean_node = costs.unary_ns(counts, nodes, a1) / nodes as f64;
             let per = nodes_per_poll(mean_node) * workers;
             for (bi, batch) in rest.chunks_mut(per * k).enumerate() {
                 if bi > 0 && !g.poll(node_est) {
                     return false;
                 }
-                let fill_at = |(n, u): (usize, &mut [f32])| fill((bi * per + n, u));
-                match &self.pool {
-                    Some(pool) => {
-                        pool.install(|| batch.par_chunks_mut(k).enumerate().for_each(fill_at))
-                    }
-                    None => batch.chunks_mut(k).enumerate().for_each(fill_at),
-                }
+                self.pool
+                    .for_each_piece(chunks_mut(batch, k), |n, u| fill((bi * per + n, u)));
                 if g.is_cut() {
                     return false;
                 }
@@ -304,10 +282,10 @@ impl Engine {
         // The objective charges contacts at the planning γ: the ego edges'
         // pass then also writes where the samples collide.
         ws.plan_energy_on = plan_params(&p, weights).model.gamma != p.model.gamma;
-        let Some(n_ego) = compute_pairs(ws, self.pool.as_ref(), 0, n_ego, g, pair_est) else {
+        let Some(n_ego) = compute_pairs(ws, self.pool.parallel(), 0, n_ego, g, pair_est) else {
             return false;
         };
-        add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), 0, n_ego);
+        add_interaction_features(ws, &self.config.weights, self.pool.parallel(), 0, n_ego);
         let a3 = now_ns();
         out.stage_ns[timing::EGO_EDGES] = a3 - a2;
         if n_ego > 0 {
@@ -337,10 +315,10 @@ impl Engine {
             }
         }
         let end = ws.cands.len();
-        let Some(end) = compute_pairs(ws, self.pool.as_ref(), start, end, g, pair_est) else {
+        let Some(end) = compute_pairs(ws, self.pool.parallel(), start, end, g, pair_est) else {
             return false;
         };
-        add_interaction_features(ws, &self.config.weights, self.pool.as_ref(), start, end);
+        add_interaction_features(ws, &self.config.weights, self.pool.parallel(), start, end);
         // Compaction moves up to every matrix: not started unless it fits.
         let units = (end
             * ws.params.model.num_samples as usize
@@ -492,7 +470,8 @@ impl Engine {
         let n_edges = ws.graph.edges.len();
         let n_msgs = 2 * n_edges;
         // Factors ψ = exp(−(E − min E)) as their non-trivial blocks.
-        ws.factors.build(&ws.energy, n_edges, k, self.pool.as_ref());
+        ws.factors
+            .build(&ws.energy, n_edges, k, self.pool.parallel());
         // Grow only: the messages are initialised below, and the second
         // buffer is written before it is read (the sweep's start values,
         // flooding's next messages).
@@ -520,7 +499,7 @@ impl Engine {
                     still: p.lbp.tolerance,
                 },
                 &mut ws.lazy,
-                self.pool.as_ref(),
+                self.pool.parallel(),
                 &mut ws.msg_scratch,
             ),
             LbpSchedule::Flood => {
@@ -529,7 +508,7 @@ impl Engine {
                     &ws.logm,
                     &mut ws.logm_next,
                     p.lbp.damping,
-                    self.pool.as_ref(),
+                    self.pool.parallel(),
                     &mut ws.msg_scratch,
                 );
                 std::mem::swap(&mut ws.logm, &mut ws.logm_next);
@@ -570,21 +549,11 @@ impl Engine {
                 lbp::conditional(&pb, logm, e, en, lq, (out, cav));
             }
         };
-        match self.pool.as_ref() {
-            Some(pool) if n_ego > 1 => pool.install(|| {
-                cond.par_chunks_mut(per * kk)
-                    .zip(cavity.par_chunks_mut(per * k))
-                    .zip(ws.cond_lq.par_chunks_mut(MAX_SAMPLES))
-                    .enumerate()
-                    .for_each(chunk)
-            }),
-            _ => cond
-                .chunks_mut(per * kk)
-                .zip(cavity.chunks_mut(per * k))
-                .zip(ws.cond_lq.chunks_mut(MAX_SAMPLES))
-                .enumerate()
-                .for_each(chunk),
-        }
+        let pieces = (
+            (chunks_mut(cond, per * kk), chunks_mut(cavity, per * k)),
+            chunks_mut(&mut ws.cond_lq, MAX_SAMPLES),
+        );
+        self.pool.for_each_piece(pieces, |ci, x| chunk((ci, x)));
     }
 
     #[inline(never)] // a frame of its own for instruction counts per stage
@@ -698,22 +667,11 @@ impl Engine {
             }
         };
         let terms = &mut ws.terms;
-        match self.pool.as_ref() {
-            Some(pool) if n_ego > 0 => pool.install(|| {
-                terms
-                    .interaction
-                    .par_chunks_mut(OBJECTIVE_ROWS)
-                    .zip(terms.actor.par_chunks_mut(OBJECTIVE_ROWS))
-                    .enumerate()
-                    .for_each(add_rows)
-            }),
-            _ => terms
-                .interaction
-                .chunks_mut(OBJECTIVE_ROWS)
-                .zip(terms.actor.chunks_mut(OBJECTIVE_ROWS))
-                .enumerate()
-                .for_each(add_rows),
-        }
+        let pieces = (
+            chunks_mut(&mut terms.interaction, OBJECTIVE_ROWS),
+            chunks_mut(&mut terms.actor, OBJECTIVE_ROWS),
+        );
+        self.pool.for_each_piece(pieces, |ci, x| add_rows((ci, x)));
         let chosen = ws.terms.finish();
         // Predictions under the chosen plan.
         ws.pred.clear();

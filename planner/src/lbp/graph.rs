@@ -3,7 +3,7 @@
 
 use super::*;
 use crate::math::fast_exp;
-use rayon::prelude::*;
+use crate::pool::{chunks, chunks_mut, items_mut, WorkPool};
 
 /// An edge of the interaction graph (i < j), with where its matrices live.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -235,13 +235,7 @@ impl Factors {
     /// in parallel on `pool`. Entries below [`PSI_FLOOR`] are stored as 0:
     /// products of such entries are subnormal, which costs ~100x per
     /// operation on x86.
-    pub fn build(
-        &mut self,
-        energy: &[f32],
-        n_edges: usize,
-        k: usize,
-        pool: Option<&rayon::ThreadPool>,
-    ) {
+    pub fn build(&mut self, energy: &[f32], n_edges: usize, k: usize, pool: Option<&WorkPool>) {
         let kk = k * k;
         let kp = k.next_multiple_of(8);
         self.k = k;
@@ -327,21 +321,19 @@ impl Factors {
         );
         let sub = &mut self.sub[..n_edges * k * kp];
         match pool {
-            Some(pool) if n_edges > 1 => pool.install(|| {
-                energy
-                    .par_chunks(kk)
-                    .zip(
-                        na.par_iter_mut()
-                            .zip(nb.par_iter_mut())
-                            .zip(rows.par_chunks_mut(k).zip(cols.par_chunks_mut(k)))
-                            .zip(
-                                fr.par_chunks_mut(k)
-                                    .zip(fc.par_chunks_mut(k))
-                                    .zip(sub.par_chunks_mut(k * kp)),
-                            ),
-                    )
-                    .for_each(edge)
-            }),
+            Some(pool) if n_edges > 1 => {
+                let slots = (
+                    (
+                        (items_mut(na), items_mut(nb)),
+                        (chunks_mut(rows, k), chunks_mut(cols, k)),
+                    ),
+                    (
+                        (chunks_mut(fr, k), chunks_mut(fc, k)),
+                        chunks_mut(sub, k * kp),
+                    ),
+                );
+                pool.for_each_piece((chunks(energy, kk), slots), |_, x| edge(x));
+            }
             _ => energy
                 .chunks(kk)
                 .zip(

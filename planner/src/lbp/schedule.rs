@@ -2,7 +2,7 @@
 //! Gauss–Seidel sweeps that skip messages which stopped moving.
 
 use super::*;
-use rayon::prelude::*;
+use crate::pool::{chunks_mut, items_mut, WorkPool};
 
 /// Sets every message to uniform.
 pub fn init_messages(k: usize, n_msgs: usize, logm: &mut [f32]) {
@@ -37,7 +37,7 @@ pub fn flood_iteration(
     logm: &[f32],
     next: &mut [f32],
     alpha: f32,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&WorkPool>,
     scratch: &mut [MsgScratch],
 ) -> f32 {
     let k = pb.k;
@@ -49,13 +49,14 @@ pub fn flood_iteration(
             let threads = scratch.len().max(1);
             // Whole edges per chunk: both messages of an edge in one pass.
             let per = 2 * (n_msgs / 2).div_ceil(threads);
-            pool.install(|| {
-                next.par_chunks_mut(per * k)
-                    .zip(scratch.par_iter_mut())
-                    .enumerate()
-                    .map(|(ci, (chunk, sc))| flood_edges(pb, &view, ci * per / 2, chunk, alpha, sc))
-                    .reduce(|| 0.0f32, f32::max)
-            })
+            let residual = std::sync::Mutex::new(0.0f32);
+            let pieces = (chunks_mut(next, per * k), items_mut(scratch));
+            pool.for_each_piece(pieces, |ci, (chunk, sc)| {
+                let r = flood_edges(pb, &view, ci * per / 2, chunk, alpha, sc);
+                let mut m = residual.lock().unwrap_or_else(|e| e.into_inner());
+                *m = m.max(r);
+            });
+            residual.into_inner().unwrap_or_else(|e| e.into_inner())
         }
         _ => flood_edges(pb, &view, 0, next, alpha, &mut scratch[0]),
     }
@@ -288,7 +289,7 @@ pub fn sweep_iteration(
     (logm, snap): (&mut [f32], &mut [f32]),
     damping: SweepDamping,
     lazy: &mut LazySweep,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&WorkPool>,
     scratch: &mut [MsgScratch],
 ) -> f32 {
     let k = pb.k;
