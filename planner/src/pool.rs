@@ -215,7 +215,9 @@ impl Drop for Finish<'_> {
     }
 }
 
-/// Waits until no worker is inside a section.
+/// Waits until no worker is inside a section. (A frame of its own, as
+/// [`wait_for_section`], so instruction counts can tell waiting from work.)
+#[inline(never)]
 fn wait_idle(sh: &Shared) {
     let mut spins = 0u32;
     while sh.active.load(SeqCst) != 0 {
@@ -241,31 +243,37 @@ impl Drop for WorkPool {
     }
 }
 
+/// The first epoch after `seen`, spinning for [`SPIN`] and then asleep;
+/// `None` once the pool stops.
+#[inline(never)]
+fn wait_for_section(sh: &Shared, seen: u64) -> Option<u64> {
+    let idle_since = Instant::now();
+    loop {
+        if sh.stop.load(SeqCst) {
+            return None;
+        }
+        let e = sh.epoch.load(SeqCst);
+        if e != seen {
+            return Some(e);
+        }
+        if idle_since.elapsed() < SPIN {
+            std::hint::spin_loop();
+            continue;
+        }
+        let mut g = lock(&sh.wake);
+        sh.sleeping.fetch_add(1, SeqCst);
+        while sh.epoch.load(SeqCst) == seen && !sh.stop.load(SeqCst) {
+            g = sh.wake_cv.wait(g).unwrap_or_else(|e| e.into_inner());
+        }
+        sh.sleeping.fetch_sub(1, SeqCst);
+    }
+}
+
 /// A worker: waits for each new epoch and takes indices of its section.
 fn work(sh: &Shared) {
     let mut seen = 0u64;
-    loop {
-        let idle_since = Instant::now();
-        loop {
-            if sh.stop.load(SeqCst) {
-                return;
-            }
-            let e = sh.epoch.load(SeqCst);
-            if e != seen {
-                seen = e;
-                break;
-            }
-            if idle_since.elapsed() < SPIN {
-                std::hint::spin_loop();
-                continue;
-            }
-            let mut g = lock(&sh.wake);
-            sh.sleeping.fetch_add(1, SeqCst);
-            while sh.epoch.load(SeqCst) == seen && !sh.stop.load(SeqCst) {
-                g = sh.wake_cv.wait(g).unwrap_or_else(|e| e.into_inner());
-            }
-            sh.sleeping.fetch_sub(1, SeqCst);
-        }
+    while let Some(e) = wait_for_section(sh, seen) {
+        seen = e;
         // Announce ourselves before looking at the section: the caller
         // closes a section only once `active` is 0, so a section we find
         // open stays valid until we leave.

@@ -9,6 +9,8 @@
 //! `PLAN_COUNT_WEIGHTS` names a weights file (JSON) to plan with instead of
 //! the built-in weights. Every plan is made at λ_c = 1 (the weights
 //! file's own λ_c would change the objective the tables compare).
+//! `PLAN_COUNT_THREADS` (default 1) plans on that many engine threads,
+//! for per-thread counts (`valgrind --tool=callgrind --separate-threads=yes`).
 
 fn main() {
     let a: Vec<String> = std::env::args().skip(1).collect();
@@ -36,8 +38,15 @@ fn main() {
     // λ_c = 1 whatever the weights file carries: the objective the dd73d62
     // comparison and the committed tables were counted with.
     scene.params.lambda_c = Some(1.0);
+    let threads = match std::env::var("PLAN_COUNT_THREADS") {
+        Ok(v) => v.parse().unwrap_or_else(|_| {
+            eprintln!("plan_count: PLAN_COUNT_THREADS must be a positive integer");
+            std::process::exit(2)
+        }),
+        Err(_) => 1,
+    };
     let mut config = rp_planner::EngineConfig {
-        threads: 1,
+        threads,
         ..Default::default()
     };
     if let Ok(path) = std::env::var("PLAN_COUNT_WEIGHTS") {
