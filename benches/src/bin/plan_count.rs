@@ -39,10 +39,13 @@ fn main() {
     // comparison and the committed tables were counted with.
     scene.params.lambda_c = Some(1.0);
     let threads = match std::env::var("PLAN_COUNT_THREADS") {
-        Ok(v) => v.parse().unwrap_or_else(|_| {
-            eprintln!("plan_count: PLAN_COUNT_THREADS must be a positive integer");
-            std::process::exit(2)
-        }),
+        Ok(v) => match v.parse::<usize>() {
+            Ok(n) if n > 0 => n,
+            _ => {
+                eprintln!("plan_count: PLAN_COUNT_THREADS must be a positive integer, got {v:?}");
+                std::process::exit(2)
+            }
+        },
         Err(_) => 1,
     };
     let mut config = rp_planner::EngineConfig {
